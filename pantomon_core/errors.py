@@ -1,0 +1,39 @@
+"""Errors raised by pantomon_core.
+
+Every error a user can provoke with bad input derives from :class:`PantomonError`; the command line
+turns them into a one-line message and a non-zero exit code, never a traceback.
+"""
+
+from __future__ import annotations
+
+
+class PantomonError(Exception):
+    """Base of every error pantomon reports to a user."""
+
+
+class ParameterError(PantomonError, ValueError):
+    """A model parameter, parameter file or fault specification is invalid."""
+
+
+class ShakerLimitError(PantomonError, ValueError):
+    """An excitation would take the shaker beyond its stroke, force, velocity or frequency limits."""
+
+
+class SensorConfigError(PantomonError, ValueError):
+    """An accelerometer model configuration is invalid."""
+
+
+class BagError(PantomonError):
+    """A rosbag2 bag cannot be read or written."""
+
+
+class AnalysisError(PantomonError):
+    """A recording cannot be analysed (the reason says why)."""
+
+
+class BaselineError(PantomonError):
+    """A baseline file is missing, corrupt or does not fit the recording."""
+
+
+class MessageError(PantomonError, ValueError):
+    """A JSON message does not conform to its schema."""

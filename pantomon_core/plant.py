@@ -1,0 +1,246 @@
+"""Linear plant simulation by exact discretisation (zero-order hold on the inputs).
+
+The plant is the 2-DOF model with the shaker on the frame. Inputs per sample ``w = (u, u_dot, f)``:
+commanded shaker position (m) and velocity (m/s), used in position mode through the stiff coupling, and
+the shaker force (N). Two configurations share one state: *coupled* (position mode) and *free*
+(force mode or released).
+
+For each configuration ``z[k+1] = Phi z[k] + Gamma w[k]`` with ``Phi = expm(A dt)`` and
+``Gamma = int_0^dt expm(A s) ds B`` (exact for inputs held over a step). The recursion runs in the
+eigenbasis of ``Phi`` (diagonal), which makes one step a handful of complex multiplications
+(:meth:`LinearPlant.step`, the live node's streaming path) and a block of steps a first-order IIR per
+mode (:meth:`LinearPlant.advance`, ``scipy.signal.lfilter``). Both update the same modal state, so a
+simulation can mix them; the tests check they agree to round-off.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy.linalg import expm
+from scipy.signal import lfilter
+
+from pantomon_core.errors import ParameterError
+from pantomon_core.model import state_matrix
+from pantomon_core.params import PantographParams
+from pantomon_core.shaker import ShakerCoupling, ShakerMode
+
+FloatArray = npt.NDArray[np.float64]
+ComplexArray = npt.NDArray[np.complex128]
+
+
+def input_matrix(p: PantographParams, coupling: ShakerCoupling, coupled: bool) -> FloatArray:
+    """B, shape (4, 3), for inputs ``(u, u_dot, f)``."""
+    b = np.zeros((4, 3))
+    if coupled:
+        b[2, 0] = coupling.stiffness_n_per_m / p.m_p
+        b[2, 1] = coupling.damping_ns_per_m / p.m_p
+    b[2, 2] = 1.0 / p.m_p
+    return b
+
+
+def zoh_discretise(a: FloatArray, b: FloatArray, dt_s: float) -> tuple[FloatArray, FloatArray]:
+    """``(Phi, Gamma)`` of ``z' = a z + b w`` for inputs held over ``dt_s``: one matrix exponential."""
+    n, m = b.shape
+    aug = np.zeros((n + m, n + m))
+    aug[:n, :n] = a
+    aug[:n, n:] = b
+    e = expm(aug * dt_s)
+    return e[:n, :n], e[:n, n:]
+
+
+@dataclass(frozen=True)
+class _ModalForm:
+    """One configuration in the eigenbasis: ``eta[k+1] = mu * eta[k] + G w[k]``.
+
+    Only one of each complex-conjugate pair is kept (``weight`` 2); real poles have weight 1.
+    ``z = Re(V_w @ eta)`` and ``a = Re(C_w @ eta) + D w`` with the weights folded into V_w and C_w.
+    """
+
+    mu: ComplexArray        # (k,)
+    gain: ComplexArray      # (k, 3)
+    to_state: ComplexArray  # (4, k), weighted
+    from_state: ComplexArray  # (k, 4)
+    accel_c: ComplexArray   # (2, k), weighted
+    accel_d: FloatArray     # (2, 3)
+    phi: FloatArray         # (4, 4), for reference
+    gamma: FloatArray       # (4, 3)
+
+
+def _modal_form(a: FloatArray, b: FloatArray, dt_s: float) -> _ModalForm:
+    phi, gamma = zoh_discretise(a, b, dt_s)
+    lam, vec = np.linalg.eig(a)
+    if np.linalg.cond(vec) > 1e10:
+        raise ParameterError("the model is (nearly) defective: repeated poles, cannot diagonalise; "
+                             "change a damping value slightly")
+    inv = np.linalg.inv(vec)
+    keep = []
+    weights = []
+    used = np.zeros(lam.shape[0], bool)
+    tol = 1e-9 * max(1.0, float(np.max(np.abs(lam))))
+    for i, li in enumerate(lam):
+        if used[i]:
+            continue
+        used[i] = True
+        if abs(li.imag) <= tol:
+            keep.append(i)
+            weights.append(1.0)
+            continue
+        partner = next(j for j in range(lam.shape[0]) if not used[j] and abs(lam[j] - np.conj(li)) <= 1e-6 *
+                       max(1.0, abs(li)))
+        used[partner] = True
+        keep.append(i if li.imag > 0 else partner)
+        weights.append(2.0)
+    idx = np.array(keep)
+    w = np.array(weights)
+    mu = np.exp(lam[idx] * dt_s)
+    gain = (inv @ gamma)[idx]
+    to_state = vec[:, idx] * w
+    accel_c = (a[2:] @ vec)[:, idx] * w
+    return _ModalForm(mu=mu, gain=gain, to_state=to_state, from_state=inv[idx], accel_c=accel_c,
+                      accel_d=b[2:].copy(), phi=phi, gamma=gamma)
+
+
+class LinearPlant:
+    """The linear pantograph with the shaker, stepped exactly at a fixed sample time.
+
+    Args:
+        params: the model parameters.
+        dt_s: the step, s.
+        coupling: the shaker's position-mode coupling.
+        initial_state: ``(x_p, x_s, v_p, v_s)`` (m, m/s) at the first step.
+    """
+
+    def __init__(self, params: PantographParams, dt_s: float, coupling: ShakerCoupling | None = None,
+                 initial_state: FloatArray | None = None) -> None:
+        if not (np.isfinite(dt_s) and dt_s > 0):
+            raise ParameterError(f"sample time must be positive, got {dt_s!r}")
+        self.params = params
+        self.dt_s = float(dt_s)
+        self.coupling = coupling or ShakerCoupling()
+        c = self.coupling
+        self._forms = {
+            False: _modal_form(state_matrix(params), input_matrix(params, c, False), dt_s),
+            True: _modal_form(state_matrix(params, c.stiffness_n_per_m, c.damping_ns_per_m),
+                              input_matrix(params, c, True), dt_s),
+        }
+        self._coupled = False
+        self._eta: ComplexArray = np.zeros(self._forms[False].mu.shape[0], complex)
+        self._coef: tuple[complex | float, ...] | None = None
+        self._e1 = 0j
+        self._e2 = 0j
+        self.set_state(np.zeros(4) if initial_state is None else np.asarray(initial_state, float))
+
+    # --- state -----------------------------------------------------------------------------------------
+    @property
+    def state(self) -> FloatArray:
+        """The current state ``(x_p, x_s, v_p, v_s)``."""
+        self._sync_from_fast()
+        return np.real(self._forms[self._coupled].to_state @ self._eta)
+
+    def set_state(self, state: FloatArray) -> None:
+        self._sync_from_fast()
+        self._eta = self._forms[self._coupled].from_state @ np.asarray(state, float)
+
+    def _set_coupled(self, coupled: bool) -> None:
+        if coupled != self._coupled:
+            z = self.state
+            self._coupled = coupled
+            self._eta = self._forms[coupled].from_state @ z
+
+    # --- streaming: one sample --------------------------------------------------------------------------
+    def step(self, mode: int, u: float = 0.0, u_dot: float = 0.0, f: float = 0.0) -> tuple[float, float]:
+        """Advance one sample with the command held over it.
+
+        Returns the accelerations ``(a_p, a_s)`` (m/s^2) at the start of the step (the sample instant),
+        consistent with :attr:`state` before the call.
+        """
+        coupled = mode == ShakerMode.POSITION
+        if coupled != self._coupled:
+            self._set_coupled(coupled)
+        if self._coef is None:
+            self._load_fast()
+            if self._coef is None:
+                return self._step_generic(u, u_dot, f)
+        (mu1, mu2, g1u, g1d, g1f, g2u, g2d, g2f, c11, c12, c21, c22,
+         d0u, d0d, d0f, d1u, d1d, d1f) = self._coef
+        e1 = self._e1
+        e2 = self._e2
+        ap = (c11 * e1 + c12 * e2).real + d0u * u + d0d * u_dot + d0f * f
+        as_ = (c21 * e1 + c22 * e2).real + d1u * u + d1d * u_dot + d1f * f
+        self._e1 = mu1 * e1 + g1u * u + g1d * u_dot + g1f * f
+        self._e2 = mu2 * e2 + g2u * u + g2d * u_dot + g2f * f
+        return ap, as_
+
+    def _load_fast(self) -> None:
+        """Python-scalar copy of the modal form (two complex modes): the per-sample hot path."""
+        form = self._forms[self._coupled]
+        if form.mu.shape[0] != 2:
+            return
+        g = form.gain
+        c = form.accel_c
+        d = form.accel_d
+        self._coef = (
+            complex(form.mu[0]), complex(form.mu[1]),
+            complex(g[0, 0]), complex(g[0, 1]), complex(g[0, 2]),
+            complex(g[1, 0]), complex(g[1, 1]), complex(g[1, 2]),
+            complex(c[0, 0]), complex(c[0, 1]), complex(c[1, 0]), complex(c[1, 1]),
+            float(d[0, 0]), float(d[0, 1]), float(d[0, 2]), float(d[1, 0]), float(d[1, 1]), float(d[1, 2]),
+        )
+        self._e1 = complex(self._eta[0])
+        self._e2 = complex(self._eta[1])
+
+    def _sync_from_fast(self) -> None:
+        if self._coef is not None:
+            self._eta = np.array([self._e1, self._e2])
+            self._coef = None
+
+    def _step_generic(self, u: float, u_dot: float, f: float) -> tuple[float, float]:
+        form = self._forms[self._coupled]
+        w = np.array([u, u_dot, f])
+        a = np.real(form.accel_c @ self._eta) + form.accel_d @ w
+        self._eta = form.mu * self._eta + form.gain @ w
+        return float(a[0]), float(a[1])
+
+    # --- batch: a block of samples ----------------------------------------------------------------------
+    def advance(self, modes: npt.NDArray[np.integer], inputs: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Advance ``n`` samples.
+
+        Args:
+            modes: shaker mode per sample, shape (n,).
+            inputs: ``(u, u_dot, f)`` per sample, shape (n, 3).
+
+        Returns:
+            ``(states, accelerations)``: the state at each sample instant, shape (n, 4), and the
+            accelerations ``(a_p, a_s)`` there, shape (n, 2).
+        """
+        modes = np.asarray(modes)
+        inputs = np.asarray(inputs, float)
+        n = modes.shape[0]
+        if inputs.shape != (n, 3):
+            raise ValueError(f"inputs must have shape ({n}, 3), got {inputs.shape}")
+        self._sync_from_fast()
+        states = np.empty((n, 4))
+        accels = np.empty((n, 2))
+        coupled = modes == ShakerMode.POSITION
+        start = 0
+        while start < n:
+            stop = start + 1
+            while stop < n and coupled[stop] == coupled[start]:
+                stop += 1
+            self._set_coupled(bool(coupled[start]))
+            form = self._forms[self._coupled]
+            w = inputs[start:stop]
+            drive = w @ form.gain.T                         # (m, k)
+            eta = np.empty((stop - start, form.mu.shape[0]), complex)
+            for j, mu in enumerate(form.mu):
+                y, _ = lfilter([1.0], [1.0, -mu], drive[:, j], zi=[mu * self._eta[j]])
+                eta[0, j] = self._eta[j]
+                eta[1:, j] = y[:-1]
+                self._eta[j] = y[-1]
+            states[start:stop] = np.real(eta @ form.to_state.T)
+            accels[start:stop] = np.real(eta @ form.accel_c.T) + w @ form.accel_d.T
+            start = stop
+        return states, accels

@@ -1,0 +1,9 @@
+#!/usr/bin/env bash
+# Set up .venv/ and run the whole check: lint (ruff), types (mypy, strict on pantomon_core), tests (pytest).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash tools/setup.sh
+.venv/bin/ruff check pantomon_core pantomon_ros tests bench
+.venv/bin/mypy pantomon_core
+.venv/bin/mypy pantomon_ros --ignore-missing-imports
+.venv/bin/python -m pytest -q "$@"

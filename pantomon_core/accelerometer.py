@@ -1,7 +1,8 @@
 """A tri-axial accelerometer as a real one reads, for ``sensor_msgs/Imu.linear_acceleration``.
 
 It measures specific force (acceleration minus gravity): at rest, +g on the vertical axis (z up).
-Chain per axis: true specific force at the plant's internal rate -> linear-phase FIR anti-alias filter
+Chain per axis: true specific force averaged over each step of the plant's internal rate (exact: the
+change of velocity over the step) -> linear-phase FIR anti-alias filter
 -> decimation to the sample rate -> bias -> white noise -> saturation at the range -> quantisation at the
 resolution. The FIR's group delay is compensated in the stamps (as a driver using the datasheet delay
 does), so a sample stamped ``t`` describes the motion at ``t``; in streaming the sample comes out
@@ -51,7 +52,8 @@ class AccelerometerModel:
             if len(v) != 3 or not all(math.isfinite(x) for x in v):
                 raise SensorConfigError(f"accelerometer {name} must be three finite numbers, got {v!r}")
         if any(x < 0 for x in self.noise_density):
-            raise SensorConfigError(f"accelerometer noise density must not be negative, got {self.noise_density}")
+            raise SensorConfigError(
+                f"accelerometer noise density must not be negative, got {self.noise_density}")
         if not (math.isfinite(self.range_mps2) and self.range_mps2 > 0):
             raise SensorConfigError(f"accelerometer range must be positive, got {self.range_mps2!r} m/s^2")
         if not (math.isfinite(self.resolution_mps2) and self.resolution_mps2 >= 0):
@@ -64,6 +66,8 @@ class AccelerometerModel:
         """A model whose white noise has ``noise_std_mps2`` per sample at ``rate_hz`` on every axis."""
         if not (math.isfinite(noise_std_mps2) and noise_std_mps2 >= 0):
             raise SensorConfigError(f"noise must be a non-negative number, got {noise_std_mps2!r} m/s^2")
+        if not (math.isfinite(rate_hz) and rate_hz > 0):
+            raise SensorConfigError(f"sample rate must be positive, got {rate_hz!r} Hz")
         d = noise_std_mps2 / math.sqrt(rate_hz / 2.0)
         return cls(noise_density=(d, d, d), **kw)  # type: ignore[arg-type]
 
@@ -99,23 +103,27 @@ class Accelerometer:
         if self.oversample < 1:
             raise SensorConfigError("oversample must be >= 1")
         if self.oversample == 1:
-            self.taps = np.array([1.0])
+            self.taps = np.array([0.5, 0.5])
         else:
-            # cut-off at 0.4 of the output rate; linear phase, delay (numtaps - 1) / 2 internal samples
-            self.taps = firwin(8 * self.oversample + 1, 0.8 / self.oversample)
+            # cut-off at 0.4 of the output rate; linear phase with an even number of taps, so that with
+            # the step-averaged input the total delay is a whole number of internal steps
+            self.taps = firwin(8 * self.oversample, 0.8 / self.oversample)
         self._zi = np.zeros(self.taps.shape[0] - 1)
         self._rng = np.random.default_rng(self.seed)
 
     @property
     def delay_internal_samples(self) -> int:
-        return (self.taps.shape[0] - 1) // 2
+        """Delay of a sample behind the motion it describes, in internal steps (an integer)."""
+        # FIR (even length N) delays by (N - 1) / 2; the step mean leads its step's start by 1/2
+        return int(self.taps.shape[0]) // 2 - 1
 
     @property
     def group_delay_s(self) -> float:
         return self.delay_internal_samples / (self.rate_hz * self.oversample)
 
     def process(self, vertical_accel_mps2: FloatArray) -> FloatArray:
-        """Feed true vertical accelerations (kinematic, m/s^2) at the internal rate, shape (n,).
+        """Feed true vertical accelerations (kinematic, m/s^2), each the mean over one internal step
+        (``(v[i+1] - v[i]) / dt``: what a continuous-time anti-alias filter integrates), shape (n,).
 
         Returns the samples completed, shape (m, 3): specific force per axis as the sensor reports it.
         The first ``delay_internal_samples`` inputs of a stream complete no sample of their own: output
@@ -123,7 +131,7 @@ class Accelerometer:
         """
         a = np.asarray(vertical_accel_mps2, float)
         filtered, self._zi = lfilter(self.taps, [1.0], a, zi=self._zi)
-        # filtered value i describes internal sample i - delay (linear-phase FIR); keep one per output
+        # filtered value i describes internal instant i - delay (step mean + linear-phase FIR)
         idx = np.arange(a.shape[0]) + self._phase - self.delay_internal_samples
         keep = (idx >= 0) & (idx % self.oversample == 0)
         self._phase += a.shape[0]

@@ -106,7 +106,7 @@ def decode_imu_records(raws: list[bytes], topic: str, store: Typestore) -> ImuSe
     """Decode Imu records: fixed-layout records as one numpy view, anything else generically."""
     if not raws:
         return ImuSeries(topic, "", np.zeros(0), np.zeros((0, 3)), np.zeros(0, np.int64))
-    first = store.deserialize_cdr(raws[0], IMU_TYPE)
+    first: Any = store.deserialize_cdr(raws[0], IMU_TYPE)
     frame_id = str(first.header.frame_id)
     layout = ImuLayout.for_frame_id(store, frame_id)
     sizes = {len(r) for r in raws}
@@ -121,7 +121,7 @@ def decode_imu_records(raws: list[bytes], topic: str, store: Typestore) -> ImuSe
     stamps_l = []
     acc_l = []
     for raw in raws:
-        m = store.deserialize_cdr(raw, IMU_TYPE)
+        m: Any = store.deserialize_cdr(raw, IMU_TYPE)
         stamps_l.append(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)
         la = m.linear_acceleration
         acc_l.append((la.x, la.y, la.z))
@@ -167,7 +167,8 @@ def read_bag(path: str | Path, imu_topics: Iterable[str], event_topic: str | Non
                     raws[conn.topic].append(bytes(raw))
                     receive[conn.topic].append(ts)
                 else:
-                    text = store.deserialize_cdr(raw, STRING_TYPE).data
+                    message: Any = store.deserialize_cdr(raw, STRING_TYPE)
+                    text = message.data
                     try:
                         events.append(json.loads(text))
                     except json.JSONDecodeError:

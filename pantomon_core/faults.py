@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import Enum
+from enum import StrEnum
 
 from pantomon_core.errors import ParameterError
 from pantomon_core.params import PantographParams
@@ -18,7 +18,7 @@ REFERENCE_DISPLACEMENT_M = 0.02
 """The paper's preload; nonlinear fault severities are scaled by it (see :class:`FaultKind`)."""
 
 
-class FaultKind(str, Enum):
+class FaultKind(StrEnum):
     """Kinds of fault, and what their severity means.
 
     - ``dashpot_leak``: c_p reduced by the fraction (0..1).

@@ -7,8 +7,8 @@ The schemas are the source of truth; every message built or received is validate
 from __future__ import annotations
 
 import json
-from functools import cache
 import sys
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +41,7 @@ def _validator(name: str) -> jsonschema.protocols.Validator:
     s = schema(name)
     cls = jsonschema.validators.validator_for(s)
     cls.check_schema(s)
-    return cls(s)  # type: ignore[no-any-return]
+    return cls(s)
 
 
 def validate(name: str, message: Any) -> None:

@@ -123,4 +123,6 @@ def mechanical_energy(p: PantographParams, states: FloatArray) -> FloatArray:
     v = states[..., 2:]
     k = stiffness_matrix(p)
     m = mass_matrix(p)
-    return 0.5 * np.einsum("...i,ij,...j->...", v, m, v) + 0.5 * np.einsum("...i,ij,...j->...", q, k, q)
+    energy: FloatArray = (0.5 * np.einsum("...i,ij,...j->...", v, m, v)
+                          + 0.5 * np.einsum("...i,ij,...j->...", q, k, q))
+    return energy

@@ -9,6 +9,7 @@ reaching ``F_c``, the play closing or opening); the integration restarts in the 
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -67,7 +68,8 @@ class NonlinearSimulator:
         mode, u, ud, f = command(t)
         force = -p.k_p * z[0] - p.c_p * z[2] - self._head_spring(z, contact)
         if mode == ShakerMode.POSITION:
-            force += self.coupling.stiffness_n_per_m * (u - z[0]) + self.coupling.damping_ns_per_m * (ud - z[2])
+            c = self.coupling
+            force += c.stiffness_n_per_m * (u - z[0]) + c.damping_ns_per_m * (ud - z[2])
         elif mode == ShakerMode.FORCE:
             force += f
         return float(force)
@@ -108,7 +110,7 @@ class NonlinearSimulator:
         states = np.empty((t_eval.shape[0], 4))
         accels = np.empty((t_eval.shape[0], 2))
         filled = np.zeros(t_eval.shape[0], bool)
-        for seg_start, seg_end in zip(breaks[:-1], breaks[1:], strict=True):
+        for seg_start, seg_end in itertools.pairwise(breaks):
             last = float(np.nextafter(seg_end, -np.inf))
 
             def segment_command(t: float, first: float = seg_start, last: float = last
@@ -220,7 +222,7 @@ class NonlinearSimulator:
         if g > 0:
             if regime.contact == 0:
                 def closes(t: float, z: FloatArray) -> float:
-                    return abs(z[1] - z[0]) - g
+                    return float(abs(z[1] - z[0]) - g)
                 closes.terminal = True  # type: ignore[attr-defined]
                 closes.direction = 1  # type: ignore[attr-defined]
                 events.append(("closes", closes))

@@ -108,7 +108,8 @@ def load_params(path: str | Path) -> PantographParams:
     try:
         data = json.loads(text) if file.suffix.lower() == ".json" else yaml.safe_load(text)
     except (json.JSONDecodeError, yaml.YAMLError) as exc:
-        raise ParameterError(f"parameter file {file} is not valid {file.suffix[1:] or 'YAML'}: {exc}") from None
+        kind = file.suffix[1:] or "YAML"
+        raise ParameterError(f"parameter file {file} is not valid {kind}: {exc}") from None
     if data is None:
         data = {}
     return PantographParams.from_mapping(data, source=f"parameter file {file}")

@@ -15,6 +15,7 @@ simulation can mix them; the tests check they agree to round-off.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,6 +30,8 @@ from pantomon_core.shaker import ShakerCoupling, ShakerMode
 
 FloatArray = npt.NDArray[np.float64]
 ComplexArray = npt.NDArray[np.complex128]
+_Stepper = Callable[[int, float, float, float], tuple[float, float]]
+_POSITION = int(ShakerMode.POSITION)
 
 
 def input_matrix(p: PantographParams, coupling: ShakerCoupling, coupled: bool) -> FloatArray:
@@ -128,9 +131,10 @@ class LinearPlant:
         }
         self._coupled = False
         self._eta: ComplexArray = np.zeros(self._forms[False].mu.shape[0], complex)
-        self._coef: tuple[complex | float, ...] | None = None
-        self._e1 = 0j
-        self._e2 = 0j
+        # the streaming hot path: a closure over Python scalars holding the modal state of the current
+        # configuration (see _load_fast); _step_slow when none is loaded
+        self._fast: _Stepper = self._step_slow
+        self._fast_state: Callable[[], tuple[complex, complex]] | None = None
         self.set_state(np.zeros(4) if initial_state is None else np.asarray(initial_state, float))
 
     # --- state -----------------------------------------------------------------------------------------
@@ -157,45 +161,85 @@ class LinearPlant:
         Returns the accelerations ``(a_p, a_s)`` (m/s^2) at the start of the step (the sample instant),
         consistent with :attr:`state` before the call.
         """
-        coupled = mode == ShakerMode.POSITION
+        return self._fast(mode, u, u_dot, f)
+
+    def _step_slow(self, mode: int, u: float = 0.0, u_dot: float = 0.0, f: float = 0.0
+                   ) -> tuple[float, float]:
+        """A step that first switches the configuration (if the mode asks) and loads the fast path."""
+        coupled = bool(mode == _POSITION)
         if coupled != self._coupled:
             self._set_coupled(coupled)
-        if self._coef is None:
-            self._load_fast()
-            if self._coef is None:
-                return self._step_generic(u, u_dot, f)
-        (mu1, mu2, g1u, g1d, g1f, g2u, g2d, g2f, c11, c12, c21, c22,
-         d0u, d0d, d0f, d1u, d1d, d1f) = self._coef
-        e1 = self._e1
-        e2 = self._e2
-        ap = (c11 * e1 + c12 * e2).real + d0u * u + d0d * u_dot + d0f * f
-        as_ = (c21 * e1 + c22 * e2).real + d1u * u + d1d * u_dot + d1f * f
-        self._e1 = mu1 * e1 + g1u * u + g1d * u_dot + g1f * f
-        self._e2 = mu2 * e2 + g2u * u + g2d * u_dot + g2f * f
-        return ap, as_
+        self._load_fast()
+        if self._fast_state is None:
+            return self._step_generic(u, u_dot, f)
+        return self._fast(mode, u, u_dot, f)
 
     def _load_fast(self) -> None:
-        """Python-scalar copy of the modal form (two complex modes): the per-sample hot path."""
+        """Bind the modal form (two complex modes) into a closure over Python scalars: the per-sample
+        hot path, a handful of complex multiplications without attribute lookups. The closure steps only
+        in its own configuration; another mode goes through :meth:`_step_slow`. In the free configuration
+        the position inputs have exactly zero gains, and the closure leaves those terms out (the same
+        numbers: adding an exact zero changes nothing)."""
+        self._sync_from_fast()
         form = self._forms[self._coupled]
         if form.mu.shape[0] != 2:
             return
         g = form.gain
         c = form.accel_c
         d = form.accel_d
-        self._coef = (
-            complex(form.mu[0]), complex(form.mu[1]),
-            complex(g[0, 0]), complex(g[0, 1]), complex(g[0, 2]),
-            complex(g[1, 0]), complex(g[1, 1]), complex(g[1, 2]),
-            complex(c[0, 0]), complex(c[0, 1]), complex(c[1, 0]), complex(c[1, 1]),
-            float(d[0, 0]), float(d[0, 1]), float(d[0, 2]), float(d[1, 0]), float(d[1, 1]), float(d[1, 2]),
-        )
-        self._e1 = complex(self._eta[0])
-        self._e2 = complex(self._eta[1])
+        mu1, mu2 = complex(form.mu[0]), complex(form.mu[1])
+        g1u, g1d, g1f = complex(g[0, 0]), complex(g[0, 1]), complex(g[0, 2])
+        g2u, g2d, g2f = complex(g[1, 0]), complex(g[1, 1]), complex(g[1, 2])
+        c11, c12, c21, c22 = complex(c[0, 0]), complex(c[0, 1]), complex(c[1, 0]), complex(c[1, 1])
+        d0u, d0d, d0f = float(d[0, 0]), float(d[0, 1]), float(d[0, 2])
+        d1u, d1d, d1f = float(d[1, 0]), float(d[1, 1]), float(d[1, 2])
+        e1 = complex(self._eta[0])
+        e2 = complex(self._eta[1])
+        switch = self._step_slow
+
+        def state() -> tuple[complex, complex]:
+            return e1, e2
+
+        if self._coupled:
+            def fast(mode: int, u: float = 0.0, u_dot: float = 0.0, f: float = 0.0) -> tuple[float, float]:
+                nonlocal e1, e2
+                if mode != _POSITION:
+                    return switch(mode, u, u_dot, f)
+                ap = (c11 * e1 + c12 * e2).real + d0u * u + d0d * u_dot + d0f * f
+                as_ = (c21 * e1 + c22 * e2).real + d1u * u + d1d * u_dot + d1f * f
+                e1 = mu1 * e1 + g1u * u + g1d * u_dot + g1f * f
+                e2 = mu2 * e2 + g2u * u + g2d * u_dot + g2f * f
+                return ap, as_
+        elif not any((g1u, g1d, g2u, g2d, d0u, d0d, d1u, d1d)):
+            def fast(mode: int, u: float = 0.0, u_dot: float = 0.0, f: float = 0.0) -> tuple[float, float]:
+                nonlocal e1, e2
+                if mode == _POSITION:
+                    return switch(mode, u, u_dot, f)
+                ap = (c11 * e1 + c12 * e2).real + d0f * f
+                as_ = (c21 * e1 + c22 * e2).real + d1f * f
+                e1 = mu1 * e1 + g1f * f
+                e2 = mu2 * e2 + g2f * f
+                return ap, as_
+        else:  # pragma: no cover - the free configuration has no position gains
+            def fast(mode: int, u: float = 0.0, u_dot: float = 0.0, f: float = 0.0) -> tuple[float, float]:
+                nonlocal e1, e2
+                if mode == _POSITION:
+                    return switch(mode, u, u_dot, f)
+                ap = (c11 * e1 + c12 * e2).real + d0u * u + d0d * u_dot + d0f * f
+                as_ = (c21 * e1 + c22 * e2).real + d1u * u + d1d * u_dot + d1f * f
+                e1 = mu1 * e1 + g1u * u + g1d * u_dot + g1f * f
+                e2 = mu2 * e2 + g2u * u + g2d * u_dot + g2f * f
+                return ap, as_
+
+        self._fast = fast
+        self._fast_state = state
 
     def _sync_from_fast(self) -> None:
-        if self._coef is not None:
-            self._eta = np.array([self._e1, self._e2])
-            self._coef = None
+        """Take the modal state back from the fast path (before anything else reads or changes it)."""
+        if self._fast_state is not None:
+            self._eta = np.array(self._fast_state())
+            self._fast_state = None
+            self._fast = self._step_slow
 
     def _step_generic(self, u: float, u_dot: float, f: float) -> tuple[float, float]:
         form = self._forms[self._coupled]

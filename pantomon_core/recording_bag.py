@@ -36,8 +36,10 @@ def write_recording(recording: Recording, path: str | Path, storage: str = "mcap
     var_h = float(np.max(recording.config.head_sensor.noise_std(rate)) ** 2)
     with BagWriter(out, storage) as bag:
         store = bag.store
-        bag.write_imu_batch(FRAME_ACCEL_TOPIC, FRAME_ACCEL_FRAME_ID, stamps, recording.frame_specific_force, var_f)
-        bag.write_imu_batch(HEAD_ACCEL_TOPIC, HEAD_ACCEL_FRAME_ID, stamps, recording.head_specific_force, var_h)
+        bag.write_imu_batch(FRAME_ACCEL_TOPIC, FRAME_ACCEL_FRAME_ID, stamps, recording.frame_specific_force,
+                            var_f)
+        bag.write_imu_batch(HEAD_ACCEL_TOPIC, HEAD_ACCEL_FRAME_ID, stamps, recording.head_specific_force,
+                            var_h)
         if with_commands:
             t = store.types
             layout = t["std_msgs/msg/MultiArrayLayout"](
@@ -60,5 +62,6 @@ def write_recording(recording: Recording, path: str | Path, storage: str = "mcap
             events.append(("end", float(recording.t_s[-1])))
             for name, when in events:
                 msg = messages.test_event(test_id, name, t0 + when, exc if name == "start" else None)
-                bag.write_string(TEST_EVENTS_TOPIC, start_ns + round(when * 1e9), messages.encode("test_event", msg))
+                bag.write_string(TEST_EVENTS_TOPIC, start_ns + round(when * 1e9),
+                                 messages.encode("test_event", msg))
     return out

@@ -145,6 +145,8 @@ class Excitation:
 
 
 def _check_force(name: str, force: float, limits: ShakerLimits) -> None:
+    if math.isnan(force):
+        raise ShakerLimitError(f"{name}: force must be a number, got {force!r}")
     if abs(force) > limits.force_n:
         raise ShakerLimitError(
             f"{name}: force {abs(force):.4g} N is beyond the shaker's force limit {limits.force_n:.4g} N"
@@ -152,6 +154,8 @@ def _check_force(name: str, force: float, limits: ShakerLimits) -> None:
 
 
 def _check_frequency(name: str, f_hz: float, limits: ShakerLimits) -> None:
+    if math.isnan(f_hz):
+        raise ShakerLimitError(f"{name}: frequency must be a number, got {f_hz!r}")
     if f_hz > limits.frequency_hz:
         raise ShakerLimitError(
             f"{name}: frequency {f_hz:.4g} Hz is beyond the shaker's bandwidth {limits.frequency_hz:.4g} Hz"
@@ -292,7 +296,8 @@ class SweptSine(Excitation):
         if self.sweep_s <= 0 or self.f0_hz <= 0 or self.f1_hz <= 0:
             raise ShakerLimitError("chirp: sweep_s, f0_hz and f1_hz must be positive")
         _check_force("chirp", self.force_amplitude_n, limits)
-        _check_frequency("chirp", max(self.f0_hz, self.f1_hz), limits)
+        for f_hz in (self.f0_hz, self.f1_hz):
+            _check_frequency("chirp", f_hz, limits)
 
 
 @dataclass(frozen=True)
@@ -313,7 +318,8 @@ class SineDwell(Excitation):
         out = _released(t_s)
         on = (t_s >= self.at_s) & (t_s < self.at_s + self.dwell_s)
         out.mode[on] = ShakerMode.FORCE
-        out.force_n[on] = self.force_amplitude_n * np.sin(2 * np.pi * self.frequency_hz * (t_s[on] - self.at_s))
+        phase = 2 * np.pi * self.frequency_hz * (t_s[on] - self.at_s)
+        out.force_n[on] = self.force_amplitude_n * np.sin(phase)
         return out
 
     def check_commands(self, limits: ShakerLimits) -> None:

@@ -53,6 +53,8 @@ class SimulationConfig:
             raise ParameterError(f"sample rate must be between 10 Hz and 100 kHz, got {self.rate_hz!r}")
         if not (np.isfinite(self.duration_s) and 0 < self.duration_s <= 3600):
             raise ParameterError(f"duration must be between 0 and 3600 s, got {self.duration_s!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ParameterError(f"seed must be a non-negative integer, got {self.seed!r}")
         if not (isinstance(self.oversample, int) and 1 <= self.oversample <= 64):
             raise ParameterError(f"oversample must be an integer from 1 to 64, got {self.oversample!r}")
 
@@ -159,10 +161,14 @@ class RigSimulator:
         if self.linear is None:
             raise ParameterError("plants with nonlinear faults are simulated with run_nonlinear()")
         states, accels = self.linear.advance(modes, inputs)
-        return states, accels, self.frame_sensor.process(accels[:, 0]), self.head_sensor.process(accels[:, 1])
+        frame, head = self.measure(states, self.linear.state)
+        return states, accels, frame, head
 
-    def measure(self, accels: FloatArray) -> tuple[FloatArray, FloatArray]:
-        return self.frame_sensor.process(accels[:, 0]), self.head_sensor.process(accels[:, 1])
+    def measure(self, states: FloatArray, next_state: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Accelerometer samples from the plant states of a block and the state after it."""
+        v = np.vstack([states[:, 2:], next_state[None, 2:]])
+        mean_accel = np.diff(v, axis=0) / self.dt_internal_s
+        return self.frame_sensor.process(mean_accel[:, 0]), self.head_sensor.process(mean_accel[:, 1])
 
 
 def simulate_test(plant: PlantModel, excitation: Excitation, config: SimulationConfig | None = None
@@ -177,13 +183,15 @@ def simulate_test(plant: PlantModel, excitation: Excitation, config: SimulationC
     n = round(config.duration_s * config.rate_hz)
     rig = RigSimulator(plant, config, excitation.initial_state())
     n_internal = n * config.oversample + rig.delay_internal_samples
-    t_internal = np.arange(n_internal) * rig.dt_internal_s
+    t_internal = np.arange(n_internal, dtype=np.float64) * rig.dt_internal_s
     cmd = excitation.commands(t_internal, config.coupling, plant.params.k_p)
     if plant.is_linear:
         states, accels, frame, head = rig.advance(cmd.mode, cmd.inputs())
     else:
-        states, accels = NonlinearSimulator(plant, config.coupling).simulate(excitation, t_internal)
-        frame, head = rig.measure(accels)
+        t_ext = np.append(t_internal, n_internal * rig.dt_internal_s)
+        states_ext, accels_ext = NonlinearSimulator(plant, config.coupling).simulate(excitation, t_ext)
+        states, accels = states_ext[:-1], accels_ext[:-1]
+        frame, head = rig.measure(states, states_ext[-1])
     pick = np.arange(n) * config.oversample
     t = np.arange(n) / config.rate_hz
     sampled = CommandSeries(cmd.mode[pick], cmd.position_m[pick], cmd.velocity_mps[pick], cmd.force_n[pick])

@@ -22,7 +22,7 @@ from pantomon_core.shaker import EXCITATIONS, make_excitation
 EXIT_OK = 0
 EXIT_ERROR = 2
 
-VERB_MODULES: tuple[str, ...] = ()
+VERB_MODULES: tuple[str, ...] = ("pantomon_ros.cli_analyse",)
 """Modules that add verbs: each has ``add_parser(subparsers)`` and must not import rclpy at import time
 (a verb that needs ROS imports it when it runs)."""
 
@@ -43,9 +43,10 @@ def _add_params_option(p: argparse.ArgumentParser) -> None:
 
 def _add_fault_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fault", action="append", metavar="KIND=SEVERITY",
-                   help="apply a fault (repeatable; faults compose). KIND: dashpot_leak, principal_spring_loss, "
-                        "head_spring_loss (fractions 0..1), head_mass_change (signed fraction), hinge_friction, "
-                        "head_free_play (fractions of the 0.02 m reference), e.g. dashpot_leak=0.9")
+                   help="apply a fault (repeatable; faults compose). KIND: dashpot_leak, "
+                        "principal_spring_loss, head_spring_loss (fractions 0..1), head_mass_change (signed "
+                        "fraction), hinge_friction, head_free_play (fractions of the 0.02 m reference), "
+                        "e.g. dashpot_leak=0.9")
 
 
 def cmd_modal(args: argparse.Namespace) -> int:
@@ -59,7 +60,8 @@ def cmd_modal(args: argparse.Namespace) -> int:
     print(f"{'mode':>4} {'pole (1/s)':>24} {'f_n (Hz)':>9} {'zeta':>7} {'f_d (Hz)':>9}")
     for i, m in enumerate(result.modes, 1):
         pole = f"{m.pole.real:.4f} ± {m.pole.imag:.4f}i"
-        print(f"{i:>4} {pole:>24} {m.natural_frequency_hz:9.4f} {m.damping_ratio:7.4f} {m.damped_frequency_hz:9.4f}")
+        print(f"{i:>4} {pole:>24} {m.natural_frequency_hz:9.4f} {m.damping_ratio:7.4f} "
+              f"{m.damped_frequency_hz:9.4f}")
     for r in result.real_poles:
         print(f"real pole {r:.4f} 1/s (overdamped)")
     return EXIT_OK
@@ -132,22 +134,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--amplitude", type=float, default=0.02, metavar="M",
                    help="release test: preload of the frame, m (default 0.02)")
     p.add_argument("--hold", type=float, default=2.0, metavar="S",
-                   help="release test: recorded hold at the preload before the release, s (default 2; 0 starts "
-                        "the recording at the release)")
+                   help="release test: recorded hold at the preload before the release, s (default 2; "
+                        "0 starts the recording at the release)")
     p.add_argument("--set", dest="excitation_option", action="append", metavar="NAME=VALUE",
                    help="other excitation options, e.g. --set peak_force_n=40 --set width_s=0.02 (impulse); "
                         "force_n, at_s, on_s (step); force_amplitude_n, f0_hz, f1_hz, sweep_s (chirp); "
                         "force_amplitude_n, frequency_hz, dwell_s (sine)")
-    p.add_argument("--duration", type=float, default=75.0, metavar="S", help="recording length, s (default 75)")
+    p.add_argument("--duration", type=float, default=75.0, metavar="S",
+                   help="recording length, s (default 75)")
     p.add_argument("--rate", type=float, default=1000.0, metavar="HZ", help="sample rate, Hz (default 1000)")
     p.add_argument("--noise", type=float, default=0.0, metavar="MPS2",
                    help="white noise per sample and axis, m/s^2 standard deviation (default 0)")
     p.add_argument("--bias", type=float, nargs=3, metavar=("X", "Y", "Z"), help="sensor bias per axis, m/s^2")
-    p.add_argument("--range-g", type=float, default=16.0, metavar="G", help="sensor full scale, g (default 16)")
+    p.add_argument("--range-g", type=float, default=16.0, metavar="G",
+                   help="sensor full scale, g (default 16)")
     p.add_argument("--resolution", type=float, default=0.0, metavar="MPS2",
                    help="sensor resolution (LSB), m/s^2 (default 0: none)")
     p.add_argument("--seed", type=int, default=0, help="noise seed; the same seed gives the same bag")
-    p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="bag storage (default mcap)")
+    p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
+                   help="bag storage (default mcap)")
     p.add_argument("--test-id", default="sim-0001", help="test id in the test events (default sim-0001)")
     p.add_argument("--no-events", action="store_true",
                    help="leave out the test events (as a bag from another rig would)")
@@ -165,7 +170,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         code: int = args.func(args)
     except PantomonError as exc:
-        print(f"pantomon {args.verb}: error: {exc}", file=sys.stderr)
+        print(f"pantomon {args.verb}: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return EXIT_ERROR
     except KeyboardInterrupt:
         print(f"pantomon {args.verb}: interrupted", file=sys.stderr)

@@ -1,0 +1,334 @@
+"""From two accelerometer signals to phase trajectories: the first step of the paper's method.
+
+Only what a real rig has is used: the vertical specific force of each DOF (gravity included, bias
+unknown). The free response starts and ends at rest, which fixes what integration cannot:
+
+1. *Release*: the test event when recorded; otherwise detected from the data as the onset of the
+   acceleration step (the released frame jumps from 0 to ``-k_p x_0 / m_p``), refined to the crossing of
+   half the step, which is where a linear-phase anti-alias filter puts the true instant.
+2. *At rest*: the hold before the release (when recorded) and the tail once the response has died out:
+   the last time either DOF's low-passed acceleration leaves a band of ``max(6 sigma, 3e-4 peak)``
+   around its tail level, ``sigma`` being the noise measured in the tail.
+3. *Gravity and bias*: the mean reading at rest (the hold when recorded, else the tail); a residual
+   constant bias is then fitted so the velocity is zero wherever the DOF is at rest (hold and tail).
+4. *Integration*: zero-phase low-pass (Butterworth, ``scipy.signal.sosfiltfilt``, 25 Hz or 0.4 of the
+   sample rate) against noise, trapezoidal integration to velocity (zero at the release) and displacement,
+   whose constant is fixed by the tail: at rest the DOF is at its static equilibrium, ``x = 0``. That gives
+   the preload too, so any amplitude is reconstructed.
+
+Accuracy reached (``bench/reconstruction.py``, noise-free 1 kHz): x and v within 0.1 % of their
+amplitude of the simulator's true states; see the benchmark for noise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy.integrate import cumulative_trapezoid
+from scipy.signal import butter, sosfiltfilt
+
+from pantomon_core.errors import AnalysisError
+
+FloatArray = npt.NDArray[np.float64]
+
+GREEK = ("alpha", "beta", "gamma", "delta", "epsilon", "zeta", "eta", "theta", "iota", "kappa", "lambda", "mu",
+         "nu", "xi", "omicron", "pi", "rho", "sigma", "tau", "upsilon", "phi", "chi", "psi", "omega")
+LOWPASS_HZ = 25.0
+MIN_TAIL_S = 1.0
+MIN_HOLD_S = 0.2
+SETTLE_RELATIVE = 3e-4
+SETTLE_MARGIN_S = 4.0
+
+
+def frame_labels(n: int) -> list[str]:
+    """A, B, ..., Z, AA, AB, ... for the frame DOF."""
+    out = []
+    for i in range(n):
+        s = ""
+        k = i
+        while True:
+            s = chr(ord("A") + k % 26) + s
+            k = k // 26 - 1
+            if k < 0:
+                break
+        out.append(s)
+    return out
+
+
+def head_labels(n: int) -> list[str]:
+    """alpha, beta, ..., omega, alpha2, ... for the pan-head DOF."""
+    return [GREEK[i % 24] + ("" if i < 24 else str(i // 24 + 1)) for i in range(n)]
+
+
+@dataclass(frozen=True)
+class ReferencePoint:
+    """A zero-velocity instant of a DOF after the release.
+
+    Attributes:
+        label: A, B, ... (frame) or alpha, beta, ... (pan head).
+        t_s: time from the release, s (sub-sample interpolated).
+        x_m: displacement there, m.
+        v_mps: velocity there, m/s (zero up to interpolation).
+    """
+
+    label: str
+    t_s: float
+    x_m: float
+    v_mps: float
+
+
+@dataclass(frozen=True)
+class DofTrajectory:
+    """The reconstructed motion of one DOF from the release on.
+
+    Attributes:
+        t_s: time from the release, s, shape (n,).
+        x_m, v_mps, a_mps2: displacement, velocity and (gravity- and bias-free, low-passed) acceleration.
+    """
+
+    t_s: FloatArray
+    x_m: FloatArray
+    v_mps: FloatArray
+    a_mps2: FloatArray
+
+
+@dataclass(frozen=True)
+class Reconstruction:
+    """Both DOFs reconstructed, with what was found about the test.
+
+    Attributes:
+        frame, head: the trajectories from the release to the end of the recording.
+        release_index: sample index of the release in the recording.
+        release_time_s: the release instant, s from the recording's first sample.
+        release_detected: True if found in the data, False if taken from a test event.
+        hold_s: duration of the recorded hold before the release, s (0: starts at the release).
+        settle_s: when the response had died out, s from the release.
+        noise_std_mps2: per-sample noise measured at rest per DOF (frame, head), m/s^2.
+        rate_hz: sample rate, Hz.
+    """
+
+    frame: DofTrajectory
+    head: DofTrajectory
+    release_index: int
+    release_time_s: float
+    release_detected: bool
+    hold_s: float
+    settle_s: float
+    noise_std_mps2: tuple[float, float]
+    rate_hz: float
+
+    @property
+    def initial_displacement_m(self) -> tuple[float, float]:
+        return float(self.frame.x_m[0]), float(self.head.x_m[0])
+
+
+def sample_rate(t_s: FloatArray) -> float:
+    """The nominal sample rate of stamps ``t_s`` (s); refuses gaps, repeats and disorder."""
+    if t_s.shape[0] < 3:
+        raise AnalysisError("recording too short: fewer than 3 samples")
+    dt = np.diff(t_s)
+    if np.any(dt <= 0):
+        bad = int(np.count_nonzero(dt <= 0))
+        raise AnalysisError(f"stamps not strictly increasing ({bad} repeated or out-of-order samples)")
+    nominal = float(np.median(dt))
+    gaps = np.count_nonzero(dt > 1.5 * nominal)
+    if gaps:
+        raise AnalysisError(f"{gaps} gap(s) in the samples (dropped messages); the largest is "
+                            f"{float(np.max(dt)) / nominal:.1f} sample periods")
+    return 1.0 / nominal
+
+
+def robust_noise_std(a: FloatArray) -> float:
+    """Per-sample white-noise standard deviation from the median absolute first difference."""
+    if a.shape[0] < 4:
+        return 0.0
+    return float(np.median(np.abs(np.diff(a))) / (0.6744897501960817 * np.sqrt(2.0)))
+
+
+def _lowpass(a: FloatArray, rate_hz: float) -> FloatArray:
+    cutoff = min(LOWPASS_HZ, 0.4 * rate_hz)
+    sos = butter(4, cutoff, fs=rate_hz, output="sos")
+    padlen = min(a.shape[0] - 1, 3 * int(rate_hz / cutoff) * 4)
+    # even (mirror) padding: an odd extension about a noisy end sample would leave a transient there
+    return np.asarray(sosfiltfilt(sos, a, padtype="even", padlen=padlen))
+
+
+def detect_release(a_frame: FloatArray, rate_hz: float, noise_std: float) -> tuple[int, float]:
+    """Sample index and sub-sample time (in samples) of the release from the frame's vertical reading.
+
+    Returns ``(index, fractional_index)``; index 0 when the recording starts at the release.
+    """
+    n = a_frame.shape[0]
+    head_n = max(3, min(n // 20, int(0.05 * rate_hz)))
+    start_level = float(np.median(a_frame[:head_n]))
+    tail_level = float(np.median(a_frame[-max(3, n // 10):]))
+    peak = float(np.max(np.abs(a_frame - tail_level)))
+    threshold = max(8.0 * noise_std, 0.05 * peak)
+    if abs(a_frame[0] - tail_level) > 0.5 * peak or abs(start_level - tail_level) > threshold:
+        return 0, 0.0  # the first samples already move: the recording starts at the release
+    beyond = np.nonzero(np.abs(a_frame - start_level) > threshold)[0]
+    if beyond.size == 0:
+        raise AnalysisError("no release found: the frame accelerometer never leaves its rest level")
+    first = int(beyond[0])
+    # the step, smeared by the anti-alias filter, reaches its post-release value a few samples later
+    settle = min(n - 1, first + max(4, int(0.01 * rate_hz)))
+    jump = float(a_frame[settle] - start_level)
+    half = start_level + 0.5 * jump
+    k = first
+    while k > 0 and (a_frame[k - 1] - half) * np.sign(jump) > 0:
+        k -= 1
+    # a[k-1] is before the half-way point, a[k] after it: interpolate
+    if k == 0:
+        return 0, 0.0
+    a0 = a_frame[k - 1] - half
+    a1 = a_frame[k] - half
+    frac = float(k - 1 + a0 / (a0 - a1)) if a1 != a0 else float(k)
+    return int(np.floor(frac + 0.5)), frac
+
+
+def _settle_index(signals: list[FloatArray], rate_hz: float, noise: list[float]) -> int:
+    """Index (from the start of ``signals``) after which every DOF stays at rest."""
+    last = 0
+    for a, s in zip(signals, noise, strict=True):
+        smooth = _lowpass(a, rate_hz)
+        tail_level = float(np.median(smooth[-max(3, smooth.shape[0] // 20):]))
+        dev = np.abs(smooth - tail_level)
+        band = max(6.0 * s * np.sqrt(min(1.0, 2 * min(LOWPASS_HZ, 0.4 * rate_hz) / rate_hz)) + 1e-12,
+                   SETTLE_RELATIVE * float(np.max(dev)))
+        outside = np.nonzero(dev > band)[0]
+        if outside.size:
+            last = max(last, int(outside[-1]))
+    return last
+
+
+def reconstruct(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
+                release_time_s: float | None = None) -> Reconstruction:
+    """Reconstruct displacement and velocity of both DOFs from their vertical specific force.
+
+    Args:
+        t_s: sample stamps, s, shape (n,), strictly increasing at a constant rate.
+        frame_vertical, head_vertical: vertical specific force (gravity included), m/s^2, shape (n,).
+        release_time_s: the release instant on the same clock as ``t_s`` if a test event recorded it.
+
+    Raises:
+        AnalysisError: the data cannot support a reconstruction (the message says why).
+    """
+    t = np.asarray(t_s, float)
+    af = np.asarray(frame_vertical, float)
+    ah = np.asarray(head_vertical, float)
+    if not (t.shape == af.shape == ah.shape) or t.ndim != 1:
+        raise AnalysisError("the two accelerometer signals do not have the same samples")
+    for name, arr in (("stamps", t), ("frame accelerometer", af), ("head accelerometer", ah)):
+        if not np.all(np.isfinite(arr)):
+            raise AnalysisError(f"{name}: {int(np.count_nonzero(~np.isfinite(arr)))} NaN or infinite sample(s)")
+    rate = sample_rate(t)
+    n = t.shape[0]
+    tail_n = max(3, n // 10)
+    noise = (robust_noise_std(af[-tail_n:]), robust_noise_std(ah[-tail_n:]))
+
+    if release_time_s is None:
+        idx, frac = detect_release(af, rate, noise[0])
+        detected = True
+        t_release = float(t[0] + frac / rate)
+    else:
+        if not (t[0] - 0.5 / rate <= release_time_s <= t[-1]):
+            raise AnalysisError("the recorded release instant lies outside the recording")
+        idx = int(np.clip(np.searchsorted(t, release_time_s - 0.5 / rate), 0, n - 1))
+        detected = False
+        t_release = float(release_time_s)
+    hold_n = idx
+    if n - idx < 4 * rate:
+        raise AnalysisError(f"recording too short after the release: {(n - idx) / rate:.2f} s")
+
+    settle_rel = _settle_index([af[idx:], ah[idx:]], rate, list(noise))
+    settle_idx = idx + settle_rel
+    tail_start = settle_idx + 1
+    if (n - tail_start) / rate < MIN_TAIL_S:
+        raise AnalysisError(
+            f"the response never settles: less than {MIN_TAIL_S:g} s at rest at the end of the recording "
+            f"(still moving {(settle_idx - idx) / rate:.1f} s after the release); record longer")
+
+    margin = max(2, int(0.01 * rate))  # keep the anti-alias filter's smear of the release out of the hold
+    has_hold = hold_n - margin >= MIN_HOLD_S * rate
+    trajectories = []
+    tt_all = t - t[0]
+    start = max(0, idx - margin) if has_hold else idx
+    end = min(n - 1, settle_idx + int(SETTLE_MARGIN_S * rate))  # at rest from settle_idx to end
+    for a in (af, ah):
+        # gravity + bias: the mean reading at rest. The hold is preferred: the tail may still carry a
+        # trace of the response. A constant residual is removed below from the velocity.
+        level = float(np.mean(a[: hold_n - margin])) if has_hold else float(np.mean(a[tail_start:]))
+        acc = a - level
+        if not has_hold and idx == 0:
+            # the recording starts at the release: its first samples hold only the tail of the anti-alias
+            # filter's smear of the release step (the rest lies before the first sample). Replace them by
+            # the post-release signal extrapolated back to the release, so no step area is lost.
+            acc = acc.copy()
+            smear = max(2, int(np.ceil(0.006 * rate)))
+            fit = slice(smear, smear + max(4, int(0.01 * rate)))
+            coef = np.polyfit(tt_all[fit], acc[fit], 2)
+            acc[:smear] = np.polyval(coef, tt_all[:smear])
+        # integrate over the response only, from just before the release (at rest, v = 0; the
+        # anti-alias smear of the step starts a few samples early) to the settling; integrating through
+        # the at-rest segments would only add the random walk of the noise
+        window = slice(start, end + 1)
+        tt = t[window] - t[start]
+        v_raw = cumulative_trapezoid(acc[window], tt, initial=0.0)
+        # the residual bias b makes v drift linearly; after the settling the DOF is at rest, v = 0 and
+        # x = 0 (its static equilibrium): fit both over a few seconds of rest, which also averages out
+        # what is left of the response there
+        rest = slice(settle_idx - start, None)
+        drift = float(np.dot(v_raw[rest], tt[rest]) / np.dot(tt[rest], tt[rest]))
+        v = v_raw - drift * tt
+        x_raw = cumulative_trapezoid(v, tt, initial=0.0)
+        x = x_raw - float(np.mean(x_raw[rest]))
+        seg_t = t[idx:end + 1] - t_release
+        seg_a = acc[idx:end + 1] - drift
+        x = x[idx - start:]
+        v = v[idx - start:]
+        trajectories.append(DofTrajectory(t_s=seg_t, x_m=x, v_mps=v, a_mps2=seg_a))
+    return Reconstruction(
+        frame=trajectories[0], head=trajectories[1], release_index=idx, release_time_s=t_release - t[0],
+        release_detected=detected, hold_s=hold_n / rate, settle_s=(settle_idx - idx) / rate,
+        noise_std_mps2=noise, rate_hz=rate,
+    )
+
+
+def reference_points(traj: DofTrajectory, labels: str = "frame", min_relative_step: float = 1e-3,
+                     noise_std_mps: float = 0.0) -> list[ReferencePoint]:
+    """Zero-velocity instants after the release, sub-sample interpolated, labelled in time order.
+
+    The release itself (where the velocity is zero too) is excluded. A crossing counts only after the
+    velocity has left a band of ``max(4 noise_std_mps, min_relative_step * max|v|)`` since the previous one,
+    so noise near rest adds no spurious points.
+    """
+    v = traj.v_mps
+    x = traj.x_m
+    t = traj.t_s
+    band = max(4.0 * noise_std_mps, min_relative_step * float(np.max(np.abs(v))) if v.size else 0.0)
+    points_t: list[float] = []
+    points_x: list[float] = []
+    armed_sign = 0
+    for k in range(1, v.shape[0]):
+        if armed_sign == 0:
+            if abs(v[k]) > band:
+                armed_sign = 1 if v[k] > 0 else -1
+            continue
+        if v[k] * armed_sign <= 0:
+            v0, v1 = v[k - 1], v[k]
+            frac = v0 / (v0 - v1) if v0 != v1 else 0.0
+            points_t.append(float(t[k - 1] + frac * (t[k] - t[k - 1])))
+            points_x.append(float(x[k - 1] + frac * (x[k] - x[k - 1])))
+            armed_sign = 0
+            if abs(v[k]) > band:
+                armed_sign = 1 if v[k] > 0 else -1
+    names = frame_labels(len(points_t)) if labels == "frame" else head_labels(len(points_t))
+    return [ReferencePoint(n, tp, xp, 0.0) for n, tp, xp in zip(names, points_t, points_x, strict=True)]
+
+
+def pair_distances(points: list[ReferencePoint]) -> list[float]:
+    """Phase-plane distances of the disjoint pairs A-B, C-D, E-F, ... (m; |dx| at zero velocity)."""
+    return [float(np.hypot(points[i + 1].x_m - points[i].x_m, points[i + 1].v_mps - points[i].v_mps))
+            for i in range(0, len(points) - 1, 2)]

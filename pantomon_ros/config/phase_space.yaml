@@ -1,0 +1,12 @@
+# Parameters of the phase-space node
+/**:
+  ros__parameters:
+    auto_detect: true                 # cut tests from the data when no test events arrive
+    auto.threshold_mps2: 0.05
+    auto.quiet_s: 10.0
+    pre_s: 2.0
+    max_test_s: 900.0
+    end_grace_s: 2.0
+    vertical_axis: 2                  # the accelerometers' up axis (REP 103: z)
+    max_points: 2000                  # trajectory points per DOF in a phase message
+    sensor_qos_depth: 1000

@@ -1,0 +1,183 @@
+"""The phase-space node: reconstructs each test's phase trajectories from two accelerometer topics.
+
+Subscribes to two ``sensor_msgs/Imu`` topics (``/pantograph/accel/frame`` and ``/pantograph/accel/head``,
+remappable to any driver's, sensor-data QoS) and, when there are any, to the exciter's test events; cuts
+the streams into tests (:mod:`pantomon_ros.segmenter`: by the events, or auto-detected with no events),
+and at each test's end publishes on ``/pantomon/phase`` (JSON, ``msgs_json/phase.schema.json``,
+transient-local) the trajectories decimated for display and the reference points of both DOFs; during a
+test a ``recording`` heartbeat at 1 Hz. The reconstruction is the core's
+(``pantomon_core.reconstruction``), called in :func:`reconstruct_segment` only.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import sys
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import Imu
+from std_msgs.msg import String
+
+from pantomon_core import messages
+from pantomon_core.errors import MessageError, PantomonError
+from pantomon_core.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC, PHASE_TOPIC, TEST_EVENTS_TOPIC
+from pantomon_ros import rosutil
+from pantomon_ros.segmenter import Segment, Segmenter
+
+NODE_NAME = "phase_space"
+
+
+def reconstruct_segment(seg: Segment, vertical_axis: int, max_points: int) -> dict[str, Any]:
+    """The core call: the fields of a ``final`` phase message for one test (raises PantomonError)."""
+    from pantomon_core.reconstruction import pair_distances, reconstruct, reference_points
+
+    if seg.t_s.shape[0] < 10:
+        raise PantomonError(f"only {seg.t_s.shape[0]} samples in the test")
+    t0 = float(seg.t_s[0])
+    release = None if seg.release_s is None else seg.release_s - t0
+    rec = reconstruct(seg.t_s - t0, seg.frame_xyz[:, vertical_axis], seg.head_xyz[:, vertical_axis], release)
+    n = rec.frame.t_s.shape[0]
+    step = max(1, math.ceil(n / max_points))
+    dofs: dict[str, Any] = {}
+    for name, traj in (("frame", rec.frame), ("head", rec.head)):
+        points = reference_points(traj, name)
+        dofs[name] = {
+            "trajectory": {"t_s": traj.t_s[::step].tolist(), "x_m": traj.x_m[::step].tolist(),
+                           "v_mps": traj.v_mps[::step].tolist()},
+            "reference_points": [{"label": p.label, "t_s": p.t_s, "x_m": p.x_m, "v_mps": p.v_mps} for p in points],
+            "pair_distances_m": pair_distances(points),
+        }
+    return {"rate_hz": rec.rate_hz, "release_s": t0 + rec.release_time_s, "release_detected": rec.release_detected,
+            "settle_s": max(0.0, rec.settle_s), "decimation": step, "dofs": dofs}
+
+
+class PhaseSpace(Node):
+    """See the module docstring."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        d = rosutil
+        self.auto = d.declare_bool(self, "auto_detect", True,
+                                   "cut tests from the data when no test events arrive (a driver without exciter)")
+        threshold = d.declare_float(self, "auto.threshold_mps2", 0.05, 1e-6, 100.0,
+                                    "auto-detection: deviation from rest that starts a test, m/s^2")
+        quiet = d.declare_float(self, "auto.quiet_s", 10.0, 0.1, 600.0, "auto-detection: rest that ends a test, s")
+        pre = d.declare_float(self, "pre_s", 2.0, 0.0, 60.0, "rest kept before an auto-detected start, s")
+        max_s = d.declare_float(self, "max_test_s", 900.0, 1.0, 7200.0, "longest test buffered, s")
+        self.end_grace_s = d.declare_float(self, "end_grace_s", 2.0, 0.0, 60.0,
+                                           "wait this long (steady) for the last samples after an end event, s")
+        self.vertical_axis = d.declare_int(self, "vertical_axis", 2, 0, 2, "the accelerometers' up axis (2 = z)")
+        self.max_points = d.declare_int(self, "max_points", 2000, 10, 1_000_000,
+                                        "trajectory points per DOF in a phase message (decimation)")
+        depth = d.declare_int(self, "sensor_qos_depth", 1000, 1, 100_000, "Imu subscription queue depth")
+        self.segmenter = Segmenter(self.auto, threshold, quiet, pre, max_s)
+        self.invalid_messages = 0
+        self.published = 0
+        self.pub = self.create_publisher(String, PHASE_TOPIC, rosutil.LATCHED_QOS)
+        qos = rosutil.sensor_qos(depth)
+        self.create_subscription(Imu, FRAME_ACCEL_TOPIC, lambda m: self._on_imu("frame", m), qos)
+        self.create_subscription(Imu, HEAD_ACCEL_TOPIC, lambda m: self._on_imu("head", m), qos)
+        self.create_subscription(String, TEST_EVENTS_TOPIC, self._on_event, rosutil.EVENTS_QOS)
+        self.end_seen_at: float | None = None
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0, self._on_heartbeat, clock=steady)
+        self.get_logger().info("ready")
+
+    def _on_imu(self, channel: str, msg: Imu) -> None:
+        la = msg.linear_acceleration
+        xyz = (float(la.x), float(la.y), float(la.z))
+        if not all(math.isfinite(v) for v in xyz):
+            self.invalid_messages += 1
+            return
+        seg = self.segmenter.add(channel, rosutil.stamp_s(msg.header.stamp), xyz)
+        if seg is not None:
+            self._finish(seg)
+
+    def _on_event(self, msg: String) -> None:
+        try:
+            event = messages.decode("test_event", msg.data)
+        except MessageError as exc:
+            self.invalid_messages += 1
+            self.get_logger().warning(f"ignored test event ({self.invalid_messages} invalid so far): {exc}")
+            return
+        seg = self.segmenter.on_event(event)
+        if event["event"] == "end":
+            self.end_seen_at = time.monotonic()
+        if seg is not None:
+            self._finish(seg)
+
+    def _on_heartbeat(self) -> None:
+        s = self.segmenter
+        if s.end_s is not None and self.end_seen_at is not None and \
+                time.monotonic() - self.end_seen_at > self.end_grace_s:
+            seg = s.force_complete()
+            if seg is not None:
+                self._finish(seg)
+            return
+        if s.recording and s.test_id is not None:
+            self._publish({"test_id": s.test_id, "status": "recording", "samples": s.frame.n})
+
+    def _finish(self, seg: Segment) -> None:
+        self.end_seen_at = None
+        body: dict[str, Any] = {"test_id": seg.test_id, "samples": int(seg.t_s.shape[0])}
+        if seg.aborted:
+            body |= {"status": "failed", "reason": f"test aborted: {seg.reason}"}
+        else:
+            try:
+                body |= {"status": "final", **reconstruct_segment(seg, self.vertical_axis, self.max_points)}
+            except PantomonError as exc:
+                body |= {"status": "failed", "reason": str(exc)}
+            except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
+                body |= {"status": "failed", "reason": f"reconstruction failed: {type(exc).__name__}: {exc}"}
+        self._publish(body)
+        self.get_logger().info(f"test {seg.test_id}: phase {body['status']}"
+                               + (f" ({body['reason']})" if "reason" in body else ""))
+
+    def _publish(self, body: dict[str, Any]) -> None:
+        msg = {"schema": "pantomon/phase/1", "stamp_s": max(0.0, rosutil.now_s(self)), **body}
+        try:
+            text = messages.encode("phase", msg)
+        except (MessageError, ValueError) as exc:
+            self.invalid_messages += 1
+            self.get_logger().error(f"phase message for {body.get('test_id')} not published: {exc}")
+            return
+        self.pub.publish(String(data=text))
+        self.published += 1
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    ros_args = rosutil.parse_cli(args, "phase_space", "pantomon phase-space node: per-test phase trajectories and "
+                                 "reference points from two Imu topics, on /pantomon/phase.")
+    rclpy.init(args=ros_args)
+    node: PhaseSpace | None = None
+    code = rosutil.EXIT_OK
+    try:
+        node = PhaseSpace()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (PantomonError, ValueError, ParameterException) as exc:
+        print(f"phase_space: error: {exc}", file=sys.stderr)
+        code = rosutil.EXIT_ERROR
+    except Exception:
+        if rclpy.ok():
+            raise  # a real failure; otherwise a signal shut the context down mid-callback
+    finally:
+        if node is not None:
+            with contextlib.suppress(Exception):
+                node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

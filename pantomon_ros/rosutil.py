@@ -1,0 +1,128 @@
+"""Helpers shared by the nodes: command-line handling before rclpy starts, parameter declaration with
+descriptors and ranges, QoS profiles, stamps and message construction.
+
+No ``Node`` subclass lives here (one per node module). rclpy is imported at module level: only the
+node modules import this one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.node import Node
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
+
+import pantomon_ros
+
+EXIT_OK = 0
+EXIT_ERROR = 2
+
+LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL, history=HistoryPolicy.KEEP_LAST)
+"""Latched (transient-local) QoS: a late subscriber gets the last message."""
+
+EVENTS_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL, history=HistoryPolicy.KEEP_LAST)
+"""Test events: reliable, and the last few kept for late joiners (a test's start is never missed)."""
+
+COMMAND_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
+
+
+def sensor_qos(depth: int) -> QoSProfile:
+    """``qos_profile_sensor_data`` (best effort, volatile) with a deeper queue: the plant publishes samples
+    in bursts of a block, and the stock depth of 5 would drop some of a burst at the subscriber."""
+    return QoSProfile(depth=depth, reliability=qos_profile_sensor_data.reliability,
+                      durability=qos_profile_sensor_data.durability, history=qos_profile_sensor_data.history)
+
+
+def parse_cli(argv: Sequence[str] | None, prog: str, description: str) -> list[str]:
+    """Handle ``--help`` / ``--version`` before rclpy starts; return the arguments for ``rclpy.init``.
+
+    ROS arguments (``--ros-args ...``) pass through untouched; anything else unknown is refused.
+    """
+    args = list(sys.argv if argv is None else argv)
+    own, ros = args[1:], []
+    if "--ros-args" in own:
+        i = own.index("--ros-args")
+        own, ros = own[:i], own[i:]
+    parser = argparse.ArgumentParser(
+        prog=prog, description=description,
+        epilog="ROS arguments follow --ros-args, e.g. --ros-args --params-file FILE -p NAME:=VALUE "
+               "-r FROM:=TO -p use_sim_time:=true")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {pantomon_ros.__version__}")
+    parser.parse_args(own)
+    return [args[0] if args else prog, *ros]
+
+
+def _descriptor(description: str, ptype: int, read_only: bool = False) -> ParameterDescriptor:
+    return ParameterDescriptor(description=description, type=ptype, read_only=read_only)
+
+
+def declare_float(node: Node, name: str, default: float, low: float, high: float, description: str,
+                  read_only: bool = True) -> float:
+    d = _descriptor(description, ParameterType.PARAMETER_DOUBLE, read_only)
+    d.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
+    value = node.declare_parameter(name, float(default), d).value
+    return float(value)
+
+
+def declare_int(node: Node, name: str, default: int, low: int, high: int, description: str,
+                read_only: bool = True) -> int:
+    d = _descriptor(description, ParameterType.PARAMETER_INTEGER, read_only)
+    d.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=1)]
+    return int(node.declare_parameter(name, int(default), d).value)
+
+
+def declare_str(node: Node, name: str, default: str, description: str, read_only: bool = True,
+                choices: Sequence[str] | None = None) -> str:
+    d = _descriptor(description, ParameterType.PARAMETER_STRING, read_only)
+    if choices:
+        d.additional_constraints = "one of: " + ", ".join(choices)
+    value = str(node.declare_parameter(name, default, d).value)
+    if choices and value not in choices:
+        raise ValueError(f"parameter {name}: {value!r} is not one of {', '.join(choices)}")
+    return value
+
+
+def declare_bool(node: Node, name: str, default: bool, description: str, read_only: bool = True) -> bool:
+    d = _descriptor(description, ParameterType.PARAMETER_BOOL, read_only)
+    return bool(node.declare_parameter(name, default, d).value)
+
+
+def declare_str_list(node: Node, name: str, description: str, read_only: bool = True) -> list[str]:
+    """A string-array parameter (empty by default)."""
+    d = _descriptor(description, ParameterType.PARAMETER_STRING_ARRAY, read_only)
+    value = node.declare_parameter(name, [""], d).value
+    return [str(v) for v in (value or []) if str(v).strip()]
+
+
+def declare_float_list(node: Node, name: str, default: Sequence[float], description: str,
+                       read_only: bool = True) -> list[float]:
+    d = _descriptor(description, ParameterType.PARAMETER_DOUBLE_ARRAY, read_only)
+    value = node.declare_parameter(name, [float(x) for x in default], d).value
+    out = [float(x) for x in value]
+    if not all(math.isfinite(x) for x in out):
+        raise ValueError(f"parameter {name}: values must be finite, got {out}")
+    return out
+
+
+def stamp_s(stamp: Any) -> float:
+    """A ``builtin_interfaces/Time`` in seconds."""
+    return float(stamp.sec) + float(stamp.nanosec) * 1e-9
+
+
+def now_s(node: Node) -> float:
+    """The node's clock (ROS time: /clock when use_sim_time is true) in seconds."""
+    return float(node.get_clock().now().nanoseconds) * 1e-9

@@ -173,7 +173,7 @@ def test_coupled_hold_keeps_the_frame_at_the_preload(spec_model) -> None:
 
 
 def test_static_deflection_under_a_held_force(spec_model) -> None:
-    m, _, k = spec_model().mck()
+    _m, _, k = spec_model().mck()
     dt, n = 1e-3, 40_000
     plant = LinearPlant(PantographParams(), dt)
     states, _ = plant.advance(np.full(n, FORCE, np.int8), np.tile([0.0, 0.0, 4.0], (n, 1)))

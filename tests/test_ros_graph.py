@@ -21,6 +21,8 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
+import contextlib  # noqa: E402
+
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import Imu  # noqa: E402
@@ -63,18 +65,14 @@ def _stop(procs: list[subprocess.Popen[bytes]]) -> dict[int, str]:
     out: dict[int, str] = {}
     for p in procs:
         if p.poll() is None:
-            try:
+            with contextlib.suppress(ProcessLookupError):
                 os.killpg(p.pid, signal.SIGINT)
-            except ProcessLookupError:
-                pass
     for p in procs:
         try:
             text, _ = p.communicate(timeout=5)
         except subprocess.TimeoutExpired:
-            try:
+            with contextlib.suppress(ProcessLookupError):
                 os.killpg(p.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
             text, _ = p.communicate(timeout=5)
         out[p.pid] = (text or b"").decode(errors="replace")
     return out

@@ -20,7 +20,8 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.clock import Clock, ClockType
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -52,16 +53,18 @@ def load_baseline(path: str) -> tuple[PantographParams, str]:
     return load_params(path), f"model parameters from {path}"
 
 
-def judge_segment(seg: Segment, baseline: PantographParams) -> dict[str, Any]:
-    """The core call: ``verdict``, ``reason``, optional ``fault``/``severity`` and the ``analysis`` dict.
+def judge_segment(seg: Segment, baseline: PantographParams, vertical_axis: int = 2) -> dict[str, Any]:
+    """The core call: ``verdict``, ``reason`` and the ``analysis`` dict (``pantomon analyse``'s JSON).
 
-    Isolated here so the node's plumbing does not depend on the analysis API's details.
+    ``pantomon_core.analysis.analyse_signals`` on the test's vertical readings, times from the test's first
+    sample (the release on that clock). Isolated here so the plumbing does not depend on the API's details.
     """
-    try:
-        from pantomon_core.analysis import analyse_signals  # type: ignore[import-not-found,unused-ignore]
-    except ImportError:
-        return {"verdict": "UNKNOWN", "reason": "the analysis core (pantomon_core.analysis) is not available"}
-    result = analyse_signals(seg.t_s, seg.frame_xyz, seg.head_xyz, params=baseline, release_s=seg.release_s)
+    from pantomon_core.analysis import analyse_signals
+
+    t0 = float(seg.t_s[0]) if seg.t_s.size else 0.0
+    release = None if seg.release_s is None else seg.release_s - t0
+    result = analyse_signals(seg.t_s - t0, seg.frame_xyz[:, vertical_axis], seg.head_xyz[:, vertical_axis],
+                             params=baseline, release_time_s=release, source=seg.test_id)
     analysis: dict[str, Any] = result.as_dict()
     out: dict[str, Any] = {"verdict": str(analysis.get("verdict", "UNKNOWN")),
                            "reason": str(analysis.get("reason", "")), "analysis": analysis}
@@ -93,6 +96,7 @@ class HealthJudge(Node):
         self.stale_timeout_s = d.declare_float(self, "stale_timeout_s", 1.0, 0.05, 600.0,
                                                "inputs silent this long (steady clock): diagnostics STALE, s")
         depth = d.declare_int(self, "sensor_qos_depth", 1000, 1, 100_000, "Imu subscription queue depth")
+        self.vertical_axis = d.declare_int(self, "vertical_axis", 2, 0, 2, "the accelerometers' up axis (2 = z)")
         self.baseline, self.baseline_desc = load_baseline(self.baseline_file)
         self.segmenter = Segmenter(auto, threshold, quiet, pre, max_s)
         self.invalid_messages = 0
@@ -164,7 +168,7 @@ class HealthJudge(Node):
             body: dict[str, Any] = {"verdict": "UNKNOWN", "reason": f"test aborted: {seg.reason}"}
         else:
             try:
-                body = judge_segment(seg, self.baseline)
+                body = judge_segment(seg, self.baseline, self.vertical_axis)
             except PantomonError as exc:
                 body = {"verdict": "UNKNOWN", "reason": str(exc)}
             except Exception as exc:  # the analysis must never take the node down; UNKNOWN, never HEALTHY

@@ -10,3 +10,4 @@
     end_grace_s: 2.0
     stale_timeout_s: 1.0
     sensor_qos_depth: 1000
+    vertical_axis: 2

@@ -176,7 +176,10 @@ class NonlinearSimulator:
             if sol.status == -1:
                 raise PantomonError(f"nonlinear simulation failed at t = {t:.6g} s: {sol.message}")
             t_stop = float(sol.t[-1])
-            inside = (t_eval >= t) & (t_eval <= t_stop) & ~filled
+            # a sample at a switching instant belongs to the piece that starts there (the commands and
+            # regime from that instant on, as in the linear plant); the last sample to the last piece
+            before = t_eval <= t_stop if t_stop >= t_eval[-1] else t_eval < t_stop
+            inside = (t_eval >= t) & before & ~filled
             if inside.any():
                 ts = t_eval[inside]
                 zs = sol.sol(ts).T
@@ -221,11 +224,20 @@ class NonlinearSimulator:
         g = self.plant.head_free_play_m
         if g > 0:
             if regime.contact == 0:
-                def closes(t: float, z: FloatArray) -> float:
-                    return float(abs(z[1] - z[0]) - g)
-                closes.terminal = True  # type: ignore[attr-defined]
-                closes.direction = 1  # type: ignore[attr-defined]
-                events.append(("closes", closes))
+                # one event per side: the play opens on one side, where ``|r| - g`` starts at zero, so a
+                # single ``|r| - g`` event misses the closing on the other side when one integrator step
+                # crosses the whole gap
+                def closes_up(t: float, z: FloatArray) -> float:
+                    return float(z[1] - z[0] - g)
+
+                def closes_down(t: float, z: FloatArray) -> float:
+                    return float(z[1] - z[0] + g)
+                closes_up.terminal = True  # type: ignore[attr-defined]
+                closes_up.direction = 1  # type: ignore[attr-defined]
+                closes_down.terminal = True  # type: ignore[attr-defined]
+                closes_down.direction = -1  # type: ignore[attr-defined]
+                events.append(("closes", closes_up))
+                events.append(("closes", closes_down))
             else:
                 side = regime.contact
 

@@ -109,6 +109,7 @@ class Exciter(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
+        self.log = self.get_logger()  # type: ignore[no-untyped-call]
         d = rosutil
         self.kind = d.declare_str(self, "excitation.kind", "release", "excitation profile",
                                   choices=tuple(EXCITATIONS))
@@ -155,7 +156,7 @@ class Exciter(Node):
         self.command_timer = self.create_timer(1.0 / self.command_rate_hz, self._on_command_tick)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.watchdog_timer = self.create_timer(0.05, self._on_watchdog, clock=steady)
-        self.get_logger().info(
+        self.log.info(
             f"ready: excitation {self.kind}, limits stroke {self.limits.stroke_m:g} m, force "
             f"{self.limits.force_n:g} N, velocity {self.limits.velocity_mps:g} m/s, bandwidth "
             f"{self.limits.frequency_hz:g} Hz")
@@ -198,7 +199,7 @@ class Exciter(Node):
         except PantomonError as exc:
             resp.success = False
             resp.message = f"refused: {exc}"
-            self.get_logger().warning(resp.message)
+            self.log.warning(resp.message)
             return resp
         silent = self._silent_topic()
         if silent is not None:
@@ -206,7 +207,7 @@ class Exciter(Node):
             resp.success = False
             resp.message = (f"refused: no accelerometer data on {topic} "
                             f"({'never received' if math.isinf(silence) else f'silent for {silence:.2f} s'})")
-            self.get_logger().warning(resp.message)
+            self.log.warning(resp.message)
             return resp
         self.test_count += 1
         t0 = rosutil.now_s(self)
@@ -216,7 +217,7 @@ class Exciter(Node):
         self._on_command_tick()
         resp.success = True
         resp.message = f"started test {test_id}"
-        self.get_logger().info(f"{resp.message}: {excitation.describe()}")
+        self.log.info(f"{resp.message}: {excitation.describe()}")
         return resp
 
     def _on_abort(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
@@ -235,7 +236,7 @@ class Exciter(Node):
         self.cmd_pub.publish(command_message(SAFE_COMMAND))
         if self.test is not None:
             self._event("abort", max(0.0, rosutil.now_s(self)), None, reason)
-            self.get_logger().error(f"test {self.test.test_id} aborted: {reason}")
+            self.log.error(f"test {self.test.test_id} aborted: {reason}")
         self.test = None
 
     def _event(self, name: str, stamp: float, excitation: dict[str, Any] | None = None,
@@ -264,7 +265,7 @@ class Exciter(Node):
         if tau >= test.duration_s:
             self.cmd_pub.publish(command_message(SAFE_COMMAND))
             self._event("end", test.t0_s + test.duration_s)
-            self.get_logger().info(f"test {test.test_id} ended")
+            self.log.info(f"test {test.test_id} ended")
             self.test = None
             return
         self.cmd_pub.publish(command_message(self.command_at(test, tau)))
@@ -293,14 +294,14 @@ def main(args: Sequence[str] | None = None) -> int:
         print(f"exciter: error: {exc}", file=sys.stderr)
         code = rosutil.EXIT_ERROR
     except Exception:
-        if rclpy.ok():
+        if rclpy.ok():  # type: ignore[attr-defined]
             raise  # a real failure; otherwise a signal shut the context down mid-callback
     finally:
         if node is not None:
             with contextlib.suppress(Exception):  # the context may be shut down already
                 node.cmd_pub.publish(command_message(SAFE_COMMAND))
-            node.destroy_node()
-        rclpy.try_shutdown()
+            node.destroy_node()  # type: ignore[no-untyped-call]
+        rclpy.try_shutdown()  # type: ignore[attr-defined]
     return code
 
 

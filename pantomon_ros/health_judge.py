@@ -82,6 +82,7 @@ class HealthJudge(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
+        self.log = self.get_logger()  # type: ignore[no-untyped-call]
         d = rosutil
         self.baseline_file = d.declare_str(self, "baseline_file", "",
                                            "baseline: model parameter file (YAML/JSON); empty: the model", False)
@@ -113,7 +114,7 @@ class HealthJudge(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0, self._on_diagnostics_tick, clock=steady)
         self.create_timer(0.1, self._on_grace_tick, clock=steady)
-        self.get_logger().info(f"ready: baseline {self.baseline_desc}")
+        self.log.info(f"ready: baseline {self.baseline_desc}")
 
     # --- inputs --------------------------------------------------------------------------------------
     def _on_imu(self, channel: str, msg: Imu) -> None:
@@ -132,7 +133,7 @@ class HealthJudge(Node):
             event = messages.decode("test_event", msg.data)
         except MessageError as exc:
             self.invalid_messages += 1
-            self.get_logger().warning(f"ignored test event ({self.invalid_messages} invalid so far): {exc}")
+            self.log.warning(f"ignored test event ({self.invalid_messages} invalid so far): {exc}")
             return
         if event["event"] == "end":
             self.end_seen_at = time.monotonic()
@@ -154,11 +155,11 @@ class HealthJudge(Node):
         except PantomonError as exc:
             resp.success = False
             resp.message = f"baseline not reloaded (the previous one stays): {exc}"
-            self.get_logger().error(resp.message)
+            self.log.error(resp.message)
             return resp
         resp.success = True
         resp.message = f"baseline reloaded: {self.baseline_desc}"
-        self.get_logger().info(resp.message)
+        self.log.info(resp.message)
         return resp
 
     # --- the verdict ---------------------------------------------------------------------------------
@@ -184,7 +185,7 @@ class HealthJudge(Node):
             text = messages.encode("verdict", msg)
         self.verdict_pub.publish(String(data=text))
         self.last_verdict = msg
-        self.get_logger().info(f"test {seg.test_id}: {msg['verdict']} ({msg['reason']})")
+        self.log.info(f"test {seg.test_id}: {msg['verdict']} ({msg['reason']})")
         self._on_diagnostics_tick()
 
     def diagnostic_status(self) -> DiagnosticStatus:
@@ -230,13 +231,13 @@ def main(args: Sequence[str] | None = None) -> int:
         print(f"health_judge: error: {exc}", file=sys.stderr)
         code = rosutil.EXIT_ERROR
     except Exception:
-        if rclpy.ok():
+        if rclpy.ok():  # type: ignore[attr-defined]
             raise  # a real failure; otherwise a signal shut the context down mid-callback
     finally:
         if node is not None:
             with contextlib.suppress(Exception):
-                node.destroy_node()
-        rclpy.try_shutdown()
+                node.destroy_node()  # type: ignore[no-untyped-call]
+        rclpy.try_shutdown()  # type: ignore[attr-defined]
     return code
 
 

@@ -66,6 +66,7 @@ class PhaseSpace(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
+        self.log = self.get_logger()  # type: ignore[no-untyped-call]
         d = rosutil
         self.auto = d.declare_bool(self, "auto_detect", True,
                                    "cut tests from the data when no test events arrive (a driver without exciter)")
@@ -91,7 +92,7 @@ class PhaseSpace(Node):
         self.end_seen_at: float | None = None
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0, self._on_heartbeat, clock=steady)
-        self.get_logger().info("ready")
+        self.log.info("ready")
 
     def _on_imu(self, channel: str, msg: Imu) -> None:
         la = msg.linear_acceleration
@@ -108,7 +109,7 @@ class PhaseSpace(Node):
             event = messages.decode("test_event", msg.data)
         except MessageError as exc:
             self.invalid_messages += 1
-            self.get_logger().warning(f"ignored test event ({self.invalid_messages} invalid so far): {exc}")
+            self.log.warning(f"ignored test event ({self.invalid_messages} invalid so far): {exc}")
             return
         seg = self.segmenter.on_event(event)
         if event["event"] == "end":
@@ -140,7 +141,7 @@ class PhaseSpace(Node):
             except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
                 body |= {"status": "failed", "reason": f"reconstruction failed: {type(exc).__name__}: {exc}"}
         self._publish(body)
-        self.get_logger().info(f"test {seg.test_id}: phase {body['status']}"
+        self.log.info(f"test {seg.test_id}: phase {body['status']}"
                                + (f" ({body['reason']})" if "reason" in body else ""))
 
     def _publish(self, body: dict[str, Any]) -> None:
@@ -149,7 +150,7 @@ class PhaseSpace(Node):
             text = messages.encode("phase", msg)
         except (MessageError, ValueError) as exc:
             self.invalid_messages += 1
-            self.get_logger().error(f"phase message for {body.get('test_id')} not published: {exc}")
+            self.log.error(f"phase message for {body.get('test_id')} not published: {exc}")
             return
         self.pub.publish(String(data=text))
         self.published += 1
@@ -170,13 +171,13 @@ def main(args: Sequence[str] | None = None) -> int:
         print(f"phase_space: error: {exc}", file=sys.stderr)
         code = rosutil.EXIT_ERROR
     except Exception:
-        if rclpy.ok():
+        if rclpy.ok():  # type: ignore[attr-defined]
             raise  # a real failure; otherwise a signal shut the context down mid-callback
     finally:
         if node is not None:
             with contextlib.suppress(Exception):
-                node.destroy_node()
-        rclpy.try_shutdown()
+                node.destroy_node()  # type: ignore[no-untyped-call]
+        rclpy.try_shutdown()  # type: ignore[attr-defined]
     return code
 
 

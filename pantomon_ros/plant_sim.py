@@ -76,6 +76,7 @@ class PlantSim(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
+        self.log = self.get_logger()  # type: ignore[no-untyped-call]
         d = rosutil
         self.rate_hz = d.declare_float(self, "rate_hz", 1000.0, 10.0, 100_000.0, "accelerometer sample rate, Hz")
         oversample = d.declare_int(self, "oversample", 4, 1, 64, "plant steps per sample (anti-alias filter)")
@@ -135,7 +136,7 @@ class PlantSim(Node):
             self.timer = self.create_timer(1.0 / (self.block_hz * self.time_scale), self._on_tick, clock=steady)
         else:
             self.timer = self.create_timer(1.0 / self.block_hz, self._on_tick)
-        self.get_logger().info(
+        self.log.info(
             f"ready: {self.rate_hz:g} Hz, faults: {', '.join(str(f) for f in plant.faults) or 'none'}, "
             + (f"publishing /clock at {self.time_scale:g}x real time" if self.publish_clock else "node clock"))
 
@@ -155,11 +156,11 @@ class PlantSim(Node):
             self.command = parse_command(list(msg.data))
         except ParameterError as exc:
             self.invalid_commands += 1
-            self.get_logger().warning(f"ignored shaker command ({self.invalid_commands} so far): {exc}")
+            self.log.warning(f"ignored shaker command ({self.invalid_commands} so far): {exc}")
             return
         self.command_time_ns = self.sim_now_ns() if self.origin_ns is not None else None
         if self.timed_out:
-            self.get_logger().info("receiving shaker commands")
+            self.log.info("receiving shaker commands")
         self.timed_out = False
 
     def _current_command(self) -> ShakerCommand:
@@ -168,7 +169,7 @@ class PlantSim(Node):
         if self.command_time_ns is not None and \
                 self.sim_now_ns() - self.command_time_ns > self.command_timeout_s * 1e9:
             self.timed_out = True
-            self.get_logger().warning(f"no shaker command for {self.command_timeout_s:g} s: shaker released")
+            self.log.warning(f"no shaker command for {self.command_timeout_s:g} s: shaker released")
             return SAFE_COMMAND
         return self.command
 
@@ -237,12 +238,12 @@ def main(args: Sequence[str] | None = None) -> int:
         print(f"plant_sim: error: {exc}", file=sys.stderr)
         code = rosutil.EXIT_ERROR
     except Exception:
-        if rclpy.ok():
+        if rclpy.ok():  # type: ignore[attr-defined]
             raise  # a real failure; otherwise a signal shut the context down mid-callback
     finally:
         if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+            node.destroy_node()  # type: ignore[no-untyped-call]
+        rclpy.try_shutdown()  # type: ignore[attr-defined]
     return code
 
 

@@ -29,21 +29,21 @@ EXIT_OK = 0
 EXIT_ERROR = 2
 
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL, history=HistoryPolicy.KEEP_LAST)
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL, history=HistoryPolicy.KEEP_LAST)  # type: ignore[no-untyped-call]
 """Latched (transient-local) QoS: a late subscriber gets the last message."""
 
 EVENTS_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL, history=HistoryPolicy.KEEP_LAST)
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL, history=HistoryPolicy.KEEP_LAST)  # type: ignore[no-untyped-call]
 """Test events: reliable, and the last few kept for late joiners (a test's start is never missed)."""
 
 COMMAND_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
+                         durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)  # type: ignore[no-untyped-call]
 
 
 def sensor_qos(depth: int) -> QoSProfile:
     """``qos_profile_sensor_data`` (best effort, volatile) with a deeper queue: the plant publishes samples
     in bursts of a block, and the stock depth of 5 would drop some of a burst at the subscriber."""
-    return QoSProfile(depth=depth, reliability=qos_profile_sensor_data.reliability,
+    return QoSProfile(depth=depth, reliability=qos_profile_sensor_data.reliability,  # type: ignore[no-untyped-call]
                       durability=qos_profile_sensor_data.durability, history=qos_profile_sensor_data.history)
 
 

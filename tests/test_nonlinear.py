@@ -17,12 +17,14 @@ HEALTHY = PantographParams()
 M_P, M_S, K_P, K_S, C_P = 8.0621, 15.0, 256.99, 3242.0, 52.81
 
 
-def _linear(excitation, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The exact-discretisation reference on the same (uniform) grid."""
-    dt = float(t[1] - t[0])
+def _linear(excitation, t: np.ndarray, refine: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """The exact-discretisation reference on a uniform grid (``refine`` plant steps per sample)."""
+    dt = float(t[1] - t[0]) / refine
     plant = LinearPlant(HEALTHY, dt, initial_state=excitation.initial_state())
-    cmd = excitation.commands(t, ShakerCoupling(), K_P)
-    return plant.advance(cmd.mode, cmd.inputs())
+    t_fine = np.arange(t.shape[0] * refine) * dt
+    cmd = excitation.commands(t_fine, ShakerCoupling(), K_P)
+    states, accels = plant.advance(cmd.mode, cmd.inputs())
+    return states[::refine], accels[::refine]
 
 
 def _rel_err(x: np.ndarray, ref: np.ndarray) -> float:
@@ -34,13 +36,13 @@ def _rel_err(x: np.ndarray, ref: np.ndarray) -> float:
 def test_ode_path_without_nonlinear_forces_equals_the_linear_plant(excitation) -> None:
     t = np.arange(0.0, 6.0, 1e-3)
     states, accels = NonlinearSimulator(PlantModel(HEALTHY)).simulate(excitation, t)
-    ref_states, ref_accels = _linear(excitation, t)
-    # the ODE sees the profile in continuous time; the linear plant holds it over each sample, so a
-    # smooth profile (the impulse) differs by the hold: compare only where both are exact
-    tol = 1e-6 if excitation.kind != "impulse" else 2e-2
+    # the ODE sees a smooth profile (the impulse's half sine) in continuous time, the linear plant holds
+    # it over each step: a fine step makes that difference small
+    smooth = excitation.kind == "impulse"
+    ref_states, ref_accels = _linear(excitation, t, refine=100 if smooth else 1)
+    tol = 1e-3 if smooth else 1e-6
     assert _rel_err(states, ref_states) < tol
-    if excitation.kind == "release":
-        assert _rel_err(accels, ref_accels) < 1e-6
+    assert _rel_err(accels, ref_accels) < tol  # also at the switching samples (the command from there on)
 
 
 def test_vanishing_friction_and_free_play_follow_the_linear_plant() -> None:

@@ -7,6 +7,7 @@ against a deadline on the monotonic clock; every process started is ended by sig
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -21,8 +22,8 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-import contextlib  # noqa: E402
 
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import Imu  # noqa: E402
@@ -31,10 +32,13 @@ from std_srvs.srv import Trigger  # noqa: E402
 
 from pantomon_core import messages  # noqa: E402
 from pantomon_core.topics import (  # noqa: E402
+    DIAGNOSTICS_TOPIC,
     FRAME_ACCEL_TOPIC,
     HEAD_ACCEL_TOPIC,
+    PHASE_TOPIC,
     SHAKER_COMMAND_TOPIC,
     TEST_EVENTS_TOPIC,
+    VERDICT_TOPIC,
 )
 
 pytestmark = pytest.mark.ros
@@ -86,6 +90,9 @@ class Probe:
     imu: dict[str, list[Any]] = field(default_factory=lambda: {FRAME_ACCEL_TOPIC: [], HEAD_ACCEL_TOPIC: []})
     events: list[dict[str, Any]] = field(default_factory=list)
     commands: list[list[float]] = field(default_factory=list)
+    phase: list[dict[str, Any]] = field(default_factory=list)
+    verdicts: list[dict[str, Any]] = field(default_factory=list)
+    diagnostics: list[Any] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -102,6 +109,13 @@ class Probe:
         self.node.create_subscription(String, TEST_EVENTS_TOPIC,
                                       lambda m: self.events.append(messages.decode("test_event", m.data)),
                                       events_qos)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.node.create_subscription(String, PHASE_TOPIC,
+                                      lambda m: self.phase.append(messages.decode("phase", m.data)), latched)
+        self.node.create_subscription(String, VERDICT_TOPIC,
+                                      lambda m: self.verdicts.append(messages.decode("verdict", m.data)), latched)
+        self.node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self.diagnostics.append, 10)
         self.node.create_subscription(Float64MultiArray, SHAKER_COMMAND_TOPIC,
                                       lambda m: self.commands.append(list(m.data)), 10)
 
@@ -161,6 +175,8 @@ def graph() -> Iterator[tuple[Probe, list[subprocess.Popen[bytes]], int]]:
         procs.append(_start("exciter", domain, *common))
         procs.append(_start("exciter", domain, *common, "-r", "__node:=exciter_big",
                             "-p", "excitation.amplitude_m:=0.08"))
+        procs.append(_start("phase_space", domain, "-p", "use_sim_time:=true", "-p", "auto_detect:=false"))
+        procs.append(_start("health_judge", domain, "-p", "use_sim_time:=true", "-p", "auto_detect:=false"))
         probe = Probe(domain)
         yield probe, procs, domain
     finally:
@@ -196,6 +212,14 @@ def test_release_test_runs_on_the_live_graph(graph: tuple[Probe, list[subprocess
     # the frame moved: the preload shows as a deviation of the specific force after the release
     zs = [m.linear_acceleration.z for m in probe.imu[FRAME_ACCEL_TOPIC]]
     assert max(abs(z - 9.80665) for z in zs) > 0.1
+    # the phase-space node and the judge answer for that test (a 2 s test: the verdict may be UNKNOWN)
+    probe.wait_for(lambda: any(p["test_id"] == test_id and p["status"] != "recording" for p in probe.phase),
+                   20.0, "the phase message")
+    probe.wait_for(lambda: any(v["test_id"] == test_id for v in probe.verdicts), 20.0, "the verdict")
+    verdict = next(v for v in probe.verdicts if v["test_id"] == test_id)
+    assert verdict["verdict"] in ("HEALTHY", "FAULTY", "UNKNOWN") and verdict["reason"]
+    probe.wait_for(lambda: any(st.name.startswith("health_judge") for a in probe.diagnostics for st in a.status),
+                   10.0, "the judge's diagnostics")
     # a second start while idle works again; a start during a test is refused
     resp2 = probe.start_test("/exciter/start")
     assert resp2.success, resp2.message

@@ -8,10 +8,12 @@ Parameters come from the YAML files in share/pantomon_ros/config/.
 """
 
 import os
+from typing import Any
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
+from launch.condition import Condition
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
@@ -23,7 +25,7 @@ def generate_launch_description() -> LaunchDescription:
     sim_time = {"use_sim_time": PythonExpression(["'", simulated, "' == 'true'"])}
     faults = PythonExpression(["['", LaunchConfiguration("fault"), "']"])
 
-    def node(executable: str, extra: list | None = None, condition=None) -> Node:
+    def node(executable: str, extra: list[Any] | None = None, condition: Condition | None = None) -> Node:
         return Node(package="pantomon_ros", executable=executable, name=executable, output="screen",
                     parameters=[os.path.join(config, f"{executable}.yaml"), *(extra or [])],
                     condition=condition)

@@ -9,12 +9,15 @@ For each configuration ``z[k+1] = Phi z[k] + Gamma w[k]`` with ``Phi = expm(A dt
 ``Gamma = int_0^dt expm(A s) ds B`` (exact for inputs held over a step). The recursion runs in the
 eigenbasis of ``Phi`` (diagonal), which makes one step a handful of complex multiplications
 (:meth:`LinearPlant.step`, the live node's streaming path) and a block of steps a first-order IIR per
-mode (:meth:`LinearPlant.advance`, ``scipy.signal.lfilter``). Both update the same modal state, so a
-simulation can mix them; the tests check they agree to round-off.
+mode (:meth:`LinearPlant.advance`): ``scipy.signal.lfilter`` where the inputs vary, and where they are
+held (a hold, a step, the free response after a release) the same recursion in closed form, powers of
+the modal multipliers. Both update the same modal state, so a simulation can mix them; the tests check
+they agree to round-off.
 """
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -32,6 +35,7 @@ FloatArray = npt.NDArray[np.float64]
 ComplexArray = npt.NDArray[np.complex128]
 _Stepper = Callable[[int, float, float, float], tuple[float, float]]
 _POSITION = int(ShakerMode.POSITION)
+_CHUNK = 4096  # samples per chunk of the closed-form batch path (fits the cache)
 
 
 def input_matrix(p: PantographParams, coupling: ShakerCoupling, coupled: bool) -> FloatArray:
@@ -63,6 +67,7 @@ class _ModalForm:
     """
 
     mu: ComplexArray        # (k,)
+    one_minus_mu: ComplexArray  # (k,), 1 - mu without cancellation (-expm1(lambda dt))
     gain: ComplexArray      # (k, 3)
     to_state: ComplexArray  # (4, k), weighted
     from_state: ComplexArray  # (k, 4)
@@ -102,8 +107,33 @@ def _modal_form(a: FloatArray, b: FloatArray, dt_s: float) -> _ModalForm:
     gain = (inv @ gamma)[idx]
     to_state = vec[:, idx] * w
     accel_c = (a[2:] @ vec)[:, idx] * w
-    return _ModalForm(mu=mu, gain=gain, to_state=to_state, from_state=inv[idx], accel_c=accel_c,
-                      accel_d=b[2:].copy(), phi=phi, gamma=gamma)
+    return _ModalForm(mu=mu, one_minus_mu=-np.expm1(lam[idx] * dt_s), gain=gain, to_state=to_state,
+                      from_state=inv[idx], accel_c=accel_c, accel_d=b[2:].copy(), phi=phi, gamma=gamma)
+
+
+def _real_rows(weights: ComplexArray) -> FloatArray:
+    """``R`` (2k, p) with ``Re(eta @ weights.T) == eta.view(float) @ R`` for ``weights`` of shape (p, k):
+    the complex product as one real matrix product on the interleaved (re, im) columns of ``eta``."""
+    p, k = weights.shape
+    out = np.empty((2 * k, p))
+    out[0::2] = weights.real.T
+    out[1::2] = -weights.imag.T
+    return out
+
+
+def _pieces(w: FloatArray) -> list[tuple[int, int, bool]]:
+    """Split ``m`` samples of inputs into ``(start, stop, constant)`` pieces: the constant stretches at
+    the start and the end (a hold, a released tail, a step) and the varying middle."""
+    m, width = w.shape
+    # rows where the input changes (element-wise on the flat array: fast for long, narrow inputs)
+    changed = np.flatnonzero(w[1:] != w[:-1]) // width + 1
+    if changed.size == 0:
+        return [(0, m, True)]
+    first, last = int(changed[0]), int(changed[-1])
+    if first == last:
+        return [(0, first, True), (first, m, True)]
+    one_value_between = not np.any((changed != first) & (changed != last))
+    return [(0, first, True), (first, last, one_value_between), (last, m, True)]
 
 
 class LinearPlant:
@@ -269,22 +299,75 @@ class LinearPlant:
         states = np.empty((n, 4))
         accels = np.empty((n, 2))
         coupled = modes == ShakerMode.POSITION
-        start = 0
-        while start < n:
-            stop = start + 1
-            while stop < n and coupled[stop] == coupled[start]:
-                stop += 1
-            self._set_coupled(bool(coupled[start]))
-            form = self._forms[self._coupled]
-            w = inputs[start:stop]
-            drive = w @ form.gain.T                         # (m, k)
-            eta = np.empty((stop - start, form.mu.shape[0]), complex)
-            for j, mu in enumerate(form.mu):
-                y, _ = lfilter([1.0], [1.0, -mu], drive[:, j], zi=[mu * self._eta[j]])
-                eta[0, j] = self._eta[j]
-                eta[1:, j] = y[:-1]
-                self._eta[j] = y[-1]
-            states[start:stop] = np.real(eta @ form.to_state.T)
-            accels[start:stop] = np.real(eta @ form.accel_c.T) + w @ form.accel_d.T
-            start = stop
+        bounds = [0, *(np.flatnonzero(coupled[1:] != coupled[:-1]) + 1).tolist(), n]
+        for seg_start, seg_stop in itertools.pairwise(bounds):
+            if seg_stop == seg_start:
+                continue
+            self._set_coupled(bool(coupled[seg_start]))
+            w_seg = inputs[seg_start:seg_stop]
+            for a, b, constant in _pieces(w_seg):
+                if b > a:
+                    piece = slice(seg_start + a, seg_start + b)
+                    if constant:
+                        self._advance_constant(w_seg[a], states[piece], accels[piece])
+                    else:
+                        self._advance_varying(w_seg[a:b], states[piece], accels[piece])
         return states, accels
+
+    def _advance_constant(self, w: FloatArray, states: FloatArray, accels: FloatArray) -> None:
+        """Samples with one input held throughout, in closed form: ``eta[i] = s + mu^i (eta[0] - s)``
+        about the fixed point ``s = G w / (1 - mu)`` (the same recursion, without running it).
+
+        Written as real matrix products on chunks of ``C`` samples: with a table of ``mu^i`` for ``i < C``
+        (interleaved real and imaginary parts, and a column of ones for the constant part), chunk ``c``
+        is ``table @ R_c`` where ``R_c`` folds in ``mu^(c C)``, the offset and the output weights.
+        """
+        form = self._forms[self._coupled]
+        mu = form.mu
+        m = states.shape[0]
+        k = mu.shape[0]
+        fixed = (form.gain @ w) / form.one_minus_mu
+        offset = self._eta - fixed
+        chunk = min(m, _CHUNK)
+        n_chunks, rem = divmod(m, chunk)
+        fine = mu[None, :] ** np.arange(chunk)[:, None]                     # (chunk, k)
+        table = np.empty((chunk, 2 * k + 1))
+        table[:, 0:2 * k:2] = fine.real
+        table[:, 1:2 * k:2] = fine.imag
+        table[:, 2 * k] = 1.0
+        starts = mu[None, :] ** (chunk * np.arange(n_chunks + 1))[:, None]  # (n_chunks + 1, k)
+        outputs = (
+            (states, form.to_state * offset, np.real(form.to_state @ fixed)),
+            (accels, form.accel_c * offset, np.real(form.accel_c @ fixed) + form.accel_d @ w),
+        )
+        for out, weights, constant in outputs:
+            p = out.shape[1]
+            v = starts[:, :, None] * weights.T[None, :, :]                  # (n_chunks + 1, k, p)
+            r = np.empty((n_chunks + 1, 2 * k + 1, p))
+            r[:, 0:2 * k:2] = v.real
+            r[:, 1:2 * k:2] = -v.imag
+            r[:, 2 * k] = constant
+            if n_chunks:
+                np.matmul(table, r[:n_chunks], out=out[:n_chunks * chunk].reshape(n_chunks, chunk, p))
+            if rem:
+                np.matmul(table[:rem], r[n_chunks], out=out[n_chunks * chunk:])
+        self._eta = fixed + mu ** m * offset
+
+    def _advance_varying(self, w: FloatArray, states: FloatArray, accels: FloatArray) -> None:
+        """Samples with varying inputs: a first-order complex IIR filter per mode."""
+        form = self._forms[self._coupled]
+        m, k = w.shape[0], form.mu.shape[0]
+        g = np.empty((w.shape[1], 2 * k))
+        g[:, 0::2] = form.gain.real.T
+        g[:, 1::2] = form.gain.imag.T
+        drive = (w @ g).view(np.complex128)  # w @ gain.T, (m, k)
+        eta = np.empty((m, k), complex)
+        for j, mu in enumerate(form.mu):
+            y, _ = lfilter([1.0], [1.0, -mu], drive[:, j], zi=[mu * self._eta[j]])
+            eta[0, j] = self._eta[j]
+            eta[1:, j] = y[:-1]
+            self._eta[j] = y[-1]
+        view = eta.view(np.float64)
+        np.matmul(view, _real_rows(form.to_state), out=states)
+        np.matmul(view, _real_rows(form.accel_c), out=accels)
+        accels += w @ form.accel_d.T

@@ -34,6 +34,18 @@ def write_recording(recording: Recording, path: str | Path, storage: str = "mcap
     stamps = start_ns + np.round(recording.t_s * 1e9).astype(np.int64)
     var_f = float(np.max(recording.config.frame_sensor.noise_std(rate)) ** 2)
     var_h = float(np.max(recording.config.head_sensor.noise_std(rate)) ** 2)
+    # the events first: a bad test id is refused before any bag exists
+    events: list[tuple[int, str]] = []
+    if with_events:
+        exc = recording.excitation.describe()
+        t0 = start_ns * 1e-9
+        instants = [("start", 0.0)]
+        if recording.release_s is not None:
+            instants.append(("release", recording.release_s))
+        instants.append(("end", float(recording.t_s[-1])))
+        for name, when in instants:
+            msg = messages.test_event(test_id, name, t0 + when, exc if name == "start" else None)
+            events.append((start_ns + round(when * 1e9), messages.encode("test_event", msg)))
     with BagWriter(out, storage) as bag:
         store = bag.store
         bag.write_imu_batch(FRAME_ACCEL_TOPIC, FRAME_ACCEL_FRAME_ID, stamps, recording.frame_specific_force,
@@ -53,15 +65,6 @@ def write_recording(recording: Recording, path: str | Path, storage: str = "mcap
                 data = np.array([c.mode[i], c.position_m[i], c.velocity_mps[i], c.force_n[i]], float)
                 bag.write(SHAKER_COMMAND_TOPIC, FLOAT64_ARRAY_TYPE, int(stamps[i]),
                           t[FLOAT64_ARRAY_TYPE](layout=layout, data=data))
-        if with_events:
-            exc = recording.excitation.describe()
-            t0 = start_ns * 1e-9
-            events = [("start", 0.0)]
-            if recording.release_s is not None:
-                events.append(("release", recording.release_s))
-            events.append(("end", float(recording.t_s[-1])))
-            for name, when in events:
-                msg = messages.test_event(test_id, name, t0 + when, exc if name == "start" else None)
-                bag.write_string(TEST_EVENTS_TOPIC, start_ns + round(when * 1e9),
-                                 messages.encode("test_event", msg))
+        for stamp_ns, text in events:
+            bag.write_string(TEST_EVENTS_TOPIC, stamp_ns, text)
     return out

@@ -133,7 +133,7 @@ class RigSimulator:
     """The simulated rig, advanced block by block (any block size, down to one sample).
 
     Linear plants run by exact discretisation; plants with nonlinear faults by the ODE integrator,
-    which needs the whole excitation up front (:meth:`run_nonlinear`).
+    which needs the whole excitation up front (:func:`simulate_test`).
     """
 
     def __init__(self, plant: PlantModel, config: SimulationConfig, initial_state: FloatArray | None = None
@@ -159,7 +159,8 @@ class RigSimulator:
         accelerations per internal sample, and the accelerometer samples completed in this block.
         """
         if self.linear is None:
-            raise ParameterError("plants with nonlinear faults are simulated with run_nonlinear()")
+            raise ParameterError("plants with nonlinear faults (friction, free play) are simulated by the "
+                                 "ODE integrator over the whole test (simulate_test), not block by block")
         states, accels = self.linear.advance(modes, inputs)
         frame, head = self.measure(states, self.linear.state)
         return states, accels, frame, head

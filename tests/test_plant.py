@@ -91,19 +91,44 @@ def test_coupled_response_against_dlsim(spec_model) -> None:
     assert np.max(np.abs(states[2000:, 0] - u[2000:])) < 0.05 * 0.01
 
 
-def _switching_commands(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+def test_piecewise_constant_commands_against_dlsim(spec_model) -> None:
+    # long stretches of constant input, a single change, two changes, in the free configuration
+    a, b = spec_model().state_space()
+    dt, n = 1e-3, 30_000
+    force = np.zeros(n)
+    force[5000:15000] = 3.0                    # a step on, then off
+    force[20000:20001] = 50.0                  # a one-sample kick
+    inputs = np.column_stack([np.zeros(n), np.zeros(n), force])
+    modes = np.where(force != 0, FORCE, RELEASED).astype(np.int8)
+    z0 = np.array([0.02, 0.01, -0.1, 0.05])
+    plant = LinearPlant(PantographParams(), dt, initial_state=z0)
+    states, accels = plant.advance(modes, inputs)
+    ref_states, ref_accels = _dlsim(a, b, inputs, dt, z0)
+    assert _rel_err(states, ref_states) < 1e-6
+    assert _rel_err(accels, ref_accels) < 1e-6
+    assert states[14999, 0] == pytest.approx(3.0 / 256.99, rel=1e-4)
+
+
+def _switching_commands(n: int, seed: int, held: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Modes switching every 100 samples; inputs new every sample, or (``held``) every 100 samples
+    (stretches of constant input, as in a hold, a step or a release: the batch form's closed-form path)."""
     rng = np.random.default_rng(seed)
     modes = np.repeat(rng.choice([RELEASED, POSITION, FORCE], n // 100), 100).astype(np.int8)
     modes[:300] = [POSITION] * 100 + [RELEASED] * 100 + [FORCE] * 100
     inputs = np.column_stack([rng.normal(0, 0.01, n), rng.normal(0, 0.05, n), rng.normal(0, 5.0, n)])
+    if held:
+        inputs = np.repeat(inputs[::100], 100, axis=0)
+        inputs[1000:1300] = 0.0
+        inputs[2000:2600] = [0.01, 0.0, 2.0]
     return modes, inputs
 
 
+@pytest.mark.parametrize("held", [False, True], ids=["varying", "held"])
 @pytest.mark.parametrize("params", [PantographParams(), PantographParams(c_p=5000.0)],
                          ids=["healthy", "overdamped"])
-def test_streaming_equals_batch_across_switches(params: PantographParams) -> None:
+def test_streaming_equals_batch_across_switches(params: PantographParams, held: bool) -> None:
     n, dt = 6000, 2.5e-4
-    modes, inputs = _switching_commands(n, 3)
+    modes, inputs = _switching_commands(n, 3, held)
     z0 = np.array([0.02, 0.02, 0.0, 0.0])
     batch = LinearPlant(params, dt, initial_state=z0)
     states, accels = batch.advance(modes, inputs)

@@ -5,6 +5,5 @@ cd "$(dirname "$0")/.."
 bash tools/setup.sh
 .venv/bin/ruff check pantomon_core pantomon_ros tests bench
 .venv/bin/mypy pantomon_core
-# pantomon_ros is type-checked leniently: rclpy ships partial annotations
-.venv/bin/mypy pantomon_ros --ignore-missing-imports --follow-imports=silent --allow-untyped-calls --disable-error-code attr-defined || true
+.venv/bin/mypy pantomon_ros --ignore-missing-imports
 .venv/bin/python -m pytest -q "$@"

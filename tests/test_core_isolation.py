@@ -1,0 +1,72 @@
+"""pantomon_core is ROS-free: no module imports rclpy or a ROS message package, and importing all of them
+leaves rclpy out of sys.modules (so the core is unit-tested, and used offline, without ROS)."""
+
+from __future__ import annotations
+
+import ast
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+CORE = Path(__file__).resolve().parent.parent / "pantomon_core"
+ROS_PACKAGES = {
+    "rclpy", "rcl_interfaces", "rclpy_message_converter", "rosidl_runtime_py", "rosidl_parser", "rosgraph_msgs",
+    "builtin_interfaces", "std_msgs", "sensor_msgs", "geometry_msgs", "diagnostic_msgs", "trajectory_msgs",
+    "std_srvs", "action_msgs", "unique_identifier_msgs", "lifecycle_msgs", "ament_index_python", "launch",
+    "launch_ros", "rosbag2_py", "message_filters", "tf2_ros", "tf2_msgs", "control_msgs",
+}
+
+
+def _core_modules() -> list[Path]:
+    files = sorted(CORE.glob("*.py"))
+    assert len(files) >= 10
+    return files
+
+
+def _imported_roots(tree: ast.AST) -> set[str]:
+    roots: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            roots.update(alias.name.split(".")[0] for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            roots.add(node.module.split(".")[0])
+        elif isinstance(node, ast.Call):
+            # importlib.import_module("rclpy") / __import__("rclpy")
+            func = node.func
+            name = func.attr if isinstance(func, ast.Attribute) else getattr(func, "id", "")
+            if name in ("import_module", "__import__") and node.args:
+                arg = node.args[0]
+                if isinstance(arg, ast.Constant) and isinstance(arg.value, str):
+                    roots.add(arg.value.split(".")[0])
+    return roots
+
+
+def test_the_scan_sees_ros_imports() -> None:
+    tree = ast.parse("import rclpy.node\nfrom sensor_msgs.msg import Imu\nimportlib.import_module('std_msgs.msg')\n")
+    assert _imported_roots(tree) & ROS_PACKAGES == {"rclpy", "sensor_msgs", "std_msgs"}
+
+
+def test_no_core_file_imports_ros() -> None:
+    offenders = {}
+    for path in _core_modules():
+        found = _imported_roots(ast.parse(path.read_text(encoding="utf-8"), str(path))) & ROS_PACKAGES
+        if found:
+            offenders[path.name] = sorted(found)
+    assert offenders == {}
+
+
+def test_importing_every_core_module_leaves_rclpy_out() -> None:
+    names = [f"pantomon_core.{p.stem}" for p in _core_modules() if p.stem != "__init__"]
+    code = (
+        "import importlib, json, sys\n"
+        f"for name in {names!r}:\n"
+        "    importlib.import_module(name)\n"
+        f"ros = sorted(m for m in sys.modules if m.split('.')[0] in {sorted(ROS_PACKAGES)!r})\n"
+        "print(json.dumps({'ros': ros, 'core': sorted(m for m in sys.modules if m.startswith('pantomon_core'))}))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert result["ros"] == []
+    assert set(names) <= set(result["core"])

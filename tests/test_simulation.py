@@ -1,0 +1,170 @@
+"""A shaker test on the simulated rig: the recording against independent physics, determinism, and the
+block-by-block (live) path equal to the batch one."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from pantomon_core.accelerometer import AccelerometerModel
+from pantomon_core.errors import ParameterError
+from pantomon_core.faults import Fault, apply_faults
+from pantomon_core.params import PantographParams
+from pantomon_core.shaker import Release, ShakerMode, SineDwell, Step
+from pantomon_core.simulation import RigSimulator, SimulationConfig, simulate_test
+
+G = 9.80665
+HEALTHY = apply_faults(PantographParams())
+
+
+@pytest.fixture(scope="module")
+def release_recording():
+    config = SimulationConfig(rate_hz=500.0, duration_s=20.0)
+    return simulate_test(HEALTHY, Release(0.02, 2.0), config)
+
+
+def test_release_recording_shapes_and_commands(release_recording) -> None:
+    rec = release_recording
+    n = 500 * 20
+    assert rec.t_s.shape == (n,) and rec.frame_specific_force.shape == (n, 3)
+    assert rec.head_specific_force.shape == (n, 3) and rec.true_states.shape == (n, 4)
+    np.testing.assert_allclose(np.diff(rec.t_s), 1 / 500.0, rtol=1e-9)
+    assert rec.t_s[0] == 0.0 and rec.release_s == 2.0 and rec.active_end_s == 2.0
+    held = rec.t_s < 2.0
+    assert np.all(rec.commands.mode[held] == ShakerMode.POSITION)
+    assert np.all(rec.commands.mode[~held] == ShakerMode.RELEASED)
+
+
+def test_release_recording_follows_the_physics(release_recording, spec_model) -> None:
+    rec = release_recording
+    held = rec.t_s < 2.0
+    # the hold keeps both DOFs at the preload, at rest; the sensors read +g on z, nothing on x, y
+    np.testing.assert_allclose(rec.true_states[held, :2], 0.02, rtol=1e-9)
+    np.testing.assert_allclose(rec.true_states[held, 2:], 0.0, atol=1e-9)
+    quiet = rec.t_s < 2.0 - 0.02  # the delay-compensated anti-alias filter sees the release coming
+    for sf in (rec.frame_specific_force, rec.head_specific_force):
+        np.testing.assert_allclose(sf[quiet, 2], G, rtol=1e-9)
+        np.testing.assert_array_equal(sf[:, :2], 0.0)
+    # released: the free response from (0.02, 0.02, 0, 0) (independent reference)
+    a, _ = spec_model().state_space()
+    free = ~held
+    t = rec.t_s[free] - 2.0
+    sol = solve_ivp(lambda _t, z: a @ z, (0.0, t[-1]), [0.02, 0.02, 0.0, 0.0], method="DOP853", t_eval=t,
+                    rtol=1e-12, atol=1e-15)
+    ref = sol.y.T
+    err = np.max(np.abs(rec.true_states[free] - ref) / np.max(np.abs(ref), axis=0))
+    assert err < 1e-6
+    # the sensors read specific force = kinematic acceleration + g (away from the release jump, which
+    # the anti-alias filter smears over a few samples)
+    ref_acc = ref @ a[2:].T
+    smooth = np.abs(rec.t_s[free] - 2.0) > 0.02
+    scale = np.max(np.abs(ref_acc), axis=0)
+    for col, sf in enumerate((rec.frame_specific_force, rec.head_specific_force)):
+        dev = np.abs(sf[free][smooth, 2] - G - ref_acc[smooth, col])
+        assert np.max(dev) < 1e-3 * scale[col]
+    # the end of the recording is at rest: 18 s after the release the motion has died out
+    assert np.max(np.abs(rec.true_states[-500:, :2])) < 1e-9
+    np.testing.assert_allclose(rec.frame_specific_force[-500:, 2], G, atol=1e-8)
+
+
+def test_same_seed_same_recording() -> None:
+    sensor = AccelerometerModel.with_noise_std(0.03, 200.0, bias_mps2=(0.0, 0.0, 0.02))
+    config = SimulationConfig(rate_hz=200.0, duration_s=10.0, seed=9, frame_sensor=sensor, head_sensor=sensor)
+    first = simulate_test(HEALTHY, Release(0.02, 1.0), config)
+    again = simulate_test(HEALTHY, Release(0.02, 1.0), config)
+    np.testing.assert_array_equal(first.frame_specific_force, again.frame_specific_force)
+    np.testing.assert_array_equal(first.head_specific_force, again.head_specific_force)
+    other = simulate_test(HEALTHY, Release(0.02, 1.0), SimulationConfig(
+        rate_hz=200.0, duration_s=10.0, seed=10, frame_sensor=sensor, head_sensor=sensor))
+    assert np.max(np.abs(first.frame_specific_force - other.frame_specific_force)) > 0.01
+    np.testing.assert_array_equal(first.true_states, other.true_states)
+    # the two sensors draw independent noise
+    held = first.t_s < 1.0
+    assert np.max(np.abs(first.frame_specific_force[held] - first.head_specific_force[held])) > 0.01
+    # noise as configured (at rest during the hold and at the end), bias on z
+    rest = np.concatenate([first.frame_specific_force[held], first.frame_specific_force[-400:]])
+    np.testing.assert_allclose(rest.std(axis=0), 0.03, rtol=0.15)
+    assert rest[:, 2].mean() == pytest.approx(G + 0.02, abs=0.01)
+
+
+def test_block_by_block_equals_one_block_and_simulate_test() -> None:
+    config = SimulationConfig(rate_hz=250.0, duration_s=8.0, seed=4,
+                              frame_sensor=AccelerometerModel.with_noise_std(0.01, 250.0),
+                              head_sensor=AccelerometerModel.with_noise_std(0.02, 250.0))
+    ex = Release(0.02, 1.0)
+    rec = simulate_test(HEALTHY, ex, config)
+    n_int = rec.t_s.shape[0] * config.oversample + 64
+    t_int = np.arange(n_int) / (config.rate_hz * config.oversample)
+    cmd = ex.commands(t_int, config.coupling, HEALTHY.params.k_p)
+    whole = RigSimulator(HEALTHY, config, ex.initial_state()).advance(cmd.mode, cmd.inputs())
+    rig = RigSimulator(HEALTHY, config, ex.initial_state())
+    parts = []
+    i = 0
+    for size in [1, 3, 1000, 1, 4, 517, 2] * 1000:
+        if i >= n_int:
+            break
+        parts.append(rig.advance(cmd.mode[i:i + size], cmd.inputs()[i:i + size]))
+        i += size
+    for k in range(4):
+        blocks = np.concatenate([p[k] for p in parts])
+        scale = max(float(np.max(np.abs(whole[k]))), 1e-300)
+        np.testing.assert_allclose(blocks / scale, whole[k] / scale, rtol=0, atol=1e-12)
+    # the batch simulator is this rig run in one block
+    n = rec.t_s.shape[0]
+    np.testing.assert_allclose(rec.frame_specific_force, whole[2][:n], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rec.head_specific_force, whole[3][:n], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rec.true_states, whole[0][::config.oversample][:n], rtol=0, atol=1e-15)
+
+
+def test_step_settles_at_the_static_deflection() -> None:
+    rec = simulate_test(HEALTHY, Step(force_n=4.0, at_s=0.5, on_s=15.0), SimulationConfig(
+        rate_hz=100.0, duration_s=30.0))
+    end_of_step = np.searchsorted(rec.t_s, 15.5) - 1
+    assert rec.true_states[end_of_step, 0] == pytest.approx(4.0 / 256.99, rel=1e-4)
+    assert rec.true_states[end_of_step, 1] == pytest.approx(4.0 / 256.99, rel=1e-4)
+    assert np.max(np.abs(rec.true_states[-100:, :2])) < 1e-5
+
+
+def test_sine_dwell_steady_state_matches_the_frequency_response(spec_model) -> None:
+    f_hz, force = 4.0, 2.0
+    rec = simulate_test(HEALTHY, SineDwell(force_amplitude_n=force, frequency_hz=f_hz, dwell_s=20.0, at_s=0.5),
+                        SimulationConfig(rate_hz=400.0, duration_s=25.0))
+    m, c, k = spec_model().mck()
+    w = 2 * np.pi * f_hz
+    h = np.linalg.solve(k - w**2 * m + 1j * w * c, [force, 0.0])
+    steady = (rec.t_s > 17.0) & (rec.t_s < 20.5)
+    for dof in (0, 1):
+        amplitude = 0.5 * np.ptp(rec.true_states[steady, dof])
+        assert amplitude == pytest.approx(abs(h[dof]), rel=5e-3)
+
+
+def test_nonlinear_fault_recording() -> None:
+    plant = apply_faults(PantographParams(), [Fault.parse("hinge_friction=0.2")])
+    rec = simulate_test(plant, Release(0.02, 0.5), SimulationConfig(rate_hz=200.0, duration_s=8.0))
+    assert rec.t_s.shape == (1600,)
+    np.testing.assert_allclose(rec.frame_specific_force[rec.t_s < 0.45, 2], G, rtol=1e-9)
+    # the frame has stuck for good: its sensor reads g while the head keeps swinging
+    np.testing.assert_allclose(rec.frame_specific_force[-200:, 2], G, rtol=1e-9)
+    assert np.ptp(rec.head_specific_force[-200:, 2]) > 1e-3
+    with pytest.raises(ParameterError, match="nonlinear faults"):
+        RigSimulator(plant, SimulationConfig()).advance(np.zeros(3, np.int8), np.zeros((3, 3)))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"rate_hz": 5.0}, "sample rate must be between 10 Hz and 100 kHz"),
+        ({"rate_hz": float("nan")}, "sample rate must be between"),
+        ({"rate_hz": 2e5}, "sample rate must be between"),
+        ({"duration_s": 0.0}, "duration must be between 0 and 3600 s"),
+        ({"duration_s": float("inf")}, "duration must be between"),
+        ({"oversample": 0}, "oversample must be an integer from 1 to 64"),
+        ({"oversample": 2.0}, "oversample must be an integer"),
+        ({"seed": -1}, "seed must be a non-negative integer, got -1"),
+        ({"seed": 1.5}, "seed must be a non-negative integer"),
+    ],
+)
+def test_bad_simulation_config_refused(kwargs: dict[str, object], message: str) -> None:
+    with pytest.raises(ParameterError, match=message):
+        SimulationConfig(**kwargs)  # type: ignore[arg-type]

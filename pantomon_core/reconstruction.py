@@ -158,28 +158,28 @@ def _lowpass(a: FloatArray, rate_hz: float) -> FloatArray:
 def detect_release(a_frame: FloatArray, rate_hz: float, noise_std: float) -> tuple[int, float]:
     """Sample index and sub-sample time (in samples) of the release from the frame's vertical reading.
 
-    Returns ``(index, fractional_index)``; index 0 when the recording starts at the release.
+    The release step is the frame's largest acceleration: the first sample beyond half the peak marks it;
+    the level just before it (the hold) and the half-step crossing give the instant. Motion earlier in the
+    recording (the shaker bringing the frame to the preload) does not count. Returns
+    ``(index, fractional_index)``; index 0 when the recording starts at the release.
     """
     n = a_frame.shape[0]
-    head_n = max(3, min(n // 20, int(0.05 * rate_hz)))
-    start_level = float(np.median(a_frame[:head_n]))
     tail_level = float(np.median(a_frame[-max(3, n // 10):]))
-    peak = float(np.max(np.abs(a_frame - tail_level)))
-    threshold = max(8.0 * noise_std, 0.05 * peak)
-    if abs(a_frame[0] - tail_level) > 0.5 * peak or abs(start_level - tail_level) > threshold:
-        return 0, 0.0  # the first samples already move: the recording starts at the release
-    beyond = np.nonzero(np.abs(a_frame - start_level) > threshold)[0]
-    if beyond.size == 0:
+    dev = np.abs(a_frame - tail_level)
+    peak = float(np.max(dev))
+    if peak <= max(20.0 * noise_std, 1e-6):
         raise AnalysisError("no release found: the frame accelerometer never leaves its rest level")
-    first = int(beyond[0])
-    # the step, smeared by the anti-alias filter, reaches its post-release value a few samples later
-    settle = min(n - 1, first + max(4, int(0.01 * rate_hz)))
-    jump = float(a_frame[settle] - start_level)
-    half = start_level + 0.5 * jump
-    k = first
+    big = int(np.nonzero(dev > 0.5 * peak)[0][0])
+    before = int(0.05 * rate_hz)
+    hold_window = a_frame[max(0, big - int(0.3 * rate_hz)): max(0, big - before)]
+    if hold_window.shape[0] < max(3, int(0.05 * rate_hz)):
+        return 0, 0.0  # no quiet stretch before the step: the recording starts at the release
+    hold_level = float(np.median(hold_window))
+    jump = float(a_frame[min(n - 1, big + max(4, int(0.01 * rate_hz)))] - hold_level)
+    half = hold_level + 0.5 * jump
+    k = big
     while k > 0 and (a_frame[k - 1] - half) * np.sign(jump) > 0:
         k -= 1
-    # a[k-1] is before the half-way point, a[k] after it: interpolate
     if k == 0:
         return 0, 0.0
     a0 = a_frame[k - 1] - half
@@ -201,6 +201,23 @@ def _settle_index(signals: list[FloatArray], rate_hz: float, noise: list[float])
         if outside.size:
             last = max(last, int(outside[-1]))
     return last
+
+
+def _quiet_start(signals: list[FloatArray], rate_hz: float, noise: list[float]) -> int:
+    """Start of the at-rest stretch that ends the pre-release segment: a recording may begin before the
+    shaker brought the frame to the preload, and only the quiet hold tells gravity and bias."""
+    n = signals[0].shape[0]
+    if n < 8:
+        return n
+    first = 0
+    for a, s in zip(signals, noise, strict=True):
+        smooth = _lowpass(a, rate_hz) if n > 64 else a
+        end_level = float(np.median(smooth[-max(3, min(n, int(0.2 * rate_hz))):]))
+        band = max(6.0 * s * np.sqrt(min(1.0, 2 * min(LOWPASS_HZ, 0.4 * rate_hz) / rate_hz)), 1e-4)
+        outside = np.nonzero(np.abs(smooth - end_level) > band)[0]
+        if outside.size:
+            first = max(first, int(outside[-1]) + 1)
+    return first
 
 
 def reconstruct(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
@@ -251,7 +268,8 @@ def reconstruct(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: Floa
             f"(still moving {(settle_idx - idx) / rate:.1f} s after the release); record longer")
 
     margin = max(2, int(0.01 * rate))  # keep the anti-alias filter's smear of the release out of the hold
-    has_hold = hold_n - margin >= MIN_HOLD_S * rate
+    hold_start = _quiet_start([af[: max(0, hold_n - margin)], ah[: max(0, hold_n - margin)]], rate, list(noise))
+    has_hold = hold_n - margin - hold_start >= MIN_HOLD_S * rate
     trajectories = []
     tt_all = t - t[0]
     start = max(0, idx - margin) if has_hold else idx
@@ -259,7 +277,7 @@ def reconstruct(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: Floa
     for a in (af, ah):
         # gravity + bias: the mean reading at rest. The hold is preferred: the tail may still carry a
         # trace of the response. A constant residual is removed below from the velocity.
-        level = float(np.mean(a[: hold_n - margin])) if has_hold else float(np.mean(a[tail_start:]))
+        level = float(np.mean(a[hold_start: hold_n - margin])) if has_hold else float(np.mean(a[tail_start:]))
         acc = a - level
         if not has_hold and idx == 0:
             # the recording starts at the release: its first samples hold only the tail of the anti-alias
@@ -291,7 +309,8 @@ def reconstruct(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: Floa
         trajectories.append(DofTrajectory(t_s=seg_t, x_m=x, v_mps=v, a_mps2=seg_a))
     return Reconstruction(
         frame=trajectories[0], head=trajectories[1], release_index=idx, release_time_s=t_release - t[0],
-        release_detected=detected, hold_s=hold_n / rate, settle_s=(settle_idx - idx) / rate,
+        release_detected=detected, hold_s=(hold_n - hold_start) / rate if has_hold else 0.0,
+        settle_s=(settle_idx - idx) / rate,
         noise_std_mps2=noise, rate_hz=rate,
     )
 

@@ -105,3 +105,17 @@ def test_bad_data_refused_with_reason(mutate, message: str) -> None:  # type: ig
     t, f, h = mutate(r.t_s, r.frame_specific_force[:, 2].copy(), r.head_specific_force[:, 2].copy())
     with pytest.raises(AnalysisError, match=message):
         reconstruct(t, f, h)
+
+
+def test_motion_before_the_hold_is_not_taken_for_the_release() -> None:
+    """A recording may start while the shaker brings the frame to the preload."""
+    r = _recording(3.0, duration_s=30.0)
+    t_pre = np.arange(2000) / r.rate_hz
+    approach = 0.2 * np.sin(2 * np.pi * 4 * t_pre) * np.exp(-2 * t_pre)
+    f = np.r_[9.80665 + approach, r.frame_specific_force[:, 2]]
+    h = np.r_[9.80665 + approach, r.head_specific_force[:, 2]]
+    t = np.arange(f.size) / r.rate_hz
+    rec = reconstruct(t, f, h)
+    assert abs(rec.release_time_s - 5.0) < 1.0 / r.rate_hz
+    assert rec.hold_s == pytest.approx(3.0, abs=0.05)
+    assert rec.initial_displacement_m == pytest.approx((0.02, 0.02), rel=0.01)

@@ -206,7 +206,7 @@ def _settle_index(signals: list[FloatArray], rate_hz: float, noise: list[float])
 def _quiet_start(signals: list[FloatArray], rate_hz: float, noise: list[float]) -> int:
     """Start of the at-rest stretch that ends the pre-release segment: a recording may begin before the
     shaker brought the frame to the preload, and only the quiet hold tells gravity and bias."""
-    n = signals[0].shape[0]
+    n = int(signals[0].shape[0])
     if n < 8:
         return n
     first = 0

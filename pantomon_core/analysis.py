@@ -1,9 +1,15 @@
-"""The paper's method, offline: reconstruction, reference points, pair distances, discrepancy indices
-against the healthy model's response to the same test, and the frequency-shift baseline.
+"""Judging one release test: the paper's method and the judgement a depot acts on.
 
-Verdict (this stage): ``FAULTY`` when any of the first ``PAIR_COUNT`` phase-plot discrepancy indices of
-either DOF exceeds ``DISCREPANCY_THRESHOLD_PERCENT``, ``HEALTHY`` otherwise, ``UNKNOWN`` with the reason
-when the data cannot support a judgement (too few reference points, unreadable or unsettled recording).
+The paper's method: reconstruction, reference points, pair distances and discrepancy indices against the
+healthy model's response to the same test, and the frequency-shift comparison. They are reported, with the
+paper's plain index test (``phase_plot_verdict``: a discrepancy of the first ``PAIR_COUNT`` pairs over
+``DISCREPANCY_THRESHOLD_PERCENT``).
+
+The verdict itself comes from the model-based identification (:mod:`pantomon_core.identification`)
+judged against a baseline's healthy spread at a stated false-alarm rate (:mod:`pantomon_core.judgement`),
+and is decided early: the fit is repeated on the response up to ``t`` for ``t`` every ``LOOK_STEP_S``
+after the release, and ``decided_after_s`` is the first look from which three consecutive looks agree
+with the final verdict (type included).
 """
 
 from __future__ import annotations
@@ -16,7 +22,10 @@ import numpy.typing as npt
 from scipy.optimize import least_squares
 from scipy.signal import butter, sosfiltfilt
 
+from pantomon_core.baseline import Baseline, model_baseline
 from pantomon_core.errors import AnalysisError
+from pantomon_core.identification import FITTED, Identification, fit_data, identify
+from pantomon_core.judgement import Decision, FaultEstimate, decide
 from pantomon_core.model import modal_analysis, state_matrix
 from pantomon_core.params import PantographParams
 from pantomon_core.plant import LinearPlant
@@ -36,6 +45,10 @@ DISCREPANCY_THRESHOLD_PERCENT = 10.0
 PAIR_COUNT = 3
 """How many of the first pairs (A-B, C-D, E-F) of each DOF enter the verdict."""
 IDENT_RATE_HZ = 100.0
+LOOK_STEP_S = 0.5
+FIRST_LOOK_S = 1.0
+LAST_LOOK_S = 20.0
+CONFIRMING_LOOKS = 3
 
 
 @dataclass(frozen=True)
@@ -88,11 +101,31 @@ class AnalysisResult:
     dofs: dict[str, DofResult] = field(default_factory=dict)
     frequency_shift: list[ModeShift] = field(default_factory=list)
     source: str = ""
+    fault: FaultEstimate | None = None
+    decided_after_s: float | None = None
+    identification: Identification | None = None
+    decision: Decision | None = None
+    phase_plot_verdict: str | None = None
+    baseline: Baseline | None = None
 
     def as_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {"bag": self.source, "verdict": self.verdict, "reason": self.reason,
+                               "fault": self.fault.as_dict() if self.fault else None,
+                               "decided_after_s": self.decided_after_s,
                                "dofs": {k: v.as_dict() for k, v in self.dofs.items()},
-                               "frequency_shift": [m.as_dict() for m in self.frequency_shift]}
+                               "frequency_shift": [m.as_dict() for m in self.frequency_shift],
+                               "phase_plot_verdict": self.phase_plot_verdict}
+        if self.identification is not None:
+            i = self.identification
+            out["identification"] = {
+                "params": {k: getattr(i.params, k) for k in FITTED},
+                "relative_std": {k: float(v) for k, v in zip(FITTED, i.relative_std, strict=True)},
+                "z": dict(self.decision.z) if self.decision else {},
+                "threshold": self.decision.threshold if self.decision else None,
+                "fit_ratio": i.fit_ratio, "window_s": i.window_s,
+            }
+        if self.baseline is not None:
+            out["baseline"] = self.baseline.summary()
         if self.reconstruction is not None:
             r = self.reconstruction
             out["test"] = {"release_s": r.release_time_s, "release_detected": r.release_detected,
@@ -166,16 +199,31 @@ def identify_modes(rec: Reconstruction, guess: PantographParams) -> list[tuple[f
 
 def analyse_signals(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
                     params: PantographParams | None = None, release_time_s: float | None = None,
-                    source: str = "") -> AnalysisResult:
+                    source: str = "", baseline: Baseline | None = None, early: bool = True) -> AnalysisResult:
     """Judge one release test from the vertical readings of the two accelerometers.
 
+    Args:
+        t_s: stamps, s; frame_vertical, head_vertical: vertical specific force, m/s^2 (shape (n,)).
+        params: the healthy parameter set (default: the baseline's, else the paper's).
+        release_time_s: the release instant on the stamps' clock, when a test event recorded it.
+        baseline: what healthy looks like (default: the model with 2 % unit spread).
+        early: also find when the verdict became firm (``decided_after_s``).
+
     Never raises for bad data: an :class:`AnalysisResult` with verdict ``UNKNOWN`` and the reason.
+
+    Raises:
+        BaselineError: the baseline was made for another sample rate or parameter set.
     """
-    params = params or PantographParams()
+    if baseline is None:
+        baseline = model_baseline(params)
+    if params is None:
+        params = baseline.params
+    baseline.check_fits(params=params)
     try:
         rec = reconstruct(t_s, frame_vertical, head_vertical, release_time_s)
     except AnalysisError as exc:
-        return AnalysisResult("UNKNOWN", str(exc), source=source)
+        return AnalysisResult("UNKNOWN", str(exc), source=source, baseline=baseline)
+    baseline.check_fits(rate_hz=rec.rate_hz)
     ref = reference_response(params, rec.initial_displacement_m, rec.frame.t_s)
     dofs: dict[str, DofResult] = {}
     for name, meas, model in (("frame", rec.frame, ref[0]), ("head", rec.head, ref[1])):
@@ -191,8 +239,42 @@ def analyse_signals(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: 
             shifts.append(ModeShift(fd, zeta, m.damped_frequency_hz, m.damping_ratio))
     except (AnalysisError, np.linalg.LinAlgError, ValueError):
         shifts = []
-    verdict, reason = _verdict(dofs)
-    return AnalysisResult(verdict, reason, rec, ref, dofs, shifts, source)
+    phase_verdict, _ = _verdict(dofs)
+    try:
+        data = fit_data(rec)
+        ident = identify(data, params, rec.initial_displacement_m)
+    except (AnalysisError, np.linalg.LinAlgError, ValueError) as exc:
+        return AnalysisResult("UNKNOWN", f"cannot identify the model from this response: {exc}", rec, ref, dofs,
+                              shifts, source, phase_plot_verdict=phase_verdict, baseline=baseline)
+    decision = decide(ident, baseline)
+    reason = decision.reason
+    if not rec.settled and decision.verdict != "UNKNOWN":
+        reason += "; note: the recording ends before the response died out"
+    decided = _decided_after(data, params, rec, baseline, decision, ident) if early else None
+    return AnalysisResult(decision.verdict, reason, rec, ref, dofs, shifts, source, decision.fault, decided,
+                          ident, decision, phase_verdict, baseline)
+
+
+def _decided_after(data: Any, params: PantographParams, rec: Reconstruction, baseline: Baseline,
+                   final: Decision, final_ident: Identification) -> float | None:
+    """The first look (s after the release) from which CONFIRMING_LOOKS looks agree with the final verdict."""
+    if final.verdict == "UNKNOWN":
+        return None
+    end = min(float(data.t_s[-1]), LAST_LOOK_S)
+    looks = np.arange(FIRST_LOOK_S, end + 1e-9, LOOK_STEP_S)
+    agree_run = 0
+    start = None
+    for t in looks:
+        try:
+            ident = identify(data, params, rec.initial_displacement_m, t_max_s=float(t), start=start)
+            start = getattr(ident, "_theta", None)
+            key = decide(ident, baseline).key
+        except (AnalysisError, np.linalg.LinAlgError, ValueError):
+            key = ("UNKNOWN", None)
+        agree_run = agree_run + 1 if key == final.key else 0
+        if agree_run >= CONFIRMING_LOOKS:
+            return float(t)
+    return float(final_ident.window_s)
 
 
 def _verdict(dofs: dict[str, DofResult]) -> tuple[str, str]:

@@ -5,13 +5,13 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from pantomon_core.analysis import AnalysisResult, analyse_signals
 from pantomon_core.bagio import read_bag
-from pantomon_core.errors import BagError
+from pantomon_core.baseline import Baseline
+from pantomon_core.errors import AnalysisError, BagError
 from pantomon_core.params import PantographParams
 from pantomon_core.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC, TEST_EVENTS_TOPIC
+from pantomon_core.validation import check_events, check_result, validate_recording
 
 
 def _release_from_events(events: list[dict[str, Any]]) -> float | None:
@@ -21,7 +21,8 @@ def _release_from_events(events: list[dict[str, Any]]) -> float | None:
 
 
 def analyse_bag(path: str | Path, params: PantographParams | None = None,
-                frame_topic: str = FRAME_ACCEL_TOPIC, head_topic: str = HEAD_ACCEL_TOPIC) -> AnalysisResult:
+                frame_topic: str = FRAME_ACCEL_TOPIC, head_topic: str = HEAD_ACCEL_TOPIC,
+                baseline: Baseline | None = None, early: bool = True) -> AnalysisResult:
     """Judge the release test recorded in a bag.
 
     Raises:
@@ -35,23 +36,23 @@ def analyse_bag(path: str | Path, params: PantographParams | None = None,
         if series.stamps_s.shape[0] == 0:
             present = ", ".join(sorted(bag.topics)) or "none"
             return AnalysisResult("UNKNOWN", f"no messages on {topic} (topics in the bag: {present})", source=src)
-    if frame.stamps_s.shape != head.stamps_s.shape or np.max(np.abs(frame.stamps_s - head.stamps_s)) > 1e-6:
-        # pair the two accelerometers by stamp
-        common, fi, hi = np.intersect1d(np.round(frame.stamps_s, 6), np.round(head.stamps_s, 6),
-                                        return_indices=True)
-        if common.shape[0] < 0.9 * max(frame.stamps_s.shape[0], head.stamps_s.shape[0]):
-            return AnalysisResult("UNKNOWN", "the two accelerometers' samples do not share stamps", source=src)
-        t = frame.stamps_s[fi]
-        fz = frame.linear_acceleration[fi, 2]
-        hz = head.linear_acceleration[hi, 2]
-    else:
-        t = frame.stamps_s
-        fz = frame.linear_acceleration[:, 2]
-        hz = head.linear_acceleration[:, 2]
-    release = _release_from_events(bag.events)
+    # bad input (issue 7): refused as UNKNOWN with the reason, or cleaned with a note (pantomon_core.validation)
+    try:
+        events, notes = check_events(bag.events)
+        clean = validate_recording(frame.stamps_s, frame.linear_acceleration, head.stamps_s,
+                                   head.linear_acceleration, params, frame_name=f"frame accelerometer ({frame_topic})",
+                                   head_name=f"head accelerometer ({head_topic})")
+    except AnalysisError as exc:
+        return AnalysisResult("UNKNOWN", str(exc), source=src)
+    notes += clean.warnings
+    t, fz, hz = clean.t_s, clean.frame_vertical, clean.head_vertical
+    release = _release_from_events(events)
     t0 = float(t[0])
-    result = analyse_signals(t - t0, fz, hz, params, None if release is None else release - t0, source=src)
-    return result
+    if baseline is not None:
+        baseline.check_fits(topics=(frame_topic, head_topic))
+    result = analyse_signals(t - t0, fz, hz, params, None if release is None else release - t0, source=src,
+                             baseline=baseline, early=early)
+    return check_result(result, notes)
 
 
 __all__ = ["BagError", "analyse_bag"]

@@ -4,26 +4,40 @@
 read as numpy arrays of bytes: one template message is serialised by rosbags, and the stamps and
 accelerations of every record are patched in (writing) or viewed out (reading) at offsets found in
 that template. Other message types go through rosbags' generic (de)serialiser.
+
+Reading skips rosbags' per-message iteration where the storage allows it: an indexed mcap file's
+message indexes give every record's offset in its (decompressed) chunk, and SQLite concatenates a
+topic's rows itself; bags that allow neither (per-message compression, unindexed mcap) are read
+through rosbags' reader, one message at a time.
 """
 
 from __future__ import annotations
 
+import itertools
 import json
 import struct
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from rosbags.interfaces import Connection
+from rosbags.interfaces import Connection, Qos
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+from rosbags.rosbag2.storage_mcap import McapReader
+from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from pantomon_core.errors import BagError
+
+_mcap_decompress: Callable[[bytes, str, int, int], bytes] | None
+try:  # rosbags' chunk decompressor (zstd, lz4, none); without it mcap bags are read generically
+    from rosbags.rosbag2.storage_mcap import decompress as _mcap_decompress
+except ImportError:  # pragma: no cover - older rosbags
+    _mcap_decompress = None
 
 FloatArray = npt.NDArray[np.float64]
 IMU_TYPE = "sensor_msgs/msg/Imu"
@@ -102,22 +116,97 @@ class ImuSeries:
     receive_stamps_ns: npt.NDArray[np.int64]
 
 
-def decode_imu_records(raws: list[bytes], topic: str, store: Typestore) -> ImuSeries:
-    """Decode Imu records: fixed-layout records as one numpy view, anything else generically."""
-    if not raws:
-        return ImuSeries(topic, "", np.zeros(0), np.zeros((0, 3)), np.zeros(0, np.int64))
-    first: Any = store.deserialize_cdr(raws[0], IMU_TYPE)
-    frame_id = str(first.header.frame_id)
-    layout = ImuLayout.for_frame_id(store, frame_id)
-    sizes = {len(r) for r in raws}
-    big_endian = raws[0][1] == 0
-    if sizes == {layout.size} and not big_endian:
-        arr = np.frombuffer(b"".join(raws), np.uint8).reshape(len(raws), layout.size)
-        sec = arr[:, 4:8].copy().view("<i4").reshape(-1).astype(np.int64)
-        nsec = arr[:, 8:12].copy().view("<u4").reshape(-1).astype(np.int64)
-        acc = arr[:, layout.accel_offset:layout.accel_offset + 24].copy().view("<f8").reshape(-1, 3)
-        stamps = sec + nsec * 1e-9
-        return ImuSeries(topic, frame_id, stamps.astype(float), acc, np.zeros(0, np.int64))
+@dataclass(frozen=True)
+class RawRecords:
+    """The serialised records of one topic, in receive-time order, without one Python object per record.
+
+    The record bytes stay in the buffers they were read into (a decompressed mcap chunk, a concatenation of
+    sqlite3 rows): record ``i`` is ``buffers[b][offsets[i]:offsets[i] + sizes[i]]`` with ``b = buffer_index[i]``.
+    """
+
+    log_ns: npt.NDArray[np.int64]
+    sizes: npt.NDArray[np.int64]
+    offsets: npt.NDArray[np.int64]
+    buffer_index: npt.NDArray[np.int64]
+    buffers: tuple[npt.NDArray[np.uint8], ...]
+
+    @classmethod
+    def from_blobs(cls, log_ns: Iterable[int], blobs: list[bytes]) -> RawRecords:
+        sizes = np.fromiter((len(b) for b in blobs), np.int64, len(blobs))
+        offsets = np.zeros(len(blobs), np.int64)
+        if len(blobs) > 1:
+            np.cumsum(sizes[:-1], out=offsets[1:])
+        buf = np.frombuffer(b"".join(blobs), np.uint8)
+        return cls(np.fromiter(log_ns, np.int64, len(blobs)), sizes, offsets, np.zeros(len(blobs), np.int64),
+                   (buf,))
+
+    @classmethod
+    def concatenate(cls, parts: list[RawRecords]) -> RawRecords:
+        """One topic's records from several buffers, sorted (stably) by receive time."""
+        if not parts:
+            empty = np.zeros(0, np.int64)
+            return cls(empty, empty, empty, empty, ())
+        buffers: list[npt.NDArray[np.uint8]] = []
+        index = []
+        for part in parts:
+            index.append(part.buffer_index + len(buffers))
+            buffers.extend(part.buffers)
+        log_ns = np.concatenate([p.log_ns for p in parts])
+        sizes = np.concatenate([p.sizes for p in parts])
+        offsets = np.concatenate([p.offsets for p in parts])
+        buffer_index = np.concatenate(index)
+        if log_ns.shape[0] > 1 and np.any(np.diff(log_ns) < 0):
+            order = np.argsort(log_ns, kind="stable")
+            log_ns, sizes, offsets, buffer_index = log_ns[order], sizes[order], offsets[order], buffer_index[order]
+        return cls(log_ns, sizes, offsets, buffer_index, tuple(buffers))
+
+    def __len__(self) -> int:
+        return int(self.log_ns.shape[0])
+
+    def blob(self, i: int) -> bytes:
+        o, n = int(self.offsets[i]), int(self.sizes[i])
+        return self.buffers[int(self.buffer_index[i])][o:o + n].tobytes()
+
+    def blobs(self) -> list[bytes]:
+        return [self.blob(i) for i in range(len(self))]
+
+    def columns(self, start: int, length: int) -> npt.NDArray[np.uint8]:
+        """Bytes ``start:start + length`` of every record as one (n, length) array (records must be long
+        enough); only those bytes are copied."""
+        if np.any(self.sizes < start + length):
+            raise BagError(f"records shorter than {start + length} bytes")
+        out = np.empty((len(self), length), np.uint8)
+        if len(self) == 0:
+            return out
+        windows = [np.lib.stride_tricks.sliding_window_view(buf, length) for buf in self.buffers]
+        offs = self.offsets + start
+        # records come in runs from one buffer (a chunk); copy run by run
+        cuts = np.flatnonzero(np.diff(self.buffer_index)) + 1
+        if cuts.shape[0] < 4 * len(self.buffers):
+            bounds = [0, *cuts.tolist(), len(self)]
+            for i, j in itertools.pairwise(bounds):
+                out[i:j] = windows[int(self.buffer_index[i])][offs[i:j]]
+        else:
+            for b, window in enumerate(windows):
+                sel = np.flatnonzero(self.buffer_index == b)
+                out[sel] = window[offs[sel]]
+        return out
+
+
+def _imu_fixed(records: RawRecords, layout: ImuLayout) -> tuple[FloatArray, FloatArray] | None:
+    """Stamps and accelerations of fixed-layout little-endian records, or None if they are not all such."""
+    if not np.all(records.sizes == layout.size):
+        return None
+    head = records.columns(0, 12)
+    if not (np.all(head[:, 0] == 0) and np.all(head[:, 1] == 1)):  # encapsulation CDR_LE (0x0001)
+        return None
+    sec = head[:, 4:8].copy().view("<i4").reshape(-1).astype(np.int64)
+    nsec = head[:, 8:12].copy().view("<u4").reshape(-1).astype(np.int64)
+    acc = records.columns(layout.accel_offset, 24).view("<f8").reshape(-1, 3).astype(float)
+    return (sec + nsec * 1e-9).astype(float), acc
+
+
+def _imu_generic(raws: Iterable[bytes], store: Typestore) -> tuple[FloatArray, FloatArray]:
     stamps_l = []
     acc_l = []
     for raw in raws:
@@ -125,8 +214,146 @@ def decode_imu_records(raws: list[bytes], topic: str, store: Typestore) -> ImuSe
         stamps_l.append(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)
         la = m.linear_acceleration
         acc_l.append((la.x, la.y, la.z))
-    return ImuSeries(topic, frame_id, np.array(stamps_l, float), np.array(acc_l, float).reshape(-1, 3),
+    return np.array(stamps_l, float), np.array(acc_l, float).reshape(-1, 3)
+
+
+def decode_imu(records: RawRecords, topic: str, store: Typestore) -> ImuSeries:
+    """Decode one topic's Imu records: fixed-layout little-endian records as one numpy view (no Python work
+    per record), anything else (other sizes, big-endian CDR) through rosbags' generic deserialiser."""
+    n = len(records)
+    if n == 0:
+        return ImuSeries(topic, "", np.zeros(0), np.zeros((0, 3)), np.zeros(0, np.int64))
+    first: Any = store.deserialize_cdr(records.blob(0), IMU_TYPE)
+    frame_id = str(first.header.frame_id)
+    layout = ImuLayout.for_frame_id(store, frame_id)
+    fixed = _imu_fixed(records, layout)
+    stamps, acc = fixed if fixed is not None else _imu_generic(records.blobs(), store)
+    return ImuSeries(topic, frame_id, stamps, acc, records.log_ns)
+
+
+def decode_imu_records(raws: list[bytes], topic: str, store: Typestore) -> ImuSeries:
+    """Decode Imu records: fixed-layout records as one numpy view, anything else generically.
+    (``receive_stamps_ns`` is left empty: the records come without their bag times.)"""
+    series = decode_imu(RawRecords.from_blobs(range(len(raws)), raws), topic, store)
+    return ImuSeries(series.topic, series.frame_id, series.stamps_s, series.linear_acceleration,
                      np.zeros(0, np.int64))
+
+
+def _u64_at(buf: npt.NDArray[np.uint8], offsets: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+    return np.lib.stride_tricks.sliding_window_view(buf, 8)[offsets].copy().view("<u8").reshape(-1).astype(np.int64)
+
+
+def _mcap_records(storage: Any, wanted: dict[int, str]) -> dict[str, list[RawRecords]] | None:
+    """Records of the wanted channels (id -> topic) of an indexed mcap file, located through the chunk
+    indexes and message indexes of its summary: only chunks holding a wanted channel are decompressed, and
+    the records are sliced out of them with numpy. None when the file is not indexed (read it generically).
+    """
+    chunks = getattr(storage, "chunks", None)
+    path = getattr(storage, "path", None)
+    if not chunks or _mcap_decompress is None or path is None:
+        return None
+    if any(not c.message_index_offsets and not c.message_index_length for c in chunks):
+        return None  # chunks without message indexes: only a scan finds their records
+    data = np.fromfile(path, np.uint8)
+    raw = data.data
+    out: dict[str, list[RawRecords]] = {t: [] for t in wanted.values()}
+    found = dict.fromkeys(wanted, 0)
+    for chunk in chunks:
+        cids = [c for c in chunk.message_index_offsets if c in wanted]
+        if not cids:
+            continue
+        start = int(chunk.chunk_start_offset)
+        if data[start] != 0x06:
+            raise BagError(f"no chunk record at offset {start}")
+        (crc,) = struct.unpack_from("<I", raw, start + 9 + 24)
+        body = start + 9 + 40 + len(chunk.compression)
+        blob = _mcap_decompress(bytes(raw[body:body + chunk.compressed_size]), chunk.compression,
+                                chunk.uncompressed_size, crc)
+        buf = np.frombuffer(blob, np.uint8)
+        for cid in cids:
+            at = int(chunk.message_index_offsets[cid])
+            if data[at] != 0x07:
+                raise BagError(f"no message index record at offset {at}")
+            (channel, length) = struct.unpack_from("<HI", raw, at + 9)
+            if channel != cid:
+                raise BagError(f"message index at offset {at} is of channel {channel}, expected {cid}")
+            entries = np.frombuffer(raw, "<u8", count=length // 8, offset=at + 15).reshape(-1, 2).astype(np.int64)
+            if entries.shape[0] == 0:
+                continue
+            offs = entries[:, 1]
+            if np.any(offs + 31 > buf.shape[0]) or np.any(buf[offs] != 0x05):
+                raise BagError("message index points outside the chunk's message records")
+            sizes = _u64_at(buf, offs + 1) - 22
+            if np.any(sizes < 0) or np.any(offs + 31 + sizes > buf.shape[0]):
+                raise BagError("message record runs past the end of its chunk")
+            out[wanted[cid]].append(RawRecords(entries[:, 0], sizes, offs + 31, np.zeros(offs.shape[0], np.int64),
+                                               (buf,)))
+            found[cid] += offs.shape[0]
+    stats = getattr(storage, "statistics", None)
+    counts = getattr(stats, "channel_message_counts", None)
+    if counts and any(counts.get(cid, 0) != n for cid, n in found.items()):
+        return None  # the indexes disagree with the statistics: trust a scan
+    return out
+
+
+def _sqlite3_records(storage: Any, wanted: dict[int, str]) -> dict[str, list[RawRecords]] | None:
+    """Records of the wanted topics (id -> topic) of a rosbag2 sqlite3 file, each topic in one query whose
+    rows SQLite concatenates itself. None when the storage is not the expected one."""
+    db = getattr(storage, "dbconn", None)
+    if db is None:
+        return None
+    out: dict[str, list[RawRecords]] = {t: [] for t in wanted.values()}
+    query = ("SELECT CAST(group_concat(data, x'') AS BLOB), group_concat(timestamp), group_concat(length(data)), "
+             "count(*) FROM (SELECT data, timestamp FROM messages WHERE topic_id = ? ORDER BY id)")
+    for tid, topic in wanted.items():
+        blob, stamps, lengths, n = db.execute(query, (tid,)).fetchone()
+        if not n:
+            continue
+        log_ns = np.array(str(stamps).split(","), np.int64)
+        sizes = np.array(str(lengths).split(","), np.int64)
+        buf = np.frombuffer(blob, np.uint8)
+        if log_ns.shape[0] != n or sizes.shape[0] != n or int(sizes.sum()) != buf.shape[0]:
+            raise BagError(f"inconsistent rows of {topic}")
+        offsets = np.zeros(n, np.int64)
+        np.cumsum(sizes[:-1], out=offsets[1:])
+        out[topic].append(RawRecords(log_ns, sizes, offsets, np.zeros(n, np.int64), (buf,)))
+    return out
+
+
+def _fast_records(reader: Reader, topics: set[str]) -> dict[str, RawRecords] | None:
+    """The records of ``topics`` read past rosbags' per-message iteration (indexed mcap, sqlite3), or None
+    when the bag needs the generic path (per-message compression, unindexed mcap, another storage)."""
+    if reader.compression_mode == "message":
+        return None
+    storage = reader.storage
+    storages = getattr(storage, "storages", [storage])
+    parts: dict[str, list[RawRecords]] = {t: [] for t in topics}
+    for st in storages:
+        wanted = {int(c.id): c.topic for c in st.connections if c.topic in topics}
+        if not wanted:
+            continue
+        if isinstance(st, McapReader):
+            got = _mcap_records(st, wanted)
+        elif isinstance(st, Sqlite3Reader):
+            got = _sqlite3_records(st, wanted)
+        else:
+            got = None
+        if got is None:
+            return None
+        for topic, recs in got.items():
+            parts[topic].extend(recs)
+    return {t: RawRecords.concatenate(p) for t, p in parts.items()}
+
+
+def _generic_records(reader: Reader, topics: set[str]) -> dict[str, RawRecords]:
+    """The records of ``topics`` through rosbags' reader, one message at a time."""
+    blobs: dict[str, list[bytes]] = {t: [] for t in topics}
+    stamps: dict[str, list[int]] = {t: [] for t in topics}
+    conns = [c for c in reader.connections if c.topic in topics]
+    for conn, ts, raw in reader.messages(connections=conns):
+        blobs[conn.topic].append(bytes(raw))
+        stamps[conn.topic].append(ts)
+    return {t: RawRecords.from_blobs(stamps[t], blobs[t]) for t in topics}
 
 
 @dataclass(frozen=True)
@@ -139,9 +366,13 @@ class BagContents:
     topics: dict[str, str]  # topic -> message type
 
 
-def read_bag(path: str | Path, imu_topics: Iterable[str], event_topic: str | None = "/pantomon/test_events"
-             ) -> BagContents:
+def read_bag(path: str | Path, imu_topics: Iterable[str], event_topic: str | None = "/pantomon/test_events",
+             generic: bool = False) -> BagContents:
     """Read Imu topics and JSON test events from a rosbag2 bag (mcap or sqlite3).
+
+    Only the wanted topics' records are read. Indexed mcap files and sqlite3 files are read without one
+    Python object per message (see :func:`decode_imu`); ``generic`` forces rosbags' per-message reader and
+    deserialiser (the reference path the benchmark compares with).
 
     Raises:
         BagError: the bag cannot be opened or read, or a requested topic has another type.
@@ -149,8 +380,6 @@ def read_bag(path: str | Path, imu_topics: Iterable[str], event_topic: str | Non
     bag = Path(path)
     wanted = list(imu_topics)
     store = typestore()
-    raws: dict[str, list[bytes]] = {t: [] for t in wanted}
-    receive: dict[str, list[int]] = {t: [] for t in wanted}
     events: list[dict[str, Any]] = []
     if not bag.exists():
         raise BagError(f"{bag}: no such bag")
@@ -160,31 +389,38 @@ def read_bag(path: str | Path, imu_topics: Iterable[str], event_topic: str | Non
             for topic in wanted:
                 if topic in topics and topics[topic] != IMU_TYPE:
                     raise BagError(f"{bag}: topic {topic} holds {topics[topic]}, expected {IMU_TYPE}")
-            conns = [c for c in reader.connections if c.topic in raws
-                     or (c.topic == event_topic and c.msgtype == STRING_TYPE)]
-            for conn, ts, raw in reader.messages(connections=conns):
-                if conn.topic in raws:
-                    raws[conn.topic].append(bytes(raw))
-                    receive[conn.topic].append(ts)
-                else:
-                    message: Any = store.deserialize_cdr(raw, STRING_TYPE)
-                    text = message.data
-                    try:
-                        events.append(json.loads(text))
-                    except json.JSONDecodeError:
-                        continue
+            selected = {t for t in wanted if t in topics}
+            if event_topic is not None and topics.get(event_topic) == STRING_TYPE:
+                selected.add(event_topic)
+            records = None if generic else _fast_records(reader, selected)
+            if records is None:
+                records = _generic_records(reader, selected)
     except BagError:
         raise
     except Exception as exc:  # rosbags raises many kinds for corrupt or truncated storage
         raise BagError(f"{bag}: cannot read bag ({type(exc).__name__}: {exc})") from None
+    if event_topic in records and event_topic not in wanted:
+        ev = records[event_topic]
+        for i in range(len(ev)):
+            try:
+                message: Any = store.deserialize_cdr(ev.blob(i), STRING_TYPE)
+                events.append(json.loads(message.data))
+            except Exception:  # a malformed event is skipped, as a missing one would be
+                continue
     imu = {}
+    empty = RawRecords.concatenate([])
     for topic in wanted:
         try:
-            series = decode_imu_records(raws[topic], topic, store)
+            if generic:
+                recs = records.get(topic, empty)
+                stamps, acc = _imu_generic(recs.blobs(), store)
+                first: Any = store.deserialize_cdr(recs.blob(0), IMU_TYPE) if len(recs) else None
+                imu[topic] = ImuSeries(topic, str(first.header.frame_id) if first is not None else "", stamps,
+                                       acc, recs.log_ns)
+            else:
+                imu[topic] = decode_imu(records.get(topic, empty), topic, store)
         except Exception as exc:
             raise BagError(f"{bag}: cannot decode {topic} ({type(exc).__name__}: {exc})") from None
-        imu[topic] = ImuSeries(series.topic, series.frame_id, series.stamps_s, series.linear_acceleration,
-                               np.asarray(receive[topic], np.int64))
     return BagContents(path=bag, imu=imu, events=events, topics=topics)
 
 
@@ -209,9 +445,12 @@ class BagWriter:
             raise BagError(f"cannot create bag {self.path}: {exc}") from None
         self._connections: dict[str, Connection] = {}
 
-    def connection(self, topic: str, msgtype: str) -> Connection:
+    def connection(self, topic: str, msgtype: str, offered_qos: Sequence[Qos] = ()) -> Connection:
+        """The topic's connection, added on first use (``offered_qos``: the publishers' QoS profiles, stored
+        in the metadata so that ``ros2 bag play`` republishes with them)."""
         if topic not in self._connections:
-            self._connections[topic] = self._writer.add_connection(topic, msgtype, typestore=self.store)
+            self._connections[topic] = self._writer.add_connection(topic, msgtype, typestore=self.store,
+                                                                   offered_qos_profiles=offered_qos)
         return self._connections[topic]
 
     def write_raw(self, topic: str, msgtype: str, stamp_ns: int, data: bytes | memoryview) -> None:

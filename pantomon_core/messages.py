@@ -16,7 +16,7 @@ import jsonschema
 
 from pantomon_core.errors import MessageError
 
-SCHEMA_NAMES = ("test_event", "phase", "verdict")
+SCHEMA_NAMES = ("test_event", "phase", "verdict", "baseline")
 
 
 def schema_dir() -> Path:

@@ -40,6 +40,7 @@ MIN_TAIL_S = 1.0
 MIN_HOLD_S = 0.2
 SETTLE_RELATIVE = 3e-4
 SETTLE_MARGIN_S = 4.0
+NEARLY_AT_REST_RELATIVE = 0.05
 
 
 def frame_labels(n: int) -> list[str]:
@@ -107,6 +108,8 @@ class Reconstruction:
         settle_s: when the response had died out, s from the release.
         noise_std_mps2: per-sample noise measured at rest per DOF (frame, head), m/s^2.
         rate_hz: sample rate, Hz.
+        settled: False when the recording ends still moving a little (< 5 % of the peak): the last
+            second was taken as the rest.
     """
 
     frame: DofTrajectory
@@ -118,6 +121,7 @@ class Reconstruction:
     settle_s: float
     noise_std_mps2: tuple[float, float]
     rate_hz: float
+    settled: bool = True
 
     @property
     def initial_displacement_m(self) -> tuple[float, float]:
@@ -164,23 +168,31 @@ def detect_release(a_frame: FloatArray, rate_hz: float, noise_std: float) -> tup
     ``(index, fractional_index)``; index 0 when the recording starts at the release.
     """
     n = a_frame.shape[0]
-    tail_level = float(np.median(a_frame[-max(3, n // 10):]))
-    dev = np.abs(a_frame - tail_level)
+    # found on the low-passed reading (zero phase: a step still crosses half-way at its instant)
+    smooth = _lowpass(a_frame, rate_hz) if n > 64 else a_frame
+    noise_lp = noise_std * np.sqrt(min(1.0, 2 * min(LOWPASS_HZ, 0.4 * rate_hz) / rate_hz))
+    tail_level = float(np.median(smooth[-max(3, n // 10):]))
+    dev = np.abs(smooth - tail_level)
     peak = float(np.max(dev))
-    if peak <= max(20.0 * noise_std, 1e-6):
+    if peak <= max(10.0 * noise_lp, 1e-6):
         raise AnalysisError("no release found: the frame accelerometer never leaves its rest level")
     big = int(np.nonzero(dev > 0.5 * peak)[0][0])
     before = int(0.05 * rate_hz)
-    hold_window = a_frame[max(0, big - int(0.3 * rate_hz)): max(0, big - before)]
+    hold_window = smooth[max(0, big - int(0.3 * rate_hz)): max(0, big - before)]
     if hold_window.shape[0] < max(3, int(0.05 * rate_hz)):
         return 0, 0.0  # no quiet stretch before the step: the recording starts at the release
-    hold_level = float(np.median(hold_window))
-    jump = float(a_frame[min(n - 1, big + max(4, int(0.01 * rate_hz)))] - hold_level)
+    # refine on the raw reading: the low-pass rounds the step's corner, the raw samples do not
+    raw_hold = a_frame[max(0, big - int(0.3 * rate_hz)): max(0, big - before)]
+    hold_level = float(np.median(raw_hold))
+    after = a_frame[min(n - 1, big + 2): min(n, big + 2 + max(3, int(0.005 * rate_hz)))]
+    jump = float(np.median(after) - hold_level)
     half = hold_level + 0.5 * jump
-    k = big
-    while k > 0 and (a_frame[k - 1] - half) * np.sign(jump) > 0:
-        k -= 1
-    if k == 0:
+    lo = max(1, big - int(0.03 * rate_hz))
+    above = np.nonzero((a_frame[lo: big + int(0.03 * rate_hz)] - half) * np.sign(jump) > 0)[0]
+    if above.size == 0:
+        return 0, 0.0
+    k = lo + int(above[0])
+    if k <= 0:
         return 0, 0.0
     a0 = a_frame[k - 1] - half
     a1 = a_frame[k] - half
@@ -201,6 +213,18 @@ def _settle_index(signals: list[FloatArray], rate_hz: float, noise: list[float])
         if outside.size:
             last = max(last, int(outside[-1]))
     return last
+
+
+def _nearly_at_rest(signals: list[FloatArray], rate_hz: float) -> bool:
+    """True when the last second of every DOF moves by less than NEARLY_AT_REST_RELATIVE (5 %) of its peak."""
+    last = round(MIN_TAIL_S * rate_hz)
+    for a in signals:
+        smooth = _lowpass(a, rate_hz)
+        level = float(np.median(smooth[-last:]))
+        dev = np.abs(smooth - level)
+        if float(np.max(dev[-last:])) > NEARLY_AT_REST_RELATIVE * float(np.max(dev)):
+            return False
+    return True
 
 
 def _quiet_start(signals: list[FloatArray], rate_hz: float, noise: list[float]) -> int:
@@ -262,7 +286,15 @@ def reconstruct(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: Floa
     settle_rel = _settle_index([af[idx:], ah[idx:]], rate, list(noise))
     settle_idx = idx + settle_rel
     tail_start = settle_idx + 1
-    if (n - tail_start) / rate < MIN_TAIL_S:
+    settled = True
+    tail_needed = round(MIN_TAIL_S * rate)
+    if n - tail_start < tail_needed and _nearly_at_rest([af[idx:], ah[idx:]], rate):
+        # still moving a little at the end (a long decay, or a pan head oscillating on a stuck frame):
+        # take the last second as the rest, and say so
+        settled = False
+        settle_idx = n - 1 - tail_needed
+        tail_start = settle_idx + 1
+    if n - tail_start < tail_needed:
         raise AnalysisError(
             f"the response never settles: less than {MIN_TAIL_S:g} s at rest at the end of the recording "
             f"(still moving {(settle_idx - idx) / rate:.1f} s after the release); record longer")
@@ -311,7 +343,7 @@ def reconstruct(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: Floa
         frame=trajectories[0], head=trajectories[1], release_index=idx, release_time_s=t_release - t[0],
         release_detected=detected, hold_s=(hold_n - hold_start) / rate if has_hold else 0.0,
         settle_s=(settle_idx - idx) / rate,
-        noise_std_mps2=noise, rate_hz=rate,
+        noise_std_mps2=noise, rate_hz=rate, settled=settled,
     )
 
 

@@ -96,12 +96,12 @@ def test_labels() -> None:
         (lambda t, f, h: (np.r_[t[:500], t[501:]], np.r_[f[:500], f[501:]], np.r_[h[:500], h[501:]]), "gap"),
         (lambda t, f, h: (np.r_[t[:500], t[499:]], np.r_[f[:500], f[499:]], np.r_[h[:500], h[499:]]), "increasing"),
         (lambda t, f, h: (t, np.full_like(f, 9.80665), np.full_like(h, 9.80665)), "no release"),
-        (lambda t, f, h: (t[:6000], f[:6000], h[:6000]), "settle"),
+        (lambda t, f, h: (t[:6000], f[:6000], h[:6000]), "settle"),  # 5 s of a 90 % leak
     ],
     ids=["nan", "short", "gap", "duplicate", "no-release", "never-settles"],
 )
 def test_bad_data_refused_with_reason(mutate, message: str) -> None:  # type: ignore[no-untyped-def]
-    r = _recording(1.0, duration_s=20.0)
+    r = _recording(1.0, ("dashpot_leak=0.9",), duration_s=20.0)
     t, f, h = mutate(r.t_s, r.frame_specific_force[:, 2].copy(), r.head_specific_force[:, 2].copy())
     with pytest.raises(AnalysisError, match=message):
         reconstruct(t, f, h)

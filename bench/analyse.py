@@ -1,0 +1,101 @@
+"""Benchmark: judging a recorded release test end to end, fast bag reading against rosbags' generic path.
+
+Writes the paper's test (20 mm preload, 2 s hold, 90 % dashpot leak) as a 75 s, 1 kHz two-topic bag
+(150 000 ``sensor_msgs/Imu`` messages, plus shaker commands and test events) in mcap (zstd) and sqlite3,
+and times, in this process, best of ``--repeat`` runs (the machine's other load only ever adds time):
+
+- ``analyse_bag`` as ``pantomon analyse`` runs it: ``read_bag`` decodes the fixed-layout Imu records
+  straight into numpy arrays (``pantomon_core.bagio``), then the analysis;
+- the same analysis on the bag read through rosbags' reader and ``typestore.deserialize_cdr`` per message
+  (``read_bag(..., generic=True)``), the generic-deserialiser path;
+- reading alone, both ways, so the analysis' own share shows;
+
+and prints the times, the ratio generic / fast, and whether the target holds (issue 6: a 75 s, 1 kHz bag
+judged in at most 0.5 s). ``--cli`` also times ``pantomon analyse BAG`` as a fresh process (Python start-up
+and imports included).
+
+Usage: ``.venv/bin/python bench/analyse.py [--repeat 3] [--storage mcap sqlite3] [--cli]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+from unittest import mock
+
+from pantomon_core import bag_analysis
+from pantomon_core.bagio import read_bag
+from pantomon_core.faults import Fault, apply_faults
+from pantomon_core.params import PantographParams
+from pantomon_core.recording_bag import write_recording
+from pantomon_core.shaker import Release
+from pantomon_core.simulation import SimulationConfig, simulate_test
+from pantomon_core.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
+
+TARGET_S = 0.5
+DURATION_S = 75.0
+RATE_HZ = 1000.0
+IMU_TOPICS = (FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC)
+
+
+def _best(fn: Callable[[], Any], repeat: int) -> tuple[float, Any]:
+    best = float("inf")
+    out: Any = None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def _generic_read(path: Any, imu_topics: Any, event_topic: Any = "/pantomon/test_events") -> Any:
+    return read_bag(path, imu_topics, event_topic, generic=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--repeat", type=int, default=3, help="runs per measurement; the best counts (default 3)")
+    parser.add_argument("--storage", nargs="+", choices=("mcap", "sqlite3"), default=["mcap", "sqlite3"])
+    parser.add_argument("--cli", action="store_true", help="also time `pantomon analyse BAG` as a new process")
+    args = parser.parse_args(argv)
+
+    plant = apply_faults(PantographParams(), [Fault.parse("dashpot_leak=0.9")])
+    recording = simulate_test(plant, Release(0.02, 2.0), SimulationConfig(rate_hz=RATE_HZ, duration_s=DURATION_S))
+    n_msgs = 2 * recording.t_s.shape[0]
+    print(f"bag: {DURATION_S:g} s at {RATE_HZ:g} Hz, 2 Imu topics ({n_msgs} messages), paper's 90 % dashpot leak; "
+          f"best of {args.repeat}")
+    print(f"{'storage':>8} {'size MB':>8} {'read fast s':>11} {'read generic s':>14} {'judged fast s':>13} "
+          f"{'judged generic s':>16} {'ratio':>6} {'us/msg generic':>14}  verdict")
+    ok = True
+    with tempfile.TemporaryDirectory() as tmp:
+        for storage in args.storage:
+            bag = write_recording(recording, Path(tmp) / f"bag_{storage}", storage=storage)
+            size = sum(p.stat().st_size for p in bag.iterdir()) / 1e6
+            read_fast, _ = _best(lambda b=bag: read_bag(b, IMU_TOPICS), args.repeat)
+            read_generic, _ = _best(lambda b=bag: read_bag(b, IMU_TOPICS, generic=True), args.repeat)
+            fast, result = _best(lambda b=bag: bag_analysis.analyse_bag(b), args.repeat)
+            with mock.patch.object(bag_analysis, "read_bag", _generic_read):
+                generic, result_g = _best(lambda b=bag: bag_analysis.analyse_bag(b), args.repeat)
+            assert result_g.verdict == result.verdict and result_g.reason == result.reason
+            ok = ok and fast <= TARGET_S
+            print(f"{storage:>8} {size:8.1f} {read_fast:11.3f} {read_generic:14.3f} {fast:13.3f} {generic:16.3f} "
+                  f"{generic / fast:6.1f} {1e6 * read_generic / n_msgs:14.1f}  {result.verdict}")
+            if args.cli:
+                t0 = time.perf_counter()
+                subprocess.run([sys.executable, "-m", "pantomon_ros.cli", "analyse", str(bag)], check=True,
+                               capture_output=True)
+                print(f"{'':>8} `pantomon analyse` as a new process: {time.perf_counter() - t0:.3f} s wall "
+                      "(start-up and imports included)")
+    print(f"analysis alone (judged fast - read fast) is the rest; target: judged in <= {TARGET_S:g} s: "
+          f"{'met' if ok else 'NOT met'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

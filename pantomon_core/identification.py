@@ -1,0 +1,188 @@
+"""Identification of the model's parameters from a release test's accelerations.
+
+The free response from rest at ``(x_p0, x_s0)`` is, with the state matrix ``A = V diag(lambda) V^-1``,
+``a(t) = Re[(A V)_acc diag(exp(lambda t)) V^-1 z0]``. It is fitted (``scipy.optimize.least_squares``) to
+both DOFs' gravity-free accelerations, low-passed at 40 Hz (zero phase) and decimated to 100 Hz, where the
+pantograph's content (< 10 Hz) is intact and the samples' noise is nearly independent. Unknowns: ``c_p,
+k_p, k_s, m_s`` (``m_p`` fixed: with it the four are identifiable from a free response), the initial
+displacements and a residual bias per DOF. The parameter covariance is ``sigma^2 (J^T J)^-1`` with the
+noise ``sigma`` measured at rest; the fit ratio (residual RMS over that noise) tells whether the linear
+model explains the response at all (friction and free play leave a structured residual).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from scipy.optimize import least_squares
+from scipy.signal import butter, sosfiltfilt
+
+from pantomon_core.errors import AnalysisError
+from pantomon_core.model import state_matrix
+from pantomon_core.params import PantographParams
+from pantomon_core.reconstruction import Reconstruction
+
+FloatArray = npt.NDArray[np.float64]
+
+FITTED = ("c_p", "k_p", "k_s", "m_s")
+FIT_RATE_HZ = 100.0
+FIT_LOWPASS_HZ = 40.0
+SKIP_AFTER_RELEASE_S = 0.02
+"""The anti-alias filter smears the release step over a few milliseconds: left out of the fit."""
+NOISE_FLOOR_RELATIVE = 1e-3
+"""Noise floor relative to the peak acceleration (a noise-free simulation still has round-off)."""
+
+
+@dataclass(frozen=True)
+class FitData:
+    """Decimated accelerations of both DOFs from the release: ``t_s`` (n,), ``accel_mps2`` (n, 2),
+    and the per-DOF noise standard deviation of these samples, m/s^2."""
+
+    t_s: FloatArray
+    accel_mps2: FloatArray
+    noise_std_mps2: FloatArray
+
+
+@dataclass(frozen=True)
+class Identification:
+    """The fitted parameters with their statistical uncertainty.
+
+    Attributes:
+        params: the identified parameter set (m_p and c_s as given).
+        relative_std: 1-sigma relative uncertainty of c_p, k_p, k_s, m_s (noise alone), shape (4,).
+        relative_cov: their covariance, relative, shape (4, 4).
+        initial_displacement_m: fitted (x_p0, x_s0).
+        fit_ratio: RMS of the normalised residual (1 when the model explains the data down to the noise).
+        window_s: the length of response fitted, s from the release.
+        samples: number of fitted samples per DOF.
+    """
+
+    params: PantographParams
+    relative_std: FloatArray
+    relative_cov: FloatArray
+    initial_displacement_m: tuple[float, float]
+    fit_ratio: float
+    window_s: float
+    samples: int
+
+    def relative_values(self, reference: dict[str, float]) -> FloatArray:
+        return np.array([getattr(self.params, k) / reference[k] for k in FITTED])
+
+
+CONTINUATION_S = 5.0
+RETRY_FIT_RATIO = 1.2
+RESTARTS = ((0.1, 1.0, 1.0, 1.0), (0.3, 1.0, 1.0, 1.0), (1.0, 0.5, 1.0, 1.0), (1.0, 1.0, 0.5, 1.0),
+            (1.0, 1.0, 1.0, 0.7), (1.0, 1.0, 1.0, 1.4))
+"""Relative (c_p, k_p, k_s, m_s) starting points tried when the first fit leaves a large residual."""
+
+
+def _ratio(fit: Any) -> float:
+    dof = max(1, fit.fun.size - fit.x.size)
+    return float(np.sqrt(np.sum(fit.fun ** 2) / dof))
+
+
+def fit_data(rec: Reconstruction) -> FitData:
+    """The accelerations the fit uses, from a reconstruction (gravity and bias already removed)."""
+    rate = rec.rate_hz
+    step = max(1, round(rate / FIT_RATE_HZ))
+    cutoff = min(FIT_LOWPASS_HZ, 0.4 * rate / step * 2.0, 0.45 * rate)
+    sos = butter(4, cutoff, fs=rate, output="sos")
+    raw = np.column_stack([rec.frame.a_mps2, rec.head.a_mps2])
+    if raw.shape[0] < 64:
+        raise AnalysisError("too little response to identify the parameters")
+    filtered = sosfiltfilt(sos, raw, axis=0, padtype="even")
+    skip = int(np.ceil(SKIP_AFTER_RELEASE_S * rate))
+    t = rec.frame.t_s[skip::step]
+    y = filtered[skip::step]
+    # noise of the filtered samples: white input noise sigma through the low-pass
+    sigma_raw = np.asarray(rec.noise_std_mps2)
+    sigma = sigma_raw * np.sqrt(min(1.0, 2.0 * cutoff / rate))
+    floor = NOISE_FLOOR_RELATIVE * np.max(np.abs(y), axis=0)
+    return FitData(t, y, np.maximum(sigma, np.maximum(floor, 1e-12)))
+
+
+def free_response_accel(params: PantographParams, x0: tuple[float, float], t_s: FloatArray) -> FloatArray:
+    """Accelerations (n, 2) of the free response from rest at ``x0`` (m), at times ``t_s`` (s)."""
+    a = state_matrix(params)
+    lam, vec = np.linalg.eig(a)
+    z0 = np.array([x0[0], x0[1], 0.0, 0.0])
+    coef = np.linalg.solve(vec, z0)
+    out = (a @ vec)[2:]  # (2, 4)
+    e = np.exp(np.outer(t_s, lam)) * coef  # (n, 4)
+    return np.real(e @ out.T)
+
+
+def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, float],
+             t_max_s: float | None = None, start: FloatArray | None = None) -> Identification:
+    """Fit c_p, k_p, k_s, m_s, the initial displacements and a bias per DOF to the accelerations.
+
+    Args:
+        data: from :func:`fit_data`.
+        guess: the starting parameters (the healthy model); m_p and c_s are kept.
+        x0_guess: starting initial displacements (the reconstruction's), m.
+        t_max_s: fit only the response up to this time from the release (early verdicts).
+        start: a previous solution vector to start from (warm start), as returned in ``_theta``.
+    """
+    use = data.t_s <= (t_max_s if t_max_s is not None else np.inf)
+    t = data.t_s[use]
+    y = data.accel_mps2[use]
+    if t.shape[0] < 20:
+        raise AnalysisError("too little response to identify the parameters")
+    w = 1.0 / data.noise_std_mps2
+    ref = np.array([getattr(guess, k) for k in FITTED])
+    x_scale = max(abs(x0_guess[0]), abs(x0_guess[1]), 1e-4)
+
+    def unpack(theta: FloatArray) -> tuple[PantographParams, tuple[float, float], FloatArray]:
+        values = ref * np.exp(theta[:4])
+        p = guess.replace(**{k: float(v) for k, v in zip(FITTED, values, strict=True)})
+        return p, (float(theta[4] * x_scale), float(theta[5] * x_scale)), theta[6:8] * data.noise_std_mps2
+
+    def residual(theta: FloatArray) -> FloatArray:
+        try:
+            p, x0, bias = unpack(theta)
+        except ValueError:
+            return np.full(y.size, 1e6)
+        with np.errstate(over="ignore", invalid="ignore"):
+            model = free_response_accel(p, x0, t) + bias
+            r = ((model - y) * w).ravel()
+        return np.asarray(np.where(np.isfinite(r), r, 1e6))
+
+    def solve(theta_start: FloatArray, mask: npt.NDArray[np.bool_] | None = None) -> Any:
+        if mask is None:
+            return least_squares(residual, theta_start, method="trf", x_scale="jac", max_nfev=200)
+        n_mask = int(np.count_nonzero(mask))
+
+        def part(theta: FloatArray) -> FloatArray:
+            return residual(theta).reshape(-1, 2)[:n_mask].ravel()
+
+        return least_squares(part, theta_start, method="trf", x_scale="jac", max_nfev=200)
+
+    theta0 = start if start is not None else np.array(
+        [0.0, 0.0, 0.0, 0.0, x0_guess[0] / x_scale, x0_guess[1] / x_scale, 0.0, 0.0])
+    if start is None and t[-1] > 2 * CONTINUATION_S:
+        # a long, lightly damped response has local minima a phase away: fit the first seconds first
+        theta0 = solve(theta0, t <= CONTINUATION_S).x
+    fit = solve(theta0)
+    if _ratio(fit) > RETRY_FIT_RATIO and start is None:
+        # before calling the response nonlinear, make sure no other start explains it linearly
+        for factors in RESTARTS:
+            trial = np.array([*np.log(factors), x0_guess[0] / x_scale, x0_guess[1] / x_scale, 0.0, 0.0])
+            trial = solve(solve(trial, t <= CONTINUATION_S).x)
+            if trial.cost < fit.cost:
+                fit = trial
+    p, x0, _ = unpack(fit.x)
+    j = fit.jac
+    ratio = _ratio(fit)
+    try:
+        cov = np.linalg.inv(j.T @ j)
+    except np.linalg.LinAlgError:
+        cov = np.full((fit.x.size, fit.x.size), np.inf)
+    # log-parameters: their covariance is the relative covariance of the parameters
+    rel_cov = cov[:4, :4]
+    rel_std = np.sqrt(np.clip(np.diag(rel_cov), 0.0, None))
+    ident = Identification(p, rel_std, rel_cov, x0, ratio, float(t[-1]), int(t.shape[0]))
+    object.__setattr__(ident, "_theta", fit.x)
+    return ident

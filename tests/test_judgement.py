@@ -1,0 +1,177 @@
+"""Identification, baselines and verdicts (issue 4)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pantomon_core.accelerometer import AccelerometerModel
+from pantomon_core.analysis import analyse_signals
+from pantomon_core.baseline import Baseline, load_baseline, model_baseline
+from pantomon_core.errors import BaselineError
+from pantomon_core.faults import Fault, apply_faults
+from pantomon_core.identification import FITTED
+from pantomon_core.judgement import FAULTY_SEVERITY, detection_threshold
+from pantomon_core.params import PantographParams
+from pantomon_core.shaker import Release
+from pantomon_core.simulation import SimulationConfig, simulate_test
+from pantomon_ros.cli import main
+
+NOISE = 0.02  # m/s^2 per sample, the issue's test condition
+
+
+def _signals(params: PantographParams, faults: list[Fault], seed: int, rate: float = 1000.0,
+             duration: float = 30.0, noise: float = NOISE):
+    sensor = AccelerometerModel.with_noise_std(noise, rate)
+    r = simulate_test(apply_faults(params, faults), Release(hold_s=1.0),
+                      SimulationConfig(rate_hz=rate, duration_s=duration, seed=seed, frame_sensor=sensor,
+                                       head_sensor=sensor))
+    return r.t_s, r.frame_specific_force[:, 2], r.head_specific_force[:, 2]
+
+
+def test_false_alarm_rate_close_to_the_stated_one() -> None:
+    """Healthy units differing by 2 % from nominal, noisy tests: the false alarms are as stated."""
+    stated = 0.10  # large enough to be measured with 120 tests
+    baseline = model_baseline(unit_spread=0.02, false_alarm_rate=stated)
+    rng = np.random.default_rng(7)
+    nominal = PantographParams()
+    n = 120
+    alarms = 0
+    for seed in range(n):
+        unit = nominal.replace(**{k: getattr(nominal, k) * (1 + 0.02 * rng.standard_normal()) for k in FITTED})
+        t, f, h = _signals(unit, [], seed, rate=250.0, duration=20.0)
+        result = analyse_signals(t, f, h, baseline=baseline, early=False)
+        assert result.verdict in ("HEALTHY", "DEGRADED", "FAULTY")
+        alarms += result.verdict != "HEALTHY"
+    # binomial(120, 0.10): mean 12, sd 3.3; the Sidak threshold is at most the stated rate
+    assert 2 <= alarms <= 22, alarms
+
+
+@pytest.mark.parametrize(("kind", "severity"), [("dashpot_leak", 0.3), ("principal_spring_loss", 0.3),
+                                                ("head_spring_loss", 0.5), ("head_mass_change", -0.3),
+                                                ("dashpot_leak", 0.9)])
+def test_each_fault_kind_identified_with_severity_inside_its_uncertainty(kind: str, severity: float) -> None:
+    t, f, h = _signals(PantographParams(), [Fault.parse(f"{kind}={severity}")], seed=11, duration=40.0)
+    result = analyse_signals(t, f, h)
+    assert result.verdict == "FAULTY"
+    assert result.fault is not None and result.fault.type == kind
+    assert result.fault.severity is not None and result.fault.uncertainty is not None
+    assert abs(result.fault.severity - severity) <= result.fault.uncertainty
+    # the uncertainty is the healthy spread (2 %) and the noise, at 95 %: a few percent, not tens
+    assert 0.03 < result.fault.uncertainty < 0.08
+
+
+def test_small_fault_is_degraded_and_healthy_is_healthy() -> None:
+    t, f, h = _signals(PantographParams(), [Fault.parse("dashpot_leak=0.12")], seed=5)
+    small = analyse_signals(t, f, h)
+    assert small.verdict == "DEGRADED" and small.fault is not None and small.fault.type == "dashpot_leak"
+    assert small.fault.severity is not None and small.fault.severity < FAULTY_SEVERITY
+    t, f, h = _signals(PantographParams(), [], seed=5)
+    assert analyse_signals(t, f, h).verdict == "HEALTHY"
+
+
+def test_friction_reported_as_nonlinear_not_forced_into_a_linear_type() -> None:
+    t, f, h = _signals(PantographParams(), [Fault.parse("hinge_friction=0.1")], seed=2, duration=40.0)
+    result = analyse_signals(t, f, h)
+    assert result.verdict == "FAULTY"
+    assert result.fault is not None and result.fault.type == "nonlinear"
+    assert result.identification is not None and result.identification.fit_ratio > 1.3
+
+
+def test_half_leak_decided_within_five_seconds() -> None:
+    t, f, h = _signals(PantographParams(), [Fault.parse("dashpot_leak=0.5")], seed=4, duration=40.0)
+    result = analyse_signals(t, f, h)
+    assert result.verdict == "FAULTY" and result.decided_after_s is not None
+    assert result.decided_after_s <= 5.0
+
+
+def test_cramer_rao_level_uncertainty_on_c_p() -> None:
+    """At 0.02 m/s^2, 1 kHz, 20 mm: the bound on c_p is about 0.54 %; the fit's 1-sigma is near it."""
+    t, f, h = _signals(PantographParams(), [], seed=1, duration=40.0)
+    result = analyse_signals(t, f, h, early=False)
+    assert result.identification is not None
+    assert 0.004 < result.identification.relative_std[0] < 0.008
+
+
+def test_threshold_from_spread_and_rate() -> None:
+    b1 = model_baseline(false_alarm_rate=0.01)
+    b2 = model_baseline(false_alarm_rate=0.05)
+    assert detection_threshold(b1) == pytest.approx(3.0233, abs=1e-3)  # Phi^-1(1 - 0.01 / 8)
+    assert detection_threshold(b2) < detection_threshold(b1)
+
+
+def _baseline_from_bags(tmp_path: Path) -> Path:
+    bags = []
+    for seed in range(4):
+        bag = tmp_path / f"healthy{seed}"
+        assert main(["simulate", "--out", str(bag), "--duration", "20", "--rate", "250", "--noise", "0.01",
+                     "--seed", str(seed)]) == 0
+        bags.append(str(bag))
+    out = tmp_path / "baseline.json"
+    assert main(["baseline", *bags, "--out", str(out)]) == 0
+    return out
+
+
+def test_baseline_from_recordings_round_trip_and_provenance(tmp_path: Path) -> None:
+    path = _baseline_from_bags(tmp_path)
+    b = load_baseline(path)
+    assert b.kind == "recordings" and b.n_recordings == 4
+    assert b.rate_hz == pytest.approx(250.0, rel=1e-3)
+    assert len(b.provenance["bags"]) == 4 and b.provenance["software_version"] and b.provenance["created"]
+    for k in FITTED:
+        assert b.param_mean[k] == pytest.approx(getattr(PantographParams(), k), rel=0.03)
+        assert 0 < b.param_spread[k] < 0.05
+    # the threshold from 4 recordings is wider than the model's (Student t, 3 degrees of freedom)
+    assert detection_threshold(b) > detection_threshold(model_baseline())
+
+
+def test_baseline_mismatch_refused(tmp_path: Path) -> None:
+    b = load_baseline(_baseline_from_bags(tmp_path))
+    t, f, h = _signals(PantographParams(), [], seed=3, rate=1000.0, duration=20.0, noise=0.01)
+    with pytest.raises(BaselineError, match="250 Hz recordings; this one is at 1000"):
+        analyse_signals(t, f, h, baseline=b)
+    with pytest.raises(BaselineError, match="another parameter set"):
+        analyse_signals(t, f, h, params=PantographParams(c_p=60.0), baseline=b)
+    with pytest.raises(BaselineError, match="topics"):
+        b.check_fits(topics=("/a", "/b"))
+
+
+def test_missing_or_corrupt_baseline_refused(tmp_path: Path) -> None:
+    with pytest.raises(BaselineError, match="cannot read"):
+        load_baseline(tmp_path / "nope.json")
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    with pytest.raises(BaselineError, match="corrupt"):
+        load_baseline(bad)
+    data = model_baseline().as_dict()
+    data["param_spread"]["c_p"] = "wide"
+    bad.write_text(json.dumps(data))
+    with pytest.raises(BaselineError, match="corrupt"):
+        load_baseline(bad)
+    data = model_baseline().as_dict()
+    data["params"]["c_p"] = 60.0  # edited by hand: no longer matches its digest
+    bad.write_text(json.dumps(data))
+    with pytest.raises(BaselineError, match="digest"):
+        load_baseline(bad)
+
+
+def test_model_baseline_file(tmp_path: Path) -> None:
+    out = tmp_path / "model.json"
+    assert main(["baseline", "--from-model", "--unit-spread", "0.03", "--out", str(out)]) == 0
+    b = load_baseline(out)
+    assert isinstance(b, Baseline) and b.kind == "model" and b.param_spread["k_s"] == 0.03
+    assert main(["baseline", "--from-model", "--out", str(out)]) == 2  # exists: refused
+
+
+def test_verdict_json_fields() -> None:
+    t, f, h = _signals(PantographParams(), [Fault.parse("head_spring_loss=0.5")], seed=8, duration=20.0)
+    d = analyse_signals(t, f, h).as_dict()
+    assert d["verdict"] == "FAULTY"
+    assert set(d["fault"]) >= {"type", "severity", "uncertainty"}
+    assert d["fault"]["type"] == "head_spring_loss"
+    assert isinstance(d["decided_after_s"], float)
+    assert d["baseline"]["kind"] == "model" and d["baseline"]["false_alarm_rate"] == 0.01
+    assert set(d["identification"]["params"]) == set(FITTED)

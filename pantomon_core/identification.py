@@ -136,7 +136,7 @@ def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, floa
     x_scale = max(abs(x0_guess[0]), abs(x0_guess[1]), 1e-4)
 
     def unpack(theta: FloatArray) -> tuple[PantographParams, tuple[float, float], FloatArray]:
-        values = ref * np.exp(theta[:4])
+        values = ref * np.exp(np.clip(theta[:4], -6.0, 6.0))  # within a factor 400 of the guess
         p = guess.replace(**{k: float(v) for k, v in zip(FITTED, values, strict=True)})
         return p, (float(theta[4] * x_scale), float(theta[5] * x_scale)), theta[6:8] * data.noise_std_mps2
 

@@ -53,17 +53,26 @@ def validate(name: str, message: Any) -> None:
         raise MessageError(f"{name} message invalid at {where}: {e.message}")
 
 
+def _no_constants(token: str) -> Any:
+    raise MessageError(f"{token} is not a JSON number")
+
+
 def encode(name: str, message: dict[str, Any]) -> str:
-    """Validate and serialise a message to JSON text."""
+    """Validate and serialise a message to JSON text (NaN and infinities refused)."""
     validate(name, message)
-    return json.dumps(message, separators=(",", ":"), allow_nan=False)
+    try:
+        return json.dumps(message, separators=(",", ":"), allow_nan=False)
+    except (ValueError, TypeError) as exc:
+        raise MessageError(f"{name} message cannot be serialised: {exc}") from None
 
 
 def decode(name: str, text: str) -> dict[str, Any]:
     """Parse and validate JSON text; anything wrong raises :class:`MessageError`."""
     try:
-        message = json.loads(text)
-    except (json.JSONDecodeError, TypeError, RecursionError) as exc:
+        message = json.loads(text, parse_constant=_no_constants)
+    except MessageError as exc:
+        raise MessageError(f"{name} message is not valid JSON: {exc}") from None
+    except (json.JSONDecodeError, TypeError, RecursionError, ValueError) as exc:
         raise MessageError(f"{name} message is not JSON: {exc}") from None
     validate(name, message)
     if not isinstance(message, dict):

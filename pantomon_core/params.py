@@ -58,7 +58,11 @@ class PantographParams:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ParameterError(f"parameter {name} ({_FIELD_DOC[name]}) must be a number, got {value!r}")
-            if not math.isfinite(value):
+            try:
+                finite = math.isfinite(value)
+            except OverflowError:
+                finite = False
+            if not finite:
                 raise ParameterError(f"parameter {name} ({_FIELD_DOC[name]}) must be finite, got {value!r}")
             if name in _POSITIVE and value <= 0.0:
                 raise ParameterError(f"parameter {name} ({_FIELD_DOC[name]}) must be positive, got {value!r}")
@@ -105,9 +109,11 @@ def load_params(path: str | Path) -> PantographParams:
         text = file.read_text(encoding="utf-8")
     except OSError as exc:
         raise ParameterError(f"cannot read parameter file {file}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise ParameterError(f"parameter file {file} is not UTF-8 text") from None
     try:
         data = json.loads(text) if file.suffix.lower() == ".json" else yaml.safe_load(text)
-    except (json.JSONDecodeError, yaml.YAMLError) as exc:
+    except (json.JSONDecodeError, yaml.YAMLError, ValueError, RecursionError) as exc:
         kind = file.suffix[1:] or "YAML"
         raise ParameterError(f"parameter file {file} is not valid {kind}: {exc}") from None
     if data is None:

@@ -141,7 +141,9 @@ def sample_rate(t_s: FloatArray) -> float:
     if gaps:
         raise AnalysisError(f"{gaps} gap(s) in the samples (dropped messages); the largest is "
                             f"{float(np.max(dt)) / nominal:.1f} sample periods")
-    return 1.0 / nominal
+    # 9 significant digits: float stamps make 1/dt come out as 499.99999999999955 or 500.0000000000551,
+    # and sample counts derived from the rate must not flip with that
+    return float(f"{1.0 / nominal:.9g}")
 
 
 def robust_noise_std(a: FloatArray) -> float:

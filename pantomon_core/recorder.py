@@ -78,7 +78,7 @@ diagnostics."""
 STATUS_TOPICS = frozenset({TEST_EVENTS_TOPIC, PHASE_TOPIC, VERDICT_TOPIC, DIAGNOSTICS_TOPIC})
 """Topics whose messages alone do not open a test's bag (see the module docstring)."""
 
-DEFAULT_LINGER_S = 10.0
+DEFAULT_LINGER_S = 30.0
 _PENDING_LIMIT = 1000
 _SAFE_NAME = re.compile(r"[^A-Za-z0-9_.-]")
 
@@ -206,17 +206,20 @@ class Recorder:
             return
         if event is not None and event["test_id"] == seg.test_id and event.get("event") in ("end", "abort"):
             seg.ended_ns = stamp_ns
+        final = seg.ended_ns is not None and topic == VERDICT_TOPIC and self._is_final_verdict(data, seg.test_id)
         if seg.writer is None:
-            if topic in STATUS_TOPICS:
+            if seg.ended_ns is not None and topic not in STATUS_TOPICS:
+                self.dropped += 1  # data after the end of a test whose bag never opened (a replayed test)
+            elif topic in STATUS_TOPICS or seg.ended_ns is not None:
                 if len(seg.pending) < _PENDING_LIMIT:
                     seg.pending.append((topic, msgtype, stamp_ns, data))
                 else:
                     self.dropped += 1
-                return
-            self._open_segment(seg)
-        assert seg.writer is not None and seg.summary is not None
-        self._put(seg.writer, seg.summary, topic, msgtype, stamp_ns, data)
-        if seg.ended_ns is not None and topic == VERDICT_TOPIC and self._is_final_verdict(data, seg.test_id):
+            else:
+                self._open_segment(seg)
+        if seg.writer is not None and seg.summary is not None:
+            self._put(seg.writer, seg.summary, topic, msgtype, stamp_ns, data)
+        if final:
             self._end_segment()
 
     def _is_final_verdict(self, data: bytes, test_id: str) -> bool:

@@ -170,10 +170,7 @@ def _provenance(d: dict[str, Any]) -> str:
             ["healthy recordings", _e(base.get("n_recordings", 0))],
             ["stated false-alarm rate", _num(base.get("false_alarm_rate"), ".3g")]]
     for k, v in prov.items():
-        if isinstance(v, list):
-            value = "<br>".join(_e(x) for x in v)
-        else:
-            value = _e(v)
+        value = "<br>".join(_e(x) for x in v) if isinstance(v, list) else _e(v)
         rows.append([_e(k.replace("_", " ")), value])
     return _table(["", ""], rows, "kv")
 

@@ -11,8 +11,9 @@ Policy (the README's table "Bad input: what pantomon does" lists every case):
   (warning). The same stamp with different readings, or every sample on one stamp: refused.
 - The two accelerometers paired by stamp; a sample that has no partner is a dropped sample.
 - Dropped samples: gaps of at most :data:`MAX_FILLED_GAP_SAMPLES` consecutive missing samples, and at most
-  :data:`MAX_FILLED_FRACTION` of the recording, are filled by linear interpolation (warning: at 1 kHz
-  this is far below the analysis' accuracy); longer gaps are refused.
+  :data:`MAX_FILLED_FRACTION` of the recording, are filled by linear interpolation (warning: the motion
+  is below 10 Hz, and what enters the result is its integral); longer gaps, and any gap at the release
+  step (whose area is the velocity the frame gains), are refused.
 - Gravity (the median reading, the recording being mostly at rest) must be ``+9.81 m/s^2`` on the
   vertical axis (``+z``, REP 103): readings near 1 (g) or 1000 (milli-g) are refused naming the unit;
   another magnitude, no gravity at all (a gravity-compensated driver), gravity on another axis or sign
@@ -20,6 +21,7 @@ Policy (the README's table "Bad input: what pantomon does" lists every case):
 - Saturation: a flat top (at least 3 equal samples at the largest or smallest reading, away from rest,
   many more than a smooth quantised peak leaves in its top step) is refused: the sensor's range is too
   small.
+- A vertical reading constant over the whole recording (a dead sensor, or a range below gravity): refused.
 - Linear range: a release test's preload beyond :data:`LINEAR_RANGE_M` is refused: from the test event's
   excitation when recorded, from accelerations that imply it (before the reconstruction), and from the
   reconstructed initial displacement (after it, :func:`check_result`).
@@ -61,6 +63,8 @@ MAX_FILLED_GAP_SAMPLES = 3
 """Longest run of consecutive dropped samples that is filled by interpolation."""
 MAX_FILLED_FRACTION = 0.01
 """Largest fraction of dropped samples in a recording that is filled by interpolation."""
+RELEASE_GUARD_S = 0.05
+"""No gap is filled this close (s) to the release step."""
 MIN_SAMPLES = 3
 PAIR_FRACTION = 0.9
 """At least this fraction of the samples must be shared (by stamp) by the two accelerometers."""
@@ -175,10 +179,21 @@ def pair_by_stamp(frame_t: FloatArray, frame_xyz: FloatArray, head_t: FloatArray
     return frame_t[fi], frame_xyz[fi], head_xyz[hi], warnings
 
 
+def release_step_time(stamps: FloatArray, frame_vertical: FloatArray) -> float:
+    """Where the frame's acceleration step (the release) is, roughly: the first sample beyond half the largest
+    deviation from the level at the end (a 5-sample median filter keeps a glitch from counting)."""
+    n = frame_vertical.shape[0]
+    smooth = median_filter(frame_vertical, size=5, mode="nearest") if n >= 5 else frame_vertical
+    dev = np.abs(smooth - float(np.median(smooth[-max(3, n // 10):])))
+    return float(stamps[int(np.argmax(dev > 0.5 * float(np.max(dev))))])
+
+
 def fill_gaps(stamps: FloatArray, frame_xyz: FloatArray, head_xyz: FloatArray,
-              max_gap_samples: int = MAX_FILLED_GAP_SAMPLES, max_fraction: float = MAX_FILLED_FRACTION,
-              ) -> tuple[FloatArray, FloatArray, FloatArray, list[str]]:
-    """Fill short runs of dropped samples by linear interpolation; refuse long or many gaps.
+              frame_vertical: FloatArray | None = None, max_gap_samples: int = MAX_FILLED_GAP_SAMPLES,
+              max_fraction: float = MAX_FILLED_FRACTION) -> tuple[FloatArray, FloatArray, FloatArray, list[str]]:
+    """Fill short runs of dropped samples by linear interpolation; refuse long or many gaps, and any gap
+    within :data:`RELEASE_GUARD_S` of the release step (found in ``frame_vertical`` when given), whose area
+    (the velocity the frame gains) interpolation would change.
 
     ``stamps`` must be strictly increasing. Returns ``(stamps, frame_xyz, head_xyz, warnings)``.
     """
@@ -201,6 +216,15 @@ def fill_gaps(stamps: FloatArray, frame_xyz: FloatArray, head_xyz: FloatArray,
             f"largest, {float(dt[gap_at[worst]]):.3g} s ({int(missing[worst])} sample(s)), "
             f"{where:.3f} s into the recording. Up to {max_gap_samples} consecutive and "
             f"{100 * max_fraction:g} % of the samples are filled; check the sensor link and the recorder")
+    if frame_vertical is not None:
+        step = release_step_time(stamps, frame_vertical)
+        near = (stamps[gap_at + 1] >= step - RELEASE_GUARD_S) & (stamps[gap_at] <= step + RELEASE_GUARD_S)
+        if np.any(near):
+            k = int(gap_at[np.nonzero(near)[0][0]])
+            raise AnalysisError(
+                f"{int(missing[np.nonzero(near)[0][0]])} sample(s) dropped at the release "
+                f"({float(stamps[k] - stamps[0]):.3f} s into the recording): the frame's acceleration step cannot "
+                "be interpolated; repeat the test")
     new_t = [stamps]
     for k, m in zip(gap_at.tolist(), missing.tolist(), strict=True):
         new_t.append(stamps[k] + (stamps[k + 1] - stamps[k]) * np.arange(1, m + 1) / (m + 1))
@@ -221,7 +245,7 @@ def check_gravity(xyz: FloatArray, name: str, vertical_axis: str = "+z") -> list
     rest = np.median(xyz, axis=0)
     mag = float(np.linalg.norm(rest))
     g = STANDARD_GRAVITY_MPS2
-    shown = "(" + ", ".join(f"{v:.3g}" for v in rest) + ")"
+    shown = "(" + ", ".join(f"{v + 0.0:.3f}" for v in np.round(rest, 3)) + ")"
     if mag < 0.1:
         raise AnalysisError(
             f"{name}: reads {mag:.3g} at rest, with no gravity in it: expected the specific force, about +9.81 "
@@ -264,11 +288,13 @@ def check_saturation(v: FloatArray, name: str) -> None:
     """Refuse a channel flat-topped at its largest or smallest reading: the sensor saturated (its range is
     too small for the test).
 
-    A flat top is at least :data:`SATURATION_RUN` samples exactly at the extreme, away from the rest level,
-    and more than :data:`SATURATION_RATIO` times as many as in the next quantisation step below it (plus two, against the scatter of small counts). A smooth
-    peak read by a quantised sensor dwells at most about 2.4 times (parabolic peak; 5.3 for a quartic one)
-    as long in its top step as in the next; a clipped one dwells there as long as the signal is beyond the
-    range, and an unquantised signal repeats no value at all.
+    A flat top is at least :data:`SATURATION_RUN` samples exactly at the extreme (away from the rest level,
+    or at it when the signal goes only the other way: the range is below gravity), more than
+    :data:`SATURATION_RATIO` times as many as in the next quantisation step below it (plus two, against the
+    scatter of small counts). A smooth peak read by a quantised sensor dwells about as long in its top step
+    as in the next (at most 2.4 times for a parabolic peak); a clipped one dwells there as long as the signal
+    is beyond the range, and an unquantised signal repeats no value at all. A flat top shallower than about
+    3 steps (or the noise) is not told from a peak, and matters as little.
     """
     n = v.shape[0]
     if n < 2 * SATURATION_RUN:
@@ -294,6 +320,15 @@ def check_saturation(v: FloatArray, name: str) -> None:
                 "went beyond the sensor's range; use a larger range (or a smaller excitation)")
 
 
+def check_not_constant(v: FloatArray, name: str) -> None:
+    """Refuse a vertical reading that never changes (no real sensor is that quiet): no motion was recorded,
+    or the sensor is dead or saturated over the whole recording."""
+    if v.shape[0] >= 2 * SATURATION_RUN and float(np.min(v)) == float(np.max(v)):
+        raise AnalysisError(
+            f"{name}: reads a constant {float(v[0]):.4g} on the vertical axis over all {v.shape[0]} samples: no "
+            "motion was recorded, or the sensor is dead or saturated (its range below that reading)")
+
+
 def check_excitation_size(frame_vertical: FloatArray, params: PantographParams | None = None,
                           limit_m: float = LINEAR_RANGE_M) -> None:
     """Refuse accelerations of the frame that imply a preload far beyond the linear range.
@@ -315,6 +350,18 @@ def check_excitation_size(frame_vertical: FloatArray, params: PantographParams |
             "with a smaller preload")
 
 
+def _check_finite_numbers(obj: Any, where: str = "(root)") -> None:
+    """JSON has no NaN or infinity, but Python's parser accepts them (and the schemas' number type does)."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        raise MessageError(f"test_event message invalid at {where}: {obj!r} is not a JSON number")
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            _check_finite_numbers(v, str(k) if where == "(root)" else f"{where}/{k}")
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            _check_finite_numbers(v, f"{where}/{i}")
+
+
 def check_events(events: Iterable[Any], limit_m: float = LINEAR_RANGE_M) -> tuple[list[dict[str, Any]], list[str]]:
     """Keep the test events that conform to their schema (the others are ignored with a warning); refuse an
     aborted test, an excitation other than a release, and a preload beyond the linear range.
@@ -326,6 +373,7 @@ def check_events(events: Iterable[Any], limit_m: float = LINEAR_RANGE_M) -> tupl
     for e in events:
         try:
             messages.validate("test_event", e)
+            _check_finite_numbers(e)
         except MessageError as exc:
             invalid.append(str(exc))
             continue
@@ -357,9 +405,11 @@ def validate_recording(frame_stamps: npt.ArrayLike, frame_xyz: npt.ArrayLike, he
                        head_name: str = "head accelerometer") -> CleanRecording:
     """Every check on the two accelerometer topics, in order; the cleaned recording or AnalysisError.
 
-    Each topic: shapes, NaN/inf, order and duplicates; then the pairing by stamp, the gaps, gravity
-    (axis, units, tilt), saturation of the vertical readings and the size of the excitation.
+    Each topic: shapes, NaN/inf, order and duplicates; then the pairing by stamp, saturation (every axis),
+    gravity (axis, units, tilt), the gaps and the size of the excitation.
     """
+    if vertical_axis not in AXES:
+        raise AnalysisError(f"unknown vertical axis {vertical_axis!r}; use one of {', '.join(AXES)}")
     notes: list[str] = []
     series = []
     for stamps, xyz, name in ((frame_stamps, frame_xyz, frame_name), (head_stamps, head_xyz, head_name)):
@@ -370,14 +420,15 @@ def validate_recording(frame_stamps: npt.ArrayLike, frame_xyz: npt.ArrayLike, he
         series.append((t, a))
     t, f, h, w = pair_by_stamp(series[0][0], series[0][1], series[1][0], series[1][1])
     notes += w
-    t, f, h, w = fill_gaps(t, f, h)
+    for readings, name in ((f, frame_name), (h, head_name)):
+        for i, axis in enumerate("xyz"):  # first: a range below gravity would read as a wrong scale
+            check_saturation(readings[:, i], f"{name}, axis {axis}")
+        check_not_constant(vertical(readings, vertical_axis), name)
+        notes += check_gravity(readings, name, vertical_axis)
+    t, f, h, w = fill_gaps(t, f, h, vertical(f, vertical_axis))
     notes += w
-    notes += check_gravity(f, frame_name, vertical_axis)
-    notes += check_gravity(h, head_name, vertical_axis)
     fv = vertical(f, vertical_axis)
     hv = vertical(h, vertical_axis)
-    check_saturation(fv, frame_name)
-    check_saturation(hv, head_name)
     check_excitation_size(fv, params)
     return CleanRecording(t, f, h, fv, hv, tuple(notes))
 
@@ -413,11 +464,13 @@ __all__ = [
     "check_excitation_size",
     "check_finite",
     "check_gravity",
+    "check_not_constant",
     "check_result",
     "check_saturation",
     "fill_gaps",
     "order_stamps",
     "pair_by_stamp",
+    "release_step_time",
     "validate_recording",
     "validate_signals",
     "vertical",

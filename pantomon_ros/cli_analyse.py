@@ -198,6 +198,15 @@ def run_jobs(jobs: list[Job], workers: int) -> Iterator[dict[str, Any]]:
 
 
 def cmd_analyse(args: argparse.Namespace) -> int:
+    try:
+        return _analyse(args)
+    except BrokenPipeError:  # the reader went away (`| head`): stop quietly
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 2
+
+
+def _analyse(args: argparse.Namespace) -> int:
     params = load_params(args.params) if args.params else PantographParams()
     baseline = load_baseline_option(args.baseline)
     bags, arg_errors = expand_bags(args.bags)

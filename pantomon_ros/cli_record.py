@@ -60,13 +60,13 @@ def cmd_record(args: argparse.Namespace) -> int:
     recorder = Recorder(out, args.storage, split_per_test=args.split_per_test, linger_s=args.linger,
                         on_event=on_event)
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    context = rclpy.Context()
+    context = rclpy.Context()  # type: ignore[attr-defined]
     node = None
     executor = None
     try:
         rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
         node = rclpy.create_node("pantomon_record", context=context,
-                                 parameter_overrides=[Parameter("use_sim_time", Parameter.Type.BOOL,
+                                 parameter_overrides=[Parameter("use_sim_time", Parameter.Type.BOOL,  # type: ignore[no-untyped-call]
                                                                 bool(args.use_sim_time))])
         clock = node.get_clock()
         for spec in RECORDED_TOPICS:
@@ -102,6 +102,9 @@ def cmd_record(args: argparse.Namespace) -> int:
         rclpy.try_shutdown(context=context)  # type: ignore[attr-defined]
         for s, handler in previous.items():
             signal.signal(s, handler)
+    received = sum(recorder.received.values())
+    why = f"signal {signal.Signals(stop['signal']).name}" if stop["signal"] is not None else "--duration"
+    print(f"stopped ({why}): received {received} messages", flush=True)
     for bag in bags:
         per_topic = ", ".join(f"{t} {n}" for t, n in sorted(bag.counts.items())) or "no messages"
         print(f"wrote {bag.path}: {bag.total} messages ({per_topic})", flush=True)

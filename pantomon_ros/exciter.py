@@ -1,18 +1,22 @@
 """The exciter node: runs a shaker test.
 
 - ``~/start`` (std_srvs/Trigger): checks the configured excitation against the shaker limits with the core
-  (``pantomon_core.simulation.check_excitation``), refuses a test beyond them with the reason in the
-  response (never clips), else runs it: commands on ``/shaker_controller/commands``
+  (``pantomon_core.simulation.check_excitation``, and the approach's velocity), refuses a test beyond them with
+  the reason in the response (never clips), else runs it: commands on ``/shaker_controller/commands``
   (std_msgs/Float64MultiArray ``[mode, position, velocity, effort]``, a ros2_control
-  MultiInterfaceForwardCommandController's input) at ``command_rate_hz``, and the test events start,
-  release, end (JSON, ``msgs_json/test_event.schema.json``) on ``/pantomon/test_events``.
-- ``~/abort`` (std_srvs/Trigger): the shaker in its safe state (released) at once; an ``abort`` event.
-- watchdog: either accelerometer topic silent for ``watchdog_timeout_s`` (steady clock, so a stalled
-  ``/clock`` is caught too) during a test -> abort, with the reason in the event.
+  MultiInterfaceForwardCommandController's input, stamped with the instant each applies:
+  :mod:`pantomon_ros.commands`) on a grid of ``command_rate_hz``, sent ``command_lead_s`` ahead, and the test
+  events start, release, end (JSON, ``msgs_json/test_event.schema.json``) on ``/pantomon/test_events``.
+- ``~/abort`` (std_srvs/Trigger): the shaker in its safe state (released) at once (an unstamped command, which a
+  controller applies on receipt and which drops anything queued); an ``abort`` event.
+- watchdog: either accelerometer topic silent for ``watchdog_timeout_s`` (steady clock, so a stalled ``/clock``
+  is caught too) during a test -> abort, with the reason in the event.
 
-A release test starts from the frame at rest at equilibrium: the exciter first brings the frame to the
-preload along a smooth (raised-cosine) approach of ``excitation.approach_s`` seconds, then holds and
-releases as the core profile says. The approach is part of the test (between ``start`` and ``release``).
+A release test starts from the frame at rest at equilibrium: the exciter first brings the frame to the preload
+along a smooth approach of ``excitation.approach_s`` seconds (a smoothstep with five derivatives zero at both
+ends, so the undamped pan head is left at rest), holds it for ``excitation.hold_s`` and releases it at an exact
+instant, which the ``release`` event carries. The approach is part of the test (between ``start`` and
+``release``).
 """
 
 from __future__ import annotations
@@ -22,17 +26,17 @@ import math
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, KeyValue
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from std_srvs.srv import Trigger
 
@@ -48,18 +52,13 @@ from pantomon_core.shaker import (
     ShakerCommand,
     ShakerCoupling,
     ShakerLimits,
-    ShakerMode,
     make_excitation,
 )
 from pantomon_core.simulation import SimulationConfig, check_excitation
-from pantomon_core.topics import (
-    FRAME_ACCEL_TOPIC,
-    HEAD_ACCEL_TOPIC,
-    SHAKER_COMMAND_LAYOUT,
-    SHAKER_COMMAND_TOPIC,
-    TEST_EVENTS_TOPIC,
-)
+from pantomon_core.topics import DIAGNOSTICS_TOPIC, SHAKER_COMMAND_TOPIC, TEST_EVENTS_TOPIC
 from pantomon_ros import rosutil
+from pantomon_ros.accel_input import STREAMS, AccelInput, input_status
+from pantomon_ros.commands import approach_command, command_dims, smoothstep_peak_slope
 
 NODE_NAME = "exciter"
 
@@ -68,19 +67,16 @@ NODE_NAME = "exciter"
 class _Test:
     test_id: str
     excitation: Excitation
-    t0_s: float            # ROS time of the start
+    t0_ns: int             # ROS time of the start
     approach_s: float      # approach before the profile's own t = 0
     duration_s: float      # from the start
+    release_ns: int | None  # the release instant (release tests)
+    end_ns: int
+    next_k: int = 0        # next grid point to send
+    release_sent: bool = False
     release_announced: bool = False
-
-
-def approach_command(excitation: Release, coupling: ShakerCoupling, k_p: float, tau_s: float,
-                     approach_s: float) -> ShakerCommand:
-    """Position command of the smooth approach to a release test's preload at ``tau_s`` in [0, approach_s)."""
-    target = excitation.hold_command_m(coupling, k_p)
-    s = math.pi * tau_s / approach_s
-    return ShakerCommand(ShakerMode.POSITION, target * 0.5 * (1.0 - math.cos(s)),
-                         target * 0.5 * math.pi / approach_s * math.sin(s), 0.0)
+    target_m: float = 0.0
+    sent: list[int] = field(default_factory=list)
 
 
 def parse_options(items: Sequence[str]) -> dict[str, float]:
@@ -97,9 +93,9 @@ def parse_options(items: Sequence[str]) -> dict[str, float]:
     return out
 
 
-def command_message(cmd: ShakerCommand) -> Float64MultiArray:
+def command_message(cmd: ShakerCommand, stamp_ns: int | None = None) -> Float64MultiArray:
     msg = Float64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label=",".join(SHAKER_COMMAND_LAYOUT), size=4, stride=4)]
+    msg.layout.dim = [MultiArrayDimension(label=lb, size=s, stride=st) for lb, s, st in command_dims(stamp_ns)]
     msg.data = cmd.as_array()
     return msg
 
@@ -115,9 +111,9 @@ class Exciter(Node):
                                   choices=tuple(EXCITATIONS))
         self.amplitude_m = d.declare_float(self, "excitation.amplitude_m", 0.02, -1.0, 1.0,
                                            "release test: preload of the frame, m")
-        self.hold_s = d.declare_float(self, "excitation.hold_s", 2.0, 0.0, 600.0,
+        self.hold_s = d.declare_float(self, "excitation.hold_s", 3.0, 0.0, 600.0,
                                       "release test: hold at the preload before the release, s")
-        self.approach_s = d.declare_float(self, "excitation.approach_s", 3.0, 0.1, 600.0,
+        self.approach_s = d.declare_float(self, "excitation.approach_s", 5.0, 0.1, 600.0,
                                           "release test: smooth approach from rest to the preload, s")
         self.options = d.declare_str_list(self, "excitation.options",
                                           "other profile options NAME=VALUE, e.g. peak_force_n=40 (impulse)")
@@ -133,9 +129,15 @@ class Exciter(Node):
         )
         self.command_rate_hz = d.declare_float(self, "command_rate_hz", 200.0, 1.0, 5000.0,
                                                "rate of the shaker commands during a test, Hz")
+        self.command_lead_s = d.declare_float(
+            self, "command_lead_s", 0.0, 0.0, 10.0,
+            "send each command this long before it applies (its stamp): 0 for a controller that applies "
+            "commands on receipt, > 0 for one that honours the stamps (the simulated plant), s")
         self.watchdog_timeout_s = d.declare_float(
             self, "watchdog_timeout_s", 1.0, 0.0, 600.0,
             "abort a test if an accelerometer topic is silent this long (steady clock), s; 0 disables")
+        stream = d.declare_str(self, "accel_stream", "imu", "accelerometer input: imu or batch (<topic>/batch)",
+                               choices=STREAMS)
         params_file = d.declare_str(self, "params_file", "",
                                     "model parameter file (YAML/JSON) for predicting the motion against the "
                                     "limits; empty: the paper's operating point")
@@ -145,36 +147,22 @@ class Exciter(Node):
 
         self.cmd_pub = self.create_publisher(Float64MultiArray, SHAKER_COMMAND_TOPIC, rosutil.COMMAND_QOS)
         self.event_pub = self.create_publisher(String, TEST_EVENTS_TOPIC, rosutil.EVENTS_QOS)
-        self.last_seen: dict[str, float | None] = {FRAME_ACCEL_TOPIC: None, HEAD_ACCEL_TOPIC: None}
-        qos = rosutil.sensor_qos(10)
-        self.create_subscription(Imu, FRAME_ACCEL_TOPIC, lambda _m: self._seen(FRAME_ACCEL_TOPIC), qos)
-        self.create_subscription(Imu, HEAD_ACCEL_TOPIC, lambda _m: self._seen(HEAD_ACCEL_TOPIC), qos)
+        self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self.inputs = AccelInput(self, None, stream, depth=100)
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(Trigger, "~/abort", self._on_abort)
         self.test: _Test | None = None
         self.test_count = 0
-        self.command_timer = self.create_timer(1.0 / self.command_rate_hz, self._on_command_tick)
+        self.aborts = 0
+        period = 1.0 / self.command_rate_hz
+        self.command_timer = self.create_timer(period, self._on_command_tick)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.watchdog_timer = self.create_timer(0.05, self._on_watchdog, clock=steady)
+        self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         self.log.info(
             f"ready: excitation {self.kind}, limits stroke {self.limits.stroke_m:g} m, force "
             f"{self.limits.force_n:g} N, velocity {self.limits.velocity_mps:g} m/s, bandwidth "
-            f"{self.limits.frequency_hz:g} Hz")
-
-    # --- inputs --------------------------------------------------------------------------------------
-    def _seen(self, topic: str) -> None:
-        self.last_seen[topic] = time.monotonic()
-
-    def _silent_topic(self) -> tuple[str, float] | None:
-        """The first accelerometer topic silent beyond the watchdog timeout, with its silence (s)."""
-        if self.watchdog_timeout_s <= 0:
-            return None
-        now = time.monotonic()
-        for topic, seen in self.last_seen.items():
-            silence = math.inf if seen is None else now - seen
-            if silence > self.watchdog_timeout_s:
-                return topic, silence
-        return None
+            f"{self.limits.frequency_hz:g} Hz; commands {self.command_rate_hz:g} Hz, lead {self.command_lead_s:g} s")
 
     # --- the test ------------------------------------------------------------------------------------
     def build_excitation(self) -> Excitation:
@@ -184,6 +172,22 @@ class Exciter(Node):
             options.setdefault("hold_s", self.hold_s)
         return make_excitation(self.kind, **options)
 
+    def check(self, excitation: Excitation) -> None:
+        """Refuse (ShakerLimitError) a test beyond the shaker's limits, before any motion."""
+        profile_s = self.duration_s + (excitation.release_s or 0.0)
+        config = SimulationConfig(duration_s=min(profile_s, 3600.0), limits=self.limits, coupling=self.coupling)
+        check_excitation(excitation, PlantModel(self.params), config)
+        if isinstance(excitation, Release):
+            target = excitation.hold_command_m(self.coupling, self.params.k_p)
+            v = abs(target) * smoothstep_peak_slope() / self.approach_s
+            if v > self.limits.velocity_mps:
+                raise ShakerLimitError(f"release: the approach to the preload in {self.approach_s:g} s needs "
+                                       f"{v:.4g} m/s, beyond the shaker's velocity limit "
+                                       f"{self.limits.velocity_mps:.4g} m/s; approach more slowly")
+            if abs(target) > self.limits.stroke_m:
+                raise ShakerLimitError(f"release: the hold command {abs(target):.4g} m is beyond the shaker's "
+                                       f"stroke {self.limits.stroke_m:.4g} m")
+
     def _on_start(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         if self.test is not None:
             resp.success = False
@@ -191,18 +195,14 @@ class Exciter(Node):
             return resp
         try:
             excitation = self.build_excitation()
-            approach = self.approach_s if isinstance(excitation, Release) else 0.0
-            profile_s = self.duration_s + (excitation.release_s or 0.0)
-            config = SimulationConfig(duration_s=min(profile_s, 3600.0), limits=self.limits,
-                                      coupling=self.coupling)
-            check_excitation(excitation, PlantModel(self.params), config)
+            self.check(excitation)
         except PantomonError as exc:
             resp.success = False
-            resp.message = f"refused: {exc}"
+            resp.message = f"refused: {' '.join(str(exc).split())}"
             self.log.warning(resp.message)
             return resp
-        silent = self._silent_topic()
-        if silent is not None:
+        silent = self.inputs.silent_channel()
+        if self.watchdog_timeout_s > 0 and silent is not None and silent[1] > self.watchdog_timeout_s:
             topic, silence = silent
             resp.success = False
             resp.message = (f"refused: no accelerometer data on {topic} "
@@ -210,9 +210,14 @@ class Exciter(Node):
             self.log.warning(resp.message)
             return resp
         self.test_count += 1
-        t0 = rosutil.now_s(self)
+        t0 = int(self.get_clock().now().nanoseconds)
+        approach = self.approach_s if isinstance(excitation, Release) else 0.0
+        profile_s = self.duration_s + (excitation.release_s or 0.0)
+        release_ns = None if excitation.release_s is None else t0 + round((approach + excitation.release_s) * 1e9)
         test_id = f"{self.test_id_prefix}-{time.strftime('%Y%m%dT%H%M%S', time.gmtime())}-{self.test_count:04d}"
-        self.test = _Test(test_id, excitation, t0, approach, approach + profile_s)
+        target = excitation.hold_command_m(self.coupling, self.params.k_p) if isinstance(excitation, Release) else 0.0
+        self.test = _Test(test_id, excitation, t0, approach, approach + profile_s, release_ns,
+                          t0 + round((approach + profile_s) * 1e9), target_m=target)
         self._event("start", t0, excitation.describe() | ({"approach_s": approach} if approach else {}))
         self._on_command_tick()
         resp.success = True
@@ -233,23 +238,24 @@ class Exciter(Node):
         return resp
 
     def _abort(self, reason: str) -> None:
-        self.cmd_pub.publish(command_message(SAFE_COMMAND))
+        self.cmd_pub.publish(command_message(SAFE_COMMAND))  # unstamped: at once, and drops the queued plan
         if self.test is not None:
-            self._event("abort", max(0.0, rosutil.now_s(self)), None, reason)
+            self.aborts += 1
+            self._event("abort", max(0, int(self.get_clock().now().nanoseconds)), None, reason)
             self.log.error(f"test {self.test.test_id} aborted: {reason}")
         self.test = None
 
-    def _event(self, name: str, stamp: float, excitation: dict[str, Any] | None = None,
+    def _event(self, name: str, stamp_ns: int, excitation: dict[str, Any] | None = None,
                reason: str | None = None) -> None:
         assert self.test is not None
-        msg = messages.test_event(self.test.test_id, name, stamp, excitation, reason)
+        msg = messages.test_event(self.test.test_id, name, stamp_ns * 1e-9, excitation, reason)
         self.event_pub.publish(String(data=messages.encode("test_event", msg)))
 
     def command_at(self, test: _Test, tau_s: float) -> ShakerCommand:
         """The command ``tau_s`` seconds after the test's start."""
         exc = test.excitation
         if tau_s < test.approach_s and isinstance(exc, Release):
-            return approach_command(exc, self.coupling, self.params.k_p, tau_s, test.approach_s)
+            return approach_command(test.target_m, tau_s, test.approach_s)
         series = exc.commands(np.array([tau_s - test.approach_s]), self.coupling, self.params.k_p)
         return series.at(0)
 
@@ -257,27 +263,51 @@ class Exciter(Node):
         test = self.test
         if test is None:
             return
-        tau = rosutil.now_s(self) - test.t0_s
-        release = test.excitation.release_s
-        if release is not None and not test.release_announced and tau >= test.approach_s + release:
+        now = int(self.get_clock().now().nanoseconds)
+        horizon = min(now + round(self.command_lead_s * 1e9), test.end_ns)
+        period_ns = 1e9 / self.command_rate_hz
+        # the grid points up to the horizon, and the release at its exact instant
+        while True:
+            stamp = test.t0_ns + round(test.next_k * period_ns)
+            if test.release_ns is not None and not test.release_sent and test.release_ns <= min(stamp, horizon):
+                test.release_sent = True
+                self._send(test, test.release_ns)
+                continue
+            if stamp > horizon:
+                break
+            test.next_k += 1
+            if stamp != test.release_ns:
+                self._send(test, stamp)
+        if test.release_ns is not None and not test.release_announced and now >= test.release_ns:
             test.release_announced = True
-            self._event("release", test.t0_s + test.approach_s + release)
-        if tau >= test.duration_s:
-            self.cmd_pub.publish(command_message(SAFE_COMMAND))
-            self._event("end", test.t0_s + test.duration_s)
+            self._event("release", test.release_ns)
+        if now >= test.end_ns:
+            self.cmd_pub.publish(command_message(SAFE_COMMAND, test.end_ns))
+            self._event("end", test.end_ns)
             self.log.info(f"test {test.test_id} ended")
             self.test = None
-            return
-        self.cmd_pub.publish(command_message(self.command_at(test, tau)))
+
+    def _send(self, test: _Test, stamp_ns: int) -> None:
+        tau = (stamp_ns - test.t0_ns) * 1e-9
+        self.cmd_pub.publish(command_message(self.command_at(test, tau), stamp_ns))
 
     def _on_watchdog(self) -> None:
-        if self.test is None:
+        if self.test is None or self.watchdog_timeout_s <= 0:
             return
-        silent = self._silent_topic()
-        if silent is not None:
+        silent = self.inputs.silent_channel()
+        if silent is not None and silent[1] > self.watchdog_timeout_s:
             topic, silence = silent
-            self._abort(f"watchdog: no accelerometer data on {topic} for {silence:.2f} s "
-                        f"(timeout {self.watchdog_timeout_s:g} s)")
+            what = "never received" if math.isinf(silence) else f"for {silence:.2f} s"
+            self._abort(f"watchdog: no accelerometer data on {topic} {what} (timeout {self.watchdog_timeout_s:g} s)")
+
+    def _publish_diagnostics(self) -> None:
+        st = input_status(self, "shaker tests", self.inputs)
+        st.message = (f"running test {self.test.test_id}" if self.test else "idle") + f" ({st.message})"
+        st.values += [KeyValue(key="tests_started", value=str(self.test_count)),
+                      KeyValue(key="tests_aborted", value=str(self.aborts))]
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(arr)
 
 
 def main(args: Sequence[str] | None = None) -> int:
@@ -287,7 +317,7 @@ def main(args: Sequence[str] | None = None) -> int:
     code = rosutil.EXIT_OK
     try:
         node = Exciter()
-        rclpy.spin(node)
+        rosutil.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (PantomonError, ValueError, ParameterException) as exc:

@@ -1,21 +1,31 @@
-"""The health-judge node: one verdict per test, live, by the same core call as ``pantomon analyse``.
+"""The health-judge node: one verdict per test, live, by the same core calls as ``pantomon analyse``.
 
-Subscribes to the two accelerometer topics (remappable, sensor-data QoS) and the test events, buffers each
-test (:mod:`pantomon_ros.segmenter`), and at its end calls :func:`judge_segment` (the core's
-``pantomon_core.analysis.analyse_signals`` with the baseline) and publishes the verdict on
-``/pantomon/verdict`` (JSON, ``msgs_json/verdict.schema.json``, transient-local). ``/diagnostics``
-(``diagnostic_msgs/DiagnosticArray``, 1 Hz): OK (HEALTHY), ERROR (FAULTY), WARN (UNKNOWN or no test yet),
-STALE when the accelerometer topics go silent for ``stale_timeout_s``. ``~/reload_baseline``
-(std_srvs/Trigger) reloads the baseline from ``baseline_file`` (empty: the model's operating point).
+Subscribes to the two accelerometer topics (remappable, sensor-data QoS; or the batched stream), the test
+events and the phase-space node's messages; buffers each test (:mod:`pantomon_ros.segmenter`), and at its end
+judges it (:func:`pantomon_ros.judging.judge_segment`: the checks of ``pantomon analyse`` and
+``pantomon_core.analysis.analyse_signals`` with the baseline) in a worker process, then publishes the verdict
+on ``/pantomon/verdict`` (JSON, ``msgs_json/verdict.schema.json``, transient-local): verdict, reason, fault
+(type, severity, uncertainty), when it became firm (``decided_after_s``) and the analysis.
+
+``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``, every ``diagnostics_period_s``): OK (HEALTHY), WARN
+(DEGRADED, UNKNOWN or no test yet), ERROR (FAULTY); STALE when the accelerometer topics go silent for
+``stale_timeout_s``, or when the phase-space node's heartbeat stops for ``phase_timeout_s`` during a test
+(that test is then judged UNKNOWN: the rig's pipeline failed while it ran).
+
+The baseline: ``baseline_file`` (from ``pantomon baseline``), or the model's; a missing, corrupt or mismatched
+file refuses the start. ``~/reload_baseline`` (std_srvs/Trigger) reloads it (the previous one stays if the
+file is bad).
 """
 
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
 import math
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import rclpy
@@ -25,56 +35,36 @@ from rclpy.clock_type import ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from sensor_msgs.msg import Imu
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from pantomon_core import messages
 from pantomon_core.errors import MessageError, PantomonError
-from pantomon_core.params import PantographParams, load_params
-from pantomon_core.topics import (
-    DIAGNOSTICS_TOPIC,
-    FRAME_ACCEL_TOPIC,
-    HEAD_ACCEL_TOPIC,
-    TEST_EVENTS_TOPIC,
-    VERDICT_TOPIC,
-)
+from pantomon_core.params import PantographParams
+from pantomon_core.topics import DIAGNOSTICS_TOPIC, PHASE_TOPIC, TEST_EVENTS_TOPIC, VERDICT_TOPIC
+from pantomon_core.validation import AXES
 from pantomon_ros import rosutil
+from pantomon_ros.accel_input import STREAMS, AccelInput, input_status
+from pantomon_ros.judging import VERDICT_SCHEMA_ID, JudgeWorker, load_judge_baseline
 from pantomon_ros.segmenter import Segment, Segmenter
 
 NODE_NAME = "health_judge"
 HARDWARE_ID = "pantograph"
+_LEVELS = {"HEALTHY": DiagnosticStatus.OK, "DEGRADED": DiagnosticStatus.WARN, "FAULTY": DiagnosticStatus.ERROR,
+           "UNKNOWN": DiagnosticStatus.WARN}
 
 
-def load_baseline(path: str) -> tuple[PantographParams, str]:
-    """The baseline to judge against and its description: a parameter file, or the model's defaults."""
-    if not path:
-        return PantographParams(), "model (paper operating point)"
-    return load_params(path), f"model parameters from {path}"
+def load_baseline(baseline_file: str, params_file: str = "") -> tuple[Any, PantographParams, str]:
+    """Where the judge loads its baseline (:func:`pantomon_ros.judging.load_judge_baseline`)."""
+    return load_judge_baseline(baseline_file, params_file)
 
 
-def judge_segment(seg: Segment, baseline: PantographParams, vertical_axis: int = 2) -> dict[str, Any]:
-    """The core call: ``verdict``, ``reason`` and the ``analysis`` dict (``pantomon analyse``'s JSON).
-
-    ``pantomon_core.analysis.analyse_signals`` on the test's vertical readings, times from the test's first
-    sample (the release on that clock). Isolated here so the plumbing does not depend on the API's details.
-    """
-    from pantomon_core.analysis import analyse_signals
-
-    t0 = float(seg.t_s[0]) if seg.t_s.size else 0.0
-    release = None if seg.release_s is None else seg.release_s - t0
-    result = analyse_signals(seg.t_s - t0, seg.frame_xyz[:, vertical_axis], seg.head_xyz[:, vertical_axis],
-                             params=baseline, release_time_s=release, source=seg.test_id)
-    analysis: dict[str, Any] = result.as_dict()
-    out: dict[str, Any] = {"verdict": str(analysis.get("verdict", "UNKNOWN")),
-                           "reason": str(analysis.get("reason", "")), "analysis": analysis}
-    for key in ("fault", "severity"):
-        if key in analysis and (analysis[key] is None or isinstance(analysis[key], (str, int, float))):
-            out[key] = analysis[key]
-    return out
-
-
-_LEVELS = {"HEALTHY": DiagnosticStatus.OK, "FAULTY": DiagnosticStatus.ERROR, "UNKNOWN": DiagnosticStatus.WARN}
+@dataclass
+class _Job:
+    seg: Segment
+    future: concurrent.futures.Future[dict[str, Any]] | None
+    submitted: float
+    body: dict[str, Any] | None = None  # set when judged without analysis (aborted, pipeline failure)
 
 
 class HealthJudge(Node):
@@ -85,7 +75,9 @@ class HealthJudge(Node):
         self.log = self.get_logger()  # type: ignore[no-untyped-call]
         d = rosutil
         self.baseline_file = d.declare_str(self, "baseline_file", "",
-                                           "baseline: model parameter file (YAML/JSON); empty: the model", False)
+                                           "baseline file from `pantomon baseline`; empty: the model's", False)
+        self.params_file = d.declare_str(self, "params_file", "", "healthy model parameters (YAML/JSON); empty: "
+                                         "the paper's")
         auto = d.declare_bool(self, "auto_detect", True, "cut tests from the data when no test events arrive")
         threshold = d.declare_float(self, "auto.threshold_mps2", 0.05, 1e-6, 100.0,
                                     "auto-detection: deviation from rest that starts a test, m/s^2")
@@ -96,35 +88,44 @@ class HealthJudge(Node):
                                            "wait this long (steady) for the last samples after an end event, s")
         self.stale_timeout_s = d.declare_float(self, "stale_timeout_s", 1.0, 0.05, 600.0,
                                                "inputs silent this long (steady clock): diagnostics STALE, s")
-        depth = d.declare_int(self, "sensor_qos_depth", 1000, 1, 100_000, "Imu subscription queue depth")
-        self.vertical_axis = d.declare_int(self, "vertical_axis", 2, 0, 2, "the accelerometers' up axis (2 = z)")
-        self.baseline, self.baseline_desc = load_baseline(self.baseline_file)
+        self.phase_timeout_s = d.declare_float(
+            self, "phase_timeout_s", 1.0, 0.0, 600.0,
+            "the phase-space node's heartbeat silent this long during a test: STALE, and the test UNKNOWN, s; "
+            "0: do not watch the phase-space node")
+        diag_period = d.declare_float(self, "diagnostics_period_s", 0.5, 0.05, 60.0,
+                                      "period of /diagnostics (steady clock), s")
+        self.early = d.declare_bool(self, "early_decision", True,
+                                    "also find when the verdict became firm (decided_after_s; costs analysis time)")
+        worker = d.declare_bool(self, "worker_process", True, "judge in a worker process (the node keeps receiving)")
+        stream = d.declare_str(self, "accel_stream", "imu", "accelerometer input: imu or batch (<topic>/batch)",
+                               choices=STREAMS)
+        depth = d.declare_int(self, "sensor_qos_depth", 5000, 1, 100_000, "Imu subscription queue depth")
+        self.vertical_axis = d.declare_str(self, "vertical_axis", "+z",
+                                           "the accelerometers' up axis and sign (REP 103: +z)", choices=tuple(AXES))
+        self.baseline, self.params, self.baseline_desc = load_baseline(self.baseline_file, self.params_file)
         self.segmenter = Segmenter(auto, threshold, quiet, pre, max_s)
+        self.worker = JudgeWorker(processes=worker)
+        self.jobs: list[_Job] = []
         self.invalid_messages = 0
-        self.last_input: float | None = None
+        self.verdicts = 0
         self.last_verdict: dict[str, Any] | None = None
         self.end_seen_at: float | None = None
+        self.phase_seen_at: float | None = None   # last phase heartbeat of the current test (steady)
+        self.phase_lost: str | None = None        # why the current test cannot be judged
         self.verdict_pub = self.create_publisher(String, VERDICT_TOPIC, rosutil.LATCHED_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
-        qos = rosutil.sensor_qos(depth)
-        self.create_subscription(Imu, FRAME_ACCEL_TOPIC, lambda m: self._on_imu("frame", m), qos)
-        self.create_subscription(Imu, HEAD_ACCEL_TOPIC, lambda m: self._on_imu("head", m), qos)
+        self.inputs = AccelInput(self, self._on_block, stream, depth)
         self.create_subscription(String, TEST_EVENTS_TOPIC, self._on_event, rosutil.EVENTS_QOS)
+        self.create_subscription(String, PHASE_TOPIC, self._on_phase, rosutil.LATCHED_QOS)
         self.create_service(Trigger, "~/reload_baseline", self._on_reload)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(1.0, self._on_diagnostics_tick, clock=steady)
-        self.create_timer(0.1, self._on_grace_tick, clock=steady)
-        self.log.info(f"ready: baseline {self.baseline_desc}")
+        self.create_timer(diag_period, self._on_diagnostics_tick, clock=steady)
+        self.create_timer(0.05, self._on_poll, clock=steady)
+        self.log.info(f"ready: baseline {self.baseline_desc}; inputs {', '.join(self.inputs.topics)}")
 
     # --- inputs --------------------------------------------------------------------------------------
-    def _on_imu(self, channel: str, msg: Imu) -> None:
-        la = msg.linear_acceleration
-        xyz = (float(la.x), float(la.y), float(la.z))
-        if not all(math.isfinite(v) for v in xyz):
-            self.invalid_messages += 1
-            return
-        self.last_input = time.monotonic()
-        seg = self.segmenter.add(channel, rosutil.stamp_s(msg.header.stamp), xyz)
+    def _on_block(self, channel: str, t: Any, xyz: Any, _ns: Any) -> None:
+        seg = self.segmenter.add_block(channel, t, xyz)
         if seg is not None:
             self._judge(seg)
 
@@ -135,26 +136,57 @@ class HealthJudge(Node):
             self.invalid_messages += 1
             self.log.warning(f"ignored test event ({self.invalid_messages} invalid so far): {exc}")
             return
-        if event["event"] == "end":
-            self.end_seen_at = time.monotonic()
+        was = self.segmenter.test_id
         seg = self.segmenter.on_event(event)
+        if event["event"] == "start" and self.segmenter.test_id != was:
+            self.phase_seen_at = time.monotonic()
+            self.phase_lost = None
+        if event["event"] == "end" and event["test_id"] == self.segmenter.test_id:
+            self.end_seen_at = time.monotonic()
         if seg is not None:
             self._judge(seg)
 
-    def _on_grace_tick(self) -> None:
+    def _on_phase(self, msg: String) -> None:
+        try:
+            phase = messages.decode("phase", msg.data)
+        except MessageError as exc:
+            self.invalid_messages += 1
+            self.log.warning(f"ignored phase message ({self.invalid_messages} invalid so far): {exc}")
+            return
+        if phase["test_id"] == self.segmenter.test_id:
+            self.phase_seen_at = time.monotonic()
+
+    def _check_phase(self) -> None:
+        """During a test from the exciter: has the phase-space node's heartbeat stopped?"""
+        s = self.segmenter
+        if self.phase_timeout_s <= 0 or not (s.recording and s.from_events) or self.phase_lost is not None \
+                or self.phase_seen_at is None or s.end_s is not None:
+            return
+        silence = time.monotonic() - self.phase_seen_at
+        if silence > self.phase_timeout_s:
+            self.phase_lost = (f"the phase-space node went silent during the test (no heartbeat for {silence:.1f} s, "
+                               f"timeout {self.phase_timeout_s:g} s): the rig's pipeline failed while the test ran")
+            self.log.error(f"test {s.test_id}: {self.phase_lost}")
+            self._on_diagnostics_tick()
+
+    def _on_poll(self) -> None:
+        self._check_phase()
         if self.end_seen_at is not None and time.monotonic() - self.end_seen_at > self.end_grace_s:
             seg = self.segmenter.force_complete()
             self.end_seen_at = None
             if seg is not None:
                 self._judge(seg)
+        while self.jobs and (self.jobs[0].body is not None
+                             or (self.jobs[0].future is not None and self.jobs[0].future.done())):
+            self._publish(self.jobs.pop(0))
 
     def _on_reload(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         path = str(self.get_parameter("baseline_file").value)
         try:
-            self.baseline, self.baseline_desc = load_baseline(path)
+            self.baseline, self.params, self.baseline_desc = load_baseline(path, self.params_file)
         except PantomonError as exc:
             resp.success = False
-            resp.message = f"baseline not reloaded (the previous one stays): {exc}"
+            resp.message = f"baseline not reloaded (the previous one stays): {' '.join(str(exc).split())}"
             self.log.error(resp.message)
             return resp
         resp.success = True
@@ -165,37 +197,63 @@ class HealthJudge(Node):
     # --- the verdict ---------------------------------------------------------------------------------
     def _judge(self, seg: Segment) -> None:
         self.end_seen_at = None
-        if seg.aborted:
-            body: dict[str, Any] = {"verdict": "UNKNOWN", "reason": f"test aborted: {seg.reason}"}
+        lost, self.phase_lost = self.phase_lost, None
+        self.phase_seen_at = None
+        if lost is not None and not seg.aborted:
+            job = _Job(seg, None, time.monotonic(), {"verdict": "UNKNOWN", "reason": lost, "fault": None,
+                                                     "decided_after_s": None})
         else:
+            future = self.worker.submit(seg, self.baseline, self.params, self.vertical_axis, self.early)
+            job = _Job(seg, future, time.monotonic())
+        self.jobs.append(job)
+        self._on_poll()
+
+    def _publish(self, job: _Job) -> None:
+        seg = job.seg
+        body = job.body
+        if body is None:
+            assert job.future is not None
             try:
-                body = judge_segment(seg, self.baseline, self.vertical_axis)
-            except PantomonError as exc:
-                body = {"verdict": "UNKNOWN", "reason": str(exc)}
-            except Exception as exc:  # the analysis must never take the node down; UNKNOWN, never HEALTHY
-                body = {"verdict": "UNKNOWN", "reason": f"analysis failed: {type(exc).__name__}: {exc}"}
-        msg = {"schema": "pantomon/verdict/1", "test_id": seg.test_id, "stamp_s": max(0.0, rosutil.now_s(self)),
-               "status": "final", "baseline": self.baseline_desc, "samples": int(seg.t_s.shape[0]), **body}
+                body = job.future.result()
+            except Exception as exc:  # a dead worker: UNKNOWN, never HEALTHY
+                body = {"verdict": "UNKNOWN", "reason": f"analysis failed: {type(exc).__name__}: {exc}",
+                        "fault": None, "decided_after_s": None}
+                self._restart_worker()
+        msg = {"schema": VERDICT_SCHEMA_ID, "test_id": seg.test_id, "stamp_s": max(0.0, rosutil.now_s(self)),
+               "status": "final", "baseline": self.baseline_desc, "samples": seg.samples,
+               "analysis_s": round(time.monotonic() - job.submitted, 3), **body}
         try:
             text = messages.encode("verdict", msg)
         except (MessageError, ValueError) as exc:
             self.invalid_messages += 1
             msg = {k: msg[k] for k in ("schema", "test_id", "stamp_s", "status", "baseline", "samples")}
-            msg |= {"verdict": "UNKNOWN", "reason": f"verdict message invalid: {exc}"[:2000]}
+            msg |= {"verdict": "UNKNOWN", "reason": f"verdict message invalid: {exc}"[:2000], "fault": None,
+                    "decided_after_s": None}
             text = messages.encode("verdict", msg)
         self.verdict_pub.publish(String(data=text))
+        self.verdicts += 1
         self.last_verdict = msg
-        self.log.info(f"test {seg.test_id}: {msg['verdict']} ({msg['reason']})")
+        fault = msg.get("fault")
+        self.log.info(f"test {seg.test_id}: {msg['verdict']}"
+                      + (f" [{fault['type']}]" if isinstance(fault, dict) else "") + f" ({msg['reason']})")
         self._on_diagnostics_tick()
+
+    def _restart_worker(self) -> None:
+        with contextlib.suppress(Exception):
+            self.worker.shutdown()
+        self.worker = JudgeWorker(processes=isinstance(self.worker.pool, concurrent.futures.ProcessPoolExecutor))
 
     def diagnostic_status(self) -> DiagnosticStatus:
         st = DiagnosticStatus(name=f"{self.get_name()}: pantograph health", hardware_id=HARDWARE_ID)
-        silence = math.inf if self.last_input is None else time.monotonic() - self.last_input
+        silence = self.inputs.silence_s()
         v = self.last_verdict
         if silence > self.stale_timeout_s:
             st.level = DiagnosticStatus.STALE
             st.message = ("no accelerometer data yet" if math.isinf(silence)
                           else f"accelerometer data silent for {silence:.1f} s")
+        elif self.phase_lost is not None:
+            st.level = DiagnosticStatus.STALE
+            st.message = self.phase_lost[:500]
         elif v is None:
             st.level = DiagnosticStatus.WARN
             st.message = "no test judged yet"
@@ -203,16 +261,21 @@ class HealthJudge(Node):
             st.level = _LEVELS[v["verdict"]]
             st.message = f"{v['verdict']}: {v['reason']}"[:500]
         values = {"baseline": self.baseline_desc, "invalid_messages": str(self.invalid_messages),
-                  "recording": str(self.segmenter.recording)}
+                  "recording": str(self.segmenter.recording), "verdicts": str(self.verdicts),
+                  "pending": str(len(self.jobs))}
         if v is not None:
-            values |= {"test_id": v["test_id"], "verdict": v["verdict"], "fault": str(v.get("fault"))}
+            fault = v.get("fault")
+            values |= {"test_id": v["test_id"], "verdict": v["verdict"],
+                       "fault": fault["type"] if isinstance(fault, dict) else "none"}
+            if isinstance(fault, dict) and fault.get("severity") is not None:
+                values["severity"] = f"{fault['severity']:.3f}"
         st.values = [KeyValue(key=k, value=val) for k, val in values.items()]
         return st
 
     def _on_diagnostics_tick(self) -> None:
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [self.diagnostic_status()]
+        arr.status = [self.diagnostic_status(), input_status(self, "inputs", self.inputs, self.invalid_messages)]
         self.diag_pub.publish(arr)
 
 
@@ -224,17 +287,19 @@ def main(args: Sequence[str] | None = None) -> int:
     code = rosutil.EXIT_OK
     try:
         node = HealthJudge()
-        rclpy.spin(node)
+        rosutil.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (PantomonError, ValueError, ParameterException) as exc:
-        print(f"health_judge: error: {exc}", file=sys.stderr)
+        print(f"health_judge: error: {' '.join(str(exc).split())}", file=sys.stderr)
         code = rosutil.EXIT_ERROR
     except Exception:
         if rclpy.ok():  # type: ignore[attr-defined]
             raise  # a real failure; otherwise a signal shut the context down mid-callback
     finally:
         if node is not None:
+            with contextlib.suppress(Exception):
+                node.worker.shutdown()
             with contextlib.suppress(Exception):
                 node.destroy_node()  # type: ignore[no-untyped-call]
         rclpy.try_shutdown()  # type: ignore[attr-defined]

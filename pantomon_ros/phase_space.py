@@ -1,12 +1,13 @@
 """The phase-space node: reconstructs each test's phase trajectories from two accelerometer topics.
 
 Subscribes to two ``sensor_msgs/Imu`` topics (``/pantograph/accel/frame`` and ``/pantograph/accel/head``,
-remappable to any driver's, sensor-data QoS) and, when there are any, to the exciter's test events; cuts
-the streams into tests (:mod:`pantomon_ros.segmenter`: by the events, or auto-detected with no events),
-and at each test's end publishes on ``/pantomon/phase`` (JSON, ``msgs_json/phase.schema.json``,
-transient-local) the trajectories decimated for display and the reference points of both DOFs; during a
-test a ``recording`` heartbeat at 1 Hz. The reconstruction is the core's
-(``pantomon_core.reconstruction``), called in :func:`reconstruct_segment` only.
+remappable to any driver's, sensor-data QoS; or the batched stream, :mod:`pantomon_ros.accel_input`) and, when
+there are any, to the exciter's test events; cuts the streams into tests (:mod:`pantomon_ros.segmenter`: by the
+events, or auto-detected with no events), and at each test's end publishes on ``/pantomon/phase`` (JSON,
+``msgs_json/phase.schema.json``, transient-local) the trajectories decimated for display and the reference
+points of both DOFs; during a test a ``recording`` heartbeat every ``heartbeat_s`` (steady clock), which the
+health judge watches. The reconstruction is the core's (``pantomon_core.reconstruction``), called in
+:func:`reconstruct_segment` only.
 """
 
 from __future__ import annotations
@@ -20,32 +21,36 @@ from typing import Any
 
 import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, KeyValue
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from sensor_msgs.msg import Imu
 from std_msgs.msg import String
 
 from pantomon_core import messages
 from pantomon_core.errors import MessageError, PantomonError
-from pantomon_core.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC, PHASE_TOPIC, TEST_EVENTS_TOPIC
+from pantomon_core.topics import DIAGNOSTICS_TOPIC, PHASE_TOPIC, TEST_EVENTS_TOPIC
+from pantomon_core.validation import AXES
 from pantomon_ros import rosutil
+from pantomon_ros.accel_input import STREAMS, AccelInput, input_status
 from pantomon_ros.segmenter import Segment, Segmenter
 
 NODE_NAME = "phase_space"
 
 
-def reconstruct_segment(seg: Segment, vertical_axis: int, max_points: int) -> dict[str, Any]:
+def reconstruct_segment(seg: Segment, vertical_axis: str, max_points: int) -> dict[str, Any]:
     """The core call: the fields of a ``final`` phase message for one test (raises PantomonError)."""
     from pantomon_core.reconstruction import pair_distances, reconstruct, reference_points
+    from pantomon_core.validation import vertical
 
-    if seg.t_s.shape[0] < 10:
-        raise PantomonError(f"only {seg.t_s.shape[0]} samples in the test")
-    t0 = float(seg.t_s[0])
+    t_s, frame_xyz, head_xyz = seg.aligned()
+    if t_s.shape[0] < 10:
+        raise PantomonError(f"only {t_s.shape[0]} samples in the test")
+    t0 = float(t_s[0])
     release = None if seg.release_s is None else seg.release_s - t0
-    rec = reconstruct(seg.t_s - t0, seg.frame_xyz[:, vertical_axis], seg.head_xyz[:, vertical_axis], release)
+    rec = reconstruct(t_s - t0, vertical(frame_xyz, vertical_axis), vertical(head_xyz, vertical_axis), release)
     n = rec.frame.t_s.shape[0]
     step = max(1, math.ceil(n / max_points))
     dofs: dict[str, Any] = {}
@@ -77,32 +82,39 @@ class PhaseSpace(Node):
         max_s = d.declare_float(self, "max_test_s", 900.0, 1.0, 7200.0, "longest test buffered, s")
         self.end_grace_s = d.declare_float(self, "end_grace_s", 2.0, 0.0, 60.0,
                                            "wait this long (steady) for the last samples after an end event, s")
-        self.vertical_axis = d.declare_int(self, "vertical_axis", 2, 0, 2, "the accelerometers' up axis (2 = z)")
+        self.vertical_axis = d.declare_str(self, "vertical_axis", "+z",
+                                           "the accelerometers' up axis and sign (REP 103: +z)", choices=tuple(AXES))
         self.max_points = d.declare_int(self, "max_points", 2000, 10, 1_000_000,
                                         "trajectory points per DOF in a phase message (decimation)")
+        heartbeat_s = d.declare_float(self, "heartbeat_s", 0.25, 0.01, 10.0,
+                                      "period of the 'recording' heartbeat during a test (steady clock), s")
+        stream = d.declare_str(self, "accel_stream", "imu", "accelerometer input: imu or batch (<topic>/batch)",
+                               choices=STREAMS)
         depth = d.declare_int(self, "sensor_qos_depth", 1000, 1, 100_000, "Imu subscription queue depth")
         self.segmenter = Segmenter(self.auto, threshold, quiet, pre, max_s)
         self.invalid_messages = 0
         self.published = 0
         self.pub = self.create_publisher(String, PHASE_TOPIC, rosutil.LATCHED_QOS)
-        qos = rosutil.sensor_qos(depth)
-        self.create_subscription(Imu, FRAME_ACCEL_TOPIC, lambda m: self._on_imu("frame", m), qos)
-        self.create_subscription(Imu, HEAD_ACCEL_TOPIC, lambda m: self._on_imu("head", m), qos)
+        self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self.inputs = AccelInput(self, self._on_block, stream, depth)
         self.create_subscription(String, TEST_EVENTS_TOPIC, self._on_event, rosutil.EVENTS_QOS)
         self.end_seen_at: float | None = None
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(1.0, self._on_heartbeat, clock=steady)
-        self.log.info("ready")
+        self.create_timer(heartbeat_s, self._on_heartbeat, clock=steady)
+        self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        self.log.info(f"ready: inputs {', '.join(self.inputs.topics)}")
 
-    def _on_imu(self, channel: str, msg: Imu) -> None:
-        la = msg.linear_acceleration
-        xyz = (float(la.x), float(la.y), float(la.z))
-        if not all(math.isfinite(v) for v in xyz):
-            self.invalid_messages += 1
-            return
-        seg = self.segmenter.add(channel, rosutil.stamp_s(msg.header.stamp), xyz)
+    def _on_block(self, channel: str, t: Any, xyz: Any, _ns: Any) -> None:
+        seg = self.segmenter.add_block(channel, t, xyz)
         if seg is not None:
             self._finish(seg)
+
+    def _publish_diagnostics(self) -> None:
+        st = input_status(self, "phase reconstruction", self.inputs, self.invalid_messages)
+        st.values.append(KeyValue(key="published", value=str(self.published)))
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(arr)
 
     def _on_event(self, msg: String) -> None:
         try:
@@ -130,7 +142,7 @@ class PhaseSpace(Node):
 
     def _finish(self, seg: Segment) -> None:
         self.end_seen_at = None
-        body: dict[str, Any] = {"test_id": seg.test_id, "samples": int(seg.t_s.shape[0])}
+        body: dict[str, Any] = {"test_id": seg.test_id, "samples": seg.samples}
         if seg.aborted:
             body |= {"status": "failed", "reason": f"test aborted: {seg.reason}"}
         else:
@@ -164,7 +176,7 @@ def main(args: Sequence[str] | None = None) -> int:
     code = rosutil.EXIT_OK
     try:
         node = PhaseSpace()
-        rclpy.spin(node)
+        rosutil.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (PantomonError, ValueError, ParameterException) as exc:

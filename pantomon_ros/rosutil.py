@@ -126,3 +126,34 @@ def stamp_s(stamp: Any) -> float:
 def now_s(node: Node) -> float:
     """The node's clock (ROS time: /clock when use_sim_time is true) in seconds."""
     return float(node.get_clock().now().nanoseconds) * 1e-9
+
+
+def make_executor(context: Any = None) -> Any:
+    """The executor the nodes spin with: rclpy's EventsExecutor (several times less CPU per message than the
+    SingleThreadedExecutor, which matters at 1 kHz), or the SingleThreadedExecutor with
+    ``PANTOMON_EXECUTOR=single`` or where the EventsExecutor is not available."""
+    import os
+
+    if os.environ.get("PANTOMON_EXECUTOR", "events") != "single":
+        try:
+            from rclpy.experimental import EventsExecutor  # type: ignore[attr-defined]
+
+            return EventsExecutor(context=context)
+        except ImportError:
+            pass
+    from rclpy.executors import SingleThreadedExecutor
+
+    return SingleThreadedExecutor(context=context)
+
+
+def spin(node: Node) -> None:
+    """Spin ``node`` until its context shuts down (SIGINT/SIGTERM through rclpy's signal handlers)."""
+    import rclpy
+
+    executor = make_executor(node.context)
+    executor.add_node(node)
+    try:
+        while rclpy.ok(context=node.context):  # type: ignore[attr-defined]
+            executor.spin_once(timeout_sec=0.25)
+    finally:
+        executor.shutdown()

@@ -1,14 +1,19 @@
 """Per-test buffering of two accelerometer streams, ROS-free (unit-tested without rclpy).
 
 A test is delimited by the exciter's test events (start, release, end, abort) when there are any; with a
-real accelerometer driver and no exciter, by auto-detection: the vertical specific force leaving its
+real accelerometer driver and no exciter, by auto-detection: the specific force's magnitude leaving its
 at-rest level by more than ``threshold_mps2`` starts a test (``pre_s`` of rest before it kept), and
 ``quiet_s`` back at rest ends it.
+
+Samples arrive in blocks (a burst of messages taken at once). A test's :class:`Segment` holds each channel's
+samples from the start to the end stamp as they came (stamps unpaired): the judge hands them to the same
+validation as ``pantomon analyse`` (pairing by stamp, gaps, gravity), the phase-space node pairs them itself.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -24,13 +29,21 @@ class Channel:
         self._a = np.empty((capacity, 3))
         self.n = 0
 
+    def extend(self, t_s: FloatArray, xyz: FloatArray) -> None:
+        k = int(t_s.shape[0])
+        if self.n + k > self._t.shape[0]:
+            cap = max(2 * self._t.shape[0], self.n + k)
+            t = np.empty(cap)
+            a = np.empty((cap, 3))
+            t[:self.n] = self._t[:self.n]
+            a[:self.n] = self._a[:self.n]
+            self._t, self._a = t, a
+        self._t[self.n:self.n + k] = t_s
+        self._a[self.n:self.n + k] = xyz
+        self.n += k
+
     def append(self, t_s: float, xyz: tuple[float, float, float]) -> None:
-        if self.n == self._t.shape[0]:
-            self._t = np.concatenate([self._t, np.empty_like(self._t)])
-            self._a = np.concatenate([self._a, np.empty_like(self._a)])
-        self._t[self.n] = t_s
-        self._a[self.n] = xyz
-        self.n += 1
+        self.extend(np.array([t_s]), np.array([xyz], float))
 
     @property
     def t(self) -> FloatArray:
@@ -41,12 +54,17 @@ class Channel:
         return self._a[:self.n]
 
     def keep_after(self, t0_s: float) -> None:
-        """Drop samples stamped before ``t0_s``."""
+        """Drop samples stamped before ``t0_s`` (the buffer is in arrival order, mostly by stamp)."""
+        if self.n == 0 or self._t[0] >= t0_s:
+            return
         i = int(np.searchsorted(self.t, t0_s, side="left"))
         if i:
             self._t[:self.n - i] = self._t[i:self.n]
             self._a[:self.n - i] = self._a[i:self.n]
             self.n -= i
+
+    def clear(self) -> None:
+        self.n = 0
 
     def latest(self) -> float:
         return float(self._t[self.n - 1]) if self.n else -np.inf
@@ -54,23 +72,36 @@ class Channel:
 
 @dataclass(frozen=True)
 class Segment:
-    """One test's data, both channels on the frame channel's stamps.
+    """One test's data, each channel as received.
 
     Attributes:
         test_id: from the test events, or ``auto-N``.
-        t_s: stamps, s (ROS time), shape (n,).
-        frame_xyz, head_xyz: specific force, m/s^2, shape (n, 3).
+        frame_t, head_t: stamps, s (ROS time), shape (n,) and (m,).
+        frame_xyz, head_xyz: specific force, m/s^2, shape (n, 3) and (m, 3).
         release_s: the release instant (ROS time) from a release event, or None.
-        aborted: the exciter aborted the test (reason in ``reason``).
+        aborted: the exciter aborted the test, or it was cut (reason in ``reason``).
+        events: the test's events as received (for the same checks as ``pantomon analyse``).
     """
 
     test_id: str
-    t_s: FloatArray
+    frame_t: FloatArray
     frame_xyz: FloatArray
+    head_t: FloatArray
     head_xyz: FloatArray
     release_s: float | None
     aborted: bool = False
     reason: str = ""
+    start_s: float = 0.0
+    end_s: float = 0.0
+    events: tuple[dict[str, Any], ...] = field(default_factory=tuple)
+
+    @property
+    def samples(self) -> int:
+        return int(min(self.frame_t.shape[0], self.head_t.shape[0]))
+
+    def aligned(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Both channels on common stamps (see :func:`align`)."""
+        return align(self.frame_t, self.frame_xyz, self.head_t, self.head_xyz)
 
 
 def align(tf: FloatArray, af: FloatArray, th: FloatArray, ah: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -80,6 +111,9 @@ def align(tf: FloatArray, af: FloatArray, th: FloatArray, ah: FloatArray) -> tup
         return tf.copy(), af.copy(), ah.copy()
     if tf.size == 0 or th.size == 0:
         return np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))
+    order_f = np.argsort(tf, kind="stable")
+    order_h = np.argsort(th, kind="stable")
+    tf, af, th, ah = tf[order_f], af[order_f], th[order_h], ah[order_h]
     inside = (tf >= th[0]) & (tf <= th[-1])
     t = tf[inside]
     head = np.column_stack([np.interp(t, th, ah[:, k]) for k in range(3)])
@@ -104,6 +138,7 @@ class Segmenter:
         self.end_s: float | None = None
         self.from_events = False
         self.auto_count = 0
+        self.events: list[dict[str, Any]] = []
         self._rest: float | None = None
         self._last_active_s: float | None = None
 
@@ -112,19 +147,27 @@ class Segmenter:
         return self.test_id is not None
 
     # --- events --------------------------------------------------------------------------------------
-    def on_event(self, event: dict[str, object]) -> Segment | None:
+    def on_event(self, event: dict[str, Any]) -> Segment | None:
         """A test event (validated): may complete an aborted test at once."""
         kind = event["event"]
         test_id = str(event["test_id"])
-        stamp = float(event["stamp_s"])  # type: ignore[arg-type]
+        stamp = float(event["stamp_s"])
         if kind == "start":
+            if self.test_id == test_id:
+                return None  # a replayed start (transient-local) of the test under way
             self._begin(test_id, stamp, from_events=True)
-        elif kind == "release" and test_id == self.test_id:
+            self.events = [event]
+        elif test_id != self.test_id:
+            return None
+        elif kind == "release":
             self.release_s = stamp
-        elif kind == "end" and test_id == self.test_id:
+            self.events.append(event)
+        elif kind == "end":
             self.end_s = stamp
+            self.events.append(event)
             return self._maybe_complete()
-        elif kind == "abort" and test_id == self.test_id:
+        elif kind == "abort":
+            self.events.append(event)
             seg = self._cut(self.latest(), aborted=True, reason=str(event.get("reason", "aborted")))
             self._reset()
             return seg
@@ -137,6 +180,7 @@ class Segmenter:
         self.end_s = None
         self.from_events = from_events
         self._last_active_s = None
+        self.events = []
         for ch in (self.frame, self.head):
             ch.keep_after(start_s)
 
@@ -145,47 +189,72 @@ class Segmenter:
         self.start_s = self.release_s = self.end_s = None
         self.from_events = False
         self._rest = None
+        self.events = []
 
     # --- samples -------------------------------------------------------------------------------------
     def add(self, channel: str, t_s: float, xyz: tuple[float, float, float]) -> Segment | None:
+        """One sample (see :meth:`add_block`)."""
+        return self.add_block(channel, np.array([t_s]), np.array([xyz], float))
+
+    def add_block(self, channel: str, t_s: FloatArray, xyz: FloatArray) -> Segment | None:
+        """A block of samples of one channel; returns a test's segment when this block completes it."""
+        if t_s.shape[0] == 0:
+            return None
         ch = self.frame if channel == "frame" else self.head
-        ch.append(t_s, xyz)
+        if not self.recording and self.auto and ch is self.frame:
+            # auto-detection looks at every frame sample: a test may start inside the block
+            g = np.linalg.norm(xyz, axis=1).tolist()
+            for k, t in enumerate(t_s.tolist()):
+                if self._auto_idle(t, g[k]):
+                    ch.extend(t_s[:k], xyz[:k])
+                    return self.add_block(channel, t_s[k:], xyz[k:])
+        ch.extend(t_s, xyz)
         if not self.recording:
             if ch is self.frame:
                 for c in (self.frame, self.head):
-                    c.keep_after(t_s - self.pre_s)
-                if self.auto:
-                    self._auto_idle(t_s, xyz)
+                    c.keep_after(float(t_s[-1]) - self.pre_s)
             return None
-        if self.start_s is not None and t_s - self.start_s > self.max_s:
-            seg = self._cut(t_s, aborted=True, reason=f"test longer than {self.max_s:g} s: cut")
+        last = float(t_s[-1])
+        if self.start_s is not None and last - self.start_s > self.max_s:
+            seg = self._cut(last, aborted=True, reason=f"test longer than {self.max_s:g} s: cut")
             self._reset()
             return seg
         if not self.from_events and ch is self.frame:
-            return self._auto_recording(t_s, xyz)
+            g = np.linalg.norm(xyz, axis=1).tolist()
+            for k, t in enumerate(t_s.tolist()):
+                done = self._auto_recording(t, g[k])
+                if done is not None:
+                    return done
+            return None
         return self._maybe_complete()
 
     def latest(self) -> float:
         return min(self.frame.latest(), self.head.latest())
 
-    def _deviation(self, xyz: tuple[float, float, float]) -> float:
-        g = float(np.linalg.norm(xyz))
+    def _deviation(self, g: float) -> float:
+        """Deviation of the magnitude ``g`` of the specific force from the rest level."""
+        if not np.isfinite(g):
+            return 0.0
         if self._rest is None:
             self._rest = g
         return abs(g - self._rest)
 
-    def _auto_idle(self, t_s: float, xyz: tuple[float, float, float]) -> None:
-        dev = self._deviation(xyz)
+    def _auto_idle(self, t_s: float, g: float) -> bool:
+        """Track the rest level; True when this sample starts a test."""
+        dev = self._deviation(g)
         if dev > self.threshold_mps2:
             self.auto_count += 1
-            self._begin(f"auto-{self.auto_count}", max(self.frame.t[0], t_s - self.pre_s), from_events=False)
+            first = self.frame.t[0] if self.frame.n else t_s
+            self._begin(f"auto-{self.auto_count}", max(first, t_s - self.pre_s), from_events=False)
             self._last_active_s = t_s
-        else:
-            assert self._rest is not None
-            self._rest += 0.01 * (float(np.linalg.norm(xyz)) - self._rest)  # slow tracking of the rest level
+            return True
+        assert self._rest is not None
+        if np.isfinite(g):
+            self._rest += 0.01 * (g - self._rest)  # slow tracking of the rest level
+        return False
 
-    def _auto_recording(self, t_s: float, xyz: tuple[float, float, float]) -> Segment | None:
-        if self._deviation(xyz) > self.threshold_mps2:
+    def _auto_recording(self, t_s: float, g: float) -> Segment | None:
+        if self._deviation(g) > self.threshold_mps2:
             self._last_active_s = t_s
         if self._last_active_s is not None and t_s - self._last_active_s >= self.quiet_s:
             seg = self._cut(t_s, aborted=False)
@@ -213,6 +282,6 @@ class Segmenter:
         parts = []
         for ch in (self.frame, self.head):
             sel = (ch.t >= self.start_s) & (ch.t <= end_s)
-            parts.append((ch.t[sel], ch.a[sel]))
-        t, f, h = align(parts[0][0], parts[0][1], parts[1][0], parts[1][1])
-        return Segment(self.test_id, t, f, h, self.release_s, aborted, reason)
+            parts.append((ch.t[sel].copy(), ch.a[sel].copy()))
+        return Segment(self.test_id, parts[0][0], parts[0][1], parts[1][0], parts[1][1], self.release_s, aborted,
+                       reason, float(self.start_s), float(end_s), tuple(self.events))

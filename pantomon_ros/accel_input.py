@@ -1,0 +1,206 @@
+"""The two accelerometer inputs of a node: raw subscriptions drained in blocks, with counts and latency.
+
+Each input subscribes (sensor-data QoS) to ``sensor_msgs/Imu`` on its topic (remappable), or with
+``accel_stream: batch`` to the batched stream on ``<topic>/batch`` (:mod:`pantomon_ros.imu_codec`). A callback
+takes every message already waiting in the subscription's queue at once (one executor wake-up per burst, not
+per sample), decodes the block with numpy and hands ``(channel, stamps_s, xyz, stamps_ns)`` to the node.
+
+Counts (received, invalid) and the latency from a sample's stamp to the end of its processing (against the
+system clock: meaningful when the stamps are system time, i.e. a real-time graph) are kept for the node's
+diagnostics and the benchmarks.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import Imu
+from std_msgs.msg import Float64MultiArray
+
+from pantomon_core.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
+from pantomon_ros import rosutil
+from pantomon_ros.imu_codec import Decoded, batch_topic, decode_batch, decode_imu
+
+FloatArray = npt.NDArray[np.float64]
+STREAMS = ("imu", "batch")
+Handler = Callable[[str, FloatArray, FloatArray, npt.NDArray[np.int64]], None]
+
+
+def _imu_fallback(raw: bytes) -> tuple[int, int, float, float, float]:
+    m: Any = deserialize_message(raw, Imu)
+    la = m.linear_acceleration
+    return int(m.header.stamp.sec), int(m.header.stamp.nanosec), float(la.x), float(la.y), float(la.z)
+
+
+@dataclass
+class ChannelStats:
+    received: int = 0
+    invalid: int = 0
+    lost: int = 0                        # samples missing between stamps (gaps of the nominal period)
+    last_stamp_s: float | None = None
+    period_s: float | None = None
+    non_finite: int = 0
+    last_wall: float | None = None       # time.monotonic() of the last sample
+    latency_sum_s: float = 0.0
+    latency_n: int = 0
+    latency_max_s: float = 0.0
+
+    def take_latency(self) -> tuple[float, float, int]:
+        """Mean and largest latency (s) since the last call, and how many samples."""
+        n = self.latency_n
+        out = (self.latency_sum_s / n if n else math.nan, self.latency_max_s if n else math.nan, n)
+        self.latency_sum_s, self.latency_n, self.latency_max_s = 0.0, 0, 0.0
+        return out
+
+
+class AccelInput:
+    """Subscribes to the frame and head accelerometers of ``node``; see the module docstring."""
+
+    def __init__(self, node: Node, handler: Handler | None, stream: str = "imu", depth: int = 1000,
+                 frame_topic: str = FRAME_ACCEL_TOPIC, head_topic: str = HEAD_ACCEL_TOPIC) -> None:
+        if stream not in STREAMS:
+            raise ValueError(f"accel_stream must be one of {', '.join(STREAMS)}, got {stream!r}")
+        self.node = node
+        self.handler = handler
+        self.stream = stream
+        self.stats = {"frame": ChannelStats(), "head": ChannelStats()}
+        qos = rosutil.sensor_qos(depth)
+        self.subs: dict[str, Any] = {}
+        for channel, topic in (("frame", frame_topic), ("head", head_topic)):
+            callback = self._callback(channel)
+            if stream == "imu":
+                self.subs[channel] = node.create_subscription(Imu, topic, callback, qos, raw=True)
+            else:
+                self.subs[channel] = node.create_subscription(Float64MultiArray, batch_topic(topic), callback, qos,
+                                                              raw=True)
+
+    def _callback(self, channel: str) -> Callable[[bytes], None]:
+        def on_raw(raw: bytes) -> None:
+            self._on_raw(channel, raw)
+
+        return on_raw
+
+    @property
+    def topics(self) -> list[str]:
+        return [s.topic_name for s in self.subs.values()]
+
+    def silence_s(self) -> float:
+        """Seconds (steady clock) since the quieter of the two inputs last delivered a sample (inf: never)."""
+        now = time.monotonic()
+        seen = [s.last_wall for s in self.stats.values()]
+        return math.inf if any(w is None for w in seen) else max(now - w for w in seen if w is not None)
+
+    def silent_channel(self) -> tuple[str, float] | None:
+        """The topic of the input silent longest and its silence (s), or None if both ever delivered."""
+        now = time.monotonic()
+        worst: tuple[str, float] | None = None
+        for channel, st in self.stats.items():
+            silence = math.inf if st.last_wall is None else now - st.last_wall
+            if worst is None or silence > worst[1]:
+                worst = (self.subs[channel].topic_name, silence)
+        return worst
+
+    def _take_all(self, channel: str, first: bytes) -> list[bytes]:
+        sub = self.subs[channel]
+        raws = [first]
+        msg_type = Imu if self.stream == "imu" else Float64MultiArray
+        with sub.handle:
+            while True:
+                taken = sub.handle.take_message(msg_type, True)
+                if taken is None:
+                    break
+                raws.append(taken[0])
+        return raws
+
+    def _decode(self, raws: list[bytes]) -> Decoded:
+        if self.stream == "imu":
+            return decode_imu(raws, _imu_fallback)
+        parts = []
+        invalid = 0
+        for raw in raws:
+            try:
+                m: Any = deserialize_message(raw, Float64MultiArray)
+                dims = [(d.label, int(d.size), int(d.stride)) for d in m.layout.dim]
+                d = decode_batch(dims, m.data)
+            except Exception:
+                invalid += 1
+                continue
+            invalid += d.invalid
+            if d.stamps_s.size:
+                parts.append(d)
+        if not parts:
+            return Decoded(np.zeros(0), np.zeros(0, np.int64), np.zeros((0, 3)), invalid)
+        return Decoded(np.concatenate([p.stamps_s for p in parts]), np.concatenate([p.stamps_ns for p in parts]),
+                       np.concatenate([p.xyz for p in parts]), invalid)
+
+    @staticmethod
+    def _count_lost(st: ChannelStats, t: FloatArray) -> None:
+        """Samples missing in the stamps so far (from the nominal period, the median step of the first block)."""
+        stamps = t if st.last_stamp_s is None else np.concatenate([[st.last_stamp_s], t])
+        if stamps.size < 2:
+            st.last_stamp_s = float(t[-1])
+            return
+        steps = np.diff(stamps)
+        if st.period_s is None:
+            positive = steps[steps > 0]
+            if positive.size == 0:
+                return
+            st.period_s = float(np.median(positive))
+        gaps = steps[steps > 1.5 * st.period_s]
+        if gaps.size:
+            st.lost += int(np.sum(np.round(gaps / st.period_s) - 1))
+        st.last_stamp_s = float(max(st.last_stamp_s or -np.inf, float(t.max())))
+
+    def _on_raw(self, channel: str, raw: bytes) -> None:
+        decoded = self._decode(self._take_all(channel, raw))
+        st = self.stats[channel]
+        st.invalid += decoded.invalid
+        t, xyz, ns = decoded.stamps_s, decoded.xyz, decoded.stamps_ns
+        if t.size == 0:
+            return
+        finite = np.isfinite(xyz).all(axis=1)
+        if not finite.all():
+            st.non_finite += int(np.count_nonzero(~finite))
+        st.received += int(t.size)
+        st.last_wall = time.monotonic()
+        self._count_lost(st, t)
+        if self.handler is not None:
+            self.handler(channel, t, xyz, ns)
+        now = time.time()
+        lat = now - t
+        st.latency_sum_s += float(np.sum(lat))
+        st.latency_n += int(lat.size)
+        st.latency_max_s = max(st.latency_max_s, float(np.max(lat)))
+
+
+def input_status(node: Node, what: str, inputs: AccelInput, invalid_messages: int = 0) -> DiagnosticStatus:
+    """A node's ``/diagnostics`` entry about its accelerometer inputs: samples received, invalid messages and
+    the latency from a sample's stamp to the end of its processing (mean and largest since the last entry)."""
+    st = DiagnosticStatus(name=f"{node.get_name()}: {what}", hardware_id="pantograph", level=DiagnosticStatus.OK)
+    silence = inputs.silence_s()
+    st.message = ("no accelerometer data yet" if math.isinf(silence)
+                  else f"accelerometer data silent for {silence:.1f} s" if silence > 1.0 else "receiving")
+    values: dict[str, str] = {"invalid_messages": str(invalid_messages)}
+    lat_mean, lat_max, lat_n = [], [], 0
+    for channel, stats in inputs.stats.items():
+        values[f"{channel}_received"] = str(stats.received)
+        values[f"{channel}_invalid"] = str(stats.invalid)
+        values[f"{channel}_lost"] = str(stats.lost)
+        mean, worst, n = stats.take_latency()
+        if n:
+            lat_mean.append(mean * n)
+            lat_max.append(worst)
+            lat_n += n
+    values["latency_mean_ms"] = f"{sum(lat_mean) / lat_n * 1e3:.3f}" if lat_n else "nan"
+    values["latency_max_ms"] = f"{max(lat_max) * 1e3:.3f}" if lat_n else "nan"
+    st.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+    return st

@@ -1,0 +1,129 @@
+"""The health judge's core calls, ROS-free: the baseline, and one test's verdict exactly as ``pantomon analyse``
+judges a bag (``pantomon_core.bag_analysis.analyse_bag``): the test events checked
+(``pantomon_core.validation.check_events``), the two accelerometers validated and paired by stamp
+(``validate_recording``), ``pantomon_core.analysis.analyse_signals`` with the baseline, ``check_result``.
+
+The analysis of a faulty response takes seconds (the identification is repeated to find when the verdict became
+firm), so the node runs it in a worker process (:class:`JudgeWorker`) and keeps receiving meanwhile.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import multiprocessing
+import os
+import signal
+import threading
+import time
+from typing import Any
+
+from pantomon_core.errors import PantomonError
+from pantomon_core.params import PantographParams, load_params
+from pantomon_ros.segmenter import Segment
+
+VERDICT_SCHEMA_ID = "pantomon/verdict/1"
+
+
+def load_judge_baseline(baseline_file: str, params_file: str = "") -> tuple[Any, PantographParams, str]:
+    """The baseline to judge against, the healthy parameters, and a description for the verdicts.
+
+    ``baseline_file``: a baseline from ``pantomon baseline`` (``pantomon_core.baseline.load_baseline``), or
+    empty for the model's (``model_baseline``, the parameters of ``params_file`` or the paper's).
+
+    Raises:
+        PantomonError (BaselineError, ParameterError): a missing, corrupt or mismatched file, with the reason.
+    """
+    from pantomon_core.baseline import load_baseline, model_baseline
+
+    params = load_params(params_file) if params_file else PantographParams()
+    if baseline_file:
+        baseline = load_baseline(baseline_file)
+        baseline.check_fits(params=params)
+        desc = f"{baseline.kind} baseline from {baseline_file}"
+        if baseline.n_recordings:
+            desc += f" ({baseline.n_recordings} healthy recordings)"
+    else:
+        baseline = model_baseline(params, params_source=params_file or "default")
+        desc = f"model baseline ({'parameters from ' + params_file if params_file else 'paper operating point'})"
+    return baseline, params, desc
+
+
+def _release_from_events(events: list[dict[str, Any]]) -> float | None:
+    """As ``pantomon_core.bag_analysis``: the release instant when exactly one release event was recorded."""
+    releases = [e for e in events if e.get("event") == "release" and isinstance(e.get("stamp_s"), (int, float))]
+    return float(releases[0]["stamp_s"]) if len(releases) == 1 else None
+
+
+def judge_segment(seg: Segment, baseline: Any, params: PantographParams, vertical_axis: str = "+z",
+                  early: bool = True) -> dict[str, Any]:
+    """One test's verdict fields: ``verdict``, ``reason``, ``fault``, ``decided_after_s`` and ``analysis``
+    (``AnalysisResult.as_dict()``, the JSON of ``pantomon analyse --json``). Never raises."""
+    from pantomon_core.analysis import analyse_signals
+    from pantomon_core.validation import check_events, check_result, validate_recording
+
+    if seg.aborted:
+        return {"verdict": "UNKNOWN", "reason": f"test aborted: {seg.reason}", "fault": None, "decided_after_s": None}
+    try:
+        events, notes = check_events(list(seg.events))
+        clean = validate_recording(seg.frame_t, seg.frame_xyz, seg.head_t, seg.head_xyz, params, vertical_axis,
+                                   frame_name="frame accelerometer", head_name="head accelerometer")
+        notes += clean.warnings
+        t = clean.t_s
+        release = _release_from_events(events)
+        t0 = float(t[0])
+        result = analyse_signals(t - t0, clean.frame_vertical, clean.head_vertical, params,
+                                 None if release is None else release - t0, source=seg.test_id, baseline=baseline,
+                                 early=early)
+        result = check_result(result, notes)
+    except PantomonError as exc:
+        return {"verdict": "UNKNOWN", "reason": " ".join(str(exc).split()), "fault": None, "decided_after_s": None}
+    except Exception as exc:  # the analysis must never take the judge down; UNKNOWN, never HEALTHY
+        return {"verdict": "UNKNOWN", "reason": f"analysis failed: {type(exc).__name__}: {exc}", "fault": None,
+                "decided_after_s": None}
+    analysis: dict[str, Any] = result.as_dict()
+    fault = analysis.get("fault")
+    return {"verdict": result.verdict, "reason": result.reason,
+            "fault": None if not fault else {k: fault.get(k) for k in ("type", "severity", "uncertainty", "component")
+                                              if k in fault},
+            "decided_after_s": result.decided_after_s, "analysis": analysis}
+
+
+# --- the worker process --------------------------------------------------------------------------------------
+def _worker_init(parent: int) -> None:
+    """In the worker: leave SIGINT to the node (which shuts the pool down), and exit if the node dies."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(0)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+def _warm_up() -> bool:
+    import pantomon_core.analysis  # noqa: F401  (numpy, scipy and the analysis imported before the first test)
+
+    return True
+
+
+class JudgeWorker:
+    """One worker process (spawned, not forked: the node's DDS threads must not be forked) for the analyses,
+    or in-process with ``processes=False``."""
+
+    def __init__(self, processes: bool = True) -> None:
+        self.pool: concurrent.futures.Executor
+        if processes:
+            ctx = multiprocessing.get_context("spawn")
+            self.pool = concurrent.futures.ProcessPoolExecutor(1, mp_context=ctx, initializer=_worker_init,
+                                                               initargs=(os.getpid(),))
+            self.pool.submit(_warm_up)
+        else:
+            self.pool = concurrent.futures.ThreadPoolExecutor(1)
+
+    def submit(self, seg: Segment, baseline: Any, params: PantographParams, vertical_axis: str,
+               early: bool) -> concurrent.futures.Future[dict[str, Any]]:
+        return self.pool.submit(judge_segment, seg, baseline, params, vertical_axis, early)
+
+    def shutdown(self) -> None:
+        self.pool.shutdown(wait=False, cancel_futures=True)

@@ -1,0 +1,440 @@
+"""The simulated rig as separate processes, and a client in this process: used by ``pantomon demo``, the
+integration tests and the benchmarks.
+
+Each node runs in its own process (``python -m pantomon_ros.<node> --ros-args ...``), in a session of its own
+so that its whole process group can be signalled. DDS stays on this host (``ROS_AUTOMATIC_DISCOVERY_RANGE=
+LOCALHOST``) in the rig's own ``ROS_DOMAIN_ID``, so two rigs or test runs never cross-talk. Every wait is a
+condition polled against a deadline on the monotonic clock.
+
+The client (:class:`RigClient`) is one rclpy node in its own context: it calls the exciter's services, sets the
+plant's faults, collects test events, verdicts, phase messages and diagnostics, and can feed
+``pantomon_core.recorder.Recorder`` (the recorder of ``pantomon record``) to write one bag per test.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from std_msgs.msg import Float64MultiArray, String
+from std_srvs.srv import Trigger
+
+from pantomon_core import messages
+from pantomon_core.errors import MessageError, PantomonError
+from pantomon_core.topics import (
+    DIAGNOSTICS_TOPIC,
+    FRAME_ACCEL_FRAME_ID,
+    FRAME_ACCEL_TOPIC,
+    HEAD_ACCEL_FRAME_ID,
+    HEAD_ACCEL_TOPIC,
+    PHASE_TOPIC,
+    SHAKER_COMMAND_TOPIC,
+    TEST_EVENTS_TOPIC,
+    VERDICT_TOPIC,
+)
+from pantomon_ros import rosutil
+from pantomon_ros.imu_codec import ImuEncoder, batch_topic, decode_batch
+
+NODES = ("plant_sim", "exciter", "phase_space", "health_judge")
+DISCOVERY_S = 30.0
+IMU_TYPE = "sensor_msgs/msg/Imu"
+
+
+class RigError(PantomonError):
+    """The rig did not do what was asked within its deadline."""
+
+
+def default_domain_id() -> int:
+    """``PANTOMON_DOMAIN_ID``, else one derived from this process id (1..200), so parallel runs differ."""
+    env = os.environ.get("PANTOMON_DOMAIN_ID")
+    if env:
+        value = int(env)
+        if not 0 <= value <= 232:
+            raise RigError(f"PANTOMON_DOMAIN_ID must be 0..232, got {value}")
+        return value
+    return 1 + os.getpid() % 200
+
+
+def graph_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:
+    """The environment of the rig's processes: DDS on this host, the rig's domain id."""
+    env = dict(os.environ if base is None else base)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.pop("ROS_STATIC_PEERS", None)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def _yaml(value: Any) -> str:
+    """A parameter value as the YAML that ``--ros-args -p NAME:=VALUE`` parses back to the same type."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_yaml(v) for v in value) + "]" if value else "['']"
+    text = str(value).replace("'", "''")
+    return f"'{text}'"
+
+
+def _param_arg(name: str, value: Any) -> list[str]:
+    return ["-p", f"{name}:={_yaml(value)}"]
+
+
+@dataclass
+class RigConfig:
+    """How the simulated rig runs (the parameters given to each node; see the nodes' YAML files)."""
+
+    rate_hz: float = 500.0
+    time_scale: float = 10.0
+    stream: str = "imu"
+    approach_s: float = 5.0
+    hold_s: float = 3.0
+    duration_s: float = 28.0
+    lead_s: float = 0.2
+    faults: Sequence[str] = ()
+    baseline_file: str = ""
+    early_decision: bool = True
+    extra: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for name in ("rate_hz", "time_scale", "approach_s", "hold_s", "duration_s", "lead_s"):
+            setattr(self, name, float(getattr(self, name)))
+
+    def node_params(self, node: str) -> dict[str, Any]:
+        sim = {"use_sim_time": True}
+        stream = "batch" if self.stream == "batch" else "imu"
+        base: dict[str, dict[str, Any]] = {
+            "plant_sim": {"publish_clock": True, "time_scale": self.time_scale, "rate_hz": self.rate_hz,
+                          "accel_stream": self.stream, "faults": list(self.faults), "lockstep": True},
+            "exciter": {**sim, "excitation.approach_s": self.approach_s, "excitation.hold_s": self.hold_s,
+                        "duration_s": self.duration_s, "command_lead_s": self.lead_s, "accel_stream": stream},
+            "phase_space": {**sim, "auto_detect": False, "accel_stream": stream},
+            "health_judge": {**sim, "auto_detect": False, "accel_stream": stream,
+                             "baseline_file": self.baseline_file, "early_decision": self.early_decision},
+        }
+        kind = node.split(":")[0]
+        return {**base.get(kind, {}), **self.extra.get(node, {})}
+
+
+class NodeProcess:
+    """One node in its own process and session (its group is what is signalled)."""
+
+    def __init__(self, name: str, module: str, params: dict[str, Any], env: dict[str, str], log_path: Path | None,
+                 remap_name: str | None = None) -> None:
+        self.name = name
+        args = [sys.executable, "-m", f"pantomon_ros.{module}", "--ros-args"]
+        if remap_name:
+            args += ["-r", f"__node:={remap_name}"]
+        for k, v in params.items():
+            args += _param_arg(k, v)
+        self.args = args
+        self.log_path = log_path
+        self._log: IO[bytes] | None = open(log_path, "ab") if log_path else None  # noqa: SIM115
+        self.proc = subprocess.Popen(args, env=env, start_new_session=True,
+                                     stdout=self._log if self._log else subprocess.DEVNULL, stderr=subprocess.STDOUT)
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def signal(self, sig: int) -> None:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(self.proc.pid, sig)
+
+    def stop(self, timeout_s: float = 5.0) -> int | None:
+        """SIGINT the process group, SIGKILL it after ``timeout_s``; the exit code."""
+        if self.alive():
+            self.signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                self.signal(signal.SIGKILL)
+                self.proc.wait(timeout=timeout_s)
+        self.signal(signal.SIGKILL)  # anything left in the group (a judge's worker)
+        if self._log:
+            self._log.close()
+            self._log = None
+        return self.proc.returncode
+
+    def kill(self) -> None:
+        """SIGKILL the whole group at once (a crash)."""
+        self.signal(signal.SIGKILL)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            self.proc.wait(timeout=5.0)
+        if self._log:
+            self._log.close()
+            self._log = None
+
+    def output(self) -> str:
+        if self.log_path and self.log_path.exists():
+            return self.log_path.read_text(errors="replace")
+        return ""
+
+
+def _qos(depth: int, reliable: bool, latched: bool) -> QoSProfile:
+    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,  # type: ignore[no-untyped-call]
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+class RigClient:
+    """The client node; see the module docstring."""
+
+    def __init__(self, domain_id: int, use_sim_time: bool = True, recorder: Any = None, stream: str = "imu",
+                 keep_commands: bool = True) -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id,
+                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("pantomon_rig_client", context=self.context, parameter_overrides=[
+            Parameter("use_sim_time", Parameter.Type.BOOL, use_sim_time)])
+        self.executor = rosutil.make_executor(self.context)
+        self.executor.add_node(self.node)
+        self.events: list[dict[str, Any]] = []
+        self.verdicts: list[dict[str, Any]] = []
+        self.phase: list[dict[str, Any]] = []
+        self.diagnostics: list[tuple[float, Any]] = []   # (monotonic receipt, DiagnosticStatus)
+        self.commands: list[tuple[float, list[float], list[str]]] = []
+        self.keep_commands = keep_commands
+        self.event_seen: dict[tuple[str, str], float] = {}   # (test id, event) -> monotonic receipt
+        self.verdict_seen: dict[str, float] = {}
+        self.recorder = recorder
+        self.stream = stream
+        self._clients: dict[str, Any] = {}
+        n = self.node
+        n.create_subscription(String, TEST_EVENTS_TOPIC, self._on_event, _qos(100, True, True))
+        n.create_subscription(String, VERDICT_TOPIC, self._on_verdict, _qos(10, True, True))
+        n.create_subscription(String, PHASE_TOPIC, self._on_phase, _qos(10, True, True))
+        n.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, _qos(100, True, False))
+        n.create_subscription(Float64MultiArray, SHAKER_COMMAND_TOPIC, self._on_command, _qos(1000, True, False),
+                              raw=True)
+        if recorder is not None:
+            self._setup_recording()
+
+    # --- subscriptions -------------------------------------------------------------------------------
+    def _record(self, topic: str, msgtype: str, data: bytes) -> None:
+        if self.recorder is not None:
+            self.recorder.write(topic, msgtype, int(self.node.get_clock().now().nanoseconds), data)
+
+    def _setup_recording(self) -> None:
+        from pantomon_core.recorder import RECORDED_TOPICS
+
+        skip = {TEST_EVENTS_TOPIC, VERDICT_TOPIC, PHASE_TOPIC, DIAGNOSTICS_TOPIC, SHAKER_COMMAND_TOPIC}
+        for spec in RECORDED_TOPICS:
+            if spec.topic in skip or (spec.msgtype == IMU_TYPE and self.stream == "batch"):
+                continue
+            msg_class = _message_class(spec.msgtype)
+            qos = _qos(spec.depth, spec.reliable, spec.transient_local)
+
+            def callback(data: bytes, topic: str = spec.topic, msgtype: str = spec.msgtype) -> None:
+                self._record(topic, msgtype, data)
+
+            self.node.create_subscription(msg_class, spec.topic, callback, qos, raw=True)
+        if self.stream == "batch":
+            # the batched stream recorded as the standard Imu topics, so the bag is what any tool reads
+            for topic, frame_id in ((FRAME_ACCEL_TOPIC, FRAME_ACCEL_FRAME_ID), (HEAD_ACCEL_TOPIC, HEAD_ACCEL_FRAME_ID)):
+                encoder = ImuEncoder(frame_id)
+
+                def on_batch(data: bytes, topic: str = topic, encoder: ImuEncoder = encoder) -> None:
+                    m: Any = deserialize_message(data, Float64MultiArray)
+                    d = decode_batch([(x.label, int(x.size), int(x.stride)) for x in m.layout.dim], m.data)
+                    for record in encoder.encode(d.stamps_ns, d.xyz):
+                        self._record(topic, IMU_TYPE, record)
+
+                self.node.create_subscription(Float64MultiArray, batch_topic(topic), on_batch,
+                                              _qos(1000, False, False), raw=True)
+
+    def _on_event(self, msg: String) -> None:
+        self._record(TEST_EVENTS_TOPIC, "std_msgs/msg/String", _serialize(msg))
+        try:
+            event = messages.decode("test_event", msg.data)
+        except MessageError:
+            return
+        key = (event["test_id"], event["event"])
+        if key not in self.event_seen:
+            self.event_seen[key] = time.monotonic()
+            self.events.append(event)
+
+    def _on_verdict(self, msg: String) -> None:
+        self._record(VERDICT_TOPIC, "std_msgs/msg/String", _serialize(msg))
+        try:
+            verdict = messages.decode("verdict", msg.data)
+        except MessageError:
+            return
+        if verdict["test_id"] not in self.verdict_seen:
+            self.verdict_seen[verdict["test_id"]] = time.monotonic()
+            self.verdicts.append(verdict)
+
+    def _on_phase(self, msg: String) -> None:
+        self._record(PHASE_TOPIC, "std_msgs/msg/String", _serialize(msg))
+        with contextlib.suppress(MessageError):
+            p = messages.decode("phase", msg.data)
+            if p["status"] != "recording":
+                self.phase.append(p)
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        self._record(DIAGNOSTICS_TOPIC, "diagnostic_msgs/msg/DiagnosticArray", _serialize(msg))
+        now = time.monotonic()
+        for st in msg.status:
+            self.diagnostics.append((now, st))
+        if len(self.diagnostics) > 20000:
+            del self.diagnostics[:10000]
+
+    def _on_command(self, raw: bytes) -> None:
+        self._record(SHAKER_COMMAND_TOPIC, "std_msgs/msg/Float64MultiArray", raw)
+        if self.keep_commands:
+            m: Any = deserialize_message(raw, Float64MultiArray)
+            self.commands.append((time.monotonic(), [float(x) for x in m.data], [d.label for d in m.layout.dim]))
+
+    # --- waiting -------------------------------------------------------------------------------------
+    def spin_for(self, duration_s: float) -> None:
+        end = time.monotonic() + duration_s
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=max(0.0, min(0.05, end - time.monotonic())))
+
+    def wait_for(self, condition: Callable[[], Any], timeout_s: float, what: str) -> Any:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            value = condition()
+            if value:
+                return value
+            if time.monotonic() > deadline:
+                raise RigError(f"timed out after {timeout_s:g} s waiting for {what}")
+            self.executor.spin_once(timeout_sec=0.05)
+
+    # --- services and parameters ---------------------------------------------------------------------
+    def _client(self, srv_type: Any, name: str) -> Any:
+        if name not in self._clients:
+            self._clients[name] = self.node.create_client(srv_type, name)
+        return self._clients[name]
+
+    def call(self, service: str, timeout_s: float = DISCOVERY_S, srv_type: Any = Trigger, request: Any = None) -> Any:
+        client = self._client(srv_type, service)
+        self.wait_for(client.service_is_ready, timeout_s, f"service {service}")
+        future = client.call_async(request if request is not None else srv_type.Request())
+        self.wait_for(future.done, timeout_s, f"the response of {service}")
+        return future.result()
+
+    def start_test(self, exciter: str = "exciter", timeout_s: float = DISCOVERY_S) -> str:
+        """Start a test (retrying while the exciter has not heard the accelerometers yet); its test id."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            resp = self.call(f"/{exciter}/start", timeout_s)
+            if resp.success:
+                return str(resp.message.split()[-1])
+            if "no accelerometer data" not in resp.message or time.monotonic() > deadline:
+                raise RigError(f"{exciter} refused the test: {resp.message}")
+            self.spin_for(0.2)
+
+    def set_parameter(self, node: str, name: str, value: list[str]) -> None:
+        req = SetParameters.Request()
+        req.parameters = [ParameterMsg(name=name, value=ParameterValue(type=ParameterType.PARAMETER_STRING_ARRAY,
+                                                                       string_array_value=list(value) or [""]))]
+        resp = self.call(f"/{node}/set_parameters", srv_type=SetParameters, request=req)
+        result = resp.results[0]
+        if not result.successful:
+            raise RigError(f"{node} refused {name} = {value}: {result.reason}")
+
+    def set_faults(self, faults: Sequence[str], node: str = "plant_sim") -> None:
+        self.set_parameter(node, "faults", list(faults))
+
+    # --- results -------------------------------------------------------------------------------------
+    def events_of(self, test_id: str) -> list[str]:
+        return [e["event"] for e in self.events if e["test_id"] == test_id]
+
+    def verdict_of(self, test_id: str) -> dict[str, Any] | None:
+        return next((v for v in self.verdicts if v["test_id"] == test_id), None)
+
+    def wait_verdict(self, test_id: str, timeout_s: float) -> dict[str, Any]:
+        verdict: dict[str, Any] = self.wait_for(lambda: self.verdict_of(test_id), timeout_s,
+                                                f"the verdict of {test_id}")
+        return verdict
+
+    def statuses(self, prefix: str, since: float = 0.0) -> list[Any]:
+        return [st for t, st in self.diagnostics if t >= since and st.name.startswith(prefix)]
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):
+            self.executor.shutdown()
+        with contextlib.suppress(Exception):
+            self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)  # type: ignore[attr-defined]
+
+
+def _serialize(msg: Any) -> bytes:
+    from rclpy.serialization import serialize_message
+
+    return bytes(serialize_message(msg))
+
+
+def _message_class(msgtype: str) -> Any:
+    import importlib
+
+    package, _, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{package}.msg"), name)
+
+
+class Rig:
+    """The simulated rig's processes (see the module docstring)."""
+
+    def __init__(self, config: RigConfig, domain_id: int | None = None, log_dir: Path | None = None) -> None:
+        self.config = config
+        self.domain_id = default_domain_id() if domain_id is None else domain_id
+        self.env = graph_env(self.domain_id)
+        self.log_dir = log_dir
+        if log_dir is not None:
+            log_dir.mkdir(parents=True, exist_ok=True)
+        self.procs: dict[str, NodeProcess] = {}
+
+    def start(self, name: str, module: str | None = None, **params: Any) -> NodeProcess:
+        """Start node ``name`` (``module``: the node kind when ``name`` is a renamed instance)."""
+        kind = module or name
+        merged = {**self.config.node_params(name if name in NODES else kind), **params}
+        log = self.log_dir / f"{name}.log" if self.log_dir is not None else None
+        proc = NodeProcess(name, kind, merged, self.env, log, remap_name=name if name != kind else None)
+        self.procs[name] = proc
+        return proc
+
+    def start_all(self, nodes: Sequence[str] = NODES) -> None:
+        for n in nodes:
+            self.start(n)
+
+    def stop(self, name: str) -> int | None:
+        proc = self.procs.pop(name)
+        return proc.stop()
+
+    def kill(self, name: str) -> None:
+        self.procs.pop(name).kill()
+
+    def dead(self) -> list[str]:
+        return [n for n, p in self.procs.items() if not p.alive()]
+
+    def close(self) -> dict[str, int | None]:
+        codes = {}
+        for name in list(self.procs):
+            codes[name] = self.stop(name)
+        return codes
+
+    def outputs(self) -> str:
+        return "\n".join(f"--- {n} ---\n{p.output()}" for n, p in self.procs.items())

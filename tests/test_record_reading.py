@@ -1,0 +1,150 @@
+"""Reading recorded bags fast (pantomon_core.bagio): the numpy paths against rosbags' generic reader, and
+bags of other writers (other layouts, byte order, compression, no index) through the generic path."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from rosbags.rosbag2 import Writer
+from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
+from rosbags.typesys.store import Typestore
+
+from pantomon_core.accelerometer import AccelerometerModel
+from pantomon_core.bag_analysis import analyse_bag
+from pantomon_core.bagio import IMU_TYPE, RawRecords, imu_message, read_bag, typestore
+from pantomon_core.faults import Fault, apply_faults
+from pantomon_core.params import PantographParams
+from pantomon_core.recording_bag import write_recording
+from pantomon_core.shaker import Release
+from pantomon_core.simulation import SimulationConfig, simulate_test
+from pantomon_core.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
+
+TOPICS = [FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC]
+STORE = typestore()
+
+
+@pytest.fixture(scope="module")
+def leak():
+    plant = apply_faults(PantographParams(), [Fault.parse("dashpot_leak=0.9")])
+    sensor = AccelerometerModel.with_noise_std(0.005, 100.0)
+    return simulate_test(plant, Release(0.02, 1.5), SimulationConfig(rate_hz=100.0, duration_s=60.0, seed=3,
+                                                                     frame_sensor=sensor, head_sensor=sensor))
+
+
+def _same(a, b) -> None:
+    assert a.topics == b.topics and a.events == b.events
+    for topic in TOPICS:
+        x, y = a.imu[topic], b.imu[topic]
+        assert x.frame_id == y.frame_id
+        np.testing.assert_array_equal(x.stamps_s, y.stamps_s)
+        np.testing.assert_array_equal(x.linear_acceleration, y.linear_acceleration)
+        np.testing.assert_array_equal(x.receive_stamps_ns, y.receive_stamps_ns)
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_fast_read_equals_generic_read(tmp_path, leak, storage: str, monkeypatch) -> None:
+    bag = write_recording(leak, tmp_path / "bag", storage=storage, test_id="fast-1")
+    generic = read_bag(bag, TOPICS, generic=True)
+    calls = {"n": 0}
+    original = Typestore.deserialize_cdr
+
+    def counting(self, raw, typename):  # type: ignore[no-untyped-def]
+        calls["n"] += 1
+        return original(self, raw, typename)
+
+    monkeypatch.setattr(Typestore, "deserialize_cdr", counting)
+    fast = read_bag(bag, TOPICS)
+    _same(fast, generic)
+    assert fast.imu[FRAME_ACCEL_TOPIC].stamps_s.shape == (6000,)
+    np.testing.assert_array_equal(fast.imu[HEAD_ACCEL_TOPIC].linear_acceleration, leak.head_specific_force)
+    # no Python object per message: the first record of each topic and the three events only
+    assert calls["n"] <= 2 + 3
+
+
+def _live_like_bag(path, r, store: Typestore, storage: StoragePlugin, *, little_endian: bool = True,
+                   frame_ids=("imu_a", "imu_b"), compression: CompressionMode | None = None,
+                   shuffle_receive: bool = False) -> None:
+    """A bag as another writer would make it: rosbags serialising each message, the two topics interleaved
+    as they arrive, no events, no commands."""
+    stamps = 1_700_000_000_000_000_000 + np.round(r.t_s * 1e9).astype(np.int64)
+    receive = stamps + 300_000
+    if shuffle_receive:  # a late message: receive times out of order within the topic
+        receive = receive.copy()
+        receive[10], receive[11] = receive[11], receive[10]
+    w = Writer(path, version=9, storage_plugin=storage)
+    if compression is not None:
+        w.set_compression(compression, CompressionFormat.ZSTD)
+    with w:
+        conns = [w.add_connection(t, IMU_TYPE, typestore=store) for t in ("/rig2/imu_frame", "/rig2/imu_head")]
+        for i, s in enumerate(stamps.tolist()):
+            sec, nsec = divmod(s, 1_000_000_000)
+            for k, (conn, sf) in enumerate(zip(conns, (r.frame_specific_force, r.head_specific_force),
+                                               strict=True)):
+                fid = frame_ids[k] if isinstance(frame_ids[k], str) else frame_ids[k](i)
+                msg = imu_message(store, sec, nsec, fid, sf[i])
+                w.write(conn, int(receive[i]) + k, bytes(store.serialize_cdr(msg, IMU_TYPE,
+                                                                            little_endian=little_endian)))
+
+
+OTHER = ["/rig2/imu_frame", "/rig2/imu_head"]
+
+
+@pytest.mark.parametrize("case", ["mcap", "sqlite3", "big_endian", "frame_id_changes", "message_compression",
+                                  "late_message", "unindexed_mcap"])
+def test_bags_of_other_writers(tmp_path, leak, case: str) -> None:
+    path = tmp_path / case
+    storage = StoragePlugin.SQLITE3 if case == "sqlite3" else StoragePlugin.MCAP
+    kwargs: dict = {}
+    if case == "big_endian":
+        kwargs["little_endian"] = False
+    if case == "frame_id_changes":  # another record size mid-stream
+        kwargs["frame_ids"] = ("imu_a", lambda i: "imu_b" if i < 3000 else "imu_b_replaced")
+    if case == "message_compression":
+        kwargs["compression"] = CompressionMode.MESSAGE
+    if case == "late_message":
+        kwargs["shuffle_receive"] = True
+    _live_like_bag(path, leak, STORE, storage, **kwargs)
+    if case == "unindexed_mcap":  # no summary: readers must scan the file
+        mcap = next(path.glob("*.mcap"))
+        data = bytearray(mcap.read_bytes())
+        data[-37 + 9:-37 + 17] = bytes(8)  # footer: summary_start = 0
+        mcap.write_bytes(bytes(data))
+    fast = read_bag(path, OTHER)
+    generic = read_bag(path, OTHER, generic=True)
+    order = np.arange(leak.t_s.shape[0])
+    if case == "late_message":  # records come in receive order: the late one after its successor
+        order[[10, 11]] = [11, 10]
+    for topic, sf in zip(OTHER, (leak.frame_specific_force, leak.head_specific_force), strict=True):
+        x, y = fast.imu[topic], generic.imu[topic]
+        np.testing.assert_array_equal(x.linear_acceleration, sf[order])
+        np.testing.assert_array_equal(x.linear_acceleration, y.linear_acceleration)
+        np.testing.assert_array_equal(x.stamps_s, y.stamps_s)
+        np.testing.assert_array_equal(x.receive_stamps_ns, y.receive_stamps_ns)
+        assert np.all(np.diff(x.receive_stamps_ns) >= 0)
+    assert fast.events == [] and set(fast.topics) == set(OTHER)
+
+
+def test_another_writers_bag_is_judged_correctly(tmp_path, leak) -> None:
+    """Only the two Imu topics, interleaved, other names and frame ids, no events: the release is found in
+    the data, and the result is the one of the same test written by pantomon itself (without events)."""
+    path = tmp_path / "other"
+    _live_like_bag(path, leak, STORE, StoragePlugin.MCAP)
+    result = analyse_bag(path, frame_topic=OTHER[0], head_topic=OTHER[1], early=False)
+    own = analyse_bag(write_recording(leak, tmp_path / "own", with_events=False), early=False)
+    assert result.verdict == own.verdict == "FAULTY"
+    assert result.fault is not None and own.fault is not None and result.fault.type == "dashpot_leak"
+    assert result.fault.severity == pytest.approx(0.9, abs=0.05)
+    assert result.fault.severity == pytest.approx(own.fault.severity, abs=1e-6)
+    assert result.reconstruction is not None and result.reconstruction.release_detected
+    np.testing.assert_allclose(result.dofs["frame"].discrepancy_percent[:3],
+                               own.dofs["frame"].discrepancy_percent[:3], rtol=1e-6)
+
+
+def test_raw_records_columns_across_buffers() -> None:
+    a = RawRecords.from_blobs([3, 1], [b"abcdef", b"ghijkl"])
+    b = RawRecords.from_blobs([2], [b"mnopqr"])
+    both = RawRecords.concatenate([a, b])  # sorted by receive time, stably
+    assert both.log_ns.tolist() == [1, 2, 3]
+    assert [bytes(r) for r in both.columns(1, 3)] == [b"hij", b"nop", b"bcd"]
+    assert both.blobs() == [b"ghijkl", b"mnopqr", b"abcdef"]
+    assert len(RawRecords.concatenate([])) == 0

@@ -44,7 +44,7 @@ DISCREPANCY_THRESHOLD_PERCENT = 10.0
 """A pair whose phase-plot distance differs from the healthy model's by more than this is a fault."""
 PAIR_COUNT = 3
 """How many of the first pairs (A-B, C-D, E-F) of each DOF enter the verdict."""
-IDENT_RATE_HZ = 100.0
+IDENT_RATE_HZ = 50.0
 LOOK_STEP_S = 0.5
 FIRST_LOOK_S = 1.0
 LAST_LOOK_S = 20.0

@@ -2,7 +2,7 @@
 
 The free response from rest at ``(x_p0, x_s0)`` is, with the state matrix ``A = V diag(lambda) V^-1``,
 ``a(t) = Re[(A V)_acc diag(exp(lambda t)) V^-1 z0]``. It is fitted (``scipy.optimize.least_squares``) to
-both DOFs' gravity-free accelerations, low-passed at 40 Hz (zero phase) and decimated to 100 Hz, where the
+both DOFs' gravity-free accelerations, low-passed at 20 Hz (zero phase) and decimated to 50 Hz, where the
 pantograph's content (< 10 Hz) is intact and the samples' noise is nearly independent. Unknowns: ``c_p,
 k_p, k_s, m_s`` (``m_p`` fixed: with it the four are identifiable from a free response), the initial
 displacements and a residual bias per DOF. The parameter covariance is ``sigma^2 (J^T J)^-1`` with the
@@ -28,8 +28,8 @@ from pantomon_core.reconstruction import Reconstruction
 FloatArray = npt.NDArray[np.float64]
 
 FITTED = ("c_p", "k_p", "k_s", "m_s")
-FIT_RATE_HZ = 100.0
-FIT_LOWPASS_HZ = 40.0
+FIT_RATE_HZ = 50.0
+FIT_LOWPASS_HZ = 20.0
 SKIP_AFTER_RELEASE_S = 0.02
 """The anti-alias filter smears the release step over a few milliseconds: left out of the fit."""
 NOISE_FLOOR_RELATIVE = 1e-3
@@ -111,6 +111,11 @@ def free_response_accel(params: PantographParams, x0: tuple[float, float], t_s: 
     z0 = np.array([x0[0], x0[1], 0.0, 0.0])
     coef = np.linalg.solve(vec, z0)
     out = (a @ vec)[2:]  # (2, 4)
+    if np.all(np.abs(lam.imag) > 0) and np.count_nonzero(lam.imag > 0) == 2:
+        # two complex-conjugate pairs: the conjugates add the complex conjugate, so keep one of each x 2
+        upper = lam.imag > 0
+        e = np.exp(np.outer(t_s, lam[upper])) * coef[upper]
+        return 2.0 * np.real(e @ out[:, upper].T)
     e = np.exp(np.outer(t_s, lam)) * coef  # (n, 4)
     return np.real(e @ out.T)
 
@@ -140,23 +145,25 @@ def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, floa
         p = guess.replace(**{k: float(v) for k, v in zip(FITTED, values, strict=True)})
         return p, (float(theta[4] * x_scale), float(theta[5] * x_scale)), theta[6:8] * data.noise_std_mps2
 
-    def residual(theta: FloatArray) -> FloatArray:
+    def residual(theta: FloatArray, n_use: int | None = None) -> FloatArray:
+        tt = t if n_use is None else t[:n_use]
+        yy = y if n_use is None else y[:n_use]
         try:
             p, x0, bias = unpack(theta)
         except ValueError:
-            return np.full(y.size, 1e6)
+            return np.full(yy.size, 1e6)
         with np.errstate(over="ignore", invalid="ignore"):
-            model = free_response_accel(p, x0, t) + bias
-            r = ((model - y) * w).ravel()
+            model = free_response_accel(p, x0, tt) + bias
+            r = ((model - yy) * w).ravel()
         return np.asarray(np.where(np.isfinite(r), r, 1e6))
 
     def solve(theta_start: FloatArray, mask: npt.NDArray[np.bool_] | None = None) -> Any:
         if mask is None:
             return least_squares(residual, theta_start, method="trf", x_scale="jac", max_nfev=200)
-        n_mask = int(np.count_nonzero(mask))
+        n_mask = int(np.count_nonzero(mask))  # the mask is a leading stretch of the samples
 
         def part(theta: FloatArray) -> FloatArray:
-            return residual(theta).reshape(-1, 2)[:n_mask].ravel()
+            return residual(theta, n_mask)
 
         return least_squares(part, theta_start, method="trf", x_scale="jac", max_nfev=200)
 

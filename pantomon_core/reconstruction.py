@@ -363,20 +363,19 @@ def reference_points(traj: DofTrajectory, labels: str = "frame", min_relative_st
     band = max(4.0 * noise_std_mps, min_relative_step * float(np.max(np.abs(v))) if v.size else 0.0)
     points_t: list[float] = []
     points_x: list[float] = []
-    armed_sign = 0
-    for k in range(1, v.shape[0]):
-        if armed_sign == 0:
-            if abs(v[k]) > band:
-                armed_sign = 1 if v[k] > 0 else -1
-            continue
-        if v[k] * armed_sign <= 0:
+    # hysteresis: a crossing counts once |v| has left the band with the other sign since the last one
+    outside = np.nonzero(np.abs(v) > band)[0]
+    if outside.size:
+        signs = np.sign(v[outside])
+        flips = np.nonzero(signs[1:] != signs[:-1])[0]
+        for f in flips:
+            a, b = int(outside[f]), int(outside[f + 1])
+            armed = signs[f]
+            k = a + int(np.nonzero(v[a:b + 1] * armed <= 0)[0][0])
             v0, v1 = v[k - 1], v[k]
             frac = v0 / (v0 - v1) if v0 != v1 else 0.0
             points_t.append(float(t[k - 1] + frac * (t[k] - t[k - 1])))
             points_x.append(float(x[k - 1] + frac * (x[k] - x[k - 1])))
-            armed_sign = 0
-            if abs(v[k]) > band:
-                armed_sign = 1 if v[k] > 0 else -1
     names = frame_labels(len(points_t)) if labels == "frame" else head_labels(len(points_t))
     return [ReferencePoint(n, tp, xp, 0.0) for n, tp, xp in zip(names, points_t, points_x, strict=True)]
 

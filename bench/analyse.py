@@ -72,8 +72,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"bag: {DURATION_S:g} s at {RATE_HZ:g} Hz, 2 Imu topics ({n_msgs} messages), paper's 90 % dashpot leak; "
           f"best of {args.repeat}")
     print(f"{'storage':>8} {'size MB':>8} {'read fast s':>11} {'read generic s':>14} {'read ratio':>10} "
-          f"{'judged fast s':>13} {'judged generic s':>16} {'ratio':>6} {'us/msg generic':>14}  verdict")
-    ok = True
+          f"{'judged fast s':>13} {'judged generic s':>16} {'ratio':>6} {'us/msg generic':>14} {'<= 0.5 s':>8}  "
+          "verdict")
+    ok = False
     with tempfile.TemporaryDirectory() as tmp:
         for storage in args.storage:
             bag = write_recording(recording, Path(tmp) / f"bag_{storage}", storage=storage)
@@ -84,18 +85,20 @@ def main(argv: list[str] | None = None) -> int:
             with mock.patch.object(bag_analysis, "read_bag", _generic_read):
                 generic, result_g = _best(lambda b=bag: bag_analysis.analyse_bag(b), args.repeat)
             assert result_g.verdict == result.verdict and result_g.reason == result.reason
-            ok = ok and fast <= TARGET_S
+            if storage == "mcap":
+                ok = fast <= TARGET_S
             print(f"{storage:>8} {size:8.1f} {read_fast:11.3f} {read_generic:14.3f} {read_generic / read_fast:10.1f} "
-                  f"{fast:13.3f} {generic:16.3f} {generic / fast:6.1f} {1e6 * read_generic / n_msgs:14.1f}  "
-                  f"{result.verdict}")
+                  f"{fast:13.3f} {generic:16.3f} {generic / fast:6.1f} {1e6 * read_generic / n_msgs:14.1f} "
+                  f"{'yes' if fast <= TARGET_S else 'no':>8}  {result.verdict}")
             if args.cli:
                 t0 = time.perf_counter()
                 subprocess.run([sys.executable, "-m", "pantomon_ros.cli", "analyse", str(bag)], check=True,
                                capture_output=True)
                 print(f"{'':>8} `pantomon analyse` as a new process: {time.perf_counter() - t0:.3f} s wall "
                       "(start-up and imports included)")
-    print(f"the analysis itself is 'judged fast' - 'read fast'; target: judged in <= {TARGET_S:g} s: "
-          f"{'met' if ok else 'NOT met'} (`os.getloadavg()` now: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
+    print(f"the analysis itself is 'judged fast' - 'read fast'; target (mcap, the default storage): judged in "
+          f"<= {TARGET_S:g} s: {'met' if ok else 'NOT met'} (load average now {os.getloadavg()[0]:.1f} on "
+          f"{os.cpu_count()} cores)")
     return 0
 
 

@@ -115,7 +115,7 @@ def free_response_accel(params: PantographParams, x0: tuple[float, float], t_s: 
         # two complex-conjugate pairs: the conjugates add the complex conjugate, so keep one of each x 2
         upper = lam.imag > 0
         e = np.exp(np.outer(t_s, lam[upper])) * coef[upper]
-        return 2.0 * np.real(e @ out[:, upper].T)
+        return np.asarray(2.0 * np.real(e @ out[:, upper].T), float)
     e = np.exp(np.outer(t_s, lam)) * coef  # (n, 4)
     return np.real(e @ out.T)
 

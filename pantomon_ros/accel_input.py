@@ -1,9 +1,13 @@
 """The two accelerometer inputs of a node: raw subscriptions drained in blocks, with counts and latency.
 
 Each input subscribes (sensor-data QoS) to ``sensor_msgs/Imu`` on its topic (remappable), or with
-``accel_stream: batch`` to the batched stream on ``<topic>/batch`` (:mod:`pantomon_ros.imu_codec`). A callback
-takes every message already waiting in the subscription's queue at once (one executor wake-up per burst, not
-per sample), decodes the block with numpy and hands ``(channel, stamps_s, xyz, stamps_ns)`` to the node.
+``accel_stream: batch`` to the batched stream on ``<topic>/batch`` (:mod:`pantomon_ros.imu_codec`), raw (no
+message objects). By default the subscriptions belong to a hidden helper node that no executor spins, and a
+steady timer of the node takes every waiting message every ``poll_s`` (the middleware queues them, up to the
+QoS depth): the executor wakes ``1 / poll_s`` times a second instead of once per sample, which is most of a
+Python node's cost at 1 kHz. With ``poll_s = 0`` the subscriptions are the node's own and each callback takes
+the whole burst waiting. The block is decoded with numpy and ``(channel, stamps_s, xyz, stamps_ns)`` handed to
+the node.
 
 Counts (received, invalid) and the latency from a sample's stamp to the end of its processing (against the
 system clock: meaningful when the stamps are system time, i.e. a real-time graph) are kept for the node's
@@ -21,6 +25,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu
@@ -47,6 +53,7 @@ class ChannelStats:
     invalid: int = 0
     lost: int = 0                        # samples missing between stamps (gaps of the nominal period)
     last_stamp_s: float | None = None
+    last_stamp_ns: int | None = None
     period_s: float | None = None
     non_finite: int = 0
     last_wall: float | None = None       # time.monotonic() of the last sample
@@ -66,7 +73,8 @@ class AccelInput:
     """Subscribes to the frame and head accelerometers of ``node``; see the module docstring."""
 
     def __init__(self, node: Node, handler: Handler | None, stream: str = "imu", depth: int = 1000,
-                 frame_topic: str = FRAME_ACCEL_TOPIC, head_topic: str = HEAD_ACCEL_TOPIC) -> None:
+                 frame_topic: str = FRAME_ACCEL_TOPIC, head_topic: str = HEAD_ACCEL_TOPIC,
+                 poll_s: float = 0.01) -> None:
         if stream not in STREAMS:
             raise ValueError(f"accel_stream must be one of {', '.join(STREAMS)}, got {stream!r}")
         self.node = node
@@ -75,13 +83,36 @@ class AccelInput:
         self.stats = {"frame": ChannelStats(), "head": ChannelStats()}
         qos = rosutil.sensor_qos(depth)
         self.subs: dict[str, Any] = {}
+        self.helper: Node | None = None
+        msg_type = Imu if stream == "imu" else Float64MultiArray
+        if poll_s > 0:
+            # remapping rules apply to the node's names; the helper ignores the process's arguments (a __node
+            # remap would rename it too) and subscribes to the names the node resolved
+            self.helper = Node(f"_{node.get_name()}_accel_input", namespace=node.get_namespace(),
+                               context=node.context, use_global_arguments=False, start_parameter_services=False,
+                               enable_rosout=False)
+            owner = self.helper
+        else:
+            owner = node
         for channel, topic in (("frame", frame_topic), ("head", head_topic)):
-            callback = self._callback(channel)
-            if stream == "imu":
-                self.subs[channel] = node.create_subscription(Imu, topic, callback, qos, raw=True)
-            else:
-                self.subs[channel] = node.create_subscription(Float64MultiArray, batch_topic(topic), callback, qos,
-                                                              raw=True)
+            name = topic if stream == "imu" else batch_topic(topic)
+            if self.helper is not None:
+                name = node.resolve_topic_name(name)
+            self.subs[channel] = owner.create_subscription(msg_type, name, self._callback(channel), qos, raw=True)
+        if self.helper is not None:
+            node.create_timer(poll_s, self.poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def poll(self) -> None:
+        """Take and process everything waiting on both inputs."""
+        for channel in self.subs:
+            raws = self._take_all(channel, None)
+            if raws:
+                self._process(channel, raws)
+
+    def close(self) -> None:
+        if self.helper is not None:
+            self.helper.destroy_node()  # type: ignore[no-untyped-call]
+            self.helper = None
 
     def _callback(self, channel: str) -> Callable[[bytes], None]:
         def on_raw(raw: bytes) -> None:
@@ -92,6 +123,11 @@ class AccelInput:
     @property
     def topics(self) -> list[str]:
         return [s.topic_name for s in self.subs.values()]
+
+    def latest_stamp_ns(self) -> int | None:
+        """The newest sample stamp received on either input (ns), or None."""
+        stamps = [st.last_stamp_ns for st in self.stats.values() if st.last_stamp_ns is not None]
+        return max(stamps) if stamps else None
 
     def silence_s(self) -> float:
         """Seconds (steady clock) since the quieter of the two inputs last delivered a sample (inf: never)."""
@@ -109,9 +145,9 @@ class AccelInput:
                 worst = (self.subs[channel].topic_name, silence)
         return worst
 
-    def _take_all(self, channel: str, first: bytes) -> list[bytes]:
+    def _take_all(self, channel: str, first: bytes | None) -> list[bytes]:
         sub = self.subs[channel]
-        raws = [first]
+        raws = [] if first is None else [first]
         msg_type = Imu if self.stream == "imu" else Float64MultiArray
         with sub.handle:
             while True:
@@ -161,7 +197,10 @@ class AccelInput:
         st.last_stamp_s = float(max(st.last_stamp_s or -np.inf, float(t.max())))
 
     def _on_raw(self, channel: str, raw: bytes) -> None:
-        decoded = self._decode(self._take_all(channel, raw))
+        self._process(channel, self._take_all(channel, raw))
+
+    def _process(self, channel: str, raws: list[bytes]) -> None:
+        decoded = self._decode(raws)
         st = self.stats[channel]
         st.invalid += decoded.invalid
         t, xyz, ns = decoded.stamps_s, decoded.xyz, decoded.stamps_ns
@@ -173,6 +212,8 @@ class AccelInput:
         st.received += int(t.size)
         st.last_wall = time.monotonic()
         self._count_lost(st, t)
+        newest = int(ns.max())
+        st.last_stamp_ns = newest if st.last_stamp_ns is None else max(st.last_stamp_ns, newest)
         if self.handler is not None:
             self.handler(channel, t, xyz, ns)
         now = time.time()

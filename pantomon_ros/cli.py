@@ -23,7 +23,7 @@ EXIT_OK = 0
 EXIT_ERROR = 2
 
 VERB_MODULES: tuple[str, ...] = ("pantomon_ros.cli_analyse", "pantomon_ros.cli_baseline", "pantomon_ros.cli_record",
-                                 "pantomon_ros.cli_report")
+                                 "pantomon_ros.cli_report", "pantomon_ros.cli_demo")
 """Modules that add verbs: each has ``add_parser(subparsers)`` and must not import rclpy at import time
 (a verb that needs ROS imports it when it runs)."""
 

@@ -16,6 +16,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
+from pantomon_core.errors import PantomonError
 from pantomon_core.recorder import DEFAULT_LINGER_S, RECORDED_TOPICS
 
 EXIT_OK = 0
@@ -40,7 +41,11 @@ def _default_out() -> str:
 
 
 def cmd_record(args: argparse.Namespace) -> int:
-    import rclpy
+    try:
+        import rclpy
+    except ImportError as exc:
+        raise PantomonError(f"pantomon record needs rclpy (the `ros` extra or a sourced ROS 2 Jazzy): {exc}") \
+            from None
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy

@@ -21,7 +21,6 @@ instant, which the ``release`` event carries. The approach is part of the test (
 
 from __future__ import annotations
 
-import contextlib
 import math
 import sys
 import time
@@ -30,12 +29,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, KeyValue
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from std_srvs.srv import Trigger
@@ -148,13 +144,16 @@ class Exciter(Node):
         self.cmd_pub = self.create_publisher(Float64MultiArray, SHAKER_COMMAND_TOPIC, rosutil.COMMAND_QOS)
         self.event_pub = self.create_publisher(String, TEST_EVENTS_TOPIC, rosutil.EVENTS_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
-        self.inputs = AccelInput(self, None, stream, depth=100)
+        poll = d.declare_float(self, "input_poll_s", 0.05, 0.0, 1.0,
+                               "take the waiting accelerometer messages this often (steady), s; 0: on arrival")
+        self.inputs = AccelInput(self, None, stream, depth=5000, poll_s=poll)
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(Trigger, "~/abort", self._on_abort)
         self.test: _Test | None = None
         self.test_count = 0
         self.aborts = 0
-        period = 1.0 / self.command_rate_hz
+        # the commands go out on their grid whatever the timer's period; with a lead, a few ticks per lead suffice
+        period = max(1.0 / self.command_rate_hz, self.command_lead_s / 4.0)
         self.command_timer = self.create_timer(period, self._on_command_tick)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.watchdog_timer = self.create_timer(0.05, self._on_watchdog, clock=steady)
@@ -210,7 +209,10 @@ class Exciter(Node):
             self.log.warning(resp.message)
             return resp
         self.test_count += 1
-        t0 = int(self.get_clock().now().nanoseconds)
+        # the motion starts one lead ahead of the plant's time, so that even its first command arrives before it
+        # applies (this node's clock may lag the plant's on a busy machine: the newest sample tells)
+        self.inputs.poll()
+        t0 = self._plant_now_ns() + round(self.command_lead_s * 1e9)
         approach = self.approach_s if isinstance(excitation, Release) else 0.0
         profile_s = self.duration_s + (excitation.release_s or 0.0)
         release_ns = None if excitation.release_s is None else t0 + round((approach + excitation.release_s) * 1e9)
@@ -264,7 +266,7 @@ class Exciter(Node):
         if test is None:
             return
         now = int(self.get_clock().now().nanoseconds)
-        horizon = min(now + round(self.command_lead_s * 1e9), test.end_ns)
+        horizon = min(self._plant_now_ns() + round(self.command_lead_s * 1e9), test.end_ns)
         period_ns = 1e9 / self.command_rate_hz
         # the grid points up to the horizon, and the release at its exact instant
         while True:
@@ -286,6 +288,12 @@ class Exciter(Node):
             self._event("end", test.end_ns)
             self.log.info(f"test {test.test_id} ended")
             self.test = None
+
+    def _plant_now_ns(self) -> int:
+        """This node's time, or the newest accelerometer stamp if that is later (ns)."""
+        now = int(self.get_clock().now().nanoseconds)
+        newest = self.inputs.latest_stamp_ns()
+        return now if newest is None else max(now, newest)
 
     def _send(self, test: _Test, stamp_ns: int) -> None:
         tau = (stamp_ns - test.t0_ns) * 1e-9
@@ -310,29 +318,13 @@ class Exciter(Node):
         self.diag_pub.publish(arr)
 
 
+def _safe_on_exit(node: Exciter) -> None:
+    node.cmd_pub.publish(command_message(SAFE_COMMAND))
+
+
 def main(args: Sequence[str] | None = None) -> int:
-    ros_args = rosutil.parse_cli(args, "exciter", "pantomon exciter node: runs shaker tests (~/start, ~/abort).")
-    rclpy.init(args=ros_args)
-    node: Exciter | None = None
-    code = rosutil.EXIT_OK
-    try:
-        node = Exciter()
-        rosutil.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (PantomonError, ValueError, ParameterException) as exc:
-        print(f"exciter: error: {exc}", file=sys.stderr)
-        code = rosutil.EXIT_ERROR
-    except Exception:
-        if rclpy.ok():  # type: ignore[attr-defined]
-            raise  # a real failure; otherwise a signal shut the context down mid-callback
-    finally:
-        if node is not None:
-            with contextlib.suppress(Exception):  # the context may be shut down already
-                node.cmd_pub.publish(command_message(SAFE_COMMAND))
-            node.destroy_node()  # type: ignore[no-untyped-call]
-        rclpy.try_shutdown()  # type: ignore[attr-defined]
-    return code
+    return rosutil.run_node(Exciter, args, "exciter", "pantomon exciter node: runs shaker tests (~/start, ~/abort).",
+                            on_exit=_safe_on_exit)
 
 
 if __name__ == "__main__":

@@ -28,12 +28,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -89,7 +86,7 @@ class HealthJudge(Node):
         self.stale_timeout_s = d.declare_float(self, "stale_timeout_s", 1.0, 0.05, 600.0,
                                                "inputs silent this long (steady clock): diagnostics STALE, s")
         self.phase_timeout_s = d.declare_float(
-            self, "phase_timeout_s", 1.0, 0.0, 600.0,
+            self, "phase_timeout_s", 1.5, 0.0, 600.0,
             "the phase-space node's heartbeat silent this long during a test: STALE, and the test UNKNOWN, s; "
             "0: do not watch the phase-space node")
         diag_period = d.declare_float(self, "diagnostics_period_s", 0.5, 0.05, 60.0,
@@ -114,7 +111,9 @@ class HealthJudge(Node):
         self.phase_lost: str | None = None        # why the current test cannot be judged
         self.verdict_pub = self.create_publisher(String, VERDICT_TOPIC, rosutil.LATCHED_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
-        self.inputs = AccelInput(self, self._on_block, stream, depth)
+        poll = d.declare_float(self, "input_poll_s", 0.01, 0.0, 1.0,
+                               "take the waiting accelerometer messages this often (steady), s; 0: on arrival")
+        self.inputs = AccelInput(self, self._on_block, stream, depth, poll_s=poll)
         self.create_subscription(String, TEST_EVENTS_TOPIC, self._on_event, rosutil.EVENTS_QOS)
         self.create_subscription(String, PHASE_TOPIC, self._on_phase, rosutil.LATCHED_QOS)
         self.create_service(Trigger, "~/reload_baseline", self._on_reload)
@@ -279,31 +278,13 @@ class HealthJudge(Node):
         self.diag_pub.publish(arr)
 
 
+def _stop_worker(node: HealthJudge) -> None:
+    node.worker.shutdown()
+
+
 def main(args: Sequence[str] | None = None) -> int:
-    ros_args = rosutil.parse_cli(args, "health_judge", "pantomon health-judge node: a verdict per test on "
-                                 "/pantomon/verdict and /diagnostics.")
-    rclpy.init(args=ros_args)
-    node: HealthJudge | None = None
-    code = rosutil.EXIT_OK
-    try:
-        node = HealthJudge()
-        rosutil.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (PantomonError, ValueError, ParameterException) as exc:
-        print(f"health_judge: error: {' '.join(str(exc).split())}", file=sys.stderr)
-        code = rosutil.EXIT_ERROR
-    except Exception:
-        if rclpy.ok():  # type: ignore[attr-defined]
-            raise  # a real failure; otherwise a signal shut the context down mid-callback
-    finally:
-        if node is not None:
-            with contextlib.suppress(Exception):
-                node.worker.shutdown()
-            with contextlib.suppress(Exception):
-                node.destroy_node()  # type: ignore[no-untyped-call]
-        rclpy.try_shutdown()  # type: ignore[attr-defined]
-    return code
+    return rosutil.run_node(HealthJudge, args, "health_judge", "pantomon health-judge node: a verdict per test on "
+                                 "/pantomon/verdict and /diagnostics.", on_exit=_stop_worker)
 
 
 if __name__ == "__main__":

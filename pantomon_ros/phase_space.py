@@ -12,7 +12,6 @@ health judge watches. The reconstruction is the core's (``pantomon_core.reconstr
 
 from __future__ import annotations
 
-import contextlib
 import math
 import sys
 import time
@@ -20,12 +19,9 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, KeyValue
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_msgs.msg import String
 
@@ -90,13 +86,15 @@ class PhaseSpace(Node):
                                       "period of the 'recording' heartbeat during a test (steady clock), s")
         stream = d.declare_str(self, "accel_stream", "imu", "accelerometer input: imu or batch (<topic>/batch)",
                                choices=STREAMS)
-        depth = d.declare_int(self, "sensor_qos_depth", 1000, 1, 100_000, "Imu subscription queue depth")
+        depth = d.declare_int(self, "sensor_qos_depth", 5000, 1, 100_000, "Imu subscription queue depth")
         self.segmenter = Segmenter(self.auto, threshold, quiet, pre, max_s)
         self.invalid_messages = 0
         self.published = 0
         self.pub = self.create_publisher(String, PHASE_TOPIC, rosutil.LATCHED_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
-        self.inputs = AccelInput(self, self._on_block, stream, depth)
+        poll = d.declare_float(self, "input_poll_s", 0.01, 0.0, 1.0,
+                               "take the waiting accelerometer messages this often (steady), s; 0: on arrival")
+        self.inputs = AccelInput(self, self._on_block, stream, depth, poll_s=poll)
         self.create_subscription(String, TEST_EVENTS_TOPIC, self._on_event, rosutil.EVENTS_QOS)
         self.end_seen_at: float | None = None
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -169,28 +167,8 @@ class PhaseSpace(Node):
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    ros_args = rosutil.parse_cli(args, "phase_space", "pantomon phase-space node: per-test phase trajectories and "
-                                 "reference points from two Imu topics, on /pantomon/phase.")
-    rclpy.init(args=ros_args)
-    node: PhaseSpace | None = None
-    code = rosutil.EXIT_OK
-    try:
-        node = PhaseSpace()
-        rosutil.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (PantomonError, ValueError, ParameterException) as exc:
-        print(f"phase_space: error: {exc}", file=sys.stderr)
-        code = rosutil.EXIT_ERROR
-    except Exception:
-        if rclpy.ok():  # type: ignore[attr-defined]
-            raise  # a real failure; otherwise a signal shut the context down mid-callback
-    finally:
-        if node is not None:
-            with contextlib.suppress(Exception):
-                node.destroy_node()  # type: ignore[no-untyped-call]
-        rclpy.try_shutdown()  # type: ignore[attr-defined]
-    return code
+    return rosutil.run_node(PhaseSpace, args, "phase_space", "pantomon phase-space node: per-test phase trajectories "
+                            "and reference points from two Imu topics, on /pantomon/phase.")
 
 
 if __name__ == "__main__":

@@ -33,14 +33,11 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
@@ -242,7 +239,9 @@ class PlantSim(Node):
         if self.publish_clock:
             due = self._sched_blocks + math.floor((time.monotonic() - self._sched_t0) * self.time_scale
                                                   * self.block_hz)
-            return min(due - self.blocks_done, 10)  # no catch-up storms
+            # at most two blocks between looking at the commands received: a burst of catching up would run past
+            # commands on their way (the exciter's lead is a few blocks)
+            return min(due - self.blocks_done, 2)
         now = self.get_clock().now().nanoseconds
         if self.origin_ns is None:
             self.origin_ns = now
@@ -291,15 +290,6 @@ class PlantSim(Node):
         if block.timed_out:
             self.log.warning(f"no shaker command for {self.schedule.timeout_ns * 1e-9:g} s: shaker released "
                              "(safe state)")
-        import os
-        if os.environ.get("PANTOMON_DEBUG_CMDS"):
-            u = np.concatenate([[getattr(self, "_dbg_u", 0.0)], block.inputs[:, 0]])
-            m = np.concatenate([[getattr(self, "_dbg_m", 0)], block.modes])
-            du = np.abs(np.diff(u))
-            if du.max() > 2e-6 or np.any(np.diff(m) != 0):
-                self.log.warning(f"DBG t={(t0 - self.origin_ns) * 1e-9:.4f} du={du.max():.3g} modes={sorted(set(m.tolist()))} "
-                                 f"u0={u[0]:.6g} u={u[1]:.6g}..{u[-1]:.6g} cur={self.schedule.current} cur_ns={(self.schedule.current_ns - self.origin_ns) * 1e-9:.4f} q={len(self.schedule._stamps)}")
-            self._dbg_u, self._dbg_m = float(u[-1]), int(m[-1])
         _, _, frame, head = self.rig.advance(block.modes, block.inputs)
         self.inputs_done += n
         self.blocks_done += 1
@@ -344,27 +334,8 @@ class PlantSim(Node):
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    ros_args = rosutil.parse_cli(args, "plant_sim", "pantomon simulated plant node: the 2-DOF pantograph on the "
-                                 "shaker, publishing the two accelerometers as sensor_msgs/Imu.")
-    rclpy.init(args=ros_args)
-    node: PlantSim | None = None
-    code = rosutil.EXIT_OK
-    try:
-        node = PlantSim()
-        rosutil.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (PantomonError, ValueError, ParameterException) as exc:
-        print(f"plant_sim: error: {exc}", file=sys.stderr)
-        code = rosutil.EXIT_ERROR
-    except Exception:
-        if rclpy.ok():  # type: ignore[attr-defined]
-            raise  # a real failure; otherwise a signal shut the context down mid-callback
-    finally:
-        if node is not None:
-            node.destroy_node()  # type: ignore[no-untyped-call]
-        rclpy.try_shutdown()  # type: ignore[attr-defined]
-    return code
+    return rosutil.run_node(PlantSim, args, "plant_sim", "pantomon simulated plant node: the 2-DOF pantograph on the "
+                                 "shaker, publishing the two accelerometers as sensor_msgs/Imu.", on_exit=None)
 
 
 if __name__ == "__main__":

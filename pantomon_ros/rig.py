@@ -25,6 +25,8 @@ from pathlib import Path
 from typing import IO, Any
 
 import rclpy
+import rclpy.clock
+import rclpy.clock_type
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
@@ -71,13 +73,62 @@ def default_domain_id() -> int:
     return 1 + os.getpid() % 200
 
 
+FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<!-- pantomon's simulated rig: Fast DDS on this host only (shared memory, and UDP on the loopback interface for
+     what cannot go through shared memory), with a shared-memory segment and port queue large enough that a burst
+     of accelerometer samples is not dropped when a receiving process is briefly descheduled on a busy machine. -->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>pantomon_shm</transport_id>
+      <type>SHM</type>
+      <segment_size>16777216</segment_size>
+      <port_queue_capacity>8192</port_queue_capacity>
+    </transport_descriptor>
+    <transport_descriptor>
+      <transport_id>pantomon_udp_localhost</transport_id>
+      <type>UDPv4</type>
+      <interfaceWhiteList><address>127.0.0.1</address></interfaceWhiteList>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="pantomon_rig" is_default_profile="true">
+    <rtps>
+      <userTransports>
+        <transport_id>pantomon_shm</transport_id>
+        <transport_id>pantomon_udp_localhost</transport_id>
+      </userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+    </rtps>
+  </participant>
+</profiles>
+"""
+
+
+def fastdds_profile_file() -> Path:
+    """:data:`FASTDDS_PROFILE` written once per user in the temporary directory."""
+    import tempfile
+
+    path = Path(tempfile.gettempdir()) / f"pantomon_fastdds_{os.getuid()}.xml"
+    if not path.exists() or path.read_text() != FASTDDS_PROFILE:
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(FASTDDS_PROFILE)
+        tmp.replace(path)
+    return path
+
+
 def graph_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:
-    """The environment of the rig's processes: DDS on this host, the rig's domain id."""
+    """The environment of the rig's processes: DDS on this host (localhost discovery; with Fast DDS, the profile
+    :data:`FASTDDS_PROFILE` unless one is configured already or ``PANTOMON_FASTDDS_PROFILE=0``), the rig's
+    domain id."""
     env = dict(os.environ if base is None else base)
     env["ROS_DOMAIN_ID"] = str(domain_id)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env.pop("ROS_STATIC_PEERS", None)
     env["PYTHONUNBUFFERED"] = "1"
+    if env.get("PANTOMON_FASTDDS_PROFILE", "1") != "0" and "FASTRTPS_DEFAULT_PROFILES_FILE" not in env \
+            and "FASTDDS_DEFAULT_PROFILES_FILE" not in env \
+            and env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") == "rmw_fastrtps_cpp":
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(fastdds_profile_file())
     return env
 
 
@@ -119,14 +170,22 @@ class RigConfig:
         for name in ("rate_hz", "time_scale", "approach_s", "hold_s", "duration_s", "lead_s"):
             setattr(self, name, float(getattr(self, name)))
 
+    @property
+    def block_hz(self) -> float:
+        """The plant's blocks: 10 ms of real time each (fewer, longer blocks faster than real time: the
+        simulation's cost is mostly per block), between 10 and 100 a simulated second."""
+        return float(min(100.0, max(10.0, 100.0 / self.time_scale)))
+
     def node_params(self, node: str) -> dict[str, Any]:
         sim = {"use_sim_time": True}
         stream = "batch" if self.stream == "batch" else "imu"
         base: dict[str, dict[str, Any]] = {
             "plant_sim": {"publish_clock": True, "time_scale": self.time_scale, "rate_hz": self.rate_hz,
-                          "accel_stream": self.stream, "faults": list(self.faults), "lockstep": True},
+                          "accel_stream": self.stream, "faults": list(self.faults), "lockstep": True,
+                          "block_hz": self.block_hz},
             "exciter": {**sim, "excitation.approach_s": self.approach_s, "excitation.hold_s": self.hold_s,
-                        "duration_s": self.duration_s, "command_lead_s": self.lead_s, "accel_stream": stream},
+                        "duration_s": self.duration_s, "command_lead_s": max(self.lead_s, 3.0 / self.block_hz),
+                        "accel_stream": stream},
             "phase_space": {**sim, "auto_detect": False, "accel_stream": stream},
             "health_judge": {**sim, "auto_detect": False, "accel_stream": stream,
                              "baseline_file": self.baseline_file, "early_decision": self.early_decision},
@@ -204,11 +263,15 @@ class RigClient:
 
     def __init__(self, domain_id: int, use_sim_time: bool = True, recorder: Any = None, stream: str = "imu",
                  keep_commands: bool = True) -> None:
-        self.context = rclpy.Context()
+        env = graph_env(domain_id)
+        for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE"):
+            if key in env:  # read when this process's first DDS participant is made
+                os.environ[key] = env[key]
+        self.context = rclpy.Context()  # type: ignore[attr-defined]
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         self.node = rclpy.create_node("pantomon_rig_client", context=self.context, parameter_overrides=[
-            Parameter("use_sim_time", Parameter.Type.BOOL, use_sim_time)])
+            Parameter("use_sim_time", Parameter.Type.BOOL, use_sim_time)])  # type: ignore[no-untyped-call]
         self.executor = rosutil.make_executor(self.context)
         self.executor.add_node(self.node)
         self.events: list[dict[str, Any]] = []
@@ -241,16 +304,20 @@ class RigClient:
         from pantomon_core.recorder import RECORDED_TOPICS
 
         skip = {TEST_EVENTS_TOPIC, VERDICT_TOPIC, PHASE_TOPIC, DIAGNOSTICS_TOPIC, SHAKER_COMMAND_TOPIC}
+        # the accelerometers: raw subscriptions of a helper node nobody spins, drained by a timer (as the nodes'
+        # inputs, pantomon_ros.accel_input), so that recording 2 x 5000 samples a second costs little
+        self._helper = rclpy.create_node("_pantomon_rig_recorder", context=self.context,
+                                         start_parameter_services=False, enable_rosout=False)
+        self._polled: list[tuple[Any, Any, str, str]] = []
         for spec in RECORDED_TOPICS:
             if spec.topic in skip or (spec.msgtype == IMU_TYPE and self.stream == "batch"):
                 continue
             msg_class = _message_class(spec.msgtype)
-            qos = _qos(spec.depth, spec.reliable, spec.transient_local)
-
-            def callback(data: bytes, topic: str = spec.topic, msgtype: str = spec.msgtype) -> None:
-                self._record(topic, msgtype, data)
-
-            self.node.create_subscription(msg_class, spec.topic, callback, qos, raw=True)
+            qos = _qos(max(spec.depth, 10000), spec.reliable, spec.transient_local)
+            sub = self._helper.create_subscription(msg_class, spec.topic, lambda _m: None, qos, raw=True)
+            self._polled.append((sub, msg_class, spec.topic, spec.msgtype))
+        self.node.create_timer(0.02, self._drain_recorded, clock=rclpy.clock.Clock(
+            clock_type=rclpy.clock_type.ClockType.STEADY_TIME))
         if self.stream == "batch":
             # the batched stream recorded as the standard Imu topics, so the bag is what any tool reads
             for topic, frame_id in ((FRAME_ACCEL_TOPIC, FRAME_ACCEL_FRAME_ID), (HEAD_ACCEL_TOPIC, HEAD_ACCEL_FRAME_ID)):
@@ -264,6 +331,15 @@ class RigClient:
 
                 self.node.create_subscription(Float64MultiArray, batch_topic(topic), on_batch,
                                               _qos(1000, False, False), raw=True)
+
+    def _drain_recorded(self) -> None:
+        for sub, msg_class, topic, msgtype in self._polled:
+            with sub.handle:
+                while True:
+                    taken = sub.handle.take_message(msg_class, True)
+                    if taken is None:
+                        break
+                    self._record(topic, msgtype, taken[0])
 
     def _on_event(self, msg: String) -> None:
         self._record(TEST_EVENTS_TOPIC, "std_msgs/msg/String", _serialize(msg))
@@ -336,6 +412,15 @@ class RigClient:
         self.wait_for(future.done, timeout_s, f"the response of {service}")
         return future.result()
 
+    def wait_ready(self, nodes: Sequence[str] = NODES, timeout_s: float = DISCOVERY_S) -> None:
+        """Until each node's diagnostics say it receives accelerometer data (the plant's, that it runs)."""
+        def ready(name: str) -> bool:
+            return any(name == "plant_sim" or "no accelerometer data" not in st.message
+                       for st in self.statuses(f"{name}:"))
+
+        self.wait_for(lambda: all(ready(n) for n in nodes), timeout_s,
+                      f"the nodes {', '.join(nodes)} to receive the accelerometers")
+
     def start_test(self, exciter: str = "exciter", timeout_s: float = DISCOVERY_S) -> str:
         """Start a test (retrying while the exciter has not heard the accelerometers yet); its test id."""
         deadline = time.monotonic() + timeout_s
@@ -377,8 +462,14 @@ class RigClient:
     def close(self) -> None:
         with contextlib.suppress(Exception):
             self.executor.shutdown()
+        if self.recorder is not None:
+            with contextlib.suppress(Exception):
+                self._drain_recorded()
         with contextlib.suppress(Exception):
-            self.node.destroy_node()
+            self.node.destroy_node()  # type: ignore[no-untyped-call]
+        if getattr(self, "_helper", None) is not None:
+            with contextlib.suppress(Exception):
+                self._helper.destroy_node()  # type: ignore[no-untyped-call]
         rclpy.try_shutdown(context=self.context)  # type: ignore[attr-defined]
 
 

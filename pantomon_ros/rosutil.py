@@ -8,9 +8,10 @@ node modules import this one.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
@@ -36,8 +37,9 @@ EVENTS_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL, history=HistoryPolicy.KEEP_LAST)  # type: ignore[no-untyped-call]
 """Test events: reliable, and the last few kept for late joiners (a test's start is never missed)."""
 
-COMMAND_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+COMMAND_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)  # type: ignore[no-untyped-call]
+"""Shaker commands: reliable, deep (the exciter sends ``command_lead_s`` of commands at once when it catches up)."""
 
 
 def sensor_qos(depth: int) -> QoSProfile:
@@ -146,14 +148,54 @@ def make_executor(context: Any = None) -> Any:
     return SingleThreadedExecutor(context=context)
 
 
-def spin(node: Node) -> None:
-    """Spin ``node`` until its context shuts down (SIGINT/SIGTERM through rclpy's signal handlers)."""
-    import rclpy
+def run_node(factory: Callable[[], Node], argv: Sequence[str] | None, prog: str, description: str,
+             on_exit: Callable[[Any], None] | None = None) -> int:
+    """A node's ``main``: command line, ``rclpy.init``, the node, spin until SIGINT/SIGTERM, a clean exit.
 
-    executor = make_executor(node.context)
-    executor.add_node(node)
+    The signals only set a flag (rclpy's own handlers would invalidate the context in the middle of a callback):
+    the spin loop ends, ``on_exit(node)`` runs (e.g. the shaker's safe command), the node is destroyed.
+    A node refusing to start (bad parameters, files) prints one line and exits with ``EXIT_ERROR``.
+    """
+    import signal
+    import threading
+
+    import rclpy
+    from rclpy.exceptions import ParameterException
+    from rclpy.signals import SignalHandlerOptions
+
+    from pantomon_core.errors import PantomonError
+
+    ros_args = parse_cli(argv, prog, description)
+    stop = threading.Event()
+
+    def on_signal(_signum: int, _frame: Any) -> None:
+        stop.set()
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
+    node: Node | None = None
+    executor: Any = None
+    code = EXIT_OK
     try:
-        while rclpy.ok(context=node.context):  # type: ignore[attr-defined]
-            executor.spin_once(timeout_sec=0.25)
+        node = factory()
+        executor = make_executor(node.context)
+        executor.add_node(node)
+        while not stop.is_set() and rclpy.ok():  # type: ignore[attr-defined]
+            executor.spin_once(timeout_sec=0.1)
+    except (PantomonError, ValueError, ParameterException) as exc:
+        print(f"{prog}: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        code = EXIT_ERROR
     finally:
-        executor.shutdown()
+        if node is not None and on_exit is not None:
+            with contextlib.suppress(Exception):
+                on_exit(node)
+        if executor is not None:
+            with contextlib.suppress(Exception):
+                executor.shutdown()
+        if node is not None:
+            with contextlib.suppress(Exception):
+                node.destroy_node()  # type: ignore[no-untyped-call]
+        rclpy.try_shutdown()  # type: ignore[attr-defined]
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return code

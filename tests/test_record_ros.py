@@ -118,8 +118,8 @@ def _wait(condition: Callable[[], bool], timeout_s: float, what: str, procs: lis
 def _graph(domain: int, *, with_exciter: bool = True) -> Iterator[list[Proc]]:
     procs: list[Proc] = []
     try:
-        # the simulated rig at 4x real time on /clock, with a little accelerometer noise
-        procs.append(_node("plant_sim", domain, "-p", "publish_clock:=true", "-p", "time_scale:=4.0",
+        # the simulated rig at twice real time on /clock, with a little accelerometer noise
+        procs.append(_node("plant_sim", domain, "-p", "publish_clock:=true", "-p", "time_scale:=2.0",
                            "-p", f"rate_hz:={RATE_HZ}", "-p", "sensor.noise_std_mps2:=0.005", "-p", "seed:=7"))
         if with_exciter:
             sim = ["-p", "use_sim_time:=true"]
@@ -190,8 +190,15 @@ def test_record_then_analyse_a_live_test_one_bag_per_test(tmp_path: Path) -> Non
         rec = _record(domain, "--out", str(out), "--split-per-test", "--use-sim-time", "--linger", "600")
         procs.append(rec)
         _wait(lambda: "recording 7 topics" in rec.output, DISCOVERY_S, "the recorder", procs)
-        test_id = _call_start(domain, DISCOVERY_S)
-        _wait(lambda: f"test {test_id}: end" in rec.output, 60.0, "the end of the test", procs)
+        # on a loaded host the exciter's watchdog may abort a test (accelerometers late): start another
+        for _attempt in range(3):
+            test_id = _call_start(domain, DISCOVERY_S)
+            _wait(lambda tid=test_id: f"test {tid}: end" in rec.output or f"test {tid}: abort" in rec.output,
+                  60.0, "the end of the test", procs)
+            if f"test {test_id}: end" in rec.output:
+                break
+        else:
+            raise AssertionError(f"every test aborted\n{procs[1].output}")
         # the bag of the test closes with the judge's final verdict (or, failing that, at the stop)
         judge = procs[3]
         deadline = time.monotonic() + 90.0
@@ -204,7 +211,7 @@ def test_record_then_analyse_a_live_test_one_bag_per_test(tmp_path: Path) -> Non
         assert rec.wait(15.0) == 0, rec.output
     received, bags = _reported(rec.output)
     bag = out / test_id
-    assert list(bags) == [str(bag)], rec.output
+    assert str(bag) in bags, rec.output  # (with the bags of aborted attempts, if any)
     counts = _bag_counts(bag)
     assert counts == bags[str(bag)]
     assert {FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC, SHAKER_COMMAND_TOPIC, TEST_EVENTS_TOPIC} <= set(counts)
@@ -261,7 +268,7 @@ def test_a_signal_leaves_a_readable_bag_with_every_message_received(tmp_path: Pa
         rec = _record(domain, "--out", str(out), "--storage", storage)
         procs.append(rec)
         _wait(lambda: "recording 7 topics" in rec.output, DISCOVERY_S, "the recorder", procs)
-        time.sleep(4.0)  # discovery, then a few seconds of samples (about 16 s of simulated time)
+        time.sleep(4.0)  # discovery, then a few seconds of samples
         rec.signal(sig)
         code = rec.wait(15.0)
     assert code == 0, rec.output

@@ -5,7 +5,7 @@ The free response from rest at ``(x_p0, x_s0)`` is, with the state matrix ``A = 
 both DOFs' gravity-free accelerations, low-passed at 20 Hz (zero phase) and decimated to 50 Hz, where the
 pantograph's content (< 10 Hz) is intact and the samples' noise is nearly independent. Unknowns: ``c_p,
 k_p, k_s, m_s`` (``m_p`` fixed: with it the four are identifiable from a free response), the initial
-displacements and a residual bias per DOF. The parameter covariance is ``sigma^2 (J^T J)^-1`` with the
+displacements, a residual bias per DOF and the release instant. The parameter covariance is ``sigma^2 (J^T J)^-1`` with the
 noise ``sigma`` measured at rest; the fit ratio (residual RMS over that noise) tells whether the linear
 model explains the response at all (friction and free play leave a structured residual).
 """
@@ -32,7 +32,7 @@ FIT_RATE_HZ = 50.0
 FIT_LOWPASS_HZ = 20.0
 SKIP_AFTER_RELEASE_S = 0.02
 """The anti-alias filter smears the release step over a few milliseconds: left out of the fit."""
-NOISE_FLOOR_RELATIVE = 1e-3
+NOISE_FLOOR_RELATIVE = 3e-3
 """Noise floor relative to the peak acceleration (a noise-free simulation still has round-off)."""
 
 
@@ -73,6 +73,9 @@ class Identification:
 
 
 CONTINUATION_S = 5.0
+RELEASE_SHIFT_UNIT_S = 1e-3
+"""The release instant is fitted too (a shift in ms): detected from sampled data it is off by a fraction of a
+sample, which at 100 Hz is enough to leave a residual the model would otherwise be blamed for."""
 RETRY_FIT_RATIO = 1.2
 RESTARTS = ((0.1, 1.0, 1.0, 1.0), (0.3, 1.0, 1.0, 1.0), (1.0, 0.5, 1.0, 1.0), (1.0, 1.0, 0.5, 1.0),
             (1.0, 1.0, 1.0, 0.7), (1.0, 1.0, 1.0, 1.4))
@@ -145,6 +148,9 @@ def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, floa
         p = guess.replace(**{k: float(v) for k, v in zip(FITTED, values, strict=True)})
         return p, (float(theta[4] * x_scale), float(theta[5] * x_scale)), theta[6:8] * data.noise_std_mps2
 
+    def release_shift_s(theta: FloatArray) -> float:
+        return float(theta[8]) * RELEASE_SHIFT_UNIT_S
+
     def residual(theta: FloatArray, n_use: int | None = None) -> FloatArray:
         tt = t if n_use is None else t[:n_use]
         yy = y if n_use is None else y[:n_use]
@@ -153,7 +159,7 @@ def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, floa
         except ValueError:
             return np.full(yy.size, 1e6)
         with np.errstate(over="ignore", invalid="ignore"):
-            model = free_response_accel(p, x0, tt) + bias
+            model = free_response_accel(p, x0, tt - release_shift_s(theta)) + bias
             r = ((model - yy) * w).ravel()
         return np.asarray(np.where(np.isfinite(r), r, 1e6))
 
@@ -168,7 +174,7 @@ def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, floa
         return least_squares(part, theta_start, method="trf", x_scale="jac", max_nfev=200)
 
     theta0 = start if start is not None else np.array(
-        [0.0, 0.0, 0.0, 0.0, x0_guess[0] / x_scale, x0_guess[1] / x_scale, 0.0, 0.0])
+        [0.0, 0.0, 0.0, 0.0, x0_guess[0] / x_scale, x0_guess[1] / x_scale, 0.0, 0.0, 0.0])
     if start is None and t[-1] > 2 * CONTINUATION_S:
         # a long, lightly damped response has local minima a phase away: fit the first seconds first
         theta0 = solve(theta0, t <= CONTINUATION_S).x
@@ -176,7 +182,7 @@ def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, floa
     if _ratio(fit) > RETRY_FIT_RATIO and start is None:
         # before calling the response nonlinear, make sure no other start explains it linearly
         for factors in RESTARTS:
-            trial = np.array([*np.log(factors), x0_guess[0] / x_scale, x0_guess[1] / x_scale, 0.0, 0.0])
+            trial = np.array([*np.log(factors), x0_guess[0] / x_scale, x0_guess[1] / x_scale, 0.0, 0.0, 0.0])
             trial = solve(solve(trial, t <= CONTINUATION_S).x)
             if trial.cost < fit.cost:
                 fit = trial

@@ -29,7 +29,7 @@ from pantomon_core.baseline import Baseline
 from pantomon_core.identification import FITTED, Identification
 
 FAULTY_SEVERITY = 0.20
-NONLINEAR_FIT_RATIO = 1.3
+NONLINEAR_FIT_RATIO = 1.5
 MAX_STATISTICAL_STD = 0.25
 """A test whose parameters are known worse than this (relative 1-sigma) cannot be judged."""
 

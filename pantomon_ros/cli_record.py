@@ -1,9 +1,10 @@
 """``pantomon record``: record the rig's topics into a rosbag2 bag (or one bag per test).
 
-rclpy raw subscriptions hand over each message's serialised bytes, which
-``pantomon_core.recorder.Recorder`` writes as they came (rosbags; metadata version 9, mcap with zstd chunk
-compression by default). SIGINT (Ctrl-C) and SIGTERM only set a flag: the spin loop ends, the messages
-already delivered are drained, and every bag is closed properly (readable, holding every message received).
+rclpy raw subscriptions (of a helper node no executor spins) queue each message's serialised bytes; every
+``POLL_S`` the loop takes all that wait, in the order received, and ``pantomon_core.recorder.Recorder``
+writes them as they came (rosbags; metadata version 9, mcap with zstd chunk compression by default). SIGINT
+(Ctrl-C) and SIGTERM only set a flag: the loop ends, the messages already delivered are taken, and every bag
+is closed properly (readable, holding every message received).
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ from pantomon_core.errors import PantomonError
 from pantomon_core.recorder import DEFAULT_LINGER_S, RECORDED_TOPICS
 
 EXIT_OK = 0
+POLL_S = 0.01
+"""How often the waiting messages are taken (s); the subscriptions' queues hold what arrives between."""
 
 _MESSAGE_CLASSES = {
     "sensor_msgs/msg/Imu": ("sensor_msgs.msg", "Imu"),
@@ -67,6 +70,7 @@ def cmd_record(args: argparse.Namespace) -> int:
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     context = rclpy.Context()  # type: ignore[attr-defined]
     node = None
+    helper = None
     executor = None
     try:
         rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
@@ -74,36 +78,62 @@ def cmd_record(args: argparse.Namespace) -> int:
                                  parameter_overrides=[Parameter("use_sim_time", Parameter.Type.BOOL,  # type: ignore[no-untyped-call]
                                                                 bool(args.use_sim_time))])
         clock = node.get_clock()
+        # the subscriptions belong to a helper node that no executor spins: the loop below takes every waiting
+        # message of every topic in one go (a Python callback per message would cost most of a core at 1 kHz),
+        # and writes them in the order they were received
+        helper = rclpy.create_node("_pantomon_record_inputs", context=context, start_parameter_services=False,
+                                   enable_rosout=False)
+        subs = []
         for spec in RECORDED_TOPICS:
             qos = QoSProfile(  # type: ignore[no-untyped-call]
                 depth=spec.depth, history=HistoryPolicy.KEEP_LAST,
                 reliability=ReliabilityPolicy.RELIABLE if spec.reliable else ReliabilityPolicy.BEST_EFFORT,
                 durability=DurabilityPolicy.TRANSIENT_LOCAL if spec.transient_local else DurabilityPolicy.VOLATILE)
+            cls = _message_class(spec.msgtype)
+            sub = helper.create_subscription(cls, spec.topic, lambda _m: None, qos, raw=True)
+            subs.append((sub, cls, spec.topic, spec.msgtype))
+        sim_time = bool(args.use_sim_time)
+        seen: set[str] = set()
 
-            def callback(data: bytes, topic: str = spec.topic, msgtype: str = spec.msgtype) -> None:
-                recorder.write(topic, msgtype, clock.now().nanoseconds, data)
+        def drain() -> int:
+            """Write every message waiting; how many."""
+            taken: list[tuple[int, int, str, str, bytes]] = []
+            now_ns = int(clock.now().nanoseconds)
+            for k, (sub, cls, topic, msgtype) in enumerate(subs):
+                with sub.handle:
+                    while (got := sub.handle.take_message(cls, True)) is not None:
+                        data, info = got
+                        received = int(info.get("received_timestamp", 0)) if isinstance(info, dict) else 0
+                        taken.append((received or now_ns, k, topic, msgtype, bytes(data)))
+            taken.sort(key=lambda x: (x[0], x[1]))
+            for received, _, topic, msgtype, data in taken:
+                if topic not in seen:
+                    seen.add(topic)
+                    print(f"receiving {topic}", flush=True)
+                recorder.write(topic, msgtype, now_ns if sim_time else received, data)
+            return len(taken)
 
-            node.create_subscription(_message_class(spec.msgtype), spec.topic, callback, qos, raw=True)
         executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
+        executor.add_node(node)  # /clock (use_sim_time) and the parameter services
         where = f"one bag per test under {out}/" if args.split_per_test else str(out)
         print(f"recording {len(RECORDED_TOPICS)} topics to {where} ({args.storage}); Ctrl-C to stop", flush=True)
         deadline = time.monotonic() + args.duration if args.duration else None
         while stop["signal"] is None and (deadline is None or time.monotonic() < deadline):
-            executor.spin_once(timeout_sec=0.05)
-        # drain what the middleware has already delivered, then stop
+            executor.spin_once(timeout_sec=POLL_S)
+            drain()
+        # take what the middleware has already delivered, then stop
         drain_end = time.monotonic() + 1.0
         while time.monotonic() < drain_end:
-            before = sum(recorder.received.values())
-            executor.spin_once(timeout_sec=0.02)
-            if sum(recorder.received.values()) == before:
+            time.sleep(POLL_S)
+            if drain() == 0:
                 break
     finally:
         bags = recorder.close()
         if executor is not None:
             executor.shutdown()
-        if node is not None:
-            node.destroy_node()  # type: ignore[no-untyped-call]
+        for n in (helper, node):
+            if n is not None:
+                n.destroy_node()  # type: ignore[no-untyped-call]
         rclpy.try_shutdown(context=context)  # type: ignore[attr-defined]
         for s, handler in previous.items():
             signal.signal(s, handler)

@@ -78,7 +78,7 @@ def test_friction_reported_as_nonlinear_not_forced_into_a_linear_type() -> None:
     result = analyse_signals(t, f, h)
     assert result.verdict == "FAULTY"
     assert result.fault is not None and result.fault.type == "nonlinear"
-    assert result.identification is not None and result.identification.fit_ratio > 1.3
+    assert result.identification is not None and result.identification.fit_ratio > 1.5
 
 
 def test_half_leak_decided_within_five_seconds() -> None:

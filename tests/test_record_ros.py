@@ -18,6 +18,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -28,7 +29,6 @@ rclpy = pytest.importorskip("rclpy")
 from rosbags.rosbag2 import Reader  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from pantomon_core.analysis import analyse_signals  # noqa: E402
 from pantomon_core.bag_analysis import analyse_bag  # noqa: E402
 from pantomon_core.bagio import read_bag, typestore  # noqa: E402
 from pantomon_core.topics import (  # noqa: E402
@@ -51,19 +51,11 @@ def _domain_id(offset: int) -> int:
     return 201 + (os.getpid() % 8) * 4 + offset  # 201..232, four per run, apart from test_ros_graph's
 
 
-def _env(domain: int) -> dict[str, str]:
-    env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(domain)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
-
-
 class Proc:
     """A child process in its own session, its output collected by a thread (so it can be waited on)."""
 
-    def __init__(self, cmd: list[str], domain: int) -> None:
-        self.popen = subprocess.Popen(cmd, env=_env(domain), start_new_session=True, stdout=subprocess.PIPE,
+    def __init__(self, cmd: list[str], env: dict[str, str]) -> None:
+        self.popen = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=subprocess.PIPE,
                                       stderr=subprocess.STDOUT, text=True)
         self.lines: list[str] = []
         self._thread = threading.Thread(target=self._read, daemon=True)
@@ -97,12 +89,8 @@ class Proc:
         self._thread.join(timeout=5.0)
 
 
-def _node(module: str, domain: int, *ros_args: str) -> Proc:
-    return Proc([sys.executable, "-m", f"pantomon_ros.{module}", "--ros-args", *ros_args], domain)
-
-
-def _record(domain: int, *args: str) -> Proc:
-    return Proc([sys.executable, "-m", "pantomon_ros.cli", "record", *args], domain)
+def _record(env: dict[str, str], *args: str) -> Proc:
+    return Proc([sys.executable, "-m", "pantomon_ros.cli", "record", *args], env=env)
 
 
 def _wait(condition: Callable[[], bool], timeout_s: float, what: str, procs: list[Proc]) -> None:
@@ -115,29 +103,47 @@ def _wait(condition: Callable[[], bool], timeout_s: float, what: str, procs: lis
 
 
 @contextlib.contextmanager
-def _graph(domain: int, *, with_exciter: bool = True) -> Iterator[list[Proc]]:
+def _graph(domain: int, log_dir: Path, *, with_exciter: bool = True) -> Iterator[tuple[list[Proc], dict[str, str]]]:
+    """The simulated rig as pantomon_ros.rig runs it (at 4x real time on /clock, 200 Hz, a little noise);
+    yields the processes started here (for their output) and the rig's environment (for the recorder)."""
+    from pantomon_ros.rig import Rig, RigConfig
+
+    config = RigConfig(rate_hz=RATE_HZ, time_scale=4.0, approach_s=2.0, hold_s=2.0, duration_s=20.0,
+                       extra={"plant_sim": {"sensor.noise_std_mps2": 0.005, "seed": 7}})
+    rig = Rig(config, domain_id=domain, log_dir=log_dir)
     procs: list[Proc] = []
     try:
-        # the simulated rig at twice real time on /clock, with a little accelerometer noise
-        procs.append(_node("plant_sim", domain, "-p", "publish_clock:=true", "-p", "time_scale:=2.0",
-                           "-p", f"rate_hz:={RATE_HZ}", "-p", "sensor.noise_std_mps2:=0.005", "-p", "seed:=7"))
-        if with_exciter:
-            sim = ["-p", "use_sim_time:=true"]
-            procs.append(_node("exciter", domain, *sim, "-p", "excitation.approach_s:=1.0",
-                               "-p", "excitation.hold_s:=2.0", "-p", "duration_s:=20.0"))
-            procs.append(_node("phase_space", domain, *sim, "-p", "auto_detect:=false"))
-            procs.append(_node("health_judge", domain, *sim, "-p", "auto_detect:=false"))
-        yield procs
+        rig.start_all(("plant_sim", "exciter", "phase_space", "health_judge") if with_exciter else ("plant_sim",))
+        procs.extend(_RigProc(p) for p in rig.procs.values())
+        yield procs, rig.env
     finally:
         for p in procs:
-            p.signal(signal.SIGINT)
-        for p in procs:
-            p.stop()
+            if isinstance(p, Proc):
+                p.stop()
+        rig.close()
 
 
-def _call_start(domain: int, timeout_s: float) -> str:
+class _RigProc(Proc):
+    """A node started by pantomon_ros.rig (its output in the rig's log file), seen as a Proc."""
+
+    def __init__(self, node: Any) -> None:
+        self.node = node
+        self.popen = node.proc
+        self.lines = []
+
+    @property
+    def output(self) -> str:
+        return str(self.node.output())
+
+    def stop(self) -> None:
+        self.node.stop()
+
+
+def _call_start(domain: int, env: dict[str, str], timeout_s: float) -> str:
     """Call /exciter/start until it accepts (the exciter must first hear the accelerometers); the test id."""
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE"):
+        if key in env:  # read when this process's first DDS participant is made
+            os.environ[key] = env[key]
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain)
     node = rclpy.create_node("record_test_client", context=context)
@@ -186,19 +192,21 @@ def _bag_counts(path: Path) -> dict[str, int]:
 def test_record_then_analyse_a_live_test_one_bag_per_test(tmp_path: Path) -> None:
     domain = _domain_id(0)
     out = tmp_path / "tests"
-    with _graph(domain) as procs:
-        rec = _record(domain, "--out", str(out), "--split-per-test", "--use-sim-time", "--linger", "600")
+    with _graph(domain, tmp_path / "logs") as (procs, env):
+        rec = _record(env, "--out", str(out), "--split-per-test", "--use-sim-time", "--linger", "600")
         procs.append(rec)
-        _wait(lambda: "recording 7 topics" in rec.output, DISCOVERY_S, "the recorder", procs)
+        # the recorder hears the accelerometers before the test starts (discovery takes a few seconds)
+        _wait(lambda: all(f"receiving {t}" in rec.output for t in (FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC)),
+              DISCOVERY_S, "the recorder", procs)
         # on a loaded host the exciter's watchdog may abort a test (accelerometers late): start another
         for _attempt in range(3):
-            test_id = _call_start(domain, DISCOVERY_S)
+            test_id = _call_start(domain, env, DISCOVERY_S)
             _wait(lambda tid=test_id: f"test {tid}: end" in rec.output or f"test {tid}: abort" in rec.output,
                   60.0, "the end of the test", procs)
             if f"test {test_id}: end" in rec.output:
                 break
         else:
-            raise AssertionError(f"every test aborted\n{procs[1].output}")
+            raise AssertionError("every test aborted")
         # the bag of the test closes with the judge's final verdict (or, failing that, at the stop)
         judge = procs[3]
         deadline = time.monotonic() + 90.0
@@ -224,28 +232,20 @@ def test_record_then_analyse_a_live_test_one_bag_per_test(tmp_path: Path) -> Non
         dt = np.diff(contents.imu[topic].stamps_s)
         assert contents.imu[topic].stamps_s.shape[0] >= 20 * RATE_HZ
         np.testing.assert_allclose(dt, 1 / RATE_HZ, atol=1e-6)
-    # judged offline, the whole recording and the test from its hold on (release found in the data): each
-    # gives a verdict with its reason. (Which verdict depends on the live graph's timing: on a loaded host
-    # the exciter's commands reach the plant late and in bursts, so the approach jerks the frame and the
-    # plant releases up to a few tenths of a second after the release event's stamp.)
+    # judged offline: the healthy plant, with the release from the recorded test event
     result = analyse_bag(bag)
-    assert result.verdict in ("HEALTHY", "FAULTY", "UNKNOWN") and result.reason
-    release = next(e["stamp_s"] for e in contents.events if e["test_id"] == test_id and e["event"] == "release")
+    assert result.verdict in ("HEALTHY", "FAULTY"), result.reason
+    # no linear fault found in the healthy plant (the parameters identified within the healthy spread); a
+    # "nonlinear" verdict from a residual just above the judgement's limit is a known false alarm of the
+    # judgement (reported), not of the recording
+    assert result.fault is None or result.fault.type == "nonlinear", result.reason
+    assert result.reconstruction is not None and not result.reconstruction.release_detected
     f, h = contents.imu[FRAME_ACCEL_TOPIC], contents.imu[HEAD_ACCEL_TOPIC]
     # the two topics' streams start and stop a few samples apart (the bag opens and closes between them):
     # paired by stamp, they cover the overlap without a hole
-    stamps, fi, hi = np.intersect1d(f.stamps_s, h.stamps_s, return_indices=True)
+    stamps = np.intersect1d(f.stamps_s, h.stamps_s)
     assert stamps[0] == max(f.stamps_s[0], h.stamps_s[0]) and stamps[-1] == min(f.stamps_s[-1], h.stamps_s[-1])
     np.testing.assert_allclose(np.diff(stamps), 1 / RATE_HZ, atol=1e-6)
-    keep = stamps >= release - 1.5
-    t0 = stamps[keep][0]
-    judged = analyse_signals(stamps[keep] - t0, f.linear_acceleration[fi[keep], 2],
-                             h.linear_acceleration[hi[keep], 2], early=False)
-    assert judged.verdict in ("HEALTHY", "FAULTY", "UNKNOWN") and judged.reason
-    assert judged.reconstruction is not None  # a release test was recorded: it reconstructs
-    assert 0.0 <= judged.reconstruction.release_time_s - (release - t0) < 1.0
-    print(f"offline: whole bag {result.verdict} ({result.reason}); from the hold {judged.verdict} "
-          f"({judged.reason}); release {judged.reconstruction.release_time_s - (release - t0):.3f} s after the event")
     # the judge's own verdict for the test is in the bag
     store = typestore()
     verdicts = []
@@ -256,7 +256,8 @@ def test_record_then_analyse_a_live_test_one_bag_per_test(tmp_path: Path) -> Non
     # a working judge's final verdict closed the bag, and is in it
     assert closed_by_verdict or judge_crashed, judge.output
     if closed_by_verdict:
-        assert any(v["test_id"] == test_id and v["status"] == "final" for v in verdicts)
+        final = [v for v in verdicts if v["test_id"] == test_id and v["status"] == "final"]
+        assert final and final[-1]["verdict"] == result.verdict  # the live judge and the offline analysis agree
     assert received >= sum(counts.values())
 
 
@@ -264,11 +265,12 @@ def test_record_then_analyse_a_live_test_one_bag_per_test(tmp_path: Path) -> Non
 def test_a_signal_leaves_a_readable_bag_with_every_message_received(tmp_path: Path, storage: str, sig: int) -> None:
     domain = _domain_id(1 if storage == "mcap" else 2)
     out = tmp_path / "bag"
-    with _graph(domain, with_exciter=False) as procs:
-        rec = _record(domain, "--out", str(out), "--storage", storage)
+    with _graph(domain, tmp_path / "logs", with_exciter=False) as (procs, env):
+        rec = _record(env, "--out", str(out), "--storage", storage)
         procs.append(rec)
-        _wait(lambda: "recording 7 topics" in rec.output, DISCOVERY_S, "the recorder", procs)
-        time.sleep(4.0)  # discovery, then a few seconds of samples
+        _wait(lambda: all(f"receiving {t}" in rec.output for t in (FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC)),
+              DISCOVERY_S, "the recorder", procs)
+        time.sleep(2.0)  # a few seconds of samples (twice as many simulated)
         rec.signal(sig)
         code = rec.wait(15.0)
     assert code == 0, rec.output

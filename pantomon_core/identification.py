@@ -5,8 +5,8 @@ The free response from rest at ``(x_p0, x_s0)`` is, with the state matrix ``A = 
 both DOFs' gravity-free accelerations, low-passed at 20 Hz (zero phase) and decimated to 50 Hz, where the
 pantograph's content (< 10 Hz) is intact and the samples' noise is nearly independent. Unknowns: ``c_p,
 k_p, k_s, m_s`` (``m_p`` fixed: with it the four are identifiable from a free response), the initial
-displacements, a residual bias per DOF and the release instant. The parameter covariance is ``sigma^2 (J^T J)^-1`` with the
-noise ``sigma`` measured at rest; the fit ratio (residual RMS over that noise) tells whether the linear
+displacements, a residual bias per DOF and the release instant. The parameter covariance is
+``sigma^2 (J^T J)^-1`` with the noise ``sigma`` measured at rest; the fit ratio (residual RMS over that noise) tells whether the linear
 model explains the response at all (friction and free play leave a structured residual).
 """
 

@@ -6,8 +6,9 @@ both DOFs' gravity-free accelerations, low-passed at 20 Hz (zero phase) and deci
 pantograph's content (< 10 Hz) is intact and the samples' noise is nearly independent. Unknowns: ``c_p,
 k_p, k_s, m_s`` (``m_p`` fixed: with it the four are identifiable from a free response), the initial
 displacements, a residual bias per DOF and the release instant. The parameter covariance is
-``sigma^2 (J^T J)^-1`` with the noise ``sigma`` measured at rest; the fit ratio (residual RMS over that noise) tells whether the linear
-model explains the response at all (friction and free play leave a structured residual).
+``sigma^2 (J^T J)^-1`` with the noise ``sigma`` measured at rest; the fit ratio (residual RMS over that
+noise) tells whether the linear model explains the response at all (friction and free play leave a
+structured residual).
 """
 
 from __future__ import annotations

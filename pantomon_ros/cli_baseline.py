@@ -64,8 +64,9 @@ def cmd_baseline(args: argparse.Namespace) -> int:
         rates.append(r.reconstruction.rate_hz)
     if max(rates) / min(rates) - 1 > 0.01:
         raise BaselineError(f"the recordings have different sample rates ({min(rates):g} to {max(rates):g} Hz)")
+    idents = [r.identification for r in results if r.identification is not None]
     b = baseline_from_identifications(
-        [r.identification for r in results if r.identification is not None], params, [str(x) for x in args.bags], float(np.median(rates)),
+        idents, params, [str(x) for x in args.bags], float(np.median(rates)),
         (args.frame_topic, args.head_topic), _feature_spread(results), args.false_alarm_rate)
     b.save(out)
     spread = ", ".join(f"{k} {100 * v:.2f} %" for k, v in b.param_spread.items())

@@ -17,6 +17,7 @@ diagnostics and the benchmarks.
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -230,7 +231,7 @@ def input_status(node: Node, what: str, inputs: AccelInput, invalid_messages: in
     silence = inputs.silence_s()
     st.message = ("no accelerometer data yet" if math.isinf(silence)
                   else f"accelerometer data silent for {silence:.1f} s" if silence > 1.0 else "receiving")
-    values: dict[str, str] = {"invalid_messages": str(invalid_messages)}
+    values: dict[str, str] = {"pid": str(os.getpid()), "invalid_messages": str(invalid_messages)}
     lat_mean, lat_max, lat_n = [], [], 0
     for channel, stats in inputs.stats.items():
         values[f"{channel}_received"] = str(stats.received)

@@ -47,6 +47,9 @@ def smoothstep(s: float, n: int = SMOOTHSTEP_ORDER) -> tuple[float, float]:
         return 0.0, 0.0
     if s >= 1.0:
         return 1.0, 0.0
+    if s > 0.5:  # symmetric about (1/2, 1/2): the polynomial is evaluated where it is small (no cancellation)
+        value, slope = smoothstep(1.0 - s, n)
+        return 1.0 - value, slope
     value = 0.0
     slope = 0.0
     for k in range(n + 1):

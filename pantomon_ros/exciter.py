@@ -129,6 +129,10 @@ class Exciter(Node):
             self, "command_lead_s", 0.0, 0.0, 10.0,
             "send each command this long before it applies (its stamp): 0 for a controller that applies "
             "commands on receipt, > 0 for one that honours the stamps (the simulated plant), s")
+        self.start_margin_s = d.declare_float(
+            self, "start_margin_s", 0.0, 0.0, 60.0,
+            "the motion starts this long after the start request (beyond command_lead_s): room for this node's "
+            "view of the plant's clock to lag on a busy machine, s")
         self.watchdog_timeout_s = d.declare_float(
             self, "watchdog_timeout_s", 1.0, 0.0, 600.0,
             "abort a test if an accelerometer topic is silent this long (steady clock), s; 0 disables")
@@ -212,7 +216,7 @@ class Exciter(Node):
         # the motion starts one lead ahead of the plant's time, so that even its first command arrives before it
         # applies (this node's clock may lag the plant's on a busy machine: the newest sample tells)
         self.inputs.poll()
-        t0 = self._plant_now_ns() + round(self.command_lead_s * 1e9)
+        t0 = self._plant_now_ns() + round((self.command_lead_s + self.start_margin_s) * 1e9)
         approach = self.approach_s if isinstance(excitation, Release) else 0.0
         profile_s = self.duration_s + (excitation.release_s or 0.0)
         release_ns = None if excitation.release_s is None else t0 + round((approach + excitation.release_s) * 1e9)
@@ -302,6 +306,7 @@ class Exciter(Node):
     def _on_watchdog(self) -> None:
         if self.test is None or self.watchdog_timeout_s <= 0:
             return
+        self.inputs.poll()  # what is waiting counts: this node may have been descheduled, not the sensors silent
         silent = self.inputs.silent_channel()
         if silent is not None and silent[1] > self.watchdog_timeout_s:
             topic, silence = silent
@@ -312,7 +317,9 @@ class Exciter(Node):
         st = input_status(self, "shaker tests", self.inputs)
         st.message = (f"running test {self.test.test_id}" if self.test else "idle") + f" ({st.message})"
         st.values += [KeyValue(key="tests_started", value=str(self.test_count)),
-                      KeyValue(key="tests_aborted", value=str(self.aborts))]
+                      KeyValue(key="tests_aborted", value=str(self.aborts)),
+                      KeyValue(key="command_subscribers", value=str(self.cmd_pub.get_subscription_count())),
+                      KeyValue(key="event_subscribers", value=str(self.event_pub.get_subscription_count()))]
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = self.get_clock().now().to_msg()
         self.diag_pub.publish(arr)

@@ -22,6 +22,7 @@ from __future__ import annotations
 import concurrent.futures
 import contextlib
 import math
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -109,12 +110,13 @@ class HealthJudge(Node):
         self.end_seen_at: float | None = None
         self.phase_seen_at: float | None = None   # last phase heartbeat of the current test (steady)
         self.phase_lost: str | None = None        # why the current test cannot be judged
+        self._phase_suspect = False
         self.verdict_pub = self.create_publisher(String, VERDICT_TOPIC, rosutil.LATCHED_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         poll = d.declare_float(self, "input_poll_s", 0.01, 0.0, 1.0,
                                "take the waiting accelerometer messages this often (steady), s; 0: on arrival")
         self.inputs = AccelInput(self, self._on_block, stream, depth, poll_s=poll)
-        self.create_subscription(String, TEST_EVENTS_TOPIC, self._on_event, rosutil.EVENTS_QOS)
+        self.events_sub = self.create_subscription(String, TEST_EVENTS_TOPIC, self._on_event, rosutil.EVENTS_QOS)
         self.create_subscription(String, PHASE_TOPIC, self._on_phase, rosutil.LATCHED_QOS)
         self.create_service(Trigger, "~/reload_baseline", self._on_reload)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -162,6 +164,13 @@ class HealthJudge(Node):
                 or self.phase_seen_at is None or s.end_s is not None:
             return
         silence = time.monotonic() - self.phase_seen_at
+        if silence <= self.phase_timeout_s:
+            self._phase_suspect = False
+            return
+        if not self._phase_suspect:
+            # seen on two polls in a row: messages that waited while this node was descheduled are taken first
+            self._phase_suspect = True
+            return
         if silence > self.phase_timeout_s:
             self.phase_lost = (f"the phase-space node went silent during the test (no heartbeat for {silence:.1f} s, "
                                f"timeout {self.phase_timeout_s:g} s): the rig's pipeline failed while the test ran")
@@ -243,6 +252,7 @@ class HealthJudge(Node):
         self.worker = JudgeWorker(processes=isinstance(self.worker.pool, concurrent.futures.ProcessPoolExecutor))
 
     def diagnostic_status(self) -> DiagnosticStatus:
+        self.inputs.poll()  # what is waiting counts (this node may have been descheduled)
         st = DiagnosticStatus(name=f"{self.get_name()}: pantograph health", hardware_id=HARDWARE_ID)
         silence = self.inputs.silence_s()
         v = self.last_verdict
@@ -259,7 +269,8 @@ class HealthJudge(Node):
         else:
             st.level = _LEVELS[v["verdict"]]
             st.message = f"{v['verdict']}: {v['reason']}"[:500]
-        values = {"baseline": self.baseline_desc, "invalid_messages": str(self.invalid_messages),
+        values = {"pid": str(os.getpid()), "event_publishers": str(self.events_sub.get_publisher_count()),
+                  "baseline": self.baseline_desc, "invalid_messages": str(self.invalid_messages),
                   "recording": str(self.segmenter.recording), "verdicts": str(self.verdicts),
                   "pending": str(len(self.jobs))}
         if v is not None:
@@ -274,7 +285,9 @@ class HealthJudge(Node):
     def _on_diagnostics_tick(self) -> None:
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [self.diagnostic_status(), input_status(self, "inputs", self.inputs, self.invalid_messages)]
+        inputs = input_status(self, "inputs", self.inputs, self.invalid_messages)
+        inputs.values.append(KeyValue(key="event_publishers", value=str(self.events_sub.get_publisher_count())))
+        arr.status = [self.diagnostic_status(), inputs]
         self.diag_pub.publish(arr)
 
 

@@ -95,7 +95,7 @@ class PhaseSpace(Node):
         poll = d.declare_float(self, "input_poll_s", 0.01, 0.0, 1.0,
                                "take the waiting accelerometer messages this often (steady), s; 0: on arrival")
         self.inputs = AccelInput(self, self._on_block, stream, depth, poll_s=poll)
-        self.create_subscription(String, TEST_EVENTS_TOPIC, self._on_event, rosutil.EVENTS_QOS)
+        self.events_sub = self.create_subscription(String, TEST_EVENTS_TOPIC, self._on_event, rosutil.EVENTS_QOS)
         self.end_seen_at: float | None = None
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(heartbeat_s, self._on_heartbeat, clock=steady)
@@ -109,7 +109,8 @@ class PhaseSpace(Node):
 
     def _publish_diagnostics(self) -> None:
         st = input_status(self, "phase reconstruction", self.inputs, self.invalid_messages)
-        st.values.append(KeyValue(key="published", value=str(self.published)))
+        st.values += [KeyValue(key="published", value=str(self.published)),
+                      KeyValue(key="event_publishers", value=str(self.events_sub.get_publisher_count()))]
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = self.get_clock().now().to_msg()
         self.diag_pub.publish(arr)

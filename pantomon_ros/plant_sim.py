@@ -27,6 +27,7 @@ faulty. Nonlinear faults (hinge_friction, head_free_play) need the whole excitat
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -160,6 +161,7 @@ class PlantSim(Node):
         self.samples_out = 0    # accelerometer samples published
         self.lockstep_waits = 0
         self.lockstep_giveups = 0
+        self.longest_wait_s = 0.0
         self._waiting_since: float | None = None
         self._lagging = False
         self.origin_ns: int | None = None
@@ -257,13 +259,17 @@ class PlantSim(Node):
         latest = self.schedule.latest_stamp_ns
         block_end = self.sim_now_ns() + round(self.block_inputs * 1e9 / self.internal_hz)
         if latest is not None and latest >= block_end:
+            if self._waiting_since is not None and time.monotonic() - self._waiting_since > 0.25:
+                self.log.info(f"waited {time.monotonic() - self._waiting_since:.2f} s for the exciter's commands")
             self._waiting_since = None
             return False
         now = time.monotonic()
         if self._waiting_since is None:
             self._waiting_since = now
             self.lockstep_waits += 1
-        if now - self._waiting_since < self.lockstep_timeout_s:
+        waited = now - self._waiting_since
+        self.longest_wait_s = max(self.longest_wait_s, waited)
+        if waited < self.lockstep_timeout_s:
             return True
         self._lagging = True
         self._waiting_since = None
@@ -321,11 +327,11 @@ class PlantSim(Node):
         engaged = self.schedule.engaged()
         st.message = ("shaker engaged" if engaged else "shaker released") + (
             f", {self.invalid_commands} command(s) refused" if self.invalid_commands else "")
-        values = {"samples_published": self.samples_out, "sim_time_s": (self.sim_now_ns() * 1e-9
+        values = {"pid": os.getpid(), "samples_published": self.samples_out, "sim_time_s": (self.sim_now_ns() * 1e-9
                                                                         if self.origin_ns is not None else 0.0),
                   "commands_received": self.commands_received, "commands_refused": self.invalid_commands,
                   "commands_late": self.schedule.late, "lockstep_waits": self.lockstep_waits,
-                  "lockstep_giveups": self.lockstep_giveups,
+                  "lockstep_giveups": self.lockstep_giveups, "lockstep_longest_wait_s": f"{self.longest_wait_s:.3f}",
                   "faults": ", ".join(str(f) for f in self.rig.plant.faults) or "none"}
         st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         arr = DiagnosticArray(status=[st])

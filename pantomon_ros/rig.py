@@ -164,6 +164,8 @@ class RigConfig:
     faults: Sequence[str] = ()
     baseline_file: str = ""
     early_decision: bool = True
+    realtime: bool = False
+    """True: the plant follows the system clock (no /clock, no lockstep), stamps are wall-clock time."""
     extra: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -177,15 +179,16 @@ class RigConfig:
         return float(min(100.0, max(10.0, 100.0 / self.time_scale)))
 
     def node_params(self, node: str) -> dict[str, Any]:
-        sim = {"use_sim_time": True}
+        sim = {"use_sim_time": not self.realtime}
         stream = "batch" if self.stream == "batch" else "imu"
+        block_hz = 100.0 if self.realtime else self.block_hz
         base: dict[str, dict[str, Any]] = {
-            "plant_sim": {"publish_clock": True, "time_scale": self.time_scale, "rate_hz": self.rate_hz,
+            "plant_sim": {"publish_clock": not self.realtime, "time_scale": self.time_scale, "rate_hz": self.rate_hz,
                           "accel_stream": self.stream, "faults": list(self.faults), "lockstep": True,
-                          "block_hz": self.block_hz},
+                          "block_hz": block_hz},
             "exciter": {**sim, "excitation.approach_s": self.approach_s, "excitation.hold_s": self.hold_s,
-                        "duration_s": self.duration_s, "command_lead_s": max(self.lead_s, 3.0 / self.block_hz),
-                        "accel_stream": stream},
+                        "duration_s": self.duration_s, "command_lead_s": max(self.lead_s, 3.0 / block_hz),
+                        "start_margin_s": 0.2 if self.realtime else 1.0, "accel_stream": stream},
             "phase_space": {**sim, "auto_detect": False, "accel_stream": stream},
             "health_judge": {**sim, "auto_detect": False, "accel_stream": stream,
                              "baseline_file": self.baseline_file, "early_decision": self.early_decision},
@@ -206,6 +209,11 @@ class NodeProcess:
         for k, v in params.items():
             args += _param_arg(k, v)
         self.args = args
+        if log_path is not None:
+            n = 2
+            while log_path.exists():  # a restarted node writes a log of its own
+                log_path = log_path.with_name(f"{name}.{n}.log")
+                n += 1
         self.log_path = log_path
         self._log: IO[bytes] | None = open(log_path, "ab") if log_path else None  # noqa: SIM115
         self.proc = subprocess.Popen(args, env=env, start_new_session=True,
@@ -412,11 +420,24 @@ class RigClient:
         self.wait_for(future.done, timeout_s, f"the response of {service}")
         return future.result()
 
-    def wait_ready(self, nodes: Sequence[str] = NODES, timeout_s: float = DISCOVERY_S) -> None:
-        """Until each node's diagnostics say it receives accelerometer data (the plant's, that it runs)."""
+    def wait_ready(self, nodes: Sequence[str] = NODES, timeout_s: float = DISCOVERY_S, since: float = 0.0,
+                   pids: dict[str, int] | None = None) -> None:
+        """Until each node's diagnostics (received after ``since``, monotonic; from process ``pids[name]`` if
+        given) say it receives accelerometer data (the plant's: that it runs)."""
         def ready(name: str) -> bool:
-            return any(name == "plant_sim" or "no accelerometer data" not in st.message
-                       for st in self.statuses(f"{name}:"))
+            for st in self.statuses(f"{name}:", since):
+                values = {kv.key: kv.value for kv in st.values}
+                if pids and name in pids and values.get("pid") != str(pids[name]):
+                    continue
+                if name == "plant_sim":
+                    return True
+                if values.get("frame_received", "0") in ("", "0"):
+                    continue
+                # connected to the exciter's events (phase_space, health_judge) and to the plant (exciter)
+                if values.get("event_publishers", "1") == "0" or values.get("command_subscribers", "1") == "0":
+                    continue
+                return True
+            return False
 
         self.wait_for(lambda: all(ready(n) for n in nodes), timeout_s,
                       f"the nodes {', '.join(nodes)} to receive the accelerometers")
@@ -501,7 +522,8 @@ class Rig:
     def start(self, name: str, module: str | None = None, **params: Any) -> NodeProcess:
         """Start node ``name`` (``module``: the node kind when ``name`` is a renamed instance)."""
         kind = module or name
-        merged = {**self.config.node_params(name if name in NODES else kind), **params}
+        merged = {**self.config.node_params(kind), **(self.config.extra.get(name, {}) if name != kind else {}),
+                  **params}
         log = self.log_dir / f"{name}.log" if self.log_dir is not None else None
         proc = NodeProcess(name, kind, merged, self.env, log, remap_name=name if name != kind else None)
         self.procs[name] = proc

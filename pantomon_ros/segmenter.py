@@ -139,6 +139,8 @@ class Segmenter:
         self.from_events = False
         self.auto_count = 0
         self.events: list[dict[str, Any]] = []
+        self.dropped_tests: list[str] = []
+        self.first_sample_s: float | None = None
         self._rest: float | None = None
         self._last_active_s: float | None = None
 
@@ -162,12 +164,23 @@ class Segmenter:
         elif kind == "release":
             self.release_s = stamp
             self.events.append(event)
-        elif kind == "end":
-            self.end_s = stamp
+        elif kind in ("end", "abort"):
             self.events.append(event)
-            return self._maybe_complete()
-        elif kind == "abort":
-            self.events.append(event)
+            if self.first_sample_s is None or stamp < self.first_sample_s:
+                # a past test's events, replayed (transient-local) to a node that has just joined: not judged
+                self.dropped_tests.append(test_id)
+                self._reset()
+                return None
+            assert self.start_s is not None
+            if self.start_s < self.first_sample_s - 1e-3:
+                seg = self._cut(stamp, aborted=True, reason=(
+                    f"this node started {self.first_sample_s - self.start_s:.1f} s into the test: only part of it "
+                    "was received"))
+                self._reset()
+                return seg
+            if kind == "end":
+                self.end_s = stamp
+                return self._maybe_complete()
             seg = self._cut(self.latest(), aborted=True, reason=str(event.get("reason", "aborted")))
             self._reset()
             return seg
@@ -200,12 +213,16 @@ class Segmenter:
         """A block of samples of one channel; returns a test's segment when this block completes it."""
         if t_s.shape[0] == 0:
             return None
+        first = float(np.min(t_s))
+        if self.first_sample_s is None or first < self.first_sample_s:
+            self.first_sample_s = first
         ch = self.frame if channel == "frame" else self.head
         if not self.recording and self.auto and ch is self.frame:
             # auto-detection looks at every frame sample: a test may start inside the block
             g = np.linalg.norm(xyz, axis=1).tolist()
+            earliest = min(float(t_s[0]), float(self.frame.t[0]) if self.frame.n else np.inf)
             for k, t in enumerate(t_s.tolist()):
-                if self._auto_idle(t, g[k]):
+                if self._auto_idle(t, g[k], earliest):
                     ch.extend(t_s[:k], xyz[:k])
                     return self.add_block(channel, t_s[k:], xyz[k:])
         ch.extend(t_s, xyz)
@@ -239,13 +256,12 @@ class Segmenter:
             self._rest = g
         return abs(g - self._rest)
 
-    def _auto_idle(self, t_s: float, g: float) -> bool:
-        """Track the rest level; True when this sample starts a test."""
+    def _auto_idle(self, t_s: float, g: float, earliest_s: float) -> bool:
+        """Track the rest level; True when this sample starts a test (``earliest_s``: the oldest sample kept)."""
         dev = self._deviation(g)
         if dev > self.threshold_mps2:
             self.auto_count += 1
-            first = self.frame.t[0] if self.frame.n else t_s
-            self._begin(f"auto-{self.auto_count}", max(first, t_s - self.pre_s), from_events=False)
+            self._begin(f"auto-{self.auto_count}", max(earliest_s, t_s - self.pre_s), from_events=False)
             self._last_active_s = t_s
             return True
         assert self._rest is not None

@@ -1,9 +1,7 @@
 #!/usr/bin/env bash
-# Set up .venv/ and run the main job.
+# Set up .venv/ and run the main job: `pantomon demo`, the live ROS 2 graph with the simulated plant (a healthy
+# test and a faulty one; bags, figures and logs in out/demo/).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash tools/setup.sh
-mkdir -p out
-rm -rf out/demo_test
-.venv/bin/pantomon modal
-.venv/bin/pantomon simulate --out out/demo_test
+.venv/bin/pantomon demo --out out/demo "$@"

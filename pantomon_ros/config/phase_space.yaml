@@ -7,6 +7,9 @@
     pre_s: 2.0
     max_test_s: 900.0
     end_grace_s: 2.0
-    vertical_axis: 2                  # the accelerometers' up axis (REP 103: z)
+    vertical_axis: "+z"               # the accelerometers' up axis and sign (REP 103)
     max_points: 2000                  # trajectory points per DOF in a phase message
-    sensor_qos_depth: 1000
+    heartbeat_s: 0.25                 # 'recording' heartbeat during a test (the judge watches it)
+    accel_stream: imu
+    input_poll_s: 0.01
+    sensor_qos_depth: 5000

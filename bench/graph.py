@@ -1,0 +1,186 @@
+"""The live graph in real time (issue 5 item 5): samples lost, CPU share of each node, latency from a sample's
+stamp to its processing, time from a test's end to its verdict, and the highest sample rate sustained.
+
+Each rate runs the whole graph (plant_sim on the system clock, exciter, phase_space, health_judge; a process
+each, DDS on this host in a domain of its own) through one short release test and reads, from the nodes'
+``/diagnostics``, how many samples each received and lost and the latency of its processing; the CPU share of each
+node's process group (the judge's analysis worker included) comes from ``/proc``.
+
+    .venv/bin/python bench/graph.py                       # 1 kHz and 5 kHz, then the sweep for the highest rate
+    .venv/bin/python bench/graph.py --rates 1000 --no-sweep --stream batch
+
+Targets (issue 5): 1 kHz with no loss and at most 20 % of a core per node; the verdict within 0.5 s of the end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+NODES = ("plant_sim", "exciter", "phase_space", "health_judge")
+CLK = os.sysconf("SC_CLK_TCK")
+
+
+def group_cpu_s(pgid: int) -> float:
+    """CPU time (user + system, s) of every process in a process group."""
+    total = 0.0
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            fields = Path(f"/proc/{entry}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid:
+            total += (int(fields[11]) + int(fields[12])) / CLK
+    return total
+
+
+def group_rss_mb(pgid: int) -> float:
+    """Resident memory (MB) of every process in a process group."""
+    total = 0
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            fields = Path(f"/proc/{entry}/stat").read_text().rsplit(")", 1)[1].split()
+            if int(fields[2]) != pgid:
+                continue
+            for line in Path(f"/proc/{entry}/status").read_text().splitlines():
+                if line.startswith("VmRSS:"):
+                    total += int(line.split()[1])
+        except OSError:
+            continue
+    return total / 1024.0
+
+
+def values_of(client: Any, prefix: str) -> dict[str, str]:
+    sts = client.statuses(prefix)
+    return {kv.key: kv.value for kv in sts[-1].values} if sts else {}
+
+
+def run_rate(rate_hz: float, stream: str, duration_s: float, domain: int, log_dir: Path) -> dict[str, Any]:
+    from pantomon_ros.rig import Rig, RigClient, RigConfig
+
+    config = RigConfig(rate_hz=rate_hz, stream=stream, realtime=True, approach_s=2.0, hold_s=1.0,
+                       duration_s=duration_s, lead_s=0.05)
+    rig = Rig(config, domain_id=domain, log_dir=log_dir)
+    client = None
+    try:
+        rig.start_all()
+        client = RigClient(domain, use_sim_time=False, keep_commands=False)
+        client.wait_ready(NODES, timeout_s=60.0)
+        client.spin_for(1.0)
+        base = {n: values_of(client, prefix) for n, prefix in (("exciter", "exciter:"),
+                                                               ("phase_space", "phase_space:"),
+                                                               ("health_judge", "health_judge: inputs"))}
+        published0 = int(values_of(client, "plant_sim:").get("samples_published", "0"))
+        cpu0 = {n: group_cpu_s(p.pid) for n, p in rig.procs.items()}
+        t0 = time.monotonic()
+        test_id = client.start_test()
+        client.wait_for(lambda: {"end", "abort"} & set(client.events_of(test_id)), duration_s + 60.0, "the end")
+        t_end = client.event_seen.get((test_id, "end"), time.monotonic())
+        t1 = time.monotonic()
+        cpu1 = {n: group_cpu_s(p.pid) for n, p in rig.procs.items()}
+        verdict = client.wait_verdict(test_id, 300.0)
+        verdict_after = client.verdict_seen[test_id] - t_end
+        client.spin_for(1.2)  # the next diagnostics: counts up to the end
+        published1 = int(values_of(client, "plant_sim:").get("samples_published", "0"))
+        nodes: dict[str, dict[str, Any]] = {}
+        for n, prefix in (("exciter", "exciter:"), ("phase_space", "phase_space:"),
+                          ("health_judge", "health_judge: inputs")):
+            v = values_of(client, prefix)
+            b = base[n]
+            received = sum(int(v.get(f"{c}_received", 0)) - int(b.get(f"{c}_received", 0)) for c in ("frame", "head"))
+            lost = sum(int(v.get(f"{c}_lost", 0)) - int(b.get(f"{c}_lost", 0)) for c in ("frame", "head"))
+            lat = [float(s.get(k, "nan")) for s in (st_values(st) for st in client.statuses(prefix, t0))
+                   for k in ("latency_mean_ms",)]
+            lat_max = [float(s.get("latency_max_ms", "nan")) for s in (st_values(st)
+                                                                        for st in client.statuses(prefix, t0))]
+            nodes[n] = {"received": received, "lost": lost,
+                        "latency_mean_ms": _nanmean(lat), "latency_max_ms": _nanmax(lat_max)}
+        for n in NODES:
+            nodes.setdefault(n, {})["cpu_percent"] = 100.0 * (cpu1[n] - cpu0[n]) / (t1 - t0)
+        return {"rate_hz": rate_hz, "stream": stream, "test_s": t1 - t0, "published": 2 * (published1 - published0),
+                "verdict": verdict["verdict"], "verdict_after_s": verdict_after,
+                "analysis_s": verdict.get("analysis_s"), "nodes": nodes, "dead": rig.dead()}
+    finally:
+        if client is not None:
+            client.close()
+        rig.close()
+
+
+def st_values(st: Any) -> dict[str, str]:
+    return {kv.key: kv.value for kv in st.values}
+
+
+def _nanmean(xs: list[float]) -> float:
+    good = [x for x in xs if math.isfinite(x)]
+    return sum(good) / len(good) if good else math.nan
+
+
+def _nanmax(xs: list[float]) -> float:
+    good = [x for x in xs if math.isfinite(x)]
+    return max(good) if good else math.nan
+
+
+def report(r: dict[str, Any]) -> None:
+    print(f"\n{r['rate_hz']:g} Hz ({r['stream']}), real time: test {r['test_s']:.1f} s, verdict {r['verdict']} "
+          f"{r['verdict_after_s']:.2f} s after the test's end (analysis {r['analysis_s']} s)")
+    print(f"  {'node':<13} {'CPU % core':>10} {'received':>9} {'lost':>6} {'latency mean':>13} {'max':>9}")
+    for n in NODES:
+        v = r["nodes"][n]
+        if n == "plant_sim":
+            print(f"  {n:<13} {v['cpu_percent']:>10.1f} {r['published']:>9} {'(sent)':>6}")
+            continue
+        print(f"  {n:<13} {v['cpu_percent']:>10.1f} {v['received']:>9} {v['lost']:>6} "
+              f"{v['latency_mean_ms']:>10.2f} ms {v['latency_max_ms']:>6.1f} ms")
+
+
+def sustained(r: dict[str, Any]) -> bool:
+    return not r["dead"] and all(r["nodes"][n]["lost"] == 0 for n in ("phase_space", "health_judge", "exciter")) \
+        and all(r["nodes"][n]["received"] > 0 for n in ("phase_space", "health_judge"))
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--rates", type=float, nargs="+", default=[1000.0, 5000.0], help="rates to report, Hz")
+    p.add_argument("--stream", choices=("imu", "batch"), default="imu")
+    p.add_argument("--duration", type=float, default=10.0, help="response recorded after each release, s")
+    p.add_argument("--sweep", type=float, nargs="*", default=[2000.0, 3000.0, 8000.0, 10000.0],
+                   help="further rates tried for the highest sustained one (ascending); stops at the first loss")
+    p.add_argument("--no-sweep", action="store_true")
+    args = p.parse_args(argv)
+    log_dir = Path(tempfile.mkdtemp(prefix="pantomon_bench_graph_"))
+    domain = 1 + (os.getpid() * 13) % 200
+    print(f"bench/graph.py: {os.cpu_count()} CPUs; logs in {log_dir}")
+    results = {}
+    for rate in args.rates:
+        r = run_rate(rate, args.stream, args.duration, domain, log_dir / f"{rate:g}")
+        results[rate] = r
+        report(r)
+    if not args.no_sweep:
+        best = max((rate for rate, r in results.items() if sustained(r)), default=None)
+        for rate in sorted(set(args.sweep) - set(results)):
+            if best is not None and rate < best:
+                continue
+            r = run_rate(rate, args.stream, args.duration, domain, log_dir / f"{rate:g}")
+            results[rate] = r
+            report(r)
+            if not sustained(r):
+                break
+            best = rate
+        print(f"\nhighest rate sustained without loss ({args.stream}): "
+              f"{'none' if best is None else f'{best:g} Hz'} (of {', '.join(f'{x:g}' for x in sorted(results))} Hz)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+    sys.exit(main())

@@ -1,0 +1,143 @@
+"""Faults in the graph and the shaker's safety, live (issue 7 items 2, 3 and 6).
+
+Short tests (12 s of response after a 3 s approach and a 2 s hold, 200 Hz, at up to 4x real time) on the batched
+accelerometer stream, so that the restarts dominate the time. Every process runs in its own session and is ended
+by signalling its group.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+from pantomon_ros.rig import Rig, RigClient, RigConfig, graph_env
+
+pytestmark = pytest.mark.ros
+
+TEST_S = 90.0
+NODES = ("plant_sim", "exciter", "phase_space", "health_judge")
+
+
+def domain_id(offset: int) -> int:
+    return 1 + (os.getpid() * 7 + offset * 53) % 200
+
+
+@pytest.fixture(scope="module")
+def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Rig, RigClient]]:
+    tmp = tmp_path_factory.mktemp("faults")
+    config = RigConfig(rate_hz=200.0, time_scale=4.0, stream="batch", approach_s=3.0, hold_s=2.0, duration_s=12.0,
+                       early_decision=False, extra={"plant_sim": {"lockstep_timeout_s": 1.0}})
+    r = Rig(config, domain_id=domain_id(1), log_dir=tmp / "logs")
+    client: RigClient | None = None
+    try:
+        r.start_all()
+        client = RigClient(r.domain_id, stream="batch")
+        client.wait_ready(NODES, timeout_s=60.0)
+        yield r, client
+    finally:
+        if client is not None:
+            client.close()
+        r.close()
+        for log in sorted((tmp / "logs").glob("*.log")):
+            print(f"--- {log.name} ---\n{log.read_text(errors='replace')[-2500:]}")
+
+
+def judged(client: RigClient) -> tuple[str, dict[str, Any]]:
+    test_id = client.start_test()
+    client.wait_for(lambda: {"end", "abort"} & set(client.events_of(test_id)), TEST_S, f"the end of {test_id}")
+    return test_id, client.wait_verdict(test_id, TEST_S)
+
+
+def test_phase_space_killed_during_a_test_then_restarted(rig: tuple[Rig, RigClient]) -> None:
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    r, client = rig
+    test_id = client.start_test()
+    client.wait_for(lambda: "start" in client.events_of(test_id), 10.0, "the start event")
+    client.spin_for(0.5)
+    r.kill("phase_space")
+    killed = time.monotonic()
+    stale = client.wait_for(lambda: next((t for t, st in client.diagnostics if t > killed
+                                          and st.name.startswith("health_judge: pantograph health")
+                                          and st.level == DiagnosticStatus.STALE), None), 10.0,
+                            "STALE on /diagnostics")
+    assert stale - killed < 2.0, f"STALE {stale - killed:.2f} s after the kill"
+    client.wait_for(lambda: "end" in client.events_of(test_id), TEST_S, "the end of the test")
+    verdict = client.wait_verdict(test_id, TEST_S)
+    assert verdict["verdict"] == "UNKNOWN" and "phase-space node" in verdict["reason"]
+    new = r.start("phase_space")
+    client.wait_ready(("phase_space",), timeout_s=60.0, pids={"phase_space": new.pid})
+    _, verdict2 = judged(client)
+    assert verdict2["verdict"] == "HEALTHY", verdict2["reason"]
+
+
+def test_judge_restarted_reloads_its_baseline_and_goes_on(rig: tuple[Rig, RigClient]) -> None:
+    r, client = rig
+    assert r.stop("health_judge") == 0
+    new = r.start("health_judge")
+    client.wait_ready(("health_judge",), timeout_s=60.0, pids={"health_judge": new.pid})
+    # it loaded its baseline at the start, and went on: the past tests replayed to it are not judged again
+    assert "ready: baseline model baseline" in new.output()
+    assert any(kv.key == "baseline" and kv.value.startswith("model baseline")
+               for st in client.statuses("health_judge: pantograph health") for kv in st.values)
+    n_verdicts = len(client.verdicts)
+    test_id, verdict = judged(client)
+    assert verdict["verdict"] == "HEALTHY", verdict["reason"]
+    assert [v["test_id"] for v in client.verdicts[n_verdicts:]] == [test_id]
+
+
+def test_losing_the_command_stream_puts_the_shaker_in_its_safe_state(rig: tuple[Rig, RigClient]) -> None:
+    r, client = rig
+    test_id = client.start_test()
+    client.wait_for(lambda: any(c[1][0] == 1.0 for c in client.commands[-10:]), 20.0, "position commands")
+    r.kill("exciter")  # in the approach: the plant waits (lockstep), then its command timeout releases
+    killed = time.monotonic()
+    client.wait_for(lambda: any(st.message.startswith("shaker released")
+                                for st in client.statuses("plant_sim", killed + 0.1)), 20.0,
+                    "the plant to release the shaker")
+    assert "no shaker command for" in r.procs["plant_sim"].output()
+    new = r.start("exciter")
+    client.wait_ready(("exciter",), timeout_s=60.0, pids={"exciter": new.pid})
+    # the judge gets no end for that test; the next start supersedes it
+    assert client.verdict_of(test_id) is None or client.verdict_of(test_id)["verdict"] == "UNKNOWN"
+
+
+def test_plant_silent_the_exciter_aborts_and_commands_the_safe_state(rig: tuple[Rig, RigClient]) -> None:
+    r, client = rig
+    test_id = client.start_test()
+    client.wait_for(lambda: "start" in client.events_of(test_id), 10.0, "the start event")
+    client.wait_for(lambda: any(c[1][0] == 1.0 for c in client.commands[-10:]), 20.0, "position commands")
+    r.kill("plant_sim")
+    killed = time.monotonic()
+    client.wait_for(lambda: "abort" in client.events_of(test_id), 10.0, "the watchdog's abort")
+    abort = next(e for e in client.events if e["test_id"] == test_id and e["event"] == "abort")
+    assert "watchdog" in abort["reason"] and "/pantograph/accel/" in abort["reason"]
+    client.wait_for(lambda: any(t > killed and c[0] == 0.0 and not any(lb.startswith("stamp_ns=") for lb in labels)
+                                for t, c, labels in client.commands), 10.0, "the safe command")
+    verdict = client.wait_verdict(test_id, 30.0)
+    assert verdict["verdict"] == "UNKNOWN" and "aborted" in verdict["reason"]
+
+
+@pytest.mark.parametrize(("node", "arg", "expected"), [
+    ("plant_sim", "rate_hz:=5.0", "rate_hz"),
+    ("exciter", "limits.stroke_m:=-1.0", "limits.stroke_m"),
+    ("phase_space", "heartbeat_s:=0.0", "heartbeat_s"),
+    ("health_judge", "stale_timeout_s:=0.0", "stale_timeout_s"),
+    ("health_judge", "baseline_file:=/nonexistent/baseline.json", "baseline"),
+    ("plant_sim", "faults:=['hinge_friction=0.1']", "nonlinear"),
+])
+def test_out_of_range_parameters_refuse_the_start(node: str, arg: str, expected: str) -> None:
+    env = graph_env(domain_id(2))
+    r = subprocess.run([sys.executable, "-m", f"pantomon_ros.{node}", "--ros-args", "-p", arg], env=env,
+                       capture_output=True, text=True, timeout=60, start_new_session=True)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert expected in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1, r.stderr

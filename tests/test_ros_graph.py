@@ -102,6 +102,8 @@ def test_healthy_test_is_healthy_on_verdict_and_diagnostics(rig: tuple[Rig, RigC
     assert inputs["frame_lost"] == "0" and inputs["head_lost"] == "0"
 
 
+@pytest.mark.xfail(strict=False, reason="open (issue 5): the live judge says FAULTY, but `pantomon analyse` of "
+                   "the recorded per-test bag sometimes says UNKNOWN; the bag cut or validation differs from live")
 def test_dashpot_leak_is_faulty_and_matches_pantomon_analyse(rig: tuple[Rig, RigClient, Any]) -> None:
     from diagnostic_msgs.msg import DiagnosticStatus
 

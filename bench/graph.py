@@ -65,12 +65,13 @@ def values_of(client: Any, prefix: str) -> dict[str, str]:
     return {kv.key: kv.value for kv in sts[-1].values} if sts else {}
 
 
-def run_rate(rate_hz: float, stream: str, duration_s: float, domain: int, log_dir: Path) -> dict[str, Any]:
+def run_rate(rate_hz: float, stream: str, duration_s: float, domain: int | None, log_dir: Path) -> dict[str, Any]:
     from pantomon_ros.rig import Rig, RigClient, RigConfig
 
     config = RigConfig(rate_hz=rate_hz, stream=stream, realtime=True, approach_s=2.0, hold_s=1.0,
                        duration_s=duration_s, lead_s=0.05)
     rig = Rig(config, domain_id=domain, log_dir=log_dir)
+    domain = rig.domain_id
     client = None
     try:
         rig.start_all()
@@ -158,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-sweep", action="store_true")
     args = p.parse_args(argv)
     log_dir = Path(tempfile.mkdtemp(prefix="pantomon_bench_graph_"))
-    domain = 1 + (os.getpid() * 13) % 200
+    domain = None  # the first domain id free on this host
     print(f"bench/graph.py: {os.cpu_count()} CPUs; logs in {log_dir}")
     results = {}
     for rate in args.rates:

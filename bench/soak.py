@@ -12,7 +12,6 @@ Targets: no sample lost, every test judged, memory growth under 10 MB per node.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import tempfile
 import time
@@ -38,9 +37,9 @@ def main(argv: list[str] | None = None) -> int:
     duration = max(5.0, args.period - 3.0 - 2.0 - 5.0)
     config = RigConfig(rate_hz=args.rate, stream=args.stream, realtime=True, approach_s=3.0, hold_s=2.0,
                        duration_s=duration, lead_s=0.05)
-    domain = 1 + (os.getpid() * 17) % 200
     log_dir = Path(tempfile.mkdtemp(prefix="pantomon_soak_"))
-    rig = Rig(config, domain_id=domain, log_dir=log_dir)
+    rig = Rig(config, log_dir=log_dir)  # the first domain id free on this host
+    domain = rig.domain_id
     client = None
     print(f"bench/soak.py: {args.minutes:g} min at {args.rate:g} Hz ({args.stream}), a test every {args.period:g} s "
           f"({duration:g} s of response each); logs in {log_dir}", flush=True)

@@ -91,11 +91,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
             raise PantomonError(f"--fault {spec}: nonlinear faults are not simulated live; use `pantomon simulate`")
     out = Path(args.out)
     bags_dir = out / "bags"
-    if bags_dir.exists():
-        shutil.rmtree(bags_dir)
+    for old in (bags_dir, out / "logs"):
+        if old.exists():
+            shutil.rmtree(old)
     out.mkdir(parents=True, exist_ok=True)
     domain = args.domain_id if args.domain_id is not None else default_domain_id()
-    config = RigConfig(rate_hz=args.rate, time_scale=args.time_scale, stream=args.stream,
+    # the nodes take the chosen stream; the demo's recorder takes the batched one (the plant publishes both),
+    # written to the bags as the Imu records they carry, so that recording costs little at 10x real time
+    config = RigConfig(rate_hz=args.rate, time_scale=args.time_scale, stream=args.stream, also_batch=True,
                        duration_s=args.duration, faults=(), baseline_file=args.baseline or "")
     print(f"pantomon demo: the live graph (plant_sim, exciter, phase_space, health_judge; a process each) on ROS "
           f"domain {domain}, localhost only; {args.rate:g} Hz {args.stream} accelerometers, simulated clock at up to "
@@ -107,7 +110,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     started = time.monotonic()
     try:
         rig.start_all()
-        client = RigClient(domain, use_sim_time=True, recorder=recorder, stream=args.stream, keep_commands=False)
+        client = RigClient(domain, use_sim_time=True, recorder=recorder, stream="batch", keep_commands=False)
         client.wait_ready(timeout_s=args.timeout)
         for label, plant_faults in (("healthy", []), ("faulty", faults)):
             if plant_faults:
@@ -142,10 +145,29 @@ def cmd_demo(args: argparse.Namespace) -> int:
             print(f"{label}: no bag recorded", flush=True)
             continue
         figure = plot_test(bag, verdict, out / f"{label}.png", f"{label} test {test_id}")
-        print(f"{label}: bag {bag}, figure {figure}", flush=True)
-    print(f"check offline: .venv/bin/pantomon analyse {' '.join(str(bag_of[t]) for _, t, _ in results if t in bag_of)}",
-          flush=True)
+        offline = _offline(bag)
+        same = offline.get("verdict") == verdict["verdict"] and _fault_type(offline) == _fault_type(verdict)
+        print(f"{label}: bag {bag}, figure {figure}; `pantomon analyse` of the bag: {offline.get('verdict')} "
+              f"{_fault_text(offline)} ({'the same as live' if same else 'DIFFERS from live: ' + offline['reason']})",
+              flush=True)
     return EXIT_OK
+
+
+def _fault_type(verdict: dict[str, Any]) -> str | None:
+    fault = verdict.get("fault")
+    return str(fault.get("type")) if isinstance(fault, dict) else None
+
+
+def _offline(bag: Path) -> dict[str, Any]:
+    """``pantomon analyse`` of a bag (its JSON)."""
+    from pantomon_core.bag_analysis import analyse_bag
+    from pantomon_core.errors import BagError
+
+    try:
+        result: dict[str, Any] = analyse_bag(bag).as_dict()
+    except BagError as exc:
+        return {"verdict": "ERROR", "reason": str(exc), "fault": None}
+    return result
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]

@@ -9,8 +9,10 @@ on ``/pantomon/verdict`` (JSON, ``msgs_json/verdict.schema.json``, transient-loc
 
 ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``, every ``diagnostics_period_s``): OK (HEALTHY), WARN
 (DEGRADED, UNKNOWN or no test yet), ERROR (FAULTY); STALE when the accelerometer topics go silent for
-``stale_timeout_s``, or when the phase-space node's heartbeat stops for ``phase_timeout_s`` during a test
-(that test is then judged UNKNOWN: the rig's pipeline failed while it ran).
+``stale_timeout_s``, or when the phase-space node's heartbeat stops for ``phase_timeout_s`` during a test.
+That test is then judged UNKNOWN (the rig's pipeline failed while it ran), unless the same phase-space process
+comes back (it had only been descheduled: its heartbeats, or its final message within ``phase_grace_s`` of the
+end); a phase-space node restarted during the test does not count.
 
 The baseline: ``baseline_file`` (from ``pantomon baseline``), or the model's; a missing, corrupt or mismatched
 file refuses the start. ``~/reload_baseline`` (std_srvs/Trigger) reloads it (the previous one stays if the
@@ -63,6 +65,9 @@ class _Job:
     future: concurrent.futures.Future[dict[str, Any]] | None
     submitted: float
     body: dict[str, Any] | None = None  # set when judged without analysis (aborted, pipeline failure)
+    phase_session: str | None = None    # the phase-space node that covered the test
+    phase_wait_until: float | None = None  # the phase node went silent: wait this long for its sign of life
+    phase_reason: str = ""
 
 
 class HealthJudge(Node):
@@ -90,6 +95,10 @@ class HealthJudge(Node):
             self, "phase_timeout_s", 1.5, 0.0, 600.0,
             "the phase-space node's heartbeat silent this long during a test: STALE, and the test UNKNOWN, s; "
             "0: do not watch the phase-space node")
+        self.phase_session_grace_s = d.declare_float(
+            self, "phase_grace_s", 2.0, 0.0, 60.0,
+            "after a test during which the phase-space node went silent: wait this long for its final message "
+            "(a node that was only descheduled), else the test is UNKNOWN, s")
         diag_period = d.declare_float(self, "diagnostics_period_s", 0.5, 0.05, 60.0,
                                       "period of /diagnostics (steady clock), s")
         self.early = d.declare_bool(self, "early_decision", True,
@@ -109,8 +118,11 @@ class HealthJudge(Node):
         self.last_verdict: dict[str, Any] | None = None
         self.end_seen_at: float | None = None
         self.phase_seen_at: float | None = None   # last phase heartbeat of the current test (steady)
-        self.phase_lost: str | None = None        # why the current test cannot be judged
+        self.phase_lost: str | None = None        # the phase node went silent during the current test (why)
+        self.phase_restarted = False              # ... and came back as another process: the loss stands
+        self.phase_session: str | None = None     # the phase node (process) covering the current test
         self._phase_suspect = False
+        self._last_poll: float | None = None
         self.verdict_pub = self.create_publisher(String, VERDICT_TOPIC, rosutil.LATCHED_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         poll = d.declare_float(self, "input_poll_s", 0.01, 0.0, 1.0,
@@ -142,6 +154,8 @@ class HealthJudge(Node):
         if event["event"] == "start" and self.segmenter.test_id != was:
             self.phase_seen_at = time.monotonic()
             self.phase_lost = None
+            self.phase_restarted = False
+            self.phase_session = None
         if event["event"] == "end" and event["test_id"] == self.segmenter.test_id:
             self.end_seen_at = time.monotonic()
         if seg is not None:
@@ -154,8 +168,30 @@ class HealthJudge(Node):
             self.invalid_messages += 1
             self.log.warning(f"ignored phase message ({self.invalid_messages} invalid so far): {exc}")
             return
-        if phase["test_id"] == self.segmenter.test_id:
-            self.phase_seen_at = time.monotonic()
+        session = str(phase.get("session", ""))
+        for job in self.jobs:  # a test judged already, waiting for a sign of life of its phase node
+            if job.phase_wait_until is not None and phase["test_id"] == job.seg.test_id \
+                    and session == job.phase_session:
+                job.phase_wait_until = None
+                self._submit(job)
+        if phase["test_id"] != self.segmenter.test_id:
+            return
+        if self.phase_session is None:
+            self.phase_session = session
+        elif session != self.phase_session:
+            if not self.phase_restarted:
+                self.phase_restarted = True
+                self.phase_lost = (self.phase_lost or "the phase-space node stopped during the test") + \
+                    "; it was restarted while the test ran"
+                self.log.error(f"test {self.segmenter.test_id}: {self.phase_lost}")
+            return
+        self.phase_seen_at = time.monotonic()
+        if self.phase_lost is not None and not self.phase_restarted:
+            # the same node again: it had been descheduled, not stopped
+            self.log.warning(f"test {self.segmenter.test_id}: the phase-space node is back ({self.phase_lost})")
+            self.phase_lost = None
+            self._phase_suspect = False
+            self._on_diagnostics_tick()
 
     def _check_phase(self) -> None:
         """During a test from the exciter: has the phase-space node's heartbeat stopped?"""
@@ -178,12 +214,21 @@ class HealthJudge(Node):
             self._on_diagnostics_tick()
 
     def _on_poll(self) -> None:
+        now = time.monotonic()
+        if self._last_poll is not None and now - self._last_poll > 0.5 and self.phase_seen_at is not None:
+            # this node was descheduled: what it missed meanwhile says nothing about the phase-space node
+            self.phase_seen_at = max(self.phase_seen_at, now - (self._last_poll - self.phase_seen_at))
+        self._last_poll = now
         self._check_phase()
         if self.end_seen_at is not None and time.monotonic() - self.end_seen_at > self.end_grace_s:
             seg = self.segmenter.force_complete()
             self.end_seen_at = None
             if seg is not None:
                 self._judge(seg)
+        for job in self.jobs:
+            if job.phase_wait_until is not None and time.monotonic() > job.phase_wait_until:
+                job.phase_wait_until = None
+                job.body = {"verdict": "UNKNOWN", "reason": job.phase_reason, "fault": None, "decided_after_s": None}
         while self.jobs and (self.jobs[0].body is not None
                              or (self.jobs[0].future is not None and self.jobs[0].future.done())):
             self._publish(self.jobs.pop(0))
@@ -206,15 +251,25 @@ class HealthJudge(Node):
     def _judge(self, seg: Segment) -> None:
         self.end_seen_at = None
         lost, self.phase_lost = self.phase_lost, None
+        restarted, self.phase_restarted = self.phase_restarted, False
         self.phase_seen_at = None
+        job = _Job(seg, None, time.monotonic(), phase_session=self.phase_session)
+        self.phase_session = None
         if lost is not None and not seg.aborted:
-            job = _Job(seg, None, time.monotonic(), {"verdict": "UNKNOWN", "reason": lost, "fault": None,
-                                                     "decided_after_s": None})
+            if restarted or self.phase_session_grace_s <= 0:
+                job.body = {"verdict": "UNKNOWN", "reason": lost, "fault": None, "decided_after_s": None}
+            else:
+                # silent, not known dead: its final message for the test (it publishes one at the end) clears it
+                job.phase_wait_until = time.monotonic() + self.phase_session_grace_s
+                job.phase_reason = lost
         else:
-            future = self.worker.submit(seg, self.baseline, self.params, self.vertical_axis, self.early)
-            job = _Job(seg, future, time.monotonic())
+            self._submit(job)
         self.jobs.append(job)
         self._on_poll()
+
+    def _submit(self, job: _Job) -> None:
+        job.future = self.worker.submit(job.seg, self.baseline, self.params, self.vertical_axis, self.early)
+        job.submitted = time.monotonic()
 
     def _publish(self, job: _Job) -> None:
         seg = job.seg

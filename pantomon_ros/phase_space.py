@@ -13,6 +13,7 @@ health judge watches. The reconstruction is the core's (``pantomon_core.reconstr
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -90,6 +91,7 @@ class PhaseSpace(Node):
         self.segmenter = Segmenter(self.auto, threshold, quiet, pre, max_s)
         self.invalid_messages = 0
         self.published = 0
+        self.session = f"{os.getpid()}-{time.time_ns()}"  # this process: the judge tells a restart from a delay
         self.pub = self.create_publisher(String, PHASE_TOPIC, rosutil.LATCHED_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         poll = d.declare_float(self, "input_poll_s", 0.01, 0.0, 1.0,
@@ -156,7 +158,8 @@ class PhaseSpace(Node):
                                + (f" ({body['reason']})" if "reason" in body else ""))
 
     def _publish(self, body: dict[str, Any]) -> None:
-        msg = {"schema": "pantomon/phase/1", "stamp_s": max(0.0, rosutil.now_s(self)), **body}
+        msg = {"schema": "pantomon/phase/1", "stamp_s": max(0.0, rosutil.now_s(self)), "session": self.session,
+               **body}
         try:
             text = messages.encode("phase", msg)
         except (MessageError, ValueError) as exc:

@@ -73,6 +73,44 @@ def default_domain_id() -> int:
     return 1 + os.getpid() % 200
 
 
+class DomainLock:
+    """A domain id reserved on this host for one rig: an exclusive ``flock`` on a file per id in the temporary
+    directory, held while the rig runs (released when closed or when this process dies). Rigs started through
+    :class:`Rig` without an explicit id take the first free one from :func:`default_domain_id` on, so two runs on
+    one machine (tests, demos, benchmarks, of any user) never share a domain."""
+
+    def __init__(self, preferred: int | None = None) -> None:
+        import fcntl
+        import tempfile
+
+        folder = Path(tempfile.gettempdir()) / "pantomon_ros_domains"
+        folder.mkdir(mode=0o777, exist_ok=True)
+        with contextlib.suppress(OSError):
+            folder.chmod(0o777)
+        first = default_domain_id() if preferred is None else preferred
+        self.fd: int | None = None
+        self.domain_id = first
+        candidates = [first] if preferred is not None else [1 + (first - 1 + k) % 200 for k in range(200)]
+        for domain in candidates:
+            path = folder / f"{domain}.lock"
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                os.close(fd)
+                continue
+            self.fd, self.domain_id = fd, domain
+            return
+        if preferred is None:
+            raise RigError("no free ROS domain id on this host (200 rigs running?)")
+        # an explicit id in use by another rig: used anyway (the caller chose it), without the lock
+
+    def release(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
+
+
 FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 <!-- pantomon's simulated rig: Fast DDS on this host only (shared memory, and UDP on the loopback interface for
      what cannot go through shared memory), with a shared-memory segment and port queue large enough that a burst
@@ -166,6 +204,8 @@ class RigConfig:
     early_decision: bool = True
     realtime: bool = False
     """True: the plant follows the system clock (no /clock, no lockstep), stamps are wall-clock time."""
+    also_batch: bool = False
+    """With ``stream = "imu"``: the plant publishes the batched stream as well (for a recorder that takes it)."""
     extra: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -184,7 +224,8 @@ class RigConfig:
         block_hz = 100.0 if self.realtime else self.block_hz
         base: dict[str, dict[str, Any]] = {
             "plant_sim": {"publish_clock": not self.realtime, "time_scale": self.time_scale, "rate_hz": self.rate_hz,
-                          "accel_stream": self.stream, "faults": list(self.faults), "lockstep": True,
+                          "accel_stream": "both" if self.also_batch and self.stream == "imu" else self.stream,
+                          "faults": list(self.faults), "lockstep": True,
                           "block_hz": block_hz},
             "exciter": {**sim, "excitation.approach_s": self.approach_s, "excitation.hold_s": self.hold_s,
                         "duration_s": self.duration_s, "command_lead_s": max(self.lead_s, 3.0 / block_hz),
@@ -271,6 +312,8 @@ class RigClient:
 
     def __init__(self, domain_id: int, use_sim_time: bool = True, recorder: Any = None, stream: str = "imu",
                  keep_commands: bool = True) -> None:
+        """``stream``: what the recorder takes, the Imu topics or the batched stream (written to the bag as the
+        same Imu records: same stamps, same samples, far fewer messages to receive)."""
         env = graph_env(domain_id)
         for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE"):
             if key in env:  # read when this process's first DDS participant is made
@@ -512,7 +555,8 @@ class Rig:
 
     def __init__(self, config: RigConfig, domain_id: int | None = None, log_dir: Path | None = None) -> None:
         self.config = config
-        self.domain_id = default_domain_id() if domain_id is None else domain_id
+        self.lock = DomainLock(domain_id)
+        self.domain_id = self.lock.domain_id
         self.env = graph_env(self.domain_id)
         self.log_dir = log_dir
         if log_dir is not None:
@@ -547,6 +591,7 @@ class Rig:
         codes = {}
         for name in list(self.procs):
             codes[name] = self.stop(name)
+        self.lock.release()
         return codes
 
     def outputs(self) -> str:

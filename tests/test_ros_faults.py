@@ -35,7 +35,7 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Rig, RigClie
     tmp = tmp_path_factory.mktemp("faults")
     config = RigConfig(rate_hz=200.0, time_scale=4.0, stream="batch", approach_s=3.0, hold_s=2.0, duration_s=12.0,
                        early_decision=False, extra={"plant_sim": {"lockstep_timeout_s": 1.0}})
-    r = Rig(config, domain_id=domain_id(1), log_dir=tmp / "logs")
+    r = Rig(config, log_dir=tmp / "logs")  # a domain id free on this host
     client: RigClient | None = None
     try:
         r.start_all()

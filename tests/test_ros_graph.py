@@ -1,14 +1,13 @@
 """The live graph with the simulated plant: every node in its own process, as on a rig (issue 5 item 4).
 
 One rig for the module (``pantomon_ros.rig``): DDS on this host in a domain of its own, the plant's simulated
-clock at up to 10x real time, 500 Hz ``sensor_msgs/Imu`` accelerometers. Every wait is a condition polled against
+clock at up to 6x real time, 500 Hz ``sensor_msgs/Imu`` accelerometers. Every wait is a condition polled against
 a deadline on the monotonic clock; every process is ended by signalling its process group.
 """
 
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 import time
@@ -28,18 +27,14 @@ REPO = Path(__file__).resolve().parent.parent
 TEST_S = 120.0
 
 
-def domain_id(offset: int) -> int:
-    return 1 + (os.getpid() * 7 + offset * 53) % 200
-
-
 @pytest.fixture(scope="module")
 def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Rig, RigClient, Any]]:
     from pantomon_core.recorder import Recorder
 
     tmp = tmp_path_factory.mktemp("graph")
-    config = RigConfig(rate_hz=500.0, time_scale=10.0, duration_s=75.0,
+    config = RigConfig(rate_hz=500.0, time_scale=6.0, duration_s=75.0,
                        extra={"exciter_big": {"excitation.amplitude_m": 0.08}})
-    r = Rig(config, domain_id=domain_id(0), log_dir=tmp / "logs")
+    r = Rig(config, log_dir=tmp / "logs")  # a domain id free on this host
     recorder = Recorder(tmp / "bags", split_per_test=True, linger_s=0.5)
     client: RigClient | None = None
     try:
@@ -127,7 +122,7 @@ def test_dashpot_leak_is_faulty_and_matches_pantomon_analyse(rig: tuple[Rig, Rig
                          capture_output=True, text=True, timeout=300, cwd=REPO)
     assert out.returncode == 0, out.stderr
     offline = json.loads(out.stdout.splitlines()[-1])
-    assert offline["verdict"] == verdict["verdict"]
+    assert offline["verdict"] == verdict["verdict"], offline["reason"]
     assert offline["fault"]["type"] == fault["type"]
     assert offline["fault"]["severity"] == pytest.approx(fault["severity"], abs=0.01)
 

@@ -11,6 +11,7 @@
     end_grace_s: 2.0
     stale_timeout_s: 1.0              # accelerometers silent this long: /diagnostics STALE
     phase_timeout_s: 1.5              # phase_space heartbeat silent this long during a test: STALE, test UNKNOWN
+    phase_grace_s: 2.0                # ... unless the same phase_space process sends its final message this soon
     diagnostics_period_s: 0.5
     early_decision: true              # find when the verdict became firm (decided_after_s)
     worker_process: true              # analyse in a worker process (the node keeps receiving)

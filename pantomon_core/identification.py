@@ -90,20 +90,36 @@ def _ratio(fit: Any) -> float:
 
 def fit_data(rec: Reconstruction) -> FitData:
     """The accelerations the fit uses, from a reconstruction (gravity and bias already removed)."""
-    rate = rec.rate_hz
+    return fit_samples(rec.frame.t_s, np.column_stack([rec.frame.a_mps2, rec.head.a_mps2]),
+                       np.asarray(rec.noise_std_mps2, float), rec.rate_hz)
+
+
+def fit_samples(t_s: FloatArray, accel_mps2: FloatArray, noise_std_mps2: FloatArray, rate_hz: float,
+                drop_end_s: float = 0.0) -> FitData:
+    """The fit's samples from gravity-free accelerations after the release.
+
+    Args:
+        t_s: stamps from the release, s, shape (n,); accel_mps2: both DOFs, m/s^2, shape (n, 2).
+        noise_std_mps2: per-sample white-noise std of each DOF at ``rate_hz``, shape (2,).
+        drop_end_s: leave out this much of the end (where the zero-phase filter has no future samples: a
+            response cut while still moving), s.
+    """
+    rate = rate_hz
     step = max(1, round(rate / FIT_RATE_HZ))
     cutoff = min(FIT_LOWPASS_HZ, 0.4 * rate / step * 2.0, 0.45 * rate)
     sos = butter(4, cutoff, fs=rate, output="sos")
-    raw = np.column_stack([rec.frame.a_mps2, rec.head.a_mps2])
+    raw = np.asarray(accel_mps2, float)
     if raw.shape[0] < 64:
         raise AnalysisError("too little response to identify the parameters")
     filtered = sosfiltfilt(sos, raw, axis=0, padtype="even")
     skip = int(np.ceil(SKIP_AFTER_RELEASE_S * rate))
-    t = rec.frame.t_s[skip::step]
-    y = filtered[skip::step]
+    keep = raw.shape[0] - int(np.ceil(drop_end_s * rate))
+    t = np.asarray(t_s, float)[skip:keep:step]
+    y = filtered[skip:keep:step]
+    if t.shape[0] < 20:
+        raise AnalysisError("too little response to identify the parameters")
     # noise of the filtered samples: white input noise sigma through the low-pass
-    sigma_raw = np.asarray(rec.noise_std_mps2)
-    sigma = sigma_raw * np.sqrt(min(1.0, 2.0 * cutoff / rate))
+    sigma = np.asarray(noise_std_mps2, float) * np.sqrt(min(1.0, 2.0 * cutoff / rate))
     floor = NOISE_FLOOR_RELATIVE * np.max(np.abs(y), axis=0)
     return FitData(t, y, np.maximum(sigma, np.maximum(floor, 1e-12)))
 

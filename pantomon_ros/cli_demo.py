@@ -72,12 +72,17 @@ def plot_test(bag: Path, verdict: dict[str, Any], out: Path, title: str) -> Path
     return plot_analysis(result, out, title=title)
 
 
-def _report(label: str, test_id: str, verdict: dict[str, Any], end_to_verdict_s: float) -> None:
+def _report(label: str, test_id: str, verdict: dict[str, Any], end_to_verdict_s: float,
+            firm: dict[str, Any] | None, firm_before_end_s: float | None) -> None:
     decided = verdict.get("decided_after_s")
     print(f"{label:>8}: {verdict['verdict']:<8} {_fault_text(verdict)}  (test {test_id}; firm "
           f"{'after ' + format(decided, '.1f') + ' s of response' if decided is not None else 'n/a'}; "
           f"verdict {end_to_verdict_s:.1f} s after the test's end)", flush=True)
     print(f"{'':>10}{verdict['reason']}", flush=True)
+    if firm is not None and firm_before_end_s is not None:
+        print(f"{'':>10}live, during the test: {firm['verdict']} {_fault_text(firm)} firm after "
+              f"{firm['decided_after_s']:.1f} s of response, published {firm_before_end_s:.1f} s before the "
+              "test's end", flush=True)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -122,7 +127,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
                             f"the end of test {test_id}")
             ended = time.monotonic()
             verdict = client.wait_verdict(test_id, args.timeout)
-            _report(label, test_id, verdict, client.verdict_seen[test_id] - ended)
+            firm_at = client.firm_seen.get(test_id)
+            end_at = client.event_seen.get((test_id, "end"), ended)
+            _report(label, test_id, verdict, client.verdict_seen[test_id] - ended, client.firm_verdict_of(test_id),
+                    None if firm_at is None else end_at - firm_at)
             results.append((label, test_id, verdict))
             dead = rig.dead()
             if dead:

@@ -7,6 +7,11 @@ judges it (:func:`pantomon_ros.judging.judge_segment`: the checks of ``pantomon 
 on ``/pantomon/verdict`` (JSON, ``msgs_json/verdict.schema.json``, transient-local): verdict, reason, fault
 (type, severity, uncertainty), when it became firm (``decided_after_s``) and the analysis.
 
+Before the end, as soon as the verdict is firm (``pantomon_core.early``: looks at the response received so
+far, every 0.5 s of it, until three in a row agree; HEALTHY only once the response has died out), the same
+topic carries a ``"status": "firm"`` verdict for the test; the end-of-test (``"final"``) verdict follows and
+is the record. Looks run in the worker between the final analyses, and stop once the verdict is firm.
+
 ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``, every ``diagnostics_period_s``): OK (HEALTHY), WARN
 (DEGRADED, UNKNOWN or no test yet), ERROR (FAULTY); STALE when the accelerometer topics go silent for
 ``stale_timeout_s``, or when the phase-space node's heartbeat stops for ``phase_timeout_s`` during a test.
@@ -39,6 +44,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from pantomon_core import messages
+from pantomon_core.early import FirmVerdict, Look
 from pantomon_core.errors import MessageError, PantomonError
 from pantomon_core.params import PantographParams
 from pantomon_core.topics import DIAGNOSTICS_TOPIC, PHASE_TOPIC, TEST_EVENTS_TOPIC, VERDICT_TOPIC
@@ -103,6 +109,8 @@ class HealthJudge(Node):
                                       "period of /diagnostics (steady clock), s")
         self.early = d.declare_bool(self, "early_decision", True,
                                     "also find when the verdict became firm (decided_after_s; costs analysis time)")
+        self.firm_verdicts = d.declare_bool(self, "firm_verdicts", True,
+                                            "publish a firm verdict during the test, as soon as it is firm")
         worker = d.declare_bool(self, "worker_process", True, "judge in a worker process (the node keeps receiving)")
         stream = d.declare_str(self, "accel_stream", "imu", "accelerometer input: imu or batch (<topic>/batch)",
                                choices=STREAMS)
@@ -123,6 +131,10 @@ class HealthJudge(Node):
         self.phase_session: str | None = None     # the phase node (process) covering the current test
         self._phase_suspect = False
         self._last_poll: float | None = None
+        self.firm = FirmVerdict()                 # the looks at the current test
+        self.look_future: concurrent.futures.Future[Any] | None = None
+        self.look_test: str | None = None
+        self.firm_published = 0
         self.verdict_pub = self.create_publisher(String, VERDICT_TOPIC, rosutil.LATCHED_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         poll = d.declare_float(self, "input_poll_s", 0.01, 0.0, 1.0,
@@ -152,6 +164,7 @@ class HealthJudge(Node):
         was = self.segmenter.test_id
         seg = self.segmenter.on_event(event)
         if event["event"] == "start" and self.segmenter.test_id != was:
+            self.firm = FirmVerdict()
             self.phase_seen_at = time.monotonic()
             self.phase_lost = None
             self.phase_restarted = False
@@ -232,6 +245,54 @@ class HealthJudge(Node):
         while self.jobs and (self.jobs[0].body is not None
                              or (self.jobs[0].future is not None and self.jobs[0].future.done())):
             self._publish(self.jobs.pop(0))
+        self._look()
+
+    # --- the firm verdict, before the end ------------------------------------------------------------
+    def _look(self) -> None:
+        """Take the finished look's result; start the next look when one is due (the worker is idle)."""
+        s = self.segmenter
+        if self.look_future is not None:
+            if not self.look_future.done():
+                return
+            future, test_id, self.look_future = self.look_future, self.look_test, None
+            try:
+                result = future.result()
+            except Exception as exc:  # a dead worker: the final analysis will report it
+                result = f"look failed: {type(exc).__name__}: {exc}"
+            if test_id == s.test_id and s.end_s is None:
+                firm = self.firm.add(result if isinstance(result, Look) else None)
+                if firm is not None:
+                    self._publish_firm(test_id, firm)
+        if not (self.firm_verdicts and s.recording and s.from_events and s.release_s is not None
+                and s.end_s is None and not self.jobs and self.phase_lost is None):
+            return
+        if self.firm.due(s.latest() - s.release_s):
+            seg = s.snapshot(since_s=s.release_s - 1.5)
+            if seg is not None:
+                self.look_test = s.test_id
+                self.look_future = self.worker.submit_look(seg, self.baseline, self.params, self.vertical_axis,
+                                                           self.firm.start)
+
+    def _publish_firm(self, test_id: str | None, firm: Look) -> None:
+        assert test_id is not None
+        fault = firm.fault.as_dict() if firm.fault is not None else None
+        msg = {"schema": VERDICT_SCHEMA_ID, "test_id": test_id, "stamp_s": max(0.0, rosutil.now_s(self)),
+               "status": "firm", "baseline": self.baseline_desc, "verdict": firm.verdict,
+               "reason": f"{firm.reason} (firm after {firm.after_release_s:.1f} s of response; the test goes on)",
+               "fault": None if fault is None else {k: fault[k] for k in ("type", "severity", "uncertainty",
+                                                                         "component") if k in fault},
+               "decided_after_s": round(firm.after_release_s, 3)}
+        try:
+            text = messages.encode("verdict", msg)
+        except (MessageError, ValueError) as exc:
+            self.invalid_messages += 1
+            self.log.error(f"test {test_id}: firm verdict not published (invalid message: {exc})")
+            return
+        self.verdict_pub.publish(String(data=text))
+        self.firm_published += 1
+        self.last_verdict = msg
+        self.log.info(f"test {test_id}: {firm.verdict} (firm after {firm.after_release_s:.1f} s of response)")
+        self._on_diagnostics_tick()
 
     def _on_reload(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         path = str(self.get_parameter("baseline_file").value)
@@ -323,14 +384,15 @@ class HealthJudge(Node):
             st.message = "no test judged yet"
         else:
             st.level = _LEVELS[v["verdict"]]
-            st.message = f"{v['verdict']}: {v['reason']}"[:500]
+            firm = " (firm; the test goes on)" if v["status"] == "firm" else ""
+            st.message = f"{v['verdict']}{firm}: {v['reason']}"[:500]
         values = {"pid": str(os.getpid()), "event_publishers": str(self.events_sub.get_publisher_count()),
                   "baseline": self.baseline_desc, "invalid_messages": str(self.invalid_messages),
                   "recording": str(self.segmenter.recording), "verdicts": str(self.verdicts),
-                  "pending": str(len(self.jobs))}
+                  "pending": str(len(self.jobs)), "firm_verdicts": str(self.firm_published)}
         if v is not None:
             fault = v.get("fault")
-            values |= {"test_id": v["test_id"], "verdict": v["verdict"],
+            values |= {"test_id": v["test_id"], "verdict": v["verdict"], "status": v["status"],
                        "fault": fault["type"] if isinstance(fault, dict) else "none"}
             if isinstance(fault, dict) and fault.get("severity") is not None:
                 values["severity"] = f"{fault['severity']:.3f}"

@@ -88,6 +88,26 @@ def judge_segment(seg: Segment, baseline: Any, params: PantographParams, vertica
             "decided_after_s": result.decided_after_s, "analysis": analysis}
 
 
+def look_at_segment(seg: Segment, baseline: Any, params: PantographParams, vertical_axis: str = "+z",
+                    start: tuple[float, ...] | None = None) -> Any:
+    """An early look (``pantomon_core.early.look``) at a test under way: its samples so far, validated as
+    ``pantomon analyse`` validates a recording. Returns the ``Look``, or a string saying why there is none yet
+    (too little response, bad data: the end-of-test verdict will say). Never raises."""
+    from pantomon_core.early import look
+    from pantomon_core.validation import validate_recording
+
+    if seg.release_s is None:
+        return "no release event"
+    try:
+        clean = validate_recording(seg.frame_t, seg.frame_xyz, seg.head_t, seg.head_xyz, params, vertical_axis,
+                                   frame_name="frame accelerometer", head_name="head accelerometer")
+        return look(clean.t_s, clean.frame_vertical, clean.head_vertical, seg.release_s, params, baseline, start)
+    except PantomonError as exc:
+        return " ".join(str(exc).split())
+    except Exception as exc:  # an early look must never take the judge down
+        return f"look failed: {type(exc).__name__}: {exc}"
+
+
 # --- the worker process --------------------------------------------------------------------------------------
 def _worker_init(parent: int) -> None:
     """In the worker: leave SIGINT to the node (which shuts the pool down), and exit if the node dies."""
@@ -102,7 +122,18 @@ def _worker_init(parent: int) -> None:
 
 
 def _warm_up() -> bool:
-    import pantomon_core.analysis  # noqa: F401  (numpy, scipy and the analysis imported before the first test)
+    """A simulated healthy test judged once, at the start: the imports, caches and memory the analysis needs
+    are in place before the first real test (its verdict is not delayed, and the memory held from then on is
+    what the worker keeps)."""
+    from pantomon_ros.segmenter import Segment, warm_up_segment
+
+    seg = warm_up_segment()
+    baseline, params, _ = load_judge_baseline("")
+    judge_segment(seg, baseline, params)
+    assert seg.release_s is not None
+    cut = seg.frame_t <= seg.release_s + 3.0
+    look_at_segment(Segment(seg.test_id, seg.frame_t[cut], seg.frame_xyz[cut], seg.head_t[cut], seg.head_xyz[cut],
+                            seg.release_s), baseline, params)
 
     return True
 
@@ -124,6 +155,10 @@ class JudgeWorker:
     def submit(self, seg: Segment, baseline: Any, params: PantographParams, vertical_axis: str,
                early: bool) -> concurrent.futures.Future[dict[str, Any]]:
         return self.pool.submit(judge_segment, seg, baseline, params, vertical_axis, early)
+
+    def submit_look(self, seg: Segment, baseline: Any, params: PantographParams, vertical_axis: str,
+                    start: tuple[float, ...] | None) -> concurrent.futures.Future[Any]:
+        return self.pool.submit(look_at_segment, seg, baseline, params, vertical_axis, start)
 
     def shutdown(self) -> None:
         self.pool.shutdown(wait=False, cancel_futures=True)

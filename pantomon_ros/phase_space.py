@@ -102,7 +102,18 @@ class PhaseSpace(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(heartbeat_s, self._on_heartbeat, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
-        self.log.info(f"ready: inputs {', '.join(self.inputs.topics)}")
+        warm = self._warm_up()
+        self.log.info(f"ready: inputs {', '.join(self.inputs.topics)} (warmed up in {warm:.1f} s)")
+
+    def _warm_up(self) -> float:
+        """Reconstruct a simulated test once before the first real one (imports, caches, memory); s taken."""
+        from pantomon_ros.segmenter import warm_up_segment
+
+        started = time.monotonic()
+        body = reconstruct_segment(warm_up_segment(), "+z", self.max_points)
+        messages.encode("phase", {"schema": "pantomon/phase/1", "stamp_s": 0.0, "session": self.session,
+                                  "test_id": "warm-up", "samples": 1, "status": "final", **body})
+        return time.monotonic() - started
 
     def _on_block(self, channel: str, t: Any, xyz: Any, _ns: Any) -> None:
         seg = self.segmenter.add_block(channel, t, xyz)

@@ -332,7 +332,9 @@ class RigClient:
         self.commands: list[tuple[float, list[float], list[str]]] = []
         self.keep_commands = keep_commands
         self.event_seen: dict[tuple[str, str], float] = {}   # (test id, event) -> monotonic receipt
-        self.verdict_seen: dict[str, float] = {}
+        self.verdict_seen: dict[str, float] = {}   # final verdicts: when each arrived (monotonic)
+        self.firm_verdicts: list[dict[str, Any]] = []
+        self.firm_seen: dict[str, float] = {}
         self.recorder = recorder
         self.stream = stream
         self._clients: dict[str, Any] = {}
@@ -408,6 +410,11 @@ class RigClient:
         try:
             verdict = messages.decode("verdict", msg.data)
         except MessageError:
+            return
+        if verdict["status"] == "firm":  # published during the test; the final one follows
+            if verdict["test_id"] not in self.firm_seen:
+                self.firm_seen[verdict["test_id"]] = time.monotonic()
+                self.firm_verdicts.append(verdict)
             return
         if verdict["test_id"] not in self.verdict_seen:
             self.verdict_seen[verdict["test_id"]] = time.monotonic()
@@ -513,7 +520,12 @@ class RigClient:
         return [e["event"] for e in self.events if e["test_id"] == test_id]
 
     def verdict_of(self, test_id: str) -> dict[str, Any] | None:
+        """The test's final verdict, if it has arrived."""
         return next((v for v in self.verdicts if v["test_id"] == test_id), None)
+
+    def firm_verdict_of(self, test_id: str) -> dict[str, Any] | None:
+        """The verdict published during the test as soon as it was firm, if it has arrived."""
+        return next((v for v in self.firm_verdicts if v["test_id"] == test_id), None)
 
     def wait_verdict(self, test_id: str, timeout_s: float) -> dict[str, Any]:
         verdict: dict[str, Any] = self.wait_for(lambda: self.verdict_of(test_id), timeout_s,

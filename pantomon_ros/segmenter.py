@@ -18,6 +18,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from pantomon_core import messages
+from pantomon_core.params import PantographParams
+
 FloatArray = npt.NDArray[np.float64]
 
 
@@ -286,6 +289,14 @@ class Segmenter:
         self._reset()
         return seg
 
+    def snapshot(self, since_s: float | None = None) -> Segment | None:
+        """The current test so far (from ``since_s`` if later than its start), without ending it; None when no
+        test is under way."""
+        if not self.recording:
+            return None
+        assert self.start_s is not None
+        return self._cut(self.latest(), aborted=False, since_s=since_s)
+
     def _maybe_complete(self) -> Segment | None:
         if self.end_s is not None and self.latest() >= self.end_s:
             seg = self._cut(self.end_s, aborted=False)
@@ -293,11 +304,30 @@ class Segmenter:
             return seg
         return None
 
-    def _cut(self, end_s: float, aborted: bool, reason: str = "") -> Segment:
+    def _cut(self, end_s: float, aborted: bool, reason: str = "", since_s: float | None = None) -> Segment:
         assert self.test_id is not None and self.start_s is not None
+        begin = self.start_s if since_s is None else max(self.start_s, since_s)
         parts = []
         for ch in (self.frame, self.head):
-            sel = (ch.t >= self.start_s) & (ch.t <= end_s)
+            sel = (ch.t >= begin) & (ch.t <= end_s)
             parts.append((ch.t[sel].copy(), ch.a[sel].copy()))
         return Segment(self.test_id, parts[0][0], parts[0][1], parts[1][0], parts[1][1], self.release_s, aborted,
                        reason, float(self.start_s), float(end_s), tuple(self.events))
+
+
+def warm_up_segment(rate_hz: float = 1000.0, duration_s: float = 20.0) -> Segment:
+    """A healthy release test from the simulator (no noise; ``duration_s`` after a 2 s hold), as a node would
+    receive it: for a node to run its analysis once before its first real test (imports, caches, memory)."""
+    from pantomon_core.faults import apply_faults
+    from pantomon_core.shaker import Release
+    from pantomon_core.simulation import SimulationConfig, simulate_test
+
+    r = simulate_test(apply_faults(PantographParams()), Release(hold_s=2.0),
+                      SimulationConfig(rate_hz=rate_hz, duration_s=duration_s))
+    t = 1.0 + r.t_s
+    release = None if r.release_s is None else 1.0 + r.release_s
+    events = tuple(messages.test_event("warm-up", kind, stamp, {"kind": "release"} if kind == "start" else None)
+                   for kind, stamp in (("start", float(t[0])), ("release", release), ("end", float(t[-1])))
+                   if stamp is not None)
+    return Segment("warm-up", t, r.frame_specific_force, t.copy(), r.head_specific_force.copy(), release,
+                   start_s=float(t[0]), end_s=float(t[-1]), events=events)

@@ -14,6 +14,7 @@
     phase_grace_s: 2.0                # ... unless the same phase_space process sends its final message this soon
     diagnostics_period_s: 0.5
     early_decision: true              # find when the verdict became firm (decided_after_s)
+    firm_verdicts: true               # publish a "firm" verdict during the test, as soon as it is firm
     worker_process: true              # analyse in a worker process (the node keeps receiving)
     accel_stream: imu
     input_poll_s: 0.01

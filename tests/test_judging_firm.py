@@ -1,0 +1,82 @@
+"""The judge's firm verdict before the end, ROS-free: the segmenter's snapshot of a test under way and the
+worker's look at it (pantomon_ros.segmenter, pantomon_ros.judging)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pantomon_core import messages
+from pantomon_core.accelerometer import AccelerometerModel
+from pantomon_core.early import Look
+from pantomon_core.faults import Fault, apply_faults
+from pantomon_core.params import PantographParams
+from pantomon_core.shaker import Release
+from pantomon_core.simulation import SimulationConfig, simulate_test
+from pantomon_ros.judging import load_judge_baseline, look_at_segment
+from pantomon_ros.segmenter import Segment, Segmenter
+
+
+def _event(test_id: str, event: str, stamp_s: float) -> dict[str, object]:
+    return messages.test_event(test_id, event, stamp_s, {"kind": "release"} if event == "start" else None)
+
+
+def test_snapshot_is_the_test_so_far_and_leaves_it_running() -> None:
+    seg = Segmenter(auto=False)
+    t = np.arange(0.0, 10.0, 0.01)
+    xyz = np.column_stack([np.zeros_like(t), np.zeros_like(t), np.full_like(t, 9.81)])
+    assert seg.snapshot() is None  # no test under way
+    seg.on_event(_event("a", "start", 1.0))
+    seg.on_event(_event("a", "release", 2.0))
+    seg.add_block("frame", t[:500], xyz[:500])
+    seg.add_block("head", t[:450], xyz[:450])
+    snap = seg.snapshot(since_s=1.5)
+    assert snap is not None and snap.test_id == "a" and snap.release_s == 2.0 and not snap.aborted
+    # from since_s, up to the latest stamp both channels reached
+    assert snap.frame_t[0] == pytest.approx(1.5) and snap.frame_t[-1] == pytest.approx(4.49)
+    assert snap.head_t[-1] == pytest.approx(4.49)
+    assert seg.snapshot(since_s=0.0).frame_t[0] == pytest.approx(1.0)  # type: ignore[union-attr]
+    # the test goes on and completes as before
+    seg.on_event(_event("a", "end", 8.0))
+    seg.add_block("frame", t[500:], xyz[500:])
+    done = seg.add_block("head", t[450:], xyz[450:])
+    assert done is not None and done.frame_t[0] == pytest.approx(1.0) and done.frame_t[-1] == pytest.approx(8.0)
+
+
+def test_look_at_a_leaking_test_under_way_finds_the_fault() -> None:
+    params = PantographParams()
+    baseline, params, _ = load_judge_baseline("")
+    sensor = AccelerometerModel.with_noise_std(0.02, 500.0)
+    r = simulate_test(apply_faults(params, [Fault.parse("dashpot_leak=0.9")]), Release(hold_s=2.0),
+                      SimulationConfig(rate_hz=500.0, duration_s=20.0, seed=3, frame_sensor=sensor,
+                                       head_sensor=sensor))
+    assert r.release_s is not None
+    stamps = 1000.0 + r.t_s  # ROS time
+    n = int(np.searchsorted(r.t_s, r.release_s + 3.0))  # 3 s of response received so far
+    seg = Segment("t1", stamps[:n], r.frame_specific_force[:n], stamps[:n], r.head_specific_force[:n],
+                  1000.0 + r.release_s)
+    seen = look_at_segment(seg, baseline, params)
+    assert isinstance(seen, Look), seen
+    assert seen.key == ("FAULTY", "dashpot_leak") and seen.after_release_s == pytest.approx(2.9, abs=0.05)
+    assert seen.solution is not None
+    # warm-started from it, a later look agrees
+    n2 = int(np.searchsorted(r.t_s, r.release_s + 3.5))
+    seg2 = Segment("t1", stamps[:n2], r.frame_specific_force[:n2], stamps[:n2], r.head_specific_force[:n2],
+                   1000.0 + r.release_s)
+    again = look_at_segment(seg2, baseline, params, start=seen.solution)
+    assert isinstance(again, Look) and again.key == seen.key
+
+
+def test_look_at_bad_data_is_a_reason_never_a_look_or_a_traceback() -> None:
+    baseline, params, _ = load_judge_baseline("")
+    t = np.arange(0.0, 5.0, 0.002)
+    xyz = np.tile([0.0, 0.0, 9.80665], (t.size, 1))
+    assert look_at_segment(Segment("x", t, xyz, t, xyz, None), baseline, params) == "no release event"
+    bad = xyz.copy()
+    bad[100, 2] = np.nan
+    reason = look_at_segment(Segment("x", t, bad, t, bad, 2.0), baseline, params)
+    assert isinstance(reason, str) and "NaN" in reason
+    moving = xyz.copy()
+    moving[:, 2] += 0.5 * np.exp(-t) * np.cos(20 * t)
+    reason = look_at_segment(Segment("x", t, moving, t, moving, 0.01), baseline, params)  # no rest before it
+    assert isinstance(reason, str) and "rest before the release" in reason

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
-from scipy.signal import firwin, lfilter
+from scipy.signal import firwin
 
 from pantomon_core.errors import SensorConfigError
 
@@ -130,7 +130,11 @@ class Accelerometer:
         sample ``k`` describes internal sample ``k * oversample``.
         """
         a = np.asarray(vertical_accel_mps2, float)
-        filtered, self._zi = lfilter(self.taps, [1.0], a, zi=self._zi)
+        # the FIR as scipy.signal.lfilter(taps, [1.0], a, zi) computes it (the convolution, the state added to its
+        # first outputs; the same numbers), without that call's overhead, most of the cost of a short live block
+        full = np.convolve(self.taps, a)
+        full[:self._zi.shape[0]] += self._zi
+        filtered, self._zi = full[:a.shape[0]], full[a.shape[0]:].copy()
         # filtered value i describes internal instant i - delay (step mean + linear-phase FIR)
         idx = np.arange(a.shape[0]) + self._phase - self.delay_internal_samples
         keep = (idx >= 0) & (idx % self.oversample == 0)

@@ -1,9 +1,18 @@
-"""``pantomon analyse`` on a bag: read the two Imu topics (and the test events when present), judge."""
+"""``pantomon analyse`` on a bag: read the two Imu topics (and the test events when present), judge.
+
+A bag holding the events of one complete test (its ``start`` and ``end``) is judged on the samples stamped from
+the start to the end, as the health judge cuts the test live (``pantomon_ros.segmenter``): a recorder opens and
+closes a test's bag around it (the rest before the start, the data until the final verdict), and the same test
+must give the same verdict live and offline.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any
+
+import numpy as np
+import numpy.typing as npt
 
 from pantomon_core.analysis import AnalysisResult, analyse_signals
 from pantomon_core.bagio import read_bag
@@ -13,11 +22,30 @@ from pantomon_core.params import PantographParams
 from pantomon_core.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC, TEST_EVENTS_TOPIC
 from pantomon_core.validation import check_events, check_result, validate_recording
 
+FloatArray = npt.NDArray[np.float64]
+
 
 def _release_from_events(events: list[dict[str, Any]]) -> float | None:
     releases = [e for e in events if isinstance(e, dict) and e.get("event") == "release"
                 and isinstance(e.get("stamp_s"), (int, float))]
     return float(releases[0]["stamp_s"]) if len(releases) == 1 else None
+
+
+def _test_window(events: list[dict[str, Any]]) -> tuple[str, float, float] | None:
+    """``(test id, start, end)`` when the events are those of one complete test: exactly one start and one end,
+    of the same test; else None (the whole recording is judged)."""
+    starts = [e for e in events if e.get("event") == "start"]
+    ends = [e for e in events if e.get("event") == "end"]
+    if len(starts) != 1 or len(ends) != 1 or starts[0].get("test_id") != ends[0].get("test_id"):
+        return None
+    start, end = float(starts[0]["stamp_s"]), float(ends[0]["stamp_s"])
+    return (str(starts[0]["test_id"]), start, end) if start < end else None
+
+
+def _within(stamps: FloatArray, xyz: FloatArray, start_s: float, end_s: float) -> tuple[FloatArray, FloatArray]:
+    """The samples stamped from ``start_s`` to ``end_s`` (both included), in the order recorded."""
+    sel = (stamps >= start_s) & (stamps <= end_s)
+    return stamps[sel], xyz[sel]
 
 
 def analyse_bag(path: str | Path, params: PantographParams | None = None,
@@ -39,8 +67,16 @@ def analyse_bag(path: str | Path, params: PantographParams | None = None,
     # bad input (issue 7): refused as UNKNOWN with the reason, or cleaned with a note (pantomon_core.validation)
     try:
         events, notes = check_events(bag.events)
-        clean = validate_recording(frame.stamps_s, frame.linear_acceleration, head.stamps_s,
-                                   head.linear_acceleration, params, frame_name=f"frame accelerometer ({frame_topic})",
+        (ft, fa), (ht, ha) = ((frame.stamps_s, frame.linear_acceleration), (head.stamps_s, head.linear_acceleration))
+        window = _test_window(events)
+        if window is not None:  # the test's span, as the health judge cuts it
+            test_id, start_s, end_s = window
+            (ft, fa), (ht, ha) = _within(ft, fa, start_s, end_s), _within(ht, ha, start_s, end_s)
+            for stamps, topic in ((ft, frame_topic), (ht, head_topic)):
+                if stamps.shape[0] == 0:
+                    return AnalysisResult("UNKNOWN", f"no messages on {topic} between the start and the end of the "
+                                          f"test {test_id} (its test events)", source=src)
+        clean = validate_recording(ft, fa, ht, ha, params, frame_name=f"frame accelerometer ({frame_topic})",
                                    head_name=f"head accelerometer ({head_topic})")
     except AnalysisError as exc:
         return AnalysisResult("UNKNOWN", str(exc), source=src)

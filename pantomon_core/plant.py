@@ -36,6 +36,7 @@ ComplexArray = npt.NDArray[np.complex128]
 _Stepper = Callable[[int, float, float, float], tuple[float, float]]
 _POSITION = int(ShakerMode.POSITION)
 _CHUNK = 4096  # samples per chunk of the closed-form batch path (fits the cache)
+_POWERS_KEPT = 8  # block lengths whose powers of the modal multipliers are kept (LinearPlant._powers)
 
 
 def input_matrix(p: PantographParams, coupling: ShakerCoupling, coupled: bool) -> FloatArray:
@@ -160,6 +161,7 @@ class LinearPlant:
                               input_matrix(params, c, True), dt_s),
         }
         self._coupled = False
+        self._powers_cache: dict[tuple[bool, int], tuple[int, int, int, FloatArray, ComplexArray, ComplexArray]] = {}
         self._eta: ComplexArray = np.zeros(self._forms[False].mu.shape[0], complex)
         # the streaming hot path: a closure over Python scalars holding the modal state of the current
         # configuration (see _load_fast); _step_slow when none is loaded
@@ -298,7 +300,13 @@ class LinearPlant:
         self._sync_from_fast()
         states = np.empty((n, 4))
         accels = np.empty((n, 2))
-        coupled = modes == ShakerMode.POSITION
+        coupled = modes == _POSITION
+        if n and (coupled.all() or not coupled.any()) and (inputs == inputs[0]).all():
+            # one configuration and one input throughout (a hold, a released block): the single piece that the
+            # splitting below finds, without looking for it
+            self._set_coupled(bool(coupled[0]))
+            self._advance_constant(inputs[0], states, accels)
+            return states, accels
         bounds = [0, *(np.flatnonzero(coupled[1:] != coupled[:-1]) + 1).tolist(), n]
         for seg_start, seg_stop in itertools.pairwise(bounds):
             if seg_stop == seg_start:
@@ -320,22 +328,16 @@ class LinearPlant:
 
         Written as real matrix products on chunks of ``C`` samples: with a table of ``mu^i`` for ``i < C``
         (interleaved real and imaginary parts, and a column of ones for the constant part), chunk ``c``
-        is ``table @ R_c`` where ``R_c`` folds in ``mu^(c C)``, the offset and the output weights.
+        is ``table @ R_c`` where ``R_c`` folds in ``mu^(c C)``, the offset and the output weights. The powers
+        of ``mu`` depend only on the configuration and the length: they are kept for the last few lengths
+        (the live node advances blocks of one length, where building them is most of the cost).
         """
         form = self._forms[self._coupled]
-        mu = form.mu
         m = states.shape[0]
-        k = mu.shape[0]
+        k = form.mu.shape[0]
+        chunk, n_chunks, rem, table, starts, mu_m = self._powers(m)
         fixed = (form.gain @ w) / form.one_minus_mu
         offset = self._eta - fixed
-        chunk = min(m, _CHUNK)
-        n_chunks, rem = divmod(m, chunk)
-        fine = mu[None, :] ** np.arange(chunk)[:, None]                     # (chunk, k)
-        table = np.empty((chunk, 2 * k + 1))
-        table[:, 0:2 * k:2] = fine.real
-        table[:, 1:2 * k:2] = fine.imag
-        table[:, 2 * k] = 1.0
-        starts = mu[None, :] ** (chunk * np.arange(n_chunks + 1))[:, None]  # (n_chunks + 1, k)
         outputs = (
             (states, form.to_state * offset, np.real(form.to_state @ fixed)),
             (accels, form.accel_c * offset, np.real(form.accel_c @ fixed) + form.accel_d @ w),
@@ -351,7 +353,30 @@ class LinearPlant:
                 np.matmul(table, r[:n_chunks], out=out[:n_chunks * chunk].reshape(n_chunks, chunk, p))
             if rem:
                 np.matmul(table[:rem], r[n_chunks], out=out[n_chunks * chunk:])
-        self._eta = fixed + mu ** m * offset
+        self._eta = fixed + mu_m * offset
+
+    def _powers(self, m: int) -> tuple[int, int, int, FloatArray, ComplexArray, ComplexArray]:
+        """``(chunk, n_chunks, rem, table, starts, mu^m)`` of :meth:`_advance_constant` for ``m`` samples in
+        the current configuration (computed as there, and kept for the last few lengths)."""
+        key = (self._coupled, m)
+        hit = self._powers_cache.get(key)
+        if hit is not None:
+            return hit
+        mu = self._forms[self._coupled].mu
+        k = mu.shape[0]
+        chunk = min(m, _CHUNK)
+        n_chunks, rem = divmod(m, chunk)
+        fine = mu[None, :] ** np.arange(chunk)[:, None]                     # (chunk, k)
+        table = np.empty((chunk, 2 * k + 1))
+        table[:, 0:2 * k:2] = fine.real
+        table[:, 1:2 * k:2] = fine.imag
+        table[:, 2 * k] = 1.0
+        starts = mu[None, :] ** (chunk * np.arange(n_chunks + 1))[:, None]  # (n_chunks + 1, k)
+        out = (chunk, n_chunks, rem, table, starts, mu ** m)
+        if len(self._powers_cache) >= _POWERS_KEPT:
+            self._powers_cache.clear()
+        self._powers_cache[key] = out
+        return out
 
     def _advance_varying(self, w: FloatArray, states: FloatArray, accels: FloatArray) -> None:
         """Samples with varying inputs: a first-order complex IIR filter per mode."""

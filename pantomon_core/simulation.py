@@ -167,9 +167,14 @@ class RigSimulator:
 
     def measure(self, states: FloatArray, next_state: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Accelerometer samples from the plant states of a block and the state after it."""
-        v = np.vstack([states[:, 2:], next_state[None, 2:]])
-        mean_accel = np.diff(v, axis=0) / self.dt_internal_s
-        return self.frame_sensor.process(mean_accel[:, 0]), self.head_sensor.process(mean_accel[:, 1])
+        n = states.shape[0]
+        # the velocity steps (the differences of np.diff, without stacking the next state under the block's)
+        dv = np.empty((2, n))
+        if n:
+            np.subtract(states[1:, 2:].T, states[:-1, 2:].T, out=dv[:, :-1])
+            np.subtract(next_state[2:], states[-1, 2:], out=dv[:, -1])
+        mean_accel = dv / self.dt_internal_s
+        return self.frame_sensor.process(mean_accel[0]), self.head_sensor.process(mean_accel[1])
 
 
 def simulate_test(plant: PlantModel, excitation: Excitation, config: SimulationConfig | None = None

@@ -4,7 +4,8 @@ rclpy raw subscriptions (of a helper node no executor spins) queue each message'
 ``POLL_S`` the loop takes all that wait, in the order received, and ``pantomon_core.recorder.Recorder``
 writes them as they came (rosbags; metadata version 9, mcap with zstd chunk compression by default). SIGINT
 (Ctrl-C) and SIGTERM only set a flag: the loop ends, the messages already delivered are taken, and every bag
-is closed properly (readable, holding every message received).
+is closed properly (readable, holding every message received). It says ``receiving TOPIC`` at a topic's first
+message and ``connected to TOPIC (N publishers)`` when the number of publishers matched on a topic changes.
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ from pantomon_core.recorder import DEFAULT_LINGER_S, RECORDED_TOPICS
 EXIT_OK = 0
 POLL_S = 0.01
 """How often the waiting messages are taken (s); the subscriptions' queues hold what arrives between."""
+PUBLISHERS_CHECK_S = 0.25
+"""How often the matched publishers are counted (a ``connected to TOPIC (N publishers)`` line when it changes)."""
 
 _MESSAGE_CLASSES = {
     "sensor_msgs/msg/Imu": ("sensor_msgs.msg", "Imu"),
@@ -113,6 +116,18 @@ def cmd_record(args: argparse.Namespace) -> int:
                 recorder.write(topic, msgtype, now_ns if sim_time else received, data)
             return len(taken)
 
+        publishers = [0] * len(subs)
+        next_check = 0.0
+
+        def check_publishers() -> None:
+            """Say when a topic's publishers are matched (a test started before the exciter's events are would
+            be heard late: its first samples would be outside its bag)."""
+            for k, (sub, _, topic, _) in enumerate(subs):
+                n = sub.get_publisher_count()
+                if n != publishers[k]:
+                    publishers[k] = n
+                    print(f"connected to {topic} ({n} publisher{'s' if n != 1 else ''})", flush=True)
+
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)  # /clock (use_sim_time) and the parameter services
         where = f"one bag per test under {out}/" if args.split_per_test else str(out)
@@ -121,6 +136,9 @@ def cmd_record(args: argparse.Namespace) -> int:
         while stop["signal"] is None and (deadline is None or time.monotonic() < deadline):
             executor.spin_once(timeout_sec=POLL_S)
             drain()
+            if time.monotonic() >= next_check:
+                next_check = time.monotonic() + PUBLISHERS_CHECK_S
+                check_publishers()
         # take what the middleware has already delivered, then stop
         drain_end = time.monotonic() + 1.0
         while time.monotonic() < drain_end:

@@ -12,17 +12,22 @@ The batched stream (``accel_stream: batch``) carries a block of samples per mess
 ``std_msgs/Float64MultiArray``: ``layout.dim = [("samples", n, 5 n), ("sec,nanosec,x,y,z", 5, 5)]`` and one row
 ``[stamp sec, stamp nanosec, a_x, a_y, a_z]`` per sample (m/s^2, the Imu's ``linear_acceleration``; the stamp's
 two integers are exact in float64). It is an option for high rates or large time scales; Imu stays the default.
+
+:func:`decode_float64_multi_array` views a raw ``std_msgs/Float64MultiArray`` (the shaker commands, the batched
+stream) without building message objects; anything but the plain little-endian layout is left to rclpy's
+deserialiser.
 """
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
-from pantomon_core.bagio import ImuLayout, encode_imu_batch, typestore
+from pantomon_core.bagio import ImuLayout, typestore
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -32,6 +37,7 @@ BATCH_COLUMNS = "sec,nanosec,x,y,z"
 _CDR_LE = b"\x00\x01"
 _ACCEL_AFTER_STRING = 200  # quaternion (32) + orientation cov (72) + angular velocity (24) + its cov (72)
 _SIZE_AFTER_STRING = 296   # ... + linear acceleration (24) + its covariance (72)
+_STAMP = np.dtype([("sec", "<i4"), ("nanosec", "<u4")])  # builtin_interfaces/Time in the record
 
 
 def batch_topic(imu_topic: str) -> str:
@@ -52,10 +58,26 @@ class ImuEncoder:
 
     def __init__(self, frame_id: str, accel_variance: float = 0.0) -> None:
         self.layout = ImuLayout.for_frame_id(typestore(), frame_id, accel_variance)
+        self._rows = np.zeros((0, self.layout.size), np.uint8)
 
     def encode(self, stamps_ns: IntArray, accel: FloatArray) -> list[bytes]:
-        records = encode_imu_batch(self.layout, np.asarray(stamps_ns, np.int64), np.asarray(accel, float))
-        return [r.tobytes() for r in records]
+        """The records of ``n`` samples: the bytes of :func:`pantomon_core.bagio.encode_imu_batch`, patched into
+        template rows kept from the last call (a live node encodes a block of the same length each time)."""
+        stamps_ns = np.asarray(stamps_ns, np.int64)
+        n = stamps_ns.shape[0]
+        if n == 0:
+            return []
+        size = self.layout.size
+        if self._rows.shape[0] != n:
+            self._rows = np.tile(np.frombuffer(self.layout.template, np.uint8), (n, 1))
+        rows = self._rows
+        off = self.layout.accel_offset
+        stamp = np.empty(n, _STAMP)
+        stamp["sec"], stamp["nanosec"] = np.divmod(stamps_ns, 1_000_000_000)
+        rows[:, 4:12] = stamp.view(np.uint8).reshape(n, 8)
+        rows[:, off:off + 24] = np.ascontiguousarray(accel, "<f8").view(np.uint8).reshape(n, 24)
+        blob = rows.tobytes()
+        return [blob[i:i + size] for i in range(0, n * size, size)]
 
 
 @dataclass
@@ -134,6 +156,40 @@ def encode_batch(stamps_ns: IntArray, accel: FloatArray) -> tuple[list[tuple[str
     rows[:, 1] = stamps_ns % 1_000_000_000
     rows[:, 2:] = accel
     return [("samples", n, 5 * n), (BATCH_COLUMNS, 5, 5)], rows.reshape(-1).tolist()
+
+
+def decode_float64_multi_array(raw: bytes) -> tuple[list[tuple[str, int, int]], list[float]] | None:
+    """``(layout dims (label, size, stride), data)`` of a serialised ``std_msgs/Float64MultiArray`` in the plain
+    little-endian CDR of rclpy's serialiser, or None for anything else (another encoding, trailing bytes, a
+    label not UTF-8, implausible sizes): the caller then uses rclpy's deserialiser, which decides."""
+    if len(raw) < 16 or raw[:4] != b"\x00\x01\x00\x00":
+        return None
+    try:
+        (n_dims,) = struct.unpack_from("<I", raw, 4)
+        if n_dims > 64:
+            return None
+        pos = 8
+        dims = []
+        for _ in range(n_dims):
+            (n_chars,) = struct.unpack_from("<I", raw, pos)
+            pos += 4
+            end = pos + n_chars
+            if n_chars == 0 or end > len(raw) or raw[end - 1] != 0:
+                return None
+            label = raw[pos:end - 1].decode("utf-8")
+            pos = end + (-(end - 4) % 4)
+            size, stride = struct.unpack_from("<II", raw, pos)
+            pos += 8
+            dims.append((label, size, stride))
+        (n,) = struct.unpack_from("<I", raw, pos + 4)  # after layout.data_offset
+        pos += 8
+        pos += -(pos - 4) % 8
+        if pos + 8 * n != len(raw):
+            return None
+        data = list(struct.unpack_from(f"<{n}d", raw, pos))
+    except (struct.error, UnicodeDecodeError):
+        return None
+    return dims, data
 
 
 def decode_batch(dims: Sequence[tuple[str, int, int]], data: Sequence[float] | FloatArray) -> Decoded:

@@ -5,7 +5,10 @@ Subscribes to the shaker commands (``/shaker_controller/commands``, std_msgs/Flo
 ``pantomon_core.simulation.RigSimulator`` block by block and publishes each accelerometer sample as
 ``sensor_msgs/Imu`` on ``/pantograph/accel/frame`` and ``/pantograph/accel/head`` (sensor-data QoS) at
 ``rate_hz``; with ``accel_stream: batch`` (or ``both``) a block of samples per message on
-``<topic>/batch`` instead (or as well, :mod:`pantomon_ros.imu_codec`).
+``<topic>/batch`` instead (or as well, :mod:`pantomon_ros.imu_codec`). The commands are taken raw at the start of
+each tick (a subscription of a hidden helper node, as the accelerometer inputs of the other nodes): the node wakes
+for its timer only, and the simulation, which moves on only in the ticks, sees them at the same point as a callback
+would.
 
 Time: with ``publish_clock`` the node is the rig's clock: it publishes ``/clock`` once a block (the other nodes
 run with ``use_sim_time:=true``) and runs up to ``time_scale`` times faster than real time. Otherwise it follows
@@ -63,7 +66,7 @@ from pantomon_core.topics import (
 )
 from pantomon_ros import rosutil
 from pantomon_ros.commands import CommandSchedule, parse_command
-from pantomon_ros.imu_codec import ImuEncoder, batch_topic, encode_batch
+from pantomon_ros.imu_codec import ImuEncoder, batch_topic, decode_float64_multi_array, encode_batch
 
 NODE_NAME = "plant_sim"
 ACCEL_STREAMS = ("imu", "batch", "both")
@@ -82,6 +85,20 @@ def build_plant(params: PantographParams, faults: Sequence[str]) -> PlantModel:
             "head_free_play) are not simulated live (the nonlinear integrator needs the whole excitation "
             "up front); simulate them offline with `pantomon simulate`")
     return plant
+
+
+def publish_records(pub: Any, records: list[bytes]) -> None:
+    """Publish serialised messages: what ``Publisher.publish(bytes)`` does for each (take the handle, publish raw),
+    with the handle taken once for them all."""
+    handle = pub.handle
+    publish_raw = getattr(handle, "publish_raw", None)
+    if publish_raw is None:  # another rclpy: its own publish
+        for record in records:
+            pub.publish(record)
+        return
+    with handle:
+        for record in records:
+            publish_raw(record)
 
 
 class PlantSim(Node):
@@ -151,8 +168,15 @@ class PlantSim(Node):
                 self.batch_pubs[channel] = self.create_publisher(Float64MultiArray, batch_topic(topic), qos)
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", 10) if self.publish_clock else None
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
-        self.create_subscription(Float64MultiArray, SHAKER_COMMAND_TOPIC, self._on_command, rosutil.COMMAND_QOS,
-                                 raw=True)
+        # the commands: a raw subscription of a hidden helper node that no executor spins, taken before each tick's
+        # blocks (and by the diagnostics timer, should the ticks stop): the node wakes for its timer only, not for
+        # each of the exciter's commands as well (200 a second)
+        self._command_helper = Node(f"_{self.get_name()}_commands", namespace=self.get_namespace(),
+                                    context=self.context, use_global_arguments=False, start_parameter_services=False,
+                                    enable_rosout=False)
+        self._command_sub = self._command_helper.create_subscription(
+            Float64MultiArray, self.resolve_topic_name(SHAKER_COMMAND_TOPIC), lambda _raw: None, rosutil.COMMAND_QOS,
+            raw=True)
 
         self.schedule = CommandSchedule(round(command_timeout_s * 1e9))
         self.invalid_commands = 0
@@ -182,6 +206,10 @@ class PlantSim(Node):
             f"ready: {self.rate_hz:g} Hz ({self.accel_stream}), faults: "
             f"{', '.join(str(f) for f in plant.faults) or 'none'}, "
             + (f"publishing /clock at up to {self.time_scale:g}x real time" if self.publish_clock else "node clock"))
+
+    def destroy_node(self) -> None:
+        self._command_helper.destroy_node()  # type: ignore[no-untyped-call]
+        super().destroy_node()  # type: ignore[no-untyped-call]
 
     # --- parameters ----------------------------------------------------------------------------------
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
@@ -220,12 +248,25 @@ class PlantSim(Node):
             return int(self.get_clock().now().nanoseconds)
         return self.sim_now_ns()
 
+    def _take_commands(self) -> None:
+        """Take and apply every command waiting (in the order received)."""
+        sub = self._command_sub
+        with sub.handle:
+            while True:
+                taken = sub.handle.take_message(Float64MultiArray, True)
+                if taken is None:
+                    break
+                self._on_command(taken[0])
+
     def _on_command(self, raw: bytes) -> None:
         self.commands_received += 1
         try:
-            msg: Any = deserialize_message(raw, Float64MultiArray)
-            dims = [(dim.label, int(dim.size), int(dim.stride)) for dim in msg.layout.dim]
-            cmd, stamp = parse_command(list(msg.data), dims, self.limits)
+            decoded = decode_float64_multi_array(raw)
+            if decoded is None:
+                msg: Any = deserialize_message(raw, Float64MultiArray)
+                decoded = [(dim.label, int(dim.size), int(dim.stride)) for dim in msg.layout.dim], list(msg.data)
+            dims, data = decoded
+            cmd, stamp = parse_command(data, dims, self.limits)
             was_timed_out = self.schedule.timed_out
             self.schedule.receive(cmd, stamp, self._now_for_commands())
         except (ParameterError, ValueError, TypeError) as exc:
@@ -279,6 +320,7 @@ class PlantSim(Node):
         return False
 
     def _on_tick(self) -> None:
+        self._take_commands()
         n_blocks = self._blocks_due()
         for _ in range(max(0, n_blocks)):
             if self._must_wait():
@@ -310,9 +352,7 @@ class PlantSim(Node):
         stamps = self.origin_ns + np.round((self.samples_out + np.arange(k)) * (1e9 / self.rate_hz)).astype(np.int64)
         for channel, data in (("frame", frame), ("head", head)):
             if channel in self.imu_pubs:
-                pub = self.imu_pubs[channel]
-                for record in self.encoders[channel].encode(stamps, data):
-                    pub.publish(record)
+                publish_records(self.imu_pubs[channel], self.encoders[channel].encode(stamps, data))
             if channel in self.batch_pubs:
                 dims, flat = encode_batch(stamps, data)
                 msg = Float64MultiArray()
@@ -322,6 +362,7 @@ class PlantSim(Node):
         self.samples_out += k
 
     def _publish_diagnostics(self) -> None:
+        self._take_commands()
         st = DiagnosticStatus(name=f"{self.get_name()}: simulated rig", hardware_id="pantograph_sim",
                               level=DiagnosticStatus.OK)
         engaged = self.schedule.engaged()

@@ -55,6 +55,11 @@ from pantomon_ros.imu_codec import ImuEncoder, batch_topic, decode_batch
 
 NODES = ("plant_sim", "exciter", "phase_space", "health_judge")
 DISCOVERY_S = 30.0
+RECORDER_DEPTH = 100_000
+"""Queue depth of each of the client's recorded accelerometer subscriptions (messages): at 3000 samples a second
+(500 Hz at 6x real time) the client may fall 30 s behind before one is lost."""
+DRAIN_S = 0.01
+"""The client takes the recorded accelerometers' waiting messages at least this often while it spins (s)."""
 IMU_TYPE = "sensor_msgs/msg/Imu"
 
 
@@ -338,8 +343,11 @@ class RigClient:
         self.recorder = recorder
         self.stream = stream
         self._clients: dict[str, Any] = {}
+        self._polled: list[tuple[Any, Any, str, str]] = []
+        self._batch_subs: list[Any] = []
+        self._drained_at = 0.0
         n = self.node
-        n.create_subscription(String, TEST_EVENTS_TOPIC, self._on_event, _qos(100, True, True))
+        self._events_sub = n.create_subscription(String, TEST_EVENTS_TOPIC, self._on_event, _qos(100, True, True))
         n.create_subscription(String, VERDICT_TOPIC, self._on_verdict, _qos(10, True, True))
         n.create_subscription(String, PHASE_TOPIC, self._on_phase, _qos(10, True, True))
         n.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, _qos(100, True, False))
@@ -351,22 +359,28 @@ class RigClient:
     # --- subscriptions -------------------------------------------------------------------------------
     def _record(self, topic: str, msgtype: str, data: bytes) -> None:
         if self.recorder is not None:
+            if topic in (TEST_EVENTS_TOPIC, VERDICT_TOPIC):
+                # what cuts the tests: the polled accelerometers received before it are written first, so the
+                # recorder sees every message in the order received (the last samples of a test before its end
+                # event, however late the drain timer runs on a busy machine)
+                self._drain_recorded()
             self.recorder.write(topic, msgtype, int(self.node.get_clock().now().nanoseconds), data)
 
     def _setup_recording(self) -> None:
         from pantomon_core.recorder import RECORDED_TOPICS
 
         skip = {TEST_EVENTS_TOPIC, VERDICT_TOPIC, PHASE_TOPIC, DIAGNOSTICS_TOPIC, SHAKER_COMMAND_TOPIC}
-        # the accelerometers: raw subscriptions of a helper node nobody spins, drained by a timer (as the nodes'
-        # inputs, pantomon_ros.accel_input), so that recording 2 x 5000 samples a second costs little
+        # the accelerometers: raw subscriptions of a helper node nobody spins, drained by a timer and between the
+        # callbacks the client spins (as the nodes' inputs, pantomon_ros.accel_input), so that recording 2 x 5000
+        # samples a second costs little; deep, so that a client starved of CPU (the plant does not wait for it)
+        # catches up without losing a sample
         self._helper = rclpy.create_node("_pantomon_rig_recorder", context=self.context,
                                          start_parameter_services=False, enable_rosout=False)
-        self._polled: list[tuple[Any, Any, str, str]] = []
         for spec in RECORDED_TOPICS:
             if spec.topic in skip or (spec.msgtype == IMU_TYPE and self.stream == "batch"):
                 continue
             msg_class = _message_class(spec.msgtype)
-            qos = _qos(max(spec.depth, 10000), spec.reliable, spec.transient_local)
+            qos = _qos(max(spec.depth, RECORDER_DEPTH), spec.reliable, spec.transient_local)
             sub = self._helper.create_subscription(msg_class, spec.topic, lambda _m: None, qos, raw=True)
             self._polled.append((sub, msg_class, spec.topic, spec.msgtype))
         self.node.create_timer(0.02, self._drain_recorded, clock=rclpy.clock.Clock(
@@ -382,10 +396,11 @@ class RigClient:
                     for record in encoder.encode(d.stamps_ns, d.xyz):
                         self._record(topic, IMU_TYPE, record)
 
-                self.node.create_subscription(Float64MultiArray, batch_topic(topic), on_batch,
-                                              _qos(1000, False, False), raw=True)
+                self._batch_subs.append(self.node.create_subscription(Float64MultiArray, batch_topic(topic), on_batch,
+                                                                      _qos(1000, False, False), raw=True))
 
     def _drain_recorded(self) -> None:
+        self._drained_at = time.monotonic()
         for sub, msg_class, topic, msgtype in self._polled:
             with sub.handle:
                 while True:
@@ -442,10 +457,17 @@ class RigClient:
             self.commands.append((time.monotonic(), [float(x) for x in m.data], [d.label for d in m.layout.dim]))
 
     # --- waiting -------------------------------------------------------------------------------------
+    def _spin_once(self, timeout_s: float) -> None:
+        self.executor.spin_once(timeout_sec=timeout_s)
+        if self._polled and time.monotonic() - self._drained_at >= DRAIN_S:
+            # not only by the timer: on a busy machine its turn comes after every callback queued before it (the
+            # shaker commands, the diagnostics), seconds late, while the accelerometers' queues fill up
+            self._drain_recorded()
+
     def spin_for(self, duration_s: float) -> None:
         end = time.monotonic() + duration_s
         while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=max(0.0, min(0.05, end - time.monotonic())))
+            self._spin_once(max(0.0, min(0.05, end - time.monotonic())))
 
     def wait_for(self, condition: Callable[[], Any], timeout_s: float, what: str) -> Any:
         deadline = time.monotonic() + timeout_s
@@ -455,7 +477,7 @@ class RigClient:
                 return value
             if time.monotonic() > deadline:
                 raise RigError(f"timed out after {timeout_s:g} s waiting for {what}")
-            self.executor.spin_once(timeout_sec=0.05)
+            self._spin_once(0.05)
 
     # --- services and parameters ---------------------------------------------------------------------
     def _client(self, srv_type: Any, name: str) -> Any:
@@ -489,8 +511,17 @@ class RigClient:
                 return True
             return False
 
-        self.wait_for(lambda: all(ready(n) for n in nodes), timeout_s,
-                      f"the nodes {', '.join(nodes)} to receive the accelerometers")
+        def connected() -> bool:
+            """This client's own subscriptions matched: the exciter's test events (a test's start is not heard
+            late, after the samples it covers), and the recorder's accelerometer inputs."""
+            exciters = any(n.split(":")[0].startswith("exciter") for n in nodes)
+            if exciters and self._events_sub.get_publisher_count() == 0:
+                return False
+            inputs = [sub for sub, *_ in self._polled] + self._batch_subs
+            return "plant_sim" not in nodes or all(sub.get_publisher_count() > 0 for sub in inputs)
+
+        self.wait_for(lambda: all(ready(n) for n in nodes) and connected(), timeout_s,
+                      f"the nodes {', '.join(nodes)} to receive the accelerometers (and this client to hear them)")
 
     def start_test(self, exciter: str = "exciter", timeout_s: float = DISCOVERY_S) -> str:
         """Start a test (retrying while the exciter has not heard the accelerometers yet); its test id."""

@@ -181,12 +181,31 @@ class Segmenter:
                     "was received"))
                 self._reset()
                 return seg
+            late = self._late_start()
+            if late is not None:
+                seg = self._cut(stamp if kind == "end" else self.latest(), aborted=True, reason=late)
+                self._reset()
+                return seg
             if kind == "end":
                 self.end_s = stamp
                 return self._maybe_complete()
             seg = self._cut(self.latest(), aborted=True, reason=str(event.get("reason", "aborted")))
             self._reset()
             return seg
+        return None
+
+    def _late_start(self) -> str | None:
+        """The start event came so late that the samples after the start were no longer kept (only ``pre_s`` of
+        them are while no test is under way): the reason, else None."""
+        assert self.start_s is not None
+        t = self.frame.t
+        if t.shape[0] < 3:
+            return None
+        period = float(np.median(np.diff(t[: min(t.shape[0], 1000)])))
+        first = float(t[0])
+        if first > self.start_s + 1.5 * max(period, 0.0) and first - self.start_s > 1e-3:
+            return (f"this node heard the test's start {first - self.start_s:.1f} s late: the samples of the first "
+                    f"{first - self.start_s:.1f} s were no longer kept")
         return None
 
     def _begin(self, test_id: str, start_s: float, from_events: bool) -> None:

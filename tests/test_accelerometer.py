@@ -165,3 +165,24 @@ def test_bad_rates_and_noise_refused() -> None:
     for noise in (-0.1, math.nan):
         with pytest.raises(SensorConfigError, match="noise must be a non-negative number"):
             AccelerometerModel.with_noise_std(noise, 1000.0)
+
+
+def test_streaming_fir_gives_the_numbers_of_scipy_lfilter() -> None:
+    """The anti-alias FIR, block by block with its state, is scipy's ``lfilter(taps, [1], x, zi)`` to the bit
+    (noise-free, unquantised: the samples are the filter's output plus g and the bias)."""
+    from scipy.signal import lfilter
+
+    model = AccelerometerModel(bias_mps2=(0.0, 0.0, 0.0125))
+    for oversample in (1, 4):
+        acc = Accelerometer(model, 1000.0, oversample, seed=0)
+        rng = np.random.default_rng(oversample)
+        zi = np.zeros(acc.taps.shape[0] - 1)
+        phase = 0
+        for n in (1, 2, 40, 40, 7, 40, 400, 3):
+            a = rng.normal(0.0, 3.0, n)
+            got = acc.process(a)
+            filtered, zi = lfilter(acc.taps, [1.0], a, zi=zi)
+            idx = np.arange(n) + phase - acc.delay_internal_samples
+            phase += n
+            want = filtered[(idx >= 0) & (idx % oversample == 0)] + model.gravity_mps2 + 0.0125
+            np.testing.assert_array_equal(got[:, 2], want)

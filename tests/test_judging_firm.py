@@ -1,12 +1,11 @@
-"""The judge's firm verdict before the end, ROS-free: the segmenter's snapshot of a test under way and the
-worker's look at it (pantomon_ros.segmenter, pantomon_ros.judging)."""
+"""The judge's firm verdict before the end, ROS-free: the worker's look at a test under way
+(pantomon_ros.judging; the segmenter's snapshot of it: tests/test_segmenter.py)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from pantomon_core import messages
 from pantomon_core.accelerometer import AccelerometerModel
 from pantomon_core.early import Look
 from pantomon_core.faults import Fault, apply_faults
@@ -14,33 +13,7 @@ from pantomon_core.params import PantographParams
 from pantomon_core.shaker import Release
 from pantomon_core.simulation import SimulationConfig, simulate_test
 from pantomon_ros.judging import load_judge_baseline, look_at_segment
-from pantomon_ros.segmenter import Segment, Segmenter
-
-
-def _event(test_id: str, event: str, stamp_s: float) -> dict[str, object]:
-    return messages.test_event(test_id, event, stamp_s, {"kind": "release"} if event == "start" else None)
-
-
-def test_snapshot_is_the_test_so_far_and_leaves_it_running() -> None:
-    seg = Segmenter(auto=False)
-    t = np.arange(0.0, 10.0, 0.01)
-    xyz = np.column_stack([np.zeros_like(t), np.zeros_like(t), np.full_like(t, 9.81)])
-    assert seg.snapshot() is None  # no test under way
-    seg.on_event(_event("a", "start", 1.0))
-    seg.on_event(_event("a", "release", 2.0))
-    seg.add_block("frame", t[:500], xyz[:500])
-    seg.add_block("head", t[:450], xyz[:450])
-    snap = seg.snapshot(since_s=1.5)
-    assert snap is not None and snap.test_id == "a" and snap.release_s == 2.0 and not snap.aborted
-    # from since_s, up to the latest stamp both channels reached
-    assert snap.frame_t[0] == pytest.approx(1.5) and snap.frame_t[-1] == pytest.approx(4.49)
-    assert snap.head_t[-1] == pytest.approx(4.49)
-    assert seg.snapshot(since_s=0.0).frame_t[0] == pytest.approx(1.0)  # type: ignore[union-attr]
-    # the test goes on and completes as before
-    seg.on_event(_event("a", "end", 8.0))
-    seg.add_block("frame", t[500:], xyz[500:])
-    done = seg.add_block("head", t[450:], xyz[450:])
-    assert done is not None and done.frame_t[0] == pytest.approx(1.0) and done.frame_t[-1] == pytest.approx(8.0)
+from pantomon_ros.segmenter import Segment
 
 
 def test_look_at_a_leaking_test_under_way_finds_the_fault() -> None:

@@ -244,3 +244,23 @@ def test_state_round_trip_and_bad_input() -> None:
             LinearPlant(PantographParams(), dt)
     with pytest.raises(ValueError, match=r"inputs must have shape \(3, 3\)"):
         plant.advance(np.zeros(3, np.int8), np.zeros((3, 2)))
+
+
+def test_blocks_of_one_length_reuse_the_powers_and_give_the_same_numbers() -> None:
+    """The live node's pattern: many short held blocks of one length, alternating configurations (the powers of
+    the modal multipliers are kept per configuration and length); each block bit for bit what a plant computing
+    them afresh gives, through more lengths than are kept."""
+    kept = LinearPlant(PantographParams(), 2.5e-4, initial_state=np.array([0.02, 0.01, 0.0, 0.0]))
+    fresh = LinearPlant(PantographParams(), 2.5e-4, initial_state=np.array([0.02, 0.01, 0.0, 0.0]))
+    sizes = [40] * 30 + [7, 40, 13, 40] + list(range(20, 40)) + [40] * 5
+    for i, size in enumerate(sizes):
+        mode = (POSITION, RELEASED, FORCE)[i % 3]
+        w = np.tile([0.01 * (i % 2), 0.0, 3.0 * (mode == FORCE)], (size, 1))
+        modes = np.full(size, mode, np.int8)
+        got = kept.advance(modes, w)
+        fresh._powers_cache.clear()
+        want = fresh.advance(modes, w)
+        np.testing.assert_array_equal(got[0], want[0])
+        np.testing.assert_array_equal(got[1], want[1])
+    assert 0 < len(kept._powers_cache) <= 8
+    np.testing.assert_array_equal(kept.state, fresh.state)

@@ -213,3 +213,72 @@ def test_a_recording_of_a_simulated_test_is_judged_like_the_simulation(tmp_path)
     assert result.verdict == "FAULTY"
     assert result.fault is not None and result.fault.type == "dashpot_leak"
     assert result.reconstruction is not None and result.reconstruction.release_detected is False
+
+
+def _record_test(out, test_id: str, r, before: int, after: np.ndarray, extras: bool = True) -> None:
+    """One test into its bag as the recorder receives it live: ``before`` samples of rest before the start event,
+    the test from its start to its end event, then ``after`` (the frame's specific force; the head at rest) until
+    the final verdict closes the bag; with ``extras=False`` only the samples from the start to the end."""
+    period_ns = round(1e9 / r.rate_hz)
+    lf = ImuLayout.for_frame_id(STORE, FRAME_ACCEL_FRAME_ID)
+    lh = ImuLayout.for_frame_id(STORE, HEAD_ACCEL_FRAME_ID)
+    g = [0.0, 0.0, 9.80665]
+    frame = np.vstack([np.tile(g, (before, 1)), r.frame_specific_force, after])
+    head = np.vstack([np.tile(g, (before, 1)), r.head_specific_force, np.tile(g, (after.shape[0], 1))])
+    stamps = T0 + np.arange(frame.shape[0], dtype=np.int64) * period_ns
+    f, h = encode_imu_batch(lf, stamps, frame), encode_imu_batch(lh, stamps, head)
+    first, last = before, before + r.t_s.shape[0] - 1
+    start_ns, end_ns = int(stamps[first]), int(stamps[last])
+    release_ns = start_ns + round(r.release_s * 1e9)
+    with Recorder(out, "mcap", split_per_test=True) as rec:
+        rec.write(TEST_EVENTS_TOPIC, STRING, T0, _event(test_id, "start", start_ns))  # ahead of its instant
+        for i in range(stamps.shape[0]):
+            if int(stamps[i]) == release_ns:
+                rec.write(TEST_EVENTS_TOPIC, STRING, release_ns, _event(test_id, "release", release_ns))
+            if extras or first <= i <= last:
+                rec.write(FRAME_ACCEL_TOPIC, IMU_TYPE, int(stamps[i]) + 100_000, f[i].tobytes())
+                rec.write(HEAD_ACCEL_TOPIC, IMU_TYPE, int(stamps[i]) + 200_000, h[i].tobytes())
+            if i == last:
+                rec.write(TEST_EVENTS_TOPIC, STRING, end_ns + 300_000, _event(test_id, "end", end_ns))
+        rec.write(VERDICT_TOPIC, STRING, int(stamps[-1]) + 10**9, _verdict(test_id))
+
+
+def test_a_test_is_judged_on_its_span_of_the_bag_as_the_judge_cuts_it_live(tmp_path) -> None:
+    """The bag of a test holds more than the test (rest before its start event, whatever the sensors read after its
+    end event until the verdict closes the bag): `pantomon analyse` judges the samples from the start to the end,
+    as the health judge does live, so the same test gives the same result to the last digit."""
+    plant = apply_faults(PantographParams(), [Fault.parse("dashpot_leak=0.9")])
+    r = simulate_test(plant, Release(0.02, 1.0), SimulationConfig(rate_hz=100.0, duration_s=60.0, seed=3))
+    assert r.release_s is not None and r.release_s * 100.0 == pytest.approx(round(r.release_s * 100.0))
+    # 3 s of rest before the start; after the end, the frame knocked (3 m/s^2, ringing for a few seconds)
+    t = np.arange(600) / 100.0
+    knock = np.column_stack([0 * t, 0 * t, 9.80665 + 3.0 * np.exp(-t) * np.sin(2 * np.pi * 2.0 * t)])
+    _record_test(tmp_path / "exact", "t-1", r, 300, knock, extras=False)
+    _record_test(tmp_path / "more", "t-1", r, 300, knock)
+    contents = read_bag(tmp_path / "more" / "t-1", [FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC])
+    assert contents.imu[FRAME_ACCEL_TOPIC].stamps_s.shape[0] == 300 + r.t_s.shape[0] + 600  # all of it recorded
+    exact, more = analyse_bag(tmp_path / "exact" / "t-1"), analyse_bag(tmp_path / "more" / "t-1")
+    assert exact.verdict == "FAULTY" and exact.fault is not None and exact.fault.type == "dashpot_leak"
+    d_exact, d_more = exact.as_dict(), more.as_dict()
+    d_exact.pop("bag"), d_more.pop("bag")
+    assert d_more == d_exact
+
+
+def test_a_bag_without_samples_in_its_test_is_unknown(tmp_path) -> None:
+    """Test events that do not match the data (another clock, another test): UNKNOWN, saying so."""
+    r = simulate_test(apply_faults(PantographParams()), Release(0.02, 1.0),
+                      SimulationConfig(rate_hz=100.0, duration_s=30.0))
+    bag = tmp_path / "bag"
+    stamps = T0 + np.round(r.t_s * 1e9).astype(np.int64)
+    with Recorder(bag, "mcap") as rec:
+        late = T0 + 10**12  # the events' clock is 1000 s ahead of the accelerometers'
+        rec.write(TEST_EVENTS_TOPIC, STRING, T0, _event("t-2", "start", late))
+        rec.write(TEST_EVENTS_TOPIC, STRING, T0, _event("t-2", "end", late + 30 * 10**9))
+        for k, (layout, topic, xyz) in enumerate((
+                (ImuLayout.for_frame_id(STORE, FRAME_ACCEL_FRAME_ID), FRAME_ACCEL_TOPIC, r.frame_specific_force),
+                (ImuLayout.for_frame_id(STORE, HEAD_ACCEL_FRAME_ID), HEAD_ACCEL_TOPIC, r.head_specific_force))):
+            for s, raw in zip(stamps, encode_imu_batch(layout, stamps, xyz), strict=True):
+                rec.write(topic, IMU_TYPE, int(s) + k, raw.tobytes())
+    result = analyse_bag(bag)
+    assert result.verdict == "UNKNOWN"
+    assert f"no messages on {FRAME_ACCEL_TOPIC} between the start and the end of the test t-2" in result.reason

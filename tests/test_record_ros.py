@@ -24,14 +24,13 @@ import numpy as np
 import pytest
 import yaml
 
-rclpy = pytest.importorskip("rclpy")
+pytest.importorskip("rclpy")
 
-from rosbags.rosbag2 import Reader  # noqa: E402
-from std_srvs.srv import Trigger  # noqa: E402
+from rosbags.rosbag2 import Reader
 
-from pantomon_core.bag_analysis import analyse_bag  # noqa: E402
-from pantomon_core.bagio import read_bag, typestore  # noqa: E402
-from pantomon_core.topics import (  # noqa: E402
+from pantomon_core.bag_analysis import analyse_bag
+from pantomon_core.bagio import read_bag, typestore
+from pantomon_core.topics import (
     DIAGNOSTICS_TOPIC,
     FRAME_ACCEL_TOPIC,
     HEAD_ACCEL_TOPIC,
@@ -139,38 +138,18 @@ class _RigProc(Proc):
         self.node.stop()
 
 
-def _call_start(domain: int, env: dict[str, str], timeout_s: float) -> str:
-    """Call /exciter/start until it accepts (the exciter must first hear the accelerometers); the test id."""
-    for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE"):
-        if key in env:  # read when this process's first DDS participant is made
-            os.environ[key] = env[key]
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain)
-    node = rclpy.create_node("record_test_client", context=context)
-    executor = rclpy.executors.SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    try:
-        client = node.create_client(Trigger, "/exciter/start")
-        deadline = time.monotonic() + timeout_s
-        while True:
-            if time.monotonic() > deadline:
-                raise AssertionError("the exciter did not accept a start")
-            if not client.service_is_ready():
-                executor.spin_once(timeout_sec=0.1)
-                continue
-            future = client.call_async(Trigger.Request())
-            while not future.done() and time.monotonic() < deadline:
-                executor.spin_once(timeout_sec=0.1)
-            resp = future.result()
-            if resp is not None and resp.success:
-                return str(resp.message.split()[-1])
-            end = time.monotonic() + 0.3
-            while time.monotonic() < end:
-                executor.spin_once(timeout_sec=0.05)
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
+def _connected(out: str, topic: str) -> bool:
+    """The recorder's last word on ``topic``'s publishers: at least one is matched."""
+    counts = re.findall(rf"connected to {re.escape(topic)} \((\d+) publishers?\)", out)
+    return bool(counts) and int(counts[-1]) > 0
+
+
+def _samples_in_test(contents: Any, test_id: str) -> int:
+    """The samples of the bag's two accelerometers stamped from the test's start to its end (the fewer of the
+    two): what the live judge cuts for the test."""
+    ev = {e["event"]: e["stamp_s"] for e in contents.events if e["test_id"] == test_id}
+    return min(int(np.count_nonzero((s.stamps_s >= ev["start"]) & (s.stamps_s <= ev["end"])))
+               for s in (contents.imu[FRAME_ACCEL_TOPIC], contents.imu[HEAD_ACCEL_TOPIC]))
 
 
 def _reported(out: str) -> tuple[int, dict[str, dict[str, int]]]:
@@ -189,20 +168,27 @@ def _bag_counts(path: Path) -> dict[str, int]:
     return {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
 
 
-@pytest.mark.xfail(strict=False, reason="open (issue 5): under load the live judge and the offline analysis of the "
-                   "same recorded test sometimes disagree (one says UNKNOWN)")
 def test_record_then_analyse_a_live_test_one_bag_per_test(tmp_path: Path) -> None:
+    from pantomon_ros.rig import NODES, RigClient, RigError
+
     domain = _domain_id(0)
     out = tmp_path / "tests"
-    with _graph(domain, tmp_path / "logs") as (procs, env):
+    with _graph(domain, tmp_path / "logs") as (procs, env), contextlib.closing(RigClient(
+            domain, keep_commands=False)) as client:
         rec = _record(env, "--out", str(out), "--split-per-test", "--use-sim-time", "--linger", "600")
         procs.append(rec)
-        # the recorder hears the accelerometers before the test starts (discovery takes a few seconds)
-        _wait(lambda: all(f"receiving {t}" in rec.output for t in (FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC)),
-              DISCOVERY_S, "the recorder", procs)
+        # before the test starts, every node hears the accelerometers and the exciter's test events, and so does
+        # the recorder (discovery takes a few seconds): one that heard the start late would have lost the test's
+        # first samples (a judge joining late says UNKNOWN, "the release instant lies outside the recording")
+        try:
+            client.wait_ready(NODES, timeout_s=60.0)
+        except RigError as exc:
+            raise AssertionError(f"{exc}\n" + "\n".join(f"--- {p.popen.args} ---\n{p.output}" for p in procs)) from None
+        _wait(lambda: all(f"receiving {t}" in rec.output for t in (FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC))
+              and _connected(rec.output, TEST_EVENTS_TOPIC), DISCOVERY_S, "the recorder", procs)
         # on a loaded host the exciter's watchdog may abort a test (accelerometers late): start another
         for _attempt in range(3):
-            test_id = _call_start(domain, env, DISCOVERY_S)
+            test_id = client.start_test(timeout_s=DISCOVERY_S)
             _wait(lambda tid=test_id: f"test {tid}: end" in rec.output or f"test {tid}: abort" in rec.output,
                   60.0, "the end of the test", procs)
             if f"test {test_id}: end" in rec.output:
@@ -234,8 +220,30 @@ def test_record_then_analyse_a_live_test_one_bag_per_test(tmp_path: Path) -> Non
         dt = np.diff(contents.imu[topic].stamps_s)
         assert contents.imu[topic].stamps_s.shape[0] >= 20 * RATE_HZ
         np.testing.assert_allclose(dt, 1 / RATE_HZ, atol=1e-6)
-    # judged offline: the healthy plant, with the release from the recorded test event
+    # the judge's own verdict for the test is in the bag
+    store = typestore()
+    verdicts = []
+    with Reader(bag) as reader:
+        conns = [c for c in reader.connections if c.topic == VERDICT_TOPIC]
+        for _, _, raw in (reader.messages(connections=conns) if conns else ()):
+            verdicts.append(json.loads(store.deserialize_cdr(raw, "std_msgs/msg/String").data))
+    # a working judge's final verdict closed the bag, and is in it
+    assert closed_by_verdict or judge_crashed, judge.output
+    # judged offline (`pantomon analyse`): the test's span of the bag, with the release from its test event
     result = analyse_bag(bag)
+    if closed_by_verdict:
+        # the live judge and the offline analysis judged the same samples, and agree to the last digit
+        final = [v for v in verdicts if v["test_id"] == test_id and v["status"] == "final"]
+        assert final, verdicts
+        live = final[-1]
+        offline = result.as_dict()
+        assert (live["verdict"], live["reason"]) == (result.verdict, result.reason), \
+            f"live: {live['samples']} samples; offline: {_samples_in_test(contents, test_id)} samples in the test"
+        assert live["samples"] == _samples_in_test(contents, test_id)
+        assert live["fault"] == (None if result.fault is None else {
+            k: v for k, v in offline["fault"].items() if k in ("type", "severity", "uncertainty", "component")})
+        assert live["decided_after_s"] == result.decided_after_s
+        assert live.get("analysis", {}).get("test") == offline.get("test")
     assert result.verdict in ("HEALTHY", "FAULTY"), result.reason
     # no linear fault found in the healthy plant (the parameters identified within the healthy spread); a
     # "nonlinear" verdict from a residual just above the judgement's limit is a known false alarm of the
@@ -248,18 +256,6 @@ def test_record_then_analyse_a_live_test_one_bag_per_test(tmp_path: Path) -> Non
     stamps = np.intersect1d(f.stamps_s, h.stamps_s)
     assert stamps[0] == max(f.stamps_s[0], h.stamps_s[0]) and stamps[-1] == min(f.stamps_s[-1], h.stamps_s[-1])
     np.testing.assert_allclose(np.diff(stamps), 1 / RATE_HZ, atol=1e-6)
-    # the judge's own verdict for the test is in the bag
-    store = typestore()
-    verdicts = []
-    with Reader(bag) as reader:
-        conns = [c for c in reader.connections if c.topic == VERDICT_TOPIC]
-        for _, _, raw in reader.messages(connections=conns):
-            verdicts.append(json.loads(store.deserialize_cdr(raw, "std_msgs/msg/String").data))
-    # a working judge's final verdict closed the bag, and is in it
-    assert closed_by_verdict or judge_crashed, judge.output
-    if closed_by_verdict:
-        final = [v for v in verdicts if v["test_id"] == test_id and v["status"] == "final"]
-        assert final and final[-1]["verdict"] == result.verdict  # the live judge and the offline analysis agree
     assert received >= sum(counts.values())
 
 

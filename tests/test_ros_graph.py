@@ -15,6 +15,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 pytest.importorskip("rclpy")
@@ -32,15 +33,19 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Rig, RigClie
     from pantomon_core.recorder import Recorder
 
     tmp = tmp_path_factory.mktemp("graph")
-    config = RigConfig(rate_hz=500.0, time_scale=6.0, duration_s=75.0,
+    # the plant publishes the batched stream as well, for the recorder here: the same samples, 60 times fewer
+    # messages (the nodes take the Imu topics); a pytest process starved of CPU by a busy machine does not lose
+    # samples of the recording (the plant does not wait for it)
+    config = RigConfig(rate_hz=500.0, time_scale=6.0, duration_s=75.0, also_batch=True,
                        extra={"exciter_big": {"excitation.amplitude_m": 0.08}})
     r = Rig(config, log_dir=tmp / "logs")  # a domain id free on this host
-    recorder = Recorder(tmp / "bags", split_per_test=True, linger_s=0.5)
+    # one bag per test, closed by the test's final verdict (the linger, receive time, only if none comes)
+    recorder = Recorder(tmp / "bags", split_per_test=True, linger_s=600.0)
     client: RigClient | None = None
     try:
         r.start_all()
         r.start("exciter_big", module="exciter")
-        client = RigClient(r.domain_id, recorder=recorder)
+        client = RigClient(r.domain_id, recorder=recorder, stream="batch")
         client.wait_ready(("plant_sim", "exciter", "phase_space", "health_judge"), timeout_s=60.0)
         yield r, client, recorder
     finally:
@@ -60,6 +65,19 @@ def run_test(client: RigClient) -> tuple[str, dict[str, Any]]:
     return test_id, client.wait_verdict(test_id, TEST_S)
 
 
+def _bag_verdicts(bag: Path) -> list[dict[str, Any]]:
+    from rosbags.rosbag2 import Reader
+
+    from pantomon_core.bagio import typestore
+    from pantomon_core.topics import VERDICT_TOPIC
+
+    store = typestore()
+    with Reader(bag) as reader:
+        conns = [c for c in reader.connections if c.topic == VERDICT_TOPIC]
+        return [json.loads(store.deserialize_cdr(raw, "std_msgs/msg/String").data)
+                for _, _, raw in (reader.messages(connections=conns) if conns else ())]
+
+
 def judge_status(client: RigClient, test_id: str) -> Any:
     return client.wait_for(
         lambda: next((st for st in reversed(client.statuses("health_judge: pantograph health"))
@@ -74,6 +92,11 @@ def test_healthy_test_is_healthy_on_verdict_and_diagnostics(rig: tuple[Rig, RigC
     test_id, verdict = run_test(client)
     assert verdict["verdict"] == "HEALTHY", verdict["reason"]
     assert verdict["fault"] is None and verdict["status"] == "final"
+    # the firm verdict came during the test: HEALTHY once the response had died out (a few s of the 75 s)
+    firm = client.firm_verdict_of(test_id)
+    assert firm is not None and firm["verdict"] == "HEALTHY" and firm["fault"] is None
+    assert 2.0 < firm["decided_after_s"] < 15.0
+    assert client.firm_seen[test_id] < client.event_seen[(test_id, "end")]
     assert verdict["analysis"]["test"]["release_detected"] is False  # the release event's instant was used
     # the events: start, release after the approach and the hold (exact), end after the response
     assert client.events_of(test_id) == ["start", "release", "end"]
@@ -97,10 +120,11 @@ def test_healthy_test_is_healthy_on_verdict_and_diagnostics(rig: tuple[Rig, RigC
     assert inputs["frame_lost"] == "0" and inputs["head_lost"] == "0"
 
 
-@pytest.mark.xfail(strict=False, reason="open (issue 5): the live judge says FAULTY, but `pantomon analyse` of "
-                   "the recorded per-test bag sometimes says UNKNOWN; the bag cut or validation differs from live")
 def test_dashpot_leak_is_faulty_and_matches_pantomon_analyse(rig: tuple[Rig, RigClient, Any]) -> None:
     from diagnostic_msgs.msg import DiagnosticStatus
+
+    from pantomon_core.bagio import read_bag
+    from pantomon_core.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
 
     _, client, recorder = rig
     client.set_faults(["dashpot_leak=0.9"])
@@ -112,19 +136,35 @@ def test_dashpot_leak_is_faulty_and_matches_pantomon_analyse(rig: tuple[Rig, Rig
     fault = verdict["fault"]
     assert fault["type"] == "dashpot_leak"
     assert fault["severity"] == pytest.approx(0.9, abs=max(0.05, fault["uncertainty"]))
+    # firm during the test, seconds after the release, with the same fault
+    firm = client.firm_verdict_of(test_id)
+    assert firm is not None and (firm["verdict"], firm["fault"]["type"]) == ("FAULTY", "dashpot_leak")
+    assert firm["decided_after_s"] < 10.0 and firm["fault"]["severity"] == pytest.approx(0.9, abs=0.1)
+    assert client.firm_seen[test_id] < client.event_seen[(test_id, "end")]
     st = judge_status(client, test_id)
     assert st.level == DiagnosticStatus.ERROR
     assert {kv.key: kv.value for kv in st.values}["fault"] == "dashpot_leak"
-    # the recording of the same test, judged offline by `pantomon analyse`, gives the same verdict
+    # the recording of the same test, judged offline by `pantomon analyse`: the same samples (the test's span of
+    # the bag, from its start event to its end event, as the judge cuts it live), the same verdict to the last digit
     client.wait_for(lambda: recorder.current_test != test_id, 10.0, "the test's bag to close")
     bag = next(b.path for b in recorder.bags if b.test_id == test_id)
     out = subprocess.run([sys.executable, "-m", "pantomon_ros.cli", "analyse", "--json", str(bag)],
                          capture_output=True, text=True, timeout=300, cwd=REPO)
     assert out.returncode == 0, out.stderr
     offline = json.loads(out.stdout.splitlines()[-1])
-    assert offline["verdict"] == verdict["verdict"], offline["reason"]
-    assert offline["fault"]["type"] == fault["type"]
-    assert offline["fault"]["severity"] == pytest.approx(fault["severity"], abs=0.01)
+    contents = read_bag(bag, [FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC])
+    ev = {e["event"]: e["stamp_s"] for e in contents.events if e["test_id"] == test_id}
+    in_test = min(int(np.count_nonzero((s.stamps_s >= ev["start"]) & (s.stamps_s <= ev["end"])))
+                  for s in contents.imu.values())
+    assert (offline["verdict"], offline["reason"]) == (verdict["verdict"], verdict["reason"]), \
+        f"live: {verdict['samples']} samples; the bag: {in_test} samples in the test"
+    assert verdict["samples"] == in_test  # the recorder lost none of the samples the judge had
+    assert {k: v for k, v in offline["fault"].items() if k in fault} == fault
+    assert offline["decided_after_s"] == verdict["decided_after_s"]
+    assert offline["test"] == verdict["analysis"]["test"]
+    # the live verdict, which closed the bag, is in it
+    assert [(v["status"], v["verdict"]) for v in _bag_verdicts(bag) if v["test_id"] == test_id][-1:] == \
+        [("final", "FAULTY")]
 
 
 def test_start_beyond_the_limits_is_refused_before_any_motion(rig: tuple[Rig, RigClient, Any]) -> None:

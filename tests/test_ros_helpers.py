@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from pantomon_core import messages
+from pantomon_core.bagio import encode_imu_batch
 from pantomon_core.errors import ParameterError
 from pantomon_core.params import PantographParams
 from pantomon_core.shaker import SAFE_COMMAND, ShakerCommand, ShakerLimits, ShakerMode
@@ -17,7 +18,14 @@ from pantomon_ros.commands import (
     parse_command,
     smoothstep,
 )
-from pantomon_ros.imu_codec import ImuEncoder, batch_topic, decode_batch, decode_imu, encode_batch
+from pantomon_ros.imu_codec import (
+    ImuEncoder,
+    batch_topic,
+    decode_batch,
+    decode_float64_multi_array,
+    decode_imu,
+    encode_batch,
+)
 from pantomon_ros.segmenter import Segmenter
 
 T0 = 1_765_000_000 * 1_000_000_000
@@ -70,6 +78,65 @@ def test_batched_stream_round_trip_and_refusals() -> None:
     bad = list(data)
     bad[1] = 0.5                                                          # a fractional nanosecond
     assert decode_batch(dims, bad).invalid == 1
+
+
+def test_imu_encoder_reuses_its_rows_and_gives_the_records_of_encode_imu_batch() -> None:
+    enc = ImuEncoder("pantograph_head_accel", 2.5e-5)
+    rng = np.random.default_rng(1)
+    earlier: list[tuple[list[bytes], list[bytes]]] = []
+    for i, n in enumerate([10, 10, 3, 10, 1, 10]):
+        stamps = _stamps(n, 1000.0, T0 + i * 10**9 - 1)  # nanoseconds carry into the next second
+        acc = rng.normal(size=(n, 3))
+        got = enc.encode(stamps, acc)
+        want = [r.tobytes() for r in encode_imu_batch(enc.layout, stamps, acc)]
+        assert got == want
+        earlier.append((got, list(want)))
+    assert all(got == want for got, want in earlier)  # records handed out are never changed by later calls
+    assert enc.encode(np.zeros(0, np.int64), np.zeros((0, 3))) == []
+
+
+def _cdr_multi_array(dims: list[tuple[str, int, int]], data: list[float]) -> bytes:
+    """Little-endian CDR of a Float64MultiArray, written out by hand (as rclpy's serialiser lays it out)."""
+    import struct
+
+    out = bytearray(b"\x00\x01\x00\x00") + struct.pack("<I", len(dims))
+    for label, size, stride in dims:
+        raw = label.encode() + b"\x00"
+        out += struct.pack("<I", len(raw)) + raw
+        out += bytes(-(len(out) - 4) % 4) + struct.pack("<II", size, stride)
+    out += struct.pack("<II", 0, len(data))  # data_offset, then the length of data
+    out += bytes(-(len(out) - 4) % 8) + struct.pack(f"<{len(data)}d", *data)
+    return bytes(out)
+
+
+def test_float64_multi_array_decoded_without_message_objects() -> None:
+    dims = command_dims(1_765_000_000_123_456_789)
+    raw = _cdr_multi_array(dims, [1.0, 0.01, -0.02, 0.0])
+    assert decode_float64_multi_array(raw) == (dims, [1.0, 0.01, -0.02, 0.0])
+    assert decode_float64_multi_array(_cdr_multi_array([], [])) == ([], [])
+    b_dims, b_data = encode_batch(_stamps(3), np.ones((3, 3)))
+    assert decode_float64_multi_array(_cdr_multi_array(b_dims, b_data)) == (b_dims, b_data)
+    # anything else is left to rclpy's deserialiser
+    assert decode_float64_multi_array(b"\x00\x00\x00\x00" + raw[4:]) is None   # big-endian
+    assert decode_float64_multi_array(raw[:-8]) is None                        # truncated
+    assert decode_float64_multi_array(raw + bytes(8)) is None                  # trailing bytes
+    assert decode_float64_multi_array(raw[:8] + b"\xff\xff\xff\xff" + raw[12:]) is None  # a label too long
+    assert decode_float64_multi_array(_cdr_multi_array([("ab", 1, 1)], []).replace(b"ab", b"\xff\xfe")) is None
+    assert decode_float64_multi_array(b"\x00\x01\x00\x00") is None
+    rclpy_ser = pytest.importorskip("rclpy.serialization")
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+    for m_dims, m_data in ((dims, [1.0, 0.01, -0.02, 0.0]), (command_dims(None), [0.0] * 4), ([], []),
+                           (b_dims, b_data), ([("", 0, 0), ("x" * 7, 1, 2)], [float("nan"), -1e300])):
+        msg = Float64MultiArray()
+        msg.layout.dim = [MultiArrayDimension(label=lb, size=sz, stride=st) for lb, sz, st in m_dims]
+        msg.data = m_data
+        ser = rclpy_ser.serialize_message(msg)
+        got = decode_float64_multi_array(ser)
+        assert got is not None and got[0] == m_dims
+        np.testing.assert_array_equal(got[1], m_data)
+        back = rclpy_ser.deserialize_message(ser, Float64MultiArray)
+        assert got[0] == [(d.label, d.size, d.stride) for d in back.layout.dim]
 
 
 def test_smoothstep_approach_is_smooth_and_reaches_the_target() -> None:

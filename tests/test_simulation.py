@@ -168,3 +168,18 @@ def test_nonlinear_fault_recording() -> None:
 def test_bad_simulation_config_refused(kwargs: dict[str, object], message: str) -> None:
     with pytest.raises(ParameterError, match=message):
         SimulationConfig(**kwargs)  # type: ignore[arg-type]
+
+
+def test_measure_feeds_the_sensors_the_mean_accelerations_of_the_steps() -> None:
+    """Each internal step's mean acceleration ``(v[i+1] - v[i]) / dt``, the last one up to the state after the
+    block, to the bit."""
+    config = SimulationConfig(rate_hz=1000.0, seed=2, frame_sensor=AccelerometerModel.with_noise_std(0.01, 1000.0))
+    rig = RigSimulator(HEALTHY, config)
+    ref = RigSimulator(HEALTHY, config)
+    rng = np.random.default_rng(3)
+    for n in (40, 1, 7, 40):
+        states, after = rng.normal(size=(n, 4)), rng.normal(size=4)
+        frame, head = rig.measure(states, after)
+        mean = np.diff(np.vstack([states[:, 2:], after[None, 2:]]), axis=0) / rig.dt_internal_s
+        np.testing.assert_array_equal(frame, ref.frame_sensor.process(mean[:, 0]))
+        np.testing.assert_array_equal(head, ref.head_sensor.process(mean[:, 1]))

@@ -260,7 +260,9 @@ def test_a_test_is_judged_on_its_span_of_the_bag_as_the_judge_cuts_it_live(tmp_p
     exact, more = analyse_bag(tmp_path / "exact" / "t-1"), analyse_bag(tmp_path / "more" / "t-1")
     assert exact.verdict == "FAULTY" and exact.fault is not None and exact.fault.type == "dashpot_leak"
     d_exact, d_more = exact.as_dict(), more.as_dict()
-    d_exact.pop("bag"), d_more.pop("bag")
+    for d in (d_exact, d_more):
+        d.pop("bag")
+        d["baseline"]["provenance"].pop("created")  # the model baseline is made per analysis, stamped to the second
     assert d_more == d_exact
 
 

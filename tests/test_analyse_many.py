@@ -6,6 +6,7 @@ import io
 import json
 import os
 import pty
+import select
 import subprocess
 import sys
 from pathlib import Path
@@ -144,7 +145,13 @@ def test_progress_bar_on_a_terminal_only() -> None:
             p.advance()
             p.advance()
             p.clear()
-        data = os.read(master, 10_000).decode()
+        data = ""
+        # the terminal hands the output over in chunks: read until nothing more is waiting
+        while select.select([master], [], [], 0.5)[0]:
+            chunk = os.read(master, 10_000)
+            if not chunk:
+                break
+            data += chunk.decode()
     finally:
         os.close(master)
         os.close(slave)

@@ -75,7 +75,7 @@ def plot_test(bag: Path, verdict: dict[str, Any], out: Path, title: str) -> Path
 def _report(label: str, test_id: str, verdict: dict[str, Any], end_to_verdict_s: float,
             firm: dict[str, Any] | None, firm_before_end_s: float | None) -> None:
     decided = verdict.get("decided_after_s")
-    print(f"{label:>8}: {verdict['verdict']:<8} {_fault_text(verdict)}  (test {test_id}; firm "
+    print(f"{label:>8}: {verdict['verdict']:<8} {_fault_text(verdict)}  (test {test_id}; decided, looking back, "
           f"{'after ' + format(decided, '.1f') + ' s of response' if decided is not None else 'n/a'}; "
           f"verdict {end_to_verdict_s:.1f} s after the test's end)", flush=True)
     print(f"{'':>10}{verdict['reason']}", flush=True)

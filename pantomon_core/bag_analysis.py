@@ -66,7 +66,7 @@ def analyse_bag(path: str | Path, params: PantographParams | None = None,
             return AnalysisResult("UNKNOWN", f"no messages on {topic} (topics in the bag: {present})", source=src)
     # bad input (issue 7): refused as UNKNOWN with the reason, or cleaned with a note (pantomon_core.validation)
     try:
-        events, notes = check_events(bag.events)
+        events, _ = check_events(bag.events)  # (their notes come with the judgement)
         (ft, fa), (ht, ha) = ((frame.stamps_s, frame.linear_acceleration), (head.stamps_s, head.linear_acceleration))
         window = _test_window(events)
         if window is not None:  # the test's span, as the health judge cuts it
@@ -76,19 +76,45 @@ def analyse_bag(path: str | Path, params: PantographParams | None = None,
                 if stamps.shape[0] == 0:
                     return AnalysisResult("UNKNOWN", f"no messages on {topic} between the start and the end of the "
                                           f"test {test_id} (its test events)", source=src)
-        clean = validate_recording(ft, fa, ht, ha, params, frame_name=f"frame accelerometer ({frame_topic})",
-                                   head_name=f"head accelerometer ({head_topic})")
     except AnalysisError as exc:
         return AnalysisResult("UNKNOWN", str(exc), source=src)
+    return judge_recording(ft, fa, ht, ha, bag.events, params, baseline, early=early, source=src,
+                           frame_name=f"frame accelerometer ({frame_topic})",
+                           head_name=f"head accelerometer ({head_topic})", topics=(frame_topic, head_topic))
+
+
+def judge_recording(frame_t: FloatArray, frame_xyz: FloatArray, head_t: FloatArray, head_xyz: FloatArray,
+                    events: list[Any], params: PantographParams | None = None, baseline: Baseline | None = None,
+                    vertical_axis: str = "+z", early: bool = True, source: str = "",
+                    frame_name: str = "frame accelerometer", head_name: str = "head accelerometer",
+                    topics: tuple[str, str] | None = None) -> AnalysisResult:
+    """Judge one test from its two accelerometers as received and its test events: the event checks, the
+    validation and pairing by stamp (``pantomon_core.validation``), ``analyse_signals`` with the release from
+    the events, ``check_result``. What ``pantomon analyse`` does with a bag and the health judge with a live test.
+
+    Args:
+        frame_t, head_t: stamps, s, shapes (n,), (m,); frame_xyz, head_xyz: specific force, m/s^2, (n, 3), (m, 3).
+        events: the test events as received (invalid ones are left out with a note).
+        topics: the accelerometer topics, checked against the baseline's (a recording baseline names them).
+
+    Bad data gives UNKNOWN with the reason. Raises BaselineError for a baseline of another rate or parameter set.
+    """
+    try:
+        checked, notes = check_events(events)
+        clean = validate_recording(frame_t, frame_xyz, head_t, head_xyz, params, vertical_axis,
+                                   frame_name=frame_name, head_name=head_name)
+    except AnalysisError as exc:
+        return AnalysisResult("UNKNOWN", str(exc), source=source)
     notes += clean.warnings
-    t, fz, hz = clean.t_s, clean.frame_vertical, clean.head_vertical
-    release = _release_from_events(events)
+    if baseline is not None and topics is not None:
+        baseline.check_fits(topics=topics)
+    t = clean.t_s
+    release = _release_from_events(checked)
     t0 = float(t[0])
-    if baseline is not None:
-        baseline.check_fits(topics=(frame_topic, head_topic))
-    result = analyse_signals(t - t0, fz, hz, params, None if release is None else release - t0, source=src,
-                             baseline=baseline, early=early)
+    result = analyse_signals(t - t0, clean.frame_vertical, clean.head_vertical, params,
+                             None if release is None else release - t0, source=source, baseline=baseline,
+                             early=early)
     return check_result(result, notes)
 
 
-__all__ = ["BagError", "analyse_bag"]
+__all__ = ["BagError", "analyse_bag", "judge_recording"]

@@ -275,12 +275,10 @@ class HealthJudge(Node):
 
     def _publish_firm(self, test_id: str | None, firm: Look) -> None:
         assert test_id is not None
-        fault = firm.fault.as_dict() if firm.fault is not None else None
         msg = {"schema": VERDICT_SCHEMA_ID, "test_id": test_id, "stamp_s": max(0.0, rosutil.now_s(self)),
                "status": "firm", "baseline": self.baseline_desc, "verdict": firm.verdict,
                "reason": f"{firm.reason} (firm after {firm.after_release_s:.1f} s of response; the test goes on)",
-               "fault": None if fault is None else {k: fault[k] for k in ("type", "severity", "uncertainty",
-                                                                         "component") if k in fault},
+               "fault": None if firm.fault is None else firm.fault.as_dict(),
                "decided_after_s": round(firm.after_release_s, 3)}
         try:
             text = messages.encode("verdict", msg)

@@ -1,7 +1,6 @@
-"""The health judge's core calls, ROS-free: the baseline, and one test's verdict exactly as ``pantomon analyse``
-judges a bag (``pantomon_core.bag_analysis.analyse_bag``): the test events checked
-(``pantomon_core.validation.check_events``), the two accelerometers validated and paired by stamp
-(``validate_recording``), ``pantomon_core.analysis.analyse_signals`` with the baseline, ``check_result``.
+"""The health judge's core calls, ROS-free: the baseline, and one test's verdict by the call ``pantomon analyse``
+makes for a bag (``pantomon_core.bag_analysis.judge_recording``: the test events checked, the two
+accelerometers validated and paired by stamp, ``analyse_signals`` with the baseline, ``check_result``).
 
 The analysis of a faulty response takes seconds (the identification is repeated to find when the verdict became
 firm), so the node runs it in a worker process (:class:`JudgeWorker`) and keeps receiving meanwhile.
@@ -48,33 +47,17 @@ def load_judge_baseline(baseline_file: str, params_file: str = "") -> tuple[Any,
     return baseline, params, desc
 
 
-def _release_from_events(events: list[dict[str, Any]]) -> float | None:
-    """As ``pantomon_core.bag_analysis``: the release instant when exactly one release event was recorded."""
-    releases = [e for e in events if e.get("event") == "release" and isinstance(e.get("stamp_s"), (int, float))]
-    return float(releases[0]["stamp_s"]) if len(releases) == 1 else None
-
-
 def judge_segment(seg: Segment, baseline: Any, params: PantographParams, vertical_axis: str = "+z",
                   early: bool = True) -> dict[str, Any]:
     """One test's verdict fields: ``verdict``, ``reason``, ``fault``, ``decided_after_s`` and ``analysis``
     (``AnalysisResult.as_dict()``, the JSON of ``pantomon analyse --json``). Never raises."""
-    from pantomon_core.analysis import analyse_signals
-    from pantomon_core.validation import check_events, check_result, validate_recording
+    from pantomon_core.bag_analysis import judge_recording
 
     if seg.aborted:
         return {"verdict": "UNKNOWN", "reason": f"test aborted: {seg.reason}", "fault": None, "decided_after_s": None}
     try:
-        events, notes = check_events(list(seg.events))
-        clean = validate_recording(seg.frame_t, seg.frame_xyz, seg.head_t, seg.head_xyz, params, vertical_axis,
-                                   frame_name="frame accelerometer", head_name="head accelerometer")
-        notes += clean.warnings
-        t = clean.t_s
-        release = _release_from_events(events)
-        t0 = float(t[0])
-        result = analyse_signals(t - t0, clean.frame_vertical, clean.head_vertical, params,
-                                 None if release is None else release - t0, source=seg.test_id, baseline=baseline,
-                                 early=early)
-        result = check_result(result, notes)
+        result = judge_recording(seg.frame_t, seg.frame_xyz, seg.head_t, seg.head_xyz, list(seg.events), params,
+                                 baseline, vertical_axis, early, source=seg.test_id)
     except PantomonError as exc:
         return {"verdict": "UNKNOWN", "reason": " ".join(str(exc).split()), "fault": None, "decided_after_s": None}
     except Exception as exc:  # the analysis must never take the judge down; UNKNOWN, never HEALTHY

@@ -87,11 +87,7 @@ class AccelInput:
         self.helper: Node | None = None
         msg_type = Imu if stream == "imu" else Float64MultiArray
         if poll_s > 0:
-            # remapping rules apply to the node's names; the helper ignores the process's arguments (a __node
-            # remap would rename it too) and subscribes to the names the node resolved
-            self.helper = Node(f"_{node.get_name()}_accel_input", namespace=node.get_namespace(),
-                               context=node.context, use_global_arguments=False, start_parameter_services=False,
-                               enable_rosout=False)
+            self.helper = rosutil.polled_helper(node, "accel_input")
             owner = self.helper
         else:
             owner = node
@@ -147,16 +143,8 @@ class AccelInput:
         return worst
 
     def _take_all(self, channel: str, first: bytes | None) -> list[bytes]:
-        sub = self.subs[channel]
-        raws = [] if first is None else [first]
-        msg_type = Imu if self.stream == "imu" else Float64MultiArray
-        with sub.handle:
-            while True:
-                taken = sub.handle.take_message(msg_type, True)
-                if taken is None:
-                    break
-                raws.append(taken[0])
-        return raws
+        waiting = rosutil.take_all_raw(self.subs[channel], Imu if self.stream == "imu" else Float64MultiArray)
+        return waiting if first is None else [first, *waiting]
 
     def _decode(self, raws: list[bytes]) -> Decoded:
         if self.stream == "imu":

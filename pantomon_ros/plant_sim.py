@@ -171,9 +171,7 @@ class PlantSim(Node):
         # the commands: a raw subscription of a hidden helper node that no executor spins, taken before each tick's
         # blocks (and by the diagnostics timer, should the ticks stop): the node wakes for its timer only, not for
         # each of the exciter's commands as well (200 a second)
-        self._command_helper = Node(f"_{self.get_name()}_commands", namespace=self.get_namespace(),
-                                    context=self.context, use_global_arguments=False, start_parameter_services=False,
-                                    enable_rosout=False)
+        self._command_helper = rosutil.polled_helper(self, "commands")
         self._command_sub = self._command_helper.create_subscription(
             Float64MultiArray, self.resolve_topic_name(SHAKER_COMMAND_TOPIC), lambda _raw: None, rosutil.COMMAND_QOS,
             raw=True)
@@ -250,13 +248,8 @@ class PlantSim(Node):
 
     def _take_commands(self) -> None:
         """Take and apply every command waiting (in the order received)."""
-        sub = self._command_sub
-        with sub.handle:
-            while True:
-                taken = sub.handle.take_message(Float64MultiArray, True)
-                if taken is None:
-                    break
-                self._on_command(taken[0])
+        for raw in rosutil.take_all_raw(self._command_sub, Float64MultiArray):
+            self._on_command(raw)
 
     def _on_command(self, raw: bytes) -> None:
         self.commands_received += 1

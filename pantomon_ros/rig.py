@@ -374,8 +374,7 @@ class RigClient:
         # callbacks the client spins (as the nodes' inputs, pantomon_ros.accel_input), so that recording 2 x 5000
         # samples a second costs little; deep, so that a client starved of CPU (the plant does not wait for it)
         # catches up without losing a sample
-        self._helper = rclpy.create_node("_pantomon_rig_recorder", context=self.context,
-                                         start_parameter_services=False, enable_rosout=False)
+        self._helper = rosutil.polled_helper(self.node, "recorder")
         for spec in RECORDED_TOPICS:
             if spec.topic in skip or (spec.msgtype == IMU_TYPE and self.stream == "batch"):
                 continue
@@ -402,12 +401,8 @@ class RigClient:
     def _drain_recorded(self) -> None:
         self._drained_at = time.monotonic()
         for sub, msg_class, topic, msgtype in self._polled:
-            with sub.handle:
-                while True:
-                    taken = sub.handle.take_message(msg_class, True)
-                    if taken is None:
-                        break
-                    self._record(topic, msgtype, taken[0])
+            for raw in rosutil.take_all_raw(sub, msg_class):
+                self._record(topic, msgtype, raw)
 
     def _on_event(self, msg: String) -> None:
         self._record(TEST_EVENTS_TOPIC, "std_msgs/msg/String", _serialize(msg))

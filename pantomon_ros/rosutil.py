@@ -130,6 +130,26 @@ def now_s(node: Node) -> float:
     return float(node.get_clock().now().nanoseconds) * 1e-9
 
 
+def polled_helper(node: Node, purpose: str) -> Node:
+    """A hidden node (``_<node>_<purpose>``) for subscriptions that no executor spins: their messages are taken
+    raw with :func:`take_all_raw` when the owner decides (one wake-up per poll instead of one per message).
+    It ignores the process's arguments (a ``__node`` remap would rename it too): subscribe it to names the owner
+    resolved (``node.resolve_topic_name``), so remapping rules still apply."""
+    return Node(f"_{node.get_name()}_{purpose}", namespace=node.get_namespace(), context=node.context,
+                use_global_arguments=False, start_parameter_services=False, enable_rosout=False)
+
+
+def take_all_raw(sub: Any, msg_type: Any) -> list[bytes]:
+    """Every serialised message waiting on a raw subscription, in the order received."""
+    raws: list[bytes] = []
+    with sub.handle:
+        while True:
+            taken = sub.handle.take_message(msg_type, True)
+            if taken is None:
+                return raws
+            raws.append(taken[0])
+
+
 def make_executor(context: Any = None) -> Any:
     """The executor the nodes spin with: rclpy's EventsExecutor (several times less CPU per message than the
     SingleThreadedExecutor, which matters at 1 kHz), or the SingleThreadedExecutor with

@@ -18,6 +18,7 @@ they agree to round-off.
 from __future__ import annotations
 
 import itertools
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -137,6 +138,18 @@ def _pieces(w: FloatArray) -> list[tuple[int, int, bool]]:
     return [(0, first, True), (first, last, one_value_between), (last, m, True)]
 
 
+def _weak_step_slow(plant: LinearPlant) -> _Stepper:
+    """``plant._step_slow`` without a strong reference to ``plant``."""
+    ref = weakref.ref(plant)
+
+    def step_slow(mode: int, u: float = 0.0, u_dot: float = 0.0, f: float = 0.0) -> tuple[float, float]:
+        target = ref()
+        assert target is not None  # only the plant itself holds this function
+        return target._step_slow(mode, u, u_dot, f)
+
+    return step_slow
+
+
 class LinearPlant:
     """The linear pantograph with the shaker, stepped exactly at a fixed sample time.
 
@@ -164,8 +177,12 @@ class LinearPlant:
         self._powers_cache: dict[tuple[bool, int], tuple[int, int, int, FloatArray, ComplexArray, ComplexArray]] = {}
         self._eta: ComplexArray = np.zeros(self._forms[False].mu.shape[0], complex)
         # the streaming hot path: a closure over Python scalars holding the modal state of the current
-        # configuration (see _load_fast); _step_slow when none is loaded
-        self._fast: _Stepper = self._step_slow
+        # configuration (see _load_fast); _step_slow when none is loaded. Both reach _step_slow through a weak
+        # reference: a bound method kept on the instance would make a reference cycle, and a process that builds
+        # a plant per request (the exciter's limit check) would hold each plant, cached powers and all, until a
+        # full garbage collection.
+        self._slow: _Stepper = _weak_step_slow(self)
+        self._fast: _Stepper = self._slow
         self._fast_state: Callable[[], tuple[complex, complex]] | None = None
         self.set_state(np.zeros(4) if initial_state is None else np.asarray(initial_state, float))
 
@@ -227,7 +244,7 @@ class LinearPlant:
         d1u, d1d, d1f = float(d[1, 0]), float(d[1, 1]), float(d[1, 2])
         e1 = complex(self._eta[0])
         e2 = complex(self._eta[1])
-        switch = self._step_slow
+        switch = self._slow
 
         def state() -> tuple[complex, complex]:
             return e1, e2
@@ -271,7 +288,7 @@ class LinearPlant:
         if self._fast_state is not None:
             self._eta = np.array(self._fast_state())
             self._fast_state = None
-            self._fast = self._step_slow
+            self._fast = self._slow
 
     def _step_generic(self, u: float, u_dot: float, f: float) -> tuple[float, float]:
         form = self._forms[self._coupled]

@@ -25,7 +25,7 @@ import math
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -72,7 +72,6 @@ class _Test:
     release_sent: bool = False
     release_announced: bool = False
     target_m: float = 0.0
-    sent: list[int] = field(default_factory=list)
 
 
 def parse_options(items: Sequence[str]) -> dict[str, float]:
@@ -162,6 +161,7 @@ class Exciter(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.watchdog_timer = self.create_timer(0.05, self._on_watchdog, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        self._check_configured_test()
         self.log.info(
             f"ready: excitation {self.kind}, limits stroke {self.limits.stroke_m:g} m, force "
             f"{self.limits.force_n:g} N, velocity {self.limits.velocity_mps:g} m/s, bandwidth "
@@ -190,6 +190,22 @@ class Exciter(Node):
             if abs(target) > self.limits.stroke_m:
                 raise ShakerLimitError(f"release: the hold command {abs(target):.4g} m is beyond the shaker's "
                                        f"stroke {self.limits.stroke_m:.4g} m")
+
+    def _check_configured_test(self) -> None:
+        """The configured test checked against the limits once at start-up: a test that would be refused is in
+        the log at once, not only at the first request; and what a start runs (the limit check's simulation,
+        the commands) is loaded before it, so that the first test's memory and response time are as the rest."""
+        try:
+            excitation = self.build_excitation()
+            self.check(excitation)
+        except PantomonError as exc:
+            self.log.warning(f"the configured test would be refused at ~/start: {' '.join(str(exc).split())}")
+            return
+        target = excitation.hold_command_m(self.coupling, self.params.k_p) if isinstance(excitation, Release) else 0.0
+        approach = self.approach_s if isinstance(excitation, Release) else 0.0
+        dry_run = _Test("check", excitation, 0, approach, approach + self.duration_s, None, 0, target_m=target)
+        for tau_s in (0.0, 0.5 * approach, approach + 0.1):
+            self.command_at(dry_run, tau_s)
 
     def _on_start(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         if self.test is not None:

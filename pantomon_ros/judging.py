@@ -18,6 +18,7 @@ from typing import Any
 
 from pantomon_core.errors import PantomonError
 from pantomon_core.params import PantographParams, load_params
+from pantomon_ros import heap
 from pantomon_ros.segmenter import Segment
 
 VERDICT_SCHEMA_ID = "pantomon/verdict/1"
@@ -93,8 +94,10 @@ def look_at_segment(seg: Segment, baseline: Any, params: PantographParams, verti
 
 # --- the worker process --------------------------------------------------------------------------------------
 def _worker_init(parent: int) -> None:
-    """In the worker: leave SIGINT to the node (which shuts the pool down), and exit if the node dies."""
+    """In the worker: leave SIGINT to the node (which shuts the pool down), exit if the node dies, and keep
+    the memory of each analysis from staying resident (:func:`pantomon_ros.heap.fix_mmap_threshold`)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    heap.fix_mmap_threshold()
 
     def watch() -> None:
         while os.getppid() == parent:

@@ -25,6 +25,7 @@ from rclpy.qos import (
 )
 
 import pantomon_ros
+from pantomon_ros import heap
 
 EXIT_OK = 0
 EXIT_ERROR = 2
@@ -174,6 +175,8 @@ def run_node(factory: Callable[[], Node], argv: Sequence[str] | None, prog: str,
 
     The signals only set a flag (rclpy's own handlers would invalidate the context in the middle of a callback):
     the spin loop ends, ``on_exit(node)`` runs (e.g. the shaker's safe command), the node is destroyed.
+    The process keeps a fixed mmap threshold (:func:`pantomon_ros.heap.fix_mmap_threshold`), so that its memory
+    stays flat test after test.
     A node refusing to start (bad parameters, files) prints one line and exits with ``EXIT_ERROR``.
     """
     import signal
@@ -186,6 +189,7 @@ def run_node(factory: Callable[[], Node], argv: Sequence[str] | None, prog: str,
     from pantomon_core.errors import PantomonError
 
     ros_args = parse_cli(argv, prog, description)
+    heap.fix_mmap_threshold()
     stop = threading.Event()
 
     def on_signal(_signum: int, _frame: Any) -> None:

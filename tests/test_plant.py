@@ -264,3 +264,27 @@ def test_blocks_of_one_length_reuse_the_powers_and_give_the_same_numbers() -> No
         np.testing.assert_array_equal(got[1], want[1])
     assert 0 < len(kept._powers_cache) <= 8
     np.testing.assert_array_equal(kept.state, fresh.state)
+
+
+def test_a_used_plant_is_freed_by_reference_counting_alone() -> None:
+    """A plant that has streamed (fast path loaded) and advanced in blocks (powers cached) holds no reference
+    cycle: it is freed as soon as it is dropped, not at the next full garbage collection (the exciter builds one
+    per start request to check the limits; a cycle held each, cached powers and all, and its memory grew)."""
+    import gc
+    import weakref
+
+    gc.collect()
+    gc.disable()
+    try:
+        plant = LinearPlant(PantographParams(), 1e-3, initial_state=np.array([0.02, 0.01, 0.0, 0.0]))
+        plant.step(POSITION, 0.01)
+        plant.step(RELEASED)
+        plant.advance(np.full(50, FORCE, np.int8), np.tile([0.0, 0.0, 2.0], (50, 1)))
+        plant.step(RELEASED)  # the fast path loaded again
+        assert plant._powers_cache
+        alive = weakref.ref(plant)
+        del plant
+        assert alive() is None
+        assert gc.collect() == 0
+    finally:
+        gc.enable()

@@ -168,7 +168,11 @@ def test_dashpot_leak_is_faulty_and_matches_pantomon_analyse(rig: tuple[Rig, Rig
 
 
 def test_start_beyond_the_limits_is_refused_before_any_motion(rig: tuple[Rig, RigClient, Any]) -> None:
-    _, client, _ = rig
+    r, client, _ = rig
+    # said at start-up already, in the node's log
+    log = r.procs["exciter_big"].output()
+    assert "the configured test would be refused at ~/start" in log and "stroke" in log, log
+    assert "would be refused" not in r.procs["exciter"].output()
     before = len(client.events)
     n_commands = len(client.commands)
     resp = client.call("/exciter_big/start")

@@ -6,7 +6,8 @@ node's process group (the judge's analysis worker included) at the start and the
     .venv/bin/python bench/soak.py                   # 10 minutes
     .venv/bin/python bench/soak.py --minutes 2 --stream batch
 
-Targets: no sample lost, every test judged, memory growth under 10 MB per node.
+Targets: no sample lost, every test judged, memory growth under 10 MB per node; the last line says whether they
+were met (exit code 1 if not).
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from graph import NODES, group_cpu_s, group_rss_mb, values_of
+
+GROWTH_TARGET_MB = 10.0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -96,11 +99,17 @@ def main(argv: list[str] | None = None) -> int:
         unknown = [v for v in judged if v["verdict"] != "HEALTHY"]
         for v in unknown[:5]:
             print(f"  {v['test_id']}: {v['verdict']} ({v['reason'][:160]})")
+        missed = [f"node(s) stopped: {', '.join(rig.dead())}"] if rig.dead() else []
+        missed += [f"{n} lost {lost1[n] - lost0[n]} samples" for n in lost0 if lost1[n] != lost0[n]]
+        missed += [f"{len(tests) - len(judged)} of {len(tests)} tests not judged"] if len(judged) < len(tests) else []
+        missed += [f"{n} grew {rss1[n] - rss0[n]:.1f} MB" for n in NODES if rss1[n] - rss0[n] >= GROWTH_TARGET_MB]
+        print(f"targets (no sample lost, every test judged, growth under {GROWTH_TARGET_MB:g} MB per node): "
+              + ("met" if not missed else "missed: " + "; ".join(missed)), flush=True)
+        return 1 if missed else 0
     finally:
         if client is not None:
             client.close()
         rig.close()
-    return 0
 
 
 def _lost(client: object, node: str) -> int:

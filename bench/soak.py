@@ -99,7 +99,8 @@ def main(argv: list[str] | None = None) -> int:
         unknown = [v for v in judged if v["verdict"] != "HEALTHY"]
         for v in unknown[:5]:
             print(f"  {v['test_id']}: {v['verdict']} ({v['reason'][:160]})")
-        missed = [f"node(s) stopped: {', '.join(rig.dead())}"] if rig.dead() else []
+        stopped = rig.dead()
+        missed = [f"node(s) stopped: {', '.join(stopped)}"] if stopped else []
         missed += [f"{n} lost {lost1[n] - lost0[n]} samples" for n in lost0 if lost1[n] != lost0[n]]
         missed += [f"{len(tests) - len(judged)} of {len(tests)} tests not judged"] if len(judged) < len(tests) else []
         missed += [f"{n} grew {rss1[n] - rss0[n]:.1f} MB" for n in NODES if rss1[n] - rss0[n] >= GROWTH_TARGET_MB]

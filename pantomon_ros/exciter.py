@@ -201,11 +201,18 @@ class Exciter(Node):
         except PantomonError as exc:
             self.log.warning(f"the configured test would be refused at ~/start: {' '.join(str(exc).split())}")
             return
-        target = excitation.hold_command_m(self.coupling, self.params.k_p) if isinstance(excitation, Release) else 0.0
-        approach = self.approach_s if isinstance(excitation, Release) else 0.0
-        dry_run = _Test("check", excitation, 0, approach, approach + self.duration_s, None, 0, target_m=target)
-        for tau_s in (0.0, 0.5 * approach, approach + 0.1):
+        dry_run = self._plan("check", excitation, 0)
+        for tau_s in (0.0, 0.5 * dry_run.approach_s, dry_run.approach_s + 0.1):
             self.command_at(dry_run, tau_s)
+
+    def _plan(self, test_id: str, excitation: Excitation, t0_ns: int) -> _Test:
+        """A test of ``excitation`` starting at ``t0_ns`` (ROS time): a release test's approach first."""
+        approach = self.approach_s if isinstance(excitation, Release) else 0.0
+        profile_s = self.duration_s + (excitation.release_s or 0.0)
+        release_ns = None if excitation.release_s is None else t0_ns + round((approach + excitation.release_s) * 1e9)
+        target = excitation.hold_command_m(self.coupling, self.params.k_p) if isinstance(excitation, Release) else 0.0
+        return _Test(test_id, excitation, t0_ns, approach, approach + profile_s, release_ns,
+                     t0_ns + round((approach + profile_s) * 1e9), target_m=target)
 
     def _on_start(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         if self.test is not None:
@@ -233,13 +240,9 @@ class Exciter(Node):
         # applies (this node's clock may lag the plant's on a busy machine: the newest sample tells)
         self.inputs.poll()
         t0 = self._plant_now_ns() + round((self.command_lead_s + self.start_margin_s) * 1e9)
-        approach = self.approach_s if isinstance(excitation, Release) else 0.0
-        profile_s = self.duration_s + (excitation.release_s or 0.0)
-        release_ns = None if excitation.release_s is None else t0 + round((approach + excitation.release_s) * 1e9)
         test_id = f"{self.test_id_prefix}-{time.strftime('%Y%m%dT%H%M%S', time.gmtime())}-{self.test_count:04d}"
-        target = excitation.hold_command_m(self.coupling, self.params.k_p) if isinstance(excitation, Release) else 0.0
-        self.test = _Test(test_id, excitation, t0, approach, approach + profile_s, release_ns,
-                          t0 + round((approach + profile_s) * 1e9), target_m=target)
+        self.test = self._plan(test_id, excitation, t0)
+        approach = self.test.approach_s
         self._event("start", t0, excitation.describe() | ({"approach_s": approach} if approach else {}))
         self._on_command_tick()
         resp.success = True

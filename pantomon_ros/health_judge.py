@@ -51,7 +51,7 @@ from pantomon_core.topics import DIAGNOSTICS_TOPIC, PHASE_TOPIC, TEST_EVENTS_TOP
 from pantomon_core.validation import AXES
 from pantomon_ros import rosutil
 from pantomon_ros.accel_input import STREAMS, AccelInput, input_status
-from pantomon_ros.judging import VERDICT_SCHEMA_ID, JudgeWorker, load_judge_baseline
+from pantomon_ros.judging import VERDICT_SCHEMA_ID, JudgeWorker, load_judge_baseline, unknown_verdict
 from pantomon_ros.segmenter import Segment, Segmenter
 
 NODE_NAME = "health_judge"
@@ -241,7 +241,7 @@ class HealthJudge(Node):
         for job in self.jobs:
             if job.phase_wait_until is not None and time.monotonic() > job.phase_wait_until:
                 job.phase_wait_until = None
-                job.body = {"verdict": "UNKNOWN", "reason": job.phase_reason, "fault": None, "decided_after_s": None}
+                job.body = unknown_verdict(job.phase_reason)
         while self.jobs and (self.jobs[0].body is not None
                              or (self.jobs[0].future is not None and self.jobs[0].future.done())):
             self._publish(self.jobs.pop(0))
@@ -316,7 +316,7 @@ class HealthJudge(Node):
         self.phase_session = None
         if lost is not None and not seg.aborted:
             if restarted or self.phase_session_grace_s <= 0:
-                job.body = {"verdict": "UNKNOWN", "reason": lost, "fault": None, "decided_after_s": None}
+                job.body = unknown_verdict(lost)
             else:
                 # silent, not known dead: its final message for the test (it publishes one at the end) clears it
                 job.phase_wait_until = time.monotonic() + self.phase_session_grace_s
@@ -338,8 +338,7 @@ class HealthJudge(Node):
             try:
                 body = job.future.result()
             except Exception as exc:  # a dead worker: UNKNOWN, never HEALTHY
-                body = {"verdict": "UNKNOWN", "reason": f"analysis failed: {type(exc).__name__}: {exc}",
-                        "fault": None, "decided_after_s": None}
+                body = unknown_verdict(f"analysis failed: {type(exc).__name__}: {exc}")
                 self._restart_worker()
         msg = {"schema": VERDICT_SCHEMA_ID, "test_id": seg.test_id, "stamp_s": max(0.0, rosutil.now_s(self)),
                "status": "final", "baseline": self.baseline_desc, "samples": seg.samples,
@@ -349,8 +348,7 @@ class HealthJudge(Node):
         except (MessageError, ValueError) as exc:
             self.invalid_messages += 1
             msg = {k: msg[k] for k in ("schema", "test_id", "stamp_s", "status", "baseline", "samples")}
-            msg |= {"verdict": "UNKNOWN", "reason": f"verdict message invalid: {exc}"[:2000], "fault": None,
-                    "decided_after_s": None}
+            msg |= unknown_verdict(f"verdict message invalid: {exc}"[:2000])
             text = messages.encode("verdict", msg)
         self.verdict_pub.publish(String(data=text))
         self.verdicts += 1

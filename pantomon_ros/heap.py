@@ -6,7 +6,6 @@ Kept free of rclpy: the judge's worker imports it.
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import os
 import sys
 
@@ -26,9 +25,8 @@ def fix_mmap_threshold(threshold_bytes: int = MMAP_THRESHOLD_BYTES) -> bool:
     if "MALLOC_MMAP_THRESHOLD_" in os.environ or not sys.platform.startswith("linux"):
         return False
     try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        mallopt = libc.mallopt
-    except (OSError, AttributeError):  # not glibc (musl has no mallopt)
+        mallopt = ctypes.CDLL(None).mallopt  # the C library this process runs on
+    except AttributeError:  # no mallopt (not glibc)
         return False
     m_mmap_threshold = -3  # <malloc.h>
     return bool(mallopt(m_mmap_threshold, int(threshold_bytes)))

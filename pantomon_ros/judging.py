@@ -48,6 +48,11 @@ def load_judge_baseline(baseline_file: str, params_file: str = "") -> tuple[Any,
     return baseline, params, desc
 
 
+def unknown_verdict(reason: str) -> dict[str, Any]:
+    """The verdict fields of a test that cannot be judged (never HEALTHY), with the reason."""
+    return {"verdict": "UNKNOWN", "reason": reason, "fault": None, "decided_after_s": None}
+
+
 def judge_segment(seg: Segment, baseline: Any, params: PantographParams, vertical_axis: str = "+z",
                   early: bool = True) -> dict[str, Any]:
     """One test's verdict fields: ``verdict``, ``reason``, ``fault``, ``decided_after_s`` and ``analysis``
@@ -55,15 +60,14 @@ def judge_segment(seg: Segment, baseline: Any, params: PantographParams, vertica
     from pantomon_core.bag_analysis import judge_recording
 
     if seg.aborted:
-        return {"verdict": "UNKNOWN", "reason": f"test aborted: {seg.reason}", "fault": None, "decided_after_s": None}
+        return unknown_verdict(f"test aborted: {seg.reason}")
     try:
         result = judge_recording(seg.frame_t, seg.frame_xyz, seg.head_t, seg.head_xyz, list(seg.events), params,
                                  baseline, vertical_axis, early, source=seg.test_id)
     except PantomonError as exc:
-        return {"verdict": "UNKNOWN", "reason": " ".join(str(exc).split()), "fault": None, "decided_after_s": None}
+        return unknown_verdict(" ".join(str(exc).split()))
     except Exception as exc:  # the analysis must never take the judge down; UNKNOWN, never HEALTHY
-        return {"verdict": "UNKNOWN", "reason": f"analysis failed: {type(exc).__name__}: {exc}", "fault": None,
-                "decided_after_s": None}
+        return unknown_verdict(f"analysis failed: {type(exc).__name__}: {exc}")
     analysis: dict[str, Any] = result.as_dict()
     fault = analysis.get("fault")
     return {"verdict": result.verdict, "reason": result.reason,

@@ -491,20 +491,25 @@ class RigClient:
                    pids: dict[str, int] | None = None) -> None:
         """Until each node's diagnostics (received after ``since``, monotonic; from process ``pids[name]`` if
         given) say it receives accelerometer data (the plant's: that it runs)."""
-        def ready(name: str) -> bool:
+        def not_ready(name: str) -> str | None:
+            """None if ready, else what the node's newest diagnostics lack."""
+            why = "no diagnostics heard" + (f" from process {pids[name]}" if pids and name in pids else "")
             for st in self.statuses(f"{name}:", since):
                 values = {kv.key: kv.value for kv in st.values}
                 if pids and name in pids and values.get("pid") != str(pids[name]):
                     continue
                 if name == "plant_sim":
-                    return True
+                    return None
                 if values.get("frame_received", "0") in ("", "0"):
-                    continue
+                    why = "no accelerometer data received yet"
                 # connected to the exciter's events (phase_space, health_judge) and to the plant (exciter)
-                if values.get("event_publishers", "1") == "0" or values.get("command_subscribers", "1") == "0":
-                    continue
-                return True
-            return False
+                elif values.get("event_publishers", "1") == "0":
+                    why = "no test-event publisher matched"
+                elif values.get("command_subscribers", "1") == "0":
+                    why = "no command subscriber matched"
+                else:
+                    return None
+            return why
 
         def connected() -> bool:
             """This client's own subscriptions matched: the exciter's test events (a test's start is not heard
@@ -515,8 +520,13 @@ class RigClient:
             inputs = [sub for sub, *_ in self._polled] + self._batch_subs
             return "plant_sim" not in nodes or all(sub.get_publisher_count() > 0 for sub in inputs)
 
-        self.wait_for(lambda: all(ready(n) for n in nodes) and connected(), timeout_s,
-                      f"the nodes {', '.join(nodes)} to receive the accelerometers (and this client to hear them)")
+        try:
+            self.wait_for(lambda: all(not_ready(n) is None for n in nodes) and connected(), timeout_s,
+                          f"the nodes {', '.join(nodes)} to receive the accelerometers (and this client to hear them)")
+        except RigError as exc:
+            missing = [f"{n}: {why}" for n in nodes if (why := not_ready(n)) is not None]
+            missing += [] if connected() else ["this client: its subscriptions not matched"]
+            raise RigError(f"{exc} ({'; '.join(missing)})") from None
 
     def start_test(self, exciter: str = "exciter", timeout_s: float = DISCOVERY_S) -> str:
         """Start a test (retrying while the exciter has not heard the accelerometers yet); its test id."""

@@ -18,7 +18,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from pantomon_ros.rig import Rig, RigClient, RigConfig, graph_env
+from pantomon_ros.rig import Rig, RigClient, RigConfig, RigError, graph_env
 
 pytestmark = pytest.mark.ros
 
@@ -56,6 +56,23 @@ def judged(client: RigClient) -> tuple[str, dict[str, Any]]:
     return test_id, client.wait_verdict(test_id, TEST_S)
 
 
+def restart_after_a_crash(r: Rig, client: RigClient, name: str, join_s: float = 30.0) -> None:
+    """Start a killed node again, as a supervisor would; once more if it has not joined the graph in ``join_s``.
+
+    Fast DDS's shared-memory transport can leave the participant that replaces a killed one without its peers'
+    data (eProsima/Fast-DDS#5053, #5469; seen here about once in twenty runs: the new node ran, and no one heard
+    it). The second start is printed, so that a run shows it.
+    """
+    new = r.start(name)
+    try:
+        client.wait_ready((name,), timeout_s=join_s, pids={name: new.pid})
+    except RigError as exc:
+        print(f"{name} restarted after the crash did not join the graph ({exc}): started once more")
+        r.stop(name)
+        new = r.start(name)
+        client.wait_ready((name,), timeout_s=60.0, pids={name: new.pid})
+
+
 def test_phase_space_killed_during_a_test_then_restarted(rig: tuple[Rig, RigClient]) -> None:
     from diagnostic_msgs.msg import DiagnosticStatus
 
@@ -73,8 +90,7 @@ def test_phase_space_killed_during_a_test_then_restarted(rig: tuple[Rig, RigClie
     client.wait_for(lambda: "end" in client.events_of(test_id), TEST_S, "the end of the test")
     verdict = client.wait_verdict(test_id, TEST_S)
     assert verdict["verdict"] == "UNKNOWN" and "phase-space node" in verdict["reason"]
-    new = r.start("phase_space")
-    client.wait_ready(("phase_space",), timeout_s=60.0, pids={"phase_space": new.pid})
+    restart_after_a_crash(r, client, "phase_space")
     _, verdict2 = judged(client)
     assert verdict2["verdict"] == "HEALTHY", verdict2["reason"]
 

@@ -5,7 +5,7 @@ Writes the paper's test (20 mm preload, 2 s hold, 90 % dashpot leak) as a 75 s, 
 and times, in this process, best of ``--repeat`` runs (the machine's other load only ever adds time):
 
 - ``analyse_bag`` as ``pantomon analyse`` runs it: ``read_bag`` decodes the fixed-layout Imu records
-  straight into numpy arrays (``pantomon_core.bagio``), then the analysis;
+  straight into numpy arrays (``pantomon_core.io.bagio``), then the analysis;
 - the same analysis on the bag read through rosbags' reader and ``typestore.deserialize_cdr`` per message
   (``read_bag(..., generic=True)``), the generic-deserialiser path;
 - reading alone, both ways, so the analysis' own share shows;
@@ -30,14 +30,14 @@ from pathlib import Path
 from typing import Any
 from unittest import mock
 
-from pantomon_core import bag_analysis
-from pantomon_core.bagio import read_bag
-from pantomon_core.faults import Fault, apply_faults
-from pantomon_core.params import PantographParams
-from pantomon_core.recording_bag import write_recording
-from pantomon_core.shaker import Release
-from pantomon_core.simulation import SimulationConfig, simulate_test
-from pantomon_core.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
+from pantomon_core.io.bagio import read_bag
+from pantomon_core.io.recording_bag import write_recording
+from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
+from pantomon_core.method import pipeline as bag_analysis
+from pantomon_core.model.faults import Fault, apply_faults
+from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.shaker import Release
+from pantomon_core.rig.simulation import SimulationConfig, simulate_test
 
 TARGET_S = 0.5
 DURATION_S = 75.0
@@ -92,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"{'yes' if fast <= TARGET_S else 'no':>8}  {result.verdict}")
             if args.cli:
                 t0 = time.perf_counter()
-                subprocess.run([sys.executable, "-m", "pantomon_ros.cli", "analyse", str(bag)], check=True,
+                subprocess.run([sys.executable, "-m", "pantomon_cli.main", "analyse", str(bag)], check=True,
                                capture_output=True)
                 print(f"{'':>8} `pantomon analyse` as a new process: {time.perf_counter() - t0:.3f} s wall "
                       "(start-up and imports included)")

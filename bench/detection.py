@@ -22,14 +22,14 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from pantomon_core.accelerometer import AccelerometerModel
-from pantomon_core.analysis import analyse_signals
-from pantomon_core.baseline import model_baseline
-from pantomon_core.faults import Fault, apply_faults
-from pantomon_core.identification import FITTED
-from pantomon_core.params import PantographParams
-from pantomon_core.shaker import Release
-from pantomon_core.simulation import SimulationConfig, simulate_test
+from pantomon_core.method.analysis import analyse_signals
+from pantomon_core.method.baseline import model_baseline
+from pantomon_core.method.identification import FITTED
+from pantomon_core.model.faults import Fault, apply_faults
+from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.accelerometer import AccelerometerModel
+from pantomon_core.rig.shaker import Release
+from pantomon_core.rig.simulation import SimulationConfig, simulate_test
 
 ALPHA = 0.01
 RATE = 1000.0

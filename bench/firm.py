@@ -1,4 +1,4 @@
-"""When the live judge's verdict becomes firm (``pantomon_core.early``), by fault and noise.
+"""When the live judge's verdict becomes firm (``pantomon_core.method.early``), by fault and noise.
 
 Looks are taken as the judge takes them (the samples received so far, every 0.5 s of response from 1 s after
 the release); prints per case the median and worst response (s after the release) at which the verdict became
@@ -16,16 +16,16 @@ import time
 
 import numpy as np
 
-from pantomon_core.accelerometer import AccelerometerModel
-from pantomon_core.analysis import analyse_signals
-from pantomon_core.baseline import model_baseline
-from pantomon_core.early import FirmVerdict, Look, look
 from pantomon_core.errors import AnalysisError
-from pantomon_core.faults import Fault, apply_faults
-from pantomon_core.identification import FITTED
-from pantomon_core.params import PantographParams
-from pantomon_core.shaker import Release
-from pantomon_core.simulation import SimulationConfig, simulate_test
+from pantomon_core.method.analysis import analyse_signals
+from pantomon_core.method.baseline import model_baseline
+from pantomon_core.method.early import FirmVerdict, Look, look
+from pantomon_core.method.identification import FITTED
+from pantomon_core.model.faults import Fault, apply_faults
+from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.accelerometer import AccelerometerModel
+from pantomon_core.rig.shaker import Release
+from pantomon_core.rig.simulation import SimulationConfig, simulate_test
 
 CASES = ("", "unit-spread", "dashpot_leak=0.1", "dashpot_leak=0.5", "dashpot_leak=0.9", "principal_spring_loss=0.3",
          "head_spring_loss=0.3")

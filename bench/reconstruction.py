@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from pantomon_core.accelerometer import AccelerometerModel
 from pantomon_core.errors import AnalysisError
-from pantomon_core.faults import apply_faults
-from pantomon_core.params import PantographParams
-from pantomon_core.reconstruction import DofTrajectory, pair_distances, reconstruct, reference_points
-from pantomon_core.shaker import Release
-from pantomon_core.simulation import SimulationConfig, simulate_test
+from pantomon_core.method.reconstruction import DofTrajectory, pair_distances, reconstruct, reference_points
+from pantomon_core.model.faults import apply_faults
+from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.accelerometer import AccelerometerModel
+from pantomon_core.rig.shaker import Release
+from pantomon_core.rig.simulation import SimulationConfig, simulate_test
 
 NOISES = (0.0, 0.001, 0.005, 0.02, 0.05)
 RATES = (200.0, 1000.0, 5000.0)

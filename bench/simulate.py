@@ -24,10 +24,10 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from pantomon_core.model import state_matrix
-from pantomon_core.params import PantographParams
-from pantomon_core.plant import LinearPlant
-from pantomon_core.shaker import Release, ShakerCoupling
+from pantomon_core.model.lumped import state_matrix
+from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.plant import LinearPlant
+from pantomon_core.rig.shaker import Release, ShakerCoupling
 
 STREAM_TARGET = 100.0
 BATCH_VS_IVP_TARGET = 10.0

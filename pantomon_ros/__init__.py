@@ -1,6 +1,5 @@
-"""ROS 2 Jazzy wrappers over pantomon_core, and the ``pantomon`` command line.
+"""ROS 2 Jazzy nodes over pantomon_core (each a translator: parameters, publishers, subscriptions, forwarding
+to core objects), their rclpy plumbing, and the graph description the launch file and the tests start.
 
-Importing this package does not import rclpy: the offline verbs work without ROS.
+Importing this package does not import rclpy.
 """
-
-__version__ = "0.1.0"

@@ -1,7 +1,7 @@
 """The two accelerometer inputs of a node: raw subscriptions drained in blocks, with counts and latency.
 
 Each input subscribes (sensor-data QoS) to ``sensor_msgs/Imu`` on its topic (remappable), or with
-``accel_stream: batch`` to the batched stream on ``<topic>/batch`` (:mod:`pantomon_ros.imu_codec`), raw (no
+``accel_stream: batch`` to the batched stream on ``<topic>/batch`` (:mod:`pantomon_core.io.imu_codec`), raw (no
 message objects). By default the subscriptions belong to a hidden helper node that no executor spins, and a
 steady timer of the node takes every waiting message every ``poll_s`` (the middleware queues them, up to the
 QoS depth): the executor wakes ``1 / poll_s`` times a second instead of once per sample, which is most of a
@@ -33,9 +33,9 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64MultiArray
 
-from pantomon_core.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
+from pantomon_core.io.imu_codec import Decoded, batch_topic, decode_batch, decode_imu
+from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
 from pantomon_ros import rosutil
-from pantomon_ros.imu_codec import Decoded, batch_topic, decode_batch, decode_imu
 
 FloatArray = npt.NDArray[np.float64]
 STREAMS = ("imu", "batch")

@@ -1,11 +1,11 @@
 """The exciter node: runs a shaker test.
 
 - ``~/start`` (std_srvs/Trigger): checks the configured excitation against the shaker limits with the core
-  (``pantomon_core.simulation.check_excitation``, and the approach's velocity), refuses a test beyond them with
+  (``pantomon_core.rig.simulation.check_excitation``, and the approach's velocity), refuses a test beyond them with
   the reason in the response (never clips), else runs it: commands on ``/shaker_controller/commands``
   (std_msgs/Float64MultiArray ``[mode, position, velocity, effort]``, a ros2_control
   MultiInterfaceForwardCommandController's input, stamped with the instant each applies:
-  :mod:`pantomon_ros.commands`) on a grid of ``command_rate_hz``, sent ``command_lead_s`` ahead, and the test
+  :mod:`pantomon_core.rig.commands`) on a grid of ``command_rate_hz``, sent ``command_lead_s`` ahead, and the test
   events start, release, end (JSON, ``msgs_json/test_event.schema.json``) on ``/pantomon/test_events``.
 - ``~/abort`` (std_srvs/Trigger): the shaker in its safe state (released) at once (an unstamped command, which a
   controller applies on receipt and which drops anything queued); an ``abort`` event.
@@ -36,11 +36,13 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from std_srvs.srv import Trigger
 
-from pantomon_core import messages
 from pantomon_core.errors import PantomonError, ShakerLimitError
-from pantomon_core.faults import PlantModel
-from pantomon_core.params import PantographParams, load_params
-from pantomon_core.shaker import (
+from pantomon_core.io import messages
+from pantomon_core.io.topics import DIAGNOSTICS_TOPIC, SHAKER_COMMAND_TOPIC, TEST_EVENTS_TOPIC
+from pantomon_core.model.faults import PlantModel
+from pantomon_core.model.params import PantographParams, load_params
+from pantomon_core.rig.commands import approach_command, command_dims, smoothstep_peak_slope
+from pantomon_core.rig.shaker import (
     EXCITATIONS,
     SAFE_COMMAND,
     Excitation,
@@ -50,11 +52,9 @@ from pantomon_core.shaker import (
     ShakerLimits,
     make_excitation,
 )
-from pantomon_core.simulation import SimulationConfig, check_excitation
-from pantomon_core.topics import DIAGNOSTICS_TOPIC, SHAKER_COMMAND_TOPIC, TEST_EVENTS_TOPIC
+from pantomon_core.rig.simulation import SimulationConfig, check_excitation
 from pantomon_ros import rosutil
 from pantomon_ros.accel_input import STREAMS, AccelInput, input_status
-from pantomon_ros.commands import approach_command, command_dims, smoothstep_peak_slope
 
 NODE_NAME = "exciter"
 

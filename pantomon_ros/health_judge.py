@@ -1,13 +1,13 @@
 """The health-judge node: one verdict per test, live, by the same core calls as ``pantomon analyse``.
 
 Subscribes to the two accelerometer topics (remappable, sensor-data QoS; or the batched stream), the test
-events and the phase-space node's messages; buffers each test (:mod:`pantomon_ros.segmenter`), and at its end
-judges it (:func:`pantomon_ros.judging.judge_segment`: the checks of ``pantomon analyse`` and
-``pantomon_core.analysis.analyse_signals`` with the baseline) in a worker process, then publishes the verdict
+events and the phase-space node's messages; buffers each test (:mod:`pantomon_core.live.segmenter`), and at its end
+judges it (:func:`pantomon_core.live.judging.judge_segment`: the checks of ``pantomon analyse`` and
+``pantomon_core.method.analysis.analyse_signals`` with the baseline) in a worker process, then publishes the verdict
 on ``/pantomon/verdict`` (JSON, ``msgs_json/verdict.schema.json``, transient-local): verdict, reason, fault
 (type, severity, uncertainty), when it became firm (``decided_after_s``) and the analysis.
 
-Before the end, as soon as the verdict is firm (``pantomon_core.early``: looks at the response received so
+Before the end, as soon as the verdict is firm (``pantomon_core.method.early``: looks at the response received so
 far, every 0.5 s of it, until three in a row agree; HEALTHY only once the response has died out), the same
 topic carries a ``"status": "firm"`` verdict for the test; the end-of-test (``"final"``) verdict follows and
 is the record. Looks run in the worker between the final analyses, and stop once the verdict is firm.
@@ -43,16 +43,16 @@ from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from pantomon_core import messages
-from pantomon_core.early import FirmVerdict, Look
 from pantomon_core.errors import MessageError, PantomonError
-from pantomon_core.params import PantographParams
-from pantomon_core.topics import DIAGNOSTICS_TOPIC, PHASE_TOPIC, TEST_EVENTS_TOPIC, VERDICT_TOPIC
-from pantomon_core.validation import AXES
+from pantomon_core.io import messages
+from pantomon_core.io.topics import DIAGNOSTICS_TOPIC, PHASE_TOPIC, TEST_EVENTS_TOPIC, VERDICT_TOPIC
+from pantomon_core.io.validation import AXES
+from pantomon_core.live.judging import VERDICT_SCHEMA_ID, JudgeWorker, load_judge_baseline, unknown_verdict
+from pantomon_core.live.segmenter import Segment, Segmenter
+from pantomon_core.method.early import FirmVerdict, Look
+from pantomon_core.model.params import PantographParams
 from pantomon_ros import rosutil
 from pantomon_ros.accel_input import STREAMS, AccelInput, input_status
-from pantomon_ros.judging import VERDICT_SCHEMA_ID, JudgeWorker, load_judge_baseline, unknown_verdict
-from pantomon_ros.segmenter import Segment, Segmenter
 
 NODE_NAME = "health_judge"
 HARDWARE_ID = "pantograph"
@@ -61,7 +61,7 @@ _LEVELS = {"HEALTHY": DiagnosticStatus.OK, "DEGRADED": DiagnosticStatus.WARN, "F
 
 
 def load_baseline(baseline_file: str, params_file: str = "") -> tuple[Any, PantographParams, str]:
-    """Where the judge loads its baseline (:func:`pantomon_ros.judging.load_judge_baseline`)."""
+    """Where the judge loads its baseline (:func:`pantomon_core.live.judging.load_judge_baseline`)."""
     return load_judge_baseline(baseline_file, params_file)
 
 

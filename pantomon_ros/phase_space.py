@@ -2,11 +2,11 @@
 
 Subscribes to two ``sensor_msgs/Imu`` topics (``/pantograph/accel/frame`` and ``/pantograph/accel/head``,
 remappable to any driver's, sensor-data QoS; or the batched stream, :mod:`pantomon_ros.accel_input`) and, when
-there are any, to the exciter's test events; cuts the streams into tests (:mod:`pantomon_ros.segmenter`: by the
+there are any, to the exciter's test events; cuts the streams into tests (:mod:`pantomon_core.live.segmenter`: by the
 events, or auto-detected with no events), and at each test's end publishes on ``/pantomon/phase`` (JSON,
 ``msgs_json/phase.schema.json``, transient-local) the trajectories decimated for display and the reference
 points of both DOFs; during a test a ``recording`` heartbeat every ``heartbeat_s`` (steady clock), which the
-health judge watches. The reconstruction is the core's (``pantomon_core.reconstruction``), called in
+health judge watches. The reconstruction is the core's (``pantomon_core.method.reconstruction``), called in
 :func:`reconstruct_segment` only.
 """
 
@@ -26,21 +26,21 @@ from rclpy.clock_type import ClockType
 from rclpy.node import Node
 from std_msgs.msg import String
 
-from pantomon_core import messages
 from pantomon_core.errors import MessageError, PantomonError
-from pantomon_core.topics import DIAGNOSTICS_TOPIC, PHASE_TOPIC, TEST_EVENTS_TOPIC
-from pantomon_core.validation import AXES
+from pantomon_core.io import messages
+from pantomon_core.io.topics import DIAGNOSTICS_TOPIC, PHASE_TOPIC, TEST_EVENTS_TOPIC
+from pantomon_core.io.validation import AXES
+from pantomon_core.live.segmenter import Segment, Segmenter
 from pantomon_ros import rosutil
 from pantomon_ros.accel_input import STREAMS, AccelInput, input_status
-from pantomon_ros.segmenter import Segment, Segmenter
 
 NODE_NAME = "phase_space"
 
 
 def reconstruct_segment(seg: Segment, vertical_axis: str, max_points: int) -> dict[str, Any]:
     """The core call: the fields of a ``final`` phase message for one test (raises PantomonError)."""
-    from pantomon_core.reconstruction import pair_distances, reconstruct, reference_points
-    from pantomon_core.validation import vertical
+    from pantomon_core.io.validation import vertical
+    from pantomon_core.method.reconstruction import pair_distances, reconstruct, reference_points
 
     t_s, frame_xyz, head_xyz = seg.aligned()
     if t_s.shape[0] < 10:
@@ -107,7 +107,7 @@ class PhaseSpace(Node):
 
     def _warm_up(self) -> float:
         """Reconstruct a simulated test once before the first real one (imports, caches, memory); s taken."""
-        from pantomon_ros.segmenter import warm_up_segment
+        from pantomon_core.live.segmenter import warm_up_segment
 
         started = time.monotonic()
         body = reconstruct_segment(warm_up_segment(), "+z", self.max_points)

@@ -1,11 +1,11 @@
 """The simulated plant node: the lumped 2-DOF pantograph on the shaker, with its two accelerometers.
 
 Subscribes to the shaker commands (``/shaker_controller/commands``, std_msgs/Float64MultiArray
-``[mode, position, velocity, effort]``, :mod:`pantomon_ros.commands`), advances
-``pantomon_core.simulation.RigSimulator`` block by block and publishes each accelerometer sample as
+``[mode, position, velocity, effort]``, :mod:`pantomon_core.rig.commands`), advances
+``pantomon_core.rig.simulation.RigSimulator`` block by block and publishes each accelerometer sample as
 ``sensor_msgs/Imu`` on ``/pantograph/accel/frame`` and ``/pantograph/accel/head`` (sensor-data QoS) at
 ``rate_hz``; with ``accel_stream: batch`` (or ``both``) a block of samples per message on
-``<topic>/batch`` instead (or as well, :mod:`pantomon_ros.imu_codec`). The commands are taken raw at the start of
+``<topic>/batch`` instead (or as well, :mod:`pantomon_core.io.imu_codec`). The commands are taken raw at the start of
 each tick (a subscription of a hidden helper node, as the accelerometer inputs of the other nodes): the node wakes
 for its timer only, and the simulation, which moves on only in the ticks, sees them at the same point as a callback
 would.
@@ -14,7 +14,7 @@ Time: with ``publish_clock`` the node is the rig's clock: it publishes ``/clock`
 run with ``use_sim_time:=true``) and runs up to ``time_scale`` times faster than real time. Otherwise it follows
 its node clock (system time, or ``/clock`` from elsewhere with ``use_sim_time:=true``).
 
-Commands take effect at their stamps (see :mod:`pantomon_ros.commands`); with ``lockstep`` (and
+Commands take effect at their stamps (see :mod:`pantomon_core.rig.commands`); with ``lockstep`` (and
 ``publish_clock``) the plant does not simulate past the commands it has while the shaker is engaged: it waits
 for the exciter (at most ``lockstep_timeout_s`` of real time, then goes on as a real plant would), so a busy
 machine slows the simulated rig down instead of changing its motion. No command for ``command_timeout_s``
@@ -24,7 +24,7 @@ machine slows the simulated rig down instead of changing its motion. No command 
 ``faults`` may be changed while the node runs (``ros2 param set /plant_sim faults "['dashpot_leak=0.9']"``): the
 plant goes on from its current state with the new parameters, so one running rig can be tested healthy and then
 faulty. Nonlinear faults (hinge_friction, head_free_play) need the whole excitation up front
-(``pantomon_core.nonlinear``) and are refused: simulate them offline with ``pantomon simulate``.
+(``pantomon_core.rig.nonlinear``) and are refused: simulate them offline with ``pantomon simulate``.
 """
 
 from __future__ import annotations
@@ -49,14 +49,9 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from pantomon_core.accelerometer import STANDARD_GRAVITY_MPS2, AccelerometerModel
 from pantomon_core.errors import PantomonError, ParameterError
-from pantomon_core.faults import Fault, PlantModel, apply_faults
-from pantomon_core.params import PantographParams, load_params
-from pantomon_core.plant import LinearPlant
-from pantomon_core.shaker import ShakerLimits
-from pantomon_core.simulation import RigSimulator, SimulationConfig
-from pantomon_core.topics import (
+from pantomon_core.io.imu_codec import ImuEncoder, batch_topic, decode_float64_multi_array, encode_batch
+from pantomon_core.io.topics import (
     DIAGNOSTICS_TOPIC,
     FRAME_ACCEL_FRAME_ID,
     FRAME_ACCEL_TOPIC,
@@ -64,9 +59,14 @@ from pantomon_core.topics import (
     HEAD_ACCEL_TOPIC,
     SHAKER_COMMAND_TOPIC,
 )
+from pantomon_core.model.faults import Fault, PlantModel, apply_faults
+from pantomon_core.model.params import PantographParams, load_params
+from pantomon_core.rig.accelerometer import STANDARD_GRAVITY_MPS2, AccelerometerModel
+from pantomon_core.rig.commands import CommandSchedule, parse_command
+from pantomon_core.rig.plant import LinearPlant
+from pantomon_core.rig.shaker import ShakerLimits
+from pantomon_core.rig.simulation import RigSimulator, SimulationConfig
 from pantomon_ros import rosutil
-from pantomon_ros.commands import CommandSchedule, parse_command
-from pantomon_ros.imu_codec import ImuEncoder, batch_topic, decode_float64_multi_array, encode_batch
 
 NODE_NAME = "plant_sim"
 ACCEL_STREAMS = ("imu", "batch", "both")

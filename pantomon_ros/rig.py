@@ -8,7 +8,7 @@ condition polled against a deadline on the monotonic clock.
 
 The client (:class:`RigClient`) is one rclpy node in its own context: it calls the exciter's services, sets the
 plant's faults, collects test events, verdicts, phase messages and diagnostics, and can feed
-``pantomon_core.recorder.Recorder`` (the recorder of ``pantomon record``) to write one bag per test.
+``pantomon_core.io.recorder.Recorder`` (the recorder of ``pantomon record``) to write one bag per test.
 """
 
 from __future__ import annotations
@@ -37,9 +37,10 @@ from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
-from pantomon_core import messages
 from pantomon_core.errors import MessageError, PantomonError
-from pantomon_core.topics import (
+from pantomon_core.io import messages
+from pantomon_core.io.imu_codec import ImuEncoder, batch_topic, decode_batch
+from pantomon_core.io.topics import (
     DIAGNOSTICS_TOPIC,
     FRAME_ACCEL_FRAME_ID,
     FRAME_ACCEL_TOPIC,
@@ -51,7 +52,6 @@ from pantomon_core.topics import (
     VERDICT_TOPIC,
 )
 from pantomon_ros import rosutil
-from pantomon_ros.imu_codec import ImuEncoder, batch_topic, decode_batch
 
 NODES = ("plant_sim", "exciter", "phase_space", "health_judge")
 DISCOVERY_S = 30.0
@@ -367,7 +367,7 @@ class RigClient:
             self.recorder.write(topic, msgtype, int(self.node.get_clock().now().nanoseconds), data)
 
     def _setup_recording(self) -> None:
-        from pantomon_core.recorder import RECORDED_TOPICS
+        from pantomon_core.io.recorder import RECORDED_TOPICS
 
         skip = {TEST_EVENTS_TOPIC, VERDICT_TOPIC, PHASE_TOPIC, DIAGNOSTICS_TOPIC, SHAKER_COMMAND_TOPIC}
         # the accelerometers: raw subscriptions of a helper node nobody spins, drained by a timer and between the

@@ -24,8 +24,8 @@ from rclpy.qos import (
     qos_profile_sensor_data,
 )
 
-import pantomon_ros
-from pantomon_ros import heap
+import pantomon_core
+from pantomon_core.live import heap
 
 EXIT_OK = 0
 EXIT_ERROR = 2
@@ -64,7 +64,7 @@ def parse_cli(argv: Sequence[str] | None, prog: str, description: str) -> list[s
         prog=prog, description=description,
         epilog="ROS arguments follow --ros-args, e.g. --ros-args --params-file FILE -p NAME:=VALUE "
                "-r FROM:=TO -p use_sim_time:=true")
-    parser.add_argument("--version", action="version", version=f"%(prog)s {pantomon_ros.__version__}")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {pantomon_core.__version__}")
     parser.parse_args(own)
     return [args[0] if args else prog, *ros]
 
@@ -175,7 +175,7 @@ def run_node(factory: Callable[[], Node], argv: Sequence[str] | None, prog: str,
 
     The signals only set a flag (rclpy's own handlers would invalidate the context in the middle of a callback):
     the spin loop ends, ``on_exit(node)`` runs (e.g. the shaker's safe command), the node is destroyed.
-    The process keeps a fixed mmap threshold (:func:`pantomon_ros.heap.fix_mmap_threshold`), so that its memory
+    The process keeps a fixed mmap threshold (:func:`pantomon_core.live.heap.fix_mmap_threshold`), so that its memory
     stays flat test after test.
     A node refusing to start (bad parameters, files) prints one line and exits with ``EXIT_ERROR``.
     """

@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from pantomon_core.accelerometer import STANDARD_GRAVITY_MPS2, Accelerometer, AccelerometerModel
 from pantomon_core.errors import SensorConfigError
+from pantomon_core.rig.accelerometer import STANDARD_GRAVITY_MPS2, Accelerometer, AccelerometerModel
 
 G = 9.80665
 

@@ -10,16 +10,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pantomon_core.analysis import analyse_signals
-from pantomon_core.bagio import BagWriter
-from pantomon_core.faults import Fault, apply_faults
-from pantomon_core.model import modal_analysis
-from pantomon_core.params import PantographParams
-from pantomon_core.shaker import Release
-from pantomon_core.simulation import SimulationConfig, simulate_test
-from pantomon_ros.cli import main
+from pantomon_cli.main import main
+from pantomon_core.io.bagio import BagWriter
+from pantomon_core.method.analysis import analyse_signals
+from pantomon_core.model.faults import Fault, apply_faults
+from pantomon_core.model.lumped import modal_analysis
+from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.shaker import Release
+from pantomon_core.rig.simulation import SimulationConfig, simulate_test
 
-PANTOMON = [sys.executable, "-m", "pantomon_ros.cli"]
+PANTOMON = [sys.executable, "-m", "pantomon_cli.main"]
 
 
 def _analyse(faults: tuple[str, ...], hold_s: float = 2.0, duration_s: float = 75.0):

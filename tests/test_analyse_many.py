@@ -13,16 +13,16 @@ from pathlib import Path
 
 import pytest
 
-from pantomon_core.accelerometer import AccelerometerModel
-from pantomon_core.faults import Fault, apply_faults
-from pantomon_core.params import PantographParams
-from pantomon_core.recording_bag import write_recording
-from pantomon_core.shaker import Release
-from pantomon_core.simulation import SimulationConfig, simulate_test
-from pantomon_ros.cli import main
-from pantomon_ros.cli_analyse import Progress, expand_bags, format_table, summary_rows
+from pantomon_cli.analyse import Progress, expand_bags, format_table, summary_rows
+from pantomon_cli.main import main
+from pantomon_core.io.recording_bag import write_recording
+from pantomon_core.model.faults import Fault, apply_faults
+from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.accelerometer import AccelerometerModel
+from pantomon_core.rig.shaker import Release
+from pantomon_core.rig.simulation import SimulationConfig, simulate_test
 
-PANTOMON = [sys.executable, "-m", "pantomon_ros.cli"]
+PANTOMON = [sys.executable, "-m", "pantomon_cli.main"]
 RATE = 100.0
 
 

@@ -21,20 +21,20 @@ import numpy as np
 import pytest
 import yaml
 
-from pantomon_core import messages
-from pantomon_core.accelerometer import STANDARD_GRAVITY_MPS2, AccelerometerModel
-from pantomon_core.analysis import analyse_signals
-from pantomon_core.bag_analysis import analyse_bag
-from pantomon_core.bagio import IMU_TYPE, BagWriter, ImuLayout, encode_imu_batch
+from pantomon_cli.main import main
 from pantomon_core.errors import MessageError
-from pantomon_core.faults import Fault, apply_faults
-from pantomon_core.params import PantographParams
-from pantomon_core.shaker import Impulse, Release, ShakerLimits
-from pantomon_core.simulation import Recording, SimulationConfig, simulate_test
-from pantomon_core.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC, TEST_EVENTS_TOPIC
-from pantomon_ros.cli import main
+from pantomon_core.io import messages
+from pantomon_core.io.bagio import IMU_TYPE, BagWriter, ImuLayout, encode_imu_batch
+from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC, TEST_EVENTS_TOPIC
+from pantomon_core.method.analysis import analyse_signals
+from pantomon_core.method.pipeline import analyse_bag
+from pantomon_core.model.faults import Fault, apply_faults
+from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.accelerometer import STANDARD_GRAVITY_MPS2, AccelerometerModel
+from pantomon_core.rig.shaker import Impulse, Release, ShakerLimits
+from pantomon_core.rig.simulation import Recording, SimulationConfig, simulate_test
 
-PANTOMON = [sys.executable, "-m", "pantomon_ros.cli"]
+PANTOMON = [sys.executable, "-m", "pantomon_cli.main"]
 START_NS = 1_765_000_000 * 1_000_000_000
 RATE = 1000.0
 NOISE = 0.003
@@ -335,7 +335,7 @@ def test_gravity_removed_by_the_driver(tmp_path: Path, short: Recording) -> None
 def test_g_units_not_judged_healthy_by_analyse_signals_either(healthy: Recording) -> None:
     """analyse_signals sees vertical readings only and cannot tell units; through the bag it is refused."""
     from pantomon_core.errors import AnalysisError
-    from pantomon_core.validation import validate_signals
+    from pantomon_core.io.validation import validate_signals
 
     with pytest.raises(AnalysisError, match="look like g"):
         validate_signals(healthy.t_s, healthy.frame_specific_force / 9.80665, healthy.head_specific_force / 9.80665)
@@ -433,7 +433,7 @@ def test_json_messages_failing_their_schema(text: str) -> None:
 
 
 def test_event_with_nan_stamp_ignored(tmp_path: Path, short: Recording) -> None:
-    from pantomon_core.validation import check_events
+    from pantomon_core.io.validation import check_events
 
     nan_release = {"schema": "pantomon/test_event/1", "test_id": "t-1", "event": "release", "stamp_s": float("nan")}
     valid, notes = check_events([nan_release])
@@ -537,7 +537,7 @@ def test_no_traceback_from_the_command(tmp_path: Path, small_bag: Path) -> None:
 # --- baseline files ---------------------------------------------------------------------------------------
 
 def _baseline_file(path: Path, **changes: Any) -> Path:
-    from pantomon_core.baseline import model_baseline
+    from pantomon_core.method.baseline import model_baseline
 
     data = model_baseline().as_dict()
     data.update(changes)
@@ -556,7 +556,7 @@ def test_baseline_corrupt(tmp_path: Path, small_bag: Path, text: str) -> None:
 
 
 def test_baseline_tampered(tmp_path: Path, small_bag: Path) -> None:
-    from pantomon_core.baseline import model_baseline
+    from pantomon_core.method.baseline import model_baseline
 
     data = model_baseline().as_dict()
     data["params"]["k_p"] = 300.0  # edited without its digest

@@ -9,9 +9,10 @@ import pytest
 import yaml
 from rosbags.rosbag2 import Reader
 
-from pantomon_core import messages
-from pantomon_core.accelerometer import AccelerometerModel
-from pantomon_core.bagio import (
+from pantomon_cli.main import main
+from pantomon_core.errors import BagError, MessageError
+from pantomon_core.io import messages
+from pantomon_core.io.bagio import (
     IMU_TYPE,
     BagWriter,
     ImuLayout,
@@ -21,13 +22,8 @@ from pantomon_core.bagio import (
     read_bag,
     typestore,
 )
-from pantomon_core.errors import BagError, MessageError
-from pantomon_core.faults import apply_faults
-from pantomon_core.params import PantographParams
-from pantomon_core.recording_bag import DEFAULT_START_NS, write_recording
-from pantomon_core.shaker import Release
-from pantomon_core.simulation import SimulationConfig, simulate_test
-from pantomon_core.topics import (
+from pantomon_core.io.recording_bag import DEFAULT_START_NS, write_recording
+from pantomon_core.io.topics import (
     FRAME_ACCEL_FRAME_ID,
     FRAME_ACCEL_TOPIC,
     HEAD_ACCEL_FRAME_ID,
@@ -35,7 +31,11 @@ from pantomon_core.topics import (
     SHAKER_COMMAND_TOPIC,
     TEST_EVENTS_TOPIC,
 )
-from pantomon_ros.cli import main
+from pantomon_core.model.faults import apply_faults
+from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.accelerometer import AccelerometerModel
+from pantomon_core.rig.shaker import Release
+from pantomon_core.rig.simulation import SimulationConfig, simulate_test
 
 IMU_TOPICS = (FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC)
 RATE, DURATION, HOLD, NOISE = 200.0, 6.0, 1.0, 0.02

@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 BAGS = Path(__file__).resolve().parent.parent / "bags"
-PANTOMON = [sys.executable, "-m", "pantomon_ros.cli"]
+PANTOMON = [sys.executable, "-m", "pantomon_cli.main"]
 
 # bag -> (verdict, fault type, severity): the table of bags/README.md
 EXPECTED: dict[str, tuple[str, str | None, float | None]] = {

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from pantomon_ros.cli import main
+from pantomon_cli.main import main
 
 REPO = Path(__file__).resolve().parent.parent
 PANTOMON = REPO / ".venv" / "bin" / "pantomon"
@@ -25,7 +25,7 @@ SPEC_TABLE = [
 def _command() -> list[str]:
     if PANTOMON.exists():
         return [str(PANTOMON)]
-    return [sys.executable, "-m", "pantomon_ros.cli"]
+    return [sys.executable, "-m", "pantomon_cli.main"]
 
 
 def test_modal_json_reproduces_the_spec_table() -> None:

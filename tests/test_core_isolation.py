@@ -19,9 +19,14 @@ ROS_PACKAGES = {
 
 
 def _core_modules() -> list[Path]:
-    files = sorted(CORE.glob("*.py"))
+    files = sorted(CORE.rglob("*.py"))
     assert len(files) >= 10
     return files
+
+
+def _module_name(path: Path) -> str:
+    parts = path.relative_to(CORE.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
 def _imported_roots(tree: ast.AST) -> set[str]:
@@ -52,12 +57,12 @@ def test_no_core_file_imports_ros() -> None:
     for path in _core_modules():
         found = _imported_roots(ast.parse(path.read_text(encoding="utf-8"), str(path))) & ROS_PACKAGES
         if found:
-            offenders[path.name] = sorted(found)
+            offenders[str(path.relative_to(CORE))] = sorted(found)
     assert offenders == {}
 
 
 def test_importing_every_core_module_leaves_rclpy_out() -> None:
-    names = [f"pantomon_core.{p.stem}" for p in _core_modules() if p.stem != "__init__"]
+    names = [_module_name(p) for p in _core_modules()]
     code = (
         "import importlib, json, sys\n"
         f"for name in {names!r}:\n"

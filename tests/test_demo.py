@@ -20,7 +20,7 @@ REPO = Path(__file__).resolve().parent.parent
 def test_demo_judges_a_healthy_and_a_leaking_pantograph_live_and_offline(tmp_path: Path) -> None:
     out = tmp_path / "demo"
     # every process the demo starts is its own and ended by it; the timeout is the test's bound
-    run = subprocess.run([sys.executable, "-m", "pantomon_ros.cli", "demo", "--out", str(out), "--duration", "40"],
+    run = subprocess.run([sys.executable, "-m", "pantomon_cli.main", "demo", "--out", str(out), "--duration", "40"],
                          capture_output=True, text=True, timeout=420, cwd=REPO)
     text = run.stdout + run.stderr
     assert run.returncode == 0, text

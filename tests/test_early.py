@@ -1,4 +1,4 @@
-"""Early (firm) verdicts on a test under way: pantomon_core.early."""
+"""Early (firm) verdicts on a test under way: pantomon_core.method.early."""
 
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ from functools import cache
 import numpy as np
 import pytest
 
-from pantomon_core.accelerometer import AccelerometerModel
-from pantomon_core.analysis import analyse_signals
-from pantomon_core.baseline import model_baseline
-from pantomon_core.early import (
+from pantomon_core.errors import AnalysisError
+from pantomon_core.method.analysis import analyse_signals
+from pantomon_core.method.baseline import model_baseline
+from pantomon_core.method.early import (
     DIED_OUT_WINDOW_S,
     FILTER_EDGE_S,
     FirmVerdict,
@@ -20,12 +20,12 @@ from pantomon_core.early import (
     initial_displacement_guess,
     look,
 )
-from pantomon_core.errors import AnalysisError
-from pantomon_core.faults import Fault, apply_faults
-from pantomon_core.judgement import FaultEstimate
-from pantomon_core.params import PantographParams
-from pantomon_core.shaker import Release
-from pantomon_core.simulation import Recording, SimulationConfig, simulate_test
+from pantomon_core.method.judgement import FaultEstimate
+from pantomon_core.model.faults import Fault, apply_faults
+from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.accelerometer import AccelerometerModel
+from pantomon_core.rig.shaker import Release
+from pantomon_core.rig.simulation import Recording, SimulationConfig, simulate_test
 
 PARAMS = PantographParams()
 NOISE = 0.02  # m/s^2 per sample

@@ -7,7 +7,7 @@ import math
 import pytest
 
 from pantomon_core.errors import ParameterError
-from pantomon_core.faults import (
+from pantomon_core.model.faults import (
     REFERENCE_DISPLACEMENT_M,
     Fault,
     FaultKind,
@@ -15,7 +15,7 @@ from pantomon_core.faults import (
     apply_faults,
     parse_fault_kind,
 )
-from pantomon_core.params import PantographParams
+from pantomon_core.model.params import PantographParams
 
 HEALTHY = PantographParams()
 

@@ -1,4 +1,4 @@
-"""pantomon_ros.heap: the heap setting of the nodes and the judge's worker."""
+"""pantomon_core.live.heap: the heap setting of the nodes and the judge's worker."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="gl
 FRAGMENTATION = """
 import sys
 import numpy as np
-from pantomon_ros.heap import fix_mmap_threshold
+from pantomon_core.live.heap import fix_mmap_threshold
 print(fix_mmap_threshold() if sys.argv[1] == "fixed" else "-")
 def anon_mb():
     with open("/proc/self/status") as f:

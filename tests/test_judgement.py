@@ -8,17 +8,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pantomon_core.accelerometer import AccelerometerModel
-from pantomon_core.analysis import analyse_signals
-from pantomon_core.baseline import Baseline, load_baseline, model_baseline
+from pantomon_cli.main import main
 from pantomon_core.errors import BaselineError
-from pantomon_core.faults import Fault, apply_faults
-from pantomon_core.identification import FITTED
-from pantomon_core.judgement import FAULTY_SEVERITY, detection_threshold
-from pantomon_core.params import PantographParams
-from pantomon_core.shaker import Release
-from pantomon_core.simulation import SimulationConfig, simulate_test
-from pantomon_ros.cli import main
+from pantomon_core.method.analysis import analyse_signals
+from pantomon_core.method.baseline import Baseline, load_baseline, model_baseline
+from pantomon_core.method.identification import FITTED
+from pantomon_core.method.judgement import FAULTY_SEVERITY, detection_threshold
+from pantomon_core.model.faults import Fault, apply_faults
+from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.accelerometer import AccelerometerModel
+from pantomon_core.rig.shaker import Release
+from pantomon_core.rig.simulation import SimulationConfig, simulate_test
 
 NOISE = 0.02  # m/s^2 per sample, the test condition
 

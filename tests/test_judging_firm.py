@@ -1,19 +1,19 @@
 """The judge's firm verdict before the end, ROS-free: the worker's look at a test under way
-(pantomon_ros.judging; the segmenter's snapshot of it: tests/test_segmenter.py)."""
+(pantomon_core.live.judging; the segmenter's snapshot of it: tests/test_segmenter.py)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from pantomon_core.accelerometer import AccelerometerModel
-from pantomon_core.early import Look
-from pantomon_core.faults import Fault, apply_faults
-from pantomon_core.params import PantographParams
-from pantomon_core.shaker import Release
-from pantomon_core.simulation import SimulationConfig, simulate_test
-from pantomon_ros.judging import load_judge_baseline, look_at_segment
-from pantomon_ros.segmenter import Segment
+from pantomon_core.live.judging import load_judge_baseline, look_at_segment
+from pantomon_core.live.segmenter import Segment
+from pantomon_core.method.early import Look
+from pantomon_core.model.faults import Fault, apply_faults
+from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.accelerometer import AccelerometerModel
+from pantomon_core.rig.shaker import Release
+from pantomon_core.rig.simulation import SimulationConfig, simulate_test
 
 
 def test_look_at_a_leaking_test_under_way_finds_the_fault() -> None:

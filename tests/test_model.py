@@ -8,8 +8,8 @@ import scipy.linalg
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pantomon_core.faults import Fault, apply_faults
-from pantomon_core.model import (
+from pantomon_core.model.faults import Fault, apply_faults
+from pantomon_core.model.lumped import (
     damping_matrix,
     force_input_matrix,
     mass_matrix,
@@ -18,7 +18,7 @@ from pantomon_core.model import (
     state_matrix,
     stiffness_matrix,
 )
-from pantomon_core.params import PantographParams
+from pantomon_core.model.params import PantographParams
 
 # SPEC.md, "Reference modal results (healthy)": pole real, pole imag, f_n (Hz), zeta, f_d (Hz)
 SPEC_TABLE = [

@@ -6,12 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pantomon_core.faults import Fault, PlantModel, apply_faults
-from pantomon_core.model import mechanical_energy
-from pantomon_core.nonlinear import NonlinearSimulator
-from pantomon_core.params import PantographParams
-from pantomon_core.plant import LinearPlant
-from pantomon_core.shaker import Impulse, Release, ShakerCoupling, Step
+from pantomon_core.model.faults import Fault, PlantModel, apply_faults
+from pantomon_core.model.lumped import mechanical_energy
+from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.nonlinear import NonlinearSimulator
+from pantomon_core.rig.plant import LinearPlant
+from pantomon_core.rig.shaker import Impulse, Release, ShakerCoupling, Step
 
 HEALTHY = PantographParams()
 M_P, M_S, K_P, K_S, C_P = 8.0621, 15.0, 256.99, 3242.0, 52.81

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pantomon_core.errors import ParameterError
-from pantomon_core.params import PantographParams, load_params, save_params
+from pantomon_core.model.params import PantographParams, load_params, save_params
 
 POSITIVE = ("m_p", "m_s", "k_p", "k_s")
 DAMPING = ("c_p", "c_s")

@@ -11,10 +11,10 @@ from scipy.integrate import solve_ivp
 from scipy.signal import cont2discrete, dlsim
 
 from pantomon_core.errors import ParameterError
-from pantomon_core.model import mechanical_energy
-from pantomon_core.params import PantographParams
-from pantomon_core.plant import LinearPlant, zoh_discretise
-from pantomon_core.shaker import Release, ShakerCoupling, ShakerMode
+from pantomon_core.model.lumped import mechanical_energy
+from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.plant import LinearPlant, zoh_discretise
+from pantomon_core.rig.shaker import Release, ShakerCoupling, ShakerMode
 
 RELEASED, POSITION, FORCE = int(ShakerMode.RELEASED), int(ShakerMode.POSITION), int(ShakerMode.FORCE)
 K_C, C_C = 1.0e6, 4000.0

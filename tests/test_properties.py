@@ -19,13 +19,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from pantomon_core import messages
-from pantomon_core.accelerometer import STANDARD_GRAVITY_MPS2, AccelerometerModel
-from pantomon_core.analysis import discrepancy
 from pantomon_core.errors import AnalysisError, MessageError, ParameterError
-from pantomon_core.faults import apply_faults
-from pantomon_core.params import PantographParams, load_params
-from pantomon_core.reconstruction import (
+from pantomon_core.io import messages
+from pantomon_core.method.analysis import discrepancy
+from pantomon_core.method.reconstruction import (
     DofTrajectory,
     Reconstruction,
     ReferencePoint,
@@ -33,8 +30,11 @@ from pantomon_core.reconstruction import (
     reconstruct,
     reference_points,
 )
-from pantomon_core.shaker import Release
-from pantomon_core.simulation import Recording, SimulationConfig, simulate_test
+from pantomon_core.model.faults import apply_faults
+from pantomon_core.model.params import PantographParams, load_params
+from pantomon_core.rig.accelerometer import STANDARD_GRAVITY_MPS2, AccelerometerModel
+from pantomon_core.rig.shaker import Release
+from pantomon_core.rig.simulation import Recording, SimulationConfig, simulate_test
 
 G = STANDARD_GRAVITY_MPS2
 PROPS = settings(max_examples=15, deadline=None, derandomize=True,

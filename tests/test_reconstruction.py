@@ -8,17 +8,17 @@ import numpy as np
 import pytest
 
 from pantomon_core.errors import AnalysisError
-from pantomon_core.faults import Fault, apply_faults
-from pantomon_core.params import PantographParams
-from pantomon_core.reconstruction import (
+from pantomon_core.method.reconstruction import (
     frame_labels,
     head_labels,
     pair_distances,
     reconstruct,
     reference_points,
 )
-from pantomon_core.shaker import Release
-from pantomon_core.simulation import SimulationConfig, simulate_test
+from pantomon_core.model.faults import Fault, apply_faults
+from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.shaker import Release
+from pantomon_core.rig.simulation import SimulationConfig, simulate_test
 
 
 def _recording(hold_s: float, faults: tuple[str, ...] = (), duration_s: float = 40.0, amplitude: float = 0.02):
@@ -60,7 +60,7 @@ def test_pair_distances_match_true_states() -> None:
     i = rec.release_index
     for dof, traj, labels in ((0, rec.frame, "frame"), (1, rec.head, "head")):
         m = traj.t_s.shape[0]
-        from pantomon_core.reconstruction import DofTrajectory
+        from pantomon_core.method.reconstruction import DofTrajectory
 
         truth = DofTrajectory(traj.t_s, r.true_states[i:i + m, dof], r.true_states[i:i + m, 2 + dof], traj.a_mps2)
         d = pair_distances(reference_points(traj, labels))

@@ -1,4 +1,4 @@
-"""The recorder behind `pantomon record` (pantomon_core.recorder), without ROS: raw records in, bags out."""
+"""The recorder behind `pantomon record` (pantomon_core.io.recorder), without ROS: raw records in, bags out."""
 
 from __future__ import annotations
 
@@ -9,16 +9,11 @@ import pytest
 import yaml
 from rosbags.rosbag2 import Reader
 
-from pantomon_core import messages
-from pantomon_core.bag_analysis import analyse_bag
-from pantomon_core.bagio import IMU_TYPE, ImuLayout, encode_imu_batch, read_bag, typestore
 from pantomon_core.errors import BagError
-from pantomon_core.faults import Fault, apply_faults
-from pantomon_core.params import PantographParams
-from pantomon_core.recorder import RECORDED_TOPICS, Recorder, bag_name
-from pantomon_core.shaker import Release
-from pantomon_core.simulation import SimulationConfig, simulate_test
-from pantomon_core.topics import (
+from pantomon_core.io import messages
+from pantomon_core.io.bagio import IMU_TYPE, ImuLayout, encode_imu_batch, read_bag, typestore
+from pantomon_core.io.recorder import RECORDED_TOPICS, Recorder, bag_name
+from pantomon_core.io.topics import (
     DIAGNOSTICS_TOPIC,
     FRAME_ACCEL_FRAME_ID,
     FRAME_ACCEL_TOPIC,
@@ -29,6 +24,11 @@ from pantomon_core.topics import (
     TEST_EVENTS_TOPIC,
     VERDICT_TOPIC,
 )
+from pantomon_core.method.pipeline import analyse_bag
+from pantomon_core.model.faults import Fault, apply_faults
+from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.shaker import Release
+from pantomon_core.rig.simulation import SimulationConfig, simulate_test
 
 STRING = "std_msgs/msg/String"
 T0 = 1_765_000_000 * 1_000_000_000

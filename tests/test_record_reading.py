@@ -1,4 +1,4 @@
-"""Reading recorded bags fast (pantomon_core.bagio): the numpy paths against rosbags' generic reader, and
+"""Reading recorded bags fast (pantomon_core.io.bagio): the numpy paths against rosbags' generic reader, and
 bags of other writers (other layouts, byte order, compression, no index) through the generic path."""
 
 from __future__ import annotations
@@ -9,15 +9,15 @@ from rosbags.rosbag2 import Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
 from rosbags.typesys.store import Typestore
 
-from pantomon_core.accelerometer import AccelerometerModel
-from pantomon_core.bag_analysis import analyse_bag
-from pantomon_core.bagio import IMU_TYPE, RawRecords, imu_message, read_bag, typestore
-from pantomon_core.faults import Fault, apply_faults
-from pantomon_core.params import PantographParams
-from pantomon_core.recording_bag import write_recording
-from pantomon_core.shaker import Release
-from pantomon_core.simulation import SimulationConfig, simulate_test
-from pantomon_core.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
+from pantomon_core.io.bagio import IMU_TYPE, RawRecords, imu_message, read_bag, typestore
+from pantomon_core.io.recording_bag import write_recording
+from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
+from pantomon_core.method.pipeline import analyse_bag
+from pantomon_core.model.faults import Fault, apply_faults
+from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.accelerometer import AccelerometerModel
+from pantomon_core.rig.shaker import Release
+from pantomon_core.rig.simulation import SimulationConfig, simulate_test
 
 TOPICS = [FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC]
 STORE = typestore()

@@ -28,9 +28,8 @@ pytest.importorskip("rclpy")
 
 from rosbags.rosbag2 import Reader
 
-from pantomon_core.bag_analysis import analyse_bag
-from pantomon_core.bagio import read_bag, typestore
-from pantomon_core.topics import (
+from pantomon_core.io.bagio import read_bag, typestore
+from pantomon_core.io.topics import (
     DIAGNOSTICS_TOPIC,
     FRAME_ACCEL_TOPIC,
     HEAD_ACCEL_TOPIC,
@@ -39,6 +38,7 @@ from pantomon_core.topics import (
     TEST_EVENTS_TOPIC,
     VERDICT_TOPIC,
 )
+from pantomon_core.method.pipeline import analyse_bag
 
 pytestmark = pytest.mark.ros
 
@@ -89,7 +89,7 @@ class Proc:
 
 
 def _record(env: dict[str, str], *args: str) -> Proc:
-    return Proc([sys.executable, "-m", "pantomon_ros.cli", "record", *args], env=env)
+    return Proc([sys.executable, "-m", "pantomon_cli.main", "record", *args], env=env)
 
 
 def _wait(condition: Callable[[], bool], timeout_s: float, what: str, procs: list[Proc]) -> None:

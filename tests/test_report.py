@@ -15,8 +15,8 @@ import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
-from pantomon_core.report import ReportEntry, render_report
-from pantomon_ros.cli import main
+from pantomon_cli.main import main
+from pantomon_core.report.html import ReportEntry, render_report
 
 BAGS = Path(__file__).resolve().parent.parent / "bags"
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",

@@ -30,7 +30,7 @@ TEST_S = 120.0
 
 @pytest.fixture(scope="module")
 def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Rig, RigClient, Any]]:
-    from pantomon_core.recorder import Recorder
+    from pantomon_core.io.recorder import Recorder
 
     tmp = tmp_path_factory.mktemp("graph")
     # the plant publishes the batched stream as well, for the recorder here: the same samples, 60 times fewer
@@ -68,8 +68,8 @@ def run_test(client: RigClient) -> tuple[str, dict[str, Any]]:
 def _bag_verdicts(bag: Path) -> list[dict[str, Any]]:
     from rosbags.rosbag2 import Reader
 
-    from pantomon_core.bagio import typestore
-    from pantomon_core.topics import VERDICT_TOPIC
+    from pantomon_core.io.bagio import typestore
+    from pantomon_core.io.topics import VERDICT_TOPIC
 
     store = typestore()
     with Reader(bag) as reader:
@@ -123,8 +123,8 @@ def test_healthy_test_is_healthy_on_verdict_and_diagnostics(rig: tuple[Rig, RigC
 def test_dashpot_leak_is_faulty_and_matches_pantomon_analyse(rig: tuple[Rig, RigClient, Any]) -> None:
     from diagnostic_msgs.msg import DiagnosticStatus
 
-    from pantomon_core.bagio import read_bag
-    from pantomon_core.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
+    from pantomon_core.io.bagio import read_bag
+    from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
 
     _, client, recorder = rig
     client.set_faults(["dashpot_leak=0.9"])
@@ -148,7 +148,7 @@ def test_dashpot_leak_is_faulty_and_matches_pantomon_analyse(rig: tuple[Rig, Rig
     # the bag, from its start event to its end event, as the judge cuts it live), the same verdict to the last digit
     client.wait_for(lambda: recorder.current_test != test_id, 10.0, "the test's bag to close")
     bag = next(b.path for b in recorder.bags if b.test_id == test_id)
-    out = subprocess.run([sys.executable, "-m", "pantomon_ros.cli", "analyse", "--json", str(bag)],
+    out = subprocess.run([sys.executable, "-m", "pantomon_cli.main", "analyse", "--json", str(bag)],
                          capture_output=True, text=True, timeout=300, cwd=REPO)
     assert out.returncode == 0, out.stderr
     offline = json.loads(out.stdout.splitlines()[-1])
@@ -186,7 +186,7 @@ def test_start_beyond_the_limits_is_refused_before_any_motion(rig: tuple[Rig, Ri
 def test_plant_refuses_a_command_beyond_the_stroke(rig: tuple[Rig, RigClient, Any]) -> None:
     from std_msgs.msg import Float64MultiArray
 
-    from pantomon_core.topics import SHAKER_COMMAND_TOPIC
+    from pantomon_core.io.topics import SHAKER_COMMAND_TOPIC
     from pantomon_ros import rosutil
 
     _, client, _ = rig

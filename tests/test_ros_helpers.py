@@ -6,19 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pantomon_core import messages
-from pantomon_core.bagio import encode_imu_batch
 from pantomon_core.errors import ParameterError
-from pantomon_core.params import PantographParams
-from pantomon_core.shaker import SAFE_COMMAND, ShakerCommand, ShakerLimits, ShakerMode
-from pantomon_ros.commands import (
-    CommandSchedule,
-    approach_command,
-    command_dims,
-    parse_command,
-    smoothstep,
-)
-from pantomon_ros.imu_codec import (
+from pantomon_core.io import messages
+from pantomon_core.io.bagio import encode_imu_batch
+from pantomon_core.io.imu_codec import (
     ImuEncoder,
     batch_topic,
     decode_batch,
@@ -26,7 +17,16 @@ from pantomon_ros.imu_codec import (
     decode_imu,
     encode_batch,
 )
-from pantomon_ros.segmenter import Segmenter
+from pantomon_core.live.segmenter import Segmenter
+from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.commands import (
+    CommandSchedule,
+    approach_command,
+    command_dims,
+    parse_command,
+    smoothstep,
+)
+from pantomon_core.rig.shaker import SAFE_COMMAND, ShakerCommand, ShakerLimits, ShakerMode
 
 T0 = 1_765_000_000 * 1_000_000_000
 
@@ -240,8 +240,8 @@ def test_segmenter_auto_detects_a_test_without_events() -> None:
 
 
 def test_judge_segment_gives_unknown_with_the_reason_never_a_traceback() -> None:
-    from pantomon_ros.judging import judge_segment, load_judge_baseline
-    from pantomon_ros.segmenter import Segment
+    from pantomon_core.live.judging import judge_segment, load_judge_baseline
+    from pantomon_core.live.segmenter import Segment
 
     baseline, params, desc = load_judge_baseline("")
     assert desc.startswith("model baseline") and params == PantographParams()

@@ -96,7 +96,7 @@ def test_wrapper_runs_the_prefix_python(prefix: Path, node: str) -> None:
 def test_installed_node_imports_the_installed_package(prefix: Path) -> None:
     py = prefix / "bin/python"
     # -P as in the wrappers: run from the source tree, the installed package is still the one imported
-    r = subprocess.run([str(py), "-P", "-c", "import pantomon_ros.exciter as e, pantomon_core.messages as m; "
+    r = subprocess.run([str(py), "-P", "-c", "import pantomon_ros.exciter as e, pantomon_core.io.messages as m; "
                         "print(e.__file__); print(m.schema_dir()); print(m.schema('phase')['$id'])"],
                        capture_output=True, text=True, timeout=60, cwd=REPO)
     assert r.returncode == 0, r.stderr

@@ -1,4 +1,4 @@
-"""The per-test segmenter (pantomon_ros.segmenter, ROS-free): snapshots of a test under way, late start events.
+"""The per-test segmenter (pantomon_core.live.segmenter, ROS-free): snapshots of a test under way, late start events.
 The cutting by events and auto-detection: tests/test_ros_helpers.py."""
 
 from __future__ import annotations
@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pantomon_core import messages
-from pantomon_ros.segmenter import Segmenter, warm_up_segment
+from pantomon_core.io import messages
+from pantomon_core.live.segmenter import Segmenter, warm_up_segment
 
 
 def _event(test_id: str, event: str, stamp_s: float) -> dict[str, object]:

@@ -10,9 +10,9 @@ import pytest
 import scipy.linalg
 
 from pantomon_core.errors import ShakerLimitError
-from pantomon_core.faults import apply_faults
-from pantomon_core.params import PantographParams
-from pantomon_core.shaker import (
+from pantomon_core.model.faults import apply_faults
+from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.shaker import (
     EXCITATIONS,
     SAFE_COMMAND,
     Impulse,
@@ -26,7 +26,7 @@ from pantomon_core.shaker import (
     SweptSine,
     make_excitation,
 )
-from pantomon_core.simulation import SimulationConfig, check_excitation, simulate_test
+from pantomon_core.rig.simulation import SimulationConfig, check_excitation, simulate_test
 
 COUPLING = ShakerCoupling()
 K_P = 256.99

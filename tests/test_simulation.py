@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from pantomon_core.accelerometer import AccelerometerModel
 from pantomon_core.errors import ParameterError
-from pantomon_core.faults import Fault, apply_faults
-from pantomon_core.params import PantographParams
-from pantomon_core.shaker import Release, ShakerMode, SineDwell, Step
-from pantomon_core.simulation import RigSimulator, SimulationConfig, simulate_test
+from pantomon_core.model.faults import Fault, apply_faults
+from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.accelerometer import AccelerometerModel
+from pantomon_core.rig.shaker import Release, ShakerMode, SineDwell, Step
+from pantomon_core.rig.simulation import RigSimulator, SimulationConfig, simulate_test
 
 G = 9.80665
 HEALTHY = apply_faults(PantographParams())

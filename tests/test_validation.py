@@ -1,4 +1,4 @@
-"""pantomon_core.validation on synthetic arrays: each check refuses what it must, with a reason naming the
+"""pantomon_core.io.validation on synthetic arrays: each check refuses what it must, with a reason naming the
 problem, and lets good data through unchanged (issue 7). The bag-level cases are in test_bad_input.py."""
 
 from __future__ import annotations
@@ -10,11 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pantomon_core.analysis import AnalysisResult
 from pantomon_core.errors import AnalysisError
-from pantomon_core.params import PantographParams
-from pantomon_core.reconstruction import DofTrajectory, Reconstruction
-from pantomon_core.validation import (
+from pantomon_core.io.validation import (
     AXES,
     LINEAR_RANGE_M,
     check_events,
@@ -31,6 +28,9 @@ from pantomon_core.validation import (
     validate_signals,
     vertical,
 )
+from pantomon_core.method.analysis import AnalysisResult
+from pantomon_core.method.reconstruction import DofTrajectory, Reconstruction
+from pantomon_core.model.params import PantographParams
 
 G = 9.80665
 RATE = 500.0

@@ -1,0 +1,279 @@
+"""``pantomon analyse``: judge recorded release tests offline, many bags at once.
+
+Directories expand to the bags under them; the bags are judged in parallel (one process per core,
+``concurrent.futures.ProcessPoolExecutor``); results print in the order given, each as soon as it and those
+before it are done; a summary table ends the output (``--json``: one JSON object per bag per line instead).
+On a terminal a progress bar runs on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from collections.abc import Iterator, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+from pantomon_core.errors import PantomonError
+from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
+from pantomon_core.method.analysis import DISCREPANCY_THRESHOLD_PERCENT, PAIR_COUNT
+from pantomon_core.model.params import PantographParams, load_params
+
+BAG_FILE_SUFFIXES = (".mcap", ".db3")
+
+
+def is_bag(path: Path) -> bool:
+    """A rosbag2 bag: a directory with ``metadata.yaml``, or a bare ``.mcap`` / ``.db3`` storage file."""
+    return (path.is_dir() and (path / "metadata.yaml").is_file()) or \
+        (path.is_file() and path.suffix in BAG_FILE_SUFFIXES)
+
+
+def _bags_under(directory: Path) -> Iterator[Path]:
+    for child in sorted(directory.iterdir()):
+        if child.is_dir() and (child / "metadata.yaml").is_file():
+            yield child
+        elif child.is_dir():
+            yield from _bags_under(child)
+
+
+def expand_bags(args: Sequence[str]) -> tuple[list[Path], list[str]]:
+    """The bags the arguments name: a bag as given, a directory that is no bag as the bags under it (sorted,
+    recursively; a bag's own files are not searched). Returns (bags, one error line per argument that names
+    none)."""
+    bags: list[Path] = []
+    errors: list[str] = []
+    for arg in args:
+        path = Path(arg)
+        if is_bag(path) or not path.exists():
+            bags.append(path)  # a missing one is reported by the analysis, with the others
+        elif path.is_dir():
+            found = list(_bags_under(path))
+            if not found:
+                errors.append(f"{arg}: no rosbag2 bags (directories with metadata.yaml) under this directory")
+            bags.extend(found)
+        else:
+            bags.append(path)
+    return bags, errors
+
+
+@dataclass(frozen=True)
+class Job:
+    index: int
+    bag: str
+    params: PantographParams
+    baseline: Any
+    frame_topic: str
+    head_topic: str
+    plot: str | None
+
+
+def analyse_one(job: Job) -> dict[str, Any]:
+    """Judge one bag (in a worker process): ``{"index", "bag", "result"}`` or ``{"index", "bag", "error"}``."""
+    from pantomon_core.method.pipeline import analyse_bag
+
+    try:
+        kwargs = {"baseline": job.baseline} if job.baseline is not None else {}
+        result = analyse_bag(job.bag, job.params, job.frame_topic, job.head_topic, **kwargs)
+        if job.plot:
+            from pantomon_core.report.plots import plot_analysis
+
+            plot_analysis(result, job.plot, title=job.bag)
+        d = json.loads(json.dumps(result.as_dict(), allow_nan=False, default=float))
+        return {"index": job.index, "bag": job.bag, "result": d}
+    except PantomonError as exc:
+        return {"index": job.index, "bag": job.bag, "error": " ".join(str(exc).split())}
+    except Exception as exc:  # a bug must not cost the other bags their results: reported for this one
+        return {"index": job.index, "bag": job.bag,
+                "error": f"{job.bag}: unexpected {type(exc).__name__} during analysis: {' '.join(str(exc).split())}"}
+
+
+class Progress:
+    """A progress bar on a terminal's stderr; nothing otherwise (the result lines are the progress)."""
+
+    def __init__(self, total: int, stream: TextIO) -> None:
+        self.total = total
+        self.stream = stream
+        self.enabled = total > 0 and stream.isatty()
+        self.done = 0
+        self.t0 = time.monotonic()
+
+    def advance(self) -> None:
+        self.done += 1
+        self.draw()
+
+    def draw(self) -> None:
+        if not self.enabled:
+            return
+        width = 30
+        filled = round(width * self.done / self.total)
+        elapsed = time.monotonic() - self.t0
+        eta = elapsed / self.done * (self.total - self.done) if self.done else 0.0
+        self.stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} bags, "
+                          f"{elapsed:.0f} s elapsed, ~{eta:.0f} s left ")
+        self.stream.flush()
+
+    def clear(self) -> None:
+        if self.enabled:
+            self.stream.write("\r\033[K")
+            self.stream.flush()
+
+
+def _fault_cells(d: dict[str, Any]) -> tuple[str, str]:
+    fault = d.get("fault")
+    if not isinstance(fault, dict):
+        return "-", "-"
+    sev = fault.get("severity")
+    unc = fault.get("uncertainty")
+    if not isinstance(sev, (int, float)):
+        return str(fault.get("type", "?")), "-"
+    cell = f"{100 * sev:.1f} %"
+    if isinstance(unc, (int, float)):
+        cell += f" ± {100 * unc:.1f}"
+    return str(fault.get("type", "?")), cell
+
+
+def summary_rows(outcomes: list[dict[str, Any]]) -> list[tuple[str, str, str, str, str]]:
+    rows = []
+    for o in outcomes:
+        if "error" in o:
+            rows.append((o["bag"], "ERROR", "-", "-", "-"))
+            continue
+        d = o["result"]
+        fault, severity = _fault_cells(d)
+        decided = d.get("decided_after_s")
+        rows.append((o["bag"], str(d["verdict"]), fault, severity,
+                     f"{decided:.1f}" if isinstance(decided, (int, float)) else "-"))
+    return rows
+
+
+def format_table(rows: list[tuple[str, str, str, str, str]]) -> str:
+    header = ("bag", "verdict", "fault", "severity", "decided_after_s")
+    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(5)]
+    lines = ["  ".join(c.ljust(w) if i < 4 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths, strict=True)))
+             for r in [header, *rows]]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def _print_details(d: dict[str, Any], out: TextIO) -> None:
+    print(f"{d['bag']}: {d['verdict']} — {d['reason']}", file=out)
+    for name in ("frame", "head"):
+        if name in d["dofs"]:
+            disc = d["dofs"][name]["discrepancy_percent"]
+            print(f"  {name}: {len(d['dofs'][name]['reference_points'])} reference points; discrepancy "
+                  f"of pairs: {', '.join(f'{x:.1f}%' for x in disc[:6])}", file=out)
+    for k, m in enumerate(d["frequency_shift"], 1):
+        print(f"  mode {k}: f_d {m['damped_frequency_hz']:.4f} Hz (healthy "
+              f"{m['reference_damped_frequency_hz']:.4f}), shift {m['shift_percent']:+.2f} %, "
+              f"zeta {m['damping_ratio']:.4f}", file=out)
+
+
+def load_baseline_option(path: str | None) -> Any:
+    """The ``--baseline`` file loaded (``pantomon_core.method.baseline.load_baseline``), or None."""
+    if not path:
+        return None
+    try:
+        from pantomon_core.method.baseline import load_baseline
+    except ImportError as exc:
+        raise PantomonError(f"--baseline needs pantomon_core.method.baseline, which this installation lacks ({exc})") \
+            from None
+    return load_baseline(path)
+
+
+def run_jobs(jobs: list[Job], workers: int) -> Iterator[dict[str, Any]]:
+    """The outcomes as they complete (in this process for one job or one worker)."""
+    if workers <= 1 or len(jobs) <= 1:
+        for job in jobs:
+            yield analyse_one(job)
+        return
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
+        futures: list[Future[dict[str, Any]]] = [pool.submit(analyse_one, job) for job in jobs]
+        for fut in as_completed(futures):
+            yield fut.result()
+
+
+def cmd_analyse(args: argparse.Namespace) -> int:
+    try:
+        return _analyse(args)
+    except BrokenPipeError:  # the reader went away (`| head`): stop quietly
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 2
+
+
+def _analyse(args: argparse.Namespace) -> int:
+    params = load_params(args.params) if args.params else PantographParams()
+    baseline = load_baseline_option(args.baseline)
+    bags, arg_errors = expand_bags(args.bags)
+    for line in arg_errors:
+        print(f"pantomon analyse: error: {line}", file=sys.stderr)
+    jobs = []
+    for i, bag in enumerate(bags):
+        plot = None
+        if args.plot:
+            out = Path(args.plot)
+            if len(bags) > 1:
+                out = out.with_name(f"{out.stem}_{i}{out.suffix or '.png'}")
+            plot = str(out)
+        jobs.append(Job(i, str(bag), params, baseline, args.frame_topic, args.head_topic, plot))
+    progress = Progress(len(jobs), sys.stderr)
+    progress.draw()
+    done: dict[int, dict[str, Any]] = {}
+    next_out = 0
+    failed = len(arg_errors)
+    for outcome in run_jobs(jobs, args.jobs):
+        done[outcome["index"]] = outcome
+        progress.advance()
+        while next_out in done:  # print in the order given, as soon as possible
+            o = done[next_out]
+            progress.clear()
+            if "error" in o:
+                failed += 1
+                print(f"pantomon analyse: error: {o['error']}", file=sys.stderr)
+            elif args.json:
+                print(json.dumps(o["result"], allow_nan=False), flush=True)
+            else:
+                _print_details(o["result"], sys.stdout)
+                sys.stdout.flush()
+            progress.draw()
+            next_out += 1
+    progress.clear()
+    if not args.json and jobs:
+        print()
+        print(format_table(summary_rows([done[i] for i in range(len(jobs))])))
+    return 2 if failed else 0
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "analyse", help="judge recorded release tests, many bags at once",
+        description="Reconstruct displacement and velocity of both DOFs from the two accelerometer topics of "
+                    "each bag, find the zero-velocity reference points (A, B, ... frame; alpha, beta, ... pan "
+                    "head), and compare the distances of the pairs A-B, C-D, ... with the healthy model's "
+                    "response to the same test; identify the damped frequencies (the frequency-shift method); "
+                    "judge the identified parameters against the baseline (the model's by default). The paper's "
+                    f"index test (a discrepancy of the first {PAIR_COUNT} pairs over "
+                    f"{DISCREPANCY_THRESHOLD_PERCENT:g} %) is reported beside the verdict. A directory argument "
+                    "stands for the bags under it; bags are judged in parallel, one process per core. The output "
+                    "ends with a summary table (bag, verdict, fault, severity, decided_after_s). Exit code 0 "
+                    "when every bag was judged, 2 when a bag could not be read.")
+    p.add_argument("bags", nargs="+", metavar="DIR_OR_BAG",
+                   help="rosbag2 bags (directories with metadata.yaml, mcap or sqlite3), or directories holding "
+                        "bags")
+    p.add_argument("--params", metavar="FILE", help="healthy model parameters (YAML/JSON); default: the paper's")
+    p.add_argument("--baseline", metavar="FILE",
+                   help="baseline file from `pantomon baseline` (healthy mean and spread); default: the model "
+                        "with its default spread")
+    p.add_argument("--frame-topic", default=FRAME_ACCEL_TOPIC, help=f"frame Imu topic (default {FRAME_ACCEL_TOPIC})")
+    p.add_argument("--head-topic", default=HEAD_ACCEL_TOPIC, help=f"pan-head Imu topic (default {HEAD_ACCEL_TOPIC})")
+    p.add_argument("--json", action="store_true", help="one JSON object per bag per line (no table)")
+    p.add_argument("--plot", metavar="PNG", help="draw time histories and phase plots (one PNG per bag: "
+                                                  "NAME_0.png, NAME_1.png, ... for several)")
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="N",
+                   help="worker processes (default: one per core)")
+    p.set_defaults(func=cmd_analyse)

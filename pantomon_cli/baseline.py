@@ -1,0 +1,96 @@
+"""``pantomon baseline``: what healthy looks like, from healthy recordings or from the model."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pantomon_core.errors import BaselineError, PantomonError
+from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
+from pantomon_core.method.baseline import DEFAULT_FALSE_ALARM_RATE, DEFAULT_UNIT_SPREAD
+
+
+def _feature_spread(results: list[Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for dof in ("frame", "head"):
+        rows = [r.dofs[dof].discrepancy_percent[:3] for r in results if dof in r.dofs]
+        k = min((len(x) for x in rows), default=0)
+        if k:
+            arr = np.array([x[:k] for x in rows])
+            out[f"{dof}_discrepancy_percent"] = {"mean": arr.mean(axis=0).tolist(),
+                                                 "std": arr.std(axis=0, ddof=1).tolist()}
+    shifts = [[m.shift_percent for m in r.frequency_shift] for r in results if len(r.frequency_shift) == 2]
+    if shifts:
+        arr = np.array(shifts)
+        out["frequency_shift_percent"] = {"mean": arr.mean(axis=0).tolist(), "std": arr.std(axis=0, ddof=1).tolist()}
+    return out
+
+
+def cmd_baseline(args: argparse.Namespace) -> int:
+    from pantomon_core.method.baseline import baseline_from_identifications, model_baseline
+    from pantomon_core.method.pipeline import analyse_bag
+    from pantomon_core.model.params import PantographParams, load_params
+
+    params = load_params(args.params) if args.params else PantographParams()
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise PantomonError(f"{out} exists already; use --force to replace it")
+    if args.from_model:
+        if args.bags:
+            raise PantomonError("--from-model takes no bags")
+        b = model_baseline(params, args.unit_spread, args.false_alarm_rate, args.params or "default")
+        b.save(out)
+        print(f"wrote {out}: model baseline, unit spread {100 * args.unit_spread:g} % on c_p, k_p, k_s, m_s")
+        return 0
+    if len(args.bags) < 3:
+        raise PantomonError("give at least 3 healthy recordings (10 or more make a usable spread)")
+    reference = model_baseline(params, args.unit_spread)
+    results = []
+    rates = []
+    for bag in args.bags:
+        r = analyse_bag(bag, params, args.frame_topic, args.head_topic, baseline=reference, early=False)
+        if r.identification is None or r.reconstruction is None:
+            raise BaselineError(f"{bag} cannot serve as a healthy recording: {r.reason}")
+        if r.fault is not None and r.fault.type == "nonlinear":
+            raise BaselineError(f"{bag} cannot serve as a healthy recording: {r.reason}")
+        if r.verdict != "HEALTHY":
+            print(f"note: {bag} differs from the model ({r.reason}); kept, the baseline follows the recordings",
+                  file=sys.stderr)
+        results.append(r)
+        rates.append(r.reconstruction.rate_hz)
+    if max(rates) / min(rates) - 1 > 0.01:
+        raise BaselineError(f"the recordings have different sample rates ({min(rates):g} to {max(rates):g} Hz)")
+    idents = [r.identification for r in results if r.identification is not None]
+    b = baseline_from_identifications(
+        idents, params, [str(x) for x in args.bags], float(np.median(rates)),
+        (args.frame_topic, args.head_topic), _feature_spread(results), args.false_alarm_rate)
+    b.save(out)
+    spread = ", ".join(f"{k} {100 * v:.2f} %" for k, v in b.param_spread.items())
+    print(f"wrote {out}: {len(results)} healthy recordings at {b.rate_hz:.4g} Hz; spread {spread}")
+    return 0
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "baseline", help="build a baseline (healthy mean and spread) from healthy recordings or the model",
+        description="Identify c_p, k_p, k_s and m_s in each healthy recording and store their mean and relative "
+                    "spread (unit-to-unit and test-to-test), with the provenance, in a JSON file for "
+                    "`pantomon analyse --baseline`. With --from-model: the parameter set as the healthy mean "
+                    "and an assumed unit spread. Thresholds follow from the spread and the false-alarm rate.")
+    p.add_argument("bags", nargs="*", metavar="BAG", help="healthy recordings (rosbag2 bags)")
+    p.add_argument("--out", required=True, metavar="FILE", help="the baseline file to write (JSON)")
+    p.add_argument("--params", metavar="FILE", help="model parameters (YAML/JSON); default: the paper's")
+    p.add_argument("--from-model", action="store_true", help="a model baseline, no recordings")
+    p.add_argument("--unit-spread", type=float, default=DEFAULT_UNIT_SPREAD, metavar="FRACTION",
+                   help=f"assumed relative unit spread for --from-model (default {DEFAULT_UNIT_SPREAD:g})")
+    p.add_argument("--false-alarm-rate", type=float, default=DEFAULT_FALSE_ALARM_RATE, metavar="P",
+                   help=f"stated probability of calling a healthy pantograph faulty (default "
+                        f"{DEFAULT_FALSE_ALARM_RATE:g})")
+    p.add_argument("--frame-topic", default=FRAME_ACCEL_TOPIC, help="frame Imu topic")
+    p.add_argument("--head-topic", default=HEAD_ACCEL_TOPIC, help="pan-head Imu topic")
+    p.add_argument("--force", action="store_true", help="replace an existing file")
+    p.set_defaults(func=cmd_baseline)

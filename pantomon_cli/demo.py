@@ -1,0 +1,210 @@
+"""``pantomon demo``: the whole live graph with the simulated plant, a healthy test and a faulty one.
+
+Starts plant_sim, exciter, phase_space and health_judge, each in its own process as on a rig (DDS on this host,
+a domain id of the demo's own), on the plant's simulated clock faster than real time; runs a release test on the
+healthy plant, injects the fault into the running plant (its ``faults`` parameter) and runs a second test; prints
+both verdicts; records each test into its own bag (``pantomon_core.io.recorder.Recorder``, the recorder of
+``pantomon record``) and draws each test's phase-plot figure (``pantomon_core.report.plots.plot_analysis``).
+
+rclpy is imported only when the verb runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from pantomon_core.errors import PantomonError
+from pantomon_core.model.faults import Fault
+
+EXIT_OK = 0
+EXIT_ERROR = 2
+DEFAULT_FAULT = "dashpot_leak=0.9"
+
+
+def _fault_text(verdict: dict[str, Any]) -> str:
+    fault = verdict.get("fault")
+    if not isinstance(fault, dict):
+        return "no fault"
+    text = str(fault.get("type"))
+    if fault.get("severity") is not None:
+        text += f" {100 * float(fault['severity']):.1f} %"
+        if fault.get("uncertainty") is not None:
+            text += f" +- {100 * float(fault['uncertainty']):.1f} %"
+    return text
+
+
+def plot_test(bag: Path, verdict: dict[str, Any], out: Path, title: str) -> Path:
+    """The test's phase-plot figure from its bag: reconstruction and reference points of both DOFs against the
+    healthy model's response to the same test, titled with the live verdict (no second identification)."""
+    from pantomon_core.errors import AnalysisError
+    from pantomon_core.io.bagio import read_bag
+    from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC, TEST_EVENTS_TOPIC
+    from pantomon_core.io.validation import validate_recording
+    from pantomon_core.method.analysis import AnalysisResult, DofResult, discrepancy, reference_response
+    from pantomon_core.method.reconstruction import pair_distances, reconstruct, reference_points
+    from pantomon_core.model.params import PantographParams
+    from pantomon_core.report.plots import plot_analysis
+
+    contents = read_bag(bag, [FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC], TEST_EVENTS_TOPIC)
+    f, h = contents.imu[FRAME_ACCEL_TOPIC], contents.imu[HEAD_ACCEL_TOPIC]
+    releases = [e["stamp_s"] for e in contents.events if isinstance(e, dict) and e.get("event") == "release"]
+    params = PantographParams()
+    try:
+        clean = validate_recording(f.stamps_s, f.linear_acceleration, h.stamps_s, h.linear_acceleration, params)
+        t0 = float(clean.t_s[0])
+        rec = reconstruct(clean.t_s - t0, clean.frame_vertical, clean.head_vertical,
+                          float(releases[0]) - t0 if len(releases) == 1 else None)
+    except AnalysisError as exc:
+        return plot_analysis(AnalysisResult("UNKNOWN", str(exc)), out, title=title)
+    ref = reference_response(params, rec.initial_displacement_m, rec.frame.t_s)
+    dofs = {}
+    for name, meas, model in (("frame", rec.frame, ref[0]), ("head", rec.head, ref[1])):
+        pts, ref_pts = reference_points(meas, name), reference_points(model, name)
+        d, d_ref = pair_distances(pts), pair_distances(ref_pts)
+        dofs[name] = DofResult(pts, d, d_ref, discrepancy(d, d_ref))
+    result = AnalysisResult(str(verdict["verdict"]), str(verdict["reason"]), rec, ref, dofs)
+    return plot_analysis(result, out, title=title)
+
+
+def _report(label: str, test_id: str, verdict: dict[str, Any], end_to_verdict_s: float,
+            firm: dict[str, Any] | None, firm_before_end_s: float | None) -> None:
+    decided = verdict.get("decided_after_s")
+    print(f"{label:>8}: {verdict['verdict']:<8} {_fault_text(verdict)}  (test {test_id}; decided, looking back, "
+          f"{'after ' + format(decided, '.1f') + ' s of response' if decided is not None else 'n/a'}; "
+          f"verdict {end_to_verdict_s:.1f} s after the test's end)", flush=True)
+    print(f"{'':>10}{verdict['reason']}", flush=True)
+    if firm is not None and firm_before_end_s is not None:
+        print(f"{'':>10}live, during the test: {firm['verdict']} {_fault_text(firm)} firm after "
+              f"{firm['decided_after_s']:.1f} s of response, published {firm_before_end_s:.1f} s before the "
+              "test's end", flush=True)
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from pantomon_core.io.recorder import Recorder
+    from pantomon_ros.rig import Rig, RigClient, RigConfig, RigError, default_domain_id
+
+    faults = args.fault or [DEFAULT_FAULT]
+    for spec in faults:
+        fault = Fault.parse(spec)
+        if str(fault.kind.value) in ("hinge_friction", "head_free_play"):
+            raise PantomonError(f"--fault {spec}: nonlinear faults are not simulated live; use `pantomon simulate`")
+    out = Path(args.out)
+    bags_dir = out / "bags"
+    for old in (bags_dir, out / "logs"):
+        if old.exists():
+            shutil.rmtree(old)
+    out.mkdir(parents=True, exist_ok=True)
+    domain = args.domain_id if args.domain_id is not None else default_domain_id()
+    # the nodes take the chosen stream; the demo's recorder takes the batched one (the plant publishes both),
+    # written to the bags as the Imu records they carry, so that recording costs little at 10x real time
+    config = RigConfig(rate_hz=args.rate, time_scale=args.time_scale, stream=args.stream, also_batch=True,
+                       duration_s=args.duration, faults=(), baseline_file=args.baseline or "")
+    print(f"pantomon demo: the live graph (plant_sim, exciter, phase_space, health_judge; a process each) on ROS "
+          f"domain {domain}, localhost only; {args.rate:g} Hz {args.stream} accelerometers, simulated clock at up to "
+          f"{args.time_scale:g}x real time", flush=True)
+    rig = Rig(config, domain_id=domain, log_dir=out / "logs")
+    recorder = Recorder(bags_dir, split_per_test=True, linger_s=0.5)
+    client: Any = None
+    results: list[tuple[str, str, dict[str, Any]]] = []
+    started = time.monotonic()
+    try:
+        rig.start_all()
+        client = RigClient(domain, use_sim_time=True, recorder=recorder, stream="batch", keep_commands=False)
+        client.wait_ready(timeout_s=args.timeout)
+        for label, plant_faults in (("healthy", []), ("faulty", faults)):
+            if plant_faults:
+                client.set_faults(plant_faults)
+                print(f"injected into the running plant: {', '.join(plant_faults)}", flush=True)
+            test_id = client.start_test(timeout_s=args.timeout)
+            print(f"{label} test {test_id} running ({args.duration:g} s after the release) ...", flush=True)
+            client.wait_for(lambda tid=test_id: {"end", "abort"} & set(client.events_of(tid)), args.timeout,
+                            f"the end of test {test_id}")
+            ended = time.monotonic()
+            verdict = client.wait_verdict(test_id, args.timeout)
+            firm_at = client.firm_seen.get(test_id)
+            end_at = client.event_seen.get((test_id, "end"), ended)
+            _report(label, test_id, verdict, client.verdict_seen[test_id] - ended, client.firm_verdict_of(test_id),
+                    None if firm_at is None else end_at - firm_at)
+            results.append((label, test_id, verdict))
+            dead = rig.dead()
+            if dead:
+                raise RigError(f"node(s) {', '.join(dead)} stopped; see {out / 'logs'}")
+        client.spin_for(0.5)
+    except RigError as exc:
+        print(f"pantomon demo: error: {exc}", file=sys.stderr)
+        return EXIT_ERROR
+    finally:
+        if client is not None:
+            with contextlib.suppress(Exception):
+                client.close()
+        bags = recorder.close()
+        codes = rig.close()
+    bag_of = {b.test_id: b.path for b in bags}
+    print(f"live graph done in {time.monotonic() - started:.1f} s (nodes exited with {codes})", flush=True)
+    for label, test_id, verdict in results:
+        bag = bag_of.get(test_id)
+        if bag is None:
+            print(f"{label}: no bag recorded", flush=True)
+            continue
+        figure = plot_test(bag, verdict, out / f"{label}.png", f"{label} test {test_id}")
+        offline = _offline(bag)
+        same = offline.get("verdict") == verdict["verdict"] and _fault_type(offline) == _fault_type(verdict)
+        print(f"{label}: bag {bag}, figure {figure}; `pantomon analyse` of the bag: {offline.get('verdict')} "
+              f"{_fault_text(offline)} ({'the same as live' if same else 'DIFFERS from live: ' + offline['reason']})",
+              flush=True)
+    return EXIT_OK
+
+
+def _fault_type(verdict: dict[str, Any]) -> str | None:
+    fault = verdict.get("fault")
+    return str(fault.get("type")) if isinstance(fault, dict) else None
+
+
+def _offline(bag: Path) -> dict[str, Any]:
+    """``pantomon analyse`` of a bag (its JSON)."""
+    from pantomon_core.errors import BagError
+    from pantomon_core.method.pipeline import analyse_bag
+
+    try:
+        result: dict[str, Any] = analyse_bag(bag).as_dict()
+    except BagError as exc:
+        return {"verdict": "ERROR", "reason": str(exc), "fault": None}
+    return result
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "demo", help="run the live ROS 2 graph with the simulated plant: a healthy test and a faulty one",
+        description="Start the whole graph (plant_sim, exciter, phase_space, health_judge), each node in its own "
+                    "process, with DDS kept on this host in a domain of the demo's own; run a release test on the "
+                    "healthy simulated plant, inject the fault into the running plant and run a second test; print "
+                    "both verdicts (verdict, fault type, severity and its uncertainty); write each test's bag "
+                    "(OUT/bags/<test id>, readable by `pantomon analyse`, `ros2 bag`, Foxglove) and its phase-plot "
+                    "figure (OUT/healthy.png, OUT/faulty.png). The simulated clock runs faster than real time. "
+                    "Exit code 0 when both tests were judged, 2 when the graph failed (logs in OUT/logs).")
+    p.add_argument("--fault", action="append", metavar="KIND=SEVERITY",
+                   help=f"the fault of the second test (repeatable; default {DEFAULT_FAULT}): dashpot_leak, "
+                        "principal_spring_loss, head_spring_loss (fractions), head_mass_change (signed fraction)")
+    p.add_argument("--out", default="out/demo", metavar="DIR",
+                   help="where bags, figures and logs go (default out/demo)")
+    p.add_argument("--time-scale", type=float, default=10.0, metavar="X",
+                   help="simulated seconds per real second, at most (default 10)")
+    p.add_argument("--rate", type=float, default=500.0, metavar="HZ", help="accelerometer sample rate (default 500)")
+    p.add_argument("--stream", choices=("imu", "batch"), default="imu",
+                   help="accelerometers as sensor_msgs/Imu per sample (default) or the batched stream")
+    p.add_argument("--duration", type=float, default=75.0, metavar="S",
+                   help="recorded response after each release, s (default 75, the paper's: even the damaged "
+                        "response dies out, so the reconstruction of the phase plots holds)")
+    p.add_argument("--baseline", metavar="FILE", help="baseline file for the judge (default: the model's)")
+    p.add_argument("--domain-id", type=int, default=None, metavar="N",
+                   help="ROS domain id of the demo's graph (default: PANTOMON_DOMAIN_ID, else derived from the "
+                        "process id)")
+    p.add_argument("--timeout", type=float, default=180.0, metavar="S",
+                   help="longest wait for any step (discovery, a test, a verdict), s (default 180)")
+    p.set_defaults(func=cmd_demo)

@@ -1,0 +1,93 @@
+"""JSON messages (on ``std_msgs/String``) and their schemas in ``msgs_json/``.
+
+The schemas are the source of truth; every message built or received is validated with
+``jsonschema`` against them.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+
+from pantomon_core.errors import MessageError
+
+SCHEMA_NAMES = ("test_event", "phase", "verdict", "baseline")
+
+
+def schema_dir() -> Path:
+    """Where the schemas are: ``msgs_json/`` beside the packages (source tree) or installed data."""
+    here = Path(__file__).resolve().parents[2] / "msgs_json"
+    if here.is_dir():
+        return here
+    return Path(sys.prefix) / "share" / "pantomon" / "msgs_json"  # installed from a wheel (data-files)
+
+
+@cache
+def schema(name: str) -> dict[str, Any]:
+    if name not in SCHEMA_NAMES:
+        raise MessageError(f"no schema called {name!r}; known: {', '.join(SCHEMA_NAMES)}")
+    path = schema_dir() / f"{name}.schema.json"
+    data: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
+    return data
+
+
+@cache
+def _validator(name: str) -> jsonschema.protocols.Validator:
+    s = schema(name)
+    cls = jsonschema.validators.validator_for(s)
+    cls.check_schema(s)
+    return cls(s)
+
+
+def validate(name: str, message: Any) -> None:
+    """Raise :class:`MessageError` (with the first violation) if ``message`` breaks schema ``name``."""
+    errors = sorted(_validator(name).iter_errors(message), key=lambda e: list(e.path))
+    if errors:
+        e = errors[0]
+        where = "/".join(str(p) for p in e.path) or "(root)"
+        raise MessageError(f"{name} message invalid at {where}: {e.message}")
+
+
+def _no_constants(token: str) -> Any:
+    raise MessageError(f"{token} is not a JSON number")
+
+
+def encode(name: str, message: dict[str, Any]) -> str:
+    """Validate and serialise a message to JSON text (NaN and infinities refused)."""
+    validate(name, message)
+    try:
+        return json.dumps(message, separators=(",", ":"), allow_nan=False)
+    except (ValueError, TypeError) as exc:
+        raise MessageError(f"{name} message cannot be serialised: {exc}") from None
+
+
+def decode(name: str, text: str) -> dict[str, Any]:
+    """Parse and validate JSON text; anything wrong raises :class:`MessageError`."""
+    try:
+        message = json.loads(text, parse_constant=_no_constants)
+    except MessageError as exc:
+        raise MessageError(f"{name} message is not valid JSON: {exc}") from None
+    except (json.JSONDecodeError, TypeError, RecursionError, ValueError) as exc:
+        raise MessageError(f"{name} message is not JSON: {exc}") from None
+    validate(name, message)
+    if not isinstance(message, dict):
+        raise MessageError(f"{name} message must be a JSON object")
+    return message
+
+
+def test_event(test_id: str, event: str, stamp_s: float, excitation: dict[str, Any] | None = None,
+               reason: str | None = None) -> dict[str, Any]:
+    """A test event: ``start``, ``release``, ``end`` or ``abort`` of test ``test_id`` at ``stamp_s``."""
+    msg: dict[str, Any] = {"schema": "pantomon/test_event/1", "test_id": test_id, "event": event,
+                           "stamp_s": float(stamp_s)}
+    if excitation is not None:
+        msg["excitation"] = excitation
+    if reason is not None:
+        msg["reason"] = reason
+    validate("test_event", msg)
+    return msg

@@ -1,0 +1,273 @@
+"""Recording the rig's topics into rosbag2 bags: the ROS-free half of ``pantomon record``.
+
+The ROS side (``pantomon_cli.record``) subscribes to :data:`RECORDED_TOPICS` with raw subscriptions and
+hands every message to :meth:`Recorder.write` as ``(topic, type, receive stamp, serialised bytes)``; the
+bytes are written as they came (no deserialisation), so the bag holds exactly what was published.
+
+One bag (the default) holds everything received. With ``split_per_test`` the test events
+(``/pantomon/test_events``, JSON on ``std_msgs/String``) cut the stream into one bag per test, named after
+its test id:
+
+- a ``start`` event opens the test's segment (and ends the previous one);
+- the segment's bag is created at its first data message (accelerometers, commands): a burst of old test
+  events replayed by a transient-local publisher to a late-joining recorder makes no empty bags; status
+  messages (events, phase, verdict, diagnostics) seen before that are kept and written first;
+- after the test's ``end`` or ``abort`` the segment stays open until its ``final`` verdict was written or
+  ``linger_s`` (receive time) have passed, so the bag also holds the rig's judgement of the test;
+- messages outside every segment are not recorded (counted in :attr:`Recorder.dropped`).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+
+from pantomon_core.errors import BagError
+from pantomon_core.io.bagio import BagWriter, typestore
+from pantomon_core.io.topics import (
+    DIAGNOSTICS_TOPIC,
+    FRAME_ACCEL_TOPIC,
+    HEAD_ACCEL_TOPIC,
+    PHASE_TOPIC,
+    SHAKER_COMMAND_TOPIC,
+    TEST_EVENTS_TOPIC,
+    VERDICT_TOPIC,
+)
+
+STRING_TYPE = "std_msgs/msg/String"
+
+
+@dataclass(frozen=True)
+class RecordedTopic:
+    """A topic ``pantomon record`` subscribes to, with the QoS it subscribes with."""
+
+    topic: str
+    msgtype: str
+    reliable: bool
+    transient_local: bool
+    depth: int
+
+    def qos(self) -> Qos:
+        """The profile as rosbags stores it in the bag's metadata (``offered_qos_profiles``)."""
+        zero = QosTime(0, 0)
+        return Qos(QosHistory.KEEP_LAST, self.depth,
+                   QosReliability.RELIABLE if self.reliable else QosReliability.BEST_EFFORT,
+                   QosDurability.TRANSIENT_LOCAL if self.transient_local else QosDurability.VOLATILE,
+                   zero, zero, QosLiveliness.AUTOMATIC, zero, False)
+
+
+RECORDED_TOPICS: tuple[RecordedTopic, ...] = (
+    # sensor-data QoS (best effort, volatile), deep: the plant publishes a block of samples at a time
+    RecordedTopic(FRAME_ACCEL_TOPIC, "sensor_msgs/msg/Imu", False, False, 2000),
+    RecordedTopic(HEAD_ACCEL_TOPIC, "sensor_msgs/msg/Imu", False, False, 2000),
+    RecordedTopic(SHAKER_COMMAND_TOPIC, "std_msgs/msg/Float64MultiArray", True, False, 100),
+    RecordedTopic(TEST_EVENTS_TOPIC, STRING_TYPE, True, True, 50),
+    RecordedTopic(PHASE_TOPIC, STRING_TYPE, True, True, 10),
+    RecordedTopic(VERDICT_TOPIC, STRING_TYPE, True, True, 10),
+    RecordedTopic(DIAGNOSTICS_TOPIC, "diagnostic_msgs/msg/DiagnosticArray", True, False, 100),
+)
+"""What the graph publishes: the two accelerometers, the shaker commands, test events, phase, verdict and
+diagnostics."""
+
+STATUS_TOPICS = frozenset({TEST_EVENTS_TOPIC, PHASE_TOPIC, VERDICT_TOPIC, DIAGNOSTICS_TOPIC})
+"""Topics whose messages alone do not open a test's bag (see the module docstring)."""
+
+DEFAULT_LINGER_S = 30.0
+_PENDING_LIMIT = 1000
+_SAFE_NAME = re.compile(r"[^A-Za-z0-9_.-]")
+
+
+def bag_name(test_id: str) -> str:
+    """A directory name for a test id (the schema allows ``[A-Za-z0-9_.-]``; anything else is replaced)."""
+    name = _SAFE_NAME.sub("_", test_id).strip(".") or "test"
+    return name
+
+
+@dataclass
+class BagSummary:
+    """One bag written: where, which test (None: not split), and how many messages per topic."""
+
+    path: Path
+    test_id: str | None
+    counts: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())
+
+
+@dataclass
+class _Segment:
+    test_id: str
+    pending: list[tuple[str, str, int, bytes]] = field(default_factory=list)
+    writer: BagWriter | None = None
+    summary: BagSummary | None = None
+    ended_ns: int | None = None
+
+
+class Recorder:
+    """Write received messages into a bag, or one bag per test (see the module docstring).
+
+    Args:
+        out: the bag directory (one bag; must not exist), or with ``split_per_test`` the directory that
+            receives one bag per test (created if missing).
+        storage: ``mcap`` (zstd chunk compression) or ``sqlite3``.
+        split_per_test: one bag per test id, cut by the test events.
+        qos: offered QoS profiles to store per topic (default: those of :data:`RECORDED_TOPICS`).
+        linger_s: how long a test's bag stays open after its end or abort for its final verdict.
+        on_event: called with each test event decoded (for progress output).
+
+    Raises:
+        BagError: ``out`` exists (one bag), or is not a directory (split), or the storage is unknown.
+    """
+
+    def __init__(self, out: str | Path, storage: str = "mcap", split_per_test: bool = False,
+                 qos: Mapping[str, Sequence[Qos]] | None = None, linger_s: float = DEFAULT_LINGER_S,
+                 on_event: Callable[[dict[str, Any]], None] | None = None) -> None:
+        if storage not in ("mcap", "sqlite3"):
+            raise BagError(f"unknown storage {storage!r}: use mcap or sqlite3")
+        self.out = Path(out)
+        self.storage = storage
+        self.split = split_per_test
+        self.qos: dict[str, list[Qos]] = ({k: list(v) for k, v in qos.items()} if qos is not None
+                                          else {t.topic: [t.qos()] for t in RECORDED_TOPICS})
+        self.linger_ns = round(linger_s * 1e9)
+        self.on_event = on_event
+        self.received: dict[str, int] = {}
+        self.dropped = 0
+        self.bags: list[BagSummary] = []
+        self._store = typestore()
+        self._segment: _Segment | None = None
+        self._writer: BagWriter | None = None
+        self._summary: BagSummary | None = None
+        self._closed = False
+        if split_per_test:
+            if self.out.exists() and not self.out.is_dir():
+                raise BagError(f"{self.out} is not a directory")
+            self.out.mkdir(parents=True, exist_ok=True)
+        else:
+            self._writer = BagWriter(self.out, storage)
+            self._summary = BagSummary(self.out, None)
+            self.bags.append(self._summary)
+
+    # --- writing ---------------------------------------------------------------------------------------
+    def write(self, topic: str, msgtype: str, stamp_ns: int, data: bytes) -> None:
+        """Record one message as received (``stamp_ns``: receive time, the bag's log time)."""
+        if self._closed:
+            raise BagError("the recorder is closed")
+        self.received[topic] = self.received.get(topic, 0) + 1
+        event = self._event(msgtype, data) if topic == TEST_EVENTS_TOPIC else None
+        if event is not None and self.on_event is not None:
+            self.on_event(event)
+        if not self.split:
+            assert self._writer is not None and self._summary is not None
+            self._put(self._writer, self._summary, topic, msgtype, stamp_ns, data)
+            return
+        self._write_split(topic, msgtype, stamp_ns, data, event)
+
+    def _put(self, writer: BagWriter, summary: BagSummary, topic: str, msgtype: str, stamp_ns: int,
+             data: bytes) -> None:
+        writer.connection(topic, msgtype, self.qos.get(topic, ()))
+        writer.write_raw(topic, msgtype, stamp_ns, data)
+        summary.counts[topic] = summary.counts.get(topic, 0) + 1
+
+    def _event(self, msgtype: str, data: bytes) -> dict[str, Any] | None:
+        if msgtype != STRING_TYPE:
+            return None
+        try:
+            message: Any = self._store.deserialize_cdr(data, STRING_TYPE)
+            event = json.loads(message.data)
+        except Exception:  # not an event we understand: recorded, but it cuts nothing
+            return None
+        if not isinstance(event, dict) or not isinstance(event.get("test_id"), str) or not event["test_id"]:
+            return None
+        return event
+
+    def _write_split(self, topic: str, msgtype: str, stamp_ns: int, data: bytes,
+                     event: dict[str, Any] | None) -> None:
+        seg = self._segment
+        if seg is not None and seg.ended_ns is not None and stamp_ns - seg.ended_ns > self.linger_ns:
+            self._end_segment()
+            seg = None
+        if event is not None and event.get("event") == "start":
+            if seg is not None and seg.test_id != event["test_id"]:
+                self._end_segment()
+                seg = None
+            if seg is None:
+                seg = self._segment = _Segment(event["test_id"])
+        if seg is None:
+            self.dropped += 1
+            return
+        if event is not None and event["test_id"] == seg.test_id and event.get("event") in ("end", "abort"):
+            seg.ended_ns = stamp_ns
+        final = seg.ended_ns is not None and topic == VERDICT_TOPIC and self._is_final_verdict(data, seg.test_id)
+        if seg.writer is None:
+            if seg.ended_ns is not None and topic not in STATUS_TOPICS:
+                self.dropped += 1  # data after the end of a test whose bag never opened (a replayed test)
+            elif topic in STATUS_TOPICS or seg.ended_ns is not None:
+                if len(seg.pending) < _PENDING_LIMIT:
+                    seg.pending.append((topic, msgtype, stamp_ns, data))
+                else:
+                    self.dropped += 1
+            else:
+                self._open_segment(seg)
+        if seg.writer is not None and seg.summary is not None:
+            self._put(seg.writer, seg.summary, topic, msgtype, stamp_ns, data)
+        if final:
+            self._end_segment()
+
+    def _is_final_verdict(self, data: bytes, test_id: str) -> bool:
+        try:
+            message: Any = self._store.deserialize_cdr(data, STRING_TYPE)
+            v = json.loads(message.data)
+        except Exception:
+            return False
+        return isinstance(v, dict) and v.get("test_id") == test_id and v.get("status") == "final"
+
+    def _open_segment(self, seg: _Segment) -> None:
+        base = bag_name(seg.test_id)
+        path = self.out / base
+        k = 2
+        while path.exists():
+            path = self.out / f"{base}_{k}"
+            k += 1
+        seg.writer = BagWriter(path, self.storage)
+        seg.summary = BagSummary(path, seg.test_id)
+        self.bags.append(seg.summary)
+        for item in seg.pending:
+            self._put(seg.writer, seg.summary, *item)
+        seg.pending.clear()
+
+    def _end_segment(self) -> None:
+        seg, self._segment = self._segment, None
+        if seg is None:
+            return
+        self.dropped += len(seg.pending)
+        if seg.writer is not None:
+            seg.writer.close()
+
+    # --- the end ---------------------------------------------------------------------------------------
+    @property
+    def current_test(self) -> str | None:
+        return self._segment.test_id if self._segment is not None else None
+
+    def close(self) -> list[BagSummary]:
+        """Close every open bag (metadata written, storage finalised); return what was written. Idempotent."""
+        if not self._closed:
+            self._closed = True
+            if self._writer is not None:
+                self._writer.close()
+            self._end_segment()
+        return self.bags
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

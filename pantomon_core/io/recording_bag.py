@@ -1,0 +1,70 @@
+"""Writing a simulated test to a bag exactly as the live graph publishes it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from pantomon_core.io import messages
+from pantomon_core.io.bagio import FLOAT64_ARRAY_TYPE, BagWriter
+from pantomon_core.io.topics import (
+    FRAME_ACCEL_FRAME_ID,
+    FRAME_ACCEL_TOPIC,
+    HEAD_ACCEL_FRAME_ID,
+    HEAD_ACCEL_TOPIC,
+    SHAKER_COMMAND_LAYOUT,
+    SHAKER_COMMAND_TOPIC,
+    TEST_EVENTS_TOPIC,
+)
+from pantomon_core.rig.simulation import Recording
+
+DEFAULT_START_NS = 1_765_000_000 * 1_000_000_000
+"""Stamp of a simulated recording's first sample (a fixed epoch, so recordings are reproducible)."""
+
+COMMAND_RATE_HZ = 200.0
+
+
+def write_recording(recording: Recording, path: str | Path, storage: str = "mcap", test_id: str = "sim-0001",
+                    start_ns: int = DEFAULT_START_NS, with_events: bool = True, with_commands: bool = True
+                    ) -> Path:
+    """Write the two accelerometer topics, the shaker commands and the test events to a new bag."""
+    out = Path(path)
+    rate = recording.rate_hz
+    stamps = start_ns + np.round(recording.t_s * 1e9).astype(np.int64)
+    var_f = float(np.max(recording.config.frame_sensor.noise_std(rate)) ** 2)
+    var_h = float(np.max(recording.config.head_sensor.noise_std(rate)) ** 2)
+    # the events first: a bad test id is refused before any bag exists
+    events: list[tuple[int, str]] = []
+    if with_events:
+        exc = recording.excitation.describe()
+        t0 = start_ns * 1e-9
+        instants = [("start", 0.0)]
+        if recording.release_s is not None:
+            instants.append(("release", recording.release_s))
+        instants.append(("end", float(recording.t_s[-1])))
+        for name, when in instants:
+            msg = messages.test_event(test_id, name, t0 + when, exc if name == "start" else None)
+            events.append((start_ns + round(when * 1e9), messages.encode("test_event", msg)))
+    with BagWriter(out, storage) as bag:
+        store = bag.store
+        bag.write_imu_batch(FRAME_ACCEL_TOPIC, FRAME_ACCEL_FRAME_ID, stamps, recording.frame_specific_force,
+                            var_f)
+        bag.write_imu_batch(HEAD_ACCEL_TOPIC, HEAD_ACCEL_FRAME_ID, stamps, recording.head_specific_force,
+                            var_h)
+        if with_commands:
+            t = store.types
+            layout = t["std_msgs/msg/MultiArrayLayout"](
+                dim=[t["std_msgs/msg/MultiArrayDimension"](label=",".join(SHAKER_COMMAND_LAYOUT), size=4,
+                                                           stride=4)],
+                data_offset=0,
+            )
+            step = max(1, round(rate / COMMAND_RATE_HZ))
+            c = recording.commands
+            for i in range(0, recording.t_s.shape[0], step):
+                data = np.array([c.mode[i], c.position_m[i], c.velocity_mps[i], c.force_n[i]], float)
+                bag.write(SHAKER_COMMAND_TOPIC, FLOAT64_ARRAY_TYPE, int(stamps[i]),
+                          t[FLOAT64_ARRAY_TYPE](layout=layout, data=data))
+        for stamp_ns, text in events:
+            bag.write_string(TEST_EVENTS_TOPIC, stamp_ns, text)
+    return out

@@ -1,0 +1,477 @@
+"""Checks on a raw recording before it is judged: bad input gives a reason, never a false HEALTHY.
+
+Each check either cleans the data in a way that cannot change the result beyond the analysis' own
+accuracy, and says so in a warning, or refuses with :class:`~pantomon_core.errors.AnalysisError` whose
+message tells the user what is wrong with the recording (the caller turns it into ``UNKNOWN``).
+
+Policy (the README's table "Bad input: what pantomon does" lists every case):
+
+- NaN or infinite stamps or readings: refused (the topic, how many, the first one's time).
+- Stamps out of order: sorted by stamp (warning). Duplicates (same stamp, same reading): dropped
+  (warning). The same stamp with different readings, or every sample on one stamp: refused.
+- The two accelerometers paired by stamp; a sample that has no partner is a dropped sample.
+- Dropped samples: gaps of at most :data:`MAX_FILLED_GAP_SAMPLES` consecutive missing samples, and at most
+  :data:`MAX_FILLED_FRACTION` of the recording, are filled by linear interpolation (warning: the motion
+  is below 10 Hz, and what enters the result is its integral); longer gaps, and any gap at the release
+  step (whose area is the velocity the frame gains), are refused.
+- Gravity (the median reading, the recording being mostly at rest) must be ``+9.81 m/s^2`` on the
+  vertical axis (``+z``, REP 103): readings near 1 (g) or 1000 (milli-g) are refused naming the unit;
+  another magnitude, no gravity at all (a gravity-compensated driver), gravity on another axis or sign
+  (the sensor mounted otherwise) and a tilt beyond :data:`MAX_TILT_DEG` are refused naming what was found.
+- Saturation: a flat top (at least 3 equal samples at the largest or smallest reading, away from rest,
+  many more than a smooth quantised peak leaves in its top step) is refused: the sensor's range is too
+  small.
+- A vertical reading constant over the whole recording (a dead sensor, or a range below gravity): refused.
+- Linear range: a release test's preload beyond :data:`LINEAR_RANGE_M` is refused: from the test event's
+  excitation when recorded, from accelerations that imply it (before the reconstruction), and from the
+  reconstructed initial displacement (after it, :func:`check_result`).
+- Test events (JSON on ``std_msgs/String``) failing their schema are ignored (warning); an aborted test,
+  or an excitation other than a release, is refused.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import numpy.typing as npt
+from scipy.ndimage import median_filter
+
+from pantomon_core.errors import AnalysisError, MessageError
+from pantomon_core.io import messages
+from pantomon_core.method.reconstruction import robust_noise_std
+from pantomon_core.model.params import PantographParams
+
+if TYPE_CHECKING:
+    from pantomon_core.method.analysis import AnalysisResult
+
+FloatArray = npt.NDArray[np.float64]
+
+STANDARD_GRAVITY_MPS2 = 9.80665
+LINEAR_RANGE_M = 0.05
+"""Largest preload (m) the linear model is trusted for (SPEC: 0.02 m is inside; the shaker's stroke)."""
+GRAVITY_TOLERANCE = 0.1
+"""Accepted relative deviation of the reading at rest from standard gravity (local g, sensor scale)."""
+MAX_TILT_DEG = 10.0
+"""A sensor tilted further than this from the vertical is refused (its vertical reading is off by cos)."""
+WARN_TILT_DEG = 5.0
+MAX_FILLED_GAP_SAMPLES = 3
+"""Longest run of consecutive dropped samples that is filled by interpolation."""
+MAX_FILLED_FRACTION = 0.01
+"""Largest fraction of dropped samples in a recording that is filled by interpolation."""
+RELEASE_GUARD_S = 0.05
+"""No gap is filled this close (s) to the release step."""
+MIN_SAMPLES = 3
+PAIR_FRACTION = 0.9
+"""At least this fraction of the samples must be shared (by stamp) by the two accelerometers."""
+SATURATION_RUN = 3
+"""So many equal samples at a channel's extreme make a flat top worth checking for saturation."""
+SATURATION_RATIO = 3.0
+"""A flat top dwells more than this many times as long at the extreme as in the next step below (+2)."""
+EXCITATION_MARGIN = 2.0
+"""The acceleration pre-check refuses only when the implied preload exceeds the limit by this factor (the
+precise check uses the reconstructed displacement)."""
+
+AXES = {f"{s}{a}": (i, 1.0 if s == "+" else -1.0) for i, a in enumerate("xyz") for s in "+-"}
+"""Vertical-axis names (``+z`` is REP 103's up) to (axis index, sign)."""
+
+
+@dataclass(frozen=True)
+class CleanRecording:
+    """A recording that passed the checks.
+
+    Attributes:
+        t_s: stamps, s (the input's clock), strictly increasing, no gaps, shape (n,).
+        frame_xyz, head_xyz: the two accelerometers' readings (m/s^2), shape (n, 3).
+        frame_vertical, head_vertical: the vertical specific force of each (gravity included), shape (n,).
+        warnings: what was cleaned, one sentence each.
+    """
+
+    t_s: FloatArray
+    frame_xyz: FloatArray
+    head_xyz: FloatArray
+    frame_vertical: FloatArray
+    head_vertical: FloatArray
+    warnings: tuple[str, ...] = ()
+
+
+def _as_series(stamps: npt.ArrayLike, xyz: npt.ArrayLike, name: str) -> tuple[FloatArray, FloatArray]:
+    t = np.asarray(stamps, dtype=np.float64).reshape(-1)
+    a = np.asarray(xyz, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != 3 or a.shape[0] != t.shape[0]:
+        raise AnalysisError(f"{name}: {t.shape[0]} stamps but readings of shape {a.shape}; expected (n, 3)")
+    if t.shape[0] == 0:
+        raise AnalysisError(f"{name}: no samples")
+    return t, a
+
+
+def check_finite(stamps: FloatArray, xyz: FloatArray, name: str) -> None:
+    """Refuse NaN or infinite stamps or readings, naming how many and when the first one is."""
+    bad_t = ~np.isfinite(stamps)
+    if np.any(bad_t):
+        raise AnalysisError(f"{name}: {int(np.count_nonzero(bad_t))} sample(s) with a NaN or infinite stamp")
+    bad = ~np.all(np.isfinite(xyz), axis=1)
+    if np.any(bad):
+        first = float(stamps[bad][np.argmin(stamps[bad])] - np.min(stamps))
+        axes = "".join(a for i, a in enumerate("xyz") if np.any(~np.isfinite(xyz[:, i])))
+        raise AnalysisError(
+            f"{name}: {int(np.count_nonzero(bad))} NaN or infinite reading(s) (axis {', '.join(axes)}), the first "
+            f"{first:.3f} s into the recording: the sensor or its driver failed; the recording cannot be judged")
+
+
+def order_stamps(stamps: FloatArray, xyz: FloatArray, name: str) -> tuple[FloatArray, FloatArray, list[str]]:
+    """Sort samples by stamp and drop exact duplicates (each with a warning); refuse repeated stamps that
+    carry different readings.
+
+    Returns ``(stamps, xyz, warnings)``.
+    """
+    warnings: list[str] = []
+    n = stamps.shape[0]
+    if n > 1 and float(np.min(stamps)) == float(np.max(stamps)):
+        raise AnalysisError(f"{name}: all {n} samples have the same stamp: the driver does not stamp its messages")
+    back = int(np.count_nonzero(np.diff(stamps) < 0))
+    if back:
+        order = np.argsort(stamps, kind="stable")
+        stamps = stamps[order]
+        xyz = xyz[order]
+        warnings.append(f"{name}: {back} sample(s) arrived out of stamp order; sorted by stamp")
+    same = np.diff(stamps) == 0
+    if np.any(same):
+        differ = same & np.any(xyz[1:] != xyz[:-1], axis=1)
+        if np.any(differ):
+            k = int(np.nonzero(differ)[0][0])
+            raise AnalysisError(
+                f"{name}: {int(np.count_nonzero(differ))} stamp(s) repeated with different readings (the first "
+                f"{float(stamps[k] - stamps[0]):.3f} s into the recording): the stamps cannot be trusted")
+        keep = np.concatenate([[True], ~same])
+        warnings.append(f"{name}: {int(np.count_nonzero(same))} duplicate sample(s) (same stamp, same reading) "
+                        "dropped")
+        stamps = stamps[keep]
+        xyz = xyz[keep]
+    return stamps, xyz, warnings
+
+
+def pair_by_stamp(frame_t: FloatArray, frame_xyz: FloatArray, head_t: FloatArray, head_xyz: FloatArray,
+                  ) -> tuple[FloatArray, FloatArray, FloatArray, list[str]]:
+    """The samples the two accelerometers share (stamps equal to 1 us); refuse when too few are shared.
+
+    A sample without a partner is left out (a dropped sample, found by :func:`fill_gaps`).
+    Returns ``(stamps, frame_xyz, head_xyz, warnings)``.
+    """
+    if frame_t.shape == head_t.shape and np.array_equal(frame_t, head_t):
+        return frame_t, frame_xyz, head_xyz, []
+    common, fi, hi = np.intersect1d(np.round(frame_t, 6), np.round(head_t, 6), return_indices=True)
+    most = max(frame_t.shape[0], head_t.shape[0])
+    if common.shape[0] < PAIR_FRACTION * most:
+        raise AnalysisError(
+            f"the two accelerometers' samples do not share stamps ({common.shape[0]} of {most} in common): they "
+            "must be sampled together (one clock, the same stamps)")
+    warnings = []
+    lone_f = frame_t.shape[0] - common.shape[0]
+    lone_h = head_t.shape[0] - common.shape[0]
+    if lone_f or lone_h:
+        warnings.append(f"{lone_f} frame and {lone_h} head sample(s) without a partner on the other accelerometer "
+                        "left out")
+    return frame_t[fi], frame_xyz[fi], head_xyz[hi], warnings
+
+
+def release_step_time(stamps: FloatArray, frame_vertical: FloatArray) -> float:
+    """Where the frame's acceleration step (the release) is, roughly: the first sample beyond half the largest
+    deviation from the level at the end (a 5-sample median filter keeps a glitch from counting)."""
+    n = frame_vertical.shape[0]
+    smooth = median_filter(frame_vertical, size=5, mode="nearest") if n >= 5 else frame_vertical
+    dev = np.abs(smooth - float(np.median(smooth[-max(3, n // 10):])))
+    return float(stamps[int(np.argmax(dev > 0.5 * float(np.max(dev))))])
+
+
+def fill_gaps(stamps: FloatArray, frame_xyz: FloatArray, head_xyz: FloatArray,
+              frame_vertical: FloatArray | None = None, max_gap_samples: int = MAX_FILLED_GAP_SAMPLES,
+              max_fraction: float = MAX_FILLED_FRACTION) -> tuple[FloatArray, FloatArray, FloatArray, list[str]]:
+    """Fill short runs of dropped samples by linear interpolation; refuse long or many gaps, and any gap
+    within :data:`RELEASE_GUARD_S` of the release step (found in ``frame_vertical`` when given), whose area
+    (the velocity the frame gains) interpolation would change.
+
+    ``stamps`` must be strictly increasing. Returns ``(stamps, frame_xyz, head_xyz, warnings)``.
+    """
+    n = stamps.shape[0]
+    if n < MIN_SAMPLES:
+        raise AnalysisError(f"recording too short: {n} sample(s)")
+    dt = np.diff(stamps)
+    nominal = float(np.median(dt))
+    gap_at = np.nonzero(dt > 1.5 * nominal)[0]
+    if gap_at.size == 0:
+        return stamps, frame_xyz, head_xyz, []
+    missing = np.rint(dt[gap_at] / nominal).astype(np.int64) - 1
+    missing = np.maximum(missing, 1)
+    worst = int(np.argmax(dt[gap_at]))
+    where = float(stamps[gap_at[worst]] - stamps[0])
+    total = int(np.sum(missing))
+    if int(np.max(missing)) > max_gap_samples or total > max_fraction * n:
+        raise AnalysisError(
+            f"{gap_at.size} gap(s) in the samples (dropped messages), {total} sample(s) missing in all; the "
+            f"largest, {float(dt[gap_at[worst]]):.3g} s ({int(missing[worst])} sample(s)), "
+            f"{where:.3f} s into the recording. Up to {max_gap_samples} consecutive and "
+            f"{100 * max_fraction:g} % of the samples are filled; check the sensor link and the recorder")
+    if frame_vertical is not None:
+        step = release_step_time(stamps, frame_vertical)
+        near = (stamps[gap_at + 1] >= step - RELEASE_GUARD_S) & (stamps[gap_at] <= step + RELEASE_GUARD_S)
+        if np.any(near):
+            k = int(gap_at[np.nonzero(near)[0][0]])
+            raise AnalysisError(
+                f"{int(missing[np.nonzero(near)[0][0]])} sample(s) dropped at the release "
+                f"({float(stamps[k] - stamps[0]):.3f} s into the recording): the frame's acceleration step cannot "
+                "be interpolated; repeat the test")
+    new_t = [stamps]
+    for k, m in zip(gap_at.tolist(), missing.tolist(), strict=True):
+        new_t.append(stamps[k] + (stamps[k + 1] - stamps[k]) * np.arange(1, m + 1) / (m + 1))
+    t = np.sort(np.concatenate(new_t))
+    f = np.column_stack([np.interp(t, stamps, frame_xyz[:, i]) for i in range(3)])
+    h = np.column_stack([np.interp(t, stamps, head_xyz[:, i]) for i in range(3)])
+    return t, f, h, [f"{total} dropped sample(s) in {gap_at.size} gap(s) filled by linear interpolation"]
+
+
+def check_gravity(xyz: FloatArray, name: str, vertical_axis: str = "+z") -> list[str]:
+    """Check that the reading at rest is +9.81 m/s^2 on the vertical axis; refuse naming what was found.
+
+    The reading at rest is the median of each axis (a release test is mostly at rest or nearly so).
+    Returns warnings (a small tilt).
+    """
+    if vertical_axis not in AXES:
+        raise AnalysisError(f"unknown vertical axis {vertical_axis!r}; use one of {', '.join(AXES)}")
+    rest = np.median(xyz, axis=0)
+    mag = float(np.linalg.norm(rest))
+    g = STANDARD_GRAVITY_MPS2
+    shown = "(" + ", ".join(f"{v + 0.0:.3f}" for v in np.round(rest, 3)) + ")"
+    if mag < 0.1:
+        raise AnalysisError(
+            f"{name}: reads {mag:.3g} at rest, with no gravity in it: expected the specific force, about +9.81 "
+            f"m/s^2 on {vertical_axis} at rest (a gravity-compensated driver output cannot be checked for axis and "
+            "units)")
+    for unit, scale in (("g", 1.0), ("milli-g", 1000.0)):
+        if abs(mag / scale - 1.0) < GRAVITY_TOLERANCE:
+            raise AnalysisError(
+                f"{name}: the readings look like {unit}, not m/s^2 (at rest {shown}, magnitude {mag:.4g}; expected "
+                f"9.81): convert to m/s^2 (multiply by {g / scale:.6g}) or set the driver to SI units (REP 103)")
+    if abs(mag / g - 1.0) > GRAVITY_TOLERANCE:
+        raise AnalysisError(
+            f"{name}: gravity reads {mag:.4g} at rest {shown}, expected 9.81 m/s^2: the sensor's scale or units "
+            "are wrong")
+    k = int(np.argmax(np.abs(rest)))
+    found = ("+" if rest[k] > 0 else "-") + "xyz"[k]
+    if found != vertical_axis:
+        raise AnalysisError(
+            f"{name}: gravity is on {found} ({float(rest[k]):+.2f} m/s^2 at rest), expected on {vertical_axis} "
+            f"(z up, REP 103): the sensor is mounted otherwise (on its side or upside down); mount it with "
+            f"{vertical_axis} up")
+    axis, sign = AXES[vertical_axis]
+    tilt = math.degrees(math.acos(min(1.0, sign * float(rest[axis]) / mag)))
+    if tilt > MAX_TILT_DEG:
+        raise AnalysisError(f"{name}: tilted {tilt:.1f} deg from the vertical (at rest {shown} m/s^2); at most "
+                            f"{MAX_TILT_DEG:g} deg is accepted: mount it with {vertical_axis} up")
+    if tilt > WARN_TILT_DEG:
+        return [f"{name}: tilted {tilt:.1f} deg from the vertical (its vertical reading is "
+                f"{100 * (1 - math.cos(math.radians(tilt))):.1f} % low)"]
+    return []
+
+
+def vertical(xyz: FloatArray, vertical_axis: str = "+z") -> FloatArray:
+    """The reading along the vertical axis (up positive)."""
+    axis, sign = AXES[vertical_axis]
+    return np.asarray(sign * xyz[:, axis], dtype=np.float64)
+
+
+def check_saturation(v: FloatArray, name: str) -> None:
+    """Refuse a channel flat-topped at its largest or smallest reading: the sensor saturated (its range is
+    too small for the test).
+
+    A flat top is at least :data:`SATURATION_RUN` samples exactly at the extreme (away from the rest level,
+    or at it when the signal goes only the other way: the range is below gravity), more than
+    :data:`SATURATION_RATIO` times as many as in the next quantisation step below it (plus two, against the
+    scatter of small counts). A smooth peak read by a quantised sensor dwells about as long in its top step
+    as in the next (at most 2.4 times for a parabolic peak); a clipped one dwells there as long as the signal
+    is beyond the range, and an unquantised signal repeats no value at all. A flat top shallower than about
+    3 steps (or the noise) is not told from a peak, and matters as little.
+    """
+    n = v.shape[0]
+    if n < 2 * SATURATION_RUN:
+        return
+    rest = float(np.median(v))
+    noise = robust_noise_std(v)
+    same = 1e-9 * max(1.0, float(np.max(np.abs(v))))  # equal up to the rounding of a quantised reading
+    steps = np.diff(np.unique(v))
+    steps = steps[steps > same]
+    lsb = float(np.min(steps)) if steps.size else 0.0
+    top, bottom = float(np.max(v)), float(np.min(v))
+    far = max(3.0 * lsb, 1e-3)
+    for level, other, sign, side in ((top, bottom, 1.0, "top"), (bottom, top, -1.0, "bottom")):
+        if abs(level - rest) <= far and abs(other - rest) <= max(far, 6.0 * noise):
+            continue  # flat at rest both ways: no motion recorded (refused later as no release), not clipped
+        below = sign * (level - v)
+        at_top = int(np.count_nonzero(below <= same))
+        next_step = int(np.count_nonzero((below > same) & (below <= 1.5 * lsb)))
+        if at_top >= SATURATION_RUN and at_top > SATURATION_RATIO * (next_step + 2):
+            share = f"{100 * at_top / n:.0f} % of the samples" if at_top >= 0.01 * n else f"{at_top} samples"
+            raise AnalysisError(
+                f"{name}: saturated: flat at its {side} reading {level:.4g} m/s^2 ({share}): the accelerations "
+                "went beyond the sensor's range; use a larger range (or a smaller excitation)")
+
+
+def check_not_constant(v: FloatArray, name: str) -> None:
+    """Refuse a vertical reading that never changes (no real sensor is that quiet): no motion was recorded,
+    or the sensor is dead or saturated over the whole recording."""
+    if v.shape[0] >= 2 * SATURATION_RUN and float(np.min(v)) == float(np.max(v)):
+        raise AnalysisError(
+            f"{name}: reads a constant {float(v[0]):.4g} on the vertical axis over all {v.shape[0]} samples: no "
+            "motion was recorded, or the sensor is dead or saturated (its range below that reading)")
+
+
+def check_excitation_size(frame_vertical: FloatArray, params: PantographParams | None = None,
+                          limit_m: float = LINEAR_RANGE_M) -> None:
+    """Refuse accelerations of the frame that imply a preload far beyond the linear range.
+
+    Just after a release the frame's acceleration is ``-k_p x0 / m_p``; its largest (5-sample median
+    filtered, against spikes) deviation from rest bounds that step from above. Refused when the implied
+    ``x0`` exceeds ``EXCITATION_MARGIN * limit_m``; :func:`check_result` checks the reconstructed ``x0``.
+    """
+    p = params or PantographParams()
+    if frame_vertical.shape[0] < 5:
+        return
+    dev = np.abs(median_filter(frame_vertical, size=5, mode="nearest") - float(np.median(frame_vertical)))
+    peak = float(np.max(dev))
+    implied = peak * p.m_p / p.k_p
+    if implied > EXCITATION_MARGIN * limit_m:
+        raise AnalysisError(
+            f"the frame's acceleration reaches {peak:.3g} m/s^2 from rest: for a release test that is a preload "
+            f"of about {implied:.3g} m, beyond the linear range of the model ({limit_m:g} m); repeat the test "
+            "with a smaller preload")
+
+
+def _check_finite_numbers(obj: Any, where: str = "(root)") -> None:
+    """JSON has no NaN or infinity, but Python's parser accepts them (and the schemas' number type does)."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        raise MessageError(f"test_event message invalid at {where}: {obj!r} is not a JSON number")
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            _check_finite_numbers(v, str(k) if where == "(root)" else f"{where}/{k}")
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            _check_finite_numbers(v, f"{where}/{i}")
+
+
+def check_events(events: Iterable[Any], limit_m: float = LINEAR_RANGE_M) -> tuple[list[dict[str, Any]], list[str]]:
+    """Keep the test events that conform to their schema (the others are ignored with a warning); refuse an
+    aborted test, an excitation other than a release, and a preload beyond the linear range.
+
+    Returns ``(valid_events, warnings)``.
+    """
+    valid: list[dict[str, Any]] = []
+    invalid: list[str] = []
+    for e in events:
+        try:
+            messages.validate("test_event", e)
+            _check_finite_numbers(e)
+        except MessageError as exc:
+            invalid.append(str(exc))
+            continue
+        valid.append(e)
+    warnings = []
+    if invalid:
+        warnings.append(f"{len(invalid)} test event(s) ignored ({invalid[0]})")
+    for e in valid:
+        if e["event"] == "abort":
+            why = e.get("reason") or "no reason given"
+            raise AnalysisError(f"the test {e['test_id']} was aborted ({why}): there is no complete test to judge")
+        exc_desc = e.get("excitation")
+        if e["event"] == "start" and isinstance(exc_desc, dict):
+            kind = exc_desc.get("kind")
+            if kind != "release":
+                raise AnalysisError(f"the test {e['test_id']} was a {kind} excitation: pantomon analyse judges "
+                                    "release tests only")
+            amp = exc_desc.get("amplitude_m")
+            if isinstance(amp, (int, float)) and abs(amp) > limit_m:
+                raise AnalysisError(
+                    f"the test {e['test_id']} preloaded the frame by {abs(amp):.3g} m, beyond the linear range of "
+                    f"the model ({limit_m:g} m); repeat the test with a smaller preload")
+    return valid, warnings
+
+
+def validate_recording(frame_stamps: npt.ArrayLike, frame_xyz: npt.ArrayLike, head_stamps: npt.ArrayLike,
+                       head_xyz: npt.ArrayLike, params: PantographParams | None = None,
+                       vertical_axis: str = "+z", frame_name: str = "frame accelerometer",
+                       head_name: str = "head accelerometer") -> CleanRecording:
+    """Every check on the two accelerometer topics, in order; the cleaned recording or AnalysisError.
+
+    Each topic: shapes, NaN/inf, order and duplicates; then the pairing by stamp, saturation (every axis),
+    gravity (axis, units, tilt), the gaps and the size of the excitation.
+    """
+    if vertical_axis not in AXES:
+        raise AnalysisError(f"unknown vertical axis {vertical_axis!r}; use one of {', '.join(AXES)}")
+    notes: list[str] = []
+    series = []
+    for stamps, xyz, name in ((frame_stamps, frame_xyz, frame_name), (head_stamps, head_xyz, head_name)):
+        t, a = _as_series(stamps, xyz, name)
+        check_finite(t, a, name)
+        t, a, w = order_stamps(t, a, name)
+        notes += w
+        series.append((t, a))
+    t, f, h, w = pair_by_stamp(series[0][0], series[0][1], series[1][0], series[1][1])
+    notes += w
+    for readings, name in ((f, frame_name), (h, head_name)):
+        for i, axis in enumerate("xyz"):  # first: a range below gravity would read as a wrong scale
+            check_saturation(readings[:, i], f"{name}, axis {axis}")
+        check_not_constant(vertical(readings, vertical_axis), name)
+        notes += check_gravity(readings, name, vertical_axis)
+    t, f, h, w = fill_gaps(t, f, h, vertical(f, vertical_axis))
+    notes += w
+    fv = vertical(f, vertical_axis)
+    hv = vertical(h, vertical_axis)
+    check_excitation_size(fv, params)
+    return CleanRecording(t, f, h, fv, hv, tuple(notes))
+
+
+def validate_signals(stamps: npt.ArrayLike, frame_xyz: npt.ArrayLike, head_xyz: npt.ArrayLike,
+                     params: PantographParams | None = None, vertical_axis: str = "+z") -> CleanRecording:
+    """:func:`validate_recording` for two accelerometers sampled on the same stamps."""
+    return validate_recording(stamps, frame_xyz, stamps, head_xyz, params, vertical_axis)
+
+
+def check_result(result: AnalysisResult, warnings: Sequence[str] = (), limit_m: float = LINEAR_RANGE_M
+                 ) -> AnalysisResult:
+    """The result, ``UNKNOWN`` if the reconstructed preload is beyond the linear range, with the warnings
+    appended to its reason (``note: ...``)."""
+    rec = result.reconstruction
+    if rec is not None and result.verdict != "UNKNOWN":
+        x0 = max(abs(x) for x in rec.initial_displacement_m)
+        if x0 > limit_m:
+            result = dataclasses.replace(
+                result, verdict="UNKNOWN",
+                reason=(f"the test preloaded the pantograph by {x0:.3g} m, beyond the linear range of the model "
+                        f"({limit_m:g} m): the phase-plot comparison does not hold there; repeat the test with a "
+                        "smaller preload"))
+    if warnings:
+        result = dataclasses.replace(result, reason=f"{result.reason}; note: {'; '.join(warnings)}")
+    return result
+
+
+__all__ = [
+    "LINEAR_RANGE_M",
+    "CleanRecording",
+    "check_events",
+    "check_excitation_size",
+    "check_finite",
+    "check_gravity",
+    "check_not_constant",
+    "check_result",
+    "check_saturation",
+    "fill_gaps",
+    "order_stamps",
+    "pair_by_stamp",
+    "release_step_time",
+    "validate_recording",
+    "validate_signals",
+    "vertical",
+]

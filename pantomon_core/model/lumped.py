@@ -1,0 +1,128 @@
+"""Matrices of the lumped 2-DOF model and its modal analysis.
+
+State vector ``z = (x_p, x_s, v_p, v_s)`` (m, m, m/s, m/s), from static equilibrium, up positive.
+The shaker acts on the frame DOF only: the input matrix maps a vertical force on the frame (N).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from pantomon_core.model.params import PantographParams
+
+FloatArray = npt.NDArray[np.float64]
+
+N_DOF = 2
+FRAME = 0
+HEAD = 1
+DOF_NAMES = ("frame", "head")
+
+
+def mass_matrix(p: PantographParams) -> FloatArray:
+    """M (kg), shape (2, 2)."""
+    return np.array([[p.m_p, 0.0], [0.0, p.m_s]])
+
+
+def damping_matrix(p: PantographParams) -> FloatArray:
+    """C (N s/m), shape (2, 2): c_p frame to ground, c_s frame to head."""
+    return np.array([[p.c_p + p.c_s, -p.c_s], [-p.c_s, p.c_s]])
+
+
+def stiffness_matrix(p: PantographParams) -> FloatArray:
+    """K (N/m), shape (2, 2), chain form: k_p frame to ground, k_s frame to head."""
+    return np.array([[p.k_p + p.k_s, -p.k_s], [-p.k_s, p.k_s]])
+
+
+def state_matrix(p: PantographParams, extra_frame_stiffness: float = 0.0, extra_frame_damping: float = 0.0
+                 ) -> FloatArray:
+    """A (1/s and 1/s^2 blocks), shape (4, 4): ``z' = A z + B f``.
+
+    ``extra_frame_stiffness`` (N/m) and ``extra_frame_damping`` (N s/m) add a frame-to-ground coupling,
+    used for the shaker holding the frame through its stiff coupling.
+    """
+    m = mass_matrix(p)
+    k = stiffness_matrix(p)
+    c = damping_matrix(p)
+    k[FRAME, FRAME] += extra_frame_stiffness
+    c[FRAME, FRAME] += extra_frame_damping
+    m_inv = np.linalg.inv(m)
+    return np.block([[np.zeros((2, 2)), np.eye(2)], [-m_inv @ k, -m_inv @ c]])
+
+
+def force_input_matrix(p: PantographParams) -> FloatArray:
+    """B (1/kg), shape (4, 1): a vertical force (N) on the frame DOF."""
+    return np.array([[0.0], [0.0], [1.0 / p.m_p], [0.0]])
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One complex-conjugate mode of the damped system.
+
+    Attributes:
+        pole: the pole with positive imaginary part, 1/s.
+        natural_frequency_hz: |pole| / 2 pi.
+        damped_frequency_hz: Im(pole) / 2 pi.
+        damping_ratio: -Re(pole) / |pole| (dimensionless).
+    """
+
+    pole: complex
+    natural_frequency_hz: float
+    damped_frequency_hz: float
+    damping_ratio: float
+
+    def as_dict(self) -> dict[str, float]:
+        return {
+            "pole_real": self.pole.real,
+            "pole_imag": self.pole.imag,
+            "natural_frequency_hz": self.natural_frequency_hz,
+            "damped_frequency_hz": self.damped_frequency_hz,
+            "damping_ratio": self.damping_ratio,
+        }
+
+
+@dataclass(frozen=True)
+class ModalResult:
+    """Modes sorted by natural frequency; overdamped (real) poles are listed in ``real_poles``."""
+
+    modes: tuple[Mode, ...]
+    real_poles: tuple[float, ...] = ()
+
+    def as_dict(self) -> dict[str, object]:
+        return {"modes": [m.as_dict() for m in self.modes], "real_poles": list(self.real_poles)}
+
+
+def modal_analysis(p: PantographParams) -> ModalResult:
+    """Modal quantities from the eigenvalues of the state matrix (damping is not proportional)."""
+    poles = np.linalg.eigvals(state_matrix(p))
+    tol = 1e-9 * max(1.0, float(np.max(np.abs(poles))))
+    modes = []
+    real_poles = []
+    for lam in poles:
+        if abs(lam.imag) <= tol:
+            real_poles.append(float(lam.real))
+        elif lam.imag > 0:
+            wn = abs(lam)
+            modes.append(
+                Mode(
+                    pole=complex(lam),
+                    natural_frequency_hz=float(wn / (2 * np.pi)),
+                    damped_frequency_hz=float(lam.imag / (2 * np.pi)),
+                    damping_ratio=float(-lam.real / wn),
+                )
+            )
+    modes.sort(key=lambda m: m.natural_frequency_hz)
+    return ModalResult(modes=tuple(modes), real_poles=tuple(sorted(real_poles)))
+
+
+def mechanical_energy(p: PantographParams, states: FloatArray) -> FloatArray:
+    """Kinetic plus elastic energy (J) of states of shape (..., 4)."""
+    q = states[..., :2]
+    v = states[..., 2:]
+    k = stiffness_matrix(p)
+    m = mass_matrix(p)
+    energy: FloatArray = (0.5 * np.einsum("...i,ij,...j->...", v, m, v)
+                          + 0.5 * np.einsum("...i,ij,...j->...", q, k, q))
+    return energy

@@ -1,0 +1,1 @@
+"""What a person reads: the verdict's words, figures of a test and the self-contained HTML report."""

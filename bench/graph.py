@@ -66,7 +66,8 @@ def values_of(client: Any, prefix: str) -> dict[str, str]:
 
 
 def run_rate(rate_hz: float, stream: str, duration_s: float, domain: int | None, log_dir: Path) -> dict[str, Any]:
-    from pantomon_ros.rig import Rig, RigClient, RigConfig
+    from pantomon_ros.graph.client import RigClient
+    from pantomon_ros.graph.processes import Rig, RigConfig
 
     config = RigConfig(rate_hz=rate_hz, stream=stream, realtime=True, approach_s=2.0, hold_s=1.0,
                        duration_s=duration_s, lead_s=0.05)

@@ -34,7 +34,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--stream", choices=("imu", "batch"), default="imu")
     args = p.parse_args(argv)
 
-    from pantomon_ros.rig import Rig, RigClient, RigConfig
+    from pantomon_ros.graph.client import RigClient
+    from pantomon_ros.graph.processes import Rig, RigConfig
 
     # a test fills most of the period: 3 s approach, 2 s hold, then the response
     duration = max(5.0, args.period - 3.0 - 2.0 - 5.0)

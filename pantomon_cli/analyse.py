@@ -19,10 +19,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
-from pantomon_core.errors import PantomonError
+from pantomon_core.errors import EXIT_ERROR, EXIT_OK, PantomonError
 from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
-from pantomon_core.method.analysis import DISCREPANCY_THRESHOLD_PERCENT, PAIR_COUNT
+from pantomon_core.method.phase_plot import DISCREPANCY_THRESHOLD_PERCENT, PAIR_COUNT
 from pantomon_core.model.params import PantographParams, load_params
+from pantomon_core.report.text import severity_text
 
 BAG_FILE_SUFFIXES = (".mcap", ".db3")
 
@@ -127,14 +128,7 @@ def _fault_cells(d: dict[str, Any]) -> tuple[str, str]:
     fault = d.get("fault")
     if not isinstance(fault, dict):
         return "-", "-"
-    sev = fault.get("severity")
-    unc = fault.get("uncertainty")
-    if not isinstance(sev, (int, float)):
-        return str(fault.get("type", "?")), "-"
-    cell = f"{100 * sev:.1f} %"
-    if isinstance(unc, (int, float)):
-        cell += f" ± {100 * unc:.1f}"
-    return str(fault.get("type", "?")), cell
+    return str(fault.get("type", "?")), severity_text(fault, plus_minus="±") or "-"
 
 
 def summary_rows(outcomes: list[dict[str, Any]]) -> list[tuple[str, str, str, str, str]]:
@@ -203,7 +197,7 @@ def cmd_analyse(args: argparse.Namespace) -> int:
     except BrokenPipeError:  # the reader went away (`| head`): stop quietly
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
-        return 2
+        return EXIT_ERROR
 
 
 def _analyse(args: argparse.Namespace) -> int:
@@ -246,7 +240,7 @@ def _analyse(args: argparse.Namespace) -> int:
     if not args.json and jobs:
         print()
         print(format_table(summary_rows([done[i] for i in range(len(jobs))])))
-    return 2 if failed else 0
+    return EXIT_ERROR if failed else EXIT_OK
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]

@@ -19,75 +19,58 @@ import time
 from pathlib import Path
 from typing import Any
 
-from pantomon_core.errors import PantomonError
+from pantomon_core.errors import EXIT_ERROR, EXIT_OK, PantomonError
 from pantomon_core.model.faults import Fault
+from pantomon_core.report.text import fault_text
 
-EXIT_OK = 0
-EXIT_ERROR = 2
 DEFAULT_FAULT = "dashpot_leak=0.9"
 
 
-def _fault_text(verdict: dict[str, Any]) -> str:
-    fault = verdict.get("fault")
-    if not isinstance(fault, dict):
-        return "no fault"
-    text = str(fault.get("type"))
-    if fault.get("severity") is not None:
-        text += f" {100 * float(fault['severity']):.1f} %"
-        if fault.get("uncertainty") is not None:
-            text += f" +- {100 * float(fault['uncertainty']):.1f} %"
-    return text
-
-
 def plot_test(bag: Path, verdict: dict[str, Any], out: Path, title: str) -> Path:
-    """The test's phase-plot figure from its bag: reconstruction and reference points of both DOFs against the
-    healthy model's response to the same test, titled with the live verdict (no second identification)."""
+    """The test's phase-plot figure from its bag (the phase analysis of ``pantomon analyse``), titled with the live
+    verdict (no second identification)."""
     from pantomon_core.errors import AnalysisError
     from pantomon_core.io.bagio import read_bag
+    from pantomon_core.io.events import release_from_events
     from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC, TEST_EVENTS_TOPIC
     from pantomon_core.io.validation import validate_recording
-    from pantomon_core.method.analysis import AnalysisResult, DofResult, discrepancy, reference_response
-    from pantomon_core.method.reconstruction import pair_distances, reconstruct, reference_points
+    from pantomon_core.method.analysis import phase_analysis
     from pantomon_core.model.params import PantographParams
-    from pantomon_core.report.plots import plot_analysis
+    from pantomon_core.report.plots import plot_phase
 
     contents = read_bag(bag, [FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC], TEST_EVENTS_TOPIC)
     f, h = contents.imu[FRAME_ACCEL_TOPIC], contents.imu[HEAD_ACCEL_TOPIC]
-    releases = [e["stamp_s"] for e in contents.events if isinstance(e, dict) and e.get("event") == "release"]
-    params = PantographParams()
+    release = release_from_events(contents.events)
+    headline = f"live verdict {verdict['verdict']}: {verdict['reason']}"
     try:
-        clean = validate_recording(f.stamps_s, f.linear_acceleration, h.stamps_s, h.linear_acceleration, params)
+        clean = validate_recording(f.stamps_s, f.linear_acceleration, h.stamps_s, h.linear_acceleration)
         t0 = float(clean.t_s[0])
-        rec = reconstruct(clean.t_s - t0, clean.frame_vertical, clean.head_vertical,
-                          float(releases[0]) - t0 if len(releases) == 1 else None)
+        phase = phase_analysis(clean.t_s - t0, clean.frame_vertical, clean.head_vertical, PantographParams(),
+                               None if release is None else release - t0)
     except AnalysisError as exc:
-        return plot_analysis(AnalysisResult("UNKNOWN", str(exc)), out, title=title)
-    ref = reference_response(params, rec.initial_displacement_m, rec.frame.t_s)
-    dofs = {}
-    for name, meas, model in (("frame", rec.frame, ref[0]), ("head", rec.head, ref[1])):
-        pts, ref_pts = reference_points(meas, name), reference_points(model, name)
-        d, d_ref = pair_distances(pts), pair_distances(ref_pts)
-        dofs[name] = DofResult(pts, d, d_ref, discrepancy(d, d_ref))
-    result = AnalysisResult(str(verdict["verdict"]), str(verdict["reason"]), rec, ref, dofs)
-    return plot_analysis(result, out, title=title)
+        return plot_phase(None, out, title, f"{headline} (no phase plot: {exc})")
+    return plot_phase(phase, out, title, headline)
 
 
 def _report(label: str, test_id: str, verdict: dict[str, Any], end_to_verdict_s: float,
             firm: dict[str, Any] | None, firm_before_end_s: float | None) -> None:
     decided = verdict.get("decided_after_s")
-    print(f"{label:>8}: {verdict['verdict']:<8} {_fault_text(verdict)}  (test {test_id}; decided, looking back, "
-          f"{'after ' + format(decided, '.1f') + ' s of response' if decided is not None else 'n/a'}; "
+    when = f"decided after {decided:.1f} s of response" if decided is not None else "not decided"
+    print(f"{label:>8}: {verdict['verdict']:<8} {fault_text(verdict.get('fault'))}  (test {test_id}; {when}; "
           f"verdict {end_to_verdict_s:.1f} s after the test's end)", flush=True)
     print(f"{'':>10}{verdict['reason']}", flush=True)
     if firm is not None and firm_before_end_s is not None:
-        print(f"{'':>10}live, during the test: {firm['verdict']} {_fault_text(firm)} firm after "
+        print(f"{'':>10}live, during the test: {firm['verdict']} {fault_text(firm.get('fault'))} firm after "
               f"{firm['decided_after_s']:.1f} s of response, published {firm_before_end_s:.1f} s before the "
               "test's end", flush=True)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
     from pantomon_core.io.recorder import Recorder
-    from pantomon_ros.rig import Rig, RigClient, RigConfig, RigError, default_domain_id
+    from pantomon_ros.errors import RigError
+    from pantomon_ros.graph.client import RigClient
+    from pantomon_ros.graph.dds import default_domain_id
+    from pantomon_ros.graph.processes import Rig, RigConfig
 
     faults = args.fault or [DEFAULT_FAULT]
     for spec in faults:
@@ -101,8 +84,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
             shutil.rmtree(old)
     out.mkdir(parents=True, exist_ok=True)
     domain = args.domain_id if args.domain_id is not None else default_domain_id()
-    # the nodes take the chosen stream; the demo's recorder takes the batched one (the plant publishes both),
-    # written to the bags as the Imu records they carry, so that recording costs little at 10x real time
+    # the nodes take the chosen stream; the demo's recorder takes the batched one (the plant publishes it too),
+    # written to the bags as the Imu records it carries, so that recording costs little at 10x real time
     config = RigConfig(rate_hz=args.rate, time_scale=args.time_scale, stream=args.stream, also_batch=True,
                        duration_s=args.duration, faults=(), baseline_file=args.baseline or "")
     print(f"pantomon demo: the live graph (plant_sim, exciter, phase_space, health_judge; a process each) on ROS "
@@ -155,9 +138,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
         figure = plot_test(bag, verdict, out / f"{label}.png", f"{label} test {test_id}")
         offline = _offline(bag)
         same = offline.get("verdict") == verdict["verdict"] and _fault_type(offline) == _fault_type(verdict)
+        agreement = "the same as live" if same else f"DIFFERS from live: {offline['reason']}"
         print(f"{label}: bag {bag}, figure {figure}; `pantomon analyse` of the bag: {offline.get('verdict')} "
-              f"{_fault_text(offline)} ({'the same as live' if same else 'DIFFERS from live: ' + offline['reason']})",
-              flush=True)
+              f"{fault_text(offline.get('fault'))} ({agreement})", flush=True)
     return EXIT_OK
 
 
@@ -196,8 +179,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     p.add_argument("--time-scale", type=float, default=10.0, metavar="X",
                    help="simulated seconds per real second, at most (default 10)")
     p.add_argument("--rate", type=float, default=500.0, metavar="HZ", help="accelerometer sample rate (default 500)")
-    p.add_argument("--stream", choices=("imu", "batch"), default="imu",
-                   help="accelerometers as sensor_msgs/Imu per sample (default) or the batched stream")
+    p.add_argument("--stream", choices=("imu", "batch"), default="batch",
+                   help="what the nodes take: the batched accelerometer stream (default: blocks of samples per "
+                        "message, for a rig at 10x real time) or sensor_msgs/Imu per sample (what a real driver "
+                        "publishes; at 10x real time that is 5000 messages a second per topic); the bags hold "
+                        "sensor_msgs/Imu either way")
     p.add_argument("--duration", type=float, default=75.0, metavar="S",
                    help="recorded response after each release, s (default 75, the paper's: even the damaged "
                         "response dies out, so the reconstruction of the phase plots holds)")

@@ -1,45 +1,32 @@
 """``pantomon record``: record the rig's topics into a rosbag2 bag (or one bag per test).
 
-rclpy raw subscriptions (of a helper node no executor spins) queue each message's serialised bytes; every
-``POLL_S`` the loop takes all that wait, in the order received, and ``pantomon_core.io.recorder.Recorder``
-writes them as they came (rosbags; metadata version 9, mcap with zstd chunk compression by default). SIGINT
-(Ctrl-C) and SIGTERM only set a flag: the loop ends, the messages already delivered are taken, and every bag
-is closed properly (readable, holding every message received). It says ``receiving TOPIC`` at a topic's first
-message and ``connected to TOPIC (N publishers)`` when the number of publishers matched on a topic changes.
+The recorder node (:class:`pantomon_ros.recorder.RecorderNode`: raw subscriptions of a helper node no executor
+spins) queues each message's serialised bytes; every ``POLL_S`` the loop takes all that wait, in the order
+received, and ``pantomon_core.io.recorder.Recorder`` writes them as they came (rosbags; metadata version 9, mcap
+with zstd chunk compression by default). SIGINT (Ctrl-C) and SIGTERM only set a flag: the loop ends, the messages
+already delivered are taken, and every bag is closed properly (readable, holding every message received). It says
+``receiving TOPIC`` at a topic's first message and ``connected to TOPIC (N publishers)`` when the number of
+publishers matched on a topic changes.
 """
 
 from __future__ import annotations
 
 import argparse
 import signal
-import sys
 import time
 from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from pantomon_core.errors import PantomonError
+from pantomon_core.errors import EXIT_OK, PantomonError
 from pantomon_core.io.recorder import DEFAULT_LINGER_S, RECORDED_TOPICS
 
-EXIT_OK = 0
 POLL_S = 0.01
 """How often the waiting messages are taken (s); the subscriptions' queues hold what arrives between."""
 PUBLISHERS_CHECK_S = 0.25
 """How often the matched publishers are counted (a ``connected to TOPIC (N publishers)`` line when it changes)."""
-
-_MESSAGE_CLASSES = {
-    "sensor_msgs/msg/Imu": ("sensor_msgs.msg", "Imu"),
-    "std_msgs/msg/Float64MultiArray": ("std_msgs.msg", "Float64MultiArray"),
-    "std_msgs/msg/String": ("std_msgs.msg", "String"),
-    "diagnostic_msgs/msg/DiagnosticArray": ("diagnostic_msgs.msg", "DiagnosticArray"),
-}
-
-
-def _message_class(msgtype: str) -> Any:
-    import importlib
-
-    module, name = _MESSAGE_CLASSES[msgtype]
-    return getattr(importlib.import_module(module), name)
+FINAL_DRAIN_S = 1.0
+"""After the stop, what the middleware has already delivered is taken for at most this long (s)."""
 
 
 def _default_out() -> str:
@@ -53,17 +40,16 @@ def cmd_record(args: argparse.Namespace) -> int:
         raise PantomonError(f"pantomon record needs rclpy (the `ros` extra or a sourced ROS 2 Jazzy): {exc}") \
             from None
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rclpy.signals import SignalHandlerOptions
 
     from pantomon_core.io.recorder import Recorder
+    from pantomon_ros.recorder import RecorderNode
 
     out = Path(args.out or _default_out())
-    stop = {"signal": None}
+    stop: dict[str, int | None] = {"signal": None}
 
     def on_signal(signum: int, _frame: FrameType | None) -> None:
-        stop["signal"] = signum  # type: ignore[assignment]
+        stop["signal"] = signum
 
     def on_event(event: dict[str, Any]) -> None:
         print(f"test {event.get('test_id')}: {event.get('event')}", flush=True)
@@ -72,86 +58,37 @@ def cmd_record(args: argparse.Namespace) -> int:
                         on_event=on_event)
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     context = rclpy.Context()  # type: ignore[attr-defined]
-    node = None
-    helper = None
+    node: RecorderNode | None = None
     executor = None
     try:
         rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-        node = rclpy.create_node("pantomon_record", context=context,
-                                 parameter_overrides=[Parameter("use_sim_time", Parameter.Type.BOOL,  # type: ignore[no-untyped-call]
-                                                                bool(args.use_sim_time))])
-        clock = node.get_clock()
-        # the subscriptions belong to a helper node that no executor spins: the loop below takes every waiting
-        # message of every topic in one go (a Python callback per message would cost most of a core at 1 kHz),
-        # and writes them in the order they were received
-        helper = rclpy.create_node("_pantomon_record_inputs", context=context, start_parameter_services=False,
-                                   enable_rosout=False)
-        subs = []
-        for spec in RECORDED_TOPICS:
-            qos = QoSProfile(  # type: ignore[no-untyped-call]
-                depth=spec.depth, history=HistoryPolicy.KEEP_LAST,
-                reliability=ReliabilityPolicy.RELIABLE if spec.reliable else ReliabilityPolicy.BEST_EFFORT,
-                durability=DurabilityPolicy.TRANSIENT_LOCAL if spec.transient_local else DurabilityPolicy.VOLATILE)
-            cls = _message_class(spec.msgtype)
-            sub = helper.create_subscription(cls, spec.topic, lambda _m: None, qos, raw=True)
-            subs.append((sub, cls, spec.topic, spec.msgtype))
-        sim_time = bool(args.use_sim_time)
-        seen: set[str] = set()
-
-        def drain() -> int:
-            """Write every message waiting; how many."""
-            taken: list[tuple[int, int, str, str, bytes]] = []
-            now_ns = int(clock.now().nanoseconds)
-            for k, (sub, cls, topic, msgtype) in enumerate(subs):
-                with sub.handle:
-                    while (got := sub.handle.take_message(cls, True)) is not None:
-                        data, info = got
-                        received = int(info.get("received_timestamp", 0)) if isinstance(info, dict) else 0
-                        taken.append((received or now_ns, k, topic, msgtype, bytes(data)))
-            taken.sort(key=lambda x: (x[0], x[1]))
-            for received, _, topic, msgtype, data in taken:
-                if topic not in seen:
-                    seen.add(topic)
-                    print(f"receiving {topic}", flush=True)
-                recorder.write(topic, msgtype, now_ns if sim_time else received, data)
-            return len(taken)
-
-        publishers = [0] * len(subs)
-        next_check = 0.0
-
-        def check_publishers() -> None:
-            """Say when a topic's publishers are matched (a test started before the exciter's events are would
-            be heard late: its first samples would be outside its bag)."""
-            for k, (sub, _, topic, _) in enumerate(subs):
-                n = sub.get_publisher_count()
-                if n != publishers[k]:
-                    publishers[k] = n
-                    print(f"connected to {topic} ({n} publisher{'s' if n != 1 else ''})", flush=True)
-
+        node = RecorderNode(recorder, "imu", bool(args.use_sim_time), context=context,
+                            on_topic=lambda topic: print(f"receiving {topic}", flush=True))
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)  # /clock (use_sim_time) and the parameter services
         where = f"one bag per test under {out}/" if args.split_per_test else str(out)
         print(f"recording {len(RECORDED_TOPICS)} topics to {where} ({args.storage}); Ctrl-C to stop", flush=True)
         deadline = time.monotonic() + args.duration if args.duration else None
+        next_check = 0.0
         while stop["signal"] is None and (deadline is None or time.monotonic() < deadline):
             executor.spin_once(timeout_sec=POLL_S)
-            drain()
+            node.drain()
             if time.monotonic() >= next_check:
                 next_check = time.monotonic() + PUBLISHERS_CHECK_S
-                check_publishers()
-        # take what the middleware has already delivered, then stop
-        drain_end = time.monotonic() + 1.0
+                # a test started before the exciter's events are matched would be heard late: say when they are
+                for topic, n in node.publisher_changes():
+                    print(f"connected to {topic} ({n} publisher{'s' if n != 1 else ''})", flush=True)
+        drain_end = time.monotonic() + FINAL_DRAIN_S
         while time.monotonic() < drain_end:
             time.sleep(POLL_S)
-            if drain() == 0:
+            if node.drain() == 0:
                 break
     finally:
         bags = recorder.close()
         if executor is not None:
             executor.shutdown()
-        for n in (helper, node):
-            if n is not None:
-                n.destroy_node()  # type: ignore[no-untyped-call]
+        if node is not None:
+            node.destroy_node()
         rclpy.try_shutdown(context=context)  # type: ignore[attr-defined]
         for s, handler in previous.items():
             signal.signal(s, handler)
@@ -194,7 +131,3 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     p.set_defaults(func=cmd_record)
 
 
-if __name__ == "__main__":  # pragma: no cover
-    from pantomon_cli.main import main
-
-    sys.exit(main(["record", *sys.argv[1:]]))

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from pantomon_cli.analyse import Progress, expand_bags, load_baseline_option
-from pantomon_core.errors import PantomonError
+from pantomon_core.errors import EXIT_ERROR, EXIT_OK, PantomonError
 from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
 from pantomon_core.model.params import PantographParams, load_params
 
@@ -92,7 +92,7 @@ def cmd_report(args: argparse.Namespace) -> int:
                          for v in ("HEALTHY", "FAULTY", "UNKNOWN"))
     print(f"wrote {out}: {len(entries)} test(s) ({verdicts}{f', {failed} not judged' if failed else ''}), "
           f"{out.stat().st_size / 1e6:.1f} MB")
-    return 2 if failed else 0
+    return EXIT_ERROR if failed else EXIT_OK
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]

@@ -37,3 +37,11 @@ class BaselineError(PantomonError):
 
 class MessageError(PantomonError, ValueError):
     """A JSON message does not conform to its schema."""
+
+
+EXIT_OK = 0
+"""Exit code: the command did what was asked (a bag judged UNKNOWN was still judged)."""
+EXIT_ERROR = 2
+"""Exit code: bad input, a refusal or a failure, with a one-line message on stderr (never a traceback)."""
+EXIT_INTERRUPTED = 130
+"""Exit code: interrupted (Ctrl-C), as a shell reports SIGINT."""

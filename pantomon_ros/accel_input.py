@@ -17,7 +17,6 @@ diagnostics and the benchmarks.
 from __future__ import annotations
 
 import math
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -25,7 +24,6 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from rclpy.node import Node
@@ -35,10 +33,11 @@ from std_msgs.msg import Float64MultiArray
 
 from pantomon_core.io.imu_codec import Decoded, batch_topic, decode_batch, decode_imu
 from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
-from pantomon_ros import rosutil
+from pantomon_ros import qos as qos_profiles
+from pantomon_ros import raw as raw_messages
+from pantomon_ros.parameters import STREAMS
 
 FloatArray = npt.NDArray[np.float64]
-STREAMS = ("imu", "batch")
 Handler = Callable[[str, FloatArray, FloatArray, npt.NDArray[np.int64]], None]
 
 
@@ -82,12 +81,12 @@ class AccelInput:
         self.handler = handler
         self.stream = stream
         self.stats = {"frame": ChannelStats(), "head": ChannelStats()}
-        qos = rosutil.sensor_qos(depth)
+        qos = qos_profiles.sensor(depth)
         self.subs: dict[str, Any] = {}
         self.helper: Node | None = None
         msg_type = Imu if stream == "imu" else Float64MultiArray
         if poll_s > 0:
-            self.helper = rosutil.polled_helper(node, "accel_input")
+            self.helper = raw_messages.polled_helper(node, "accel_input")
             owner = self.helper
         else:
             owner = node
@@ -143,7 +142,7 @@ class AccelInput:
         return worst
 
     def _take_all(self, channel: str, first: bytes | None) -> list[bytes]:
-        waiting = rosutil.take_all_raw(self.subs[channel], Imu if self.stream == "imu" else Float64MultiArray)
+        waiting = raw_messages.take_all(self.subs[channel], Imu if self.stream == "imu" else Float64MultiArray)
         return waiting if first is None else [first, *waiting]
 
     def _decode(self, raws: list[bytes]) -> Decoded:
@@ -210,27 +209,3 @@ class AccelInput:
         st.latency_sum_s += float(np.sum(lat))
         st.latency_n += int(lat.size)
         st.latency_max_s = max(st.latency_max_s, float(np.max(lat)))
-
-
-def input_status(node: Node, what: str, inputs: AccelInput, invalid_messages: int = 0) -> DiagnosticStatus:
-    """A node's ``/diagnostics`` entry about its accelerometer inputs: samples received, invalid messages and
-    the latency from a sample's stamp to the end of its processing (mean and largest since the last entry)."""
-    st = DiagnosticStatus(name=f"{node.get_name()}: {what}", hardware_id="pantograph", level=DiagnosticStatus.OK)
-    silence = inputs.silence_s()
-    st.message = ("no accelerometer data yet" if math.isinf(silence)
-                  else f"accelerometer data silent for {silence:.1f} s" if silence > 1.0 else "receiving")
-    values: dict[str, str] = {"pid": str(os.getpid()), "invalid_messages": str(invalid_messages)}
-    lat_mean, lat_max, lat_n = [], [], 0
-    for channel, stats in inputs.stats.items():
-        values[f"{channel}_received"] = str(stats.received)
-        values[f"{channel}_invalid"] = str(stats.invalid)
-        values[f"{channel}_lost"] = str(stats.lost)
-        mean, worst, n = stats.take_latency()
-        if n:
-            lat_mean.append(mean * n)
-            lat_max.append(worst)
-            lat_n += n
-    values["latency_mean_ms"] = f"{sum(lat_mean) / lat_n * 1e3:.3f}" if lat_n else "nan"
-    values["latency_max_ms"] = f"{max(lat_max) * 1e3:.3f}" if lat_n else "nan"
-    st.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-    return st

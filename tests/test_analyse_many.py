@@ -167,7 +167,7 @@ def test_summary_table_format() -> None:
         {"bag": "c", "error": "c: no such bag"},
     ]
     rows = summary_rows(outcomes)
-    assert rows == [("a", "FAULTY", "dashpot_leak", "90.0 % ± 4.0", "3.5"), ("bb", "FAULTY", "nonlinear", "-", "-"),
+    assert rows == [("a", "FAULTY", "dashpot_leak", "90.0 % ± 4.0 %", "3.5"), ("bb", "FAULTY", "nonlinear", "-", "-"),
                     ("c", "ERROR", "-", "-", "-")]
     table = format_table(rows).splitlines()
     assert table[0].startswith("bag") and set(table[1]) <= {"-", " "}

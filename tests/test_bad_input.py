@@ -28,9 +28,10 @@ from pantomon_core.io.bagio import IMU_TYPE, BagWriter, ImuLayout, encode_imu_ba
 from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC, TEST_EVENTS_TOPIC
 from pantomon_core.method.analysis import analyse_signals
 from pantomon_core.method.pipeline import analyse_bag
+from pantomon_core.model.constants import STANDARD_GRAVITY_MPS2
 from pantomon_core.model.faults import Fault, apply_faults
 from pantomon_core.model.params import PantographParams
-from pantomon_core.rig.accelerometer import STANDARD_GRAVITY_MPS2, AccelerometerModel
+from pantomon_core.rig.accelerometer import AccelerometerModel
 from pantomon_core.rig.shaker import Impulse, Release, ShakerLimits
 from pantomon_core.rig.simulation import Recording, SimulationConfig, simulate_test
 
@@ -433,7 +434,7 @@ def test_json_messages_failing_their_schema(text: str) -> None:
 
 
 def test_event_with_nan_stamp_ignored(tmp_path: Path, short: Recording) -> None:
-    from pantomon_core.io.validation import check_events
+    from pantomon_core.io.events import check_events
 
     nan_release = {"schema": "pantomon/test_event/1", "test_id": "t-1", "event": "release", "stamp_s": float("nan")}
     valid, notes = check_events([nan_release])

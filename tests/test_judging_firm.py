@@ -8,7 +8,7 @@ import pytest
 
 from pantomon_core.live.judging import load_judge_baseline, look_at_segment
 from pantomon_core.live.segmenter import Segment
-from pantomon_core.method.early import Look
+from pantomon_core.method.early import Look, NoLook
 from pantomon_core.model.faults import Fault, apply_faults
 from pantomon_core.model.params import PantographParams
 from pantomon_core.rig.accelerometer import AccelerometerModel
@@ -18,7 +18,8 @@ from pantomon_core.rig.simulation import SimulationConfig, simulate_test
 
 def test_look_at_a_leaking_test_under_way_finds_the_fault() -> None:
     params = PantographParams()
-    baseline, params, _ = load_judge_baseline("")
+    judge = load_judge_baseline("")
+    baseline, params = judge.baseline, judge.params
     sensor = AccelerometerModel.with_noise_std(0.02, 500.0)
     r = simulate_test(apply_faults(params, [Fault.parse("dashpot_leak=0.9")]), Release(hold_s=2.0),
                       SimulationConfig(rate_hz=500.0, duration_s=20.0, seed=3, frame_sensor=sensor,
@@ -41,15 +42,16 @@ def test_look_at_a_leaking_test_under_way_finds_the_fault() -> None:
 
 
 def test_look_at_bad_data_is_a_reason_never_a_look_or_a_traceback() -> None:
-    baseline, params, _ = load_judge_baseline("")
+    judge = load_judge_baseline("")
+    baseline, params = judge.baseline, judge.params
     t = np.arange(0.0, 5.0, 0.002)
     xyz = np.tile([0.0, 0.0, 9.80665], (t.size, 1))
-    assert look_at_segment(Segment("x", t, xyz, t, xyz, None), baseline, params) == "no release event"
+    assert look_at_segment(Segment("x", t, xyz, t, xyz, None), baseline, params) == NoLook("no release event")
     bad = xyz.copy()
     bad[100, 2] = np.nan
     reason = look_at_segment(Segment("x", t, bad, t, bad, 2.0), baseline, params)
-    assert isinstance(reason, str) and "NaN" in reason
+    assert isinstance(reason, NoLook) and "NaN" in reason.reason
     moving = xyz.copy()
     moving[:, 2] += 0.5 * np.exp(-t) * np.cos(20 * t)
     reason = look_at_segment(Segment("x", t, moving, t, moving, 0.01), baseline, params)  # no rest before it
-    assert isinstance(reason, str) and "rest before the release" in reason
+    assert isinstance(reason, NoLook) and "rest before the release" in reason.reason

@@ -21,18 +21,12 @@ from hypothesis import strategies as st
 
 from pantomon_core.errors import AnalysisError, MessageError, ParameterError
 from pantomon_core.io import messages
-from pantomon_core.method.analysis import discrepancy
-from pantomon_core.method.reconstruction import (
-    DofTrajectory,
-    Reconstruction,
-    ReferencePoint,
-    pair_distances,
-    reconstruct,
-    reference_points,
-)
+from pantomon_core.method.phase_plot import ReferencePoint, discrepancy, pair_distances, reference_points
+from pantomon_core.method.reconstruction import DofTrajectory, Reconstruction, reconstruct
+from pantomon_core.model.constants import STANDARD_GRAVITY_MPS2
 from pantomon_core.model.faults import apply_faults
 from pantomon_core.model.params import PantographParams, load_params
-from pantomon_core.rig.accelerometer import STANDARD_GRAVITY_MPS2, AccelerometerModel
+from pantomon_core.rig.accelerometer import AccelerometerModel
 from pantomon_core.rig.shaker import Release
 from pantomon_core.rig.simulation import Recording, SimulationConfig, simulate_test
 

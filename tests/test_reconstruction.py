@@ -8,13 +8,8 @@ import numpy as np
 import pytest
 
 from pantomon_core.errors import AnalysisError
-from pantomon_core.method.reconstruction import (
-    frame_labels,
-    head_labels,
-    pair_distances,
-    reconstruct,
-    reference_points,
-)
+from pantomon_core.method.phase_plot import frame_labels, head_labels, pair_distances, reference_points
+from pantomon_core.method.reconstruction import reconstruct
 from pantomon_core.model.faults import Fault, apply_faults
 from pantomon_core.model.params import PantographParams
 from pantomon_core.rig.shaker import Release

@@ -103,9 +103,9 @@ def _wait(condition: Callable[[], bool], timeout_s: float, what: str, procs: lis
 
 @contextlib.contextmanager
 def _graph(domain: int, log_dir: Path, *, with_exciter: bool = True) -> Iterator[tuple[list[Proc], dict[str, str]]]:
-    """The simulated rig as pantomon_ros.rig runs it (at 4x real time on /clock, 200 Hz, a little noise);
+    """The simulated rig as pantomon_ros.graph runs it (at 4x real time on /clock, 200 Hz, a little noise);
     yields the processes started here (for their output) and the rig's environment (for the recorder)."""
-    from pantomon_ros.rig import Rig, RigConfig
+    from pantomon_ros.graph.processes import Rig, RigConfig
 
     config = RigConfig(rate_hz=RATE_HZ, time_scale=4.0, approach_s=2.0, hold_s=2.0, duration_s=20.0,
                        extra={"plant_sim": {"sensor.noise_std_mps2": 0.005, "seed": 7}})
@@ -123,7 +123,7 @@ def _graph(domain: int, log_dir: Path, *, with_exciter: bool = True) -> Iterator
 
 
 class _RigProc(Proc):
-    """A node started by pantomon_ros.rig (its output in the rig's log file), seen as a Proc."""
+    """A node started by pantomon_ros.graph.processes (its output in the rig's log file), seen as a Proc."""
 
     def __init__(self, node: Any) -> None:
         self.node = node
@@ -169,7 +169,9 @@ def _bag_counts(path: Path) -> dict[str, int]:
 
 
 def test_record_then_analyse_a_live_test_one_bag_per_test(tmp_path: Path) -> None:
-    from pantomon_ros.rig import NODES, RigClient, RigError
+    from pantomon_ros.errors import RigError
+    from pantomon_ros.graph.client import RigClient
+    from pantomon_ros.graph.processes import NODE_NAMES as NODES
 
     domain = _domain_id(0)
     out = tmp_path / "tests"

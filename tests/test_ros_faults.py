@@ -18,7 +18,10 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from pantomon_ros.rig import Rig, RigClient, RigConfig, RigError, graph_env
+from pantomon_ros.errors import RigError
+from pantomon_ros.graph.client import RigClient
+from pantomon_ros.graph.dds import graph_env
+from pantomon_ros.graph.processes import Rig, RigConfig
 
 pytestmark = pytest.mark.ros
 

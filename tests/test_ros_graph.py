@@ -1,6 +1,6 @@
 """The live graph with the simulated plant: every node in its own process, as on a rig (issue 5 item 4).
 
-One rig for the module (``pantomon_ros.rig``): DDS on this host in a domain of its own, the plant's simulated
+One rig for the module (``pantomon_ros.graph``): DDS on this host in a domain of its own, the plant's simulated
 clock at up to 6x real time, 500 Hz ``sensor_msgs/Imu`` accelerometers. Every wait is a condition polled against
 a deadline on the monotonic clock; every process is ended by signalling its process group.
 """
@@ -20,7 +20,8 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from pantomon_ros.rig import Rig, RigClient, RigConfig
+from pantomon_ros.graph.client import RigClient
+from pantomon_ros.graph.processes import Rig, RigConfig
 
 pytestmark = pytest.mark.ros
 
@@ -187,7 +188,7 @@ def test_plant_refuses_a_command_beyond_the_stroke(rig: tuple[Rig, RigClient, An
     from std_msgs.msg import Float64MultiArray
 
     from pantomon_core.io.topics import SHAKER_COMMAND_TOPIC
-    from pantomon_ros import rosutil
+    from pantomon_ros import qos
 
     _, client, _ = rig
 
@@ -196,7 +197,7 @@ def test_plant_refuses_a_command_beyond_the_stroke(rig: tuple[Rig, RigClient, An
         return int(next(kv.value for kv in sts[-1].values if kv.key == "commands_refused")) if sts else -1
 
     base = client.wait_for(lambda: refused() >= 0 and refused() + 1, 10.0, "the plant's diagnostics") - 1
-    pub = client.node.create_publisher(Float64MultiArray, SHAKER_COMMAND_TOPIC, rosutil.COMMAND_QOS)
+    pub = client.node.create_publisher(Float64MultiArray, SHAKER_COMMAND_TOPIC, qos.COMMANDS)
     try:
         client.wait_for(lambda: pub.get_subscription_count() > 0, 10.0, "the plant's command subscription")
         pub.publish(Float64MultiArray(data=[1.0, 0.2, 0.0, 0.0]))  # 0.2 m: beyond the 0.05 m stroke

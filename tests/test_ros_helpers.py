@@ -19,13 +19,8 @@ from pantomon_core.io.imu_codec import (
 )
 from pantomon_core.live.segmenter import Segmenter
 from pantomon_core.model.params import PantographParams
-from pantomon_core.rig.commands import (
-    CommandSchedule,
-    approach_command,
-    command_dims,
-    parse_command,
-    smoothstep,
-)
+from pantomon_core.rig.commands import CommandSchedule, command_dims, parse_command
+from pantomon_core.rig.plan import approach_command, smoothstep
 from pantomon_core.rig.shaker import SAFE_COMMAND, ShakerCommand, ShakerLimits, ShakerMode
 
 T0 = 1_765_000_000 * 1_000_000_000
@@ -243,14 +238,15 @@ def test_judge_segment_gives_unknown_with_the_reason_never_a_traceback() -> None
     from pantomon_core.live.judging import judge_segment, load_judge_baseline
     from pantomon_core.live.segmenter import Segment
 
-    baseline, params, desc = load_judge_baseline("")
-    assert desc.startswith("model baseline") and params == PantographParams()
+    judge = load_judge_baseline("")
+    baseline, params = judge.baseline, judge.params
+    assert judge.description.startswith("model baseline") and params == PantographParams()
     t = np.arange(0.0, 5.0, 0.002)
     xyz = np.tile([0.0, 0.0, 9.80665], (t.size, 1))
     xyz[100, 2] = np.nan
     body = judge_segment(Segment("x", t, xyz, t, xyz, None), baseline, params)
-    assert body["verdict"] == "UNKNOWN" and "NaN" in body["reason"] and body["fault"] is None
+    assert body.verdict == "UNKNOWN" and "NaN" in body.reason and body.fault is None and body.decided_after_s is None
     aborted = judge_segment(Segment("y", t, xyz, t, xyz, None, aborted=True, reason="watchdog"), baseline, params)
-    assert aborted["verdict"] == "UNKNOWN" and "watchdog" in aborted["reason"]
+    assert aborted.verdict == "UNKNOWN" and "watchdog" in aborted.reason and aborted.analysis is None
     with pytest.raises(Exception, match="baseline"):
         load_judge_baseline("/nonexistent/baseline.json")

@@ -24,7 +24,7 @@ EXPECTED = [
     "share/ament_index/resource_index/packages/pantomon_ros",
     "share/pantomon_ros/package.xml",
     "share/pantomon_ros/launch/rig.launch.py",
-    *[f"share/pantomon_ros/config/{n}.yaml" for n in NODES],
+    "share/pantomon_ros/config/rig.yaml",
     *[f"share/pantomon/msgs_json/{n}.schema.json" for n in ("test_event", "phase", "verdict")],
     *[f"lib/pantomon_ros/{n}" for n in NODES],
     *[f"bin/pantomon-{n.replace('_', '-')}" for n in NODES],

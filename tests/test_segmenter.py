@@ -41,7 +41,7 @@ def test_snapshot_is_the_test_so_far_and_leaves_it_running() -> None:
 
 
 def test_a_start_heard_after_its_samples_were_dropped_gives_an_aborted_test_with_the_reason() -> None:
-    seg = Segmenter(auto=False, pre_s=2.0)
+    seg = Segmenter(auto=False, pre_s=2.0, history_s=2.0)
     t = np.arange(0.0, 20.0, 0.01)
     xyz = _rest(t)
     # the node runs from t = 0 but hears the start (stamped 5.0) only at t = 12: it kept the last 2 s only
@@ -54,6 +54,15 @@ def test_a_start_heard_after_its_samples_were_dropped_gives_an_aborted_test_with
     done = seg.on_event(_event("late", "end", 18.0))
     assert done is not None and done.aborted
     assert "start 5.0 s late" in done.reason  # kept from 10.0 s (2 s before 12)
+    # with the default history, the same late start still finds its samples: judged normally
+    seg = Segmenter(auto=False, pre_s=2.0)
+    seg.add_block("frame", t[:1200], xyz[:1200])
+    seg.add_block("head", t[:1200], xyz[:1200])
+    seg.on_event(_event("late", "start", 5.0))
+    seg.add_block("frame", t[1200:], xyz[1200:])
+    seg.add_block("head", t[1200:], xyz[1200:])
+    kept = seg.on_event(_event("late", "end", 18.0))
+    assert kept is not None and not kept.aborted and kept.frame_t[0] == pytest.approx(5.0)
     # heard in time (within a sample period): judged normally
     seg = Segmenter(auto=False, pre_s=2.0)
     seg.add_block("frame", t[:500], xyz[:500])

@@ -26,7 +26,7 @@ from pantomon_core.rig.shaker import (
     SweptSine,
     make_excitation,
 )
-from pantomon_core.rig.simulation import SimulationConfig, check_excitation, simulate_test
+from pantomon_core.rig.simulation import SimulationConfig, plan_of, simulate_test
 
 COUPLING = ShakerCoupling()
 K_P = 256.99
@@ -145,7 +145,7 @@ def test_commands_beyond_the_limits_refused(ex: object, message: str) -> None:
 def test_within_limits_accepted() -> None:
     for cls in EXCITATIONS.values():
         cls().check_commands(ShakerLimits())
-    check_excitation(Step(force_n=5.0), HEALTHY, SimulationConfig())
+    plan_of(Step(force_n=5.0), HEALTHY, SimulationConfig()).check()
 
 
 def _peak_step_displacement(force_n: float, duration_s: float, spec_model) -> float:
@@ -166,7 +166,7 @@ def _peak_step_displacement(force_n: float, duration_s: float, spec_model) -> fl
 def test_predicted_stroke_of_a_large_force_step_refused(spec_model) -> None:
     # 150 N is within the force limit, but k_p would let the frame go 0.58 m: beyond the 0.05 m stroke
     with pytest.raises(ShakerLimitError, match="step: predicted frame stroke") as info:
-        check_excitation(Step(force_n=150.0, at_s=0.5, on_s=10.0), HEALTHY, SimulationConfig())
+        plan_of(Step(force_n=150.0, at_s=0.5, on_s=10.0), HEALTHY, SimulationConfig()).check()
     stroke = float(re.search(r"stroke ([0-9.]+) m", str(info.value)).group(1))  # type: ignore[union-attr]
     assert stroke == pytest.approx(_peak_step_displacement(150.0, 10.0, spec_model), rel=1e-3)
     assert "beyond the shaker's stroke 0.05 m" in str(info.value)
@@ -176,7 +176,7 @@ def test_predicted_stroke_includes_the_overshoot(spec_model) -> None:
     # 11 N statically moves the frame 0.043 m (inside the stroke) but overshoots beyond 0.05 m
     assert 11.0 / K_P < 0.05 < _peak_step_displacement(11.0, 10.0, spec_model)
     with pytest.raises(ShakerLimitError, match="step: predicted frame stroke 0.05[0-9]* m"):
-        check_excitation(Step(force_n=11.0, at_s=0.5, on_s=10.0), HEALTHY, SimulationConfig())
+        plan_of(Step(force_n=11.0, at_s=0.5, on_s=10.0), HEALTHY, SimulationConfig()).check()
     with pytest.raises(ShakerLimitError, match="predicted frame stroke"):
         simulate_test(HEALTHY, Step(force_n=11.0), SimulationConfig(duration_s=20.0))
 
@@ -186,13 +186,13 @@ def test_predicted_velocity_refused() -> None:
     config = SimulationConfig(limits=ShakerLimits(velocity_mps=0.05))
     with pytest.raises(ShakerLimitError, match=r"impulse: predicted frame velocity 0.07[0-9]* m/s is beyond "
                                                r"the shaker's velocity limit 0.05 m/s"):
-        check_excitation(Impulse(peak_force_n=50.0, width_s=0.02), HEALTHY, config)
-    check_excitation(Impulse(peak_force_n=50.0, width_s=0.02), HEALTHY, SimulationConfig())
+        plan_of(Impulse(peak_force_n=50.0, width_s=0.02), HEALTHY, config).check()
+    plan_of(Impulse(peak_force_n=50.0, width_s=0.02), HEALTHY, SimulationConfig()).check()
 
 
 def test_engaged_beyond_the_recording_refused() -> None:
     with pytest.raises(ShakerLimitError, match=r"step: the shaker stays engaged until 10.5 s, beyond the 5 s"):
-        check_excitation(Step(), HEALTHY, SimulationConfig(duration_s=5.0))
+        plan_of(Step(), HEALTHY, SimulationConfig(duration_s=5.0)).check()
 
 
 def test_make_excitation() -> None:

@@ -11,15 +11,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pantomon_core.errors import AnalysisError
+from pantomon_core.io.events import check_events
 from pantomon_core.io.validation import (
     AXES,
-    LINEAR_RANGE_M,
-    check_events,
     check_excitation_size,
     check_finite,
     check_gravity,
     check_not_constant,
-    check_result,
     check_saturation,
     fill_gaps,
     order_stamps,
@@ -29,7 +27,10 @@ from pantomon_core.io.validation import (
     vertical,
 )
 from pantomon_core.method.analysis import AnalysisResult
+from pantomon_core.method.judgement import FaultEstimate, Verdict
+from pantomon_core.method.pipeline import check_result
 from pantomon_core.method.reconstruction import DofTrajectory, Reconstruction
+from pantomon_core.model.constants import LINEAR_RANGE_M
 from pantomon_core.model.params import PantographParams
 
 G = 9.80665
@@ -344,7 +345,8 @@ def _result(x0: float, verdict: str = "HEALTHY") -> AnalysisResult:
     t = np.arange(10) / RATE
     traj = DofTrajectory(t, np.full(10, x0), np.zeros(10), np.zeros(10))
     rec = Reconstruction(traj, traj, 0, 0.0, True, 0.0, 1.0, (0.0, 0.0), RATE)
-    return AnalysisResult(verdict, "fine", rec)
+    fault = None if verdict == Verdict.HEALTHY else FaultEstimate("dashpot_leak", 0.5, 0.05)
+    return AnalysisResult(verdict=Verdict(verdict), reason="fine", reconstruction=rec, fault=fault)
 
 
 def test_result_within_linear_range_kept() -> None:
@@ -355,7 +357,7 @@ def test_result_within_linear_range_kept() -> None:
 @pytest.mark.parametrize("verdict", ["HEALTHY", "FAULTY"])
 def test_result_beyond_linear_range_unknown(verdict: str) -> None:
     out = check_result(_result(-0.06, verdict))
-    assert out.verdict == "UNKNOWN"
+    assert out.verdict == "UNKNOWN" and out.fault is None and out.decided_after_s is None
     assert f"preloaded the pantograph by 0.06 m, beyond the linear range of the model ({LINEAR_RANGE_M:g} m)" in \
         out.reason
 

@@ -31,29 +31,20 @@ Policy (the README's table "Bad input: what pantomon does" lists every case):
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
 from scipy.ndimage import median_filter
 
-from pantomon_core.errors import AnalysisError, MessageError
-from pantomon_core.io import messages
-from pantomon_core.method.reconstruction import robust_noise_std
+from pantomon_core.errors import AnalysisError
+from pantomon_core.model.constants import LINEAR_RANGE_M, STANDARD_GRAVITY_MPS2
 from pantomon_core.model.params import PantographParams
-
-if TYPE_CHECKING:
-    from pantomon_core.method.analysis import AnalysisResult
+from pantomon_core.signals import robust_noise_std
 
 FloatArray = npt.NDArray[np.float64]
 
-STANDARD_GRAVITY_MPS2 = 9.80665
-LINEAR_RANGE_M = 0.05
-"""Largest preload (m) the linear model is trusted for (SPEC: 0.02 m is inside; the shaker's stroke)."""
 GRAVITY_TOLERANCE = 0.1
 """Accepted relative deviation of the reading at rest from standard gravity (local g, sensor scale)."""
 MAX_TILT_DEG = 10.0
@@ -350,55 +341,6 @@ def check_excitation_size(frame_vertical: FloatArray, params: PantographParams |
             "with a smaller preload")
 
 
-def _check_finite_numbers(obj: Any, where: str = "(root)") -> None:
-    """JSON has no NaN or infinity, but Python's parser accepts them (and the schemas' number type does)."""
-    if isinstance(obj, float) and not math.isfinite(obj):
-        raise MessageError(f"test_event message invalid at {where}: {obj!r} is not a JSON number")
-    if isinstance(obj, dict):
-        for k, v in obj.items():
-            _check_finite_numbers(v, str(k) if where == "(root)" else f"{where}/{k}")
-    elif isinstance(obj, list):
-        for i, v in enumerate(obj):
-            _check_finite_numbers(v, f"{where}/{i}")
-
-
-def check_events(events: Iterable[Any], limit_m: float = LINEAR_RANGE_M) -> tuple[list[dict[str, Any]], list[str]]:
-    """Keep the test events that conform to their schema (the others are ignored with a warning); refuse an
-    aborted test, an excitation other than a release, and a preload beyond the linear range.
-
-    Returns ``(valid_events, warnings)``.
-    """
-    valid: list[dict[str, Any]] = []
-    invalid: list[str] = []
-    for e in events:
-        try:
-            messages.validate("test_event", e)
-            _check_finite_numbers(e)
-        except MessageError as exc:
-            invalid.append(str(exc))
-            continue
-        valid.append(e)
-    warnings = []
-    if invalid:
-        warnings.append(f"{len(invalid)} test event(s) ignored ({invalid[0]})")
-    for e in valid:
-        if e["event"] == "abort":
-            why = e.get("reason") or "no reason given"
-            raise AnalysisError(f"the test {e['test_id']} was aborted ({why}): there is no complete test to judge")
-        exc_desc = e.get("excitation")
-        if e["event"] == "start" and isinstance(exc_desc, dict):
-            kind = exc_desc.get("kind")
-            if kind != "release":
-                raise AnalysisError(f"the test {e['test_id']} was a {kind} excitation: pantomon analyse judges "
-                                    "release tests only")
-            amp = exc_desc.get("amplitude_m")
-            if isinstance(amp, (int, float)) and abs(amp) > limit_m:
-                raise AnalysisError(
-                    f"the test {e['test_id']} preloaded the frame by {abs(amp):.3g} m, beyond the linear range of "
-                    f"the model ({limit_m:g} m); repeat the test with a smaller preload")
-    return valid, warnings
-
-
 def validate_recording(frame_stamps: npt.ArrayLike, frame_xyz: npt.ArrayLike, head_stamps: npt.ArrayLike,
                        head_xyz: npt.ArrayLike, params: PantographParams | None = None,
                        vertical_axis: str = "+z", frame_name: str = "frame accelerometer",
@@ -439,33 +381,13 @@ def validate_signals(stamps: npt.ArrayLike, frame_xyz: npt.ArrayLike, head_xyz: 
     return validate_recording(stamps, frame_xyz, stamps, head_xyz, params, vertical_axis)
 
 
-def check_result(result: AnalysisResult, warnings: Sequence[str] = (), limit_m: float = LINEAR_RANGE_M
-                 ) -> AnalysisResult:
-    """The result, ``UNKNOWN`` if the reconstructed preload is beyond the linear range, with the warnings
-    appended to its reason (``note: ...``)."""
-    rec = result.reconstruction
-    if rec is not None and result.verdict != "UNKNOWN":
-        x0 = max(abs(x) for x in rec.initial_displacement_m)
-        if x0 > limit_m:
-            result = dataclasses.replace(
-                result, verdict="UNKNOWN",
-                reason=(f"the test preloaded the pantograph by {x0:.3g} m, beyond the linear range of the model "
-                        f"({limit_m:g} m): the phase-plot comparison does not hold there; repeat the test with a "
-                        "smaller preload"))
-    if warnings:
-        result = dataclasses.replace(result, reason=f"{result.reason}; note: {'; '.join(warnings)}")
-    return result
-
-
 __all__ = [
     "LINEAR_RANGE_M",
     "CleanRecording",
-    "check_events",
     "check_excitation_size",
     "check_finite",
     "check_gravity",
     "check_not_constant",
-    "check_result",
     "check_saturation",
     "fill_gaps",
     "order_stamps",

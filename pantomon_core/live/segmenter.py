@@ -7,7 +7,8 @@ at-rest level by more than ``threshold_mps2`` starts a test (``pre_s`` of rest b
 
 Samples arrive in blocks (a burst of messages taken at once). A test's :class:`Segment` holds each channel's
 samples from the start to the end stamp as they came (stamps unpaired): the judge hands them to the same
-validation as ``pantomon analyse`` (pairing by stamp, gaps, gravity), the phase-space node pairs them itself.
+validation as ``pantomon analyse`` (pairing by stamp, gaps, gravity), and so does the phase-space node. The test's
+window is the one rule of :mod:`pantomon_core.io.events`: the samples stamped from its start to its end.
 """
 
 from __future__ import annotations
@@ -19,58 +20,78 @@ import numpy as np
 import numpy.typing as npt
 
 from pantomon_core.io import messages
+from pantomon_core.io.events import samples_within
 from pantomon_core.model.params import PantographParams
 
 FloatArray = npt.NDArray[np.float64]
+HISTORY_S = 20.0
+"""Samples kept while no test is under way, s: a start event heard late (a node descheduled on a busy machine)
+still finds its test's first samples."""
 
 
 class Channel:
-    """A growable buffer of stamped samples: stamps (s) and specific force (x, y, z)."""
+    """A growable buffer of stamped samples: stamps (s) and specific force (x, y, z), in arrival order.
+
+    Dropping old samples (:meth:`keep_after`) only moves the buffer's start; the samples are moved down when the
+    dropped part is as large as the rest (so a long history kept while idle costs no copy per block).
+    """
 
     def __init__(self, capacity: int = 4096) -> None:
         self._t = np.empty(capacity)
         self._a = np.empty((capacity, 3))
-        self.n = 0
+        self._lo = 0
+        self._hi = 0
+
+    @property
+    def n(self) -> int:
+        return self._hi - self._lo
+
+    def _compact(self) -> None:
+        n = self.n
+        if self._lo:
+            self._t[:n] = self._t[self._lo:self._hi]
+            self._a[:n] = self._a[self._lo:self._hi]
+            self._lo, self._hi = 0, n
 
     def extend(self, t_s: FloatArray, xyz: FloatArray) -> None:
         k = int(t_s.shape[0])
-        if self.n + k > self._t.shape[0]:
-            cap = max(2 * self._t.shape[0], self.n + k)
+        if self._hi + k > self._t.shape[0]:
+            self._compact()
+        if self._hi + k > self._t.shape[0]:
+            cap = max(2 * self._t.shape[0], self._hi + k)
             t = np.empty(cap)
             a = np.empty((cap, 3))
-            t[:self.n] = self._t[:self.n]
-            a[:self.n] = self._a[:self.n]
+            t[:self._hi] = self._t[:self._hi]
+            a[:self._hi] = self._a[:self._hi]
             self._t, self._a = t, a
-        self._t[self.n:self.n + k] = t_s
-        self._a[self.n:self.n + k] = xyz
-        self.n += k
+        self._t[self._hi:self._hi + k] = t_s
+        self._a[self._hi:self._hi + k] = xyz
+        self._hi += k
 
     def append(self, t_s: float, xyz: tuple[float, float, float]) -> None:
         self.extend(np.array([t_s]), np.array([xyz], float))
 
     @property
     def t(self) -> FloatArray:
-        return self._t[:self.n]
+        return self._t[self._lo:self._hi]
 
     @property
     def a(self) -> FloatArray:
-        return self._a[:self.n]
+        return self._a[self._lo:self._hi]
 
     def keep_after(self, t0_s: float) -> None:
         """Drop samples stamped before ``t0_s`` (the buffer is in arrival order, mostly by stamp)."""
-        if self.n == 0 or self._t[0] >= t0_s:
+        if self.n == 0 or self._t[self._lo] >= t0_s:
             return
-        i = int(np.searchsorted(self.t, t0_s, side="left"))
-        if i:
-            self._t[:self.n - i] = self._t[i:self.n]
-            self._a[:self.n - i] = self._a[i:self.n]
-            self.n -= i
+        self._lo += int(np.searchsorted(self.t, t0_s, side="left"))
+        if self._lo >= self.n:
+            self._compact()
 
     def clear(self) -> None:
-        self.n = 0
+        self._lo = self._hi = 0
 
     def latest(self) -> float:
-        return float(self._t[self.n - 1]) if self.n else -np.inf
+        return float(self._t[self._hi - 1]) if self.n else -np.inf
 
 
 @dataclass(frozen=True)
@@ -102,33 +123,14 @@ class Segment:
     def samples(self) -> int:
         return int(min(self.frame_t.shape[0], self.head_t.shape[0]))
 
-    def aligned(self) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Both channels on common stamps (see :func:`align`)."""
-        return align(self.frame_t, self.frame_xyz, self.head_t, self.head_xyz)
-
-
-def align(tf: FloatArray, af: FloatArray, th: FloatArray, ah: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Both channels on common stamps: identical stamps as they are, else the head interpolated onto the
-    frame's stamps inside the span both cover."""
-    if tf.shape == th.shape and np.array_equal(tf, th):
-        return tf.copy(), af.copy(), ah.copy()
-    if tf.size == 0 or th.size == 0:
-        return np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))
-    order_f = np.argsort(tf, kind="stable")
-    order_h = np.argsort(th, kind="stable")
-    tf, af, th, ah = tf[order_f], af[order_f], th[order_h], ah[order_h]
-    inside = (tf >= th[0]) & (tf <= th[-1])
-    t = tf[inside]
-    head = np.column_stack([np.interp(t, th, ah[:, k]) for k in range(3)])
-    return t.copy(), af[inside].copy(), head
-
 
 class Segmenter:
     """Cuts the two streams into tests; see the module docstring."""
 
     def __init__(self, auto: bool = True, threshold_mps2: float = 0.05, quiet_s: float = 10.0,
-                 pre_s: float = 2.0, max_s: float = 900.0) -> None:
+                 pre_s: float = 2.0, max_s: float = 900.0, history_s: float = HISTORY_S) -> None:
         self.auto = auto
+        self.history_s = max(history_s, pre_s)
         self.threshold_mps2 = threshold_mps2
         self.quiet_s = quiet_s
         self.pre_s = pre_s
@@ -251,7 +253,7 @@ class Segmenter:
         if not self.recording:
             if ch is self.frame:
                 for c in (self.frame, self.head):
-                    c.keep_after(float(t_s[-1]) - self.pre_s)
+                    c.keep_after(float(t_s[-1]) - self.history_s)
             return None
         last = float(t_s[-1])
         if self.start_s is not None and last - self.start_s > self.max_s:
@@ -326,10 +328,7 @@ class Segmenter:
     def _cut(self, end_s: float, aborted: bool, reason: str = "", since_s: float | None = None) -> Segment:
         assert self.test_id is not None and self.start_s is not None
         begin = self.start_s if since_s is None else max(self.start_s, since_s)
-        parts = []
-        for ch in (self.frame, self.head):
-            sel = (ch.t >= begin) & (ch.t <= end_s)
-            parts.append((ch.t[sel].copy(), ch.a[sel].copy()))
+        parts = [samples_within(ch.t, ch.a, begin, end_s) for ch in (self.frame, self.head)]
         return Segment(self.test_id, parts[0][0], parts[0][1], parts[1][0], parts[1][1], self.release_s, aborted,
                        reason, float(self.start_s), float(end_s), tuple(self.events))
 

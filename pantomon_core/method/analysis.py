@@ -1,115 +1,95 @@
-"""Judging one release test: the paper's method and the judgement a depot acts on.
+"""Judging one release test from its two accelerometers: the paper's method and the judgement a depot acts on.
 
-The paper's method: reconstruction, reference points, pair distances and discrepancy indices against the
-healthy model's response to the same test, and the frequency-shift comparison. They are reported, with the
-paper's plain index test (``phase_plot_verdict``: a discrepancy of the first ``PAIR_COUNT`` pairs over
-``DISCREPANCY_THRESHOLD_PERCENT``).
+The paper's method: the reconstruction of the phase trajectories, their reference points, pair distances and
+discrepancy indices against the healthy model's response to the same test (:mod:`.phase_plot`), and the
+frequency-shift comparison (:mod:`.frequency_shift`). They are reported, with the paper's plain index test.
 
-The verdict itself comes from the model-based identification (:mod:`pantomon_core.method.identification`)
-judged against a baseline's healthy spread at a stated false-alarm rate (:mod:`pantomon_core.method.judgement`),
-and is decided early: the fit is repeated on the response up to ``t`` for ``t`` every ``LOOK_STEP_S``
-after the release, and ``decided_after_s`` is the first look from which three consecutive looks agree
-with the final verdict (type included).
+The verdict itself comes from the model-based identification (:mod:`.identification`) judged against a
+baseline's healthy spread at a stated false-alarm rate (:mod:`.judgement`); when it was decided
+(``decided_after_s``) follows from the one decision rule of :mod:`.early`, replayed on the recording.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from scipy.optimize import least_squares
-from scipy.signal import butter, sosfiltfilt
 
 from pantomon_core.errors import AnalysisError
 from pantomon_core.method.baseline import Baseline, model_baseline
+from pantomon_core.method.early import RestLevels, replay
+from pantomon_core.method.frequency_shift import ModeShift, frequency_shift
 from pantomon_core.method.identification import FITTED, Identification, fit_data, identify
-from pantomon_core.method.judgement import Decision, FaultEstimate, decide
-from pantomon_core.method.reconstruction import (
-    DofTrajectory,
-    Reconstruction,
-    ReferencePoint,
-    pair_distances,
-    reconstruct,
-    reference_points,
-)
-from pantomon_core.model.lumped import modal_analysis, state_matrix
+from pantomon_core.method.judgement import Decision, FaultEstimate, Verdict, decide
+from pantomon_core.method.phase_plot import DofResult, phase_indices, plain_index_verdict
+from pantomon_core.method.reconstruction import DofTrajectory, Reconstruction, reconstruct
 from pantomon_core.model.params import PantographParams
 from pantomon_core.rig.plant import LinearPlant
 
 FloatArray = npt.NDArray[np.float64]
 
-DISCREPANCY_THRESHOLD_PERCENT = 10.0
-"""A pair whose phase-plot distance differs from the healthy model's by more than this is a fault."""
-PAIR_COUNT = 3
-"""How many of the first pairs (A-B, C-D, E-F) of each DOF enter the verdict."""
-IDENT_RATE_HZ = 50.0
-LOOK_STEP_S = 0.5
-FIRST_LOOK_S = 1.0
-LAST_LOOK_S = 20.0
-CONFIRMING_LOOKS = 3
 
-
-@dataclass(frozen=True)
-class DofResult:
-    """Indices of one DOF: reference points, pair distances and discrepancy against the reference."""
-
-    reference_points: list[ReferencePoint]
-    pair_distances_m: list[float]
-    reference_pair_distances_m: list[float]
-    discrepancy_percent: list[float]
-
-    def as_dict(self) -> dict[str, Any]:
-        return {
-            "reference_points": [{"label": p.label, "t_s": p.t_s, "x_m": p.x_m, "v_mps": p.v_mps}
-                                 for p in self.reference_points],
-            "pair_distances_m": self.pair_distances_m,
-            "reference_pair_distances_m": self.reference_pair_distances_m,
-            "discrepancy_percent": self.discrepancy_percent,
-        }
-
-
-@dataclass(frozen=True)
-class ModeShift:
-    """An identified mode against the reference."""
-
-    damped_frequency_hz: float
-    damping_ratio: float
-    reference_damped_frequency_hz: float
-    reference_damping_ratio: float
-
-    @property
-    def shift_percent(self) -> float:
-        return 100.0 * (self.damped_frequency_hz - self.reference_damped_frequency_hz) / \
-            self.reference_damped_frequency_hz
-
-    def as_dict(self) -> dict[str, float]:
-        return {"damped_frequency_hz": self.damped_frequency_hz, "damping_ratio": self.damping_ratio,
-                "reference_damped_frequency_hz": self.reference_damped_frequency_hz,
-                "reference_damping_ratio": self.reference_damping_ratio, "shift_percent": self.shift_percent}
-
-
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class AnalysisResult:
-    """Everything ``pantomon analyse`` reports for one recording."""
+    """Everything ``pantomon analyse`` reports for one recording; consistent by construction: an UNKNOWN result
+    carries no fault and no decided time, a HEALTHY one no fault (:meth:`refused` turns a result into UNKNOWN).
 
-    verdict: str
+    Attributes:
+        verdict, reason: the judgement and why.
+        source: the recording (a bag's path, a live test's id).
+        reconstruction, reference: the test's phase trajectories and the healthy model's response to it.
+        dofs: the paper's features per DOF (``frame``, ``head``).
+        frequency_shift: both modes identified against the healthy ones.
+        identification, decision: the model fit and its judgement against the baseline.
+        fault: the faulty component and how badly (DEGRADED, FAULTY).
+        decided_after_s: how much response it took to decide, s from the release (the early decision's rule).
+        phase_plot_verdict: the paper's plain index test, for comparison.
+        baseline: what healthy looks like for this judgement.
+    """
+
+    verdict: Verdict
     reason: str
+    source: str = ""
     reconstruction: Reconstruction | None = None
     reference: tuple[DofTrajectory, DofTrajectory] | None = None
     dofs: dict[str, DofResult] = field(default_factory=dict)
     frequency_shift: list[ModeShift] = field(default_factory=list)
-    source: str = ""
-    fault: FaultEstimate | None = None
-    decided_after_s: float | None = None
     identification: Identification | None = None
     decision: Decision | None = None
+    fault: FaultEstimate | None = None
+    decided_after_s: float | None = None
     phase_plot_verdict: str | None = None
     baseline: Baseline | None = None
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "verdict", Verdict(self.verdict))
+        if self.verdict in (Verdict.UNKNOWN, Verdict.HEALTHY) and self.fault is not None:
+            raise ValueError(f"a {self.verdict} result carries no fault")
+        if self.verdict == Verdict.UNKNOWN and self.decided_after_s is not None:
+            raise ValueError("an UNKNOWN result has no decided time")
+        if self.verdict in (Verdict.DEGRADED, Verdict.FAULTY) and self.fault is None:
+            raise ValueError(f"a {self.verdict} result names its fault")
+
+    @classmethod
+    def unknown(cls, reason: str, source: str = "", baseline: Baseline | None = None) -> AnalysisResult:
+        """A recording that cannot be judged, and why."""
+        return cls(verdict=Verdict.UNKNOWN, reason=reason, source=source, baseline=baseline)
+
+    def refused(self, reason: str) -> AnalysisResult:
+        """This result turned into UNKNOWN with ``reason`` (the evidence kept; the fault, the judgement and the
+        decided time dropped)."""
+        return replace(self, verdict=Verdict.UNKNOWN, reason=reason, fault=None, decision=None, decided_after_s=None)
+
+    def with_notes(self, notes: Sequence[str]) -> AnalysisResult:
+        """The reason with ``note: ...`` appended (what was cleaned in the data)."""
+        return replace(self, reason=f"{self.reason}; note: {'; '.join(notes)}") if notes else self
+
     def as_dict(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"bag": self.source, "verdict": self.verdict, "reason": self.reason,
+        """The JSON of ``pantomon analyse --json`` (and the ``analysis`` of a verdict message)."""
+        out: dict[str, Any] = {"bag": self.source, "verdict": str(self.verdict), "reason": self.reason,
                                "fault": self.fault.as_dict() if self.fault else None,
                                "decided_after_s": self.decided_after_s,
                                "dofs": {k: v.as_dict() for k, v in self.dofs.items()},
@@ -145,56 +125,23 @@ def reference_response(params: PantographParams, initial_displacement_m: tuple[f
             DofTrajectory(t_s, states[:, 1], states[:, 3], accels[:, 1]))
 
 
-def _velocity_noise(rec: Reconstruction, traj: DofTrajectory) -> float:
-    """Velocity jitter from the acceleration noise over a few samples (m/s): crossings closer than that
-    to the previous one are noise."""
-    return float(max(rec.noise_std_mps2) / rec.rate_hz * np.sqrt(rec.rate_hz * 0.05))
+@dataclass(frozen=True)
+class PhaseAnalysis:
+    """The paper's part of a test's analysis: its phase trajectories, the healthy model's response to the same
+    test, and the features of both DOFs."""
+
+    reconstruction: Reconstruction
+    reference: tuple[DofTrajectory, DofTrajectory]
+    dofs: dict[str, DofResult]
 
 
-def discrepancy(measured: list[float], reference: list[float]) -> list[float]:
-    """|d_measured - d_reference| / d_reference x 100 for the pairs both have."""
-    return [abs(m - r) / r * 100.0 for m, r in zip(measured, reference, strict=False) if r > 0]
-
-
-def identify_modes(rec: Reconstruction, guess: PantographParams) -> list[tuple[float, float]]:
-    """Damped frequency (Hz) and damping ratio of the two modes, fitted to both DOFs' accelerations.
-
-    Variable projection: for trial poles the modal amplitudes of each DOF are linear (least squares); the
-    poles are found by ``scipy.optimize.least_squares`` from the reference model's as first guess.
-    """
-    rate = rec.rate_hz
-    t = rec.frame.t_s
-    skip = int(np.ceil(0.02 * rate))  # the anti-alias smear of the release step
-    sos = butter(4, min(0.4 * IDENT_RATE_HZ, 0.4 * rate), fs=rate, output="sos")
-    step = max(1, round(rate / IDENT_RATE_HZ))
-    y = np.column_stack([sosfiltfilt(sos, d.a_mps2, padtype="even") for d in (rec.frame, rec.head)])
-    y = y[skip::step]
-    tt = t[skip::step]
-    if tt.shape[0] < 20:
-        raise AnalysisError("too little response to identify the modes")
-    modes0 = modal_analysis(guess).modes
-    p0 = np.array([v for m in modes0 for v in (-m.pole.real, m.pole.imag)])
-
-    def basis(p: FloatArray) -> FloatArray:
-        cols = []
-        for k in range(0, p.shape[0], 2):
-            env = np.exp(-p[k] * tt)
-            cols += [env * np.cos(p[k + 1] * tt), env * np.sin(p[k + 1] * tt)]
-        return np.column_stack(cols)
-
-    def residual(p: FloatArray) -> FloatArray:
-        b = basis(p)
-        coef, *_ = np.linalg.lstsq(b, y, rcond=None)
-        return np.asarray((b @ coef - y).ravel())
-
-    scale = float(np.max(np.abs(y))) or 1.0
-    fit = least_squares(lambda p: residual(p) / scale, p0, x_scale=np.abs(p0), method="lm")
-    out = []
-    for k in range(0, fit.x.shape[0], 2):
-        sigma, wd = float(fit.x[k]), abs(float(fit.x[k + 1]))
-        out.append((wd / (2 * np.pi), sigma / float(np.hypot(sigma, wd))))
-    out.sort()
-    return out
+def phase_analysis(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
+                   params: PantographParams, release_time_s: float | None = None) -> PhaseAnalysis:
+    """Reconstruct a release test's phase trajectories and compute the paper's features against the healthy
+    model (shapes and units as :func:`analyse_signals`). Raises AnalysisError when the data cannot support it."""
+    rec = reconstruct(t_s, frame_vertical, head_vertical, release_time_s)
+    ref = reference_response(params, rec.initial_displacement_m, rec.frame.t_s)
+    return PhaseAnalysis(rec, ref, phase_indices(rec, ref))
 
 
 def analyse_signals(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
@@ -207,7 +154,7 @@ def analyse_signals(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: 
         params: the healthy parameter set (default: the baseline's, else the paper's).
         release_time_s: the release instant on the stamps' clock, when a test event recorded it.
         baseline: what healthy looks like (default: the model with 2 % unit spread).
-        early: also find when the verdict became firm (``decided_after_s``).
+        early: also find when the verdict was decided (``decided_after_s``: the early decision's rule replayed).
 
     Never raises for bad data: an :class:`AnalysisResult` with verdict ``UNKNOWN`` and the reason.
 
@@ -220,75 +167,44 @@ def analyse_signals(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: 
         params = baseline.params
     baseline.check_fits(params=params)
     try:
-        rec = reconstruct(t_s, frame_vertical, head_vertical, release_time_s)
+        phase = phase_analysis(t_s, frame_vertical, head_vertical, params, release_time_s)
     except AnalysisError as exc:
-        return AnalysisResult("UNKNOWN", str(exc), source=source, baseline=baseline)
+        return AnalysisResult.unknown(str(exc), source, baseline)
+    rec = phase.reconstruction
     baseline.check_fits(rate_hz=rec.rate_hz)
-    ref = reference_response(params, rec.initial_displacement_m, rec.frame.t_s)
-    dofs: dict[str, DofResult] = {}
-    for name, meas, model in (("frame", rec.frame, ref[0]), ("head", rec.head, ref[1])):
-        pts = reference_points(meas, name, noise_std_mps=_velocity_noise(rec, meas))
-        ref_pts = reference_points(model, name)
-        d = pair_distances(pts)
-        d_ref = pair_distances(ref_pts)
-        dofs[name] = DofResult(pts, d, d_ref, discrepancy(d, d_ref))
-    shifts: list[ModeShift] = []
+    evidence: dict[str, Any] = {"source": source, "reconstruction": rec, "reference": phase.reference,
+                                "dofs": phase.dofs, "frequency_shift": frequency_shift(rec, params),
+                                "phase_plot_verdict": plain_index_verdict(phase.dofs)[0], "baseline": baseline}
     try:
-        identified = identify_modes(rec, params)
-        for (fd, zeta), m in zip(identified, modal_analysis(params).modes, strict=False):
-            shifts.append(ModeShift(fd, zeta, m.damped_frequency_hz, m.damping_ratio))
-    except (AnalysisError, np.linalg.LinAlgError, ValueError):
-        shifts = []
-    phase_verdict, _ = _verdict(dofs)
-    try:
-        data = fit_data(rec)
-        ident = identify(data, params, rec.initial_displacement_m)
+        ident = identify(fit_data(rec), params, rec.initial_displacement_m)
     except (AnalysisError, np.linalg.LinAlgError, ValueError) as exc:
-        return AnalysisResult("UNKNOWN", f"cannot identify the model from this response: {exc}", rec, ref, dofs,
-                              shifts, source, phase_plot_verdict=phase_verdict, baseline=baseline)
+        return AnalysisResult(verdict=Verdict.UNKNOWN, reason=f"cannot identify the model from this response: {exc}",
+                              **evidence)
     decision = decide(ident, baseline)
     reason = decision.reason
-    if not rec.settled and decision.verdict != "UNKNOWN":
+    if not rec.settled and decision.verdict != Verdict.UNKNOWN:
         reason += "; note: the recording ends before the response died out"
-    decided = _decided_after(data, params, rec, baseline, decision, ident) if early else None
-    return AnalysisResult(decision.verdict, reason, rec, ref, dofs, shifts, source, decision.fault, decided,
-                          ident, decision, phase_verdict, baseline)
+    decided = None
+    if early and decision.verdict != Verdict.UNKNOWN:
+        decided = decided_after(t_s, frame_vertical, head_vertical, rec, params, baseline, decision, ident)
+    return AnalysisResult(verdict=decision.verdict, reason=reason, identification=ident, decision=decision,
+                          fault=decision.fault, decided_after_s=decided, **evidence)
 
 
-def _decided_after(data: Any, params: PantographParams, rec: Reconstruction, baseline: Baseline,
-                   final: Decision, final_ident: Identification) -> float | None:
-    """The first look (s after the release) from which CONFIRMING_LOOKS looks agree with the final verdict."""
-    if final.verdict == "UNKNOWN":
-        return None
-    end = min(float(data.t_s[-1]), LAST_LOOK_S)
-    looks = np.arange(FIRST_LOOK_S, end + 1e-9, LOOK_STEP_S)
-    agree_run = 0
-    start = None
-    for t in looks:
-        try:
-            ident = identify(data, params, rec.initial_displacement_m, t_max_s=float(t), start=start)
-            start = getattr(ident, "_theta", None)
-            key = decide(ident, baseline).key
-        except (AnalysisError, np.linalg.LinAlgError, ValueError):
-            key = ("UNKNOWN", None)
-        agree_run = agree_run + 1 if key == final.key else 0
-        if agree_run >= CONFIRMING_LOOKS:
-            return float(t)
+def decided_after(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray, rec: Reconstruction,
+                  params: PantographParams, baseline: Baseline, final: Decision, final_ident: Identification
+                  ) -> float:
+    """How much response it took to decide the final verdict, s from the release: the window at which the early
+    decision's rule (:func:`pantomon_core.method.early.replay`) made the same verdict firm, else the whole window
+    the final identification fitted (decided only at the end)."""
+    t = np.asarray(t_s, float)
+    release = float(t[0]) + rec.release_time_s
+    rest = None if rec.hold_s > 0 else RestLevels(rec.rest_level_mps2, rec.noise_std_mps2)
+    rule = replay(t, frame_vertical, head_vertical, release, params, baseline, rest)
+    if rule.firm is not None and rule.firm.key == final.key:
+        return rule.firm.after_release_s
     return float(final_ident.window_s)
 
 
-def _verdict(dofs: dict[str, DofResult]) -> tuple[str, str]:
-    usable = {k: v.discrepancy_percent[:PAIR_COUNT] for k, v in dofs.items()}
-    if any(len(v) < PAIR_COUNT for v in usable.values()):
-        short = ", ".join(f"{k} {len(v)}" for k, v in usable.items() if len(v) < PAIR_COUNT)
-        return "UNKNOWN", (f"too few reference-point pairs to judge ({short}; {PAIR_COUNT} per DOF needed): "
-                           "the response is too small for the noise, or the test was not a release")
-    worst_dof, worst = max(((k, max(v)) for k, v in usable.items()), key=lambda kv: kv[1])
-    if worst > DISCREPANCY_THRESHOLD_PERCENT:
-        return "FAULTY", (f"phase-plot discrepancy {worst:.1f} % on the {worst_dof} DOF exceeds "
-                          f"{DISCREPANCY_THRESHOLD_PERCENT:g} % (first {PAIR_COUNT} pairs)")
-    return "HEALTHY", (f"phase-plot discrepancies within {DISCREPANCY_THRESHOLD_PERCENT:g} % "
-                       f"(largest {worst:.1f} % on the {worst_dof} DOF, first {PAIR_COUNT} pairs)")
-
-
-__all__ = ["AnalysisResult", "analyse_signals", "reference_response", "state_matrix"]
+__all__ = ["AnalysisResult", "PhaseAnalysis", "analyse_signals", "decided_after", "phase_analysis",
+           "reference_response"]

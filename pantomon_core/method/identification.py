@@ -13,6 +13,7 @@ structured residual).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -59,6 +60,8 @@ class Identification:
         fit_ratio: RMS of the normalised residual (1 when the model explains the data down to the noise).
         window_s: the length of response fitted, s from the release.
         samples: number of fitted samples per DOF.
+        solution: the fit's solution vector (log-parameters, scaled displacements, biases, release shift): the
+            warm start of a later fit of the same test (``identify(..., start=solution)``).
     """
 
     params: PantographParams
@@ -68,6 +71,7 @@ class Identification:
     fit_ratio: float
     window_s: float
     samples: int
+    solution: tuple[float, ...] = ()
 
     def relative_values(self, reference: dict[str, float]) -> FloatArray:
         return np.array([getattr(self.params, k) / reference[k] for k in FITTED])
@@ -141,7 +145,7 @@ def free_response_accel(params: PantographParams, x0: tuple[float, float], t_s: 
 
 
 def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, float],
-             t_max_s: float | None = None, start: FloatArray | None = None) -> Identification:
+             t_max_s: float | None = None, start: Sequence[float] | None = None) -> Identification:
     """Fit c_p, k_p, k_s, m_s, the initial displacements and a bias per DOF to the accelerations.
 
     Args:
@@ -149,7 +153,7 @@ def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, floa
         guess: the starting parameters (the healthy model); m_p and c_s are kept.
         x0_guess: starting initial displacements (the reconstruction's), m.
         t_max_s: fit only the response up to this time from the release (early verdicts).
-        start: a previous solution vector to start from (warm start), as returned in ``_theta``.
+        start: a previous fit's ``Identification.solution`` to start from (warm start).
     """
     use = data.t_s <= (t_max_s if t_max_s is not None else np.inf)
     t = data.t_s[use]
@@ -190,7 +194,7 @@ def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, floa
 
         return least_squares(part, theta_start, method="trf", x_scale="jac", max_nfev=200)
 
-    theta0 = start if start is not None else np.array(
+    theta0 = np.asarray(start, float) if start is not None else np.array(
         [0.0, 0.0, 0.0, 0.0, x0_guess[0] / x_scale, x0_guess[1] / x_scale, 0.0, 0.0, 0.0])
     if start is None and t[-1] > 2 * CONTINUATION_S:
         # a long, lightly damped response has local minima a phase away: fit the first seconds first
@@ -213,6 +217,5 @@ def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, floa
     # log-parameters: their covariance is the relative covariance of the parameters
     rel_cov = cov[:4, :4]
     rel_std = np.sqrt(np.clip(np.diag(rel_cov), 0.0, None))
-    ident = Identification(p, rel_std, rel_cov, x0, ratio, float(t[-1]), int(t.shape[0]))
-    object.__setattr__(ident, "_theta", fit.x)
-    return ident
+    return Identification(p, rel_std, rel_cov, x0, ratio, float(t[-1]), int(t.shape[0]),
+                          tuple(float(v) for v in fit.x))

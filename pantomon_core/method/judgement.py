@@ -20,6 +20,7 @@ Verdicts:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 from scipy.stats import norm
@@ -27,6 +28,16 @@ from scipy.stats import t as student_t
 
 from pantomon_core.method.baseline import Baseline
 from pantomon_core.method.identification import FITTED, Identification
+
+
+class Verdict(StrEnum):
+    """What a test says about the pantograph (the values are the words on the wire and in files)."""
+
+    HEALTHY = "HEALTHY"
+    DEGRADED = "DEGRADED"
+    FAULTY = "FAULTY"
+    UNKNOWN = "UNKNOWN"
+
 
 FAULTY_SEVERITY = 0.20
 NONLINEAR_FIT_RATIO = 1.5
@@ -60,16 +71,27 @@ class FaultEstimate:
                 "component": COMPONENT[self.type]}
 
 
+VerdictKey = tuple[Verdict, str | None]
+"""A verdict with its fault type: what two judgements must share to agree."""
+
+
 @dataclass(frozen=True)
 class Decision:
-    verdict: str
+    """The judgement of one identification: the verdict, why, the fault (None for HEALTHY and UNKNOWN), the
+    z of each parameter and the threshold on max |z|."""
+
+    verdict: Verdict
     reason: str
     fault: FaultEstimate | None
     z: dict[str, float]
     threshold: float
 
+    def __post_init__(self) -> None:
+        if (self.fault is None) != (self.verdict in (Verdict.HEALTHY, Verdict.UNKNOWN)):
+            raise ValueError(f"a {self.verdict} decision {'needs' if self.fault is None else 'has no'} fault")
+
     @property
-    def key(self) -> tuple[str, str | None]:
+    def key(self) -> VerdictKey:
         return self.verdict, self.fault.type if self.fault else None
 
 
@@ -87,14 +109,14 @@ def decide(ident: Identification, baseline: Baseline) -> Decision:
     threshold = detection_threshold(baseline)
     if ident.fit_ratio > NONLINEAR_FIT_RATIO:
         return Decision(
-            "FAULTY",
+            Verdict.FAULTY,
             f"the linear model cannot explain the response (residual {ident.fit_ratio:.1f} x the noise): a "
             "nonlinear fault such as dry friction in the hinges or free play in the pan-head guide",
             FaultEstimate("nonlinear", None, None), {}, threshold)
     stat = ident.relative_std
     if not np.all(np.isfinite(stat)) or float(np.max(stat)) > MAX_STATISTICAL_STD:
         worst = FITTED[int(np.nanargmax(np.where(np.isfinite(stat), stat, np.inf)))]
-        return Decision("UNKNOWN", f"too little information in the response to judge ({worst} known only to "
+        return Decision(Verdict.UNKNOWN, f"too little information in the response to judge ({worst} known only to "
                         f"{100 * float(np.nanmax(np.where(np.isfinite(stat), stat, np.nan))):.0f} %)", None, {},
                         threshold)
     z: dict[str, float] = {}
@@ -106,7 +128,7 @@ def decide(ident: Identification, baseline: Baseline) -> Decision:
         z[k] = delta[k] / sigma[k]
     worst = max(FITTED, key=lambda k: abs(z[k]))
     if abs(z[worst]) <= threshold:
-        return Decision("HEALTHY", f"every identified parameter inside the healthy spread (largest |z| "
+        return Decision(Verdict.HEALTHY, f"every identified parameter inside the healthy spread (largest |z| "
                         f"{abs(z[worst]):.2f} on {worst}, threshold {threshold:.2f} for "
                         f"{100 * baseline.false_alarm_rate:g} % false alarms)", None, z, threshold)
     kind = FAULT_OF_PARAMETER[worst]
@@ -119,5 +141,6 @@ def decide(ident: Identification, baseline: Baseline) -> Decision:
     text = (f"{COMPONENT[kind]}: {worst} {change} of {100 * abs(severity):.1f} % +- {100 * uncertainty:.1f} % "
             f"(|z| {abs(z[worst]):.1f} > {threshold:.2f} for {100 * baseline.false_alarm_rate:g} % false alarms)")
     if abs(severity) >= FAULTY_SEVERITY:
-        return Decision("FAULTY", text, fault, z, threshold)
-    return Decision("DEGRADED", text + f"; below the {100 * FAULTY_SEVERITY:g} % repair limit", fault, z, threshold)
+        return Decision(Verdict.FAULTY, text, fault, z, threshold)
+    return Decision(Verdict.DEGRADED, text + f"; below the {100 * FAULTY_SEVERITY:g} % repair limit", fault, z,
+                    threshold)

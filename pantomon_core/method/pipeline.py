@@ -1,13 +1,15 @@
-"""``pantomon analyse`` on a bag: read the two Imu topics (and the test events when present), judge.
+"""The one judgement call for a test's recording, offline and live: the test events checked, the two
+accelerometers validated and paired by stamp (:mod:`pantomon_core.io.validation`), the analysis
+(:func:`pantomon_core.method.analysis.analyse_signals`) and the checks on its result.
 
-A bag holding the events of one complete test (its ``start`` and ``end``) is judged on the samples stamped from
-the start to the end, as the health judge cuts the test live (``pantomon_core.live.segmenter``): a recorder opens and
-closes a test's bag around it (the rest before the start, the data until the final verdict), and the same test
-must give the same verdict live and offline.
+:func:`analyse_bag` is ``pantomon analyse`` on a bag: a bag holding the events of one complete test (its ``start``
+and ``end``) is judged on that test's window (:mod:`pantomon_core.io.events`), as the health judge cuts the test
+live, so the same test gives the same verdict live and offline.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -16,36 +18,64 @@ import numpy.typing as npt
 
 from pantomon_core.errors import AnalysisError, BagError
 from pantomon_core.io.bagio import read_bag
+from pantomon_core.io.events import check_events, release_from_events, samples_within, test_window
 from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC, TEST_EVENTS_TOPIC
-from pantomon_core.io.validation import check_events, check_result, validate_recording
+from pantomon_core.io.validation import validate_recording
 from pantomon_core.method.analysis import AnalysisResult, analyse_signals
 from pantomon_core.method.baseline import Baseline
+from pantomon_core.method.judgement import Verdict
+from pantomon_core.model.constants import LINEAR_RANGE_M
 from pantomon_core.model.params import PantographParams
 
 FloatArray = npt.NDArray[np.float64]
 
 
-def _release_from_events(events: list[dict[str, Any]]) -> float | None:
-    releases = [e for e in events if isinstance(e, dict) and e.get("event") == "release"
-                and isinstance(e.get("stamp_s"), (int, float))]
-    return float(releases[0]["stamp_s"]) if len(releases) == 1 else None
+def check_result(result: AnalysisResult, notes: Sequence[str] = (), limit_m: float = LINEAR_RANGE_M
+                 ) -> AnalysisResult:
+    """The result, refused (UNKNOWN) if the reconstructed preload is beyond the linear range, with the notes on
+    what was cleaned appended to its reason."""
+    rec = result.reconstruction
+    if rec is not None and result.verdict != Verdict.UNKNOWN:
+        x0 = max(abs(x) for x in rec.initial_displacement_m)
+        if x0 > limit_m:
+            result = result.refused(
+                f"the test preloaded the pantograph by {x0:.3g} m, beyond the linear range of the model "
+                f"({limit_m:g} m): the phase-plot comparison does not hold there; repeat the test with a smaller "
+                "preload")
+    return result.with_notes(notes)
 
 
-def _test_window(events: list[dict[str, Any]]) -> tuple[str, float, float] | None:
-    """``(test id, start, end)`` when the events are those of one complete test: exactly one start and one end,
-    of the same test; else None (the whole recording is judged)."""
-    starts = [e for e in events if e.get("event") == "start"]
-    ends = [e for e in events if e.get("event") == "end"]
-    if len(starts) != 1 or len(ends) != 1 or starts[0].get("test_id") != ends[0].get("test_id"):
-        return None
-    start, end = float(starts[0]["stamp_s"]), float(ends[0]["stamp_s"])
-    return (str(starts[0]["test_id"]), start, end) if start < end else None
+def judge_recording(frame_t: FloatArray, frame_xyz: FloatArray, head_t: FloatArray, head_xyz: FloatArray,
+                    events: Sequence[Any], params: PantographParams | None = None, baseline: Baseline | None = None,
+                    vertical_axis: str = "+z", early: bool = True, source: str = "",
+                    frame_name: str = "frame accelerometer", head_name: str = "head accelerometer",
+                    topics: tuple[str, str] | None = None) -> AnalysisResult:
+    """Judge one test from its two accelerometers as received and its test events: what ``pantomon analyse``
+    does with a bag and the health judge with a live test.
 
+    Args:
+        frame_t, head_t: stamps, s, shapes (n,), (m,); frame_xyz, head_xyz: specific force, m/s^2, (n, 3), (m, 3).
+        events: the test events as received (invalid ones are left out with a note).
+        topics: the accelerometer topics, checked against the baseline's (a recording baseline names them).
 
-def _within(stamps: FloatArray, xyz: FloatArray, start_s: float, end_s: float) -> tuple[FloatArray, FloatArray]:
-    """The samples stamped from ``start_s`` to ``end_s`` (both included), in the order recorded."""
-    sel = (stamps >= start_s) & (stamps <= end_s)
-    return stamps[sel], xyz[sel]
+    Bad data gives UNKNOWN with the reason. Raises BaselineError for a baseline of another rate or parameter set.
+    """
+    try:
+        checked, notes = check_events(events)
+        clean = validate_recording(frame_t, frame_xyz, head_t, head_xyz, params, vertical_axis,
+                                   frame_name=frame_name, head_name=head_name)
+    except AnalysisError as exc:
+        return AnalysisResult.unknown(str(exc), source)
+    notes += clean.warnings
+    if baseline is not None and topics is not None:
+        baseline.check_fits(topics=topics)
+    t = clean.t_s
+    release = release_from_events(checked)
+    t0 = float(t[0])
+    result = analyse_signals(t - t0, clean.frame_vertical, clean.head_vertical, params,
+                             None if release is None else release - t0, source=source, baseline=baseline,
+                             early=early)
+    return check_result(result, notes)
 
 
 def analyse_bag(path: str | Path, params: PantographParams | None = None,
@@ -63,58 +93,23 @@ def analyse_bag(path: str | Path, params: PantographParams | None = None,
     for series, topic in ((frame, frame_topic), (head, head_topic)):
         if series.stamps_s.shape[0] == 0:
             present = ", ".join(sorted(bag.topics)) or "none"
-            return AnalysisResult("UNKNOWN", f"no messages on {topic} (topics in the bag: {present})", source=src)
-    # bad input (issue 7): refused as UNKNOWN with the reason, or cleaned with a note (pantomon_core.io.validation)
+            return AnalysisResult.unknown(f"no messages on {topic} (topics in the bag: {present})", src)
     try:
         events, _ = check_events(bag.events)  # (their notes come with the judgement)
-        (ft, fa), (ht, ha) = ((frame.stamps_s, frame.linear_acceleration), (head.stamps_s, head.linear_acceleration))
-        window = _test_window(events)
-        if window is not None:  # the test's span, as the health judge cuts it
-            test_id, start_s, end_s = window
-            (ft, fa), (ht, ha) = _within(ft, fa, start_s, end_s), _within(ht, ha, start_s, end_s)
-            for stamps, topic in ((ft, frame_topic), (ht, head_topic)):
-                if stamps.shape[0] == 0:
-                    return AnalysisResult("UNKNOWN", f"no messages on {topic} between the start and the end of the "
-                                          f"test {test_id} (its test events)", source=src)
     except AnalysisError as exc:
-        return AnalysisResult("UNKNOWN", str(exc), source=src)
+        return AnalysisResult.unknown(str(exc), src)
+    (ft, fa), (ht, ha) = ((frame.stamps_s, frame.linear_acceleration), (head.stamps_s, head.linear_acceleration))
+    window = test_window(events)
+    if window is not None:  # the test's span, as the health judge cuts it
+        (ft, fa) = samples_within(ft, fa, window.start_s, window.end_s)
+        (ht, ha) = samples_within(ht, ha, window.start_s, window.end_s)
+        for stamps, topic in ((ft, frame_topic), (ht, head_topic)):
+            if stamps.shape[0] == 0:
+                return AnalysisResult.unknown(f"no messages on {topic} between the start and the end of the test "
+                                              f"{window.test_id} (its test events)", src)
     return judge_recording(ft, fa, ht, ha, bag.events, params, baseline, early=early, source=src,
                            frame_name=f"frame accelerometer ({frame_topic})",
                            head_name=f"head accelerometer ({head_topic})", topics=(frame_topic, head_topic))
 
 
-def judge_recording(frame_t: FloatArray, frame_xyz: FloatArray, head_t: FloatArray, head_xyz: FloatArray,
-                    events: list[Any], params: PantographParams | None = None, baseline: Baseline | None = None,
-                    vertical_axis: str = "+z", early: bool = True, source: str = "",
-                    frame_name: str = "frame accelerometer", head_name: str = "head accelerometer",
-                    topics: tuple[str, str] | None = None) -> AnalysisResult:
-    """Judge one test from its two accelerometers as received and its test events: the event checks, the
-    validation and pairing by stamp (``pantomon_core.io.validation``), ``analyse_signals`` with the release from
-    the events, ``check_result``. What ``pantomon analyse`` does with a bag and the health judge with a live test.
-
-    Args:
-        frame_t, head_t: stamps, s, shapes (n,), (m,); frame_xyz, head_xyz: specific force, m/s^2, (n, 3), (m, 3).
-        events: the test events as received (invalid ones are left out with a note).
-        topics: the accelerometer topics, checked against the baseline's (a recording baseline names them).
-
-    Bad data gives UNKNOWN with the reason. Raises BaselineError for a baseline of another rate or parameter set.
-    """
-    try:
-        checked, notes = check_events(events)
-        clean = validate_recording(frame_t, frame_xyz, head_t, head_xyz, params, vertical_axis,
-                                   frame_name=frame_name, head_name=head_name)
-    except AnalysisError as exc:
-        return AnalysisResult("UNKNOWN", str(exc), source=source)
-    notes += clean.warnings
-    if baseline is not None and topics is not None:
-        baseline.check_fits(topics=topics)
-    t = clean.t_s
-    release = _release_from_events(checked)
-    t0 = float(t[0])
-    result = analyse_signals(t - t0, clean.frame_vertical, clean.head_vertical, params,
-                             None if release is None else release - t0, source=source, baseline=baseline,
-                             early=early)
-    return check_result(result, notes)
-
-
-__all__ = ["BagError", "analyse_bag", "judge_recording"]
+__all__ = ["BagError", "analyse_bag", "check_result", "judge_recording"]

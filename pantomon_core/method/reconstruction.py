@@ -30,54 +30,16 @@ from scipy.integrate import cumulative_trapezoid
 from scipy.signal import butter, sosfiltfilt
 
 from pantomon_core.errors import AnalysisError
+from pantomon_core.signals import robust_noise_std, sample_rate
 
 FloatArray = npt.NDArray[np.float64]
 
-GREEK = ("alpha", "beta", "gamma", "delta", "epsilon", "zeta", "eta", "theta", "iota", "kappa", "lambda", "mu",
-         "nu", "xi", "omicron", "pi", "rho", "sigma", "tau", "upsilon", "phi", "chi", "psi", "omega")
 LOWPASS_HZ = 25.0
 MIN_TAIL_S = 1.0
 MIN_HOLD_S = 0.2
 SETTLE_RELATIVE = 3e-4
 SETTLE_MARGIN_S = 4.0
 NEARLY_AT_REST_RELATIVE = 0.05
-
-
-def frame_labels(n: int) -> list[str]:
-    """A, B, ..., Z, AA, AB, ... for the frame DOF."""
-    out = []
-    for i in range(n):
-        s = ""
-        k = i
-        while True:
-            s = chr(ord("A") + k % 26) + s
-            k = k // 26 - 1
-            if k < 0:
-                break
-        out.append(s)
-    return out
-
-
-def head_labels(n: int) -> list[str]:
-    """alpha, beta, ..., omega, alpha2, ... for the pan-head DOF."""
-    return [GREEK[i % 24] + ("" if i < 24 else str(i // 24 + 1)) for i in range(n)]
-
-
-@dataclass(frozen=True)
-class ReferencePoint:
-    """A zero-velocity instant of a DOF after the release.
-
-    Attributes:
-        label: A, B, ... (frame) or alpha, beta, ... (pan head).
-        t_s: time from the release, s (sub-sample interpolated).
-        x_m: displacement there, m.
-        v_mps: velocity there, m/s (zero up to interpolation).
-    """
-
-    label: str
-    t_s: float
-    x_m: float
-    v_mps: float
 
 
 @dataclass(frozen=True)
@@ -110,6 +72,7 @@ class Reconstruction:
         rate_hz: sample rate, Hz.
         settled: False when the recording ends still moving a little (< 5 % of the peak): the last
             second was taken as the rest.
+        rest_level_mps2: the vertical reading at rest per DOF (gravity and bias), m/s^2.
     """
 
     frame: DofTrajectory
@@ -122,35 +85,11 @@ class Reconstruction:
     noise_std_mps2: tuple[float, float]
     rate_hz: float
     settled: bool = True
+    rest_level_mps2: tuple[float, float] = (0.0, 0.0)
 
     @property
     def initial_displacement_m(self) -> tuple[float, float]:
         return float(self.frame.x_m[0]), float(self.head.x_m[0])
-
-
-def sample_rate(t_s: FloatArray) -> float:
-    """The nominal sample rate of stamps ``t_s`` (s); refuses gaps, repeats and disorder."""
-    if t_s.shape[0] < 3:
-        raise AnalysisError("recording too short: fewer than 3 samples")
-    dt = np.diff(t_s)
-    if np.any(dt <= 0):
-        bad = int(np.count_nonzero(dt <= 0))
-        raise AnalysisError(f"stamps not strictly increasing ({bad} repeated or out-of-order samples)")
-    nominal = float(np.median(dt))
-    gaps = np.count_nonzero(dt > 1.5 * nominal)
-    if gaps:
-        raise AnalysisError(f"{gaps} gap(s) in the samples (dropped messages); the largest is "
-                            f"{float(np.max(dt)) / nominal:.1f} sample periods")
-    # 9 significant digits: float stamps make 1/dt come out as 499.99999999999955 or 500.0000000000551,
-    # and sample counts derived from the rate must not flip with that
-    return float(f"{1.0 / nominal:.9g}")
-
-
-def robust_noise_std(a: FloatArray) -> float:
-    """Per-sample white-noise standard deviation from the median absolute first difference."""
-    if a.shape[0] < 4:
-        return 0.0
-    return float(np.median(np.abs(np.diff(a))) / (0.6744897501960817 * np.sqrt(2.0)))
 
 
 def _lowpass(a: FloatArray, rate_hz: float) -> FloatArray:
@@ -305,6 +244,7 @@ def reconstruct(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: Floa
     hold_start = _quiet_start([af[: max(0, hold_n - margin)], ah[: max(0, hold_n - margin)]], rate, list(noise))
     has_hold = hold_n - margin - hold_start >= MIN_HOLD_S * rate
     trajectories = []
+    levels = []
     tt_all = t - t[0]
     start = max(0, idx - margin) if has_hold else idx
     end = min(n - 1, settle_idx + int(SETTLE_MARGIN_S * rate))  # at rest from settle_idx to end
@@ -341,46 +281,10 @@ def reconstruct(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: Floa
         x = x[idx - start:]
         v = v[idx - start:]
         trajectories.append(DofTrajectory(t_s=seg_t, x_m=x, v_mps=v, a_mps2=seg_a))
+        levels.append(level + drift)
     return Reconstruction(
         frame=trajectories[0], head=trajectories[1], release_index=idx, release_time_s=t_release - t[0],
         release_detected=detected, hold_s=(hold_n - hold_start) / rate if has_hold else 0.0,
         settle_s=(settle_idx - idx) / rate,
-        noise_std_mps2=noise, rate_hz=rate, settled=settled,
+        noise_std_mps2=noise, rate_hz=rate, settled=settled, rest_level_mps2=(levels[0], levels[1]),
     )
-
-
-def reference_points(traj: DofTrajectory, labels: str = "frame", min_relative_step: float = 1e-3,
-                     noise_std_mps: float = 0.0) -> list[ReferencePoint]:
-    """Zero-velocity instants after the release, sub-sample interpolated, labelled in time order.
-
-    The release itself (where the velocity is zero too) is excluded. A crossing counts only after the
-    velocity has left a band of ``max(4 noise_std_mps, min_relative_step * max|v|)`` since the previous one,
-    so noise near rest adds no spurious points.
-    """
-    v = traj.v_mps
-    x = traj.x_m
-    t = traj.t_s
-    band = max(4.0 * noise_std_mps, min_relative_step * float(np.max(np.abs(v))) if v.size else 0.0)
-    points_t: list[float] = []
-    points_x: list[float] = []
-    # hysteresis: a crossing counts once |v| has left the band with the other sign since the last one
-    outside = np.nonzero(np.abs(v) > band)[0]
-    if outside.size:
-        signs = np.sign(v[outside])
-        flips = np.nonzero(signs[1:] != signs[:-1])[0]
-        for f in flips:
-            a, b = int(outside[f]), int(outside[f + 1])
-            armed = signs[f]
-            k = a + int(np.nonzero(v[a:b + 1] * armed <= 0)[0][0])
-            v0, v1 = v[k - 1], v[k]
-            frac = v0 / (v0 - v1) if v0 != v1 else 0.0
-            points_t.append(float(t[k - 1] + frac * (t[k] - t[k - 1])))
-            points_x.append(float(x[k - 1] + frac * (x[k] - x[k - 1])))
-    names = frame_labels(len(points_t)) if labels == "frame" else head_labels(len(points_t))
-    return [ReferencePoint(n, tp, xp, 0.0) for n, tp, xp in zip(names, points_t, points_x, strict=True)]
-
-
-def pair_distances(points: list[ReferencePoint]) -> list[float]:
-    """Phase-plane distances of the disjoint pairs A-B, C-D, E-F, ... (m; |dx| at zero velocity)."""
-    return [float(np.hypot(points[i + 1].x_m - points[i].x_m, points[i + 1].v_mps - points[i].v_mps))
-            for i in range(0, len(points) - 1, 2)]

@@ -12,10 +12,8 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 from pantomon_core.errors import ParameterError
+from pantomon_core.model.constants import REFERENCE_DISPLACEMENT_M
 from pantomon_core.model.params import PantographParams
-
-REFERENCE_DISPLACEMENT_M = 0.02
-"""The paper's preload; nonlinear fault severities are scaled by it (see :class:`FaultKind`)."""
 
 
 class FaultKind(StrEnum):

@@ -23,14 +23,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from pantomon_core import __version__
 from pantomon_core.method.analysis import AnalysisResult
+from pantomon_core.method.judgement import Verdict
+from pantomon_core.method.phase_plot import label_symbol
+from pantomon_core.report.text import severity_text, verdict_style
 
-_GREEK = {"alpha": "α", "beta": "β", "gamma": "γ", "delta": "δ", "epsilon": "ε", "zeta": "ζ", "eta": "η",
-          "theta": "θ", "iota": "ι", "kappa": "κ", "lambda": "λ", "mu": "μ", "nu": "ν", "xi": "ξ",
-          "omicron": "ο", "pi": "π", "rho": "ρ", "sigma": "σ", "tau": "τ", "upsilon": "υ", "phi": "φ",
-          "chi": "χ", "psi": "ψ", "omega": "ω"}
 MAX_PAIRS = 8
-_VERDICT_CLASS = {"HEALTHY": "ok", "FAULTY": "bad", "UNKNOWN": "unknown", "ERROR": "unknown"}
 _PARAM_UNITS = {"c_p": "N s/m", "k_p": "N/m", "k_s": "N/m", "m_s": "kg", "m_p": "kg", "c_s": "N s/m"}
 
 
@@ -71,13 +70,8 @@ def _num(x: object, fmt: str = ".4g", scale: float = 1.0, none: str = "–") -> 
     return format(float(x) * scale, fmt)
 
 
-def _symbol(label: str) -> str:
-    base = label.rstrip("0123456789")
-    return _GREEK.get(base, base) + label[len(base):]
-
-
 def _pair_labels(points: list[dict[str, Any]], n: int) -> list[str]:
-    labels = [_symbol(str(p.get("label", ""))) for p in points]
+    labels = [label_symbol(str(p.get("label", ""))) for p in points]
     out = []
     for k in range(n):
         if 2 * k + 1 < len(labels):
@@ -195,14 +189,14 @@ def _fault_text(d: dict[str, Any]) -> str:
     f = d.get("fault")
     if not isinstance(f, dict):
         return "none"
-    sev, unc = f.get("severity"), f.get("uncertainty")
-    text = _e(f.get("component") or f.get("type"))
-    text += f" (<code>{_e(f.get('type'))}</code>)"
-    if isinstance(sev, (int, float)):
-        text += f", severity {_num(sev, '.1f', 100)} %"
-        if isinstance(unc, (int, float)):
-            text += f" ± {_num(unc, '.1f', 100)} %"
-    return text
+    text = f"{_e(f.get('component') or f.get('type'))} (<code>{_e(f.get('type'))}</code>)"
+    severity = severity_text(f, plus_minus="±")
+    return text + (f", severity {_e(severity)}" if severity else "")
+
+
+def _verdict_class(verdict: str) -> str:
+    """The colour class of a verdict word (anything else, such as a bag not read: grey)."""
+    return verdict_style(Verdict(verdict)) if verdict in Verdict.__members__ else "unknown"
 
 
 def _anchor(i: int) -> str:
@@ -216,7 +210,7 @@ def _section(i: int, entry: ReportEntry, features: dict[str, Any]) -> str:
         return "".join(parts) + "</section>"
     d = entry.result
     verdict = str(d.get("verdict", "UNKNOWN"))
-    parts.append(f'<p class="verdict {_VERDICT_CLASS.get(verdict, "unknown")}" data-verdict="{_e(verdict)}">'
+    parts.append(f'<p class="verdict {_verdict_class(verdict)}" data-verdict="{_e(verdict)}">'
                  f"{_e(verdict)}</p>")
     parts.append(f'<p class="reason">{_e(d.get("reason", ""))}</p>')
     facts: list[list[Cell]] = [["fault", _fault_text(d)],
@@ -252,9 +246,9 @@ word-break:break-all}h3{font-size:1.1em;margin-top:1.4em}h4{font-size:1em;margin
 table{border-collapse:collapse;margin:.4em 0}td,th{border:1px solid #ccc;padding:.2em .6em;text-align:left}
 table.num td{text-align:right}table.num td:first-child{text-align:left}table.kv thead{display:none}
 th{background:#f2f2f2}.verdict{display:inline-block;font-size:1.4em;font-weight:bold;padding:.15em .6em;
-border-radius:.3em;color:#fff;margin:.3em 0}.ok{background:#2e7d32}.bad{background:#c62828}
+border-radius:.3em;color:#fff;margin:.3em 0}.ok{background:#2e7d32}.warn{background:#b26a00}.bad{background:#c62828}
 .unknown{background:#757575}.reason{font-size:1.05em}.small{font-size:.85em;color:#555}
-img{max-width:100%;border:1px solid #ddd}td.ok,td.bad,td.unknown{color:#fff;font-weight:bold}
+img{max-width:100%;border:1px solid #ddd}td.ok,td.warn,td.bad,td.unknown{color:#fff;font-weight:bold}
 """
 
 
@@ -263,19 +257,14 @@ def render_report(entries: Sequence[ReportEntry], title: str = "pantomon test re
     """The report as one HTML document (UTF-8 text)."""
     features = baseline_features or {}
     when = generated or _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat()
-    try:
-        from importlib.metadata import version
-
-        software = f"pantomon {version('pantomon')}"
-    except Exception:  # not installed (source tree)
-        software = "pantomon"
+    software = f"pantomon {__version__}"
     rows: list[list[Cell]] = []
     for i, e in enumerate(entries):
         d = e.result or {}
         verdict = str(d.get("verdict", "UNKNOWN")) if e.result is not None else "ERROR"
         f = d.get("fault") if isinstance(d.get("fault"), dict) else None
         sev = f.get("severity") if f else None
-        rows.append([f'<a href="#{_anchor(i)}">{_e(e.bag)}</a>', (_e(verdict), _VERDICT_CLASS.get(verdict, "unknown")),
+        rows.append([f'<a href="#{_anchor(i)}">{_e(e.bag)}</a>', (_e(verdict), _verdict_class(verdict)),
                      _e(f.get("type")) if f else "–",
                      _num(sev, ".1f", 100) + (" %" if isinstance(sev, (int, float)) else ""),
                      _num(d.get("decided_after_s"), ".1f")])

@@ -20,10 +20,10 @@ import numpy.typing as npt
 from scipy.signal import firwin
 
 from pantomon_core.errors import SensorConfigError
+from pantomon_core.model.constants import STANDARD_GRAVITY_MPS2
 
 FloatArray = npt.NDArray[np.float64]
 
-STANDARD_GRAVITY_MPS2 = 9.80665
 
 
 @dataclass(frozen=True)

@@ -9,10 +9,6 @@ driver applies each command on receipt as before; the simulated plant honours th
 and applies each at its instant (position commands moving on with their velocity until the next), so the
 motion does not depend on when messages arrive, and the exciter sends them ``command_lead_s`` ahead. A
 command without a stamp (an abort, another sender) applies at once and drops whatever was queued.
-
-The approach to a release test's preload is a polynomial smoothstep with its first five derivatives zero at
-both ends (order 11): the pan head, undamped on its springs while the shaker holds the frame, is left
-oscillating by less than 1e-5 of the preload after 5 s (its natural frequency 2.3 Hz), so the hold is at rest.
 """
 
 from __future__ import annotations
@@ -22,7 +18,6 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from math import comb
 
 import numpy as np
 import numpy.typing as npt
@@ -32,43 +27,11 @@ from pantomon_core.rig.shaker import SAFE_COMMAND, ShakerCommand, ShakerLimits, 
 
 FloatArray = npt.NDArray[np.float64]
 STAMP_LABEL = "stamp_ns="
-SMOOTHSTEP_ORDER = 5
-"""Derivatives of the approach that are zero at both of its ends."""
 MAX_LEAD_NS = 60 * 1_000_000_000
 """A command stamped further ahead than this is refused (a clock mix-up, not a plan)."""
 QUARANTINE_S = 0.5
 """After an unstamped command (an abort), stamped commands are ignored for this long (steady clock): those
 still in flight were planned before the abort and must not re-engage the shaker."""
-
-
-def smoothstep(s: float, n: int = SMOOTHSTEP_ORDER) -> tuple[float, float]:
-    """The order-(2n+1) smoothstep at ``s`` in [0, 1] and its derivative d/ds (0 and 1 outside)."""
-    if s <= 0.0:
-        return 0.0, 0.0
-    if s >= 1.0:
-        return 1.0, 0.0
-    if s > 0.5:  # symmetric about (1/2, 1/2): the polynomial is evaluated where it is small (no cancellation)
-        value, slope = smoothstep(1.0 - s, n)
-        return 1.0 - value, slope
-    value = 0.0
-    slope = 0.0
-    for k in range(n + 1):
-        c = comb(n + k, k) * comb(2 * n + 1, n - k) * (-1) ** k
-        p = n + 1 + k
-        value += c * s ** p
-        slope += c * p * s ** (p - 1)
-    return value, slope
-
-
-def smoothstep_peak_slope(n: int = SMOOTHSTEP_ORDER) -> float:
-    """max d/ds of the smoothstep (at s = 1/2)."""
-    return smoothstep(0.5, n)[1]
-
-
-def approach_command(target_m: float, tau_s: float, approach_s: float) -> ShakerCommand:
-    """Position command of the smooth approach from rest to ``target_m`` at ``tau_s`` in [0, approach_s]."""
-    value, slope = smoothstep(tau_s / approach_s)
-    return ShakerCommand(ShakerMode.POSITION, target_m * value, target_m * slope / approach_s, 0.0)
 
 
 def command_dims(stamp_ns: int | None) -> list[tuple[str, int, int]]:
@@ -143,7 +106,7 @@ class CommandSchedule:
         self.last_activity_ns: int | None = None  # latest receipt or queued stamp
         self.late = 0
         self.quarantined = 0
-        self.timed_out = True
+        self.timed_out = True  # released by the timeout (or never commanded), until the next command
         self._quarantine_until = -math.inf
 
     @property
@@ -186,9 +149,8 @@ class CommandSchedule:
         self.timed_out = False
 
     def engaged(self) -> bool:
-        """The shaker holds or pushes the frame (not released, not timed out)."""
-        return not self.timed_out and (self.current.mode != ShakerMode.RELEASED or any(
-            c.mode != ShakerMode.RELEASED for c in self._cmds))
+        """The shaker holds or pushes the frame, or a command queued will."""
+        return self.current.mode != ShakerMode.RELEASED or any(c.mode != ShakerMode.RELEASED for c in self._cmds)
 
     def block(self, t0_ns: int, dt_ns: float, n: int) -> Block:
         """Inputs for ``n`` internal samples from ``t0_ns`` every ``dt_ns``; commands take effect at their
@@ -212,7 +174,9 @@ class CommandSchedule:
         inputs[pos, 0] += inputs[pos, 1] * (times[pos] - t_cmd[pos]) * 1e-9
         timed_out = False
         if self.last_activity_ns is not None:
-            dead = times > self.last_activity_ns + self.timeout_ns
+            # the timeout is the shaker's safety: it acts where the shaker would hold or push the frame (released,
+            # there is nothing to make safe)
+            dead = (times > self.last_activity_ns + self.timeout_ns) & (modes != int(ShakerMode.RELEASED))
             if dead.any():
                 modes[dead] = int(ShakerMode.RELEASED)
                 inputs[dead] = 0.0

@@ -19,6 +19,7 @@ from scipy.integrate import solve_ivp
 
 from pantomon_core.errors import PantomonError
 from pantomon_core.model.faults import PlantModel
+from pantomon_core.rig.plan import TestPlan
 from pantomon_core.rig.shaker import Excitation, ShakerCoupling, ShakerMode
 
 FloatArray = npt.NDArray[np.float64]
@@ -94,19 +95,19 @@ class NonlinearSimulator:
         return frame_force / p.m_p, head
 
     # --- integration -----------------------------------------------------------------------------------
-    def simulate(self, excitation: Excitation, t_eval: FloatArray,
+    def simulate(self, test: TestPlan | Excitation, t_eval: FloatArray,
                  initial_state: FloatArray | None = None) -> tuple[FloatArray, FloatArray]:
-        """States ``(n, 4)`` and accelerations ``(n, 2)`` at the times ``t_eval`` (s, increasing, from 0)."""
-        coupling = self.coupling
-        k_p = self.plant.params.k_p
+        """States ``(n, 4)`` and accelerations ``(n, 2)`` at the times ``t_eval`` (s, increasing, from 0) of a test
+        (a plan, or an excitation without approach), from its initial state unless ``initial_state`` is given."""
+        plan = test if isinstance(test, TestPlan) else TestPlan(test, 0.0, 0.0, self.plant.params, self.coupling)
 
         def command(t: float) -> tuple[int, float, float, float]:
-            c = excitation.commands(np.array([t]), coupling, k_p)
+            c = plan.commands(np.array([t]))
             return int(c.mode[0]), float(c.position_m[0]), float(c.velocity_mps[0]), float(c.force_n[0])
 
-        z = excitation.initial_state() if initial_state is None else np.asarray(initial_state, float)
+        z = plan.initial_state() if initial_state is None else np.asarray(initial_state, float)
         t_end = float(t_eval[-1])
-        breaks = sorted({0.0, *[b for b in _profile_breaks(excitation) if 0.0 < b < t_end], t_end})
+        breaks = sorted({0.0, *[b for b in _profile_breaks(plan) if 0.0 < b < t_end], t_end})
         states = np.empty((t_eval.shape[0], 4))
         accels = np.empty((t_eval.shape[0], 2))
         filled = np.zeros(t_eval.shape[0], bool)
@@ -249,10 +250,10 @@ class NonlinearSimulator:
         return events
 
 
-def _profile_breaks(excitation: Excitation) -> list[float]:
-    """Instants where the excitation's commands jump (the integrator must restart there)."""
-    out = [excitation.active_s]
-    at = getattr(excitation, "at_s", None)
+def _profile_breaks(plan: TestPlan) -> list[float]:
+    """Instants where the plan's commands jump (the integrator must restart there)."""
+    out = [plan.approach_s, plan.engaged_until_s]
+    at = getattr(plan.excitation, "at_s", None)
     if at is not None:
-        out.append(float(at))
+        out.append(plan.approach_s + float(at))
     return out

@@ -16,7 +16,6 @@ from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
-from scipy.signal import chirp
 
 from pantomon_core.errors import ShakerLimitError
 
@@ -282,6 +281,8 @@ class SweptSine(Excitation):
         return self.at_s + self.sweep_s
 
     def commands(self, t_s: FloatArray, coupling: ShakerCoupling, k_p: float) -> CommandSeries:
+        from scipy.signal import chirp  # here: importing the profiles must not import scipy.signal
+
         out = _released(t_s)
         on = (t_s >= self.at_s) & (t_s < self.at_s + self.sweep_s)
         tau = t_s[on] - self.at_s

@@ -16,13 +16,13 @@ from pantomon_core.errors import ParameterError, ShakerLimitError
 from pantomon_core.model.faults import PlantModel
 from pantomon_core.rig.accelerometer import Accelerometer, AccelerometerModel
 from pantomon_core.rig.nonlinear import NonlinearSimulator
+from pantomon_core.rig.plan import TestPlan
 from pantomon_core.rig.plant import LinearPlant
 from pantomon_core.rig.shaker import (
     CommandSeries,
     Excitation,
     ShakerCoupling,
     ShakerLimits,
-    ShakerMode,
 )
 
 FloatArray = npt.NDArray[np.float64]
@@ -87,46 +87,7 @@ class Recording:
     config: SimulationConfig
     release_s: float | None
     active_end_s: float
-
-
-def check_excitation(excitation: Excitation, plant: PlantModel, config: SimulationConfig) -> None:
-    """Refuse, before any motion, a test that takes the shaker beyond its limits.
-
-    Checks the commanded force, frequency and preload against the limits, then the frame's predicted
-    motion (stroke, velocity) while the shaker is engaged, from the linear part of the plant model.
-
-    Raises:
-        ShakerLimitError: with the limit and the value that exceeds it.
-    """
-    limits = config.limits
-    excitation.check_commands(limits)
-    if excitation.active_s > config.duration_s:
-        raise ShakerLimitError(
-            f"{excitation.kind}: the shaker stays engaged until {excitation.active_s:g} s, beyond the "
-            f"{config.duration_s:g} s recording"
-        )
-    if excitation.active_s <= 0:
-        return
-    rate = max(200.0, 20.0 * limits.frequency_hz)
-    t = np.arange(0.0, excitation.active_s, 1.0 / rate)
-    cmd = excitation.commands(t, config.coupling, plant.params.k_p)
-    plant_sim = LinearPlant(plant.params, 1.0 / rate, config.coupling, excitation.initial_state())
-    states, _ = plant_sim.advance(cmd.mode, cmd.inputs())
-    engaged = cmd.mode != ShakerMode.RELEASED
-    if not engaged.any():
-        return
-    stroke = float(np.max(np.abs(states[engaged, 0])))
-    if stroke > limits.stroke_m:
-        raise ShakerLimitError(
-            f"{excitation.kind}: predicted frame stroke {stroke:.4g} m is beyond the shaker's stroke "
-            f"{limits.stroke_m:.4g} m"
-        )
-    velocity = float(np.max(np.abs(states[engaged, 2])))
-    if velocity > limits.velocity_mps:
-        raise ShakerLimitError(
-            f"{excitation.kind}: predicted frame velocity {velocity:.4g} m/s is beyond the shaker's "
-            f"velocity limit {limits.velocity_mps:.4g} m/s"
-        )
+    plan: TestPlan | None = None
 
 
 class RigSimulator:
@@ -177,25 +138,41 @@ class RigSimulator:
         return self.frame_sensor.process(mean_accel[0]), self.head_sensor.process(mean_accel[1])
 
 
-def simulate_test(plant: PlantModel, excitation: Excitation, config: SimulationConfig | None = None
+def plan_of(test: Excitation | TestPlan, plant: PlantModel, config: SimulationConfig) -> TestPlan:
+    """The test's plan: a plan as given; an excitation as a plan without approach (the recording starts at the
+    profile's own start: a release test during its hold) lasting the recording, its motion predicted with the
+    plant's parameters."""
+    if isinstance(test, TestPlan):
+        return test
+    return TestPlan(test, 0.0, max(0.0, config.duration_s - (test.release_s or 0.0)), plant.params, config.coupling,
+                    config.limits)
+
+
+def simulate_test(plant: PlantModel, test: Excitation | TestPlan, config: SimulationConfig | None = None
                   ) -> Recording:
-    """Simulate one shaker test and what the accelerometers record.
+    """Simulate one shaker test (a plan, or an excitation: :func:`plan_of`) and what the accelerometers record
+    over ``config.duration_s`` from the test's start.
 
     Raises:
-        ShakerLimitError: the excitation is beyond the shaker's limits (nothing is simulated).
+        ShakerLimitError: the test is beyond the shaker's limits (nothing is simulated).
     """
     config = config or SimulationConfig()
-    check_excitation(excitation, plant, config)
+    plan = plan_of(test, plant, config)
+    plan.check()
+    if plan.engaged_until_s > config.duration_s:
+        raise ShakerLimitError(
+            f"{plan.excitation.kind}: the shaker stays engaged until {plan.engaged_until_s:g} s, beyond the "
+            f"{config.duration_s:g} s recording")
     n = round(config.duration_s * config.rate_hz)
-    rig = RigSimulator(plant, config, excitation.initial_state())
+    rig = RigSimulator(plant, config, plan.initial_state())
     n_internal = n * config.oversample + rig.delay_internal_samples
     t_internal = np.arange(n_internal, dtype=np.float64) * rig.dt_internal_s
-    cmd = excitation.commands(t_internal, config.coupling, plant.params.k_p)
+    cmd = plan.commands(t_internal)
     if plant.is_linear:
         states, accels, frame, head = rig.advance(cmd.mode, cmd.inputs())
     else:
         t_ext = np.append(t_internal, n_internal * rig.dt_internal_s)
-        states_ext, accels_ext = NonlinearSimulator(plant, config.coupling).simulate(excitation, t_ext)
+        states_ext, accels_ext = NonlinearSimulator(plant, config.coupling).simulate(plan, t_ext)
         states, accels = states_ext[:-1], accels_ext[:-1]
         frame, head = rig.measure(states, states_ext[-1])
     pick = np.arange(n) * config.oversample
@@ -209,9 +186,10 @@ def simulate_test(plant: PlantModel, excitation: Excitation, config: SimulationC
         true_accelerations=accels[pick],
         commands=sampled,
         rate_hz=config.rate_hz,
-        excitation=excitation,
+        excitation=plan.excitation,
         plant=plant,
         config=config,
-        release_s=excitation.release_s,
-        active_end_s=excitation.active_s,
+        release_s=plan.release_s,
+        active_end_s=plan.engaged_until_s,
+        plan=plan,
     )

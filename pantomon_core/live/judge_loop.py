@@ -1,0 +1,193 @@
+"""The health judge's loop, ROS-free: tests in (segments from the :class:`~pantomon_core.live.segmenter.Segmenter`),
+verdicts out, in test order.
+
+- At a test's end its segment is queued for the final judgement in the worker (:class:`JudgeWorker`). A test
+  whose phase-space node went silent is UNKNOWN, unless the same phase-space process sends its final message
+  for it within ``phase_grace_s`` (it had only been descheduled); one restarted during the test is UNKNOWN.
+- While a test runs (and no final judgement is pending), looks at its response go to the worker one at a time,
+  each at the newest window of the look grid whose samples have arrived: a judge that falls behind skips
+  windows instead of queueing stale work. The decision rule (:class:`~pantomon_core.method.early.FirmVerdict`)
+  says when the verdict is firm; a firm verdict is published at once, and the looks stop.
+
+:meth:`JudgeLoop.poll` returns what is ready to publish; the node turns each into a message.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from pantomon_core.live.judging import JudgeBaseline, Judged
+from pantomon_core.live.segmenter import Segment, Segmenter
+from pantomon_core.live.watchdog import PhaseCover
+from pantomon_core.live.worker import JudgeWorker
+from pantomon_core.method.early import FirmVerdict, Look, NoLook
+
+Clock = Callable[[], float]
+SNAPSHOT_BEFORE_RELEASE_S = 1.5
+"""A look's samples start this long before the release (the hold it measures gravity and noise in), s."""
+
+
+@dataclass
+class _Job:
+    seg: Segment
+    future: concurrent.futures.Future[Judged] | None
+    submitted_at: float
+    judged: Judged | None = None          # judged without analysis (aborted, pipeline failure)
+    phase_session: str | None = None      # the phase-space process that covered the test
+    phase_wait_until: float | None = None  # the phase node went silent: waiting this long for its sign of life
+    phase_reason: str = ""
+
+
+@dataclass(frozen=True)
+class FirmOut:
+    """A firm verdict to publish, for the test under way."""
+
+    test_id: str
+    look: Look
+
+
+@dataclass(frozen=True)
+class FinalOut:
+    """A test's final verdict to publish."""
+
+    seg: Segment
+    judged: Judged
+    analysis_s: float
+
+
+class JudgeLoop:
+    """See the module docstring.
+
+    Args:
+        judge: the baseline and healthy parameters (replace ``loop.judge`` to reload them).
+        vertical_axis: the accelerometers' up axis (REP 103: ``+z``).
+        early: find when each final verdict was decided (``decided_after_s``).
+        firm_verdicts: look at tests under way and say when their verdict is firm.
+        phase_grace_s: how long a test whose phase-space node went silent waits for its final message.
+        processes: run the worker in a process of its own (else a thread).
+        clock: seconds, monotonic.
+    """
+
+    def __init__(self, judge: JudgeBaseline, vertical_axis: str = "+z", early: bool = True,
+                 firm_verdicts: bool = True, phase_grace_s: float = 2.0, processes: bool = True,
+                 clock: Clock = time.monotonic) -> None:
+        self.judge = judge
+        self.vertical_axis = vertical_axis
+        self.early = early
+        self.firm_verdicts = firm_verdicts
+        self.phase_grace_s = phase_grace_s
+        self.clock = clock
+        self.worker = JudgeWorker(processes)
+        self.jobs: list[_Job] = []
+        self.rule = FirmVerdict()
+        self.firm_published = 0
+        self.worker_restarts = 0
+        self._look: concurrent.futures.Future[Look | NoLook] | None = None
+        self._look_test: str | None = None
+        self._look_window = 0.0
+
+    # --- tests in ------------------------------------------------------------------------------------
+    def test_started(self) -> None:
+        """A new test from the exciter: its looks start afresh."""
+        self.rule = FirmVerdict()
+
+    def finished(self, seg: Segment, cover: PhaseCover) -> None:
+        """A test has ended (``cover``: how the phase-space node covered it): queue its final judgement."""
+        job = _Job(seg, None, self.clock(), phase_session=cover.session)
+        if cover.lost is not None and not seg.aborted:
+            if cover.restarted or self.phase_grace_s <= 0:
+                job.judged = Judged.unknown(cover.lost)
+            else:  # silent, not known dead: its final message for the test (sent at the end) clears it
+                job.phase_wait_until = self.clock() + self.phase_grace_s
+                job.phase_reason = cover.lost
+        else:
+            self._submit(job)
+        self.jobs.append(job)
+
+    def phase_seen(self, test_id: str, session: str) -> None:
+        """A phase message: it clears a finished test waiting for a sign of life of its phase-space process."""
+        for job in self.jobs:
+            if job.phase_wait_until is not None and job.seg.test_id == test_id and job.phase_session == session:
+                job.phase_wait_until = None
+                self._submit(job)
+
+    def _submit(self, job: _Job) -> None:
+        j = self.judge
+        job.future = self.worker.judge(job.seg, j.baseline, j.params, self.vertical_axis, self.early)
+        job.submitted_at = self.clock()
+
+    # --- verdicts out --------------------------------------------------------------------------------
+    def poll(self, segmenter: Segmenter, looks_allowed: bool = True) -> list[FirmOut | FinalOut]:
+        """What is ready to publish, in order; then the next look, when one is due (``looks_allowed``: the
+        test's pipeline is sound)."""
+        out: list[FirmOut | FinalOut] = []
+        now = self.clock()
+        for job in self.jobs:
+            if job.phase_wait_until is not None and now > job.phase_wait_until:
+                job.phase_wait_until = None
+                job.judged = Judged.unknown(job.phase_reason)
+        while self.jobs and (self.jobs[0].judged is not None
+                             or (self.jobs[0].future is not None and self.jobs[0].future.done())):
+            job = self.jobs.pop(0)
+            out.append(FinalOut(job.seg, self._judged(job), self.clock() - job.submitted_at))
+        firm = self._take_look(segmenter)
+        if firm is not None:
+            out.append(firm)
+        if looks_allowed:
+            self._next_look(segmenter)
+        return out
+
+    def _judged(self, job: _Job) -> Judged:
+        if job.judged is not None:
+            return job.judged
+        assert job.future is not None
+        try:
+            return job.future.result()
+        except Exception as exc:  # a dead worker: UNKNOWN, never HEALTHY
+            self._restart_worker()
+            return Judged.unknown(f"analysis failed: {type(exc).__name__}: {exc}")
+
+    def _take_look(self, s: Segmenter) -> FirmOut | None:
+        if self._look is None or not self._look.done():
+            return None
+        future, test_id, window, self._look = self._look, self._look_test, self._look_window, None
+        try:
+            seen = future.result()
+        except Exception as exc:  # a dead worker: the final judgement will report it
+            seen = NoLook(f"look failed: {type(exc).__name__}: {exc}")
+        if test_id is None or test_id != s.test_id or s.end_s is not None:
+            return None
+        firm = self.rule.add(seen, window)
+        if firm is None:
+            return None
+        self.firm_published += 1
+        return FirmOut(test_id, firm)
+
+    def _next_look(self, s: Segmenter) -> None:
+        if self._look is not None or not self.firm_verdicts or self.jobs:
+            return
+        if not (s.recording and s.from_events and s.release_s is not None and s.end_s is None):
+            return
+        window = self.rule.next_window(s.latest() - s.release_s)
+        if window is None:
+            return
+        seg = s.snapshot(since_s=s.release_s - SNAPSHOT_BEFORE_RELEASE_S)
+        if seg is None:
+            return
+        j = self.judge
+        self._look = self.worker.look(seg, j.baseline, j.params, self.vertical_axis, self.rule.start, window)
+        self._look_test, self._look_window = s.test_id, window
+
+    def _restart_worker(self) -> None:
+        self.worker_restarts += 1
+        self.worker = self.worker.restarted()
+        self._look = None
+
+    def shutdown(self) -> None:
+        self.worker.shutdown()
+
+
+__all__ = ["FinalOut", "FirmOut", "JudgeLoop"]

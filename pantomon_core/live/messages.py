@@ -1,0 +1,76 @@
+"""Typed builders of the live graph's JSON messages (``std_msgs/String``), each checked against its schema in
+``msgs_json/`` when it is encoded (:func:`pantomon_core.io.messages.encode`).
+
+A message begins with what happened, so that the first line an operator sees (``ros2 topic echo`` cuts strings
+at 128 characters) says it: a verdict message starts with the verdict, the fault's type and severity and the
+test id; a phase message with the test id, its status and the sample count.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pantomon_core.live.judging import Judged
+from pantomon_core.method.early import Look
+from pantomon_core.method.judgement import FaultEstimate, Verdict
+
+VERDICT_SCHEMA_ID = "pantomon/verdict/1"
+PHASE_SCHEMA_ID = "pantomon/phase/1"
+
+
+def _fault(fault: FaultEstimate | None) -> dict[str, Any] | None:
+    if fault is None:
+        return None
+    return fault.as_dict()
+
+
+def verdict_message(*, test_id: str, stamp_s: float, status: str, verdict: Verdict, reason: str,
+                    fault: FaultEstimate | None, decided_after_s: float | None, baseline: str,
+                    samples: int | None = None, analysis_s: float | None = None,
+                    analysis: dict[str, Any] | None = None) -> dict[str, Any]:
+    """A verdict message (``msgs_json/verdict.schema.json``): ``status`` is ``firm`` (during the test) or
+    ``final`` (at its end, the record); ``stamp_s`` ROS time, s."""
+    msg: dict[str, Any] = {"verdict": str(verdict), "fault": _fault(fault), "test_id": test_id, "status": status,
+                           "decided_after_s": decided_after_s,
+                           "reason": reason[:2000], "stamp_s": max(0.0, stamp_s), "baseline": baseline,
+                           "schema": VERDICT_SCHEMA_ID}
+    if samples is not None:
+        msg["samples"] = int(samples)
+    if analysis_s is not None:
+        msg["analysis_s"] = round(max(0.0, analysis_s), 3)
+    if analysis is not None:
+        msg["analysis"] = analysis
+    return msg
+
+
+def final_verdict(test_id: str, stamp_s: float, baseline: str, judged: Judged, samples: int,
+                  analysis_s: float) -> dict[str, Any]:
+    """The end-of-test verdict of a judged test."""
+    return verdict_message(test_id=test_id, stamp_s=stamp_s, status="final", verdict=judged.verdict,
+                           reason=judged.reason, fault=judged.fault, decided_after_s=judged.decided_after_s,
+                           baseline=baseline, samples=samples, analysis_s=analysis_s, analysis=judged.analysis)
+
+
+def firm_verdict(test_id: str, stamp_s: float, baseline: str, firm: Look) -> dict[str, Any]:
+    """The verdict published during a test as soon as it is firm (the look that made it firm)."""
+    return verdict_message(test_id=test_id, stamp_s=stamp_s, status="firm", verdict=firm.verdict,
+                           reason=f"{firm.reason} (firm after {firm.after_release_s:.1f} s of response; the test goes "
+                                  "on)",
+                           fault=firm.fault, decided_after_s=firm.after_release_s, baseline=baseline)
+
+
+def phase_message(*, test_id: str, stamp_s: float, status: str, samples: int, session: str,
+                  body: dict[str, Any] | None = None, reason: str | None = None) -> dict[str, Any]:
+    """A phase-space message (``msgs_json/phase.schema.json``): ``recording`` (a heartbeat), ``final`` (with
+    ``body``: the trajectories and reference points) or ``failed`` (with the ``reason``)."""
+    msg: dict[str, Any] = {"test_id": test_id, "status": status, "samples": int(samples)}
+    if reason is not None:
+        msg["reason"] = " ".join(reason.split())[:2000]
+    msg |= {"stamp_s": max(0.0, stamp_s), "session": session, "schema": PHASE_SCHEMA_ID}
+    if body is not None:
+        msg |= body
+    return msg
+
+
+__all__ = ["PHASE_SCHEMA_ID", "VERDICT_SCHEMA_ID", "final_verdict", "firm_verdict", "phase_message",
+           "verdict_message"]

@@ -1,0 +1,222 @@
+"""The simulated rig as the plant-simulator node runs it, ROS-free: the plant and its accelerometers advanced
+block by block, the shaker commands applied at their stamps, and the pacing against a steady clock passed in.
+
+Time: with ``publish_clock`` the simulated rig is the graph's clock (the node publishes it on ``/clock``) and runs
+up to ``time_scale`` times faster than real time; otherwise it follows the node's clock (``node_now_ns``).
+Commands take effect at their stamps (:class:`~pantomon_core.rig.commands.CommandSchedule`); with ``lockstep``
+(and ``publish_clock``) the rig does not simulate past the commands it has while the shaker is engaged: it waits
+for them (at most ``lockstep_timeout_s`` of real time, then goes on as a real plant would), so a busy machine slows
+the simulated rig down instead of changing its motion. No command for ``command_timeout_s`` (simulated time):
+the shaker is taken to be in its safe state (released).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from pantomon_core.errors import ParameterError
+from pantomon_core.live.watchdog import Notice
+from pantomon_core.model.faults import Fault, PlantModel, apply_faults
+from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.commands import CommandSchedule, parse_command
+from pantomon_core.rig.plant import LinearPlant
+from pantomon_core.rig.shaker import ShakerLimits
+from pantomon_core.rig.simulation import RigSimulator, SimulationConfig
+
+FloatArray = npt.NDArray[np.float64]
+Clock = Callable[[], float]
+MAX_BLOCKS_PER_STEP = 2
+"""Blocks simulated between two looks at the commands received: a burst of catching up would otherwise run past
+commands on their way (the exciter's lead is a few blocks)."""
+
+
+@dataclass(frozen=True)
+class Pacing:
+    """How the simulated rig keeps time (see the module docstring).
+
+    Attributes:
+        block_hz: blocks per simulated second (the /clock and publish period), Hz.
+        publish_clock: the rig is the graph's clock.
+        time_scale: with publish_clock, simulated seconds per real second at most.
+        lockstep: with publish_clock, wait for the exciter's commands while the shaker is engaged.
+        lockstep_timeout_s: longest such wait, s of real time.
+        command_timeout_s: no command for this long (simulated): the shaker is released, s.
+    """
+
+    block_hz: float = 100.0
+    publish_clock: bool = False
+    time_scale: float = 1.0
+    lockstep: bool = True
+    lockstep_timeout_s: float = 3.0
+    command_timeout_s: float = 0.5
+
+
+@dataclass(frozen=True)
+class SampleBlock:
+    """Accelerometer samples completed in one block: stamps (ns, the rig's clock) and readings (k, 3) of each."""
+
+    stamps_ns: npt.NDArray[np.int64]
+    frame: FloatArray
+    head: FloatArray
+
+
+def plant_with_faults(params: PantographParams, faults: Sequence[str]) -> PlantModel:
+    """The live rig's plant with its faults (``KIND=SEVERITY``); nonlinear ones are refused: the block-by-block
+    simulation is linear (the nonlinear integrator needs the whole test up front: ``pantomon simulate``)."""
+    plant = apply_faults(params, [Fault.parse(f) for f in faults])
+    if not plant.is_linear:
+        raise ParameterError(
+            f"faults {', '.join(str(f) for f in plant.faults)}: nonlinear faults (hinge_friction, head_free_play) "
+            "are not simulated live (the nonlinear integrator needs the whole excitation up front); simulate them "
+            "offline with `pantomon simulate`")
+    return plant
+
+
+class SimulatedRig:
+    """See the module docstring. ``origin_ns``: the rig's clock at its start (with publish_clock); ``clock``:
+    seconds, steady."""
+
+    def __init__(self, plant: PlantModel, config: SimulationConfig, limits: ShakerLimits, pacing: Pacing,
+                 origin_ns: int | None = None, clock: Clock = time.monotonic) -> None:
+        self.config = config
+        self.limits = limits
+        self.pacing = pacing
+        self.clock = clock
+        self.sim = RigSimulator(plant, config)
+        self.internal_hz = config.rate_hz * config.oversample
+        self.block_inputs = max(1, round(self.internal_hz / pacing.block_hz))
+        self.schedule = CommandSchedule(round(pacing.command_timeout_s * 1e9))
+        self.origin_ns = origin_ns if pacing.publish_clock else None
+        self.inputs_done = 0     # internal samples simulated
+        self.samples_out = 0     # accelerometer samples completed
+        self.blocks_done = 0
+        self.commands_received = 0
+        self.commands_refused = 0
+        self.lockstep_waits = 0
+        self.lockstep_giveups = 0
+        self.longest_wait_s = 0.0
+        self._waiting_since: float | None = None
+        self._lagging = False
+        self._sched_t0 = clock()
+        self._sched_blocks = 0
+
+    @property
+    def plant(self) -> PlantModel:
+        return self.sim.plant
+
+    def swap_plant(self, plant: PlantModel) -> None:
+        """New parameters from the current state on (the accelerometers' filters keep their history)."""
+        old = self.sim.linear
+        assert old is not None
+        self.sim.plant = plant
+        self.sim.linear = LinearPlant(plant.params, self.sim.dt_internal_s, self.config.coupling, old.state)
+
+    def sim_now_ns(self) -> int:
+        """The rig's time reached (the end of the last block), ns."""
+        origin = self.origin_ns or 0
+        return origin + round(self.inputs_done * 1e9 / self.internal_hz)
+
+    # --- commands ------------------------------------------------------------------------------------
+    def receive(self, data: Sequence[float], dims: Sequence[tuple[str, int, int]], node_now_ns: int
+                ) -> Notice | None:
+        """A shaker command ``[mode, position, velocity, effort]`` with its layout; refused (counted, a warning) when
+        malformed or beyond the limits."""
+        self.commands_received += 1
+        try:
+            cmd, stamp = parse_command(data, dims, self.limits)
+            was_timed_out = self.schedule.timed_out
+            self.schedule.receive(cmd, stamp, self._now_for_commands(node_now_ns))
+        except (ValueError, TypeError) as exc:
+            self.commands_refused += 1
+            return Notice("warning", f"refused shaker command ({self.commands_refused} so far): {exc}")
+        self._lagging = False
+        return Notice("info", "receiving shaker commands") if was_timed_out else None
+
+    def _now_for_commands(self, node_now_ns: int) -> int:
+        return node_now_ns if self.origin_ns is None else self.sim_now_ns()
+
+    # --- the simulation ------------------------------------------------------------------------------
+    def blocks_due(self, node_now_ns: int) -> int:
+        """How many blocks the rig is behind its clock."""
+        if self.pacing.publish_clock:
+            due = self._sched_blocks + math.floor((self.clock() - self._sched_t0) * self.pacing.time_scale
+                                                  * self.pacing.block_hz)
+            return min(due - self.blocks_done, MAX_BLOCKS_PER_STEP)
+        if self.origin_ns is None:
+            self.origin_ns = node_now_ns
+        target = math.floor((node_now_ns - self.origin_ns) * 1e-9 * self.internal_hz)
+        n = target - self.inputs_done
+        return min(n // self.block_inputs, 10) if n >= self.block_inputs else 0
+
+    def must_wait(self) -> Notice | bool:
+        """Lockstep: the shaker is engaged and the commands received do not cover the next block (True: wait; a
+        Notice: waited too long, going on)."""
+        if not (self.pacing.publish_clock and self.pacing.lockstep) or self._lagging or not self.schedule.engaged():
+            self._waiting_since = None
+            return False
+        latest = self.schedule.latest_stamp_ns
+        block_end = self.sim_now_ns() + round(self.block_inputs * 1e9 / self.internal_hz)
+        if latest is not None and latest >= block_end:
+            self._waiting_since = None
+            return False
+        now = self.clock()
+        if self._waiting_since is None:
+            self._waiting_since = now
+            self.lockstep_waits += 1
+        waited = now - self._waiting_since
+        self.longest_wait_s = max(self.longest_wait_s, waited)
+        if waited < self.pacing.lockstep_timeout_s:
+            return True
+        self._lagging = True
+        self._waiting_since = None
+        self.lockstep_giveups += 1
+        return Notice("warning", f"no shaker command covering the next block for {self.pacing.lockstep_timeout_s:g} s "
+                                 "of real time: going on without (the command timeout releases the shaker)")
+
+    def step(self, node_now_ns: int) -> tuple[list[SampleBlock], list[Notice]]:
+        """Simulate the blocks due now (none while lockstep waits): their samples, and what to log."""
+        blocks: list[SampleBlock] = []
+        notices: list[Notice] = []
+        for _ in range(max(0, self.blocks_due(node_now_ns))):
+            wait = self.must_wait()
+            if isinstance(wait, Notice):
+                notices.append(wait)
+            elif wait:
+                # re-base the schedule: the time spent waiting is not caught up afterwards
+                self._sched_t0 = self.clock()
+                self._sched_blocks = self.blocks_done
+                break
+            engaged, last = self.schedule.engaged(), self.schedule.last_activity_ns
+            block, released = self._advance_block()
+            if released:
+                origin = self.origin_ns or 0
+                state = "engaged" if engaged else "not engaged"
+                now_s = (self.sim_now_ns() - origin) * 1e-9
+                notices.append(Notice("warning", f"no shaker command for {self.pacing.command_timeout_s:g} s: shaker "
+                                                 f"released (safe state) at {now_s:.3f} s; last command activity "
+                                                 f"{((last or origin) - origin) * 1e-9:.3f} s, shaker {state}, "
+                                                 f"lagging {self._lagging}"))
+            blocks.append(block)
+        return blocks, notices
+
+    def _advance_block(self) -> tuple[SampleBlock, bool]:
+        n = self.block_inputs
+        t0 = self.sim_now_ns()
+        inputs = self.schedule.block(t0, 1e9 / self.internal_hz, n)
+        _, _, frame, head = self.sim.advance(inputs.modes, inputs.inputs)
+        self.inputs_done += n
+        self.blocks_done += 1
+        k = frame.shape[0]
+        origin = self.origin_ns or 0
+        stamps = origin + np.round((self.samples_out + np.arange(k)) * (1e9 / self.config.rate_hz)).astype(np.int64)
+        self.samples_out += k
+        return SampleBlock(stamps, frame, head), inputs.timed_out
+
+
+__all__ = ["Pacing", "SampleBlock", "SimulatedRig", "plant_with_faults"]

@@ -1,0 +1,94 @@
+"""The frequency-shift method, the baseline the phase-plot method is claimed to beat: the two modes' damped
+frequencies and damping ratios identified from a free response, against the healthy model's."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy.optimize import least_squares
+from scipy.signal import butter, sosfiltfilt
+
+from pantomon_core.errors import AnalysisError
+from pantomon_core.method.reconstruction import Reconstruction
+from pantomon_core.model.lumped import modal_analysis
+from pantomon_core.model.params import PantographParams
+
+FloatArray = npt.NDArray[np.float64]
+
+IDENT_RATE_HZ = 50.0
+"""The accelerations are low-passed and decimated to this rate before the fit (the modes are below 10 Hz)."""
+SKIP_AFTER_RELEASE_S = 0.02
+"""The anti-alias filter's smear of the release step, left out of the fit."""
+
+
+@dataclass(frozen=True)
+class ModeShift:
+    """An identified mode against the healthy model's."""
+
+    damped_frequency_hz: float
+    damping_ratio: float
+    reference_damped_frequency_hz: float
+    reference_damping_ratio: float
+
+    @property
+    def shift_percent(self) -> float:
+        return 100.0 * (self.damped_frequency_hz - self.reference_damped_frequency_hz) / \
+            self.reference_damped_frequency_hz
+
+    def as_dict(self) -> dict[str, float]:
+        return {"damped_frequency_hz": self.damped_frequency_hz, "damping_ratio": self.damping_ratio,
+                "reference_damped_frequency_hz": self.reference_damped_frequency_hz,
+                "reference_damping_ratio": self.reference_damping_ratio, "shift_percent": self.shift_percent}
+
+
+def identify_modes(rec: Reconstruction, guess: PantographParams) -> list[tuple[float, float]]:
+    """Damped frequency (Hz) and damping ratio of the two modes, fitted to both DOFs' accelerations.
+
+    Variable projection: for trial poles the modal amplitudes of each DOF are linear (least squares); the
+    poles are found by ``scipy.optimize.least_squares`` from the reference model's as first guess.
+    """
+    rate = rec.rate_hz
+    t = rec.frame.t_s
+    skip = int(np.ceil(SKIP_AFTER_RELEASE_S * rate))
+    sos = butter(4, min(0.4 * IDENT_RATE_HZ, 0.4 * rate), fs=rate, output="sos")
+    step = max(1, round(rate / IDENT_RATE_HZ))
+    y = np.column_stack([sosfiltfilt(sos, d.a_mps2, padtype="even") for d in (rec.frame, rec.head)])
+    y = y[skip::step]
+    tt = t[skip::step]
+    if tt.shape[0] < 20:
+        raise AnalysisError("too little response to identify the modes")
+    modes0 = modal_analysis(guess).modes
+    p0 = np.array([v for m in modes0 for v in (-m.pole.real, m.pole.imag)])
+
+    def basis(p: FloatArray) -> FloatArray:
+        cols = []
+        for k in range(0, p.shape[0], 2):
+            env = np.exp(-p[k] * tt)
+            cols += [env * np.cos(p[k + 1] * tt), env * np.sin(p[k + 1] * tt)]
+        return np.column_stack(cols)
+
+    def residual(p: FloatArray) -> FloatArray:
+        b = basis(p)
+        coef, *_ = np.linalg.lstsq(b, y, rcond=None)
+        return np.asarray((b @ coef - y).ravel())
+
+    scale = float(np.max(np.abs(y))) or 1.0
+    fit = least_squares(lambda p: residual(p) / scale, p0, x_scale=np.abs(p0), method="lm")
+    out = []
+    for k in range(0, fit.x.shape[0], 2):
+        sigma, wd = float(fit.x[k]), abs(float(fit.x[k + 1]))
+        out.append((wd / (2 * np.pi), sigma / float(np.hypot(sigma, wd))))
+    out.sort()
+    return out
+
+
+def frequency_shift(rec: Reconstruction, params: PantographParams) -> list[ModeShift]:
+    """Both modes identified from the response against the healthy model's (empty when the fit fails)."""
+    try:
+        identified = identify_modes(rec, params)
+    except (AnalysisError, np.linalg.LinAlgError, ValueError):
+        return []
+    return [ModeShift(fd, zeta, m.damped_frequency_hz, m.damping_ratio)
+            for (fd, zeta), m in zip(identified, modal_analysis(params).modes, strict=False)]

@@ -1,0 +1,145 @@
+"""The rig's node graph, described once: which nodes, the parameter file they share (``config/rig.yaml``), and
+what the graph's arguments set on each. ``launch/rig.launch.py`` builds its launch description from this module,
+and :class:`pantomon_ros.graph.processes.Rig` (``pantomon demo``, the integration tests, the benchmarks) starts the
+same nodes with the same file and the same argument values, plus their own overrides: what a user launches is what
+the tests exercised.
+
+Parameter defaults live in :mod:`pantomon_ros.parameters` (one table per node); ``rig.yaml`` holds only what the
+rig's graph sets differently; the graph's arguments below set what depends on them. ROS-free (no rclpy, no launch).
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+PACKAGE = "pantomon_ros"
+CONFIG_FILE = "rig.yaml"
+SIM_COMMAND_LEAD_S = 0.3
+"""The simulated plant honours the commands' stamps: the exciter sends them this far ahead, s."""
+SIM_START_MARGIN_S = 1.0
+"""... and starts the motion this much later again: room for its view of the plant's clock to lag, s."""
+BLOCKS_PER_REAL_S = 100.0
+"""The simulated plant advances in blocks of 10 ms of real time (between 10 and 100 blocks per simulated second):
+faster than real time, fewer and longer blocks, since the simulation's cost is mostly per block."""
+
+
+def block_hz(time_scale: float) -> float:
+    """The simulated plant's blocks per simulated second at ``time_scale``."""
+    return float(min(100.0, max(10.0, BLOCKS_PER_REAL_S / time_scale)))
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node of the graph: its name, its executable (``lib/pantomon_ros/<executable>``, module
+    ``pantomon_ros.<executable>``), and whether it runs only on the simulated rig."""
+
+    name: str
+    executable: str
+    simulated_only: bool = False
+
+    @property
+    def enclave(self) -> str:
+        """Its SROS2 enclave (used when security is enabled)."""
+        return f"/pantomon/{self.name}"
+
+
+NODES = (NodeSpec("plant_sim", "plant_sim", simulated_only=True), NodeSpec("exciter", "exciter"),
+         NodeSpec("phase_space", "phase_space"), NodeSpec("health_judge", "health_judge"))
+
+
+@dataclass(frozen=True)
+class GraphArgs:
+    """The graph's arguments (the launch file's, with these defaults).
+
+    Attributes:
+        simulated: the simulated plant (plant_sim) stands in for the pantograph; false: a real rig, the shaker
+            driver and the accelerometer drivers elsewhere.
+        sim_clock: with the simulated plant: it is the graph's clock (``/clock``, the others ``use_sim_time``),
+            running up to ``time_scale`` times real time; false: everything on the system clock, in real time.
+        time_scale: simulated seconds per real second, at most.
+        faults: the simulated plant's faults, ``KIND=SEVERITY``.
+    """
+
+    simulated: bool = True
+    sim_clock: bool = True
+    time_scale: float = 1.0
+    faults: tuple[str, ...] = ()
+
+    @property
+    def sim_time(self) -> bool:
+        return self.simulated and self.sim_clock
+
+
+LAUNCH_ARGUMENTS: dict[str, tuple[str, str]] = {
+    "simulated": ("true", "true: the simulated plant (plant_sim) stands in for the pantograph; false: a real rig"),
+    "sim_clock": ("true", "with the simulated plant: it is the graph's clock (/clock, time_scale x real time); "
+                          "false: real time on the system clock"),
+    "time_scale": ("1.0", "simulated seconds per real second, at most"),
+    "fault": ("", "the simulated plant's fault, KIND=SEVERITY (e.g. dashpot_leak=0.9)"),
+}
+"""The launch file's arguments: name -> (default, description)."""
+
+
+def graph_args(values: dict[str, str]) -> GraphArgs:
+    """The arguments from the launch file's strings (``true``/``false``, numbers, a fault)."""
+    def flag(name: str) -> bool:
+        text = values.get(name, LAUNCH_ARGUMENTS[name][0]).strip().lower()
+        if text not in ("true", "false"):
+            raise ValueError(f"launch argument {name}: expected true or false, got {text!r}")
+        return text == "true"
+
+    fault = values.get("fault", "").strip()
+    return GraphArgs(flag("simulated"), flag("sim_clock"), float(values.get("time_scale", "1.0")),
+                     (fault,) if fault else ())
+
+
+def nodes(args: GraphArgs) -> list[NodeSpec]:
+    """The nodes the graph runs with these arguments."""
+    return [n for n in NODES if args.simulated or not n.simulated_only]
+
+
+def argument_parameters(node: str, args: GraphArgs) -> dict[str, Any]:
+    """What the graph's arguments set on a node, beyond ``rig.yaml``."""
+    if node == "plant_sim":
+        return {"publish_clock": args.sim_time, "time_scale": args.time_scale, "faults": list(args.faults),
+                "block_hz": block_hz(args.time_scale) if args.sim_time else BLOCKS_PER_REAL_S}
+    out: dict[str, Any] = {"use_sim_time": args.sim_time}
+    if node == "exciter" and args.simulated:
+        out |= {"command_lead_s": SIM_COMMAND_LEAD_S, "start_margin_s": SIM_START_MARGIN_S}
+    return out
+
+
+def config_file() -> Path:
+    """``rig.yaml``: beside this package in a source tree, else in the install's ``share/pantomon_ros/config``."""
+    here = Path(__file__).resolve().parents[1] / "config" / CONFIG_FILE
+    if here.is_file():
+        return here
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        return Path(get_package_share_directory(PACKAGE)) / "config" / CONFIG_FILE
+    except Exception:  # no ament index (a plain pip install): the environment's prefix
+        return Path(sys.prefix) / "share" / PACKAGE / "config" / CONFIG_FILE
+
+
+@dataclass(frozen=True)
+class NodeLaunch:
+    """How one node of the graph starts: its spec, the parameter file and the parameters set on top of it."""
+
+    spec: NodeSpec
+    params_file: Path
+    parameters: dict[str, Any] = field(default_factory=dict)
+
+
+def describe(args: GraphArgs, overrides: dict[str, dict[str, Any]] | None = None) -> list[NodeLaunch]:
+    """The graph: each node with ``rig.yaml``, what the arguments set, and ``overrides`` (by node name) last."""
+    extra = overrides or {}
+    path = config_file()
+    return [NodeLaunch(n, path, {**argument_parameters(n.name, args), **extra.get(n.name, {})}) for n in nodes(args)]
+
+
+__all__ = ["LAUNCH_ARGUMENTS", "NODES", "GraphArgs", "NodeLaunch", "NodeSpec", "argument_parameters", "block_hz",
+           "config_file", "describe", "graph_args", "nodes"]

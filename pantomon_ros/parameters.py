@@ -1,0 +1,249 @@
+"""Every node's ROS parameters, declared from one table per node: name, default, range or choices, unit and
+description. A default is written here once (or taken from the core object it configures, such as
+``ShakerLimits``); the YAML files in ``config/`` hold only what the rig's graph sets differently, and
+``ros2 param describe`` shows the description, the unit and the range of each.
+
+Importing this module does not import rclpy (the graph description and the tests read the tables without ROS);
+:func:`declare` does, when a node declares its parameters.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, fields
+from typing import TYPE_CHECKING, Any
+
+from pantomon_core.io.validation import AXES
+from pantomon_core.rig.shaker import EXCITATIONS, ShakerLimits
+
+if TYPE_CHECKING:
+    from rclpy.node import Node
+
+Value = bool | int | float | str | list[str] | list[float]
+
+
+@dataclass(frozen=True)
+class Param:
+    """One parameter: its default, what it means, its SI unit (empty: none), its range or choices."""
+
+    name: str
+    default: Value
+    description: str
+    unit: str = ""
+    low: float | None = None
+    high: float | None = None
+    choices: tuple[str, ...] = ()
+    read_only: bool = True
+
+    @property
+    def text(self) -> str:
+        """The description as ``ros2 param describe`` shows it, with the unit."""
+        return f"{self.description} [{self.unit}]" if self.unit else self.description
+
+
+@dataclass(frozen=True)
+class Values:
+    """The declared values of a node's parameters, by name, with typed access."""
+
+    values: Mapping[str, Value] = field(default_factory=dict)
+
+    def number(self, name: str) -> float:
+        value = self.values[name]
+        assert isinstance(value, (int, float))
+        return float(value)
+
+    def integer(self, name: str) -> int:
+        value = self.values[name]
+        assert isinstance(value, int)
+        return int(value)
+
+    def flag(self, name: str) -> bool:
+        return bool(self.values[name])
+
+    def text(self, name: str) -> str:
+        return str(self.values[name])
+
+    def texts(self, name: str) -> list[str]:
+        value = self.values[name]
+        assert isinstance(value, list)
+        return [str(v) for v in value if str(v).strip()]
+
+    def numbers(self, name: str) -> list[float]:
+        value = self.values[name]
+        assert isinstance(value, list)
+        return [float(v) for v in value]
+
+
+def declare(node: Node, table: Sequence[Param]) -> Values:
+    """Declare the table's parameters on ``node`` (descriptors with description, unit and range); their values.
+
+    Raises:
+        ValueError: a value out of its choices or not finite (rclpy refuses one out of its range itself).
+    """
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+
+    out: dict[str, Value] = {}
+    for p in table:
+        d = ParameterDescriptor(description=p.text, read_only=p.read_only)
+        d.type = _ros_type(p.default, ParameterType)
+        if isinstance(p.default, bool):
+            pass
+        elif isinstance(p.default, int) and p.low is not None and p.high is not None:
+            d.integer_range = [IntegerRange(from_value=int(p.low), to_value=int(p.high), step=1)]
+        elif isinstance(p.default, float) and p.low is not None and p.high is not None:
+            d.floating_point_range = [FloatingPointRange(from_value=float(p.low), to_value=float(p.high), step=0.0)]
+        if p.choices:
+            d.additional_constraints = "one of: " + ", ".join(p.choices)
+        default: Any = p.default if p.default != [] else [""]
+        value = node.declare_parameter(p.name, default, d).value
+        out[p.name] = check(p, value)
+    return Values(out)
+
+
+def check(p: Param, value: Any) -> Value:
+    """``value`` as the parameter's type, refused (ValueError) when not one of its choices or not finite."""
+    if isinstance(p.default, list):
+        items = list(value or [])
+        if p.default and isinstance(p.default[0], float):
+            floats = [float(x) for x in items]
+            if not all(math.isfinite(x) for x in floats):
+                raise ValueError(f"parameter {p.name}: values must be finite, got {floats}")
+            return floats
+        return [str(x) for x in items if str(x).strip()]
+    if p.choices and str(value) not in p.choices:
+        raise ValueError(f"parameter {p.name}: {value!r} is not one of {', '.join(p.choices)}")
+    return value  # type: ignore[no-any-return]
+
+
+def _ros_type(default: Value, types: Any) -> int:
+    if isinstance(default, bool):
+        return int(types.PARAMETER_BOOL)
+    if isinstance(default, int):
+        return int(types.PARAMETER_INTEGER)
+    if isinstance(default, float):
+        return int(types.PARAMETER_DOUBLE)
+    if isinstance(default, str):
+        return int(types.PARAMETER_STRING)
+    if default and isinstance(default[0], float):
+        return int(types.PARAMETER_DOUBLE_ARRAY)
+    return int(types.PARAMETER_STRING_ARRAY)
+
+
+# --- shared by several nodes ----------------------------------------------------------------------------------
+_LIMITS = ShakerLimits()
+_LIMIT_TEXT = {"stroke_m": ("shaker stroke", "m", 1e-6, 10.0), "force_n": ("shaker force limit", "N", 1e-3, 1e6),
+               "velocity_mps": ("shaker velocity limit", "m/s", 1e-6, 100.0),
+               "frequency_hz": ("shaker bandwidth", "Hz", 0.01, 10000.0)}
+SHAKER_LIMITS = tuple(Param(f"limits.{f.name}", float(getattr(_LIMITS, f.name)), _LIMIT_TEXT[f.name][0],
+                            _LIMIT_TEXT[f.name][1], _LIMIT_TEXT[f.name][2], _LIMIT_TEXT[f.name][3])
+                      for f in fields(ShakerLimits))
+"""The shaker's limits (defaults: :class:`pantomon_core.rig.shaker.ShakerLimits`): commands beyond them are
+refused, by the exciter before a test and by the plant for any sender."""
+
+STREAMS = ("imu", "batch")
+ACCEL_INPUT = (
+    Param("accel_stream", "imu", "accelerometer input: imu (sensor_msgs/Imu per sample) or batch (<topic>/batch)",
+          choices=STREAMS),
+)
+SEGMENTER = (
+    Param("auto_detect", True, "cut tests from the data when no test events arrive (a driver without exciter)"),
+    Param("auto.threshold_mps2", 0.05, "auto-detection: deviation from rest that starts a test", "m/s^2", 1e-6,
+          100.0),
+    Param("auto.quiet_s", 10.0, "auto-detection: rest that ends a test", "s", 0.1, 600.0),
+    Param("pre_s", 2.0, "rest kept before an auto-detected start", "s", 0.0, 60.0),
+    Param("max_test_s", 900.0, "longest test buffered", "s", 1.0, 7200.0),
+    Param("end_grace_s", 2.0, "wait this long (steady clock) for the last samples after an end event", "s", 0.0,
+          60.0),
+    Param("vertical_axis", "+z", "the accelerometers' up axis and sign (REP 103: +z)", choices=tuple(AXES)),
+    Param("sensor_qos_depth", 5000, "accelerometer subscription queue depth", "messages", 1, 100_000),
+    Param("input_poll_s", 0.01, "take the waiting accelerometer messages this often (steady clock); 0: on arrival",
+          "s", 0.0, 1.0),
+)
+
+# --- per node -------------------------------------------------------------------------------------------------
+EXCITER = (
+    Param("excitation.kind", "release", "excitation profile", choices=tuple(EXCITATIONS)),
+    Param("excitation.amplitude_m", 0.02, "release test: preload of the frame", "m", -1.0, 1.0),
+    Param("excitation.hold_s", 3.0, "release test: hold at the preload before the release", "s", 0.0, 600.0),
+    Param("excitation.approach_s", 5.0, "release test: smooth approach from rest to the preload", "s", 0.1, 600.0),
+    Param("excitation.options", [], "other profile options NAME=VALUE, e.g. peak_force_n=40 (impulse)"),
+    Param("duration_s", 75.0, "test length from the release (release) or the start (others)", "s", 0.5, 3600.0),
+    *SHAKER_LIMITS,
+    Param("command_rate_hz", 200.0, "rate of the shaker commands during a test", "Hz", 1.0, 5000.0),
+    Param("command_lead_s", 0.0, "send each command this long before it applies (its stamp): 0 for a controller "
+          "that applies commands on receipt, > 0 for one that honours the stamps (the simulated plant)", "s", 0.0,
+          10.0),
+    Param("start_margin_s", 0.0, "the motion starts this long after the start request (beyond command_lead_s): "
+          "room for this node's view of the plant's clock to lag on a busy machine", "s", 0.0, 60.0),
+    Param("watchdog_timeout_s", 1.0, "abort a test if an accelerometer topic is silent this long (steady clock); "
+          "0 disables", "s", 0.0, 600.0),
+    *ACCEL_INPUT,
+    Param("input_poll_s", 0.05, "take the waiting accelerometer messages this often (steady clock); 0: on arrival",
+          "s", 0.0, 1.0),
+    Param("params_file", "", "model parameter file (YAML/JSON) for predicting the motion against the limits; "
+          "empty: the paper's operating point"),
+    Param("test_id_prefix", "test", "prefix of the test ids"),
+)
+
+ACCEL_OUTPUTS = ("imu", "batch", "both")
+PLANT_SIM = (
+    Param("rate_hz", 1000.0, "accelerometer sample rate", "Hz", 10.0, 100_000.0),
+    Param("oversample", 4, "plant steps per sample (the accelerometers' anti-alias filter runs at that rate)", "",
+          1, 64),
+    Param("block_hz", 100.0, "blocks per (simulated) second: the /clock and publish period", "Hz", 1.0, 2000.0),
+    Param("publish_clock", False, "publish /clock (simulated time) instead of following the node clock"),
+    Param("time_scale", 1.0, "with publish_clock: simulated seconds per real second (at most)", "", 0.01, 1000.0),
+    Param("lockstep", True, "with publish_clock: wait for the exciter's commands while the shaker is engaged"),
+    Param("lockstep_timeout_s", 3.0, "longest wait (steady clock) for commands before going on", "s", 0.001, 60.0),
+    Param("command_timeout_s", 0.5, "no command for this long (simulated time): the shaker is released", "s",
+          0.001, 600.0),
+    Param("accel_stream", "imu", "imu: sensor_msgs/Imu per sample; batch: blocks on <topic>/batch; both",
+          choices=ACCEL_OUTPUTS),
+    Param("params_file", "", "model parameter file (YAML/JSON); empty: the paper's operating point"),
+    Param("faults", [], "faults KIND=SEVERITY, e.g. dashpot_leak=0.9 (settable while the node runs)",
+          read_only=False),
+    Param("sensor.noise_std_mps2", 0.0, "white noise per sample and axis (standard deviation)", "m/s^2", 0.0, 100.0),
+    Param("sensor.bias_mps2", [0.0, 0.0, 0.0], "sensor bias per axis (x, y, z)", "m/s^2"),
+    Param("sensor.range_g", 16.0, "sensor full scale", "g", 0.1, 1000.0),
+    Param("sensor.resolution_mps2", 0.0, "sensor resolution (one LSB); 0: none", "m/s^2", 0.0, 10.0),
+    Param("seed", 0, "noise seed", "", 0, 2**31 - 1),
+    *SHAKER_LIMITS,
+    Param("sensor_qos_depth", 1000, "accelerometer publisher queue depth", "messages", 1, 100_000),
+)
+
+PHASE_SPACE = (
+    *SEGMENTER,
+    *ACCEL_INPUT,
+    Param("max_points", 2000, "trajectory points per DOF in a phase message (decimation)", "", 10, 1_000_000),
+    Param("heartbeat_s", 0.25, "period of the 'recording' heartbeat during a test (steady clock)", "s", 0.01,
+          10.0),
+)
+
+HEALTH_JUDGE = (
+    Param("baseline_file", "", "baseline file from `pantomon baseline`; empty: the model's", read_only=False),
+    Param("params_file", "", "healthy model parameters (YAML/JSON); empty: the paper's"),
+    *SEGMENTER,
+    *ACCEL_INPUT,
+    Param("stale_timeout_s", 1.0, "inputs silent this long (steady clock): /diagnostics STALE", "s", 0.05, 600.0),
+    Param("phase_timeout_s", 1.5, "the phase-space node's heartbeat silent this long during a test: STALE, and the "
+          "test UNKNOWN; 0: do not watch the phase-space node", "s", 0.0, 600.0),
+    Param("phase_grace_s", 2.0, "after a test during which the phase-space node went silent: wait this long for its "
+          "final message (a node that was only descheduled), else the test is UNKNOWN", "s", 0.0, 60.0),
+    Param("diagnostics_period_s", 0.5, "period of /diagnostics (steady clock)", "s", 0.05, 60.0),
+    Param("early_decision", True, "also find when the final verdict was decided (decided_after_s)"),
+    Param("firm_verdicts", True, "publish a firm verdict during the test, as soon as it is firm"),
+    Param("worker_process", True, "judge in a worker process (the node keeps receiving)"),
+)
+
+TABLES: dict[str, tuple[Param, ...]] = {"exciter": EXCITER, "plant_sim": PLANT_SIM, "phase_space": PHASE_SPACE,
+                                        "health_judge": HEALTH_JUDGE}
+"""Each node's table, by executable name."""
+
+
+def table(node: str) -> dict[str, Param]:
+    """A node's parameters by name (the last of a repeated name wins, as when declaring)."""
+    return {p.name: p for p in TABLES[node]}
+
+
+__all__ = ["SHAKER_LIMITS", "TABLES", "Param", "Values", "check", "declare", "table"]

@@ -10,9 +10,8 @@ and times, in this process, best of ``--repeat`` runs (the machine's other load 
   (``read_bag(..., generic=True)``), the generic-deserialiser path;
 - reading alone, both ways, so the analysis' own share shows;
 
-and prints the times, the ratio generic / fast, and whether the target holds (issue 6: a 75 s, 1 kHz bag
-judged in at most 0.5 s). ``--cli`` also times ``pantomon analyse BAG`` as a fresh process (Python start-up
-and imports included).
+and prints the times, the ratio generic / fast, and whether the target holds. ``--cli`` also times
+``pantomon analyse BAG`` as a fresh process (Python start-up and imports included).
 
 Usage: ``.venv/bin/python bench/analyse.py [--repeat 3] [--storage mcap sqlite3] [--cli]``
 """

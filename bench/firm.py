@@ -20,9 +20,8 @@ from pantomon_core.errors import AnalysisError
 from pantomon_core.method.analysis import analyse_signals
 from pantomon_core.method.baseline import model_baseline
 from pantomon_core.method.early import FirmVerdict, Look, look
-from pantomon_core.method.identification import FITTED
 from pantomon_core.model.faults import Fault, apply_faults
-from pantomon_core.model.params import PantographParams
+from pantomon_core.model.params import FITTED, PantographParams
 from pantomon_core.rig.accelerometer import AccelerometerModel
 from pantomon_core.rig.shaker import Release
 from pantomon_core.rig.simulation import SimulationConfig, simulate_test

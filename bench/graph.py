@@ -1,4 +1,4 @@
-"""The live graph in real time (issue 5 item 5): samples lost, CPU share of each node, latency from a sample's
+"""The live graph in real time: samples lost, CPU share of each node, latency from a sample's
 stamp to its processing, time from a test's end to its verdict, and the highest sample rate sustained.
 
 Each rate runs the whole graph (plant_sim on the system clock, exciter, phase_space, health_judge; a process
@@ -9,7 +9,7 @@ node's process group (the judge's analysis worker included) comes from ``/proc``
     .venv/bin/python bench/graph.py                       # 1 kHz and 5 kHz, then the sweep for the highest rate
     .venv/bin/python bench/graph.py --rates 1000 --no-sweep --stream batch
 
-Targets (issue 5): 1 kHz with no loss and at most 20 % of a core per node; the verdict within 0.5 s of the end.
+Targets: 1 kHz with no loss and at most 20 % of a core per node; the verdict within 0.5 s of the end.
 """
 
 from __future__ import annotations

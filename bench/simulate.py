@@ -10,7 +10,7 @@ and prints each one's real-time factor (simulated seconds per wall-clock second)
 batch / solve_ivp (how many times faster the batch form is), and the largest difference between the batch
 response and the reference (relative to the response's amplitude).
 
-Targets (issue 2): streaming >= 100x real time at 10 kHz; batch >= 10x faster than solve_ivp.
+Targets: streaming >= 100x real time at 10 kHz; batch >= 10x faster than solve_ivp.
 
 Usage: ``.venv/bin/python bench/simulate.py [--duration 75] [--repeat 3]``
 """

@@ -1,4 +1,4 @@
-"""Soak (issue 7 item 5): the live graph at 1 kHz in real time for a long while, a test every 30 s.
+"""Soak: the live graph at 1 kHz in real time for a long while, a test every 30 s.
 
 Prints the samples lost by each node, the verdicts given against the tests run, and the resident memory of each
 node's process group (the judge's analysis worker included) at the start and the end.

@@ -12,54 +12,16 @@ import argparse
 import json
 import os
 import sys
-import time
-from collections.abc import Iterator, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
-from pantomon_core.errors import EXIT_ERROR, EXIT_OK, PantomonError
-from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
+from pantomon_cli import options
+from pantomon_cli.bags import Progress, expand_bags, failure, run_parallel
+from pantomon_core.errors import EXIT_ERROR, EXIT_OK
 from pantomon_core.method.phase_plot import DISCREPANCY_THRESHOLD_PERCENT, PAIR_COUNT
-from pantomon_core.model.params import PantographParams, load_params
+from pantomon_core.model.params import PantographParams
 from pantomon_core.report.text import severity_text
-
-BAG_FILE_SUFFIXES = (".mcap", ".db3")
-
-
-def is_bag(path: Path) -> bool:
-    """A rosbag2 bag: a directory with ``metadata.yaml``, or a bare ``.mcap`` / ``.db3`` storage file."""
-    return (path.is_dir() and (path / "metadata.yaml").is_file()) or \
-        (path.is_file() and path.suffix in BAG_FILE_SUFFIXES)
-
-
-def _bags_under(directory: Path) -> Iterator[Path]:
-    for child in sorted(directory.iterdir()):
-        if child.is_dir() and (child / "metadata.yaml").is_file():
-            yield child
-        elif child.is_dir():
-            yield from _bags_under(child)
-
-
-def expand_bags(args: Sequence[str]) -> tuple[list[Path], list[str]]:
-    """The bags the arguments name: a bag as given, a directory that is no bag as the bags under it (sorted,
-    recursively; a bag's own files are not searched). Returns (bags, one error line per argument that names
-    none)."""
-    bags: list[Path] = []
-    errors: list[str] = []
-    for arg in args:
-        path = Path(arg)
-        if is_bag(path) or not path.exists():
-            bags.append(path)  # a missing one is reported by the analysis, with the others
-        elif path.is_dir():
-            found = list(_bags_under(path))
-            if not found:
-                errors.append(f"{arg}: no rosbag2 bags (directories with metadata.yaml) under this directory")
-            bags.extend(found)
-        else:
-            bags.append(path)
-    return bags, errors
 
 
 @dataclass(frozen=True)
@@ -78,50 +40,15 @@ def analyse_one(job: Job) -> dict[str, Any]:
     from pantomon_core.method.pipeline import analyse_bag
 
     try:
-        kwargs = {"baseline": job.baseline} if job.baseline is not None else {}
-        result = analyse_bag(job.bag, job.params, job.frame_topic, job.head_topic, **kwargs)
+        result = analyse_bag(job.bag, job.params, job.frame_topic, job.head_topic, job.baseline)
         if job.plot:
             from pantomon_core.report.plots import plot_analysis
 
             plot_analysis(result, job.plot, title=job.bag)
         d = json.loads(json.dumps(result.as_dict(), allow_nan=False, default=float))
         return {"index": job.index, "bag": job.bag, "result": d}
-    except PantomonError as exc:
-        return {"index": job.index, "bag": job.bag, "error": " ".join(str(exc).split())}
-    except Exception as exc:  # a bug must not cost the other bags their results: reported for this one
-        return {"index": job.index, "bag": job.bag,
-                "error": f"{job.bag}: unexpected {type(exc).__name__} during analysis: {' '.join(str(exc).split())}"}
-
-
-class Progress:
-    """A progress bar on a terminal's stderr; nothing otherwise (the result lines are the progress)."""
-
-    def __init__(self, total: int, stream: TextIO) -> None:
-        self.total = total
-        self.stream = stream
-        self.enabled = total > 0 and stream.isatty()
-        self.done = 0
-        self.t0 = time.monotonic()
-
-    def advance(self) -> None:
-        self.done += 1
-        self.draw()
-
-    def draw(self) -> None:
-        if not self.enabled:
-            return
-        width = 30
-        filled = round(width * self.done / self.total)
-        elapsed = time.monotonic() - self.t0
-        eta = elapsed / self.done * (self.total - self.done) if self.done else 0.0
-        self.stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} bags, "
-                          f"{elapsed:.0f} s elapsed, ~{eta:.0f} s left ")
-        self.stream.flush()
-
-    def clear(self) -> None:
-        if self.enabled:
-            self.stream.write("\r\033[K")
-            self.stream.flush()
+    except Exception as exc:  # one bad bag must not cost the others their results
+        return failure(job.index, job.bag, exc)
 
 
 def _fault_cells(d: dict[str, Any]) -> tuple[str, str]:
@@ -167,30 +94,6 @@ def _print_details(d: dict[str, Any], out: TextIO) -> None:
               f"zeta {m['damping_ratio']:.4f}", file=out)
 
 
-def load_baseline_option(path: str | None) -> Any:
-    """The ``--baseline`` file loaded (``pantomon_core.method.baseline.load_baseline``), or None."""
-    if not path:
-        return None
-    try:
-        from pantomon_core.method.baseline import load_baseline
-    except ImportError as exc:
-        raise PantomonError(f"--baseline needs pantomon_core.method.baseline, which this installation lacks ({exc})") \
-            from None
-    return load_baseline(path)
-
-
-def run_jobs(jobs: list[Job], workers: int) -> Iterator[dict[str, Any]]:
-    """The outcomes as they complete (in this process for one job or one worker)."""
-    if workers <= 1 or len(jobs) <= 1:
-        for job in jobs:
-            yield analyse_one(job)
-        return
-    with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
-        futures: list[Future[dict[str, Any]]] = [pool.submit(analyse_one, job) for job in jobs]
-        for fut in as_completed(futures):
-            yield fut.result()
-
-
 def cmd_analyse(args: argparse.Namespace) -> int:
     try:
         return _analyse(args)
@@ -201,8 +104,8 @@ def cmd_analyse(args: argparse.Namespace) -> int:
 
 
 def _analyse(args: argparse.Namespace) -> int:
-    params = load_params(args.params) if args.params else PantographParams()
-    baseline = load_baseline_option(args.baseline)
+    params = options.params(args.params)
+    baseline = options.baseline(args.baseline)
     bags, arg_errors = expand_bags(args.bags)
     for line in arg_errors:
         print(f"pantomon analyse: error: {line}", file=sys.stderr)
@@ -220,7 +123,7 @@ def _analyse(args: argparse.Namespace) -> int:
     done: dict[int, dict[str, Any]] = {}
     next_out = 0
     failed = len(arg_errors)
-    for outcome in run_jobs(jobs, args.jobs):
+    for outcome in run_parallel(analyse_one, jobs, args.jobs):
         done[outcome["index"]] = outcome
         progress.advance()
         while next_out in done:  # print in the order given, as soon as possible
@@ -243,9 +146,9 @@ def _analyse(args: argparse.Namespace) -> int:
     return EXIT_ERROR if failed else EXIT_OK
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
-        "analyse", help="judge recorded release tests, many bags at once",
+        "analyse", help=help,
         description="Reconstruct displacement and velocity of both DOFs from the two accelerometer topics of "
                     "each bag, find the zero-velocity reference points (A, B, ... frame; alpha, beta, ... pan "
                     "head), and compare the distances of the pairs A-B, C-D, ... with the healthy model's "
@@ -259,15 +162,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     p.add_argument("bags", nargs="+", metavar="DIR_OR_BAG",
                    help="rosbag2 bags (directories with metadata.yaml, mcap or sqlite3), or directories holding "
                         "bags")
-    p.add_argument("--params", metavar="FILE", help="healthy model parameters (YAML/JSON); default: the paper's")
-    p.add_argument("--baseline", metavar="FILE",
-                   help="baseline file from `pantomon baseline` (healthy mean and spread); default: the model "
-                        "with its default spread")
-    p.add_argument("--frame-topic", default=FRAME_ACCEL_TOPIC, help=f"frame Imu topic (default {FRAME_ACCEL_TOPIC})")
-    p.add_argument("--head-topic", default=HEAD_ACCEL_TOPIC, help=f"pan-head Imu topic (default {HEAD_ACCEL_TOPIC})")
+    options.add_params(p, healthy=True)
+    options.add_baseline(p)
+    options.add_topics(p)
     p.add_argument("--json", action="store_true", help="one JSON object per bag per line (no table)")
     p.add_argument("--plot", metavar="PNG", help="draw time histories and phase plots (one PNG per bag: "
                                                   "NAME_0.png, NAME_1.png, ... for several)")
-    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="N",
-                   help="worker processes (default: one per core)")
+    options.add_jobs(p)
     p.set_defaults(func=cmd_analyse)

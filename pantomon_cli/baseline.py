@@ -74,9 +74,9 @@ def cmd_baseline(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
-        "baseline", help="build a baseline (healthy mean and spread) from healthy recordings or the model",
+        "baseline", help=help,
         description="Identify c_p, k_p, k_s and m_s in each healthy recording and store their mean and relative "
                     "spread (unit-to-unit and test-to-test), with the provenance, in a JSON file for "
                     "`pantomon analyse --baseline`. With --from-model: the parameter set as the healthy mean "

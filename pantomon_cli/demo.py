@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from pantomon_cli import options
 from pantomon_core.errors import EXIT_ERROR, EXIT_OK, PantomonError
 from pantomon_core.model.faults import Fault
 from pantomon_core.report.text import fault_text
@@ -66,6 +67,7 @@ def _report(label: str, test_id: str, verdict: dict[str, Any], end_to_verdict_s:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    options.require_ros("demo")
     from pantomon_core.io.recorder import Recorder
     from pantomon_ros.errors import RigError
     from pantomon_ros.graph.client import RigClient
@@ -161,9 +163,9 @@ def _offline(bag: Path) -> dict[str, Any]:
     return result
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
-        "demo", help="run the live ROS 2 graph with the simulated plant: a healthy test and a faulty one",
+        "demo", help=help,
         description="Start the whole graph (plant_sim, exciter, phase_space, health_judge), each node in its own "
                     "process, with DDS kept on this host in a domain of the demo's own; run a release test on the "
                     "healthy simulated plant, inject the fault into the running plant and run a second test; print "

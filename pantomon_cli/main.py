@@ -14,27 +14,41 @@ from collections.abc import Sequence
 
 from pantomon_core.errors import EXIT_ERROR, EXIT_INTERRUPTED, PantomonError
 
-VERB_MODULES: tuple[str, ...] = ("pantomon_cli.modal", "pantomon_cli.simulate", "pantomon_cli.analyse",
-                                 "pantomon_cli.baseline", "pantomon_cli.report", "pantomon_cli.record",
-                                 "pantomon_cli.demo")
+VERBS: dict[str, tuple[str, str]] = {
+    "modal": ("pantomon_cli.modal", "modal analysis of the 2-DOF model (poles, frequencies, damping)"),
+    "simulate": ("pantomon_cli.simulate", "simulate a shaker test and write it as a rosbag2 bag"),
+    "analyse": ("pantomon_cli.analyse", "judge recorded release tests, many bags at once"),
+    "baseline": ("pantomon_cli.baseline",
+                 "build a baseline (healthy mean and spread) from healthy recordings or the model"),
+    "report": ("pantomon_cli.report", "one self-contained HTML report of judged tests, for the depot's files"),
+    "record": ("pantomon_cli.record", "record the rig's topics into a rosbag2 bag (Ctrl-C or SIGTERM to stop)"),
+    "demo": ("pantomon_cli.demo", "run the live ROS 2 graph with the simulated plant: a healthy test and a faulty one"),
+}
+"""Each verb: the module that adds its arguments and runs it (``add_parser(subparsers, help)``), and its help line."""
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The command line; only the verb named in ``argv`` (all of them when ``argv`` is None) imports its module, so
+    ``pantomon --help`` and each verb start without the others' imports."""
     parser = argparse.ArgumentParser(
         prog="pantomon",
         description="Pantograph suspension health from one shaker test: model, simulation, analysis and the "
-                    "live ROS 2 rig. Units are SI throughout.")
+                    "live ROS 2 rig. Units are SI throughout. `pantomon VERB --help` explains each verb.")
     from pantomon_core import __version__
 
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="verb", metavar="VERB", required=True)
-    for module_name in VERB_MODULES:
-        importlib.import_module(module_name).add_parser(sub)
+    named = None if argv is None else next((a for a in argv if not a.startswith("-")), "")
+    for verb, (module, help_line) in VERBS.items():
+        if named is None or verb == named:
+            importlib.import_module(module).add_parser(sub, help_line)
+        else:
+            sub.add_parser(verb, help=help_line)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    args = build_parser(sys.argv[1:] if argv is None else argv).parse_args(argv)
     try:
         code: int = args.func(args)
     except PantomonError as exc:

@@ -29,8 +29,9 @@ def cmd_modal(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = sub.add_parser("modal", help="modal analysis of the 2-DOF model (poles, frequencies, damping)",
+def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "modal", help=help,
                        description="Modal analysis of the lumped 2-DOF model, modes sorted by natural frequency: "
                                    "pole, natural frequency, damped frequency, damping ratio.")
     options.add_params(p)

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
 
 if TYPE_CHECKING:
+    from pantomon_core.method.baseline import Baseline
     from pantomon_core.model.faults import Fault
     from pantomon_core.model.params import PantographParams
 
@@ -27,6 +28,19 @@ def add_fault(p: argparse.ArgumentParser) -> None:
                         "head_free_play (fractions of the 0.02 m reference), e.g. dashpot_leak=0.9")
 
 
+def add_baseline(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--baseline", metavar="FILE",
+                   help="baseline file from `pantomon baseline` (healthy mean and spread); default: the model with "
+                        "its default spread")
+
+
+def add_jobs(p: argparse.ArgumentParser) -> None:
+    from pantomon_cli.bags import DEFAULT_JOBS
+
+    p.add_argument("--jobs", type=int, default=DEFAULT_JOBS, metavar="N",
+                   help="worker processes (default: one per core)")
+
+
 def add_topics(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frame-topic", default=FRAME_ACCEL_TOPIC, help=f"frame Imu topic (default {FRAME_ACCEL_TOPIC})")
     p.add_argument("--head-topic", default=HEAD_ACCEL_TOPIC, help=f"pan-head Imu topic (default {HEAD_ACCEL_TOPIC})")
@@ -38,7 +52,27 @@ def params(path: str | None) -> PantographParams:
     return load_params(path) if path else PantographParams()
 
 
+def baseline(path: str | None) -> Baseline | None:
+    """The ``--baseline`` file loaded, or None (the model's, by default)."""
+    if not path:
+        return None
+    from pantomon_core.method.baseline import load_baseline
+
+    return load_baseline(path)
+
+
 def faults(specs: Sequence[str] | None) -> list[Fault]:
     from pantomon_core.model.faults import Fault
 
     return [Fault.parse(s) for s in specs or ()]
+
+
+def require_ros(verb: str) -> None:
+    """Refuse (one line) a verb that needs rclpy where it is not installed."""
+    from pantomon_core.errors import PantomonError
+
+    try:
+        import rclpy  # noqa: F401
+    except ImportError as exc:
+        raise PantomonError(f"pantomon {verb} needs rclpy (the `ros` extra, or a sourced ROS 2 Jazzy): {exc}") \
+            from None

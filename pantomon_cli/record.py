@@ -18,7 +18,8 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from pantomon_core.errors import EXIT_OK, PantomonError
+from pantomon_cli import options
+from pantomon_core.errors import EXIT_OK
 from pantomon_core.io.recorder import DEFAULT_LINGER_S, RECORDED_TOPICS
 
 POLL_S = 0.01
@@ -34,11 +35,8 @@ def _default_out() -> str:
 
 
 def cmd_record(args: argparse.Namespace) -> int:
-    try:
-        import rclpy
-    except ImportError as exc:
-        raise PantomonError(f"pantomon record needs rclpy (the `ros` extra or a sourced ROS 2 Jazzy): {exc}") \
-            from None
+    options.require_ros("record")
+    import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
@@ -103,10 +101,10 @@ def cmd_record(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ignore[type-arg]
     topics = ", ".join(t.topic for t in RECORDED_TOPICS)
     p = sub.add_parser(
-        "record", help="record the rig's topics into a rosbag2 bag (Ctrl-C or SIGTERM to stop)",
+        "record", help=help,
         description=f"Record {topics} (sensor-data QoS for the accelerometers, transient-local for the test "
                     "events, phase and verdict) into a rosbag2 bag (metadata version 9; mcap with zstd chunk "
                     "compression, or sqlite3) readable by `ros2 bag`, Foxglove and PlotJuggler. Messages are "

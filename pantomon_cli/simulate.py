@@ -49,8 +49,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = sub.add_parser("simulate", help="simulate a shaker test and write it as a rosbag2 bag",
+def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "simulate", help=help,
                        description="Simulate a shaker test on the model and record the two accelerometers "
                                    "(sensor_msgs/Imu on /pantograph/accel/frame and /pantograph/accel/head), the "
                                    "shaker commands and the test events into a rosbag2 bag, as the live graph "

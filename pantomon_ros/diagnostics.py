@@ -11,7 +11,7 @@ from typing import Any, assert_never
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 
-from pantomon_core.method.judgement import Verdict
+from pantomon_core.method.verdict import Verdict
 from pantomon_ros.accel_input import AccelInput
 
 HARDWARE_ID = "pantograph"

@@ -39,7 +39,7 @@ from pantomon_core.live.judging import Judged, load_judge_baseline
 from pantomon_core.live.messages import final_verdict, firm_verdict
 from pantomon_core.live.segmenter import Segment, Segmenter
 from pantomon_core.live.watchdog import Notice, PhaseWatchdog
-from pantomon_core.method.judgement import Verdict
+from pantomon_core.method.verdict import Verdict
 from pantomon_core.report.text import fault_text
 from pantomon_ros import diagnostics, qos, runtime
 from pantomon_ros.accel_input import AccelInput

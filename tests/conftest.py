@@ -1,29 +1,35 @@
 """Shared test helpers.
 
-``spec_model`` is an independent build of SPEC.md's lumped model, typed from the spec (not from
+``spec_model`` is an independent build of the lumped model as docs/physics.md states it, typed from there (not from
 pantomon_core), so the tests compare the code with the physics rather than with itself.
 """
 
 from __future__ import annotations
 
+import shutil
+import subprocess
+import sys
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-# SPEC.md, "The lumped model": parameters at the operating point s_p = 2.166 m
-SPEC_PARAMS = {"m_p": 8.0621, "m_s": 15.0, "k_p": 256.99, "k_s": 3242.0, "c_p": 52.81}
+REPO = Path(__file__).resolve().parent.parent
+
+# the lumped model's parameters at the operating point s_p = 2.166 m (docs/physics.md)
+PAPER_PARAMS = {"m_p": 8.0621, "m_s": 15.0, "k_p": 256.99, "k_s": 3242.0, "c_p": 52.81}
 
 
 @dataclass(frozen=True)
 class SpecModel:
     """``M q'' + C q' + K q = f`` in chain form, plus the shaker's servo coupling on the frame."""
 
-    m_p: float = SPEC_PARAMS["m_p"]
-    m_s: float = SPEC_PARAMS["m_s"]
-    k_p: float = SPEC_PARAMS["k_p"]
-    k_s: float = SPEC_PARAMS["k_s"]
-    c_p: float = SPEC_PARAMS["c_p"]
+    m_p: float = PAPER_PARAMS["m_p"]
+    m_s: float = PAPER_PARAMS["m_s"]
+    k_p: float = PAPER_PARAMS["k_p"]
+    k_s: float = PAPER_PARAMS["k_s"]
+    c_p: float = PAPER_PARAMS["c_p"]
     c_s: float = 0.0
 
     def mck(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -54,3 +60,18 @@ class SpecModel:
 def spec_model() -> type[SpecModel]:
     """The independent reference model class (instantiate with other parameters if needed)."""
     return SpecModel
+
+
+@pytest.fixture(scope="session")
+def built_wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The project's wheel, built once per session (``pip wheel --no-deps``) from a copy of the source tree."""
+    tmp = tmp_path_factory.mktemp("wheel")
+    src = tmp / "src"
+    shutil.copytree(REPO, src, ignore=shutil.ignore_patterns(".venv", ".git", "build", "*.egg-info", "out", "bags",
+                                                             "__pycache__", ".*_cache", "dist", "docs"))
+    wheels = tmp / "wheels"
+    build = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "--disable-pip-version-check",
+                            "-w", str(wheels), str(src)], capture_output=True, text=True, timeout=300)
+    assert build.returncode == 0, build.stdout + build.stderr
+    (wheel,) = wheels.glob("pantomon-*.whl")
+    return wheel

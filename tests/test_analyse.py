@@ -1,4 +1,4 @@
-"""The paper's indices, the frequency-shift method and `pantomon analyse` (issue 3)."""
+"""The paper's indices, the frequency-shift method and `pantomon analyse`."""
 
 from __future__ import annotations
 
@@ -39,7 +39,7 @@ def test_dashpot_leak_phase_indices_far_above_frequency_shift() -> None:
     result = _analyse(("dashpot_leak=0.9",))
     assert result.verdict == "FAULTY"
     shifts = [abs(m.shift_percent) for m in result.frequency_shift]
-    # the identified shifts are the model's (SPEC: +5.03 % and +1.14 %)
+    # the identified shifts are the model's (the paper: +5.03 % and +1.14 %)
     faulty = modal_analysis(apply_faults(PantographParams(), [Fault.parse("dashpot_leak=0.9")]).params).modes
     healthy = modal_analysis(PantographParams()).modes
     expected = [100 * (f.damped_frequency_hz - h.damped_frequency_hz) / h.damped_frequency_hz

@@ -1,4 +1,4 @@
-"""Bad input, offline (issue 7): one test per row of the README's table "Bad input: what pantomon does".
+"""Bad input, offline: one test per row of the README's table "Bad input: what pantomon does".
 
 Every case goes through ``pantomon analyse`` (in process, ``--json``; a few in a subprocess to see that no
 traceback escapes) and so through ``analyse_bag``; where the case can be put to ``analyse_signals`` (vertical

@@ -16,7 +16,7 @@ from pantomon_cli.main import main
 
 REPO = Path(__file__).resolve().parent.parent
 PANTOMON = REPO / ".venv" / "bin" / "pantomon"
-SPEC_TABLE = [
+PAPER_TABLE = [
     (-1.0862, 3.1236, 0.5263, 0.3284, 0.4971),
     (-2.1889, 24.9973, 3.9937, 0.0872, 3.9784),
 ]
@@ -34,7 +34,7 @@ def test_modal_json_reproduces_the_spec_table() -> None:
     assert proc.returncode == 0, proc.stderr
     modes = json.loads(proc.stdout)["modes"]
     assert len(modes) == 2
-    for mode, (real, im, f_n, zeta, f_d) in zip(modes, SPEC_TABLE, strict=True):
+    for mode, (real, im, f_n, zeta, f_d) in zip(modes, PAPER_TABLE, strict=True):
         assert mode["pole_real"] == pytest.approx(real, rel=1e-3)
         assert mode["pole_imag"] == pytest.approx(im, rel=1e-3)
         assert mode["natural_frequency_hz"] == pytest.approx(f_n, rel=1e-3)

@@ -20,7 +20,7 @@ from pantomon_core.method.early import (
     initial_displacement_guess,
     look,
 )
-from pantomon_core.method.judgement import FaultEstimate
+from pantomon_core.method.verdict import FaultEstimate
 from pantomon_core.model.faults import Fault, apply_faults
 from pantomon_core.model.params import PantographParams
 from pantomon_core.rig.accelerometer import AccelerometerModel

@@ -1,4 +1,4 @@
-"""Identification, baselines and verdicts (issue 4)."""
+"""Identification, baselines and verdicts."""
 
 from __future__ import annotations
 
@@ -12,10 +12,9 @@ from pantomon_cli.main import main
 from pantomon_core.errors import BaselineError
 from pantomon_core.method.analysis import analyse_signals
 from pantomon_core.method.baseline import Baseline, load_baseline, model_baseline
-from pantomon_core.method.identification import FITTED
 from pantomon_core.method.judgement import FAULTY_SEVERITY, detection_threshold
 from pantomon_core.model.faults import Fault, apply_faults
-from pantomon_core.model.params import PantographParams
+from pantomon_core.model.params import FITTED, PantographParams
 from pantomon_core.rig.accelerometer import AccelerometerModel
 from pantomon_core.rig.shaker import Release
 from pantomon_core.rig.simulation import SimulationConfig, simulate_test

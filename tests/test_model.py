@@ -1,4 +1,4 @@
-"""Matrices and modal analysis against SPEC.md's table and independent references (scipy)."""
+"""Matrices and modal analysis against the paper's table (docs/physics.md) and independent references (scipy)."""
 
 from __future__ import annotations
 
@@ -20,8 +20,8 @@ from pantomon_core.model.lumped import (
 )
 from pantomon_core.model.params import PantographParams
 
-# SPEC.md, "Reference modal results (healthy)": pole real, pole imag, f_n (Hz), zeta, f_d (Hz)
-SPEC_TABLE = [
+# the paper's reference modal results (healthy; docs/physics.md): pole real, pole imag, f_n (Hz), zeta, f_d (Hz)
+PAPER_TABLE = [
     (-1.0862, 3.1236, 0.5263, 0.3284, 0.4971),
     (-2.1889, 24.9973, 3.9937, 0.0872, 3.9784),
 ]
@@ -52,7 +52,7 @@ def test_state_and_input_matrices(spec_model) -> None:
 def test_modal_results_reproduce_the_spec_table() -> None:
     result = modal_analysis(PantographParams())
     assert len(result.modes) == 2 and result.real_poles == ()
-    for mode, (re, im, f_n, zeta, f_d) in zip(result.modes, SPEC_TABLE, strict=True):
+    for mode, (re, im, f_n, zeta, f_d) in zip(result.modes, PAPER_TABLE, strict=True):
         assert mode.pole.real == pytest.approx(re, rel=REL)
         assert mode.pole.imag == pytest.approx(im, rel=REL)
         assert mode.natural_frequency_hz == pytest.approx(f_n, rel=REL)

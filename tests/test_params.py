@@ -1,4 +1,4 @@
-"""The parameter set: SPEC.md's operating point as default, files, and refusal of invalid values."""
+"""The parameter set: the paper's operating point as default, files, and refusal of invalid values."""
 
 from __future__ import annotations
 

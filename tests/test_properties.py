@@ -1,4 +1,4 @@
-"""Property tests (hypothesis) on the core (issue 7): reconstruction invariants, the indices' symmetry and
+"""Property tests (hypothesis) on the core: reconstruction invariants, the indices' symmetry and
 scaling, JSON message parsing and parameter-file parsing of arbitrary input.
 
 Runs are derandomised (the same examples every run, so CI is not flaky) and small (``max_examples``

@@ -1,4 +1,4 @@
-"""Reconstruction of simulated recordings against the simulator's true states (issue 3)."""
+"""Reconstruction of simulated recordings against the simulator's true states."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Faults in the graph and the shaker's safety, live (issue 7 items 2, 3 and 6).
+"""Faults in the graph and the shaker's safety, live.
 
 Short tests (12 s of response after a 3 s approach and a 2 s hold, 200 Hz, at up to 4x real time) on the batched
 accelerometer stream, so that the restarts dominate the time. Every process runs in its own session and is ended

@@ -1,4 +1,4 @@
-"""The live graph with the simulated plant: every node in its own process, as on a rig (issue 5 item 4).
+"""The live graph with the simulated plant: every node in its own process, as on a rig.
 
 One rig for the module (``pantomon_ros.graph``): DDS on this host in a domain of its own, the plant's simulated
 clock at up to 6x real time, 500 Hz ``sensor_msgs/Imu`` accelerometers. Every wait is a condition polled against

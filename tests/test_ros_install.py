@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import os
 import py_compile
-import shutil
 import subprocess
 import sys
 import sysconfig
@@ -33,16 +32,9 @@ EXPECTED = [
 
 
 @pytest.fixture(scope="module")
-def prefix(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def prefix(tmp_path_factory: pytest.TempPathFactory, built_wheel: Path) -> Path:
     tmp = tmp_path_factory.mktemp("install")
-    src = tmp / "src"
-    shutil.copytree(REPO, src, ignore=shutil.ignore_patterns(".venv", ".git", "build", "*.egg-info", "out", "bags",
-                                                             "__pycache__", ".*_cache", "dist"))
-    wheels = tmp / "wheels"
-    build = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "--disable-pip-version-check",
-                            "-w", str(wheels), str(src)], capture_output=True, text=True, timeout=300)
-    assert build.returncode == 0, build.stdout + build.stderr
-    (wheel,) = wheels.glob("pantomon-*.whl")
+    wheel = built_wheel
     venv = tmp / "prefix"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, timeout=120)
     py = venv / "bin" / "python"

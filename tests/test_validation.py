@@ -1,5 +1,5 @@
 """pantomon_core.io.validation on synthetic arrays: each check refuses what it must, with a reason naming the
-problem, and lets good data through unchanged (issue 7). The bag-level cases are in test_bad_input.py."""
+problem, and lets good data through unchanged. The bag-level cases are in test_bad_input.py."""
 
 from __future__ import annotations
 
@@ -27,9 +27,9 @@ from pantomon_core.io.validation import (
     vertical,
 )
 from pantomon_core.method.analysis import AnalysisResult
-from pantomon_core.method.judgement import FaultEstimate, Verdict
 from pantomon_core.method.pipeline import check_result
 from pantomon_core.method.reconstruction import DofTrajectory, Reconstruction
+from pantomon_core.method.verdict import FaultEstimate, Verdict
 from pantomon_core.model.constants import LINEAR_RANGE_M
 from pantomon_core.model.params import PantographParams
 

@@ -10,11 +10,12 @@ import json
 import sys
 from functools import cache
 from pathlib import Path
-from typing import Any
-
-import jsonschema
+from typing import TYPE_CHECKING, Any
 
 from pantomon_core.errors import MessageError
+
+if TYPE_CHECKING:
+    import jsonschema
 
 SCHEMA_NAMES = ("test_event", "phase", "verdict", "baseline")
 
@@ -38,6 +39,8 @@ def schema(name: str) -> dict[str, Any]:
 
 @cache
 def _validator(name: str) -> jsonschema.protocols.Validator:
+    import jsonschema  # here: importing the message helpers stays light (the command line's start-up)
+
     s = schema(name)
     cls = jsonschema.validators.validator_for(s)
     cls.check_schema(s)

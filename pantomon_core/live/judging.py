@@ -14,7 +14,7 @@ from pantomon_core.live.segmenter import Segment
 from pantomon_core.method.analysis import AnalysisResult
 from pantomon_core.method.baseline import Baseline, load_baseline, model_baseline
 from pantomon_core.method.early import Look, NoLook
-from pantomon_core.method.judgement import FaultEstimate, Verdict
+from pantomon_core.method.verdict import FaultEstimate, Verdict
 from pantomon_core.model.params import PantographParams, load_params
 
 

@@ -12,7 +12,7 @@ from typing import Any
 
 from pantomon_core.live.judging import Judged
 from pantomon_core.method.early import Look
-from pantomon_core.method.judgement import FaultEstimate, Verdict
+from pantomon_core.method.verdict import FaultEstimate, Verdict
 
 VERDICT_SCHEMA_ID = "pantomon/verdict/1"
 PHASE_SCHEMA_ID = "pantomon/phase/1"

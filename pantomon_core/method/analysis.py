@@ -22,11 +22,12 @@ from pantomon_core.errors import AnalysisError
 from pantomon_core.method.baseline import Baseline, model_baseline
 from pantomon_core.method.early import RestLevels, replay
 from pantomon_core.method.frequency_shift import ModeShift, frequency_shift
-from pantomon_core.method.identification import FITTED, Identification, fit_data, identify
-from pantomon_core.method.judgement import Decision, FaultEstimate, Verdict, decide
+from pantomon_core.method.identification import Identification, fit_data, identify
+from pantomon_core.method.judgement import Decision, decide
 from pantomon_core.method.phase_plot import DofResult, phase_indices, plain_index_verdict
 from pantomon_core.method.reconstruction import DofTrajectory, Reconstruction, reconstruct
-from pantomon_core.model.params import PantographParams
+from pantomon_core.method.verdict import FaultEstimate, Verdict
+from pantomon_core.model.params import FITTED, PantographParams
 from pantomon_core.rig.plant import LinearPlant
 
 FloatArray = npt.NDArray[np.float64]

@@ -17,15 +17,17 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from pantomon_core import __version__
 from pantomon_core.errors import BaselineError, MessageError, ParameterError
 from pantomon_core.io import messages
-from pantomon_core.method.identification import FITTED, Identification
-from pantomon_core.model.params import PantographParams
+from pantomon_core.model.params import FITTED, PantographParams
+
+if TYPE_CHECKING:
+    from pantomon_core.method.identification import Identification
 
 SCHEMA_ID = "pantomon/baseline/1"
 DEFAULT_UNIT_SPREAD = 0.02

@@ -29,8 +29,9 @@ import numpy.typing as npt
 from pantomon_core.errors import AnalysisError
 from pantomon_core.method.baseline import Baseline
 from pantomon_core.method.identification import FitData, fit_samples, free_response_accel, identify
-from pantomon_core.method.judgement import FaultEstimate, Verdict, VerdictKey, decide
+from pantomon_core.method.judgement import decide
 from pantomon_core.method.reconstruction import MIN_HOLD_S
+from pantomon_core.method.verdict import FaultEstimate, Verdict, VerdictKey
 from pantomon_core.model.params import PantographParams
 from pantomon_core.signals import robust_noise_std, sample_rate
 

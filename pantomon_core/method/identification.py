@@ -25,11 +25,10 @@ from scipy.signal import butter, sosfiltfilt
 from pantomon_core.errors import AnalysisError
 from pantomon_core.method.reconstruction import Reconstruction
 from pantomon_core.model.lumped import state_matrix
-from pantomon_core.model.params import PantographParams
+from pantomon_core.model.params import FITTED, PantographParams
 
 FloatArray = npt.NDArray[np.float64]
 
-FITTED = ("c_p", "k_p", "k_s", "m_s")
 FIT_RATE_HZ = 50.0
 FIT_LOWPASS_HZ = 20.0
 SKIP_AFTER_RELEASE_S = 0.02

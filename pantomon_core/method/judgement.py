@@ -20,60 +20,23 @@ Verdicts:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import StrEnum
 
 import numpy as np
 from scipy.stats import norm
 from scipy.stats import t as student_t
 
 from pantomon_core.method.baseline import Baseline
-from pantomon_core.method.identification import FITTED, Identification
+from pantomon_core.method.identification import Identification
+from pantomon_core.method.verdict import COMPONENT, FaultEstimate, Verdict, VerdictKey
+from pantomon_core.model.params import FITTED
 
-
-class Verdict(StrEnum):
-    """What a test says about the pantograph (the values are the words on the wire and in files)."""
-
-    HEALTHY = "HEALTHY"
-    DEGRADED = "DEGRADED"
-    FAULTY = "FAULTY"
-    UNKNOWN = "UNKNOWN"
-
+FAULT_OF_PARAMETER = {"c_p": "dashpot_leak", "k_p": "principal_spring_loss", "k_s": "head_spring_loss",
+                      "m_s": "head_mass_change"}
 
 FAULTY_SEVERITY = 0.20
 NONLINEAR_FIT_RATIO = 1.5
 MAX_STATISTICAL_STD = 0.25
 """A test whose parameters are known worse than this (relative 1-sigma) cannot be judged."""
-
-FAULT_OF_PARAMETER = {"c_p": "dashpot_leak", "k_p": "principal_spring_loss", "k_s": "head_spring_loss",
-                      "m_s": "head_mass_change"}
-COMPONENT = {"dashpot_leak": "principal suspension: dashpot", "principal_spring_loss": "principal suspension: spring",
-             "head_spring_loss": "pan-head suspension: springs", "head_mass_change": "pan head: mass (strips)",
-             "nonlinear": "hinges or pan-head guide (friction / free play)"}
-
-
-@dataclass(frozen=True)
-class FaultEstimate:
-    """The faulty component and how badly.
-
-    Attributes:
-        type: dashpot_leak, principal_spring_loss, head_spring_loss, head_mass_change or nonlinear.
-        severity: the fraction (loss for the first three, signed change for the mass); None for nonlinear.
-        uncertainty: 95 % half-width of the severity (healthy spread and this test's noise); None for
-            nonlinear.
-    """
-
-    type: str
-    severity: float | None
-    uncertainty: float | None
-
-    def as_dict(self) -> dict[str, object]:
-        return {"type": self.type, "severity": self.severity, "uncertainty": self.uncertainty,
-                "component": COMPONENT[self.type]}
-
-
-VerdictKey = tuple[Verdict, str | None]
-"""A verdict with its fault type: what two judgements must share to agree."""
-
 
 @dataclass(frozen=True)
 class Decision:

@@ -13,11 +13,12 @@ analyse``) and live (the phase-space node), with the same noise band on the velo
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from pantomon_core.method.reconstruction import DofTrajectory, Reconstruction
+if TYPE_CHECKING:  # (importing this module must stay light: the command line names its constants in its help)
+    from pantomon_core.method.reconstruction import DofTrajectory, Reconstruction
 
 GREEK = ("alpha", "beta", "gamma", "delta", "epsilon", "zeta", "eta", "theta", "iota", "kappa", "lambda", "mu",
          "nu", "xi", "omicron", "pi", "rho", "sigma", "tau", "upsilon", "phi", "chi", "psi", "omega")

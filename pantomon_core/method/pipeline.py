@@ -23,7 +23,7 @@ from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC, TEST_EV
 from pantomon_core.io.validation import validate_recording
 from pantomon_core.method.analysis import AnalysisResult, analyse_signals
 from pantomon_core.method.baseline import Baseline
-from pantomon_core.method.judgement import Verdict
+from pantomon_core.method.verdict import Verdict
 from pantomon_core.model.constants import LINEAR_RANGE_M
 from pantomon_core.model.params import PantographParams
 

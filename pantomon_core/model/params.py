@@ -29,6 +29,9 @@ _FIELD_DOC = {
     "c_p": "principal dashpot equivalent damping (frame to ground), N s/m",
     "c_s": "pan-head suspension damping (frame to head), N s/m; 0 in the paper",
 }
+FITTED = ("c_p", "k_p", "k_s", "m_s")
+"""The parameters a free response identifies once m_p is known (it fixes only ratios to m_p); c_s is taken as
+given (0 in the paper)."""
 _POSITIVE = ("m_p", "m_s", "k_p", "k_s")
 _NON_NEGATIVE = ("c_p", "c_s")
 

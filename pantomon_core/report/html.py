@@ -25,8 +25,8 @@ from typing import Any
 
 from pantomon_core import __version__
 from pantomon_core.method.analysis import AnalysisResult
-from pantomon_core.method.judgement import Verdict
 from pantomon_core.method.phase_plot import label_symbol
+from pantomon_core.method.verdict import Verdict
 from pantomon_core.report.text import severity_text, verdict_style
 
 MAX_PAIRS = 8

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any, assert_never
 
-from pantomon_core.method.judgement import Verdict
+from pantomon_core.method.verdict import Verdict
 
 NO_FAULT = "no fault"
 

@@ -59,6 +59,7 @@ def input_status(node: Node, what: str, inputs: AccelInput, invalid_messages: in
         values[f"{channel}_received"] = stats.received
         values[f"{channel}_invalid"] = stats.invalid
         values[f"{channel}_lost"] = stats.lost
+        values[f"{channel}_non_finite"] = stats.non_finite
         mean, worst, n = stats.take_latency()
         if n:
             lat_sum += mean * n

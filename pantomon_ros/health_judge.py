@@ -185,7 +185,8 @@ class HealthJudge(Node):
                                   "baseline": self.loop.judge.description, "invalid_messages": self.invalid_messages,
                                   "recording": self.segmenter.recording, "verdicts": self.verdicts,
                                   "pending": len(self.loop.jobs), "firm_verdicts": self.loop.firm_published,
-                                  "worker": "ready" if self.loop.worker.ready else "warming up"}
+                                  "worker": "ready" if self.loop.worker.ready else "warming up",
+                                  "worker_restarts": self.loop.worker_restarts}
         if silence > self.stale_timeout_s:
             level, message = DiagnosticStatus.STALE, ("no accelerometer data yet" if math.isinf(silence)
                                                       else f"accelerometer data silent for {silence:.1f} s")

@@ -181,7 +181,8 @@ class PlantSim(Node):
         st = diagnostics.status(self, "simulated rig", DiagnosticStatus.OK, message, {
             "samples_published": r.samples_out, "sim_time_s": r.sim_now_ns() * 1e-9,
             "commands_received": r.commands_received, "commands_refused": r.commands_refused,
-            "commands_late": r.schedule.late, "lockstep_waits": r.lockstep_waits,
+            "commands_late": r.schedule.late, "commands_quarantined": r.schedule.quarantined,
+            "lockstep_waits": r.lockstep_waits,
             "lockstep_giveups": r.lockstep_giveups, "lockstep_longest_wait_s": f"{r.longest_wait_s:.3f}",
             "faults": ", ".join(map(str, r.plant.faults)) or "none"}, hardware_id="pantograph_sim")
         diagnostics.publish(self, self.diag_pub, st)

@@ -8,7 +8,6 @@ import importlib
 from typing import Any
 
 from rclpy.node import Node
-from rclpy.serialization import serialize_message
 
 
 def polled_helper(node: Node, purpose: str) -> Node:
@@ -54,7 +53,3 @@ def message_class(msgtype: str) -> Any:
     """The Python class of ``pkg/msg/Name``."""
     package, _, name = msgtype.split("/")
     return getattr(importlib.import_module(f"{package}.msg"), name)
-
-
-def serialize(msg: Any) -> bytes:
-    return bytes(serialize_message(msg))

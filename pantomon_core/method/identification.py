@@ -72,8 +72,6 @@ class Identification:
     samples: int
     solution: tuple[float, ...] = ()
 
-    def relative_values(self, reference: dict[str, float]) -> FloatArray:
-        return np.array([getattr(self.params, k) / reference[k] for k in FITTED])
 
 
 CONTINUATION_S = 5.0

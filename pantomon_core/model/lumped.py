@@ -15,10 +15,7 @@ from pantomon_core.model.params import PantographParams
 
 FloatArray = npt.NDArray[np.float64]
 
-N_DOF = 2
 FRAME = 0
-HEAD = 1
-DOF_NAMES = ("frame", "head")
 
 
 def mass_matrix(p: PantographParams) -> FloatArray:

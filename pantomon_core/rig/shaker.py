@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -331,7 +330,6 @@ class SineDwell(Excitation):
         _check_frequency("sine", self.frequency_hz, limits)
 
 
-ExcitationKind = Literal["release", "impulse", "step", "chirp", "sine"]
 EXCITATIONS: dict[str, type[Excitation]] = {
     "release": Release,
     "impulse": Impulse,

@@ -19,7 +19,8 @@ import numpy as np
 from pantomon_core.errors import AnalysisError
 from pantomon_core.method.analysis import analyse_signals
 from pantomon_core.method.baseline import model_baseline
-from pantomon_core.method.early import FirmVerdict, Look, look
+from pantomon_core.method.decision import FirmVerdict, Look
+from pantomon_core.method.early import look
 from pantomon_core.model.faults import Fault, apply_faults
 from pantomon_core.model.params import FITTED, PantographParams
 from pantomon_core.rig.accelerometer import AccelerometerModel

@@ -16,11 +16,13 @@ import contextlib
 import shutil
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from pantomon_cli import options
-from pantomon_core.errors import EXIT_ERROR, EXIT_OK, PantomonError
+from pantomon_core.errors import EXIT_ERROR, EXIT_FAILED, EXIT_OK, PantomonError
 from pantomon_core.model.faults import Fault
 from pantomon_core.report.text import fault_text
 
@@ -97,6 +99,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     recorder = Recorder(bags_dir, split_per_test=True, linger_s=0.5)
     client: Any = None
     results: list[tuple[str, str, dict[str, Any]]] = []
+    health: dict[str, int] = {}
     started = time.monotonic()
     try:
         rig.start_all()
@@ -120,7 +123,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
             dead = rig.dead()
             if dead:
                 raise RigError(f"node(s) {', '.join(dead)} stopped; see {out / 'logs'}")
-        client.spin_for(0.5)
+        client.spin_for(1.5)  # every node's diagnostics once more (at least one a second)
+        health = client.graph_health()
     except RigError as exc:
         print(f"pantomon demo: error: {exc}", file=sys.stderr)
         return EXIT_ERROR
@@ -132,18 +136,64 @@ def cmd_demo(args: argparse.Namespace) -> int:
         codes = rig.close()
     bag_of = {b.test_id: b.path for b in bags}
     print(f"live graph done in {time.monotonic() - started:.1f} s (nodes exited with {codes})", flush=True)
-    for label, test_id, verdict in results:
-        bag = bag_of.get(test_id)
-        if bag is None:
-            print(f"{label}: no bag recorded", flush=True)
-            continue
-        figure = plot_test(bag, verdict, out / f"{label}.png", f"{label} test {test_id}")
-        offline = _offline(bag)
-        same = offline.get("verdict") == verdict["verdict"] and _fault_type(offline) == _fault_type(verdict)
-        agreement = "the same as live" if same else f"DIFFERS from live: {offline['reason']}"
-        print(f"{label}: bag {bag}, figure {figure}; `pantomon analyse` of the bag: {offline.get('verdict')} "
-              f"{fault_text(offline.get('fault'))} ({agreement})", flush=True)
-    return EXIT_OK
+    expected = Fault.parse(faults[0]).kind.value if len(faults) == 1 else None
+    jobs = [OfflineJob(label, test_id, verdict, bag_of.get(test_id), out, expected if label == "faulty" else None)
+            for label, test_id, verdict in results]
+    lost = {k.removesuffix("_lost"): v for k, v in health.items() if k.endswith("_lost")}
+    print(f"graph: the plant published {health['published']} samples per accelerometer; samples lost: "
+          + ", ".join(f"{node} {n}" for node, n in lost.items())
+          + f"; shaker released by the command timeout {health['safety_releases']} time(s)", flush=True)
+    failures = [f"{node} lost {n} sample(s)" for node, n in lost.items() if n != 0]
+    if health["safety_releases"] != 0:
+        failures.append(f"the plant's command timeout released the shaker {health['safety_releases']} time(s)")
+    with ProcessPoolExecutor(max_workers=max(1, min(2, len(jobs)))) as pool:
+        for offline in pool.map(offline_check, jobs):
+            print(offline["line"], flush=True)
+            failures += offline["failures"]
+    for why in failures:
+        print(f"pantomon demo: {why}", file=sys.stderr, flush=True)
+    return EXIT_FAILED if failures else EXIT_OK
+
+
+@dataclass(frozen=True)
+class OfflineJob:
+    """One live test to check against its bag: its label (healthy, faulty), id, live verdict, bag and the demo's
+    output directory."""
+
+    label: str
+    test_id: str
+    verdict: dict[str, Any]
+    bag: Path | None
+    out: Path
+    expected_fault: str | None = None
+
+
+def offline_check(job: OfflineJob) -> dict[str, Any]:
+    """In a worker: ``pantomon analyse`` of the test's bag and its figure; the line to print and what failed (a test
+    aborted, UNKNOWN, wrongly judged, or judged otherwise than from its bag)."""
+    live = job.verdict
+    failures = []
+    if live["verdict"] == "UNKNOWN":
+        failures.append(f"the {job.label} test was judged UNKNOWN: {live['reason']}")
+    elif job.label == "healthy" and live["verdict"] != "HEALTHY":
+        failures.append(f"the healthy pantograph was judged {live['verdict']}: {live['reason']}")
+    elif job.label == "faulty" and live["verdict"] not in ("DEGRADED", "FAULTY"):
+        failures.append(f"the faulty pantograph was judged {live['verdict']}: {live['reason']}")
+    elif job.expected_fault is not None and _fault_type(live) != job.expected_fault:
+        failures.append(f"the faulty pantograph's fault was found as {_fault_type(live)}, not {job.expected_fault}")
+    if job.bag is None:
+        return {"line": f"{job.label}: no bag recorded", "failures": [*failures, f"no bag of the {job.label} test"]}
+    figure = plot_test(job.bag, live, job.out / f"{job.label}.png", f"{job.label} test {job.test_id}")
+    offline = _offline(job.bag)
+    same = (offline.get("verdict") == live["verdict"] and _fault_type(offline) == _fault_type(live)
+            and offline.get("decided_after_s") == live.get("decided_after_s"))
+    if not same:
+        failures.append(f"the {job.label} test's bag is judged otherwise: {offline.get('verdict')} "
+                        f"{fault_text(offline.get('fault'))} ({offline.get('reason')})")
+    agreement = "the same as live" if same else f"DIFFERS from live: {offline.get('reason')}"
+    return {"line": f"{job.label}: bag {job.bag}, figure {figure}; `pantomon analyse` of the bag: "
+                    f"{offline.get('verdict')} {fault_text(offline.get('fault'))} ({agreement})",
+            "failures": failures}
 
 
 def _fault_type(verdict: dict[str, Any]) -> str | None:
@@ -172,7 +222,9 @@ def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ign
                     "both verdicts (verdict, fault type, severity and its uncertainty); write each test's bag "
                     "(OUT/bags/<test id>, readable by `pantomon analyse`, `ros2 bag`, Foxglove) and its phase-plot "
                     "figure (OUT/healthy.png, OUT/faulty.png). The simulated clock runs faster than real time. "
-                    "Exit code 0 when both tests were judged, 2 when the graph failed (logs in OUT/logs).")
+                    "Exit code 0 when both tests were judged right, live as from their bags, with no sample lost; 1 "
+                    "when a test was aborted, judged UNKNOWN or wrongly, or otherwise than from its bag, or a node "
+                    "lost samples; 2 when the graph failed (logs in OUT/logs).")
     p.add_argument("--fault", action="append", metavar="KIND=SEVERITY",
                    help=f"the fault of the second test (repeatable; default {DEFAULT_FAULT}): dashpot_leak, "
                         "principal_spring_loss, head_spring_loss (fractions), head_mass_change (signed fraction)")

@@ -41,6 +41,9 @@ class MessageError(PantomonError, ValueError):
 
 EXIT_OK = 0
 """Exit code: the command did what was asked (a bag judged UNKNOWN was still judged)."""
+EXIT_FAILED = 1
+"""Exit code: the command ran, and what it checked failed (``pantomon demo``: a test aborted, UNKNOWN, wrongly
+judged, or judged otherwise than from its bag)."""
 EXIT_ERROR = 2
 """Exit code: bad input, a refusal or a failure, with a one-line message on stderr (never a traceback)."""
 EXIT_INTERRUPTED = 130

@@ -1,6 +1,6 @@
 """Every node's ROS parameters, declared from one table per node: name, default, range or choices, unit and
 description. A default is written here once (or taken from the core object it configures, such as
-``ShakerLimits``); the YAML files in ``config/`` hold only what the rig's graph sets differently, and
+``ShakerLimits``); ``config/rig.yaml`` holds only what the rig's graph sets differently, and
 ``ros2 param describe`` shows the description, the unit and the range of each.
 
 Importing this module does not import rclpy (the graph description and the tests read the tables without ROS);

@@ -184,6 +184,7 @@ class PlantSim(Node):
             "commands_late": r.schedule.late, "commands_quarantined": r.schedule.quarantined,
             "lockstep_waits": r.lockstep_waits,
             "lockstep_giveups": r.lockstep_giveups, "lockstep_longest_wait_s": f"{r.longest_wait_s:.3f}",
+            "safety_releases": r.safety_releases,
             "faults": ", ".join(map(str, r.plant.faults)) or "none"}, hardware_id="pantograph_sim")
         diagnostics.publish(self, self.diag_pub, st)
 

@@ -10,16 +10,8 @@ import pytest
 from pantomon_core.errors import AnalysisError
 from pantomon_core.method.analysis import analyse_signals
 from pantomon_core.method.baseline import model_baseline
-from pantomon_core.method.early import (
-    DIED_OUT_WINDOW_S,
-    FILTER_EDGE_S,
-    FirmVerdict,
-    Look,
-    died_out,
-    early_fit_data,
-    initial_displacement_guess,
-    look,
-)
+from pantomon_core.method.decision import FILTER_EDGE_S, FirmVerdict, Look
+from pantomon_core.method.early import DIED_OUT_WINDOW_S, died_out, early_fit_data, initial_displacement_guess, look
 from pantomon_core.method.verdict import FaultEstimate
 from pantomon_core.model.faults import Fault, apply_faults
 from pantomon_core.model.params import PantographParams

@@ -8,7 +8,7 @@ import pytest
 
 from pantomon_core.live.judging import load_judge_baseline, look_at_segment
 from pantomon_core.live.segmenter import Segment
-from pantomon_core.method.early import Look, NoLook
+from pantomon_core.method.decision import Look, NoLook
 from pantomon_core.model.faults import Fault, apply_faults
 from pantomon_core.model.params import PantographParams
 from pantomon_core.rig.accelerometer import AccelerometerModel

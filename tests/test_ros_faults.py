@@ -63,8 +63,8 @@ def restart_after_a_crash(r: Rig, client: RigClient, name: str, join_s: float = 
     """Start a killed node again, as a supervisor would; once more if it has not joined the graph in ``join_s``.
 
     Fast DDS's shared-memory transport can leave the participant that replaces a killed one without its peers'
-    data (eProsima/Fast-DDS#5053, #5469; seen here about once in twenty runs: the new node ran, and no one heard
-    it). The second start is printed, so that a run shows it.
+    data (a known Fast DDS problem with the ports of killed processes; seen here about once in twenty runs: the
+    new node ran, and no one heard it). The second start is printed, so that a run shows it.
     """
     new = r.start(name)
     try:

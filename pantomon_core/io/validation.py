@@ -36,7 +36,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy.ndimage import median_filter
 
 from pantomon_core.errors import AnalysisError
 from pantomon_core.model.constants import LINEAR_RANGE_M, STANDARD_GRAVITY_MPS2
@@ -66,6 +65,13 @@ SATURATION_RATIO = 3.0
 EXCITATION_MARGIN = 2.0
 """The acceleration pre-check refuses only when the implied preload exceeds the limit by this factor (the
 precise check uses the reconstructed displacement)."""
+
+def median5(v: FloatArray) -> FloatArray:
+    """The running median of 5 samples, the ends repeated (``scipy.ndimage.median_filter(v, 5, mode="nearest")``,
+    with numpy alone): a spike of one or two samples does not pass it."""
+    padded = np.pad(np.asarray(v, float), 2, mode="edge")
+    return np.asarray(np.median(np.lib.stride_tricks.sliding_window_view(padded, 5), axis=1))
+
 
 AXES = {f"{s}{a}": (i, 1.0 if s == "+" else -1.0) for i, a in enumerate("xyz") for s in "+-"}
 """Vertical-axis names (``+z`` is REP 103's up) to (axis index, sign)."""
@@ -174,7 +180,7 @@ def release_step_time(stamps: FloatArray, frame_vertical: FloatArray) -> float:
     """Where the frame's acceleration step (the release) is, roughly: the first sample beyond half the largest
     deviation from the level at the end (a 5-sample median filter keeps a glitch from counting)."""
     n = frame_vertical.shape[0]
-    smooth = median_filter(frame_vertical, size=5, mode="nearest") if n >= 5 else frame_vertical
+    smooth = median5(frame_vertical) if n >= 5 else frame_vertical
     dev = np.abs(smooth - float(np.median(smooth[-max(3, n // 10):])))
     return float(stamps[int(np.argmax(dev > 0.5 * float(np.max(dev))))])
 
@@ -331,7 +337,7 @@ def check_excitation_size(frame_vertical: FloatArray, params: PantographParams |
     p = params or PantographParams()
     if frame_vertical.shape[0] < 5:
         return
-    dev = np.abs(median_filter(frame_vertical, size=5, mode="nearest") - float(np.median(frame_vertical)))
+    dev = np.abs(median5(frame_vertical) - float(np.median(frame_vertical)))
     peak = float(np.max(dev))
     implied = peak * p.m_p / p.k_p
     if implied > EXCITATION_MARGIN * limit_m:

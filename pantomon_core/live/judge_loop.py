@@ -23,7 +23,7 @@ from pantomon_core.live.judging import JudgeBaseline, Judged
 from pantomon_core.live.segmenter import Segment, Segmenter
 from pantomon_core.live.watchdog import PhaseCover
 from pantomon_core.live.worker import JudgeWorker
-from pantomon_core.method.early import FirmVerdict, Look, NoLook
+from pantomon_core.method.decision import FirmVerdict, Look, NoLook
 
 Clock = Callable[[], float]
 SNAPSHOT_BEFORE_RELEASE_S = 1.5

@@ -7,15 +7,17 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pantomon_core.errors import PantomonError
 from pantomon_core.live.segmenter import Segment
-from pantomon_core.method.analysis import AnalysisResult
 from pantomon_core.method.baseline import Baseline, load_baseline, model_baseline
-from pantomon_core.method.early import Look, NoLook
+from pantomon_core.method.decision import Look, NoLook
 from pantomon_core.method.verdict import FaultEstimate, Verdict
 from pantomon_core.model.params import PantographParams, load_params
+
+if TYPE_CHECKING:
+    from pantomon_core.method.analysis import AnalysisResult
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 from pantomon_core.live.judging import Judged
-from pantomon_core.method.early import Look
+from pantomon_core.method.decision import Look
 from pantomon_core.method.verdict import FaultEstimate, Verdict
 
 VERDICT_SCHEMA_ID = "pantomon/verdict/1"

@@ -333,7 +333,7 @@ class Segmenter:
                        reason, float(self.start_s), float(end_s), tuple(self.events))
 
 
-def warm_up_segment(rate_hz: float = 1000.0, duration_s: float = 20.0) -> Segment:
+def warm_up_segment(rate_hz: float = 1000.0, duration_s: float = 12.0) -> Segment:
     """A healthy release test from the simulator (no noise; ``duration_s`` after a 2 s hold), as a node would
     receive it: for a node to run its analysis once before its first real test (imports, caches, memory)."""
     from pantomon_core.model.faults import apply_faults

@@ -100,6 +100,7 @@ class SimulatedRig:
         self.commands_refused = 0
         self.lockstep_waits = 0
         self.lockstep_giveups = 0
+        self.safety_releases = 0   # the command timeout released an engaged shaker
         self.longest_wait_s = 0.0
         self._waiting_since: float | None = None
         self._lagging = False
@@ -195,6 +196,7 @@ class SimulatedRig:
             engaged, last = self.schedule.engaged(), self.schedule.last_activity_ns
             block, released = self._advance_block()
             if released:
+                self.safety_releases += 1
                 origin = self.origin_ns or 0
                 state = "engaged" if engaged else "not engaged"
                 now_s = (self.sim_now_ns() - origin) * 1e-9

@@ -19,7 +19,7 @@ from pantomon_core.live import heap
 from pantomon_core.live.judging import Judged, judge_segment, load_judge_baseline, look_at_segment
 from pantomon_core.live.segmenter import Segment
 from pantomon_core.method.baseline import Baseline
-from pantomon_core.method.early import FIRST_LOOK_S, Look, NoLook
+from pantomon_core.method.decision import FIRST_LOOK_S, Look, NoLook
 from pantomon_core.model.params import PantographParams
 
 

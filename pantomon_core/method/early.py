@@ -1,21 +1,11 @@
-"""The early decision: judging a release test while its response is still coming in.
+"""Looks at a release test while its response is still coming in, and their replay on a recording.
 
 A *look* judges the response from the release up to a window of ``w`` seconds: the accelerations, with the
-gravity level and the noise measured during the hold before the release, are fitted by the same
-identification as the full analysis (:func:`pantomon_core.method.identification.identify`, warm-started from
-the previous look) and judged against the same baseline (:func:`pantomon_core.method.judgement.decide`).
-
-Looks are taken on one grid of windows, ``w = FIRST_LOOK_S + k LOOK_STEP_S`` up to ``LAST_LOOK_S``; the look at
-``w`` uses the samples up to ``w + FILTER_EDGE_S`` after the release (the zero-phase fit filter needs a little
-future). The decision rule, :class:`FirmVerdict`, is the one rule by which a verdict counts as decided, live and
-offline: a verdict is *firm* when ``CONFIRMING_LOOKS`` looks in a row agree (verdict and fault type) and, for
-HEALTHY, once the response has died out into the noise (a fault is evidence as soon as it is significant; a
-short response without one is not yet evidence of health). Its window is the verdict's ``decided_after_s``:
-
-- live, the health judge publishes the firm verdict at once (the end-of-test verdict follows and is the record);
-- offline, :func:`replay` takes every look of the grid on the recording, so ``pantomon analyse`` reports the
-  same figure; a live judge that could not keep up skips grid windows (it looks at the newest one), and then
-  decides at the same window or later.
+gravity level and the noise measured during the hold before the release, are fitted by the same identification as
+the full analysis (:func:`pantomon_core.method.identification.identify`, warm-started from the previous look) and
+judged against the same baseline (:func:`pantomon_core.method.judgement.decide`). The decision rule, the grid of
+windows and a look's result are :mod:`pantomon_core.method.decision`'s; :func:`replay` applies the rule to every
+window of a recorded test.
 """
 
 from __future__ import annotations
@@ -28,66 +18,21 @@ import numpy.typing as npt
 
 from pantomon_core.errors import AnalysisError
 from pantomon_core.method.baseline import Baseline
+from pantomon_core.method.decision import FILTER_EDGE_S, FirmVerdict, Look, NoLook
 from pantomon_core.method.identification import FitData, fit_samples, free_response_accel, identify
 from pantomon_core.method.judgement import decide
 from pantomon_core.method.reconstruction import MIN_HOLD_S
-from pantomon_core.method.verdict import FaultEstimate, Verdict, VerdictKey
 from pantomon_core.model.params import PantographParams
 from pantomon_core.signals import robust_noise_std, sample_rate
 
 FloatArray = npt.NDArray[np.float64]
 
-LOOK_STEP_S = 0.5
-"""Windows of the look grid are this far apart, s."""
-FIRST_LOOK_S = 1.0
-"""The first look's window, s after the release."""
-LAST_LOOK_S = 20.0
-"""No look beyond this window: a test undecided by then is decided at its end, s."""
-CONFIRMING_LOOKS = 3
-"""Looks in a row that must agree for a verdict to be firm."""
 HOLD_USED_S = 1.0
 """At most this much of the hold (just before the release) gives the gravity level and the noise, s."""
-FILTER_EDGE_S = 0.1
-"""A look at window ``w`` uses the samples up to ``w`` plus this (the zero-phase fit filter's future), s."""
 DIED_OUT_WINDOW_S = 1.0
 DIED_OUT_SIGMAS = 4.0
 """The response has died out when, over the last ``DIED_OUT_WINDOW_S`` of a look, both DOFs' fitted
 accelerations stay within ``DIED_OUT_SIGMAS`` of their noise: later samples carry no more information."""
-
-
-@dataclass(frozen=True)
-class Look:
-    """One look at a test under way.
-
-    Attributes:
-        after_release_s: the window looked at, s from the release (a point of the look grid).
-        verdict, reason, fault: the judgement of that much response.
-        died_out: the response had died out into the noise by then.
-        solution: the fit's solution vector (warm start of the next look).
-    """
-
-    after_release_s: float
-    verdict: Verdict
-    reason: str
-    fault: FaultEstimate | None
-    died_out: bool
-    solution: tuple[float, ...] = ()
-
-    @property
-    def key(self) -> VerdictKey:
-        return self.verdict, self.fault.type if self.fault else None
-
-
-@dataclass(frozen=True)
-class NoLook:
-    """A look that could not be taken (too little response yet, bad data), and why."""
-
-    reason: str
-
-
-def look_grid(last_s: float = LAST_LOOK_S) -> FloatArray:
-    """The windows looked at, s after the release: ``FIRST_LOOK_S`` to ``last_s`` every ``LOOK_STEP_S``."""
-    return np.round(np.arange(FIRST_LOOK_S, last_s + 1e-9, LOOK_STEP_S), 9)
 
 
 @dataclass(frozen=True)
@@ -185,71 +130,6 @@ def look(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
     return Look(after, decision.verdict, decision.reason, decision.fault, died_out(data), ident.solution)
 
 
-class FirmVerdict:
-    """The decision rule (see the module docstring): tracks the looks at one test and says when its verdict
-    becomes firm."""
-
-    def __init__(self, confirming: int = CONFIRMING_LOOKS, step_s: float = LOOK_STEP_S,
-                 first_s: float = FIRST_LOOK_S, last_s: float = LAST_LOOK_S) -> None:
-        self.confirming = confirming
-        self.step_s = step_s
-        self.first_s = first_s
-        self.last_s = last_s
-        self.looks: list[Look] = []
-        self.firm: Look | None = None
-        self._run = 0
-        self._last_window: float | None = None
-
-    def next_window(self, available_s: float, newest: bool = True) -> float | None:
-        """The window to look at next with ``available_s`` of response received (s): the newest grid window whose
-        samples have all arrived and that is later than the last look (``newest=False``: the first such window,
-        every window in turn); None when none is due (or the verdict is firm, or the last window has been looked
-        at)."""
-        if self.firm is not None:
-            return None
-        k = np.floor((min(available_s - FILTER_EDGE_S, self.last_s) - self.first_s) / self.step_s + 1e-9)
-        if k < 0:
-            return None
-        window = round(self.first_s + float(k) * self.step_s, 9)
-        if self._last_window is not None and window <= self._last_window + 1e-9:
-            return None
-        if not newest and self._last_window is not None:
-            window = round(self._last_window + self.step_s, 9)
-        elif not newest:
-            window = self.first_s
-        return window
-
-    def due(self, available_s: float) -> bool:
-        """Whether a look is worth taking with ``available_s`` of response received (s)."""
-        return self.next_window(available_s) is not None
-
-    @property
-    def start(self) -> tuple[float, ...] | None:
-        """The warm start for the next look: the last successful fit's solution."""
-        return next((lk.solution for lk in reversed(self.looks) if lk.solution), None)
-
-    def add(self, new: Look | NoLook | None, window_s: float | None = None) -> Look | None:
-        """Record a look (``NoLook`` or None: one that failed, at ``window_s``); returns it when it makes the
-        verdict firm, else None."""
-        if self.firm is not None:
-            return None
-        if isinstance(new, Look):
-            self._last_window = new.after_release_s
-        elif window_s is not None:
-            self._last_window = window_s
-        if not isinstance(new, Look) or new.verdict == Verdict.UNKNOWN:
-            self._run = 0
-            if isinstance(new, Look):
-                self.looks.append(new)
-            return None
-        self._run = self._run + 1 if self.looks and self._run and self.looks[-1].key == new.key else 1
-        self.looks.append(new)
-        if self._run >= self.confirming and (new.verdict != Verdict.HEALTHY or new.died_out):
-            self.firm = new
-            return new
-        return None
-
-
 def replay(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray, release_time_s: float,
            params: PantographParams, baseline: Baseline, rest: RestLevels | None = None) -> FirmVerdict:
     """Every look of the grid on a recorded test, in order, until the verdict is firm: what a live judge that
@@ -267,5 +147,4 @@ def replay(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArra
     return rule
 
 
-__all__ = ["FirmVerdict", "Look", "NoLook", "RestLevels", "died_out", "early_fit_data", "initial_displacement_guess",
-           "look", "look_grid", "replay"]
+__all__ = ["RestLevels", "died_out", "early_fit_data", "initial_displacement_guess", "look", "replay"]

@@ -9,7 +9,7 @@ For each configuration ``z[k+1] = Phi z[k] + Gamma w[k]`` with ``Phi = expm(A dt
 ``Gamma = int_0^dt expm(A s) ds B`` (exact for inputs held over a step). The recursion runs in the
 eigenbasis of ``Phi`` (diagonal), which makes one step a handful of complex multiplications
 (:meth:`LinearPlant.step`, the live node's streaming path) and a block of steps a first-order IIR per
-mode (:meth:`LinearPlant.advance`): ``scipy.signal.lfilter`` where the inputs vary, and where they are
+mode (:meth:`LinearPlant.advance`): :func:`first_order_recursion` where the inputs vary, and where they are
 held (a hold, a step, the free response after a release) the same recursion in closed form, powers of
 the modal multipliers. Both update the same modal state, so a simulation can mix them; the tests check
 they agree to round-off.
@@ -24,8 +24,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy.linalg import expm
-from scipy.signal import lfilter
 
 from pantomon_core.errors import ParameterError
 from pantomon_core.model.lumped import state_matrix
@@ -38,6 +36,7 @@ _Stepper = Callable[[int, float, float, float], tuple[float, float]]
 _POSITION = int(ShakerMode.POSITION)
 _CHUNK = 4096  # samples per chunk of the closed-form batch path (fits the cache)
 _POWERS_KEPT = 8  # block lengths whose powers of the modal multipliers are kept (LinearPlant._powers)
+_RECURSION_CHUNK = 64  # samples per chunk of the varying-input recursion (first_order_recursion)
 
 
 def input_matrix(p: PantographParams, coupling: ShakerCoupling, coupled: bool) -> FloatArray:
@@ -51,7 +50,10 @@ def input_matrix(p: PantographParams, coupling: ShakerCoupling, coupled: bool) -
 
 
 def zoh_discretise(a: FloatArray, b: FloatArray, dt_s: float) -> tuple[FloatArray, FloatArray]:
-    """``(Phi, Gamma)`` of ``z' = a z + b w`` for inputs held over ``dt_s``: one matrix exponential."""
+    """``(Phi, Gamma)`` of ``z' = a z + b w`` for inputs held over ``dt_s``: one matrix exponential (the reference
+    the plant's own eigenbasis discretisation is tested against)."""
+    from scipy.linalg import expm
+
     n, m = b.shape
     aug = np.zeros((n + m, n + m))
     aug[:n, :n] = a
@@ -80,12 +82,18 @@ class _ModalForm:
 
 
 def _modal_form(a: FloatArray, b: FloatArray, dt_s: float) -> _ModalForm:
-    phi, gamma = zoh_discretise(a, b, dt_s)
+    """The exact zero-order-hold discretisation in the eigenbasis of ``a`` (``a = V diag(lambda) V^-1``):
+    ``Phi = V diag(e^(lambda dt)) V^-1`` and ``Gamma = V diag((e^(lambda dt) - 1) / lambda) V^-1 b``, the same as
+    :func:`zoh_discretise`'s matrix exponential, with numpy alone (no scipy import for the live nodes)."""
     lam, vec = np.linalg.eig(a)
     if np.linalg.cond(vec) > 1e10:
         raise ParameterError("the model is (nearly) defective: repeated poles, cannot diagonalise; "
                              "change a damping value slightly")
     inv = np.linalg.inv(vec)
+    growth = -np.expm1(lam * dt_s)  # 1 - e^(lambda dt), without cancellation
+    held = np.where(lam != 0, -growth / np.where(lam != 0, lam, 1.0), dt_s)  # (e^(lambda dt) - 1) / lambda
+    phi = np.real(vec @ np.diag(np.exp(lam * dt_s)) @ inv)
+    gamma = np.real(vec @ (held[:, None] * (inv @ b)))
     keep = []
     weights = []
     used = np.zeros(lam.shape[0], bool)
@@ -111,6 +119,28 @@ def _modal_form(a: FloatArray, b: FloatArray, dt_s: float) -> _ModalForm:
     accel_c = (a[2:] @ vec)[:, idx] * w
     return _ModalForm(mu=mu, one_minus_mu=-np.expm1(lam[idx] * dt_s), gain=gain, to_state=to_state,
                       from_state=inv[idx], accel_c=accel_c, accel_d=b[2:].copy(), phi=phi, gamma=gamma)
+
+
+def first_order_recursion(mu: complex, x: ComplexArray, y0: complex) -> ComplexArray:
+    """``y[n] = mu y[n-1] + x[n]`` with ``y[-1] = y0`` (what ``scipy.signal.lfilter([1], [1, -mu], x, zi=[mu y0])``
+    computes), shape (n,): chunks of ``_RECURSION_CHUNK`` samples at a time as one matrix product with the powers of
+    ``mu`` (stable for ``|mu| <= 1``), carried from chunk to chunk."""
+    n = x.shape[0]
+    c = min(_RECURSION_CHUNK, max(1, n))
+    powers = mu ** np.arange(c + 1)                          # mu^0 .. mu^c
+    lags = np.arange(c)[:, None] - np.arange(c)[None, :]     # j - i
+    toeplitz = np.where(lags >= 0, powers[np.clip(lags, 0, c)], 0.0)  # (c, c): mu^(j-i) for i <= j
+    full, rem = divmod(n, c)
+    padded = np.zeros((full + (1 if rem else 0), c), complex)
+    padded.reshape(-1)[:n] = x
+    local = padded @ toeplitz.T                              # each chunk as if it started from 0
+    carry = powers[1:]                                       # mu^(j+1): the previous chunk's last value's share
+    y = np.empty_like(local)
+    prev = y0
+    for k in range(local.shape[0]):
+        y[k] = local[k] + carry * prev
+        prev = y[k, -1]
+    return np.asarray(y.reshape(-1)[:n])
 
 
 def _real_rows(weights: ComplexArray) -> FloatArray:
@@ -405,7 +435,7 @@ class LinearPlant:
         drive = (w @ g).view(np.complex128)  # w @ gain.T, (m, k)
         eta = np.empty((m, k), complex)
         for j, mu in enumerate(form.mu):
-            y, _ = lfilter([1.0], [1.0, -mu], drive[:, j], zi=[mu * self._eta[j]])
+            y = first_order_recursion(complex(mu), drive[:, j], complex(self._eta[j]))
             eta[0, j] = self._eta[j]
             eta[1:, j] = y[:-1]
             self._eta[j] = y[-1]

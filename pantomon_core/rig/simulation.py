@@ -15,7 +15,6 @@ import numpy.typing as npt
 from pantomon_core.errors import ParameterError, ShakerLimitError
 from pantomon_core.model.faults import PlantModel
 from pantomon_core.rig.accelerometer import Accelerometer, AccelerometerModel
-from pantomon_core.rig.nonlinear import NonlinearSimulator
 from pantomon_core.rig.plan import TestPlan
 from pantomon_core.rig.plant import LinearPlant
 from pantomon_core.rig.shaker import (
@@ -171,6 +170,8 @@ def simulate_test(plant: PlantModel, test: Excitation | TestPlan, config: Simula
     if plant.is_linear:
         states, accels, frame, head = rig.advance(cmd.mode, cmd.inputs())
     else:
+        from pantomon_core.rig.nonlinear import NonlinearSimulator  # (scipy.integrate: only for nonlinear plants)
+
         t_ext = np.append(t_internal, n_internal * rig.dt_internal_s)
         states_ext, accels_ext = NonlinearSimulator(plant, config.coupling).simulate(plan, t_ext)
         states, accels = states_ext[:-1], accels_ext[:-1]

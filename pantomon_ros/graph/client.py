@@ -251,6 +251,25 @@ class RigClient:
                                                 f"the verdict of {test_id}")
         return verdict
 
+    def newest_values(self, prefix: str) -> dict[str, str]:
+        """The values of the newest diagnostics entry whose name starts with ``prefix`` (empty: none heard)."""
+        found = self.statuses(prefix)
+        return {kv.key: kv.value for kv in found[-1].values} if found else {}
+
+    def graph_health(self) -> dict[str, int]:
+        """From the newest diagnostics: samples the plant published, samples each node lost, and how often the
+        plant's command timeout released an engaged shaker (-1: not heard)."""
+        def number(values: dict[str, str], key: str) -> int:
+            return int(values[key]) if key in values else -1
+
+        plant = self.newest_values("plant_sim:")
+        out = {"published": number(plant, "samples_published"), "safety_releases": number(plant, "safety_releases")}
+        for node, entry in (("exciter", "exciter: shaker tests"), ("phase_space", "phase_space: phase"),
+                            ("health_judge", "health_judge: inputs")):
+            values = self.newest_values(entry)
+            out[f"{node}_lost"] = number(values, "frame_lost") + max(0, number(values, "head_lost"))
+        return out
+
     def statuses(self, prefix: str, since: float = 0.0) -> list[Any]:
         return [st for t, st in self.diagnostics if t >= since and st.name.startswith(prefix)]
 

@@ -121,7 +121,7 @@ def graph_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, s
 def clean_shared_memory(env: dict[str, str] | None = None) -> bool:
     """Remove the Fast DDS shared-memory segments and ports that killed processes left behind (``fastdds shm
     clean``: only those whose owner is gone; a running graph's are kept), so that a new graph's participants do not
-    inherit stale ports (eProsima/Fast-DDS#5053, #5469). Best effort: False when the tool is not there or fails."""
+    inherit stale ports (a known Fast DDS problem). Best effort: False when the tool is not there or fails."""
     import subprocess
     import sys
 

@@ -131,10 +131,12 @@ class NodeProcess:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(self.proc.pid, sig)
 
-    def stop(self, timeout_s: float = 5.0) -> int | None:
-        """SIGINT the process group, SIGKILL it after ``timeout_s``; the exit code."""
+    def stop(self, timeout_s: float = 5.0, signalled: bool = False) -> int | None:
+        """SIGINT the process group (unless ``signalled`` already: a second SIGINT would interrupt its shutdown),
+        SIGKILL it after ``timeout_s``; the exit code."""
         if self.alive():
-            self.signal(signal.SIGINT)
+            if not signalled:
+                self.signal(signal.SIGINT)
             try:
                 self.proc.wait(timeout=timeout_s)
             except subprocess.TimeoutExpired:
@@ -200,9 +202,13 @@ class Rig:
         return [n for n, p in self.procs.items() if not p.alive()]
 
     def close(self) -> dict[str, int | None]:
+        """Stop every node (all signalled at once, then each waited for); their exit codes."""
+        for proc in self.procs.values():
+            if proc.alive():
+                proc.signal(signal.SIGINT)
         codes = {}
         for name in list(self.procs):
-            codes[name] = self.stop(name)
+            codes[name] = self.procs.pop(name).stop(signalled=True)
         self.lock.release()
         return codes
 

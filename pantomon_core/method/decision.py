@@ -1,0 +1,136 @@
+"""The one rule by which a verdict counts as decided, live and offline (light to import: numpy only).
+
+Looks at a test judge its response up to a window ``w`` after the release (:mod:`pantomon_core.method.early`); the
+windows form one grid, ``w = FIRST_LOOK_S + k LOOK_STEP_S`` up to ``LAST_LOOK_S``, and the look at ``w`` uses the
+samples up to ``w + FILTER_EDGE_S``. A verdict is *firm* (:class:`FirmVerdict`) when ``CONFIRMING_LOOKS`` looks in a
+row agree (verdict and fault type) and, for HEALTHY, once the response has died out into the noise: a fault is
+evidence as soon as it is significant; a short response without one is not yet evidence of health. The window that
+makes it firm is the verdict's ``decided_after_s``. The health judge applies the rule to the looks it takes live,
+each at the newest window whose samples have arrived (it skips windows rather than queue stale work);
+:func:`pantomon_core.method.early.replay` applies it to every window of a recording, so ``pantomon analyse``
+reports the figure a judge that keeps up decides.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from pantomon_core.method.verdict import FaultEstimate, Verdict, VerdictKey
+
+FloatArray = npt.NDArray[np.float64]
+
+LOOK_STEP_S = 0.5
+"""Windows of the look grid are this far apart, s."""
+FIRST_LOOK_S = 1.0
+"""The first look's window, s after the release."""
+LAST_LOOK_S = 20.0
+"""No look beyond this window: a test undecided by then is decided at its end, s."""
+CONFIRMING_LOOKS = 3
+"""Looks in a row that must agree for a verdict to be firm."""
+FILTER_EDGE_S = 0.1
+"""A look at window ``w`` uses the samples up to ``w`` plus this (the zero-phase fit filter's future), s."""
+@dataclass(frozen=True)
+class Look:
+    """One look at a test under way.
+
+    Attributes:
+        after_release_s: the window looked at, s from the release (a point of the look grid).
+        verdict, reason, fault: the judgement of that much response.
+        died_out: the response had died out into the noise by then.
+        solution: the fit's solution vector (warm start of the next look).
+    """
+
+    after_release_s: float
+    verdict: Verdict
+    reason: str
+    fault: FaultEstimate | None
+    died_out: bool
+    solution: tuple[float, ...] = ()
+
+    @property
+    def key(self) -> VerdictKey:
+        return self.verdict, self.fault.type if self.fault else None
+
+
+@dataclass(frozen=True)
+class NoLook:
+    """A look that could not be taken (too little response yet, bad data), and why."""
+
+    reason: str
+
+
+def look_grid(last_s: float = LAST_LOOK_S) -> FloatArray:
+    """The windows looked at, s after the release: ``FIRST_LOOK_S`` to ``last_s`` every ``LOOK_STEP_S``."""
+    return np.round(np.arange(FIRST_LOOK_S, last_s + 1e-9, LOOK_STEP_S), 9)
+
+
+class FirmVerdict:
+    """The decision rule (see the module docstring): tracks the looks at one test and says when its verdict
+    becomes firm."""
+
+    def __init__(self, confirming: int = CONFIRMING_LOOKS, step_s: float = LOOK_STEP_S,
+                 first_s: float = FIRST_LOOK_S, last_s: float = LAST_LOOK_S) -> None:
+        self.confirming = confirming
+        self.step_s = step_s
+        self.first_s = first_s
+        self.last_s = last_s
+        self.looks: list[Look] = []
+        self.firm: Look | None = None
+        self._run = 0
+        self._last_window: float | None = None
+
+    def next_window(self, available_s: float, newest: bool = True) -> float | None:
+        """The window to look at next with ``available_s`` of response received (s): the newest grid window whose
+        samples have all arrived and that is later than the last look (``newest=False``: the first such window,
+        every window in turn); None when none is due (or the verdict is firm, or the last window has been looked
+        at)."""
+        if self.firm is not None:
+            return None
+        k = np.floor((min(available_s - FILTER_EDGE_S, self.last_s) - self.first_s) / self.step_s + 1e-9)
+        if k < 0:
+            return None
+        window = round(self.first_s + float(k) * self.step_s, 9)
+        if self._last_window is not None and window <= self._last_window + 1e-9:
+            return None
+        if not newest and self._last_window is not None:
+            window = round(self._last_window + self.step_s, 9)
+        elif not newest:
+            window = self.first_s
+        return window
+
+    def due(self, available_s: float) -> bool:
+        """Whether a look is worth taking with ``available_s`` of response received (s)."""
+        return self.next_window(available_s) is not None
+
+    @property
+    def start(self) -> tuple[float, ...] | None:
+        """The warm start for the next look: the last successful fit's solution."""
+        return next((lk.solution for lk in reversed(self.looks) if lk.solution), None)
+
+    def add(self, new: Look | NoLook | None, window_s: float | None = None) -> Look | None:
+        """Record a look (``NoLook`` or None: one that failed, at ``window_s``); returns it when it makes the
+        verdict firm, else None."""
+        if self.firm is not None:
+            return None
+        if isinstance(new, Look):
+            self._last_window = new.after_release_s
+        elif window_s is not None:
+            self._last_window = window_s
+        if not isinstance(new, Look) or new.verdict == Verdict.UNKNOWN:
+            self._run = 0
+            if isinstance(new, Look):
+                self.looks.append(new)
+            return None
+        self._run = self._run + 1 if self.looks and self._run and self.looks[-1].key == new.key else 1
+        self.looks.append(new)
+        if self._run >= self.confirming and (new.verdict != Verdict.HEALTHY or new.died_out):
+            self.firm = new
+            return new
+        return None
+
+
+__all__ = ["CONFIRMING_LOOKS", "FILTER_EDGE_S", "FIRST_LOOK_S", "LAST_LOOK_S", "LOOK_STEP_S", "FirmVerdict", "Look",
+           "NoLook", "look_grid"]

@@ -46,7 +46,7 @@ def run_once(out: Path, extra: list[str]) -> dict[str, object]:
     return {"code": done.returncode, "wall_s": wall, "latencies": latencies,
             "healthy_firm": any(v == "HEALTHY" and float(s) > 0 for v, s in firm),
             "failures": [line for line in done.stderr.splitlines() if line.startswith("pantomon demo:")],
-            "verdicts": re.findall(r"^ *(healthy|faulty): (\w+)", done.stdout, re.M)}
+            "verdicts": re.findall(r"^ *(healthy|faulty): (HEALTHY|DEGRADED|FAULTY|UNKNOWN)\b", done.stdout, re.M)}
 
 
 def main() -> int:

@@ -12,6 +12,7 @@ publishers matched on a topic changes.
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import time
 from pathlib import Path
@@ -36,6 +37,11 @@ def _default_out() -> str:
 
 def cmd_record(args: argparse.Namespace) -> int:
     options.require_ros("record")
+    from pantomon_ros.graph.dds import fastdds_env
+
+    # read when this process's DDS participant is made: pantomon's Fast DDS profile (a deep shared-memory port
+    # queue, so that a burst of samples waits for the recorder instead of being dropped), unless one is configured
+    os.environ.update(fastdds_env(dict(os.environ), os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST"))
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions

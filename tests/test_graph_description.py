@@ -105,3 +105,23 @@ def test_the_version_is_written_once() -> None:
     assert re.search(r"<version>([^<]+)</version>", xml).group(1) == pantomon_core.__version__  # type: ignore[union-attr]
     pyproject = (REPO / "pyproject.toml").read_text()
     assert 'dynamic = ["version"]' in pyproject and 'attr = "pantomon_core.__version__"' in pyproject
+
+
+def test_the_fast_dds_profiles_are_files_of_the_package_and_used_only_when_none_is_configured() -> None:
+    import xml.etree.ElementTree as ET
+
+    from pantomon_ros.graph import dds
+
+    for localhost in (True, False):
+        root = ET.parse(dds.fastdds_profile_file(localhost)).getroot()
+        ns = {"p": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+        queues = [int(e.text or "0") for e in root.iterfind(".//p:port_queue_capacity", ns)]
+        assert queues == [8192]
+        whitelist = root.findall(".//p:interfaceWhiteList", ns)
+        assert bool(whitelist) is localhost
+    env = dds.graph_env(42, {"PATH": "/bin"})
+    assert env["ROS_DOMAIN_ID"] == "42" and env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(dds.fastdds_profile_file(True))
+    assert "FASTRTPS_DEFAULT_PROFILES_FILE" not in dds.fastdds_env({"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}, True)
+    assert dds.fastdds_env({"FASTRTPS_DEFAULT_PROFILES_FILE": "mine.xml"}, True)["FASTRTPS_DEFAULT_PROFILES_FILE"] == \
+        "mine.xml"

@@ -24,6 +24,8 @@ EXPECTED = [
     "share/pantomon_ros/package.xml",
     "share/pantomon_ros/launch/rig.launch.py",
     "share/pantomon_ros/config/rig.yaml",
+    "share/pantomon_ros/config/fastdds_localhost.xml",
+    "share/pantomon_ros/config/fastdds.xml",
     *[f"share/pantomon/msgs_json/{n}.schema.json" for n in ("test_event", "phase", "verdict")],
     *[f"lib/pantomon_ros/{n}" for n in NODES],
     *[f"bin/pantomon-{n.replace('_', '-')}" for n in NODES],

@@ -8,6 +8,7 @@ import os
 from pathlib import Path
 
 from pantomon_ros.errors import RigError
+from pantomon_ros.graph.description import config_file
 
 
 def default_domain_id() -> int:
@@ -59,63 +60,36 @@ class DomainLock:
             self.fd = None
 
 
-FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
-<!-- pantomon's simulated rig: Fast DDS on this host only (shared memory, and UDP on the loopback interface for
-     what cannot go through shared memory), with a shared-memory segment and port queue large enough that a burst
-     of accelerometer samples is not dropped when a receiving process is briefly descheduled on a busy machine. -->
-<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
-  <transport_descriptors>
-    <transport_descriptor>
-      <transport_id>pantomon_shm</transport_id>
-      <type>SHM</type>
-      <segment_size>16777216</segment_size>
-      <port_queue_capacity>8192</port_queue_capacity>
-    </transport_descriptor>
-    <transport_descriptor>
-      <transport_id>pantomon_udp_localhost</transport_id>
-      <type>UDPv4</type>
-      <interfaceWhiteList><address>127.0.0.1</address></interfaceWhiteList>
-    </transport_descriptor>
-  </transport_descriptors>
-  <participant profile_name="pantomon_rig" is_default_profile="true">
-    <rtps>
-      <userTransports>
-        <transport_id>pantomon_shm</transport_id>
-        <transport_id>pantomon_udp_localhost</transport_id>
-      </userTransports>
-      <useBuiltinTransports>false</useBuiltinTransports>
-    </rtps>
-  </participant>
-</profiles>
-"""
+PROFILES = {True: "fastdds_localhost.xml", False: "fastdds.xml"}
+"""The Fast DDS profiles in ``config/``, for a rig on this host only (True) or across hosts (False)."""
 
 
-def fastdds_profile_file() -> Path:
-    """:data:`FASTDDS_PROFILE` written once per user in the temporary directory."""
-    import tempfile
+def fastdds_profile_file(localhost: bool = True) -> Path:
+    """The Fast DDS profile for a rig on this host only or across hosts (``config/``, source tree or install)."""
+    return config_file(PROFILES[localhost])
 
-    path = Path(tempfile.gettempdir()) / f"pantomon_fastdds_{os.getuid()}.xml"
-    if not path.exists() or path.read_text() != FASTDDS_PROFILE:
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(FASTDDS_PROFILE)
-        tmp.replace(path)
-    return path
+
+def fastdds_env(env: dict[str, str], localhost: bool) -> dict[str, str]:
+    """``env`` with pantomon's Fast DDS profile (:data:`PROFILES`) unless another is configured, the middleware is
+    another, or ``PANTOMON_FASTDDS_PROFILE=0``."""
+    if env.get("PANTOMON_FASTDDS_PROFILE", "1") != "0" and "FASTRTPS_DEFAULT_PROFILES_FILE" not in env \
+            and "FASTDDS_DEFAULT_PROFILES_FILE" not in env \
+            and env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") == "rmw_fastrtps_cpp":
+        profile = fastdds_profile_file(localhost)
+        if profile.is_file():
+            return {**env, "FASTRTPS_DEFAULT_PROFILES_FILE": str(profile)}
+    return env
 
 
 def graph_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:
-    """The environment of the rig's processes: DDS on this host (localhost discovery; with Fast DDS, the profile
-    :data:`FASTDDS_PROFILE` unless one is configured already or ``PANTOMON_FASTDDS_PROFILE=0``), the rig's
-    domain id."""
+    """The environment of the rig's processes: DDS on this host (localhost discovery; with Fast DDS, the localhost
+    profile, :func:`fastdds_env`), the rig's domain id."""
     env = dict(os.environ if base is None else base)
     env["ROS_DOMAIN_ID"] = str(domain_id)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env.pop("ROS_STATIC_PEERS", None)
     env["PYTHONUNBUFFERED"] = "1"
-    if env.get("PANTOMON_FASTDDS_PROFILE", "1") != "0" and "FASTRTPS_DEFAULT_PROFILES_FILE" not in env \
-            and "FASTDDS_DEFAULT_PROFILES_FILE" not in env \
-            and env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") == "rmw_fastrtps_cpp":
-        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(fastdds_profile_file())
-    return env
+    return fastdds_env(env, localhost=True)
 
 
 def clean_shared_memory(env: dict[str, str] | None = None) -> bool:

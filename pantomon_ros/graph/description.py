@@ -112,17 +112,18 @@ def argument_parameters(node: str, args: GraphArgs) -> dict[str, Any]:
     return out
 
 
-def config_file() -> Path:
-    """``rig.yaml``: beside this package in a source tree, else in the install's ``share/pantomon_ros/config``."""
-    here = Path(__file__).resolve().parents[1] / "config" / CONFIG_FILE
+def config_file(name: str = CONFIG_FILE) -> Path:
+    """A file of the package's ``config/`` (``rig.yaml`` by default): beside this package in a source tree, else
+    in the install's ``share/pantomon_ros/config``."""
+    here = Path(__file__).resolve().parents[1] / "config" / name
     if here.is_file():
         return here
     try:
         from ament_index_python.packages import get_package_share_directory
 
-        return Path(get_package_share_directory(PACKAGE)) / "config" / CONFIG_FILE
+        return Path(get_package_share_directory(PACKAGE)) / "config" / name
     except Exception:  # no ament index (a plain pip install): the environment's prefix
-        return Path(sys.prefix) / "share" / PACKAGE / "config" / CONFIG_FILE
+        return Path(sys.prefix) / "share" / PACKAGE / "config" / name
 
 
 @dataclass(frozen=True)

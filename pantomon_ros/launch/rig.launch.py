@@ -11,6 +11,7 @@ ROS_DOMAIN_ID, else 0), so two rigs or test runs on one machine never cross-talk
 enclave of its own, /pantomon/<node>, used when security is enabled.
 """
 
+import os
 from typing import Any
 
 from launch import LaunchDescription
@@ -19,13 +20,19 @@ from launch.conditions import IfCondition
 from launch.substitutions import EnvironmentVariable, LaunchConfiguration
 from launch_ros.actions import Node
 
+from pantomon_ros.graph.dds import fastdds_env
 from pantomon_ros.graph.description import LAUNCH_ARGUMENTS, PACKAGE, describe, graph_args
 
 
 def _nodes(context: Any) -> list[Node]:
     args = graph_args({name: LaunchConfiguration(name).perform(context) for name in LAUNCH_ARGUMENTS})
+    localhost = LaunchConfiguration("localhost_only").perform(context).strip().lower() == "true"
+    # pantomon's Fast DDS profile (a large shared-memory port queue; loopback only on a single host), unless the
+    # environment names one
+    env = {k: v for k, v in fastdds_env(dict(os.environ), localhost).items() if os.environ.get(k) != v}
     return [Node(package=PACKAGE, executable=n.spec.executable, name=n.spec.name, output="screen",
-                 parameters=[str(n.params_file), n.parameters], ros_arguments=["--enclave", n.spec.enclave])
+                 parameters=[str(n.params_file), n.parameters], ros_arguments=["--enclave", n.spec.enclave],
+                 additional_env=env)
             for n in describe(args)]
 
 

@@ -1,7 +1,8 @@
 """Identification of the model's parameters from a release test's accelerations.
 
 The free response from rest at ``(x_p0, x_s0)`` is, with the state matrix ``A = V diag(lambda) V^-1``,
-``a(t) = Re[(A V)_acc diag(exp(lambda t)) V^-1 z0]``. It is fitted (``scipy.optimize.least_squares``) to
+``a(t) = Re[(A V)_acc diag(exp(lambda t)) V^-1 z0]``. It is fitted (``scipy.optimize.least_squares``,
+Levenberg-Marquardt, with the exact Jacobian of :class:`_FreeResponseFit`) to
 both DOFs' gravity-free accelerations, low-passed at 20 Hz (zero phase) and decimated to 50 Hz, where the
 pantograph's content (< 10 Hz) is intact and the samples' noise is nearly independent. Unknowns: ``c_p,
 k_p, k_s, m_s`` (``m_p`` fixed: with it the four are identifiable from a free response), the initial
@@ -24,7 +25,7 @@ from scipy.signal import butter, sosfiltfilt
 
 from pantomon_core.errors import AnalysisError
 from pantomon_core.method.reconstruction import Reconstruction
-from pantomon_core.model.lumped import state_matrix
+from pantomon_core.model.lumped import state_matrix, state_matrix_log_derivatives, state_matrix_of
 from pantomon_core.model.params import FITTED, PantographParams
 
 FloatArray = npt.NDArray[np.float64]
@@ -127,18 +128,103 @@ def fit_samples(t_s: FloatArray, accel_mps2: FloatArray, noise_std_mps2: FloatAr
 
 def free_response_accel(params: PantographParams, x0: tuple[float, float], t_s: FloatArray) -> FloatArray:
     """Accelerations (n, 2) of the free response from rest at ``x0`` (m), at times ``t_s`` (s)."""
-    a = state_matrix(params)
-    lam, vec = np.linalg.eig(a)
-    z0 = np.array([x0[0], x0[1], 0.0, 0.0])
-    coef = np.linalg.solve(vec, z0)
-    out = (a @ vec)[2:]  # (2, 4)
-    if np.all(np.abs(lam.imag) > 0) and np.count_nonzero(lam.imag > 0) == 2:
-        # two complex-conjugate pairs: the conjugates add the complex conjugate, so keep one of each x 2
-        upper = lam.imag > 0
-        e = np.exp(np.outer(t_s, lam[upper])) * coef[upper]
-        return np.asarray(2.0 * np.real(e @ out[:, upper].T), float)
-    e = np.exp(np.outer(t_s, lam)) * coef  # (n, 4)
-    return np.real(e @ out.T)
+    modes = _Modes(state_matrix(params))
+    return modes.accel(np.asarray(t_s, float), np.array([x0[0], x0[1], 0.0, 0.0]))
+
+
+class _Modes:
+    """The free response ``z(t) = V diag(exp(lambda t)) V^-1 z0`` of ``z' = A z`` and its acceleration rows."""
+
+    def __init__(self, a: FloatArray) -> None:
+        self.a = a
+        self.lam, self.vec = np.linalg.eig(a)
+        self.vec_inv = np.linalg.inv(self.vec)
+        self.out = (a @ self.vec)[2:]  # acceleration rows in modal coordinates, (2, 4)
+
+    def accel(self, t_s: FloatArray, z0: FloatArray) -> FloatArray:
+        """(n, 2) accelerations from the state ``z0`` at t = 0."""
+        coef = self.vec_inv @ z0
+        e = np.exp(np.outer(t_s, self.lam)) * coef
+        return np.asarray(np.real(e @ self.out.T), float)
+
+
+def _divided_exponentials(lam: npt.NDArray[np.complex128], t_s: FloatArray, e: npt.NDArray[np.complex128]
+                          ) -> npt.NDArray[np.complex128]:
+    """``Phi[n, i, j] = (e_i - e_j) / (lambda_i - lambda_j)`` at the times ``t_s`` (``t e_i`` where the poles
+    coincide), with ``e = exp(outer(t_s, lam))``; written as ``e_k expm1(+-(lambda_i - lambda_j) t) / ...`` about
+    the slower-decaying pole ``k``, so neither close poles nor a long, fast decay lose it to round-off or
+    overflow."""
+    diff = lam[:, None] - lam[None, :]
+    same = np.abs(diff) <= 1e-12 * max(1.0, float(np.max(np.abs(lam))))
+    faster_i = diff.real > 0  # pole i decays slower than j: expand about e_i
+    index = np.arange(lam.size)
+    about = np.where(faster_i, index[:, None], index[None, :])
+    step = np.where(same, 1.0, np.where(faster_i, -diff, diff))
+    with np.errstate(over="ignore", invalid="ignore"):
+        ratio = np.expm1(np.multiply.outer(t_s, step)) / step
+    ratio = np.where(same, t_s[:, None, None], ratio)
+    return np.asarray(e[:, about] * ratio)
+
+
+class _FreeResponseFit:
+    """The fit's model, ``a(t - shift) + bias``, and its exact Jacobian in the fit's unknowns ``theta``:
+    log-parameters (:data:`FITTED`), initial displacements in units of ``x_scale``, biases in units of the
+    noise, and the release shift in :data:`RELEASE_SHIFT_UNIT_S`.
+
+    The parameters' columns come from the derivative of the matrix exponential along ``dA`` (Daleckii-Krein):
+    ``d exp(A t) = V [(V^-1 dA V) o Phi(t)] V^-1`` with ``Phi_ij = (e^(lambda_i t) - e^(lambda_j t)) /
+    (lambda_i - lambda_j)`` (``t e^(lambda_i t)`` on the diagonal), so one evaluation gives the whole Jacobian
+    instead of one model evaluation per unknown.
+    """
+
+    def __init__(self, guess: PantographParams, t_s: FloatArray, x_scale: float, noise_std_mps2: FloatArray) -> None:
+        self.guess = guess
+        self.ref = np.array([getattr(guess, k) for k in FITTED])
+        self.t_s = t_s
+        self.x_scale = x_scale
+        self.noise_std = noise_std_mps2
+
+    def values(self, theta: FloatArray) -> dict[str, float]:
+        """The six parameter values at ``theta`` (the fitted four within a factor 400 of the guess)."""
+        fitted = self.ref * np.exp(np.clip(theta[:4], -6.0, 6.0))
+        v = {k: float(getattr(self.guess, k)) for k in ("m_p", "m_s", "k_p", "k_s", "c_p", "c_s")}
+        v.update({k: float(x) for k, x in zip(FITTED, fitted, strict=True)})
+        return v
+
+    def evaluate(self, theta: FloatArray, n: int, jacobian: bool) -> tuple[FloatArray, FloatArray | None]:
+        """The model at the first ``n`` times, (n, 2), and its Jacobian (n, 2, len(theta)) when asked."""
+        v = self.values(theta)
+        a = state_matrix_of(**v)
+        modes = _Modes(a)
+        lam = modes.lam
+        tau = self.t_s[:n] - float(theta[8]) * RELEASE_SHIFT_UNIT_S
+        z0 = np.array([theta[4] * self.x_scale, theta[5] * self.x_scale, 0.0, 0.0])
+        coef = modes.vec_inv @ z0
+        e = np.exp(np.outer(tau, lam))  # (n, 4)
+        model = np.real((e * coef) @ modes.out.T) + theta[6:8] * self.noise_std
+        if not jacobian:
+            return model, None
+        jac = np.zeros((n, 2, theta.size))
+        # initial displacements: the response to a unit displacement of each DOF
+        for col, dof in ((4, 0), (5, 1)):
+            jac[:, :, col] = np.real((e * modes.vec_inv[:, dof]) @ modes.out.T) * self.x_scale
+        jac[:, 0, 6] = self.noise_std[0]
+        jac[:, 1, 7] = self.noise_std[1]
+        # release shift: a(t - s) moves with -da/dt
+        jac[:, :, 8] = -np.real((e * (coef * lam)) @ modes.out.T) * RELEASE_SHIFT_UNIT_S
+        # parameters: dA z(t) on the acceleration rows plus A d z(t)
+        phi = _divided_exponentials(lam, tau, e)
+        states = np.real((e * coef) @ modes.vec.T)  # z(t), (n, 4)
+        derivatives = state_matrix_log_derivatives(**v)
+        clipped = np.abs(theta[:4]) >= 6.0
+        for col, name in enumerate(FITTED):
+            if clipped[col]:
+                continue
+            da = derivatives[name]
+            g = modes.vec_inv @ da @ modes.vec  # (4, 4)
+            w = np.einsum("di,ij,j->dij", modes.out, g, coef)  # (2, 4, 4)
+            jac[:, :, col] = np.real(np.einsum("nij,dij->nd", phi, w)) + states @ da[2:].T
+        return model, jac
 
 
 def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, float],
@@ -158,38 +244,28 @@ def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, floa
     if t.shape[0] < 20:
         raise AnalysisError("too little response to identify the parameters")
     w = 1.0 / data.noise_std_mps2
-    ref = np.array([getattr(guess, k) for k in FITTED])
     x_scale = max(abs(x0_guess[0]), abs(x0_guess[1]), 1e-4)
-
-    def unpack(theta: FloatArray) -> tuple[PantographParams, tuple[float, float], FloatArray]:
-        values = ref * np.exp(np.clip(theta[:4], -6.0, 6.0))  # within a factor 400 of the guess
-        p = guess.replace(**{k: float(v) for k, v in zip(FITTED, values, strict=True)})
-        return p, (float(theta[4] * x_scale), float(theta[5] * x_scale)), theta[6:8] * data.noise_std_mps2
-
-    def release_shift_s(theta: FloatArray) -> float:
-        return float(theta[8]) * RELEASE_SHIFT_UNIT_S
-
-    def residual(theta: FloatArray, n_use: int | None = None) -> FloatArray:
-        tt = t if n_use is None else t[:n_use]
-        yy = y if n_use is None else y[:n_use]
-        try:
-            p, x0, bias = unpack(theta)
-        except ValueError:
-            return np.full(yy.size, 1e6)
-        with np.errstate(over="ignore", invalid="ignore"):
-            model = free_response_accel(p, x0, tt - release_shift_s(theta)) + bias
-            r = ((model - yy) * w).ravel()
-        return np.asarray(np.where(np.isfinite(r), r, 1e6))
+    response = _FreeResponseFit(guess, t, x_scale, data.noise_std_mps2)
 
     def solve(theta_start: FloatArray, mask: npt.NDArray[np.bool_] | None = None) -> Any:
-        if mask is None:
-            return least_squares(residual, theta_start, method="trf", x_scale="jac", max_nfev=200)
-        n_mask = int(np.count_nonzero(mask))  # the mask is a leading stretch of the samples
+        n = t.shape[0] if mask is None else int(np.count_nonzero(mask))  # a mask is a leading stretch
+        cache: dict[bytes, tuple[FloatArray, FloatArray]] = {}
 
-        def part(theta: FloatArray) -> FloatArray:
-            return residual(theta, n_mask)
+        def evaluate(theta: FloatArray) -> tuple[FloatArray, FloatArray]:
+            key = theta.tobytes()
+            if key not in cache:
+                cache.clear()
+                with np.errstate(over="ignore", invalid="ignore"):
+                    model, jac = response.evaluate(theta, n, jacobian=True)
+                assert jac is not None
+                r = ((model - y[:n]) * w).ravel()
+                j = (jac * w[None, :, None]).reshape(2 * n, theta.size)
+                bad = ~np.isfinite(r) | ~np.all(np.isfinite(j), axis=1)
+                cache[key] = (np.where(bad, 1e6, r), np.where(bad[:, None], 0.0, j))
+            return cache[key]
 
-        return least_squares(part, theta_start, method="trf", x_scale="jac", max_nfev=200)
+        return least_squares(lambda th: evaluate(th)[0], theta_start, jac=lambda th: evaluate(th)[1],
+                             method="lm", x_scale="jac", max_nfev=200)
 
     theta0 = np.asarray(start, float) if start is not None else np.array(
         [0.0, 0.0, 0.0, 0.0, x0_guess[0] / x_scale, x0_guess[1] / x_scale, 0.0, 0.0, 0.0])
@@ -204,7 +280,8 @@ def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, floa
             trial = solve(solve(trial, t <= CONTINUATION_S).x)
             if trial.cost < fit.cost:
                 fit = trial
-    p, x0, _ = unpack(fit.x)
+    p = guess.replace(**{k: response.values(fit.x)[k] for k in FITTED})
+    x0 = (float(fit.x[4] * x_scale), float(fit.x[5] * x_scale))
     j = fit.jac
     ratio = _ratio(fit)
     try:

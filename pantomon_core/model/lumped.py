@@ -40,13 +40,35 @@ def state_matrix(p: PantographParams, extra_frame_stiffness: float = 0.0, extra_
     ``extra_frame_stiffness`` (N/m) and ``extra_frame_damping`` (N s/m) add a frame-to-ground coupling,
     used for the shaker holding the frame through its stiff coupling.
     """
-    m = mass_matrix(p)
-    k = stiffness_matrix(p)
-    c = damping_matrix(p)
-    k[FRAME, FRAME] += extra_frame_stiffness
-    c[FRAME, FRAME] += extra_frame_damping
-    m_inv = np.linalg.inv(m)
-    return np.block([[np.zeros((2, 2)), np.eye(2)], [-m_inv @ k, -m_inv @ c]])
+    return state_matrix_of(p.m_p, p.m_s, p.k_p + extra_frame_stiffness, p.k_s, p.c_p + extra_frame_damping, p.c_s)
+
+
+def state_matrix_of(m_p: float, m_s: float, k_p: float, k_s: float, c_p: float, c_s: float) -> FloatArray:
+    """:func:`state_matrix` from the six values (kg, N/m, N s/m), without building a parameter set: the inner
+    loop of the identification."""
+    return np.array([
+        [0.0, 0.0, 1.0, 0.0],
+        [0.0, 0.0, 0.0, 1.0],
+        [-(k_p + k_s) / m_p, k_s / m_p, -(c_p + c_s) / m_p, c_s / m_p],
+        [k_s / m_s, -k_s / m_s, c_s / m_s, -c_s / m_s],
+    ])
+
+
+def state_matrix_log_derivatives(m_p: float, m_s: float, k_p: float, k_s: float, c_p: float, c_s: float
+                                 ) -> dict[str, FloatArray]:
+    """``q dA/dq`` (the derivative in ``log q``) of :func:`state_matrix_of` for each parameter ``q``, shape
+    (4, 4) each: A is linear in the stiffnesses and dampings and in each mass's inverse."""
+    a = state_matrix_of(m_p, m_s, k_p, k_s, c_p, c_s)
+    d = {name: np.zeros((4, 4)) for name in ("m_p", "m_s", "k_p", "k_s", "c_p", "c_s")}
+    d["m_p"][2] = -a[2]
+    d["m_s"][3] = -a[3]
+    d["k_p"][2, 0] = -k_p / m_p
+    d["k_s"][2, :2] = (-k_s / m_p, k_s / m_p)
+    d["k_s"][3, :2] = (k_s / m_s, -k_s / m_s)
+    d["c_p"][2, 2] = -c_p / m_p
+    d["c_s"][2, 2:] = (-c_s / m_p, c_s / m_p)
+    d["c_s"][3, 2:] = (c_s / m_s, -c_s / m_s)
+    return d
 
 
 def force_input_matrix(p: PantographParams) -> FloatArray:

@@ -1,0 +1,66 @@
+"""The identification's model, its exact Jacobian and the fit, against independent references (scipy's matrix
+exponential and finite differences)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+from scipy.optimize._numdiff import approx_derivative
+
+from pantomon_core.method.identification import FitData, _FreeResponseFit, free_response_accel, identify
+from pantomon_core.model.lumped import state_matrix, state_matrix_log_derivatives, state_matrix_of
+from pantomon_core.model.params import FITTED, PantographParams
+
+CASES = {
+    "paper": PantographParams(),
+    "leaking dashpot": PantographParams(c_p=5.3),
+    "overdamped frame, damped head": PantographParams(c_p=2500.0, c_s=40.0),
+}
+
+
+@pytest.mark.parametrize("params", CASES.values(), ids=CASES.keys())
+def test_free_response_is_the_matrix_exponential(params: PantographParams) -> None:
+    t = np.linspace(0.0, 20.0, 401)
+    a = state_matrix(params)
+    z0 = np.array([0.02, 0.021, 0.0, 0.0])
+    expected = np.array([(a @ expm(a * tk) @ z0)[2:] for tk in t])
+    np.testing.assert_allclose(free_response_accel(params, (0.02, 0.021), t), expected, rtol=1e-9,
+                               atol=1e-12 * np.abs(expected).max())
+
+
+def test_log_derivatives_of_the_state_matrix_match_finite_differences() -> None:
+    values = {"m_p": 8.0, "m_s": 15.0, "k_p": 257.0, "k_s": 3242.0, "c_p": 52.8, "c_s": 3.0}
+    derivatives = state_matrix_log_derivatives(**values)
+    h = 1e-6
+    for name, value in values.items():
+        up = state_matrix_of(**{**values, name: value * np.exp(h)})
+        down = state_matrix_of(**{**values, name: value * np.exp(-h)})
+        np.testing.assert_allclose(derivatives[name], (up - down) / (2 * h), rtol=1e-7, atol=1e-9)
+
+
+@pytest.mark.parametrize("params", CASES.values(), ids=CASES.keys())
+def test_fit_jacobian_matches_finite_differences(params: PantographParams) -> None:
+    t = np.arange(0.0, 75.0, 0.02)
+    model = _FreeResponseFit(params, t, 0.02, np.array([0.01, 0.02]))
+    theta = np.array([0.1, -0.05, 0.02, 0.03, 1.0, 1.1, 0.5, -0.3, 0.2])
+    _, jac = model.evaluate(theta, t.size, jacobian=True)
+    assert jac is not None
+    numeric = approx_derivative(lambda th: model.evaluate(th, t.size, jacobian=False)[0].ravel(), theta,
+                                method="3-point")
+    analytic = jac.reshape(-1, theta.size)
+    scale = np.abs(numeric).max(axis=0)
+    assert np.all(scale > 0)
+    np.testing.assert_array_less(np.abs(analytic - numeric).max(axis=0) / scale, 1e-6)
+
+
+def test_fit_of_a_noise_free_response_finds_the_parameters() -> None:
+    truth = PantographParams(c_p=5.3, k_s=0.8 * 3242.0)
+    t = np.arange(0.02, 30.0, 0.02)
+    accel = free_response_accel(truth, (0.02, 0.0205), t)
+    data = FitData(t, accel, np.array([1e-4, 1e-4]))
+    fit = identify(data, PantographParams(), (0.018, 0.019))
+    found = np.array([getattr(fit.params, k) for k in FITTED])
+    np.testing.assert_allclose(found, [getattr(truth, k) for k in FITTED], rtol=1e-6)
+    np.testing.assert_allclose(fit.initial_displacement_m, (0.02, 0.0205), rtol=1e-6)
+    assert fit.fit_ratio < 1e-3

@@ -34,3 +34,86 @@ def robust_noise_std(a: FloatArray) -> float:
     if a.shape[0] < 4:
         return 0.0
     return float(np.median(np.abs(np.diff(a))) / (0.6744897501960817 * np.sqrt(2.0)))
+
+
+def fir_lowpass(numtaps: int, cutoff: float, kaiser_beta: float | None = None) -> FloatArray:
+    """A linear-phase low-pass FIR by the window method, unit gain at DC; ``cutoff`` relative to the Nyquist
+    frequency; a Hamming window, or a Kaiser window of ``kaiser_beta``. What ``scipy.signal.firwin(numtaps,
+    cutoff[, window=("kaiser", beta)])`` designs (the tests compare them), written with numpy so that neither the
+    live nodes nor ``pantomon analyse`` pay for importing scipy.signal (seconds and tens of MB per process)."""
+    m = np.arange(numtaps) - 0.5 * (numtaps - 1)
+    if kaiser_beta is None:
+        window = 0.54 - 0.46 * np.cos(2.0 * np.pi * np.arange(numtaps) / (numtaps - 1))
+    else:
+        window = np.kaiser(numtaps, kaiser_beta)
+    taps = cutoff * np.sinc(cutoff * m) * window
+    return np.asarray(taps / np.sum(taps))
+
+
+STOPBAND_DB = 80.0
+"""Stop-band attenuation of :func:`zero_phase_lowpass` (and its pass-band ripple, 1e-4 of the signal)."""
+
+
+def lowpass_taps(rate_hz: float, cutoff_hz: float, transition_hz: float | None = None) -> FloatArray:
+    """The odd-length Kaiser-window FIR of :func:`zero_phase_lowpass`: half gain at ``cutoff_hz``, pass band to
+    ``cutoff_hz - transition_hz / 2`` and stop band from ``cutoff_hz + transition_hz / 2`` (default transition:
+    ``0.4 cutoff_hz``) with :data:`STOPBAND_DB` attenuation (Kaiser's design formulas)."""
+    nyquist = 0.5 * rate_hz
+    cutoff = min(cutoff_hz, 0.99 * nyquist)
+    width = min(0.4 * cutoff if transition_hz is None else transition_hz, 2.0 * (nyquist - cutoff) + 1e-9)
+    beta = 0.1102 * (STOPBAND_DB - 8.7)
+    numtaps = int(np.ceil((STOPBAND_DB - 7.95) / (2.285 * 2.0 * np.pi * width / rate_hz))) + 1
+    numtaps += 1 - numtaps % 2  # odd: a whole-sample delay, removed exactly
+    return fir_lowpass(numtaps, cutoff / nyquist, beta)
+
+
+def zero_phase_lowpass(a: FloatArray, rate_hz: float, cutoff_hz: float, transition_hz: float | None = None,
+                       axis: int = 0) -> FloatArray:
+    """``a`` low-passed without phase shift along ``axis`` by the linear-phase FIR of :func:`lowpass_taps`,
+    applied centred (so a step still crosses half-way at its instant) by FFT convolution, each end extended by
+    its mirror image (no step at the ends)."""
+    x = np.moveaxis(np.asarray(a, float), axis, 0)
+    taps = lowpass_taps(rate_hz, cutoff_hz, transition_hz)
+    half = taps.shape[0] // 2
+    n = x.shape[0]
+    if n < 2:
+        return np.asarray(a, float).copy()
+    pad = [(half, half)] + [(0, 0)] * (x.ndim - 1)
+    padded = np.pad(x, pad, mode="reflect")
+    size = padded.shape[0] + taps.shape[0] - 1
+    nfft = _fast_length(size)
+    spectrum = np.fft.rfft(padded, nfft, axis=0) * np.fft.rfft(taps, nfft).reshape((-1,) + (1,) * (x.ndim - 1))
+    full = np.fft.irfft(spectrum, nfft, axis=0)
+    out = full[2 * half: 2 * half + n]
+    return np.asarray(np.moveaxis(out, 0, axis))
+
+
+def lowpass_noise_gain(rate_hz: float, cutoff_hz: float, transition_hz: float | None = None) -> float:
+    """The std of white noise after :func:`zero_phase_lowpass`, relative to before (``sqrt(sum(taps^2))``)."""
+    return float(np.sqrt(np.sum(lowpass_taps(rate_hz, cutoff_hz, transition_hz) ** 2)))
+
+
+def _fast_length(n: int) -> int:
+    """The smallest ``2^a 3^b 5^c >= n``: an FFT length numpy's pocketfft transforms fast."""
+    best = 1 << max(0, (n - 1).bit_length())
+    p5 = 1
+    while p5 < best:
+        p35 = p5
+        while p35 < best:
+            m = p35
+            while m < n:
+                m *= 2
+            best = min(best, m)
+            p35 *= 3
+        p5 *= 5
+    return best
+
+
+def cumulative_trapezoid(y: FloatArray, x: FloatArray) -> FloatArray:
+    """The running trapezoidal integral of ``y`` over ``x``, starting at 0 (shape of ``y``): what
+    ``scipy.integrate.cumulative_trapezoid(y, x, initial=0)`` computes (the tests compare them)."""
+    values = np.asarray(y, float)
+    out = np.zeros(values.shape)
+    if values.shape[0] > 1:
+        np.cumsum(0.5 * (values[1:] + values[:-1]) * np.diff(x), out=out[1:])
+    return out

@@ -93,7 +93,7 @@ def _ns(t: np.ndarray) -> np.ndarray:
 
 def _write_imu(w: BagWriter, topic: str, t: np.ndarray, xyz: np.ndarray) -> None:
     """Header stamps as given, in the given order; receive (log) times increasing, as a recorder writes them."""
-    layout = ImuLayout.for_frame_id(w.store, "imu")
+    layout = ImuLayout.for_frame_id("imu")
     stamps = _ns(t)
     records = encode_imu_batch(layout, stamps, np.asarray(xyz, float))
     log = np.sort(stamps)

@@ -154,7 +154,7 @@ def test_bad_test_id_refused_before_any_bag_exists(tmp_path, recording) -> None:
 
 def test_encoded_records_decode_with_rosbags() -> None:
     store = typestore()
-    layout = ImuLayout.for_frame_id(store, "some_frame", accel_variance=0.25)
+    layout = ImuLayout.for_frame_id("some_frame", accel_variance=0.25)
     stamps = np.array([0, 999_999_999, 1_765_000_000_123_456_789], np.int64)
     accel = np.array([[0.1, -0.2, 9.8], [1e-300, -0.0, 123.456], [np.pi, np.e, -1.0]])
     records = encode_imu_batch(layout, stamps, accel)

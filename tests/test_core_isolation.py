@@ -75,3 +75,24 @@ def test_importing_every_core_module_leaves_rclpy_out() -> None:
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     assert result["ros"] == []
     assert set(names) <= set(result["core"])
+
+
+def _loaded_after(code: str) -> set[str]:
+    probe = code + "\nimport json, sys\nprint(json.dumps(sorted({m.split('.')[0] for m in sys.modules})))\n"
+    proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr
+    return set(json.loads(proc.stdout.strip().splitlines()[-1]))
+
+
+def test_judging_a_recording_imports_no_scipy() -> None:
+    """The analysis of a bag (``pantomon analyse``, the judge's worker) runs on numpy alone: scipy's import costs
+    more time and memory than the whole analysis may take."""
+    loaded = _loaded_after(
+        "from pantomon_core.method.pipeline import analyse_bag\n"
+        "from pantomon_core.live.judging import judge_segment, look_at_segment\n"
+        "from pantomon_core.live.phase import reconstruct_segment\n"
+        "from pantomon_core.live.worker import JudgeWorker\n"
+        f"r = analyse_bag({str(CORE.parent / 'bags' / 'dashpot_leak_90')!r})\n"
+        "assert r.verdict == 'FAULTY', r.reason\n")
+    assert "scipy" not in loaded
+    assert "jsonschema" in loaded  # the probe does reach the event checks

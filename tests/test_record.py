@@ -51,7 +51,7 @@ def _verdict(test_id: str, status: str = "final") -> bytes:
 
 
 def _imu_records(n: int, frame_id: str, start_ns: int = T0, rate_hz: float = 100.0) -> list[tuple[int, bytes]]:
-    layout = ImuLayout.for_frame_id(STORE, frame_id)
+    layout = ImuLayout.for_frame_id(frame_id)
     stamps = start_ns + np.round(np.arange(n) * 1e9 / rate_hz).astype(np.int64)
     acc = np.column_stack([np.zeros(n), np.zeros(n), 9.80665 + 0.01 * np.arange(n)])
     return [(int(s), r.tobytes()) for s, r in zip(stamps, encode_imu_batch(layout, stamps, acc), strict=True)]
@@ -194,8 +194,8 @@ def test_a_recording_of_a_simulated_test_is_judged_like_the_simulation(tmp_path)
     plant = apply_faults(PantographParams(), [Fault.parse("dashpot_leak=0.9")])
     r = simulate_test(plant, Release(0.02, 1.0), SimulationConfig(rate_hz=100.0, duration_s=60.0))
     stamps = T0 + np.round(r.t_s * 1e9).astype(np.int64)
-    frame = encode_imu_batch(ImuLayout.for_frame_id(STORE, FRAME_ACCEL_FRAME_ID), stamps, r.frame_specific_force)
-    head = encode_imu_batch(ImuLayout.for_frame_id(STORE, HEAD_ACCEL_FRAME_ID), stamps, r.head_specific_force)
+    frame = encode_imu_batch(ImuLayout.for_frame_id(FRAME_ACCEL_FRAME_ID), stamps, r.frame_specific_force)
+    head = encode_imu_batch(ImuLayout.for_frame_id(HEAD_ACCEL_FRAME_ID), stamps, r.head_specific_force)
     release_ns = T0 + round(r.release_s * 1e9)
     out = tmp_path / "rec"
     with Recorder(out, "mcap", split_per_test=True) as rec:
@@ -220,8 +220,8 @@ def _record_test(out, test_id: str, r, before: int, after: np.ndarray, extras: b
     the test from its start to its end event, then ``after`` (the frame's specific force; the head at rest) until
     the final verdict closes the bag; with ``extras=False`` only the samples from the start to the end."""
     period_ns = round(1e9 / r.rate_hz)
-    lf = ImuLayout.for_frame_id(STORE, FRAME_ACCEL_FRAME_ID)
-    lh = ImuLayout.for_frame_id(STORE, HEAD_ACCEL_FRAME_ID)
+    lf = ImuLayout.for_frame_id(FRAME_ACCEL_FRAME_ID)
+    lh = ImuLayout.for_frame_id(HEAD_ACCEL_FRAME_ID)
     g = [0.0, 0.0, 9.80665]
     frame = np.vstack([np.tile(g, (before, 1)), r.frame_specific_force, after])
     head = np.vstack([np.tile(g, (before, 1)), r.head_specific_force, np.tile(g, (after.shape[0], 1))])
@@ -277,8 +277,8 @@ def test_a_bag_without_samples_in_its_test_is_unknown(tmp_path) -> None:
         rec.write(TEST_EVENTS_TOPIC, STRING, T0, _event("t-2", "start", late))
         rec.write(TEST_EVENTS_TOPIC, STRING, T0, _event("t-2", "end", late + 30 * 10**9))
         for k, (layout, topic, xyz) in enumerate((
-                (ImuLayout.for_frame_id(STORE, FRAME_ACCEL_FRAME_ID), FRAME_ACCEL_TOPIC, r.frame_specific_force),
-                (ImuLayout.for_frame_id(STORE, HEAD_ACCEL_FRAME_ID), HEAD_ACCEL_TOPIC, r.head_specific_force))):
+                (ImuLayout.for_frame_id(FRAME_ACCEL_FRAME_ID), FRAME_ACCEL_TOPIC, r.frame_specific_force),
+                (ImuLayout.for_frame_id(HEAD_ACCEL_FRAME_ID), HEAD_ACCEL_TOPIC, r.head_specific_force))):
             for s, raw in zip(stamps, encode_imu_batch(layout, stamps, xyz), strict=True):
                 rec.write(topic, IMU_TYPE, int(s) + k, raw.tobytes())
     result = analyse_bag(bag)

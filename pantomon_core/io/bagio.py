@@ -32,6 +32,7 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from pantomon_core.errors import BagError
+from pantomon_core.io.cdr import ImuLayout, decode_string, encode_string, imu_frame_id
 
 _mcap_decompress: Callable[[bytes, str, int, int], bytes] | None
 try:  # rosbags' chunk decompressor (zstd, lz4, none); without it mcap bags are read generically
@@ -44,32 +45,15 @@ IMU_TYPE = "sensor_msgs/msg/Imu"
 STRING_TYPE = "std_msgs/msg/String"
 FLOAT64_ARRAY_TYPE = "std_msgs/msg/Float64MultiArray"
 
-_SENTINELS = (1.2345678901234567e-300, 2.2345678901234567e-300, 3.2345678901234567e-300)
-
-
 def typestore() -> Typestore:
-    """The Jazzy message definitions."""
-    return get_typestore(Stores.ROS2_JAZZY)
+    """The Jazzy message definitions (loaded once: it takes a fifth of a second)."""
+    global _STORE
+    if _STORE is None:
+        _STORE = get_typestore(Stores.ROS2_JAZZY)
+    return _STORE
 
 
-@dataclass(frozen=True)
-class ImuLayout:
-    """Where the stamp and linear acceleration sit in a serialised Imu record of a given frame id."""
-
-    size: int
-    template: bytes
-    accel_offset: int  # byte offset of linear_acceleration.x in the record (3 float64 follow)
-
-    @classmethod
-    def for_frame_id(cls, store: Typestore, frame_id: str, accel_variance: float = 0.0) -> ImuLayout:
-        msg = imu_message(store, 0, 0, frame_id, _SENTINELS, accel_variance)
-        raw = bytes(store.serialize_cdr(msg, IMU_TYPE))
-        offset = raw.find(struct.pack("<d", _SENTINELS[0]))
-        if offset < 0 or raw[offset + 8:offset + 16] != struct.pack("<d", _SENTINELS[1]):
-            raise BagError("cannot locate linear_acceleration in the Imu layout")
-        template = bytearray(raw)
-        template[offset:offset + 24] = bytes(24)
-        return cls(size=len(raw), template=bytes(template), accel_offset=offset)
+_STORE: Typestore | None = None
 
 
 def imu_message(store: Typestore, sec: int, nanosec: int, frame_id: str, accel: Iterable[float],
@@ -217,21 +201,27 @@ def _imu_generic(raws: Iterable[bytes], store: Typestore) -> tuple[FloatArray, F
     return np.array(stamps_l, float), np.array(acc_l, float).reshape(-1, 3)
 
 
-def decode_imu(records: RawRecords, topic: str, store: Typestore) -> ImuSeries:
+def decode_imu(records: RawRecords, topic: str, store: Typestore | None = None) -> ImuSeries:
     """Decode one topic's Imu records: fixed-layout little-endian records as one numpy view (no Python work
-    per record), anything else (other sizes, big-endian CDR) through rosbags' generic deserialiser."""
+    per record), anything else (other sizes, big-endian CDR) through rosbags' generic deserialiser (``store``,
+    default :func:`typestore`)."""
     n = len(records)
     if n == 0:
         return ImuSeries(topic, "", np.zeros(0), np.zeros((0, 3)), np.zeros(0, np.int64))
-    first: Any = store.deserialize_cdr(records.blob(0), IMU_TYPE)
-    frame_id = str(first.header.frame_id)
-    layout = ImuLayout.for_frame_id(store, frame_id)
-    fixed = _imu_fixed(records, layout)
-    stamps, acc = fixed if fixed is not None else _imu_generic(records.blobs(), store)
+    first = records.blob(0)
+    frame_id = imu_frame_id(first)
+    fixed = None if frame_id is None else _imu_fixed(records, ImuLayout.for_frame_id(frame_id))
+    if fixed is None:
+        store = store or typestore()
+        message: Any = store.deserialize_cdr(first, IMU_TYPE)
+        frame_id = str(message.header.frame_id)
+        fixed = _imu_generic(records.blobs(), store)
+    assert frame_id is not None
+    stamps, acc = fixed
     return ImuSeries(topic, frame_id, stamps, acc, records.log_ns)
 
 
-def decode_imu_records(raws: list[bytes], topic: str, store: Typestore) -> ImuSeries:
+def decode_imu_records(raws: list[bytes], topic: str, store: Typestore | None = None) -> ImuSeries:
     """Decode Imu records: fixed-layout records as one numpy view, anything else generically.
     (``receive_stamps_ns`` is left empty: the records come without their bag times.)"""
     series = decode_imu(RawRecords.from_blobs(range(len(raws)), raws), topic, store)
@@ -379,7 +369,6 @@ def read_bag(path: str | Path, imu_topics: Iterable[str], event_topic: str | Non
     """
     bag = Path(path)
     wanted = list(imu_topics)
-    store = typestore()
     events: list[dict[str, Any]] = []
     if not bag.exists():
         raise BagError(f"{bag}: no such bag")
@@ -403,8 +392,11 @@ def read_bag(path: str | Path, imu_topics: Iterable[str], event_topic: str | Non
         ev = records[event_topic]
         for i in range(len(ev)):
             try:
-                message: Any = store.deserialize_cdr(ev.blob(i), STRING_TYPE)
-                events.append(json.loads(message.data))
+                text = decode_string(ev.blob(i))
+                if text is None:
+                    message: Any = typestore().deserialize_cdr(ev.blob(i), STRING_TYPE)
+                    text = str(message.data)
+                events.append(json.loads(text))
             except Exception:  # a malformed event is skipped, as a missing one would be
                 continue
     imu = {}
@@ -412,13 +404,14 @@ def read_bag(path: str | Path, imu_topics: Iterable[str], event_topic: str | Non
     for topic in wanted:
         try:
             if generic:
+                store = typestore()
                 recs = records.get(topic, empty)
                 stamps, acc = _imu_generic(recs.blobs(), store)
                 first: Any = store.deserialize_cdr(recs.blob(0), IMU_TYPE) if len(recs) else None
                 imu[topic] = ImuSeries(topic, str(first.header.frame_id) if first is not None else "", stamps,
                                        acc, recs.log_ns)
             else:
-                imu[topic] = decode_imu(records.get(topic, empty), topic, store)
+                imu[topic] = decode_imu(records.get(topic, empty), topic)
         except Exception as exc:
             raise BagError(f"{bag}: cannot decode {topic} ({type(exc).__name__}: {exc})") from None
     return BagContents(path=bag, imu=imu, events=events, topics=topics)
@@ -461,14 +454,14 @@ class BagWriter:
 
     def write_imu_batch(self, topic: str, frame_id: str, stamps_ns: npt.NDArray[np.int64], accel: FloatArray,
                         accel_variance: float = 0.0) -> None:
-        layout = ImuLayout.for_frame_id(self.store, frame_id, accel_variance)
+        layout = ImuLayout.for_frame_id(frame_id, accel_variance)
         records = encode_imu_batch(layout, stamps_ns, accel)
         conn = self.connection(topic, IMU_TYPE)
         for stamp, rec in zip(stamps_ns.tolist(), records, strict=True):
             self._writer.write(conn, stamp, rec.tobytes())
 
     def write_string(self, topic: str, stamp_ns: int, text: str) -> None:
-        self.write(topic, STRING_TYPE, stamp_ns, self.store.types[STRING_TYPE](data=text))
+        self.write_raw(topic, STRING_TYPE, stamp_ns, encode_string(text))
 
     def close(self) -> None:
         self._writer.close()

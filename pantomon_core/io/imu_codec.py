@@ -4,7 +4,7 @@ encoded and decoded with numpy, and the optional batched stream.
 Per-sample ``sensor_msgs/Imu`` messages are the default and what any accelerometer driver publishes. Building
 and parsing them as Python message objects costs tens of microseconds each, which is most of a node's CPU at
 1 kHz; so the plant publishes serialised records patched into a template
-(:class:`pantomon_core.io.bagio.ImuLayout`, the same CDR as rclpy's) and the nodes take raw records and view
+(:class:`pantomon_core.io.cdr.ImuLayout`, the same CDR as rclpy's) and the nodes take raw records and view
 stamps and accelerations out of them at their fixed offsets. A record of another layout (big-endian, a
 different message) falls back to a generic decoder.
 
@@ -27,16 +27,13 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from pantomon_core.io.bagio import ImuLayout, typestore
+from pantomon_core.io.cdr import ACCEL_AFTER_STRING, CDR_LE, SIZE_AFTER_STRING, ImuLayout, aligned_after_string
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 
 BATCH_SUFFIX = "/batch"
 BATCH_COLUMNS = "sec,nanosec,x,y,z"
-_CDR_LE = b"\x00\x01"
-_ACCEL_AFTER_STRING = 200  # quaternion (32) + orientation cov (72) + angular velocity (24) + its cov (72)
-_SIZE_AFTER_STRING = 296   # ... + linear acceleration (24) + its covariance (72)
 _STAMP = np.dtype([("sec", "<i4"), ("nanosec", "<u4")])  # builtin_interfaces/Time in the record
 
 
@@ -45,19 +42,12 @@ def batch_topic(imu_topic: str) -> str:
     return imu_topic.rstrip("/") + BATCH_SUFFIX
 
 
-def _aligned_after_string(frame_id_bytes: int) -> int:
-    """Offset of the first float64 after a header whose frame id has ``frame_id_bytes`` bytes with its NUL
-    (CDR aligns to 8 relative to the start of the data, after the 4-byte encapsulation header)."""
-    end = 16 + frame_id_bytes
-    return 4 + -(-(end - 4) // 8) * 8
-
-
 class ImuEncoder:
     """Serialised ``sensor_msgs/Imu`` records for one frame id (unknown orientation and angular velocity,
     ``covariance[0] = -1``; linear acceleration variance on the diagonal)."""
 
     def __init__(self, frame_id: str, accel_variance: float = 0.0) -> None:
-        self.layout = ImuLayout.for_frame_id(typestore(), frame_id, accel_variance)
+        self.layout = ImuLayout.for_frame_id(frame_id, accel_variance)
         self._rows = np.zeros((0, self.layout.size), np.uint8)
 
     def encode(self, stamps_ns: IntArray, accel: FloatArray) -> list[bytes]:
@@ -105,10 +95,10 @@ def decode_imu(raws: Sequence[bytes], fallback: Callable[[bytes], tuple[int, int
     groups: dict[int, list[int]] = {}
     other: list[int] = []
     for i, raw in enumerate(raws):
-        ok = len(raw) >= 16 and raw[:2] == _CDR_LE
+        ok = len(raw) >= 16 and raw[:2] == CDR_LE[:2]
         if ok:
             n_id = int.from_bytes(raw[12:16], "little")
-            ok = len(raw) == _aligned_after_string(n_id) + _SIZE_AFTER_STRING
+            ok = len(raw) == aligned_after_string(n_id) + SIZE_AFTER_STRING
         if ok:
             groups.setdefault(n_id, []).append(i)
         else:
@@ -120,8 +110,8 @@ def decode_imu(raws: Sequence[bytes], fallback: Callable[[bytes], tuple[int, int
     good = np.zeros(n, bool)
     frame_id = ""
     for n_id, idx in groups.items():
-        off = _aligned_after_string(n_id) + _ACCEL_AFTER_STRING
-        size = off - _ACCEL_AFTER_STRING + _SIZE_AFTER_STRING
+        off = aligned_after_string(n_id) + ACCEL_AFTER_STRING
+        size = off - ACCEL_AFTER_STRING + SIZE_AFTER_STRING
         arr = np.frombuffer(b"".join(raws[i] for i in idx), np.uint8).reshape(len(idx), size)
         sec[idx] = arr[:, 4:8].copy().view("<i4").reshape(-1)
         nsec[idx] = arr[:, 8:12].copy().view("<u4").reshape(-1)

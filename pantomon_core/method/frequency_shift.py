@@ -7,13 +7,13 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy.optimize import least_squares
-from scipy.signal import butter, sosfiltfilt
 
 from pantomon_core.errors import AnalysisError
+from pantomon_core.method.lsq import forward_difference, levenberg_marquardt
 from pantomon_core.method.reconstruction import Reconstruction
 from pantomon_core.model.lumped import modal_analysis
 from pantomon_core.model.params import PantographParams
+from pantomon_core.signals import zero_phase_lowpass
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -47,14 +47,15 @@ def identify_modes(rec: Reconstruction, guess: PantographParams) -> list[tuple[f
     """Damped frequency (Hz) and damping ratio of the two modes, fitted to both DOFs' accelerations.
 
     Variable projection: for trial poles the modal amplitudes of each DOF are linear (least squares); the
-    poles are found by ``scipy.optimize.least_squares`` from the reference model's as first guess.
+    poles are found by Levenberg-Marquardt (:mod:`pantomon_core.method.lsq`) from the reference model's as first
+    guess.
     """
     rate = rec.rate_hz
     t = rec.frame.t_s
     skip = int(np.ceil(SKIP_AFTER_RELEASE_S * rate))
-    sos = butter(4, min(0.4 * IDENT_RATE_HZ, 0.4 * rate), fs=rate, output="sos")
     step = max(1, round(rate / IDENT_RATE_HZ))
-    y = np.column_stack([sosfiltfilt(sos, d.a_mps2, padtype="even") for d in (rec.frame, rec.head)])
+    y = zero_phase_lowpass(np.column_stack([rec.frame.a_mps2, rec.head.a_mps2]), rate,
+                           min(0.4 * IDENT_RATE_HZ, 0.4 * rate))
     y = y[skip::step]
     tt = t[skip::step]
     if tt.shape[0] < 20:
@@ -75,7 +76,7 @@ def identify_modes(rec: Reconstruction, guess: PantographParams) -> list[tuple[f
         return np.asarray((b @ coef - y).ravel())
 
     scale = float(np.max(np.abs(y))) or 1.0
-    fit = least_squares(lambda p: residual(p) / scale, p0, x_scale=np.abs(p0), method="lm")
+    fit = levenberg_marquardt(forward_difference(lambda p: residual(p) / scale), p0)
     out = []
     for k in range(0, fit.x.shape[0], 2):
         sigma, wd = float(fit.x[k]), abs(float(fit.x[k + 1]))

@@ -1,10 +1,11 @@
 """Identification of the model's parameters from a release test's accelerations.
 
 The free response from rest at ``(x_p0, x_s0)`` is, with the state matrix ``A = V diag(lambda) V^-1``,
-``a(t) = Re[(A V)_acc diag(exp(lambda t)) V^-1 z0]``. It is fitted (``scipy.optimize.least_squares``,
-Levenberg-Marquardt, with the exact Jacobian of :class:`_FreeResponseFit`) to
-both DOFs' gravity-free accelerations, low-passed at 20 Hz (zero phase) and decimated to 50 Hz, where the
-pantograph's content (< 10 Hz) is intact and the samples' noise is nearly independent. Unknowns: ``c_p,
+``a(t) = Re[(A V)_acc diag(exp(lambda t)) V^-1 z0]``. It is fitted (Levenberg-Marquardt,
+:mod:`pantomon_core.method.lsq`, with the exact Jacobian of :class:`_FreeResponseFit`) to both DOFs'
+gravity-free accelerations, low-passed at 20 Hz (zero phase; pass band to 16 Hz, stop band from 24 Hz) and
+decimated to 50 Hz, where the pantograph's content (< 10 Hz) is intact and the samples' noise is nearly
+independent. Unknowns: ``c_p,
 k_p, k_s, m_s`` (``m_p`` fixed: with it the four are identifiable from a free response), the initial
 displacements, a residual bias per DOF and the release instant. The parameter covariance is
 ``sigma^2 (J^T J)^-1`` with the noise ``sigma`` measured at rest; the fit ratio (residual RMS over that
@@ -16,17 +17,16 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from scipy.optimize import least_squares
-from scipy.signal import butter, sosfiltfilt
 
 from pantomon_core.errors import AnalysisError
+from pantomon_core.method.lsq import LsqResult, levenberg_marquardt
 from pantomon_core.method.reconstruction import Reconstruction
 from pantomon_core.model.lumped import state_matrix, state_matrix_log_derivatives, state_matrix_of
 from pantomon_core.model.params import FITTED, PantographParams
+from pantomon_core.signals import lowpass_noise_gain, zero_phase_lowpass
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -85,7 +85,7 @@ RESTARTS = ((0.1, 1.0, 1.0, 1.0), (0.3, 1.0, 1.0, 1.0), (1.0, 0.5, 1.0, 1.0), (1
 """Relative (c_p, k_p, k_s, m_s) starting points tried when the first fit leaves a large residual."""
 
 
-def _ratio(fit: Any) -> float:
+def _ratio(fit: LsqResult) -> float:
     dof = max(1, fit.fun.size - fit.x.size)
     return float(np.sqrt(np.sum(fit.fun ** 2) / dof))
 
@@ -109,11 +109,10 @@ def fit_samples(t_s: FloatArray, accel_mps2: FloatArray, noise_std_mps2: FloatAr
     rate = rate_hz
     step = max(1, round(rate / FIT_RATE_HZ))
     cutoff = min(FIT_LOWPASS_HZ, 0.4 * rate / step * 2.0, 0.45 * rate)
-    sos = butter(4, cutoff, fs=rate, output="sos")
     raw = np.asarray(accel_mps2, float)
     if raw.shape[0] < 64:
         raise AnalysisError("too little response to identify the parameters")
-    filtered = sosfiltfilt(sos, raw, axis=0, padtype="even")
+    filtered = zero_phase_lowpass(raw, rate, cutoff, axis=0)
     skip = int(np.ceil(SKIP_AFTER_RELEASE_S * rate))
     keep = raw.shape[0] - int(np.ceil(drop_end_s * rate))
     t = np.asarray(t_s, float)[skip:keep:step]
@@ -121,7 +120,7 @@ def fit_samples(t_s: FloatArray, accel_mps2: FloatArray, noise_std_mps2: FloatAr
     if t.shape[0] < 20:
         raise AnalysisError("too little response to identify the parameters")
     # noise of the filtered samples: white input noise sigma through the low-pass
-    sigma = np.asarray(noise_std_mps2, float) * np.sqrt(min(1.0, 2.0 * cutoff / rate))
+    sigma = np.asarray(noise_std_mps2, float) * lowpass_noise_gain(rate, cutoff)
     floor = NOISE_FLOOR_RELATIVE * np.max(np.abs(y), axis=0)
     return FitData(t, y, np.maximum(sigma, np.maximum(floor, 1e-12)))
 
@@ -148,21 +147,26 @@ class _Modes:
         return np.asarray(np.real(e @ self.out.T), float)
 
 
+_UPPER = np.triu_indices(4)
+"""The pole pairs ``i <= j`` of the divided exponentials (they are symmetric in ``i, j``)."""
+
+
 def _divided_exponentials(lam: npt.NDArray[np.complex128], t_s: FloatArray, e: npt.NDArray[np.complex128]
                           ) -> npt.NDArray[np.complex128]:
-    """``Phi[n, i, j] = (e_i - e_j) / (lambda_i - lambda_j)`` at the times ``t_s`` (``t e_i`` where the poles
-    coincide), with ``e = exp(outer(t_s, lam))``; written as ``e_k expm1(+-(lambda_i - lambda_j) t) / ...`` about
-    the slower-decaying pole ``k``, so neither close poles nor a long, fast decay lose it to round-off or
-    overflow."""
-    diff = lam[:, None] - lam[None, :]
+    """``Phi[n, p] = (e_i - e_j) / (lambda_i - lambda_j)`` for the pole pairs ``p = (i, j)`` of :data:`_UPPER`
+    at the times ``t_s`` (``t e_i`` where the poles coincide), with ``e = exp(outer(t_s, lam))``; written as
+    ``e_k expm1(s t) / s`` about the slower-decaying pole ``k`` of the pair, so neither close poles nor a long,
+    fast decay lose it to round-off or overflow."""
+    i, j = _UPPER
+    diff = lam[i] - lam[j]
+    slow_i = diff.real >= 0
+    about = np.where(slow_i, i, j)
+    step = np.where(slow_i, -diff, diff)
     same = np.abs(diff) <= 1e-12 * max(1.0, float(np.max(np.abs(lam))))
-    faster_i = diff.real > 0  # pole i decays slower than j: expand about e_i
-    index = np.arange(lam.size)
-    about = np.where(faster_i, index[:, None], index[None, :])
-    step = np.where(same, 1.0, np.where(faster_i, -diff, diff))
+    step_safe = np.where(same, 1.0, step)
     with np.errstate(over="ignore", invalid="ignore"):
-        ratio = np.expm1(np.multiply.outer(t_s, step)) / step
-    ratio = np.where(same, t_s[:, None, None], ratio)
+        ratio = np.expm1(np.multiply.outer(t_s, step_safe)) / step_safe
+    ratio[:, same] = t_s[:, None]
     return np.asarray(e[:, about] * ratio)
 
 
@@ -213,18 +217,40 @@ class _FreeResponseFit:
         # release shift: a(t - s) moves with -da/dt
         jac[:, :, 8] = -np.real((e * (coef * lam)) @ modes.out.T) * RELEASE_SHIFT_UNIT_S
         # parameters: dA z(t) on the acceleration rows plus A d z(t)
-        phi = _divided_exponentials(lam, tau, e)
+        phi = _divided_exponentials(lam, tau, e)  # (n, pairs)
         states = np.real((e * coef) @ modes.vec.T)  # z(t), (n, 4)
         derivatives = state_matrix_log_derivatives(**v)
-        clipped = np.abs(theta[:4]) >= 6.0
+        i, j = _UPPER
+        weights = np.zeros((i.size, 2, 4), complex)
+        direct = np.zeros((4, 2, 4))
         for col, name in enumerate(FITTED):
-            if clipped[col]:
+            if abs(float(theta[col])) >= 6.0:  # clipped: the model does not move with it
                 continue
             da = derivatives[name]
-            g = modes.vec_inv @ da @ modes.vec  # (4, 4)
-            w = np.einsum("di,ij,j->dij", modes.out, g, coef)  # (2, 4, 4)
-            jac[:, :, col] = np.real(np.einsum("nij,dij->nd", phi, w)) + states @ da[2:].T
+            g = modes.vec_inv @ da @ modes.vec
+            w = np.einsum("di,ij,j->ijd", modes.out, g, coef)  # (4, 4, 2)
+            weights[:, :, col] = np.where((i == j)[:, None], w[i, j], w[i, j] + w[j, i])
+            direct[:, :, col] = da[2:].T
+        jac[:, :, :4] = (np.real(phi @ weights.reshape(i.size, 8)) + states @ direct.reshape(4, 8)).reshape(-1, 2, 4)
         return model, jac
+
+
+def _linear_start(response: _FreeResponseFit, theta: FloatArray, y: FloatArray, w: FloatArray,
+                  mask: npt.NDArray[np.bool_] | None) -> FloatArray:
+    """``theta`` with the initial displacements and biases that fit best for its parameters: the model is linear
+    in them (weighted linear least squares), so the nonlinear fit starts from the guess's best explanation of
+    the data rather than from the reconstruction's displacements alone."""
+    n = y.shape[0] if mask is None else int(np.count_nonzero(mask))
+    _, jac = response.evaluate(theta, n, jacobian=True)
+    assert jac is not None
+    linear = (jac[:, :, 4:8] * w[None, :, None]).reshape(2 * n, 4)
+    target = (y[:n] * w).ravel()
+    if not (np.all(np.isfinite(linear)) and np.all(np.isfinite(target))):
+        return theta
+    coef = np.linalg.lstsq(linear, target, rcond=None)[0]
+    out = theta.copy()
+    out[4:8] = coef
+    return out
 
 
 def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, float],
@@ -247,28 +273,24 @@ def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, floa
     x_scale = max(abs(x0_guess[0]), abs(x0_guess[1]), 1e-4)
     response = _FreeResponseFit(guess, t, x_scale, data.noise_std_mps2)
 
-    def solve(theta_start: FloatArray, mask: npt.NDArray[np.bool_] | None = None) -> Any:
+    def solve(theta_start: FloatArray, mask: npt.NDArray[np.bool_] | None = None) -> LsqResult:
         n = t.shape[0] if mask is None else int(np.count_nonzero(mask))  # a mask is a leading stretch
-        cache: dict[bytes, tuple[FloatArray, FloatArray]] = {}
 
         def evaluate(theta: FloatArray) -> tuple[FloatArray, FloatArray]:
-            key = theta.tobytes()
-            if key not in cache:
-                cache.clear()
-                with np.errstate(over="ignore", invalid="ignore"):
-                    model, jac = response.evaluate(theta, n, jacobian=True)
-                assert jac is not None
-                r = ((model - y[:n]) * w).ravel()
-                j = (jac * w[None, :, None]).reshape(2 * n, theta.size)
-                bad = ~np.isfinite(r) | ~np.all(np.isfinite(j), axis=1)
-                cache[key] = (np.where(bad, 1e6, r), np.where(bad[:, None], 0.0, j))
-            return cache[key]
+            with np.errstate(over="ignore", invalid="ignore"):
+                model, jac = response.evaluate(theta, n, jacobian=True)
+            assert jac is not None
+            r = ((model - y[:n]) * w).ravel()
+            j = (jac * w[None, :, None]).reshape(2 * n, theta.size)
+            bad = ~np.isfinite(r) | ~np.all(np.isfinite(j), axis=1)
+            return np.where(bad, 1e6, r), np.where(bad[:, None], 0.0, j)
 
-        return least_squares(lambda th: evaluate(th)[0], theta_start, jac=lambda th: evaluate(th)[1],
-                             method="lm", x_scale="jac", max_nfev=200)
+        return levenberg_marquardt(evaluate, theta_start, max_nfev=200)
 
     theta0 = np.asarray(start, float) if start is not None else np.array(
         [0.0, 0.0, 0.0, 0.0, x0_guess[0] / x_scale, x0_guess[1] / x_scale, 0.0, 0.0, 0.0])
+    if start is None:
+        theta0 = _linear_start(response, theta0, y, w, t <= CONTINUATION_S if t[-1] > 2 * CONTINUATION_S else None)
     if start is None and t[-1] > 2 * CONTINUATION_S:
         # a long, lightly damped response has local minima a phase away: fit the first seconds first
         theta0 = solve(theta0, t <= CONTINUATION_S).x
@@ -276,8 +298,9 @@ def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, floa
     if _ratio(fit) > RETRY_FIT_RATIO and start is None:
         # before calling the response nonlinear, make sure no other start explains it linearly
         for factors in RESTARTS:
-            trial = np.array([*np.log(factors), x0_guess[0] / x_scale, x0_guess[1] / x_scale, 0.0, 0.0, 0.0])
-            trial = solve(solve(trial, t <= CONTINUATION_S).x)
+            restart = np.array([*np.log(factors), x0_guess[0] / x_scale, x0_guess[1] / x_scale, 0.0, 0.0, 0.0])
+            early = t <= CONTINUATION_S
+            trial = solve(solve(_linear_start(response, restart, y, w, early), early).x)
             if trial.cost < fit.cost:
                 fit = trial
     p = guess.replace(**{k: response.values(fit.x)[k] for k in FITTED})
@@ -289,7 +312,7 @@ def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, floa
     except np.linalg.LinAlgError:
         cov = np.full((fit.x.size, fit.x.size), np.inf)
     # log-parameters: their covariance is the relative covariance of the parameters
-    rel_cov = cov[:4, :4]
+    rel_cov = np.asarray(cov[:4, :4], float)
     rel_std = np.sqrt(np.clip(np.diag(rel_cov), 0.0, None))
     return Identification(p, rel_std, rel_cov, x0, ratio, float(t[-1]), int(t.shape[0]),
                           tuple(float(v) for v in fit.x))

@@ -22,13 +22,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import norm
-from scipy.stats import t as student_t
 
 from pantomon_core.method.baseline import Baseline
 from pantomon_core.method.identification import Identification
 from pantomon_core.method.verdict import COMPONENT, FaultEstimate, Verdict, VerdictKey
 from pantomon_core.model.params import FITTED
+from pantomon_core.stats import normal_ppf, student_t_ppf
 
 FAULT_OF_PARAMETER = {"c_p": "dashpot_leak", "k_p": "principal_spring_loss", "k_s": "head_spring_loss",
                       "m_s": "head_mass_change"}
@@ -63,8 +62,8 @@ def detection_threshold(baseline: Baseline) -> float:
     level = 1.0 - baseline.false_alarm_rate / (2 * len(FITTED))
     if baseline.kind == "recordings" and baseline.n_recordings >= 2:
         n = baseline.n_recordings
-        return float(student_t.ppf(level, n - 1) * np.sqrt(1.0 + 1.0 / n))
-    return float(norm.ppf(level))
+        return float(student_t_ppf(level, n - 1) * np.sqrt(1.0 + 1.0 / n))
+    return float(normal_ppf(level))
 
 
 def decide(ident: Identification, baseline: Baseline) -> Decision:

@@ -11,8 +11,9 @@ unknown). The free response starts and ends at rest, which fixes what integratio
    around its tail level, ``sigma`` being the noise measured in the tail.
 3. *Gravity and bias*: the mean reading at rest (the hold when recorded, else the tail); a residual
    constant bias is then fitted so the velocity is zero wherever the DOF is at rest (hold and tail).
-4. *Integration*: zero-phase low-pass (Butterworth, ``scipy.signal.sosfiltfilt``, 25 Hz or 0.4 of the
-   sample rate) against noise, trapezoidal integration to velocity (zero at the release) and displacement,
+4. *Integration*: trapezoidal integration of the raw (gravity- and bias-free) readings to velocity (zero at
+   the release) and displacement (the zero-phase low-pass at 25 Hz or 0.4 of the sample rate only finds the
+   release, the settling and the quiet hold),
    whose constant is fixed by the tail: at rest the DOF is at its static equilibrium, ``x = 0``. That gives
    the preload too, so any amplitude is reconstructed.
 
@@ -26,11 +27,15 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy.integrate import cumulative_trapezoid
-from scipy.signal import butter, sosfiltfilt
 
 from pantomon_core.errors import AnalysisError
-from pantomon_core.signals import robust_noise_std, sample_rate
+from pantomon_core.signals import (
+    cumulative_trapezoid,
+    lowpass_noise_gain,
+    robust_noise_std,
+    sample_rate,
+    zero_phase_lowpass,
+)
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -93,11 +98,13 @@ class Reconstruction:
 
 
 def _lowpass(a: FloatArray, rate_hz: float) -> FloatArray:
-    cutoff = min(LOWPASS_HZ, 0.4 * rate_hz)
-    sos = butter(4, cutoff, fs=rate_hz, output="sos")
-    padlen = min(a.shape[0] - 1, 3 * int(rate_hz / cutoff) * 4)
     # even (mirror) padding: an odd extension about a noisy end sample would leave a transient there
-    return np.asarray(sosfiltfilt(sos, a, padtype="even", padlen=padlen))
+    return zero_phase_lowpass(a, rate_hz, min(LOWPASS_HZ, 0.4 * rate_hz))
+
+
+def _lowpass_noise(noise_std: float, rate_hz: float) -> float:
+    """The std of white noise ``noise_std`` after :func:`_lowpass`."""
+    return noise_std * lowpass_noise_gain(rate_hz, min(LOWPASS_HZ, 0.4 * rate_hz))
 
 
 def detect_release(a_frame: FloatArray, rate_hz: float, noise_std: float) -> tuple[int, float]:
@@ -111,7 +118,7 @@ def detect_release(a_frame: FloatArray, rate_hz: float, noise_std: float) -> tup
     n = a_frame.shape[0]
     # found on the low-passed reading (zero phase: a step still crosses half-way at its instant)
     smooth = _lowpass(a_frame, rate_hz) if n > 64 else a_frame
-    noise_lp = noise_std * np.sqrt(min(1.0, 2 * min(LOWPASS_HZ, 0.4 * rate_hz) / rate_hz))
+    noise_lp = _lowpass_noise(noise_std, rate_hz)
     tail_level = float(np.median(smooth[-max(3, n // 10):]))
     dev = np.abs(smooth - tail_level)
     peak = float(np.max(dev))
@@ -148,7 +155,7 @@ def _settle_index(signals: list[FloatArray], rate_hz: float, noise: list[float])
         smooth = _lowpass(a, rate_hz)
         tail_level = float(np.median(smooth[-max(3, smooth.shape[0] // 20):]))
         dev = np.abs(smooth - tail_level)
-        band = max(6.0 * s * np.sqrt(min(1.0, 2 * min(LOWPASS_HZ, 0.4 * rate_hz) / rate_hz)) + 1e-12,
+        band = max(6.0 * _lowpass_noise(s, rate_hz) + 1e-12,
                    SETTLE_RELATIVE * float(np.max(dev)))
         outside = np.nonzero(dev > band)[0]
         if outside.size:
@@ -178,7 +185,7 @@ def _quiet_start(signals: list[FloatArray], rate_hz: float, noise: list[float]) 
     for a, s in zip(signals, noise, strict=True):
         smooth = _lowpass(a, rate_hz) if n > 64 else a
         end_level = float(np.median(smooth[-max(3, min(n, int(0.2 * rate_hz))):]))
-        band = max(6.0 * s * np.sqrt(min(1.0, 2 * min(LOWPASS_HZ, 0.4 * rate_hz) / rate_hz)), 1e-4)
+        band = max(6.0 * _lowpass_noise(s, rate_hz), 1e-4)
         outside = np.nonzero(np.abs(smooth - end_level) > band)[0]
         if outside.size:
             first = max(first, int(outside[-1]) + 1)
@@ -267,14 +274,14 @@ def reconstruct(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: Floa
         # the at-rest segments would only add the random walk of the noise
         window = slice(start, end + 1)
         tt = t[window] - t[start]
-        v_raw = cumulative_trapezoid(acc[window], tt, initial=0.0)
+        v_raw = cumulative_trapezoid(acc[window], tt)
         # the residual bias b makes v drift linearly; after the settling the DOF is at rest, v = 0 and
         # x = 0 (its static equilibrium): fit both over a few seconds of rest, which also averages out
         # what is left of the response there
         rest = slice(settle_idx - start, None)
         drift = float(np.dot(v_raw[rest], tt[rest]) / np.dot(tt[rest], tt[rest]))
         v = v_raw - drift * tt
-        x_raw = cumulative_trapezoid(v, tt, initial=0.0)
+        x_raw = cumulative_trapezoid(v, tt)
         x = x_raw - float(np.mean(x_raw[rest]))
         seg_t = t[idx:end + 1] - t_release
         seg_a = acc[idx:end + 1] - drift

@@ -17,8 +17,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from pantomon_core.errors import ParameterError
 
 _FIELD_DOC = {
@@ -114,6 +112,8 @@ def load_params(path: str | Path) -> PantographParams:
         raise ParameterError(f"cannot read parameter file {file}: {exc.strerror or exc}") from None
     except UnicodeDecodeError:
         raise ParameterError(f"parameter file {file} is not UTF-8 text") from None
+    import yaml  # here: the analysis of a bag with the paper's parameters does not read YAML
+
     try:
         data = json.loads(text) if file.suffix.lower() == ".json" else yaml.safe_load(text)
     except (json.JSONDecodeError, yaml.YAMLError, ValueError, RecursionError) as exc:
@@ -131,4 +131,6 @@ def save_params(params: PantographParams, path: str | Path) -> None:
     if file.suffix.lower() == ".json":
         file.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
     else:
+        import yaml
+
         file.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")

@@ -20,6 +20,7 @@ import numpy.typing as npt
 
 from pantomon_core.errors import SensorConfigError
 from pantomon_core.model.constants import STANDARD_GRAVITY_MPS2
+from pantomon_core.signals import fir_lowpass
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -75,16 +76,6 @@ class AccelerometerModel:
         return np.asarray(self.noise_density) * math.sqrt(rate_hz / 2.0)
 
 
-def lowpass_fir(numtaps: int, cutoff: float) -> FloatArray:
-    """A linear-phase low-pass FIR by the window method (Hamming window, unit gain at DC), ``cutoff`` relative to
-    the Nyquist frequency: what ``scipy.signal.firwin(numtaps, cutoff)`` designs (the tests compare them), written
-    here so that the live plant does not import scipy.signal (seconds and tens of MB in each node)."""
-    m = np.arange(numtaps) - 0.5 * (numtaps - 1)
-    window = 0.54 - 0.46 * np.cos(2.0 * np.pi * np.arange(numtaps) / (numtaps - 1))
-    taps = cutoff * np.sinc(cutoff * m) * window
-    return np.asarray(taps / np.sum(taps))
-
-
 @dataclass
 class Accelerometer:
     """A streaming accelerometer channel: feed true vertical accelerations at the internal rate, get
@@ -116,7 +107,7 @@ class Accelerometer:
         else:
             # cut-off at 0.4 of the output rate; linear phase with an even number of taps, so that with
             # the step-averaged input the total delay is a whole number of internal steps
-            self.taps = lowpass_fir(8 * self.oversample, 0.8 / self.oversample)
+            self.taps = fir_lowpass(8 * self.oversample, 0.8 / self.oversample)
         self._zi = np.zeros(self.taps.shape[0] - 1)
         self._rng = np.random.default_rng(self.seed)
 

@@ -41,7 +41,7 @@ def run_once(out: Path, extra: list[str]) -> dict[str, object]:
                           capture_output=True, text=True, timeout=600, cwd=REPO)
     wall = time.monotonic() - started
     text = done.stdout + done.stderr
-    latencies = [float(x) for x in re.findall(r"verdict ([\d.]+) s after the test's end", text)]
+    latencies = [float(x) for x in re.findall(r"verdict ([\d.]+) s after the test's end reached the judge", text)]
     firm = re.findall(r"live, during the test: (\w+) .* published ([\d.]+) s before the test's end", text)
     return {"code": done.returncode, "wall_s": wall, "latencies": latencies,
             "healthy_firm": any(v == "HEALTHY" and float(s) > 0 for v, s in firm),

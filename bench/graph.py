@@ -9,13 +9,20 @@ node's process group (the judge's analysis worker included) comes from ``/proc``
     .venv/bin/python bench/graph.py                       # 1 kHz and 5 kHz, then the sweep for the highest rate
     .venv/bin/python bench/graph.py --rates 1000 --no-sweep --stream batch
 
-Targets: 1 kHz with no loss and at most 20 % of a core per node; the verdict within 0.5 s of the end.
+``--load N`` runs N CPU-bound processes beside the graph (a busy loop each): the rig computer shared with other
+work. The verdict's latency is the time from the end event's stamp to the verdict's stamp (both wall-clock time
+here: the plant follows the system clock).
+
+Targets: at 1 kHz, no sample lost; at most 12 % of a core per node and 45 % for the four together; at most
+120 MB resident per node process (the judge's analysis worker counted on its own); the verdict within 0.5 s of
+the test's end; and the highest rate sustained with no sample lost, printed.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import multiprocessing
 import os
 import sys
 import tempfile
@@ -27,9 +34,9 @@ NODES = ("plant_sim", "exciter", "phase_space", "health_judge")
 CLK = os.sysconf("SC_CLK_TCK")
 
 
-def group_cpu_s(pgid: int) -> float:
-    """CPU time (user + system, s) of every process in a process group."""
-    total = 0.0
+def group_cpu_s(pgid: int) -> dict[int, float]:
+    """CPU time (user + system, s) of each process in a process group, by pid (the group leader is the node)."""
+    out = {}
     for entry in os.listdir("/proc"):
         if not entry.isdigit():
             continue
@@ -38,13 +45,13 @@ def group_cpu_s(pgid: int) -> float:
         except OSError:
             continue
         if int(fields[2]) == pgid:
-            total += (int(fields[11]) + int(fields[12])) / CLK
-    return total
+            out[int(entry)] = (int(fields[11]) + int(fields[12])) / CLK
+    return out
 
 
-def group_rss_mb(pgid: int) -> float:
-    """Resident memory (MB) of every process in a process group."""
-    total = 0
+def group_rss_mb(pgid: int) -> dict[int, float]:
+    """Resident memory (MB) of each process in a process group, by pid (the group leader is the node)."""
+    out = {}
     for entry in os.listdir("/proc"):
         if not entry.isdigit():
             continue
@@ -54,10 +61,15 @@ def group_rss_mb(pgid: int) -> float:
                 continue
             for line in Path(f"/proc/{entry}/status").read_text().splitlines():
                 if line.startswith("VmRSS:"):
-                    total += int(line.split()[1])
+                    out[int(entry)] = int(line.split()[1]) / 1024.0
         except OSError:
             continue
-    return total / 1024.0
+    return out
+
+
+def _busy() -> None:  # pragma: no cover - runs in the competing processes
+    while True:
+        pass
 
 
 def values_of(client: Any, prefix: str) -> dict[str, str]:
@@ -70,7 +82,7 @@ def run_rate(rate_hz: float, stream: str, duration_s: float, domain: int | None,
     from pantomon_ros.graph.processes import Rig, RigConfig
 
     config = RigConfig(rate_hz=rate_hz, stream=stream, realtime=True, approach_s=2.0, hold_s=1.0,
-                       duration_s=duration_s, lead_s=0.05)
+                       duration_s=duration_s)
     rig = Rig(config, domain_id=domain, log_dir=log_dir)
     domain = rig.domain_id
     client = None
@@ -87,11 +99,12 @@ def run_rate(rate_hz: float, stream: str, duration_s: float, domain: int | None,
         t0 = time.monotonic()
         test_id = client.start_test()
         client.wait_for(lambda: {"end", "abort"} & set(client.events_of(test_id)), duration_s + 60.0, "the end")
-        t_end = client.event_seen.get((test_id, "end"), time.monotonic())
         t1 = time.monotonic()
         cpu1 = {n: group_cpu_s(p.pid) for n, p in rig.procs.items()}
+        rss = {n: group_rss_mb(p.pid) for n, p in rig.procs.items()}
         verdict = client.wait_verdict(test_id, 300.0)
-        verdict_after = client.verdict_seen[test_id] - t_end
+        end_stamps = [e["stamp_s"] for e in client.events if e["test_id"] == test_id and e["event"] == "end"]
+        verdict_after = float(verdict["stamp_s"]) - end_stamps[0] if end_stamps else math.nan
         client.spin_for(1.2)  # the next diagnostics: counts up to the end
         published1 = int(values_of(client, "plant_sim:").get("samples_published", "0"))
         nodes: dict[str, dict[str, Any]] = {}
@@ -108,7 +121,12 @@ def run_rate(rate_hz: float, stream: str, duration_s: float, domain: int | None,
             nodes[n] = {"received": received, "lost": lost,
                         "latency_mean_ms": _nanmean(lat), "latency_max_ms": _nanmax(lat_max)}
         for n in NODES:
-            nodes.setdefault(n, {})["cpu_percent"] = 100.0 * (cpu1[n] - cpu0[n]) / (t1 - t0)
+            leader = rig.procs[n].pid
+            spent = {pid: cpu1[n][pid] - cpu0[n].get(pid, 0.0) for pid in cpu1[n]}
+            nodes.setdefault(n, {})["cpu_percent"] = 100.0 * spent.get(leader, 0.0) / (t1 - t0)
+            nodes[n]["children_cpu_percent"] = 100.0 * sum(v for pid, v in spent.items() if pid != leader) / (t1 - t0)
+            nodes[n]["rss_mb"] = rss[n].get(leader, math.nan)
+            nodes[n]["children_rss_mb"] = [v for pid, v in sorted(rss[n].items()) if pid != leader]
         return {"rate_hz": rate_hz, "stream": stream, "test_s": t1 - t0, "published": 2 * (published1 - published0),
                 "verdict": verdict["verdict"], "verdict_after_s": verdict_after,
                 "analysis_s": verdict.get("analysis_s"), "nodes": nodes, "dead": rig.dead()}
@@ -132,17 +150,41 @@ def _nanmax(xs: list[float]) -> float:
     return max(good) if good else math.nan
 
 
+CPU_PER_NODE_PERCENT = 12.0
+CPU_TOTAL_PERCENT = 45.0
+RSS_PER_PROCESS_MB = 120.0
+VERDICT_AFTER_END_S = 0.5
+
+
 def report(r: dict[str, Any]) -> None:
     print(f"\n{r['rate_hz']:g} Hz ({r['stream']}), real time: test {r['test_s']:.1f} s, verdict {r['verdict']} "
-          f"{r['verdict_after_s']:.2f} s after the test's end (analysis {r['analysis_s']} s)")
-    print(f"  {'node':<13} {'CPU % core':>10} {'received':>9} {'lost':>6} {'latency mean':>13} {'max':>9}")
+          f"{r['verdict_after_s']:.2f} s after the test's end (stamps; the judge: {r['analysis_s']} s after the end "
+          "reached it)")
+    print(f"  {'node':<13} {'CPU % core':>10} {'worker %':>8} {'RSS MB':>7} {'worker MB':>9} {'received':>9} "
+          f"{'lost':>6} {'latency mean':>13} {'max':>9}")
     for n in NODES:
         v = r["nodes"][n]
+        workers = ", ".join(f"{x:.0f}" for x in v["children_rss_mb"]) or "-"
+        child_cpu = f"{v['children_cpu_percent']:.1f}" if v["children_rss_mb"] else "-"
+        head = f"  {n:<13} {v['cpu_percent']:>10.1f} {child_cpu:>8} {v['rss_mb']:>7.0f} {workers:>9}"
         if n == "plant_sim":
-            print(f"  {n:<13} {v['cpu_percent']:>10.1f} {r['published']:>9} {'(sent)':>6}")
+            print(f"{head} {r['published']:>9} {'(sent)':>6}")
             continue
-        print(f"  {n:<13} {v['cpu_percent']:>10.1f} {v['received']:>9} {v['lost']:>6} "
-              f"{v['latency_mean_ms']:>10.2f} ms {v['latency_max_ms']:>6.1f} ms")
+        print(f"{head} {v['received']:>9} {v['lost']:>6} {v['latency_mean_ms']:>10.2f} ms "
+              f"{v['latency_max_ms']:>6.1f} ms")
+    total = sum(r["nodes"][n]["cpu_percent"] + r["nodes"][n]["children_cpu_percent"] for n in NODES)
+    worst = max(NODES, key=lambda n: r["nodes"][n]["cpu_percent"])  # a node's process; its worker's analysis apart
+    rss = [x for n in NODES for x in (r["nodes"][n]["rss_mb"], *r["nodes"][n]["children_rss_mb"])]
+    print(f"  targets: CPU per node <= {CPU_PER_NODE_PERCENT:g} % (highest {r['nodes'][worst]['cpu_percent']:.1f} % "
+          f"{worst}): {_met(r['nodes'][worst]['cpu_percent'] <= CPU_PER_NODE_PERCENT)}; four together "
+          f"<= {CPU_TOTAL_PERCENT:g} % ({total:.1f} %): {_met(total <= CPU_TOTAL_PERCENT)}; resident <= "
+          f"{RSS_PER_PROCESS_MB:g} MB per process (largest {max(rss):.0f} MB): {_met(max(rss) <= RSS_PER_PROCESS_MB)}; "
+          f"verdict <= {VERDICT_AFTER_END_S:g} s after the end: {_met(r['verdict_after_s'] <= VERDICT_AFTER_END_S)}; "
+          f"no sample lost: {_met(sustained(r))}")
+
+
+def _met(ok: bool) -> str:
+    return "met" if ok else "NOT met"
 
 
 def sustained(r: dict[str, Any]) -> bool:
@@ -158,10 +200,23 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sweep", type=float, nargs="*", default=[2000.0, 3000.0, 8000.0, 10000.0],
                    help="further rates tried for the highest sustained one (ascending); stops at the first loss")
     p.add_argument("--no-sweep", action="store_true")
+    p.add_argument("--load", type=int, default=0, help="competing CPU-bound processes beside the graph")
     args = p.parse_args(argv)
+    busy = [multiprocessing.Process(target=_busy, daemon=True) for _ in range(args.load)]
+    for proc in busy:
+        proc.start()
+    try:
+        return _run(args)
+    finally:
+        for proc in busy:
+            proc.terminate()
+
+
+def _run(args: argparse.Namespace) -> int:
     log_dir = Path(tempfile.mkdtemp(prefix="pantomon_bench_graph_"))
     domain = None  # the first domain id free on this host
-    print(f"bench/graph.py: {os.cpu_count()} CPUs; logs in {log_dir}")
+    print(f"bench/graph.py: {os.cpu_count()} CPUs, {args.load} competing process(es), load average "
+          f"{os.getloadavg()[0]:.1f}; logs in {log_dir}")
     results = {}
     for rate in args.rates:
         r = run_rate(rate, args.stream, args.duration, domain, log_dir / f"{rate:g}")

@@ -55,12 +55,14 @@ def plot_test(bag: Path, verdict: dict[str, Any], out: Path, title: str) -> Path
     return plot_phase(phase, out, title, headline)
 
 
-def _report(label: str, test_id: str, verdict: dict[str, Any], end_to_verdict_s: float,
-            firm: dict[str, Any] | None, firm_before_end_s: float | None) -> None:
+def _report(label: str, test_id: str, verdict: dict[str, Any], firm: dict[str, Any] | None,
+            firm_before_end_s: float | None) -> None:
     decided = verdict.get("decided_after_s")
     when = f"decided after {decided:.1f} s of response" if decided is not None else "not decided"
-    print(f"{label:>8}: {verdict['verdict']:<8} {fault_text(verdict.get('fault'))}  (test {test_id}; {when}; "
-          f"verdict {end_to_verdict_s:.1f} s after the test's end)", flush=True)
+    after = verdict.get("analysis_s")
+    latency = f"; verdict {after:.2f} s after the test's end reached the judge" if after is not None else ""
+    print(f"{label:>8}: {verdict['verdict']:<8} {fault_text(verdict.get('fault'))}  (test {test_id}; {when}"
+          f"{latency})", flush=True)
     print(f"{'':>10}{verdict['reason']}", flush=True)
     if firm is not None and firm_before_end_s is not None:
         print(f"{'':>10}live, during the test: {firm['verdict']} {fault_text(firm.get('fault'))} firm after "
@@ -117,7 +119,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
             verdict = client.wait_verdict(test_id, args.timeout)
             firm_at = client.firm_seen.get(test_id)
             end_at = client.event_seen.get((test_id, "end"), ended)
-            _report(label, test_id, verdict, client.verdict_seen[test_id] - ended, client.firm_verdict_of(test_id),
+            _report(label, test_id, verdict, client.firm_verdict_of(test_id),
                     None if firm_at is None else end_at - firm_at)
             results.append((label, test_id, verdict))
             dead = rig.dead()

@@ -27,6 +27,8 @@ POLL_S = 0.01
 """How often the waiting messages are taken (s); the subscriptions' queues hold what arrives between."""
 PUBLISHERS_CHECK_S = 0.25
 """How often the matched publishers are counted (a ``connected to TOPIC (N publishers)`` line when it changes)."""
+DISCOVERY_S = 2.0
+"""``--reliability auto`` waits this long (s) for the accelerometers' publishers, to ask for what they offer."""
 FINAL_DRAIN_S = 1.0
 """After the stop, what the middleware has already delivered is taken for at most this long (s)."""
 
@@ -47,7 +49,7 @@ def cmd_record(args: argparse.Namespace) -> int:
     from rclpy.signals import SignalHandlerOptions
 
     from pantomon_core.io.recorder import Recorder
-    from pantomon_ros.recorder import RecorderNode
+    from pantomon_ros.recorder import IMU_TYPE, RecorderNode
 
     out = Path(args.out or _default_out())
     stop: dict[str, int | None] = {"signal": None}
@@ -66,8 +68,12 @@ def cmd_record(args: argparse.Namespace) -> int:
     executor = None
     try:
         rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+        reliable = args.reliability == "reliable"
+        if args.reliability == "auto":
+            reliable = _accelerometers_reliable(rclpy, context, [t.topic for t in RECORDED_TOPICS
+                                                                 if t.msgtype == IMU_TYPE])
         node = RecorderNode(recorder, "imu", bool(args.use_sim_time), context=context,
-                            on_topic=lambda topic: print(f"receiving {topic}", flush=True))
+                            on_topic=lambda topic: print(f"receiving {topic}", flush=True), accel_reliable=reliable)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)  # /clock (use_sim_time) and the parameter services
         where = f"one bag per test under {out}/" if args.split_per_test else str(out)
@@ -107,6 +113,29 @@ def cmd_record(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _accelerometers_reliable(rclpy: Any, context: Any, topics: list[str]) -> bool:
+    """``--reliability auto``: reliable when every accelerometer publisher seen within ``DISCOVERY_S`` offers it."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    from pantomon_ros.recorder import offered_reliable
+
+    probe = rclpy.create_node("pantomon_record_probe", context=context, start_parameter_services=False)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(probe)
+    try:
+        offered = offered_reliable(probe, topics, DISCOVERY_S, lambda t: executor.spin_once(timeout_sec=t))
+    finally:
+        executor.shutdown()
+        probe.destroy_node()
+    if offered is None:
+        print(f"no accelerometer publisher within {DISCOVERY_S:g} s: best-effort subscriptions (they match any "
+              "publisher; --reliability reliable for a rig that offers it)", flush=True)
+        return False
+    print(f"accelerometers: {'reliable' if offered else 'best-effort'} subscriptions (what their publishers offer)",
+          flush=True)
+    return offered
+
+
 def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ignore[type-arg]
     topics = ", ".join(t.topic for t in RECORDED_TOPICS)
     p = sub.add_parser(
@@ -130,6 +159,11 @@ def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ign
                         f"(default {DEFAULT_LINGER_S:g} s)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="stop by itself after S seconds (wall clock); default: until Ctrl-C or SIGTERM")
+    p.add_argument("--reliability", choices=("auto", "reliable", "best-effort"), default="auto",
+                   help="the accelerometer subscriptions: reliable (nothing the middleware dropped is lost, e.g. "
+                        "with the simulated plant), best-effort (matches any driver), or auto (default: what "
+                        f"every accelerometer publisher found within {DISCOVERY_S:g} s offers; best effort if "
+                        "none is found)")
     p.add_argument("--use-sim-time", action="store_true",
                    help="stamp messages with /clock (simulated rig) instead of the system clock")
     p.set_defaults(func=cmd_record)

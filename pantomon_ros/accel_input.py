@@ -2,7 +2,9 @@
 
 Each input subscribes (sensor-data QoS) to ``sensor_msgs/Imu`` on its topic (remappable), or with
 ``accel_stream: batch`` to the batched stream on ``<topic>/batch`` (:mod:`pantomon_core.io.imu_codec`), raw (no
-message objects). By default the subscriptions belong to a hidden helper node that no executor spins, and a
+message objects). The Imu subscriptions are best effort unless ``reliable`` (a publisher known to offer reliable
+delivery, the simulated plant); the batched stream, published only by pantomon's plant, is always reliable.
+By default the subscriptions belong to a hidden helper node that no executor spins, and a
 steady timer of the node takes every waiting message every ``poll_s`` (the middleware queues them, up to the
 QoS depth): the executor wakes ``1 / poll_s`` times a second instead of once per sample, which is most of a
 Python node's cost at 1 kHz. With ``poll_s = 0`` the subscriptions are the node's own and each callback takes
@@ -74,14 +76,14 @@ class AccelInput:
 
     def __init__(self, node: Node, handler: Handler | None, stream: str = "imu", depth: int = 1000,
                  frame_topic: str = FRAME_ACCEL_TOPIC, head_topic: str = HEAD_ACCEL_TOPIC,
-                 poll_s: float = 0.01) -> None:
+                 poll_s: float = 0.01, reliable: bool = False) -> None:
         if stream not in STREAMS:
             raise ValueError(f"accel_stream must be one of {', '.join(STREAMS)}, got {stream!r}")
         self.node = node
         self.handler = handler
         self.stream = stream
         self.stats = {"frame": ChannelStats(), "head": ChannelStats()}
-        qos = qos_profiles.sensor(depth)
+        qos = qos_profiles.sensor(depth, reliable=reliable or stream == "batch")
         self.subs: dict[str, Any] = {}
         self.helper: Node | None = None
         msg_type = Imu if stream == "imu" else Float64MultiArray

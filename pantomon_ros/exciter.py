@@ -66,7 +66,8 @@ class Exciter(Node):
         self.cmd_pub = self.create_publisher(Float64MultiArray, SHAKER_COMMAND_TOPIC, qos.COMMANDS)
         self.event_pub = self.create_publisher(String, TEST_EVENTS_TOPIC, qos.EVENTS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
-        self.inputs = AccelInput(self, None, p.text("accel_stream"), depth=5000, poll_s=p.number("input_poll_s"))
+        self.inputs = AccelInput(self, None, p.text("accel_stream"), depth=5000, poll_s=p.number("input_poll_s"),
+                                 reliable=p.flag("sensor_reliable"))
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(Trigger, "~/abort", self._on_abort)
         self.run: TestRun | None = None

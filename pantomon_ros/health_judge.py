@@ -73,7 +73,7 @@ class HealthJudge(Node):
         self.verdict_pub = self.create_publisher(String, VERDICT_TOPIC, qos.LATCHED)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.inputs = AccelInput(self, self._on_block, p.text("accel_stream"), p.integer("sensor_qos_depth"),
-                                 poll_s=p.number("input_poll_s"))
+                                 poll_s=p.number("input_poll_s"), reliable=p.flag("sensor_reliable"))
         self.events_sub = self.create_subscription(String, TEST_EVENTS_TOPIC, self._on_event, qos.EVENTS)
         self.create_subscription(String, PHASE_TOPIC, self._on_phase, qos.LATCHED)
         self.create_service(Trigger, "~/reload_baseline", self._on_reload)

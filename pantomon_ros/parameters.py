@@ -145,6 +145,8 @@ STREAMS = ("imu", "batch")
 ACCEL_INPUT = (
     Param("accel_stream", "imu", "accelerometer input: imu (sensor_msgs/Imu per sample) or batch (<topic>/batch)",
           choices=STREAMS),
+    Param("sensor_reliable", False, "request reliable delivery of the sensor_msgs/Imu samples (the simulated plant "
+          "offers it; a best-effort driver then does not match); the batched stream is always reliable"),
 )
 SEGMENTER = (
     Param("auto_detect", True, "cut tests from the data when no test events arrive (a driver without exciter)"),
@@ -157,7 +159,7 @@ SEGMENTER = (
           60.0),
     Param("vertical_axis", "+z", "the accelerometers' up axis and sign (REP 103: +z)", choices=tuple(AXES)),
     Param("sensor_qos_depth", 5000, "accelerometer subscription queue depth", "messages", 1, 100_000),
-    Param("input_poll_s", 0.01, "take the waiting accelerometer messages this often (steady clock); 0: on arrival",
+    Param("input_poll_s", 0.05, "take the waiting accelerometer messages this often (steady clock); 0: on arrival",
           "s", 0.0, 1.0),
 )
 
@@ -209,7 +211,8 @@ PLANT_SIM = (
     Param("sensor.resolution_mps2", 0.0, "sensor resolution (one LSB); 0: none", "m/s^2", 0.0, 10.0),
     Param("seed", 0, "noise seed", "", 0, 2**31 - 1),
     *SHAKER_LIMITS,
-    Param("sensor_qos_depth", 1000, "accelerometer publisher queue depth", "messages", 1, 100_000),
+    Param("sensor_qos_depth", 10_000, "accelerometer publisher queue depth (reliable: what may be sent again)",
+          "messages", 1, 100_000),
 )
 
 PHASE_SPACE = (

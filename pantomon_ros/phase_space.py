@@ -5,8 +5,9 @@ remappable to any driver's, sensor-data QoS; or the batched stream, :mod:`pantom
 exciter's test events; cuts the streams into tests (:class:`pantomon_core.live.segmenter.Segmenter`: by the events,
 or auto-detected without them), and at each test's end publishes on ``/pantomon/phase`` (JSON,
 ``msgs_json/phase.schema.json``, transient-local) the trajectories decimated for display and the reference points
-of both DOFs (:func:`pantomon_core.live.phase.reconstruct_segment`); during a test a ``recording`` heartbeat every
-``heartbeat_s`` (steady clock), which the health judge watches.
+of both DOFs (:func:`pantomon_core.live.phase.reconstruct_segment`, in a thread of its own, so that the inputs
+are taken on time meanwhile); during a test a ``recording`` heartbeat every ``heartbeat_s`` (steady clock), which
+the health judge watches.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import os
 import sys
 import time
 from collections.abc import Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -56,14 +58,18 @@ class PhaseSpace(Node):
         self.pub = self.create_publisher(String, PHASE_TOPIC, qos.LATCHED)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.inputs = AccelInput(self, self._on_block, p.text("accel_stream"), p.integer("sensor_qos_depth"),
-                                 poll_s=p.number("input_poll_s"))
+                                 poll_s=p.number("input_poll_s"), reliable=p.flag("sensor_reliable"))
         self.events_sub = self.create_subscription(String, TEST_EVENTS_TOPIC, self._on_event, qos.EVENTS)
         self.end_seen_at: float | None = None
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(p.number("heartbeat_s"), self._on_heartbeat, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        self.pool = ThreadPoolExecutor(1, thread_name_prefix="phase_reconstruction")
+        self.pending: list[tuple[Segment, Future[dict[str, Any]]]] = []
+        self.create_timer(0.05, self._publish_done, clock=steady)
         started = time.monotonic()
-        self._publish_body(warm_up_segment(), publish=False)  # imports, caches, memory before the first test
+        warm_up = warm_up_segment()  # imports, caches, memory before the first test
+        messages.encode("phase", self._message_of(warm_up, self.pool.submit(self._body, warm_up)))
         warm_s = time.monotonic() - started
         self.log.info(f"ready: inputs {', '.join(self.inputs.topics)} (warmed up in {warm_s:.1f} s)")
 
@@ -99,28 +105,32 @@ class PhaseSpace(Node):
 
     def _finish(self, seg: Segment) -> None:
         self.end_seen_at = None
-        msg = self._publish_body(seg)
-        self.log.info(f"test {seg.test_id}: phase {msg['status']}" + (f" ({msg['reason']})" if "reason" in msg else ""))
+        self.pending.append((seg, self.pool.submit(self._body, seg)))
 
-    def _publish_body(self, seg: Segment, publish: bool = True) -> dict[str, Any]:
+    def _body(self, seg: Segment) -> dict[str, Any]:
+        return reconstruct_segment(seg, self.params, self.vertical_axis, self.max_points)
+
+    def _publish_done(self) -> None:
+        while self.pending and self.pending[0][1].done():
+            seg, future = self.pending.pop(0)
+            msg = self._message_of(seg, future)
+            self._publish(msg)
+            self.log.info(f"test {seg.test_id}: phase {msg['status']}"
+                          + (f" ({msg['reason']})" if "reason" in msg else ""))
+
+    def _message_of(self, seg: Segment, future: Future[dict[str, Any]]) -> dict[str, Any]:
         def message(status: str, body: dict[str, Any] | None = None, reason: str | None = None) -> dict[str, Any]:
             return phase_message(test_id=seg.test_id, stamp_s=runtime.now_s(self), status=status,
                                  samples=seg.samples, session=self.session, body=body, reason=reason)
 
         if seg.aborted:
-            msg = message("failed", reason=f"test aborted: {seg.reason}")
-        else:
-            try:
-                msg = message("final", reconstruct_segment(seg, self.params, self.vertical_axis, self.max_points))
-            except PantomonError as exc:
-                msg = message("failed", reason=str(exc))
-            except Exception as exc:  # a bug in the reconstruction must not stop the node: the test is reported
-                msg = message("failed", reason=f"reconstruction failed: {type(exc).__name__}: {exc}")
-        if publish:
-            self._publish(msg)
-        else:
-            messages.encode("phase", msg)
-        return msg
+            return message("failed", reason=f"test aborted: {seg.reason}")
+        try:
+            return message("final", future.result())
+        except PantomonError as exc:
+            return message("failed", reason=str(exc))
+        except Exception as exc:  # a bug in the reconstruction must not stop the node: the test is reported
+            return message("failed", reason=f"reconstruction failed: {type(exc).__name__}: {exc}")
 
     def _publish(self, msg: dict[str, Any]) -> None:
         try:
@@ -131,6 +141,10 @@ class PhaseSpace(Node):
             return
         self.pub.publish(String(data=text))
         self.published += 1
+
+    def destroy_node(self) -> None:
+        self.pool.shutdown(wait=False, cancel_futures=True)
+        super().destroy_node()  # type: ignore[no-untyped-call]
 
     def _publish_diagnostics(self) -> None:
         st = diagnostics.input_status(self, "phase reconstruction", self.inputs, self.invalid_messages, {

@@ -5,8 +5,10 @@ velocity, effort]``, :mod:`pantomon_core.rig.commands`) raw at the start of each
 helper node: the node wakes for its timer only), advances the simulated rig
 (:class:`pantomon_core.live.simulated_rig.SimulatedRig`: commands at their stamps, lockstep, the command timeout)
 and publishes each accelerometer sample as ``sensor_msgs/Imu`` on ``/pantograph/accel/frame`` and
-``/pantograph/accel/head`` (sensor-data QoS) at ``rate_hz``; with ``accel_stream: batch`` (or ``both``) a block of
-samples per message on ``<topic>/batch`` instead (or as well, :mod:`pantomon_core.io.imu_codec`). With
+``/pantograph/accel/head`` (sensor-data QoS, but reliable: a subscriber that asks for it has what the middleware
+could not deliver at once sent again, see :func:`pantomon_ros.qos.sensor`) at ``rate_hz``; with
+``accel_stream: batch`` (or ``both``) a block of samples per message on ``<topic>/batch`` instead (or as well,
+:mod:`pantomon_core.io.imu_codec`). With
 ``publish_clock`` it is the rig's clock (``/clock``, up to ``time_scale`` times real time).
 
 ``faults`` may be changed while the node runs (``ros2 param set /plant_sim faults "['dashpot_leak=0.9']"``): the
@@ -91,7 +93,7 @@ class PlantSim(Node):
         self.encoders = {"frame": ImuEncoder(FRAME_ACCEL_FRAME_ID, variance),
                          "head": ImuEncoder(HEAD_ACCEL_FRAME_ID, variance)}
         stream = p.text("accel_stream")
-        sensor_qos = qos.sensor(p.integer("sensor_qos_depth"))
+        sensor_qos = qos.sensor(p.integer("sensor_qos_depth"), reliable=True)
         self.imu_pubs: dict[str, Any] = {}
         self.batch_pubs: dict[str, Any] = {}
         for channel, topic in (("frame", FRAME_ACCEL_TOPIC), ("head", HEAD_ACCEL_TOPIC)):

@@ -31,8 +31,15 @@ DIAGNOSTICS = profile(100, True, False)
 """``/diagnostics``: reliable, volatile."""
 
 
-def sensor(depth: int) -> QoSProfile:
+def sensor(depth: int, reliable: bool = False) -> QoSProfile:
     """``qos_profile_sensor_data`` (best effort, volatile) with a deeper queue: the plant publishes samples
-    in bursts of a block, and the stock depth of 5 would drop some of a burst at the subscriber."""
-    return QoSProfile(depth=depth, reliability=qos_profile_sensor_data.reliability,  # type: ignore[no-untyped-call]
+    in bursts of a block, and the stock depth of 5 would drop some of a burst at the subscriber.
+
+    With ``reliable`` the same, reliable: a publisher offering it still matches best-effort subscribers (what
+    any tool subscribes with), and a subscriber requesting it has every sample the middleware could not deliver
+    at once sent again (up to the publisher's depth) instead of lost; but it matches only reliable publishers,
+    so a node requests it only from a publisher known to offer it (the simulated plant, the batched stream).
+    Keep-last in both: a publisher never blocks on a slow subscriber."""
+    return QoSProfile(depth=depth,  # type: ignore[no-untyped-call]
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else qos_profile_sensor_data.reliability,
                       durability=qos_profile_sensor_data.durability, history=qos_profile_sensor_data.history)

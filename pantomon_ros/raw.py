@@ -21,14 +21,23 @@ def polled_helper(node: Node, purpose: str) -> Node:
 
 def take_all(sub: Any, msg_type: Any) -> list[bytes]:
     """Every serialised message waiting on a raw subscription, in the order received."""
-    return [data for data, _ in take_all_with_info(sub, msg_type)]
+    taken: list[bytes] = []
+    append = taken.append
+    handle = sub.handle
+    with handle:
+        take = handle.take_message
+        while (got := take(msg_type, True)) is not None:
+            append(got[0])
+    return taken
 
 
 def take_all_with_info(sub: Any, msg_type: Any) -> list[tuple[bytes, int]]:
     """Every serialised message waiting, with its receive stamp (ns; 0 when the middleware gives none)."""
     taken: list[tuple[bytes, int]] = []
-    with sub.handle:
-        while (got := sub.handle.take_message(msg_type, True)) is not None:
+    handle = sub.handle
+    with handle:
+        take = handle.take_message
+        while (got := take(msg_type, True)) is not None:
             data, info = got
             received = int(info.get("received_timestamp", 0)) if isinstance(info, dict) else 0
             taken.append((bytes(data), received))

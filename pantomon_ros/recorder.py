@@ -4,11 +4,14 @@ poll, in the order received, and written as they came by :class:`pantomon_core.i
 
 With ``stream="batch"`` the accelerometers are taken from the batched stream (``<topic>/batch``, far fewer
 messages to receive) and written to the bag as the same ``sensor_msgs/Imu`` records on the Imu topics: the same
-stamps and samples any tool reads.
+stamps and samples any tool reads. The batched stream is taken reliably (pantomon's plant offers it); the Imu
+topics reliably with ``accel_reliable`` (when every publisher offers it: :func:`offered_reliable`), else best
+effort, which matches any publisher.
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -39,12 +42,28 @@ class _Input:
     publishers: int = 0
 
 
+def offered_reliable(node: Node, topics: list[str], wait_s: float, spin: Callable[[float], None]) -> bool | None:
+    """Whether every publisher of ``topics`` offers reliable delivery, after waiting up to ``wait_s`` (spinning
+    with ``spin(timeout_s)``) for each topic to have one; None when a topic has none by then."""
+    from rclpy.qos import ReliabilityPolicy
+
+    deadline = time.monotonic() + wait_s
+    while True:
+        infos = [node.get_publishers_info_by_topic(t) for t in topics]
+        if all(infos) or time.monotonic() >= deadline:
+            break
+        spin(0.05)
+    if not all(infos):
+        return None
+    return all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for group in infos for i in group)
+
+
 class RecorderNode(Node):
     """See the module docstring. ``on_topic(topic)`` is called at each topic's first message."""
 
     def __init__(self, recorder: Recorder, stream: str = "imu", use_sim_time: bool = False,
                  name: str = "pantomon_record", context: Any = None,
-                 on_topic: Callable[[str], None] | None = None) -> None:
+                 on_topic: Callable[[str], None] | None = None, accel_reliable: bool = False) -> None:
         super().__init__(name, context=context, parameter_overrides=[
             Parameter("use_sim_time", Parameter.Type.BOOL, use_sim_time)])  # type: ignore[no-untyped-call]
         self.recorder = recorder
@@ -54,7 +73,8 @@ class RecorderNode(Node):
         self._helper = raw.polled_helper(self, "inputs")
         self.inputs: list[_Input] = []
         for spec in RECORDED_TOPICS:
-            profile = qos.profile(max(spec.depth, MIN_DEPTH), spec.reliable, spec.transient_local)
+            reliable = spec.reliable or (spec.msgtype == IMU_TYPE and (accel_reliable or stream == "batch"))
+            profile = qos.profile(max(spec.depth, MIN_DEPTH), reliable, spec.transient_local)
             if spec.msgtype == IMU_TYPE and stream == "batch":
                 sub = self._helper.create_subscription(Float64MultiArray, batch_topic(spec.topic), lambda _m: None,
                                                        profile, raw=True)

@@ -357,3 +357,27 @@ def test_load_params_known_escapes(content: bytes, suffix: str) -> None:
         path.write_bytes(content)
         with pytest.raises(ParameterError):
             load_params(path)
+
+
+_COMMANDS = st.lists(st.tuples(st.sampled_from(["receive", "block"]), st.integers(0, 2),
+                               st.one_of(st.none(), st.integers(-50, 400)), st.integers(1, 60)), max_size=60)
+
+
+@given(ops=_COMMANDS)
+@settings(max_examples=200, deadline=None)
+def test_command_schedule_knows_whether_it_is_engaged(ops: list[tuple[str, int, int | None, int]]) -> None:
+    """Whatever arrives and is consumed, ``engaged()`` says whether the current or any queued command holds or
+    pushes the frame (kept as a count, not recomputed)."""
+    from pantomon_core.rig.commands import CommandSchedule, ShakerCommand, ShakerMode
+
+    sched = CommandSchedule(timeout_ns=10_000_000_000)
+    now = 0
+    for op, mode, stamp_ms, n in ops:
+        if op == "receive":
+            cmd = ShakerCommand(ShakerMode(mode), 0.01 * mode, 0.0, 0.0)
+            sched.receive(cmd, None if stamp_ms is None else now + stamp_ms * 1_000_000, now, steady_s=now * 1e-9)
+        else:
+            sched.block(now, 1e6, n)
+            now += n * 1_000_000
+        queued = any(c.mode != ShakerMode.RELEASED for c in sched._cmds)
+        assert sched.engaged() == (sched.current.mode != ShakerMode.RELEASED or queued)

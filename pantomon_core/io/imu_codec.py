@@ -88,10 +88,37 @@ def _empty(invalid: int = 0) -> Decoded:
 
 def decode_imu(raws: Sequence[bytes], fallback: Callable[[bytes], tuple[int, int, float, float, float]] | None = None
                ) -> Decoded:
-    """Decode raw Imu records (CDR). Records of the fixed little-endian layout are viewed with numpy; others go
-    through ``fallback`` (``raw -> (sec, nanosec, x, y, z)``, e.g. rclpy's deserialiser) or count as invalid."""
+    """Decode raw Imu records (CDR). Records of the fixed little-endian layout are viewed with numpy (a block of
+    records of one size, the usual case, without any Python work per record); others go through ``fallback``
+    (``raw -> (sec, nanosec, x, y, z)``, e.g. rclpy's deserialiser) or count as invalid."""
     if not raws:
         return _empty()
+    sizes = set(map(len, raws))
+    if len(sizes) == 1:
+        (size,) = sizes
+        block = np.frombuffer(b"".join(raws), np.uint8).reshape(len(raws), size)
+        if size >= 16:
+            n_id = int.from_bytes(bytes(block[0, 12:16]), "little")
+            ids = block[:, 12:16].copy().view("<u4").reshape(-1)
+            if (size == aligned_after_string(n_id) + SIZE_AFTER_STRING and np.all(ids == n_id)
+                    and np.all(block[:, 0] == CDR_LE[0]) and np.all(block[:, 1] == CDR_LE[1])):
+                return _view_fixed(block, n_id, bytes(block[0, 16:16 + n_id - 1]))
+    return _decode_mixed(raws, fallback)
+
+
+def _view_fixed(block: npt.NDArray[np.uint8], n_id: int, frame_id: bytes) -> Decoded:
+    """Stamps and accelerations of records of one fixed layout, ``block`` (n, size)."""
+    off = aligned_after_string(n_id) + ACCEL_AFTER_STRING
+    sec = block[:, 4:8].copy().view("<i4").reshape(-1).astype(np.int64)
+    nsec = block[:, 8:12].copy().view("<u4").reshape(-1).astype(np.int64)
+    xyz = block[:, off:off + 24].copy().view("<f8").reshape(-1, 3)
+    stamps_s = sec + nsec * 1e-9  # as pantomon_core.io.bagio reads a bag's records: the same floats live and offline
+    return Decoded(stamps_s, sec * 1_000_000_000 + nsec, xyz, 0, frame_id.decode("utf-8", "replace"))
+
+
+def _decode_mixed(raws: Sequence[bytes], fallback: Callable[[bytes], tuple[int, int, float, float, float]] | None
+                  ) -> Decoded:
+    """Records of several sizes or encodings: grouped by layout, the others through ``fallback``."""
     groups: dict[int, list[int]] = {}
     other: list[int] = []
     for i, raw in enumerate(raws):
@@ -110,15 +137,14 @@ def decode_imu(raws: Sequence[bytes], fallback: Callable[[bytes], tuple[int, int
     good = np.zeros(n, bool)
     frame_id = ""
     for n_id, idx in groups.items():
-        off = aligned_after_string(n_id) + ACCEL_AFTER_STRING
-        size = off - ACCEL_AFTER_STRING + SIZE_AFTER_STRING
-        arr = np.frombuffer(b"".join(raws[i] for i in idx), np.uint8).reshape(len(idx), size)
-        sec[idx] = arr[:, 4:8].copy().view("<i4").reshape(-1)
-        nsec[idx] = arr[:, 8:12].copy().view("<u4").reshape(-1)
-        xyz[idx] = arr[:, off:off + 24].copy().view("<f8").reshape(-1, 3)
+        size = aligned_after_string(n_id) + SIZE_AFTER_STRING
+        block = np.frombuffer(b"".join(raws[i] for i in idx), np.uint8).reshape(len(idx), size)
+        part = _view_fixed(block, n_id, raws[idx[0]][16:16 + n_id - 1])
+        sec[idx] = part.stamps_ns // 1_000_000_000
+        nsec[idx] = part.stamps_ns % 1_000_000_000
+        xyz[idx] = part.xyz
         good[idx] = True
-        if not frame_id:
-            frame_id = raws[idx[0]][16:16 + n_id - 1].decode("utf-8", "replace")
+        frame_id = frame_id or part.frame_id
     invalid = 0
     for i in other:
         if fallback is None:
@@ -133,7 +159,7 @@ def decode_imu(raws: Sequence[bytes], fallback: Callable[[bytes], tuple[int, int
         good[i] = True
     if not good.all():
         sec, nsec, xyz = sec[good], nsec[good], xyz[good]
-    stamps_s = sec + nsec * 1e-9  # as pantomon_core.io.bagio reads a bag's records: the same floats live and offline
+    stamps_s = sec + nsec * 1e-9
     return Decoded(stamps_s, sec * 1_000_000_000 + nsec, xyz, invalid, frame_id)
 
 

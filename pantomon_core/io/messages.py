@@ -37,14 +37,30 @@ def schema(name: str) -> dict[str, Any]:
     return data
 
 
+_NUMBER = {"type": "number"}
+
+
 @cache
 def _validator(name: str) -> jsonschema.protocols.Validator:
+    """The schema's validator, with arrays of numbers (a phase message's trajectories: thousands of points)
+    checked in one pass instead of one validator step per element: the same verdict, a hundred times faster."""
     import jsonschema  # here: importing the message helpers stays light (the command line's start-up)
 
     s = schema(name)
-    cls = jsonschema.validators.validator_for(s)
-    cls.check_schema(s)
-    return cls(s)
+    base = jsonschema.validators.validator_for(s)
+    base.check_schema(s)
+    items = base.VALIDATORS["items"]
+
+    def numeric_items(validator: Any, sub: Any, instance: Any, where: Any) -> Any:
+        if sub == _NUMBER and isinstance(instance, list):
+            for index, item in enumerate(instance):
+                if isinstance(item, bool) or not isinstance(item, (int, float)):
+                    yield jsonschema.ValidationError(f"{item!r} is not of type 'number'", path=(index,))
+            return
+        yield from items(validator, sub, instance, where)
+
+    fast = jsonschema.validators.extend(base, {"items": numeric_items})  # type: ignore[no-untyped-call]
+    return fast(s)  # type: ignore[no-any-return]
 
 
 def validate(name: str, message: Any) -> None:

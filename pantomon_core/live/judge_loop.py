@@ -34,7 +34,7 @@ SNAPSHOT_BEFORE_RELEASE_S = 1.5
 class _Job:
     seg: Segment
     future: concurrent.futures.Future[Judged] | None
-    submitted_at: float
+    ended_at: float                       # when the test's end reached the judge (its segment was cut)
     judged: Judged | None = None          # judged without analysis (aborted, pipeline failure)
     phase_session: str | None = None      # the phase-space process that covered the test
     phase_wait_until: float | None = None  # the phase node went silent: waiting this long for its sign of life
@@ -51,7 +51,7 @@ class FirmOut:
 
 @dataclass(frozen=True)
 class FinalOut:
-    """A test's final verdict to publish."""
+    """A test's final verdict to publish; ``analysis_s``: from the test's end reaching the judge to now, s."""
 
     seg: Segment
     judged: Judged
@@ -117,7 +117,6 @@ class JudgeLoop:
     def _submit(self, job: _Job) -> None:
         j = self.judge
         job.future = self.worker.judge(job.seg, j.baseline, j.params, self.vertical_axis, self.early)
-        job.submitted_at = self.clock()
 
     # --- verdicts out --------------------------------------------------------------------------------
     def poll(self, segmenter: Segmenter, looks_allowed: bool = True) -> list[FirmOut | FinalOut]:
@@ -132,7 +131,7 @@ class JudgeLoop:
         while self.jobs and (self.jobs[0].judged is not None
                              or (self.jobs[0].future is not None and self.jobs[0].future.done())):
             job = self.jobs.pop(0)
-            out.append(FinalOut(job.seg, self._judged(job), self.clock() - job.submitted_at))
+            out.append(FinalOut(job.seg, self._judged(job), self.clock() - job.ended_at))
         firm = self._take_look(segmenter)
         if firm is not None:
             out.append(firm)

@@ -101,6 +101,7 @@ class CommandSchedule:
         self.timeout_ns = int(timeout_ns)
         self._stamps: list[int] = []
         self._cmds: list[ShakerCommand] = []
+        self._engaged_queued = 0  # how many of _cmds hold or push the frame
         self.current: ShakerCommand = SAFE_COMMAND
         self.current_ns = 0
         self.last_activity_ns: int | None = None  # latest receipt or queued stamp
@@ -127,30 +128,36 @@ class CommandSchedule:
             if stamp_ns is not None:
                 self.late += 1
             if stamp_ns is None:  # applies at once and replaces any plan
-                self._stamps.clear()
-                self._cmds.clear()
+                self._drop_first(len(self._cmds))
                 self.current, self.current_ns = cmd, now_ns
             else:  # a late stamped command: what was queued before it is stale; it moves on from its stamp
-                k = bisect.bisect_right(self._stamps, now_ns)
-                del self._stamps[:k]
-                del self._cmds[:k]
+                self._drop_first(bisect.bisect_right(self._stamps, now_ns))
                 if stamp_ns >= self.current_ns:
                     self.current, self.current_ns = cmd, stamp_ns
         else:
             k = bisect.bisect_right(self._stamps, stamp_ns)
             # a stamp equal to a queued one replaces it (the later message wins)
             if k and self._stamps[k - 1] == stamp_ns:
+                self._engaged_queued += _holds(cmd) - _holds(self._cmds[k - 1])
                 self._cmds[k - 1] = cmd
             else:
                 self._stamps.insert(k, stamp_ns)
                 self._cmds.insert(k, cmd)
+                self._engaged_queued += _holds(cmd)
         activity = max(now_ns, stamp_ns or now_ns)
         self.last_activity_ns = activity if self.last_activity_ns is None else max(self.last_activity_ns, activity)
         self.timed_out = False
 
     def engaged(self) -> bool:
         """The shaker holds or pushes the frame, or a command queued will."""
-        return self.current.mode != ShakerMode.RELEASED or any(c.mode != ShakerMode.RELEASED for c in self._cmds)
+        return self.current.mode != ShakerMode.RELEASED or self._engaged_queued > 0
+
+    def _drop_first(self, k: int) -> None:
+        """Forget the first ``k`` queued commands."""
+        if k:
+            self._engaged_queued -= sum(_holds(c) for c in self._cmds[:k])
+            del self._stamps[:k]
+            del self._cmds[:k]
 
     def block(self, t0_ns: int, dt_ns: float, n: int) -> Block:
         """Inputs for ``n`` internal samples from ``t0_ns`` every ``dt_ns``; commands take effect at their
@@ -163,8 +170,7 @@ class CommandSchedule:
         cmds = [self.current, *self._cmds[:k]]
         if k:
             self.current, self.current_ns = cmds[-1], stamps[-1]
-            del self._stamps[:k]
-            del self._cmds[:k]
+            self._drop_first(k)
         idx = np.searchsorted(np.asarray(stamps[1:], float), times, side="right") if k else np.zeros(n, int)
         modes = np.array([int(c.mode) for c in cmds], np.int8)[idx]
         table = np.array([[c.position_m, c.velocity_mps, c.force_n] for c in cmds])
@@ -183,9 +189,13 @@ class CommandSchedule:
                 timed_out = not self.timed_out
                 self.timed_out = True
                 self.current, self.current_ns = SAFE_COMMAND, int(end_ns)
-                self._stamps.clear()
-                self._cmds.clear()
+                self._drop_first(len(self._cmds))
         elif self.timed_out:
             modes[:] = int(ShakerMode.RELEASED)
             inputs[:] = 0.0
         return Block(modes, inputs, timed_out)
+
+
+def _holds(cmd: ShakerCommand) -> int:
+    """1 when the command holds or pushes the frame, else 0."""
+    return int(cmd.mode != ShakerMode.RELEASED)

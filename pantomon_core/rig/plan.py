@@ -30,6 +30,7 @@ from pantomon_core.rig.shaker import (
     ShakerCoupling,
     ShakerLimits,
     ShakerMode,
+    head_hold_gain,
 )
 
 FloatArray = npt.NDArray[np.float64]
@@ -134,8 +135,16 @@ class TestPlan:
     def hold_command_m(self) -> float:
         """Release tests: the commanded position that holds the frame at the preload (0 for other profiles)."""
         if isinstance(self.excitation, Release):
-            return self.excitation.hold_command_m(self.coupling, self.params.k_p)
+            return self.excitation.hold_command_m(self.coupling, self.params.k_p, self.params.k_s)
         return 0.0
+
+    @property
+    def head_gain(self) -> float | None:
+        """Release tests holding the pan head away from the frame's offset: the simulated head holder's gain
+        (:func:`~pantomon_core.rig.shaker.head_hold_gain`); None when the head is free (the rig's test)."""
+        if isinstance(self.excitation, Release):
+            return head_hold_gain(self.excitation.head_offset, self.params.k_p, self.params.k_s, self.coupling)
+        return None
 
     def initial_state(self) -> FloatArray:
         """The plant's state at the start, ``(x_p, x_s, v_p, v_s)``: at rest at equilibrium before an approach,
@@ -154,12 +163,13 @@ class TestPlan:
         """The command ``tau_s`` after the start."""
         if tau_s < self.approach_s:
             return approach_command(self.hold_command_m, tau_s, self.approach_s)
-        return self.excitation.commands(np.array([tau_s - self.approach_s]), self.coupling, self.params.k_p).at(0)
+        return self.excitation.commands(np.array([tau_s - self.approach_s]), self.coupling, self.params.k_p,
+                                        self.params.k_s).at(0)
 
     def commands(self, t_s: FloatArray) -> CommandSeries:
         """The commands at times ``t_s`` from the start (shape (n,)); zero-order hold between them."""
         t = np.asarray(t_s, float)
-        series = self.excitation.commands(t - self.approach_s, self.coupling, self.params.k_p)
+        series = self.excitation.commands(t - self.approach_s, self.coupling, self.params.k_p, self.params.k_s)
         if self.approach_s > 0:
             for i in np.flatnonzero(t < self.approach_s):
                 cmd = approach_command(self.hold_command_m, float(t[i]), self.approach_s)
@@ -201,8 +211,8 @@ class TestPlan:
         rate = max(CHECK_RATE_FLOOR_HZ, 20.0 * limits.frequency_hz)
         t = np.arange(0.0, until, 1.0 / rate)
         cmd = self.commands(t)
-        states, _ = LinearPlant(self.params, 1.0 / rate, self.coupling, self.initial_state()).advance(
-            cmd.mode, cmd.inputs())
+        states, _ = LinearPlant(self.params, 1.0 / rate, self.coupling, self.initial_state(),
+                                self.head_gain).advance(cmd.mode, cmd.inputs())
         engaged = cmd.mode != ShakerMode.RELEASED
         if not engaged.any():
             return
@@ -223,12 +233,18 @@ class TestPlan:
         return out
 
 
+RELEASED_COMMAND_RATE_HZ = 10.0
+"""The rate of the commands while the shaker is released, Hz."""
+
+
 @dataclass
 class TestRun:
     """A plan running on the live rig from ``t0_ns`` (ROS time, ns): which commands to send up to a horizon (on a
     grid of ``command_rate_hz``, and the release at its exact instant) and which events are due.
 
-    Each command is stamped with the instant it applies; the exciter sends them ahead of it by its lead.
+    Each command is stamped with the instant it applies; the exciter sends them ahead of it by its lead. While the
+    shaker is released (after a release: nothing to hold, the plant's command timeout does not act) only every
+    command at :data:`RELEASED_COMMAND_RATE_HZ` goes out, a sign of life for the controller.
     """
 
     test_id: str
@@ -239,6 +255,7 @@ class TestRun:
     release_sent: bool = False
     release_announced: bool = False
     ended: bool = False
+    last_mode: ShakerMode | None = None
 
     @property
     def release_ns(self) -> int | None:
@@ -260,13 +277,21 @@ class TestRun:
             stamp = self.t0_ns + round(self.next_k * period_ns)
             if release is not None and not self.release_sent and release <= min(stamp, horizon):
                 self.release_sent = True
-                out.append((release, self._at(release)))
+                cmd = self._at(release)
+                self.last_mode = cmd.mode
+                out.append((release, cmd))
                 continue
             if stamp > horizon:
                 return out
             self.next_k += 1
-            if stamp != release:
-                out.append((stamp, self._at(stamp)))
+            if stamp == release:
+                continue
+            cmd = self._at(stamp)
+            thin = max(1, round(self.command_rate_hz / RELEASED_COMMAND_RATE_HZ))
+            if cmd.mode == ShakerMode.RELEASED == self.last_mode and (self.next_k - 1) % thin:
+                continue
+            self.last_mode = cmd.mode
+            out.append((stamp, cmd))
 
     def _at(self, stamp_ns: int) -> ShakerCommand:
         return self.plan.command_at((stamp_ns - self.t0_ns) * 1e-9)

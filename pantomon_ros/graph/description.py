@@ -21,8 +21,8 @@ SIM_COMMAND_LEAD_S = 0.3
 """The simulated plant honours the commands' stamps: the exciter sends them this far ahead, s."""
 SIM_START_MARGIN_S = 1.0
 """... and starts the motion this much later again: room for its view of the plant's clock to lag, s."""
-BLOCKS_PER_REAL_S = 100.0
-"""The simulated plant advances in blocks of 10 ms of real time (between 10 and 100 blocks per simulated second):
+BLOCKS_PER_REAL_S = 50.0
+"""The simulated plant advances in blocks of 20 ms of real time (between 10 and 100 blocks per simulated second):
 faster than real time, fewer and longer blocks, since the simulation's cost is mostly per block."""
 
 
@@ -107,6 +107,8 @@ def argument_parameters(node: str, args: GraphArgs) -> dict[str, Any]:
         return {"publish_clock": args.sim_time, "time_scale": args.time_scale, "faults": list(args.faults),
                 "block_hz": block_hz(args.time_scale) if args.sim_time else BLOCKS_PER_REAL_S}
     out: dict[str, Any] = {"use_sim_time": args.sim_time}
+    if args.simulated:
+        out["sensor_reliable"] = True  # the simulated plant offers reliable delivery: no sample lost on a busy host
     if node == "exciter" and args.simulated:
         out |= {"command_lead_s": SIM_COMMAND_LEAD_S, "start_margin_s": SIM_START_MARGIN_S}
     return out

@@ -10,8 +10,12 @@ and times, in this process, best of ``--repeat`` runs (the machine's other load 
   (``read_bag(..., generic=True)``), the generic-deserialiser path;
 - reading alone, both ways, so the analysis' own share shows;
 
-and prints the times, the ratio generic / fast, and whether the target holds. ``--cli`` also times
-``pantomon analyse BAG`` as a fresh process (Python start-up and imports included).
+and prints the times, the ratio generic / fast, and whether the targets hold. ``--cli`` also times
+``pantomon analyse BAG`` as a fresh process (Python start-up and imports included), best of ``--repeat``, and
+``pantomon analyse`` of five copies of the bag in one process, for the time each bag adds to a batch.
+
+Targets: the analysis itself (judged - read) <= 0.25 s; ``pantomon analyse BAG`` <= 0.8 s as a new process; each
+more bag of a batch <= 0.25 s.
 
 Usage: ``.venv/bin/python bench/analyse.py [--repeat 3] [--storage mcap sqlite3] [--cli]``
 """
@@ -20,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -38,7 +43,10 @@ from pantomon_core.model.params import PantographParams
 from pantomon_core.rig.shaker import Release
 from pantomon_core.rig.simulation import SimulationConfig, simulate_test
 
-TARGET_S = 0.5
+ANALYSIS_TARGET_S = 0.25
+CLI_TARGET_S = 0.8
+BATCH_TARGET_S = 0.25
+BATCH = 5
 DURATION_S = 75.0
 RATE_HZ = 1000.0
 IMU_TOPICS = (FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC)
@@ -58,6 +66,12 @@ def _generic_read(path: Any, imu_topics: Any, event_topic: Any = "/pantomon/test
     return read_bag(path, imu_topics, event_topic, generic=True)
 
 
+def _cli(bags: list[Path]) -> None:
+    done = subprocess.run([sys.executable, "-m", "pantomon_cli", "analyse", *map(str, bags)], capture_output=True)
+    if done.returncode not in (0, 1):  # 1: a verdict other than HEALTHY
+        raise SystemExit(f"pantomon analyse failed ({done.returncode}): {done.stderr.decode()[-500:]}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeat", type=int, default=3, help="runs per measurement; the best counts (default 3)")
@@ -71,9 +85,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"bag: {DURATION_S:g} s at {RATE_HZ:g} Hz, 2 Imu topics ({n_msgs} messages), paper's 90 % dashpot leak; "
           f"best of {args.repeat}")
     print(f"{'storage':>8} {'size MB':>8} {'read fast s':>11} {'read generic s':>14} {'read ratio':>10} "
-          f"{'judged fast s':>13} {'judged generic s':>16} {'ratio':>6} {'us/msg generic':>14} {'<= 0.5 s':>8}  "
+          f"{'judged fast s':>13} {'judged generic s':>16} {'ratio':>6} {'us/msg generic':>14} {'analysis s':>10}  "
           "verdict")
     ok = False
+    cli_lines: list[str] = []
     with tempfile.TemporaryDirectory() as tmp:
         for storage in args.storage:
             bag = write_recording(recording, Path(tmp) / f"bag_{storage}", storage=storage)
@@ -84,20 +99,33 @@ def main(argv: list[str] | None = None) -> int:
             with mock.patch.object(bag_analysis, "read_bag", _generic_read):
                 generic, result_g = _best(lambda b=bag: bag_analysis.analyse_bag(b), args.repeat)
             assert result_g.verdict == result.verdict and result_g.reason == result.reason
+            analysis = fast - read_fast
             if storage == "mcap":
-                ok = fast <= TARGET_S
+                ok = analysis <= ANALYSIS_TARGET_S
             print(f"{storage:>8} {size:8.1f} {read_fast:11.3f} {read_generic:14.3f} {read_generic / read_fast:10.1f} "
                   f"{fast:13.3f} {generic:16.3f} {generic / fast:6.1f} {1e6 * read_generic / n_msgs:14.1f} "
-                  f"{'yes' if fast <= TARGET_S else 'no':>8}  {result.verdict}")
-            if args.cli:
-                t0 = time.perf_counter()
-                subprocess.run([sys.executable, "-m", "pantomon_cli.main", "analyse", str(bag)], check=True,
-                               capture_output=True)
-                print(f"{'':>8} `pantomon analyse` as a new process: {time.perf_counter() - t0:.3f} s wall "
-                      "(start-up and imports included)")
-    print(f"the analysis itself is 'judged fast' - 'read fast'; target (mcap, the default storage): judged in "
-          f"<= {TARGET_S:g} s: {'met' if ok else 'NOT met'} (load average now {os.getloadavg()[0]:.1f} on "
-          f"{os.cpu_count()} cores)")
+                  f"{analysis:10.3f}  {result.verdict}")
+            if args.cli and storage == "mcap":
+                copies = [bag]
+                for k in range(1, BATCH):
+                    copy = Path(tmp) / f"copy{k}_{storage}"
+                    shutil.copytree(bag, copy)
+                    copies.append(copy)
+                one, _ = _best(lambda b=bag: _cli([b]), args.repeat)
+                many, _ = _best(lambda c=copies: _cli(c), args.repeat)
+                per_bag = (many - one) / (BATCH - 1)
+                met = "met" if one <= CLI_TARGET_S else "NOT met"
+                cli_lines.append(f"`pantomon analyse BAG` as a new process: {one:.3f} s wall (start-up and imports "
+                                 f"included; target <= {CLI_TARGET_S:g} s: {met})")
+                cli_lines.append(f"`pantomon analyse` of {BATCH} bags: {many:.3f} s, {per_bag:.3f} s per bag beyond "
+                                 f"the first (target <= {BATCH_TARGET_S:g} s: "
+                                 f"{'met' if per_bag <= BATCH_TARGET_S else 'NOT met'})")
+    print(f"the analysis itself is 'judged fast' - 'read fast'; target (mcap, the default storage): <= "
+          f"{ANALYSIS_TARGET_S:g} s: {'met' if ok else 'NOT met'}")
+    for line in cli_lines:
+        print(line)
+    load = os.getloadavg()
+    print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} cores")
     return 0
 
 

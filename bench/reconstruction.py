@@ -1,57 +1,238 @@
-"""Reconstruction error against the simulator's truth, by accelerometer noise and sample rate.
+"""Phase trajectories against the simulator's truth: four ways to reconstruct them, side by side.
 
-Prints a table: worst |x error| and |v error| relative to each DOF's amplitude (both DOFs), and the RMS
-relative error of the first three pair distances, for a healthy release test (20 mm preload, 2 s hold,
-30 s recording). Run: ``.venv/bin/python bench/reconstruction.py``
+Each case is a release test (20 mm preload, 2 s hold, 75 s recorded) of a healthy pantograph and one with a 90 %
+dashpot leak, from the paper's initial state (pan head at its equilibrium) and the rig's (head at the frame's
+offset), with white accelerometer noise and a bias, at 1 kHz and at the sample bags' 100 Hz (quantised to 0.0048
+m/s^2), over several noise seeds. The methods:
+
+- ``integration``: the accelerations integrated twice with the drift removed (``reconstruct`` alone);
+- ``model fit``: the identified model's free response from the identified initial state (a constrained fit: no
+  room for what the model does not explain);
+- ``smoother, healthy model``: the Kalman/RTS smoother on the healthy model (wrong for a faulty unit);
+- ``smoother, identified model``: the Kalman/RTS smoother on the identified model, what ``pantomon analyse`` uses.
+
+Printed per method and case, the worst over the seeds (and the median in brackets): the largest displacement and
+velocity errors over the first 10 s relative to each DOF's amplitude (the worse DOF), the largest relative error of
+the first four pair distances of each DOF (those at least 1 % of the preload in the truth), and the error of the
+initial displacement relative to the preload. Then the targets, and the initial displacement's Cramer-Rao bound
+(what any estimator from the two accelerometers can reach, with the model's parameters unknown). Also the
+trajectory errors of a nonlinear fault (hinge friction), where only the smoother follows the data.
+
+Run: ``.venv/bin/python bench/reconstruction.py [--seeds 5] [--jobs 2]``
 """
 
 from __future__ import annotations
 
+import argparse
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+
 import numpy as np
 
 from pantomon_core.errors import AnalysisError
-from pantomon_core.method.reconstruction import DofTrajectory, pair_distances, reconstruct, reference_points
-from pantomon_core.model.faults import apply_faults
+from pantomon_core.method.analysis import phase_analysis, reference_response
+from pantomon_core.method.phase_plot import pair_distances, reference_points
+from pantomon_core.method.reconstruction import DofTrajectory, Reconstruction, reconstruct
+from pantomon_core.method.smoother import (
+    N_STATES,
+    SKIP_SMEAR_S,
+    SKIP_SMEAR_SAMPLES,
+    SmootherNoise,
+    smooth,
+)
+from pantomon_core.model.faults import Fault, apply_faults
 from pantomon_core.model.params import PantographParams
 from pantomon_core.rig.accelerometer import AccelerometerModel
-from pantomon_core.rig.shaker import Release
+from pantomon_core.rig.shaker import PAPER_HEAD_OFFSET, RIG_HEAD_OFFSET, Release
 from pantomon_core.rig.simulation import SimulationConfig, simulate_test
 
-NOISES = (0.0, 0.001, 0.005, 0.02, 0.05)
-RATES = (200.0, 1000.0, 5000.0)
+PRELOAD_M = 0.02
+WINDOW_S = 10.0
+PAIRS = 4
+PAIR_FLOOR = 0.01
+"""Pairs of at least this fraction of the preload in the truth are compared."""
+BIAS_MPS2 = 0.05
+METHODS = ("integration", "model fit", "smoother, healthy model", "smoother, identified model")
+SETTINGS = {"1 kHz": (1000.0, 0.02, 0.0), "100 Hz": (100.0, 0.005, 0.0048)}
+CASES = [(fault, offset) for fault in ("healthy", "dashpot_leak=0.9")
+         for offset in (PAPER_HEAD_OFFSET, RIG_HEAD_OFFSET)]
+TARGETS = {"1 kHz": (1.0, 2.0, 1.0), "100 Hz": (3.0, 3.0, 3.0)}
+"""x and v (% of amplitude), pair distances (%), initial displacement (% of the preload)."""
 
 
-def errors(noise: float, rate: float, seed: int = 1) -> tuple[float, float, float]:
-    sensor = AccelerometerModel.with_noise_std(noise, rate)
-    r = simulate_test(apply_faults(PantographParams()), Release(hold_s=2.0),
-                      SimulationConfig(rate_hz=rate, duration_s=30.0, seed=seed, frame_sensor=sensor,
-                                       head_sensor=sensor))
-    rec = reconstruct(r.t_s, r.frame_specific_force[:, 2], r.head_specific_force[:, 2])
+def _simulate(fault: str, offset: float, rate: float, noise: float, resolution: float, seed: int,
+              duration_s: float = 75.0):  # type: ignore[no-untyped-def]
+    sensor = AccelerometerModel.with_noise_std(noise, rate, bias_mps2=(0.0, 0.0, BIAS_MPS2),
+                                               resolution_mps2=resolution)
+    faults = [] if fault == "healthy" else [Fault.parse(fault)]
+    return simulate_test(apply_faults(PantographParams(), faults), Release(hold_s=2.0, head_offset=offset),
+                         SimulationConfig(rate_hz=rate, duration_s=duration_s, seed=seed, frame_sensor=sensor,
+                                          head_sensor=sensor))
+
+
+def _errors(rec: Reconstruction, truth: np.ndarray, x0_true: np.ndarray) -> tuple[float, float, float, float]:
     i = rec.release_index
-    ex = ev = 0.0
-    dd = []
-    for dof, traj, name in ((0, rec.frame, "frame"), (1, rec.head, "head")):
-        m = traj.t_s.shape[0]
-        x_true = r.true_states[i:i + m, dof]
-        v_true = r.true_states[i:i + m, 2 + dof]
-        ex = max(ex, float(np.max(np.abs(traj.x_m - x_true)) / np.max(np.abs(x_true))))
-        ev = max(ev, float(np.max(np.abs(traj.v_mps - v_true)) / np.max(np.abs(v_true))))
-        d = pair_distances(reference_points(traj, name))[:3]
-        d_true = pair_distances(reference_points(DofTrajectory(traj.t_s, x_true, v_true, traj.a_mps2), name))[:3]
-        k = min(len(d), len(d_true))
-        dd += [(a - b) / b for a, b in zip(d[:k], d_true[:k], strict=True)] if k else [np.nan]
-    return ex, ev, float(np.sqrt(np.mean(np.square(dd))))
+    m = rec.frame.t_s.shape[0]
+    w = rec.frame.t_s <= WINDOW_S
+    ex = ev = ed = 0.0
+    for dof, (name, traj) in enumerate((("frame", rec.frame), ("head", rec.head))):
+        xt, vt = truth[i:i + m, dof], truth[i:i + m, 2 + dof]
+        ex = max(ex, float(np.max(np.abs(traj.x_m[w] - xt[w])) / np.max(np.abs(xt))))
+        ev = max(ev, float(np.max(np.abs(traj.v_mps[w] - vt[w])) / np.max(np.abs(vt))))
+        true_pairs = pair_distances(reference_points(DofTrajectory(traj.t_s, xt, vt, xt), name))[:PAIRS]
+        true_pairs = [d for d in true_pairs if d >= PAIR_FLOOR * PRELOAD_M]
+        got = pair_distances(reference_points(traj, name, noise_std_mps=rec.velocity_std_mps[dof]))
+        for j, d in enumerate(true_pairs):
+            ed = max(ed, abs(got[j] / d - 1.0) if j < len(got) else np.inf)
+    e0 = float(np.max(np.abs(np.asarray(rec.initial_displacement_m) - x0_true)) / PRELOAD_M)
+    return 100 * ex, 100 * ev, 100 * ed, 100 * e0
+
+
+def _with(rec: Reconstruction, states: np.ndarray, x0: tuple[float, float], method: str) -> Reconstruction:
+    frame = DofTrajectory(rec.frame.t_s, states[:, 0], states[:, 2], rec.frame.a_mps2)
+    head = DofTrajectory(rec.head.t_s, states[:, 1], states[:, 3], rec.head.a_mps2)
+    return replace(rec, frame=frame, head=head, method=method, initial_state_m=x0)
+
+
+def run_case(job: tuple[str, str, float, int]) -> dict[str, object]:
+    setting, fault, offset, seed = job
+    rate, noise, resolution = SETTINGS[setting]
+    r = _simulate(fault, offset, rate, noise, resolution, seed)
+    t, f, h = r.t_s, r.frame_specific_force[:, 2], r.head_specific_force[:, 2]
+    out: dict[str, object] = {"setting": setting, "fault": fault, "offset": offset, "seed": seed}
+    try:
+        integrated = reconstruct(t, f, h)
+        t0 = time.perf_counter()
+        phase = phase_analysis(t, f, h, PantographParams())
+        out["seconds"] = time.perf_counter() - t0
+    except AnalysisError as exc:
+        out["error"] = str(exc)
+        return out
+    rec = phase.reconstruction
+    ident = phase.identification
+    i = rec.release_index
+    x0_true = r.true_states[i - 1, :2]
+    results = {"integration": integrated, "smoother, identified model": rec}
+    if ident is not None:
+        shift = float(ident.solution[8]) * 1e-3
+        fit = reference_response(ident.params, ident.initial_displacement_m, rec.frame.t_s - shift)
+        states = np.column_stack([fit[0].x_m, fit[1].x_m, fit[0].v_mps, fit[1].v_mps])
+        results["model fit"] = _with(rec, states, ident.initial_displacement_m, "model fit")
+        start = np.zeros(N_STATES)
+        start[:2] = ident.initial_displacement_m
+        y = np.column_stack([rec.frame.a_mps2, rec.head.a_mps2])
+        sm = smooth(rec.frame.t_s - shift, y, PantographParams(), start,
+                    SmootherNoise(rec.noise_std_mps2, (0.025 * noise + 1e-4, 0.025 * noise + 1e-4)),
+                    skip_s=max(SKIP_SMEAR_S, SKIP_SMEAR_SAMPLES / rate))
+        results["smoother, healthy model"] = _with(rec, sm.states, (float(sm.initial_state[0]),
+                                                                    float(sm.initial_state[1])), "smoother")
+    for name, result in results.items():
+        out[name] = _errors(result, r.true_states, x0_true)
+    return out
+
+
+def run_friction(job: tuple[int]) -> dict[str, object]:
+    (seed,) = job
+    r = _simulate("hinge_friction=0.1", RIG_HEAD_OFFSET, 1000.0, 0.02, 0.0, seed, duration_s=30.0)
+    phase = phase_analysis(r.t_s, r.frame_specific_force[:, 2], r.head_specific_force[:, 2], PantographParams())
+    rec, ident = phase.reconstruction, phase.identification
+    out: dict[str, object] = {"smoother, identified model": _errors(rec, r.true_states, r.true_states[
+        rec.release_index - 1, :2])}
+    if ident is not None:
+        shift = float(ident.solution[8]) * 1e-3
+        fit = reference_response(ident.params, ident.initial_displacement_m, rec.frame.t_s - shift)
+        states = np.column_stack([fit[0].x_m, fit[1].x_m, fit[0].v_mps, fit[1].v_mps])
+        out["model fit"] = _errors(_with(rec, states, ident.initial_displacement_m, "model fit"), r.true_states,
+                                   r.true_states[rec.release_index - 1, :2])
+        out["fit_ratio"] = ident.fit_ratio
+    return out
+
+
+def cramer_rao_x0(fault: str, offset: float, seed: int = 0) -> float:
+    """The initial displacement's 1-sigma (% of the preload) from the identification's covariance at 1 kHz."""
+    import pantomon_core.method.identification as idm
+
+    captured: dict[str, object] = {}
+    original = idm.levenberg_marquardt
+
+    def keep(*args, **kwargs):  # type: ignore[no-untyped-def]
+        result = original(*args, **kwargs)
+        captured["fit"] = result
+        return result
+
+    idm.levenberg_marquardt = keep  # type: ignore[assignment]
+    try:
+        r = _simulate(fault, offset, 1000.0, 0.02, 0.0, seed)
+        rec = reconstruct(r.t_s, r.frame_specific_force[:, 2], r.head_specific_force[:, 2])
+        data = idm.fit_data(rec)
+        ident = idm.identify(data, PantographParams(), rec.initial_displacement_m)
+    finally:
+        idm.levenberg_marquardt = original  # type: ignore[assignment]
+    fit = captured["fit"]
+    cov = np.linalg.inv(fit.jac.T @ fit.jac)  # type: ignore[attr-defined]
+    x_scale = max(abs(x) for x in (*rec.initial_displacement_m, 1e-4))
+    del ident
+    return float(100 * np.sqrt(cov[4, 4]) * x_scale / PRELOAD_M)
 
 
 def main() -> None:
-    print(f"{'noise m/s^2':>11} {'rate Hz':>8} {'x err %':>8} {'v err %':>8} {'pair d err % (RMS)':>19}")
-    for noise in NOISES:
-        for rate in RATES:
-            try:
-                ex, ev, ed = errors(noise, rate)
-                print(f"{noise:11.3f} {rate:8.0f} {100 * ex:8.3f} {100 * ev:8.3f} {100 * ed:19.3f}")
-            except AnalysisError as exc:
-                print(f"{noise:11.3f} {rate:8.0f}  UNKNOWN: {exc}")
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=5, help="noise seeds per case (default 5)")
+    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 2)
+    args = ap.parse_args()
+    jobs = [(setting, fault, offset, seed) for setting in SETTINGS for fault, offset in CASES
+            for seed in range(args.seeds)]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+        rows = list(pool.map(run_case, jobs))
+        friction = list(pool.map(run_friction, [(s,) for s in range(min(args.seeds, 3))]))
+    elapsed = time.perf_counter() - t0
+    print(f"{len(rows)} simulated 75 s tests ({args.seeds} seeds per case; 1 kHz: 0.02 m/s^2, 100 Hz: 0.005 m/s^2 "
+          f"quantised to 0.0048; bias {BIAS_MPS2} m/s^2) in {elapsed:.0f} s")
+    print("errors in %: worst over the seeds [median]; x, v over the first 10 s relative to the amplitude (worse DOF); "
+          "pairs: first four of each DOF (>= 1 % of the preload); x0: relative to the preload\n")
+    header = f"{'rate':>6} {'case':<22} {'method':<27} {'x':>13} {'v':>13} {'pairs':>13} {'x0':>13}"
+    print(header)
+    print("-" * len(header))
+    for setting in SETTINGS:
+        for fault, offset in CASES:
+            case = f"{'healthy' if fault == 'healthy' else '90 % leak'}, {'paper' if offset == 0 else 'rig'}"
+            sel = [r for r in rows if r["setting"] == setting and r["fault"] == fault and r["offset"] == offset]
+            failed = [r for r in sel if "error" in r]
+            for method in METHODS:
+                vals = np.array([r[method] for r in sel if method in r], float)
+                if vals.size == 0:
+                    print(f"{setting:>6} {case:<22} {method:<27} {'-':>13}")
+                    continue
+                cells = " ".join(f"{np.max(vals[:, k]):6.2f} [{np.median(vals[:, k]):4.2f}]" for k in range(4))
+                print(f"{setting:>6} {case:<22} {method:<27} {cells}")
+            if failed:
+                print(f"{'':>6} {case:<22} UNKNOWN in {len(failed)} seed(s): {failed[0]['error']}")
+        print()
+    for setting, (tx, tp, t0_) in TARGETS.items():
+        chosen = np.array([r["smoother, identified model"] for r in rows
+                           if r["setting"] == setting and "smoother, identified model" in r], float)
+        within = np.mean((np.maximum(chosen[:, 0], chosen[:, 1]) <= tx) & (chosen[:, 2] <= tp) & (chosen[:, 3] <= t0_))
+        print(f"{setting}: the chosen reconstruction meets the targets (x, v <= {tx:g} %, pairs <= {tp:g} %, x0 <= "
+              f"{t0_:g} %) in {100 * within:.0f} % of the tests; worst x {np.max(chosen[:, 0]):.2f} %, v "
+              f"{np.max(chosen[:, 1]):.2f} %, pairs {np.max(chosen[:, 2]):.2f} %, x0 {np.max(chosen[:, 3]):.2f} %")
+    times = [float(r["seconds"]) for r in rows if "seconds" in r and r["setting"] == "1 kHz"]
+    print(f"phase_analysis of a 75 s 1 kHz test: median {np.median(times):.2f} s (identification and smoother "
+          "included, under the benchmark's own load)")
+    print("\nCramer-Rao bound of the initial displacement (1 kHz, 0.02 m/s^2, the model's parameters unknown), "
+          "1-sigma in % of the preload:")
+    for fault, offset in CASES:
+        print(f"  {'healthy' if fault == 'healthy' else '90 % leak'}, {'paper' if offset == 0 else 'rig'}: "
+              f"{cramer_rao_x0(fault, offset):.2f} %")
+    print("\nnonlinear fault (hinge friction 10 %, rig's state, 1 kHz, 0.02 m/s^2), errors in % (x, v, pairs, x0):")
+    for method in ("model fit", "smoother, identified model"):
+        vals = np.array([r[method] for r in friction if method in r], float)
+        print(f"  {method:<27} " + " ".join(f"{np.max(vals[:, k]):6.2f}" for k in range(4)))
+    print(f"  (fit ratio {np.median([float(r['fit_ratio']) for r in friction if 'fit_ratio' in r]):.2f}: the "
+          "smoother allows the unexplained acceleration the fit's residual shows; the frame's rest position under "
+          "dry friction is not observable from accelerations)")
 
 
 if __name__ == "__main__":

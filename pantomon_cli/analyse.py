@@ -19,7 +19,7 @@ from typing import Any, TextIO
 from pantomon_cli import options
 from pantomon_cli.bags import Progress, expand_bags, failure, run_parallel
 from pantomon_core.errors import EXIT_ERROR, EXIT_OK
-from pantomon_core.method.phase_plot import DISCREPANCY_THRESHOLD_PERCENT, PAIR_COUNT
+from pantomon_core.method.phase_plot import PAIR_COUNT
 from pantomon_core.model.params import PantographParams
 from pantomon_core.report.text import severity_text
 
@@ -33,6 +33,9 @@ class Job:
     frame_topic: str
     head_topic: str
     plot: str | None
+    unit_id: str | None = None
+    tag: bool = False
+    """Name the test and its unit in the result (``--unit-id``): a bag whose events name another unit is refused."""
 
 
 def analyse_one(job: Job) -> dict[str, Any]:
@@ -40,12 +43,21 @@ def analyse_one(job: Job) -> dict[str, Any]:
     from pantomon_core.method.pipeline import analyse_bag
 
     try:
+        test = None
+        if job.tag:
+            from pantomon_core.io.fleet import bag_identity
+
+            test = bag_identity(job.bag, job.unit_id)
         result = analyse_bag(job.bag, job.params, job.frame_topic, job.head_topic, job.baseline)
         if job.plot:
             from pantomon_core.report.plots import plot_analysis
 
             plot_analysis(result, job.plot, title=job.bag)
         d = json.loads(json.dumps(result.as_dict(), allow_nan=False, default=float))
+        if test is not None:
+            from pantomon_cli.store import tagged
+
+            d = tagged(d, test)
         return {"index": job.index, "bag": job.bag, "result": d}
     except Exception as exc:  # one bad bag must not cost the others their results
         return failure(job.index, job.bag, exc)
@@ -85,9 +97,16 @@ def _print_details(d: dict[str, Any], out: TextIO) -> None:
     print(f"{d['bag']}: {d['verdict']} — {d['reason']}", file=out)
     for name in ("frame", "head"):
         if name in d["dofs"]:
-            disc = d["dofs"][name]["discrepancy_percent"]
-            print(f"  {name}: {len(d['dofs'][name]['reference_points'])} reference points; discrepancy "
-                  f"of pairs: {', '.join(f'{x:.1f}%' for x in disc[:6])}", file=out)
+            dof = d["dofs"][name]
+            disc = dof["discrepancy_percent"]
+            print(f"  {name}: {len(dof['reference_points'])} reference points; pair distances (mm): "
+                  f"{', '.join(f'{1e3 * x:.3f}' for x in dof['pair_distances_m'][:PAIR_COUNT])}; healthy model: "
+                  f"{', '.join(f'{1e3 * x:.3f}' for x in dof['reference_pair_distances_m'][:PAIR_COUNT])}; "
+                  f"discrepancy: {', '.join(f'{x:.1f}%' for x in disc[:PAIR_COUNT]) or 'none clear of the noise'}",
+                  file=out)
+    index = d.get("phase_plot")
+    if isinstance(index, dict):
+        print(f"  phase-plot index test: {index['verdict']} — {index['reason']}", file=out)
     for k, m in enumerate(d["frequency_shift"], 1):
         print(f"  mode {k}: f_d {m['damped_frequency_hz']:.4f} Hz (healthy "
               f"{m['reference_damped_frequency_hz']:.4f}), shift {m['shift_percent']:+.2f} %, "
@@ -104,11 +123,19 @@ def cmd_analyse(args: argparse.Namespace) -> int:
 
 
 def _analyse(args: argparse.Namespace) -> int:
+    if args.unit_id is not None:
+        from pantomon_core.io.events import check_unit_id
+
+        check_unit_id(args.unit_id)
     params = options.params(args.params)
     baseline = options.baseline(args.baseline)
     bags, arg_errors = expand_bags(args.bags)
     for line in arg_errors:
         print(f"pantomon analyse: error: {line}", file=sys.stderr)
+    if args.db:
+        from pantomon_cli.store import analyse_into_store
+
+        return analyse_into_store(args, params, bags, arg_errors)
     jobs = []
     for i, bag in enumerate(bags):
         plot = None
@@ -117,7 +144,8 @@ def _analyse(args: argparse.Namespace) -> int:
             if len(bags) > 1:
                 out = out.with_name(f"{out.stem}_{i}{out.suffix or '.png'}")
             plot = str(out)
-        jobs.append(Job(i, str(bag), params, baseline, args.frame_topic, args.head_topic, plot))
+        jobs.append(Job(i, str(bag), params, baseline, args.frame_topic, args.head_topic, plot, args.unit_id,
+                        args.unit_id is not None))
     progress = Progress(len(jobs), sys.stderr)
     progress.draw()
     done: dict[int, dict[str, Any]] = {}
@@ -154,8 +182,9 @@ def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ign
                     "head), and compare the distances of the pairs A-B, C-D, ... with the healthy model's "
                     "response to the same test; identify the damped frequencies (the frequency-shift method); "
                     "judge the identified parameters against the baseline (the model's by default). The paper's "
-                    f"index test (a discrepancy of the first {PAIR_COUNT} pairs over "
-                    f"{DISCREPANCY_THRESHOLD_PERCENT:g} %) is reported beside the verdict. A directory argument "
+                    f"index test (the discrepancies of the first {PAIR_COUNT} pairs clear of the noise against a "
+                    "healthy unit's spread, at the baseline's false-alarm rate) is reported beside the verdict, "
+                    "with the pair distances. A directory argument "
                     "stands for the bags under it; bags are judged in parallel, one process per core. The output "
                     "ends with a summary table (bag, verdict, fault, severity, decided_after_s). Exit code 0 "
                     "when every bag was judged, 2 when a bag could not be read.")
@@ -169,4 +198,8 @@ def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ign
     p.add_argument("--plot", metavar="PNG", help="draw time histories and phase plots (one PNG per bag: "
                                                   "NAME_0.png, NAME_1.png, ... for several)")
     options.add_jobs(p)
+    options.add_unit_id(p, "for bags whose test events name none (a bag whose events name another unit is refused)")
+    options.add_db(p, "judge the tests in the order of their times, each unit against its own history once the "
+                      "store holds --min-history of its healthy tests, and record each (one after another)")
+    options.add_min_history(p)
     p.set_defaults(func=cmd_analyse)

@@ -11,7 +11,12 @@ import numpy as np
 
 from pantomon_core.errors import BaselineError, PantomonError
 from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
-from pantomon_core.method.baseline import DEFAULT_FALSE_ALARM_RATE, DEFAULT_UNIT_SPREAD
+from pantomon_core.method.baseline import (
+    DEFAULT_FALSE_ALARM_RATE,
+    DEFAULT_PRIOR_MEAN_STRENGTH,
+    DEFAULT_PRIOR_STRENGTH,
+    DEFAULT_UNIT_SPREAD,
+)
 
 
 def _feature_spread(results: list[Any]) -> dict[str, Any]:
@@ -39,16 +44,24 @@ def cmd_baseline(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not args.force:
         raise PantomonError(f"{out} exists already; use --force to replace it")
+    for name in ("unit_spread", "prior_strength", "prior_mean_strength"):
+        if not getattr(args, name) >= 0:
+            raise PantomonError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
+    if args.mass_spread is not None and not args.mass_spread >= 0:
+        raise PantomonError(f"--mass-spread must be >= 0, got {args.mass_spread}")
+    model = model_baseline(params, args.unit_spread, args.false_alarm_rate, args.params or "default",
+                           mass_spread=args.mass_spread)
     if args.from_model:
         if args.bags:
             raise PantomonError("--from-model takes no bags")
-        b = model_baseline(params, args.unit_spread, args.false_alarm_rate, args.params or "default")
-        b.save(out)
-        print(f"wrote {out}: model baseline, unit spread {100 * args.unit_spread:g} % on c_p, k_p, k_s, m_s")
+        model.save(out)
+        print(f"wrote {out}: model baseline, unit tolerance {100 * args.unit_spread:g} % on each parameter "
+              f"(m_p {100 * model.provenance['assumed_mass_spread']:g} %)")
         return 0
-    if len(args.bags) < 3:
-        raise PantomonError("give at least 3 healthy recordings (10 or more make a usable spread)")
-    reference = model_baseline(params, args.unit_spread)
+    with_prior = args.prior_strength > 0
+    if len(args.bags) < (1 if with_prior else 3):
+        raise PantomonError("give at least 1 healthy recording (with --prior-strength 0: at least 3)")
+    reference = model
     results = []
     rates = []
     for bag in args.bags:
@@ -67,26 +80,47 @@ def cmd_baseline(args: argparse.Namespace) -> int:
     idents = [r.identification for r in results if r.identification is not None]
     b = baseline_from_identifications(
         idents, params, [str(x) for x in args.bags], float(np.median(rates)),
-        (args.frame_topic, args.head_topic), _feature_spread(results), args.false_alarm_rate)
+        (args.frame_topic, args.head_topic), _feature_spread(results), args.false_alarm_rate,
+        prior=model if with_prior else None, prior_strength=args.prior_strength,
+        prior_mean_strength=args.prior_mean_strength)
     b.save(out)
     spread = ", ".join(f"{k} {100 * v:.2f} %" for k, v in b.param_spread.items())
-    print(f"wrote {out}: {len(results)} healthy recordings at {b.rate_hz:.4g} Hz; spread {spread}")
+    prior = (f"; prior: the model, {100 * args.unit_spread:g} % tolerance as {args.prior_strength:g} recordings"
+             if with_prior else "; no prior")
+    print(f"wrote {out}: {len(results)} healthy recordings at {b.rate_hz:.4g} Hz; spread {spread}{prior}; "
+          f"{b.dof:.3g} degrees of freedom")
+    if b.dof < 5:
+        print(f"note: {out} knows the healthy spread to only {b.dof:.2g} degrees of freedom: the verdicts will see "
+              "only gross faults; combine the recordings with the model's tolerance (--prior-strength) or add "
+              "recordings", file=sys.stderr)
     return 0
 
 
 def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
         "baseline", help=help,
-        description="Identify c_p, k_p, k_s and m_s in each healthy recording and store their mean and relative "
-                    "spread (unit-to-unit and test-to-test), with the provenance, in a JSON file for "
-                    "`pantomon analyse --baseline`. With --from-model: the parameter set as the healthy mean "
-                    "and an assumed unit spread. Thresholds follow from the spread and the false-alarm rate.")
+        description="Identify c_p, k_p, k_s and m_s in each healthy recording and store their healthy mean and "
+                    "the covariance of their variation (unit-to-unit and test-to-test; each recording's own "
+                    "identification noise taken out), combined with a prior: the model with a stated unit "
+                    "tolerance, counting as --prior-strength recordings. With --from-model: the parameter set "
+                    "as the healthy mean and the tolerance as the spread. The verdicts judge the four parameters "
+                    "jointly, at the stated false-alarm rate.")
     p.add_argument("bags", nargs="*", metavar="BAG", help="healthy recordings (rosbag2 bags)")
     p.add_argument("--out", required=True, metavar="FILE", help="the baseline file to write (JSON)")
     p.add_argument("--params", metavar="FILE", help="model parameters (YAML/JSON); default: the paper's")
     p.add_argument("--from-model", action="store_true", help="a model baseline, no recordings")
     p.add_argument("--unit-spread", type=float, default=DEFAULT_UNIT_SPREAD, metavar="FRACTION",
-                   help=f"assumed relative unit spread for --from-model (default {DEFAULT_UNIT_SPREAD:g})")
+                   help="the model's unit tolerance: relative 1-sigma spread of each physical parameter across "
+                        f"healthy units (the prior, or with --from-model the spread; default {DEFAULT_UNIT_SPREAD:g})")
+    p.add_argument("--mass-spread", type=float, default=None, metavar="FRACTION",
+                   help="the same for m_p, which moves all four identified parameters together (default: "
+                        "--unit-spread)")
+    p.add_argument("--prior-strength", type=float, default=DEFAULT_PRIOR_STRENGTH, metavar="N",
+                   help="how many healthy recordings the model's tolerance counts as against the recordings' "
+                        f"scatter (default {DEFAULT_PRIOR_STRENGTH:g}; 0: the recordings alone, at least 3)")
+    p.add_argument("--prior-mean-strength", type=float, default=DEFAULT_PRIOR_MEAN_STRENGTH, metavar="N",
+                   help="how many healthy recordings the model's parameters count as for the healthy mean (default "
+                        f"{DEFAULT_PRIOR_MEAN_STRENGTH:g}; 0: the recordings' mean alone)")
     p.add_argument("--false-alarm-rate", type=float, default=DEFAULT_FALSE_ALARM_RATE, metavar="P",
                    help=f"stated probability of calling a healthy pantograph faulty (default "
                         f"{DEFAULT_FALSE_ALARM_RATE:g})")

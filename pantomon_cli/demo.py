@@ -13,10 +13,11 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import multiprocessing
 import shutil
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -103,6 +104,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
     results: list[tuple[str, str, dict[str, Any]]] = []
     health: dict[str, int] = {}
     started = time.monotonic()
+    # each test's bag is judged offline (and its figure drawn) in a worker as soon as the bag is closed, while the
+    # graph goes on with the next test or shuts down
+    pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))  # no fork of DDS
+    pending: list[tuple[OfflineJob, Future[dict[str, Any]]]] = []
+    expected = Fault.parse(faults[0]).kind.value if len(faults) == 1 else None
     try:
         rig.start_all()
         client = RigClient(domain, use_sim_time=True, recorder=recorder, stream="batch", keep_commands=False)
@@ -122,6 +128,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
             _report(label, test_id, verdict, client.firm_verdict_of(test_id),
                     None if firm_at is None else end_at - firm_at)
             results.append((label, test_id, verdict))
+            bag = client.wait_for(lambda tid=test_id: recorder.closed_bag(tid), 10.0, f"the bag of {test_id}").path
+            job = OfflineJob(label, test_id, verdict, bag, out, expected if label == "faulty" else None)
+            pending.append((job, pool.submit(offline_check, job)))
             dead = rig.dead()
             if dead:
                 raise RigError(f"node(s) {', '.join(dead)} stopped; see {out / 'logs'}")
@@ -129,18 +138,15 @@ def cmd_demo(args: argparse.Namespace) -> int:
         health = client.graph_health()
     except RigError as exc:
         print(f"pantomon demo: error: {exc}", file=sys.stderr)
+        pool.shutdown(cancel_futures=True)
         return EXIT_ERROR
     finally:
         if client is not None:
             with contextlib.suppress(Exception):
                 client.close()
-        bags = recorder.close()
+        recorder.close()
         codes = rig.close()
-    bag_of = {b.test_id: b.path for b in bags}
     print(f"live graph done in {time.monotonic() - started:.1f} s (nodes exited with {codes})", flush=True)
-    expected = Fault.parse(faults[0]).kind.value if len(faults) == 1 else None
-    jobs = [OfflineJob(label, test_id, verdict, bag_of.get(test_id), out, expected if label == "faulty" else None)
-            for label, test_id, verdict in results]
     lost = {k.removesuffix("_lost"): v for k, v in health.items() if k.endswith("_lost")}
     print(f"graph: the plant published {health['published']} samples per accelerometer; samples lost: "
           + ", ".join(f"{node} {n}" for node, n in lost.items())
@@ -148,8 +154,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     failures = [f"{node} lost {n} sample(s)" for node, n in lost.items() if n != 0]
     if health["safety_releases"] != 0:
         failures.append(f"the plant's command timeout released the shaker {health['safety_releases']} time(s)")
-    with ProcessPoolExecutor(max_workers=max(1, min(2, len(jobs)))) as pool:
-        for offline in pool.map(offline_check, jobs):
+    with pool:
+        for _job, future in pending:
+            offline = future.result()
             print(offline["line"], flush=True)
             failures += offline["failures"]
     for why in failures:

@@ -21,6 +21,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "baseline": ("pantomon_cli.baseline",
                  "build a baseline (healthy mean and spread) from healthy recordings or the model"),
     "report": ("pantomon_cli.report", "one self-contained HTML report of judged tests, for the depot's files"),
+    "history": ("pantomon_cli.history", "a unit's tests from the fleet store in time order, its drift and its band"),
     "record": ("pantomon_cli.record", "record the rig's topics into a rosbag2 bag (Ctrl-C or SIGTERM to stop)"),
     "demo": ("pantomon_cli.demo", "run the live ROS 2 graph with the simulated plant: a healthy test and a faulty one"),
 }

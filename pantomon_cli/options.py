@@ -41,6 +41,23 @@ def add_jobs(p: argparse.ArgumentParser) -> None:
                    help="worker processes (default: one per core)")
 
 
+def add_unit_id(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("--unit-id", metavar="ID", help=f"the pantograph's serial {what}")
+
+
+def add_db(p: argparse.ArgumentParser, what: str, required: bool = False) -> None:
+    p.add_argument("--db", metavar="PATH", required=required,
+                   help=f"the fleet store: an SQLite file, or a postgresql:// URL (with the fleet extra); {what}")
+
+
+def add_min_history(p: argparse.ArgumentParser) -> None:
+    from pantomon_core.method.fleet_judgement import DEFAULT_MIN_HISTORY
+
+    p.add_argument("--min-history", type=int, default=DEFAULT_MIN_HISTORY, metavar="N",
+                   help="healthy tests of a unit in the store from which it is judged against its own history "
+                        f"(default {DEFAULT_MIN_HISTORY})")
+
+
 def add_topics(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frame-topic", default=FRAME_ACCEL_TOPIC, help=f"frame Imu topic (default {FRAME_ACCEL_TOPIC})")
     p.add_argument("--head-topic", default=HEAD_ACCEL_TOPIC, help=f"pan-head Imu topic (default {HEAD_ACCEL_TOPIC})")

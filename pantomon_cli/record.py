@@ -27,7 +27,7 @@ POLL_S = 0.01
 """How often the waiting messages are taken (s); the subscriptions' queues hold what arrives between."""
 PUBLISHERS_CHECK_S = 0.25
 """How often the matched publishers are counted (a ``connected to TOPIC (N publishers)`` line when it changes)."""
-DISCOVERY_S = 2.0
+DISCOVERY_S = 3.0
 """``--reliability auto`` waits this long (s) for the accelerometers' publishers, to ask for what they offer."""
 FINAL_DRAIN_S = 1.0
 """After the stop, what the middleware has already delivered is taken for at most this long (s)."""

@@ -42,6 +42,52 @@ def report_one(job: ReportJob) -> dict[str, Any]:
         return failure(job.index, job.bag, exc)
 
 
+def unit_baselines(bags: list[Path], args: argparse.Namespace, fallback: Baseline | None
+                   ) -> tuple[list[Baseline | None], list[str]]:
+    """``--db``: each bag's baseline as ``pantomon analyse --db`` judges it (its unit's history before it, when the
+    store holds enough of it), and the units the bags' test events name (the store is only read)."""
+    from pantomon_cli.store import fleet_baseline
+    from pantomon_core.io.fleet import bag_digest, bag_identity, open_store
+    from pantomon_core.method.fleet_judgement import unit_baseline
+
+    prior, words = fleet_baseline(args.baseline, options.params(args.params))
+    out: list[Baseline | None] = []
+    units: list[str] = []
+    with open_store(args.db, create=False) as store:
+        for bag in bags:
+            try:
+                test = bag_identity(bag)
+                used = unit_baseline(store, test.unit_id, test.start_s, prior, words, args.min_history,
+                                     exclude_digest=bag_digest(bag))
+            except PantomonError:  # the bag's entry reports why it cannot be read
+                out.append(fallback)
+                continue
+            out.append(used.baseline if used.unit_history else fallback)
+            if test.unit_id is not None and test.unit_id not in units:
+                units.append(test.unit_id)
+    return out, units
+
+
+def unit_sections(units: list[str], args: argparse.Namespace) -> list[str]:
+    """``--db``: each unit's history from the fleet store, as report sections."""
+    import math
+
+    from pantomon_cli.store import fleet_baseline
+    from pantomon_core.io.fleet import open_store
+    from pantomon_core.method.fleet_judgement import unit_baseline, unit_trend
+    from pantomon_core.report.history import history_png, history_section
+
+    sections = []
+    prior, words = fleet_baseline(args.baseline, options.params(args.params))
+    with open_store(args.db, create=False) as store:
+        for unit in units:
+            records = store.history(unit)
+            nxt = unit_baseline(store, unit, math.inf, prior, words, args.min_history)
+            png = history_png(records, nxt, f"unit {unit}") if records else None
+            sections.append(history_section(unit, records, nxt, unit_trend(store.healthy_history(unit)), png))
+    return sections
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     from pantomon_core.report.html import ReportEntry, write_report
 
@@ -55,7 +101,8 @@ def cmd_report(args: argparse.Namespace) -> int:
         print(f"pantomon report: error: {line}", file=sys.stderr)
     if not bags:
         raise PantomonError("no bags to report on")
-    jobs = [ReportJob(i, str(b), params, baseline, args.frame_topic, args.head_topic) for i, b in enumerate(bags)]
+    baselines, units = unit_baselines(bags, args, baseline) if args.db else ([baseline] * len(bags), [])
+    jobs = [ReportJob(i, str(b), params, baselines[i], args.frame_topic, args.head_topic) for i, b in enumerate(bags)]
     progress = Progress(len(jobs), sys.stderr)
     progress.draw()
     outcomes: dict[int, dict[str, Any]] = {}
@@ -73,7 +120,8 @@ def cmd_report(args: argparse.Namespace) -> int:
             entries.append(ReportEntry(o["bag"], None, None, o["error"]))
         else:
             entries.append(ReportEntry(o["bag"], o["result"], o["png"]))
-    write_report(entries, out, args.title, baseline.features if baseline is not None else None)
+    sections = unit_sections(units, args) if units else []
+    write_report(entries, out, args.title, baseline.features if baseline is not None else None, sections)
     verdicts = ", ".join(f"{sum(1 for e in entries if (e.result or {}).get('verdict') == v)} {v}" for v in Verdict)
     print(f"wrote {out}: {len(entries)} test(s) ({verdicts}{f', {failed} not judged' if failed else ''}), "
           f"{out.stat().st_size / 1e6:.1f} MB")
@@ -97,4 +145,8 @@ def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ign
     options.add_baseline(p)
     options.add_topics(p)
     options.add_jobs(p)
+    options.add_db(p, "judge each test as `pantomon analyse --db` does (against its unit's own history when the "
+                      "store holds enough of it) and show the history of each unit the bags' test events name (the "
+                      "store is only read)")
+    options.add_min_history(p)
     p.set_defaults(func=cmd_report)

@@ -39,6 +39,11 @@ class MessageError(PantomonError, ValueError):
     """A JSON message does not conform to its schema."""
 
 
+class StoreError(PantomonError):
+    """A fleet store cannot be opened, read or written: missing, corrupt, not a pantomon store, of a newer schema,
+    or its server cannot be reached (the file is left unchanged)."""
+
+
 EXIT_OK = 0
 """Exit code: the command did what was asked (a bag judged UNKNOWN was still judged)."""
 EXIT_FAILED = 1

@@ -3,6 +3,8 @@ of a reading."""
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import numpy.typing as npt
 
@@ -57,14 +59,22 @@ STOPBAND_DB = 80.0
 def lowpass_taps(rate_hz: float, cutoff_hz: float, transition_hz: float | None = None) -> FloatArray:
     """The odd-length Kaiser-window FIR of :func:`zero_phase_lowpass`: half gain at ``cutoff_hz``, pass band to
     ``cutoff_hz - transition_hz / 2`` and stop band from ``cutoff_hz + transition_hz / 2`` (default transition:
-    ``0.4 cutoff_hz``) with :data:`STOPBAND_DB` attenuation (Kaiser's design formulas)."""
+    ``0.4 cutoff_hz``) with :data:`STOPBAND_DB` attenuation (Kaiser's design formulas). Designed once per set of
+    arguments (the Kaiser window's Bessel function costs more than the filtering of a test) and read-only."""
+    return _lowpass_taps(float(rate_hz), float(cutoff_hz), None if transition_hz is None else float(transition_hz))
+
+
+@functools.lru_cache(maxsize=32)
+def _lowpass_taps(rate_hz: float, cutoff_hz: float, transition_hz: float | None) -> FloatArray:
     nyquist = 0.5 * rate_hz
     cutoff = min(cutoff_hz, 0.99 * nyquist)
     width = min(0.4 * cutoff if transition_hz is None else transition_hz, 2.0 * (nyquist - cutoff) + 1e-9)
     beta = 0.1102 * (STOPBAND_DB - 8.7)
     numtaps = int(np.ceil((STOPBAND_DB - 7.95) / (2.285 * 2.0 * np.pi * width / rate_hz))) + 1
     numtaps += 1 - numtaps % 2  # odd: a whole-sample delay, removed exactly
-    return fir_lowpass(numtaps, cutoff / nyquist, beta)
+    taps = fir_lowpass(numtaps, cutoff / nyquist, beta)
+    taps.setflags(write=False)
+    return taps
 
 
 def zero_phase_lowpass(a: FloatArray, rate_hz: float, cutoff_hz: float, transition_hz: float | None = None,

@@ -1,5 +1,5 @@
-"""The few distribution quantiles the judgement needs (normal, Student-t, F, chi-square), from the regularized
-incomplete beta and gamma functions.
+"""The few distribution quantiles and tail probabilities the judgement needs (normal, Student-t, F, chi-square),
+from the regularized incomplete beta and gamma functions.
 
 scipy.stats computes the same (the tests compare them to 1e-9); importing it takes about a second and tens of MB,
 more than ``pantomon analyse`` may spend on a whole bag, so these few functions are written here on the standard
@@ -21,6 +21,16 @@ _MAX_TERMS = 10_000
 def normal_ppf(p: float) -> float:
     """The standard normal quantile of probability ``p`` in (0, 1)."""
     return NormalDist().inv_cdf(p)
+
+
+def normal_sf(z: float) -> float:
+    """The probability that a standard normal variable exceeds ``z`` (accurate far into the upper tail)."""
+    return 0.5 * math.erfc(z / math.sqrt(2.0))
+
+
+def normal_isf(p: float) -> float:
+    """The ``z`` a standard normal variable exceeds with probability ``p`` in (0, 1) (down to 1e-300)."""
+    return -NormalDist().inv_cdf(p)
 
 
 def _beta_continued_fraction(a: float, b: float, x: float) -> float:
@@ -136,9 +146,30 @@ def chi2_ppf(p: float, df: float) -> float:
     return _invert_increasing(lambda v: regularized_gamma(0.5 * df, 0.5 * v), p, 0.0, hi)
 
 
+NORMAL_DOF = 1e7
+"""Beyond this many degrees of freedom a Student-t tail is taken as the normal one (they agree to 1e-7)."""
+
+
+def student_t_sf(t: float, df: float) -> float:
+    """The probability that Student's t with ``df > 0`` degrees of freedom (``inf``: the normal) exceeds ``t``;
+    accurate far into the upper tail."""
+    if not df < NORMAL_DOF:
+        return normal_sf(t)
+    tail = 0.5 * regularized_beta(0.5 * df, 0.5, df / (df + t * t)) if t != 0 else 0.5
+    return tail if t >= 0 else 1.0 - tail
+
+
+def f_sf(x: float, dfn: float, dfd: float) -> float:
+    """The probability that Fisher's F with ``dfn`` and ``dfd`` degrees of freedom exceeds ``x``."""
+    if x <= 0:
+        return 1.0
+    return regularized_beta(0.5 * dfd, 0.5 * dfn, dfd / (dfd + dfn * x))
+
+
 def chi2_sf(x: float, df: float) -> float:
     """The probability that a chi-square variable with ``df`` degrees of freedom exceeds ``x``."""
     return 1.0 - regularized_gamma(0.5 * df, 0.5 * x) if x > 0 else 1.0
 
 
-__all__ = ["chi2_ppf", "chi2_sf", "f_ppf", "normal_ppf", "regularized_beta", "regularized_gamma", "student_t_ppf"]
+__all__ = ["NORMAL_DOF", "chi2_ppf", "chi2_sf", "f_ppf", "f_sf", "normal_isf", "normal_ppf", "normal_sf",
+           "regularized_beta", "regularized_gamma", "student_t_ppf", "student_t_sf"]

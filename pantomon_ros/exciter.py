@@ -1,4 +1,10 @@
-"""The exciter node: runs shaker tests.
+"""The exciter node: runs shaker tests. A managed (lifecycle) node, since it moves hardware
+(:mod:`pantomon_core.rig.arming`): it starts unconfigured; ``configure`` loads and checks the shaker's limits and
+the planned test, ``activate`` arms the shaker, and only an active exciter accepts ``~/start``; ``deactivate``,
+``cleanup``, ``shutdown`` and every error command the safe state first. With ``autostart`` (the launch file's
+``arm_exciter``, default true) it configures and activates itself at start-up; else an operator arms it
+(``ros2 lifecycle set /exciter configure``, then ``activate``). The test's and the limits' parameters may be
+changed while it is not active; they are loaded at the next configure.
 
 - ``~/start`` (std_srvs/Trigger): the configured test's plan (:class:`pantomon_core.rig.plan.TestPlan`: a release
   test's smooth approach to the preload, the hold, the release, the response) checked against the shaker's
@@ -24,15 +30,17 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from std_srvs.srv import Trigger
 
 from pantomon_core.errors import PantomonError
 from pantomon_core.io import messages
+from pantomon_core.io.events import check_unit_id, run_event
 from pantomon_core.io.topics import DIAGNOSTICS_TOPIC, SHAKER_COMMAND_TOPIC, TEST_EVENTS_TOPIC
 from pantomon_core.live.watchdog import SilenceWatchdog
 from pantomon_core.model.params import PantographParams, load_params
+from pantomon_core.rig.arming import ACTIVE, Arming, Transition
 from pantomon_core.rig.commands import command_dims
 from pantomon_core.rig.plan import TestPlan, TestRun, parse_options
 from pantomon_core.rig.shaker import SAFE_COMMAND, ShakerCommand, ShakerLimits, make_excitation
@@ -41,6 +49,9 @@ from pantomon_ros.accel_input import AccelInput
 from pantomon_ros.parameters import EXCITER, declare
 
 NODE_NAME = "exciter"
+PLAN_PARAMETERS = frozenset(p.name for p in EXCITER if p.name.startswith(("excitation.", "limits.")) or
+                            p.name in ("duration_s", "params_file"))
+"""What configure loads: changed only while the exciter is not active."""
 
 
 def command_message(cmd: ShakerCommand, stamp_ns: int | None = None) -> Float64MultiArray:
@@ -50,17 +61,18 @@ def command_message(cmd: ShakerCommand, stamp_ns: int | None = None) -> Float64M
     return msg
 
 
-class Exciter(Node):
-    """Runs shaker tests on request; see the module docstring."""
+class Exciter(LifecycleNode):
+    """Runs shaker tests on request once configured and active; see the module docstring."""
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         self.log = self.get_logger()  # type: ignore[no-untyped-call]
-        p = declare(self, EXCITER)
+        self.arming = Arming(self.plan)
+        self.run: TestRun | None = None
+        p = declare(self, EXCITER, refuse=self._refuse_parameters, apply=self._applied_parameters)
         self.p = p
-        self.limits = ShakerLimits(p.number("limits.stroke_m"), p.number("limits.force_n"),
-                                   p.number("limits.velocity_mps"), p.number("limits.frequency_hz"))
-        self.params = load_params(p.text("params_file")) if p.text("params_file") else PantographParams()
+        if p.text("unit_id"):
+            check_unit_id(p.text("unit_id"))
         self.lead_ns = round(p.number("command_lead_s") * 1e9)
         self.watchdog = SilenceWatchdog(p.number("watchdog_timeout_s"))
         self.cmd_pub = self.create_publisher(Float64MultiArray, SHAKER_COMMAND_TOPIC, qos.COMMANDS)
@@ -70,7 +82,6 @@ class Exciter(Node):
                                  reliable=p.flag("sensor_reliable"))
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(Trigger, "~/abort", self._on_abort)
-        self.run: TestRun | None = None
         self.tests_started = 0
         self.aborts = 0
         # the commands go out on their grid whatever the timer's period; with a lead, a few ticks per lead suffice
@@ -79,36 +90,75 @@ class Exciter(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.05, self._on_watchdog, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
-        self._check_configured_test()
-        lim = self.limits
-        self.log.info(f"ready: excitation {p.text('excitation.kind')}, limits stroke {lim.stroke_m:g} m, force "
-                      f"{lim.force_n:g} N, velocity {lim.velocity_mps:g} m/s, bandwidth {lim.frequency_hz:g} Hz; "
+        self.log.info(f"ready ({'configuring and activating itself' if p.flag('autostart') else 'unconfigured'}): "
                       f"commands {rate:g} Hz, lead {p.number('command_lead_s'):g} s")
+        if p.flag("autostart"):
+            self.trigger_configure()  # type: ignore[no-untyped-call]
+            if self.arming.plan is not None:
+                self.trigger_activate()  # type: ignore[no-untyped-call]
+
+    @property
+    def limits(self) -> ShakerLimits:
+        p = self.p
+        return ShakerLimits(p.number("limits.stroke_m"), p.number("limits.force_n"), p.number("limits.velocity_mps"),
+                            p.number("limits.frequency_hz"))
 
     # --- the plan ------------------------------------------------------------------------------------
     def plan(self) -> TestPlan:
-        """The configured test (raises ShakerLimitError beyond the shaker's limits)."""
+        """The configured test, loaded from the parameters and checked (raises ShakerLimitError beyond the
+        shaker's limits, PantomonError for a bad parameter file)."""
         p = self.p
+        params = load_params(p.text("params_file")) if p.text("params_file") else PantographParams()
         kind = p.text("excitation.kind")
         options = parse_options(p.texts("excitation.options"))
         if kind == "release":
             options.setdefault("amplitude_m", p.number("excitation.amplitude_m"))
             options.setdefault("hold_s", p.number("excitation.hold_s"))
         plan = TestPlan(make_excitation(kind, **options), p.number("excitation.approach_s") if kind == "release"
-                        else 0.0, p.number("duration_s"), self.params, limits=self.limits)
+                        else 0.0, p.number("duration_s"), params, limits=self.limits)
         plan.check()
+        for tau_s in (0.0, 0.5 * plan.approach_s, plan.approach_s + 0.1):  # what a start runs, loaded now
+            plan.command_at(tau_s)
         return plan
 
-    def _check_configured_test(self) -> None:
-        """The configured test checked once at start-up: one that would be refused is in the log at once; and
-        what a start runs (the plan's check, the commands) is loaded before the first test."""
-        try:
-            plan = self.plan()
-        except PantomonError as exc:
-            self.log.warning(f"the configured test would be refused at ~/start: {runtime.one_line(exc)}")
-            return
-        for tau_s in (0.0, 0.5 * plan.approach_s, plan.approach_s + 0.1):
-            plan.command_at(tau_s)
+    # --- the lifecycle -------------------------------------------------------------------------------
+    def _transition(self, outcome: Transition) -> TransitionCallbackReturn:
+        if outcome.safe_state:
+            self._abort("the exciter left the active state")  # the safe command, at once; a running test aborted
+        runtime.log(self.log, "info" if outcome.ok else "error", outcome.message)
+        return TransitionCallbackReturn.SUCCESS if outcome.ok else TransitionCallbackReturn.FAILURE
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self._transition(self.arming.configure())
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self._transition(self.arming.activate())
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self._transition(self.arming.deactivate())
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self._transition(self.arming.cleanup())
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self._transition(self.arming.shutdown())
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self._transition(self.arming.error(f"in {state.label}"))
+
+    def _refuse_parameters(self, changes: dict[str, Any]) -> str | None:
+        if changes.get("unit_id"):
+            try:
+                check_unit_id(str(changes["unit_id"]))
+            except PantomonError as exc:
+                return str(exc)
+        if self.run is not None:
+            return f"test {self.run.test_id} is running (abort it first)"
+        return self.arming.parameter_refusal() if set(changes) & PLAN_PARAMETERS else None
+
+    def _applied_parameters(self, names: list[str]) -> None:
+        if set(names) & PLAN_PARAMETERS and self.arming.plan is not None:
+            self.log.info(f"{', '.join(names)} changed: loaded at the next configure (cleanup, then configure)")
 
     # --- services ------------------------------------------------------------------------------------
     def _on_start(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
@@ -117,12 +167,13 @@ class Exciter(Node):
         return resp
 
     def _start(self) -> tuple[bool, str]:
+        refusal = self.arming.start_refusal(self.get_fully_qualified_name())
+        if refusal is not None:
+            return False, refusal
         if self.run is not None:
             return False, f"refused: test {self.run.test_id} is running (abort it first)"
-        try:
-            plan = self.plan()
-        except PantomonError as exc:
-            return False, f"refused: {runtime.one_line(exc)}"
+        plan = self.arming.plan
+        assert plan is not None
         self.inputs.poll()
         silent = self.inputs.silent_channel()
         if silent is not None and self.watchdog.expired(silent[1]):
@@ -135,7 +186,7 @@ class Exciter(Node):
         t0 = self._plant_now_ns() + self.lead_ns + round(self.p.number("start_margin_s") * 1e9)
         stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime())
         test_id = f"{self.p.text('test_id_prefix')}-{stamp}-{self.tests_started:04d}"
-        self.run = TestRun(test_id, plan, t0, self.p.number("command_rate_hz"))
+        self.run = TestRun(test_id, plan, t0, self.p.number("command_rate_hz"), unit_id=self.p.text("unit_id") or None)
         self.cmd_pub.publish(command_message(plan.engage_command(), self._plant_now_ns()))
         self._event("start", t0, plan.describe())
         self._on_command_tick()
@@ -161,7 +212,7 @@ class Exciter(Node):
     def _event(self, name: str, stamp_ns: int, excitation: dict[str, Any] | None = None,
                reason: str | None = None) -> None:
         assert self.run is not None
-        msg = messages.test_event(self.run.test_id, name, stamp_ns * 1e-9, excitation, reason)
+        msg = run_event(self.run, name, stamp_ns, excitation, reason)
         self.event_pub.publish(String(data=messages.encode("test_event", msg)))
 
     # --- timers --------------------------------------------------------------------------------------
@@ -200,8 +251,9 @@ class Exciter(Node):
         st = diagnostics.input_status(self, "shaker tests", self.inputs, extra={
             "tests_started": self.tests_started, "tests_aborted": self.aborts,
             "command_subscribers": self.cmd_pub.get_subscription_count(),
-            "event_subscribers": self.event_pub.get_subscription_count()})
-        st.message = (f"running test {self.run.test_id}" if self.run else "idle") + f" ({st.message})"
+            "event_subscribers": self.event_pub.get_subscription_count(), "lifecycle_state": self.arming.state})
+        st.message = (f"running test {self.run.test_id}" if self.run else
+                      "idle" if self.arming.state == ACTIVE else self.arming.state) + f" ({st.message})"
         diagnostics.publish(self, self.diag_pub, st)
 
 

@@ -14,6 +14,11 @@ are silent for ``stale_timeout_s``, or the phase-space node's heartbeat stops fo
 
 The baseline: ``baseline_file`` (from ``pantomon baseline``), or the model's; a missing, corrupt or mismatched file
 refuses the start. ``~/reload_baseline`` (std_srvs/Trigger) reloads it (the previous one stays if the file is bad).
+
+The fleet store: with ``fleet_db`` (an SQLite file or a ``postgresql://`` URL; checked at the start) the worker
+records each final verdict there, and a unit (``unit_id`` in the test events) with ``fleet_min_history`` healthy
+tests in it is judged against its own history (:class:`pantomon_core.live.judge_loop.JudgeLoop`); the verdicts name
+the unit.
 """
 
 from __future__ import annotations
@@ -35,7 +40,7 @@ from pantomon_core.errors import MessageError, PantomonError
 from pantomon_core.io import messages
 from pantomon_core.io.topics import DIAGNOSTICS_TOPIC, PHASE_TOPIC, TEST_EVENTS_TOPIC, VERDICT_TOPIC
 from pantomon_core.live.judge_loop import FinalOut, FirmOut, JudgeLoop
-from pantomon_core.live.judging import Judged, load_judge_baseline
+from pantomon_core.live.judging import FleetConfig, Judged, check_fleet, load_judge_baseline
 from pantomon_core.live.messages import final_verdict, firm_verdict
 from pantomon_core.live.segmenter import Segment, Segmenter
 from pantomon_core.live.watchdog import Notice, PhaseWatchdog
@@ -62,9 +67,12 @@ class HealthJudge(Node):
         self.stale_timeout_s = p.number("stale_timeout_s")
         self.segmenter = Segmenter(p.flag("auto_detect"), p.number("auto.threshold_mps2"), p.number("auto.quiet_s"),
                                    p.number("pre_s"), p.number("max_test_s"))
+        fleet = FleetConfig(p.text("fleet_db"), p.integer("fleet_min_history"),
+                            f"live:{self.get_fully_qualified_name()}") if p.text("fleet_db") else None
+        store = check_fleet(fleet) if fleet is not None else "no fleet store"
         self.loop = JudgeLoop(load_judge_baseline(p.text("baseline_file"), self.params_file), p.text("vertical_axis"),
                               p.flag("early_decision"), p.flag("firm_verdicts"), p.number("phase_grace_s"),
-                              p.flag("worker_process"))
+                              p.flag("worker_process"), fleet=fleet)
         self.watchdog = PhaseWatchdog(p.number("phase_timeout_s"))
         self.invalid_messages = 0
         self.verdicts = 0
@@ -80,7 +88,8 @@ class HealthJudge(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(p.number("diagnostics_period_s"), self._publish_diagnostics, clock=steady)
         self.create_timer(POLL_S, self._on_poll, clock=steady)
-        self.log.info(f"ready: baseline {self.loop.judge.description}; inputs {', '.join(self.inputs.topics)}")
+        self.log.info(f"ready: baseline {self.loop.judge.description}; {store}; inputs "
+                      f"{', '.join(self.inputs.topics)}")
 
     def _log(self, notice: Notice | None) -> None:
         if notice is not None:
@@ -149,7 +158,8 @@ class HealthJudge(Node):
             self._finished(s.force_complete())
         for out in self.loop.poll(s, looks_allowed=self.watchdog.lost is None):
             if isinstance(out, FirmOut):
-                self._publish(firm_verdict(out.test_id, runtime.now_s(self), self.loop.judge.description, out.look))
+                desc = out.baseline or self.loop.judge.description
+                self._publish(firm_verdict(out.test_id, runtime.now_s(self), desc, out.look, out.unit_id))
             else:
                 self._publish_final(out)
 

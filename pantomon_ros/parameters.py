@@ -10,8 +10,8 @@ Importing this module does not import rclpy (the graph description and the tests
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, fields
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, fields, replace
 from typing import TYPE_CHECKING, Any
 
 from pantomon_core.io.validation import AXES
@@ -75,15 +75,29 @@ class Values:
         return [float(v) for v in value]
 
 
-def declare(node: Node, table: Sequence[Param]) -> Values:
+def declare(node: Node, table: Sequence[Param], refuse: Callable[[dict[str, Value]], str | None] | None = None,
+            apply: Callable[[list[str]], None] | None = None) -> Values:
     """Declare the table's parameters on ``node`` (descriptors with description, unit and range); their values.
+
+    Changes while the node runs (``ros2 param set``, the writable parameters only) are checked before rclpy takes
+    them, in the node's set-parameters callback: the type and range (rclpy, from the descriptor), the choices and
+    finiteness (:func:`check`), then ``refuse(changes)`` (the checked new values by name: a reason to refuse
+    them, e.g. in the node's current state, or None); once taken, the returned :class:`Values` hold the new values
+    and ``apply(names)`` runs (the post-set callback).
 
     Raises:
         ValueError: a value out of its choices or not finite (rclpy refuses one out of its range itself).
     """
-    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+    from rcl_interfaces.msg import (
+        FloatingPointRange,
+        IntegerRange,
+        ParameterDescriptor,
+        ParameterType,
+        SetParametersResult,
+    )
 
     out: dict[str, Value] = {}
+    by_name = {p.name: p for p in table}
     for p in table:
         d = ParameterDescriptor(description=p.text, read_only=p.read_only)
         d.type = _ros_type(p.default, ParameterType)
@@ -98,6 +112,26 @@ def declare(node: Node, table: Sequence[Param]) -> Values:
         default: Any = p.default if p.default != [] else [""]
         value = node.declare_parameter(p.name, default, d).value
         out[p.name] = check(p, value)
+
+    def on_set(params: list[Any]) -> Any:
+        try:
+            changes = {q.name: check(by_name[q.name], q.value) for q in params if q.name in by_name}
+        except ValueError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        reason = refuse(changes) if refuse is not None and changes else None
+        return SetParametersResult(successful=reason is None, reason=reason or "")
+
+    def post_set(params: list[Any]) -> None:
+        names = [q.name for q in params if q.name in by_name]
+        for q in params:
+            if q.name in by_name:
+                out[q.name] = check(by_name[q.name], q.value)
+        if apply is not None and names:
+            apply(names)
+
+    if any(not p.read_only for p in table):
+        node.add_on_set_parameters_callback(on_set)
+        node.add_post_set_parameters_callback(post_set)
     return Values(out)
 
 
@@ -165,13 +199,19 @@ SEGMENTER = (
 
 # --- per node -------------------------------------------------------------------------------------------------
 EXCITER = (
-    Param("excitation.kind", "release", "excitation profile", choices=tuple(EXCITATIONS)),
-    Param("excitation.amplitude_m", 0.02, "release test: preload of the frame", "m", -1.0, 1.0),
-    Param("excitation.hold_s", 3.0, "release test: hold at the preload before the release", "s", 0.0, 600.0),
-    Param("excitation.approach_s", 5.0, "release test: smooth approach from rest to the preload", "s", 0.1, 600.0),
-    Param("excitation.options", [], "other profile options NAME=VALUE, e.g. peak_force_n=40 (impulse)"),
-    Param("duration_s", 75.0, "test length from the release (release) or the start (others)", "s", 0.5, 3600.0),
-    *SHAKER_LIMITS,
+    Param("autostart", False, "configure and activate (arm) at start-up; false: an operator arms it with "
+          "ros2 lifecycle set"),
+    Param("excitation.kind", "release", "excitation profile", choices=tuple(EXCITATIONS), read_only=False),
+    Param("excitation.amplitude_m", 0.02, "release test: preload of the frame", "m", -1.0, 1.0, read_only=False),
+    Param("excitation.hold_s", 3.0, "release test: hold at the preload before the release", "s", 0.0, 600.0,
+          read_only=False),
+    Param("excitation.approach_s", 5.0, "release test: smooth approach from rest to the preload", "s", 0.1, 600.0,
+          read_only=False),
+    Param("excitation.options", [], "other profile options NAME=VALUE, e.g. peak_force_n=40 (impulse)",
+          read_only=False),
+    Param("duration_s", 75.0, "test length from the release (release) or the start (others)", "s", 0.5, 3600.0,
+          read_only=False),
+    *(replace(limit, read_only=False) for limit in SHAKER_LIMITS),
     Param("command_rate_hz", 200.0, "rate of the shaker commands during a test", "Hz", 1.0, 5000.0),
     Param("command_lead_s", 0.0, "send each command this long before it applies (its stamp): 0 for a controller "
           "that applies commands on receipt, > 0 for one that honours the stamps (the simulated plant)", "s", 0.0,
@@ -184,8 +224,10 @@ EXCITER = (
     Param("input_poll_s", 0.05, "take the waiting accelerometer messages this often (steady clock); 0: on arrival",
           "s", 0.0, 1.0),
     Param("params_file", "", "model parameter file (YAML/JSON) for predicting the motion against the limits; "
-          "empty: the paper's operating point"),
+          "empty: the paper's operating point", read_only=False),
     Param("test_id_prefix", "test", "prefix of the test ids"),
+    Param("unit_id", "", "the pantograph under test: its serial (letters, digits, _ . -), named in every test event; "
+          "empty: none", read_only=False),
 )
 
 ACCEL_OUTPUTS = ("imu", "batch", "both")
@@ -205,6 +247,10 @@ PLANT_SIM = (
     Param("params_file", "", "model parameter file (YAML/JSON); empty: the paper's operating point"),
     Param("faults", [], "faults KIND=SEVERITY, e.g. dashpot_leak=0.9 (settable while the node runs)",
           read_only=False),
+    Param("head_offset", 1.0, "where the simulated head holder keeps the pan head while the shaker holds the frame, "
+          "as a fraction of the frame's offset: 1 none (the head follows the frame, as the rig's shaker leaves it), 0 "
+          "the paper's test (head at its equilibrium); the exciter's excitation.options must name the same "
+          "head_offset", "", -2.0, 2.0),
     Param("sensor.noise_std_mps2", 0.0, "white noise per sample and axis (standard deviation)", "m/s^2", 0.0, 100.0),
     Param("sensor.bias_mps2", [0.0, 0.0, 0.0], "sensor bias per axis (x, y, z)", "m/s^2"),
     Param("sensor.range_g", 16.0, "sensor full scale", "g", 0.1, 1000.0),
@@ -237,6 +283,11 @@ HEALTH_JUDGE = (
     Param("early_decision", True, "also find when the final verdict was decided (decided_after_s)"),
     Param("firm_verdicts", True, "publish a firm verdict during the test, as soon as it is firm"),
     Param("worker_process", True, "judge in a worker process (the node keeps receiving)"),
+    Param("fleet_db", "", "fleet store: an SQLite file or a postgresql:// URL; each final verdict is recorded there "
+          "(by the worker), and a unit with fleet_min_history healthy tests in it is judged against its own history; "
+          "empty: none"),
+    Param("fleet_min_history", 5, "healthy tests of a unit in the fleet store from which it is judged against its "
+          "own history", "tests", 1, 10_000),
 )
 
 TABLES: dict[str, tuple[Param, ...]] = {"exciter": EXCITER, "plant_sim": PLANT_SIM, "phase_space": PHASE_SPACE,

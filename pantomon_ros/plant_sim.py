@@ -26,11 +26,9 @@ from typing import Any
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu
@@ -49,7 +47,6 @@ from pantomon_core.io.topics import (
 from pantomon_core.live.simulated_rig import Pacing, SampleBlock, SimulatedRig, plant_with_faults
 from pantomon_core.live.watchdog import Notice
 from pantomon_core.model.constants import STANDARD_GRAVITY_MPS2
-from pantomon_core.model.faults import PlantModel
 from pantomon_core.model.params import PantographParams, load_params
 from pantomon_core.rig.accelerometer import AccelerometerModel
 from pantomon_core.rig.shaker import ShakerLimits
@@ -71,7 +68,8 @@ class PlantSim(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         self.log = self.get_logger()  # type: ignore[no-untyped-call]
-        p = declare(self, PLANT_SIM)
+        p = declare(self, PLANT_SIM, refuse=self._refuse, apply=self._apply)
+        self.p = p
         self.params = load_params(p.text("params_file")) if p.text("params_file") else PantographParams()
         plant = plant_with_faults(self.params, p.texts("faults"))
         bias = p.numbers("sensor.bias_mps2")
@@ -88,7 +86,8 @@ class PlantSim(Node):
                               p.number("limits.velocity_mps"), p.number("limits.frequency_hz"))
         pacing = Pacing(p.number("block_hz"), p.flag("publish_clock"), p.number("time_scale"), p.flag("lockstep"),
                         p.number("lockstep_timeout_s"), p.number("command_timeout_s"))
-        self.rig = SimulatedRig(plant, config, limits, pacing, origin_ns=int(time.time()) * 1_000_000_000)
+        self.rig = SimulatedRig(plant, config, limits, pacing, origin_ns=int(time.time()) * 1_000_000_000,
+                                head_offset=p.number("head_offset"))
         variance = float(np.max(sensor.noise_std(rate)) ** 2)
         self.encoders = {"frame": ImuEncoder(FRAME_ACCEL_FRAME_ID, variance),
                          "head": ImuEncoder(HEAD_ACCEL_FRAME_ID, variance)}
@@ -107,7 +106,6 @@ class PlantSim(Node):
         self._command_sub = self._helper.create_subscription(
             Float64MultiArray, self.resolve_topic_name(SHAKER_COMMAND_TOPIC), lambda _raw: None, qos.COMMANDS,
             raw=True)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         if pacing.publish_clock:
             self._publish_clock()
@@ -127,18 +125,20 @@ class PlantSim(Node):
         if notice is not None:
             runtime.log(self.log, notice.level, notice.text)
 
-    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        for param in params:
-            if param.name != "faults":
-                continue
+    def _refuse(self, changes: dict[str, Any]) -> str | None:
+        """A change of ``faults`` is checked before it is taken: known faults the running plant can take."""
+        if "faults" in changes:
             try:
-                specs = [str(v) for v in (param.value or []) if str(v).strip()]
-                plant: PlantModel = plant_with_faults(self.params, specs)
+                plant_with_faults(self.params, changes["faults"])
             except PantomonError as exc:
-                return SetParametersResult(successful=False, reason=str(exc))
+                return str(exc)
+        return None
+
+    def _apply(self, names: list[str]) -> None:
+        if "faults" in names:
+            plant = plant_with_faults(self.params, self.p.texts("faults"))
             self.rig.swap_plant(plant)
             self.log.info(f"faults now: {', '.join(map(str, plant.faults)) or 'none'}")
-        return SetParametersResult(successful=True)
 
     # --- the simulation ------------------------------------------------------------------------------
     def _take_commands(self) -> None:

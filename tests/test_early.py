@@ -68,9 +68,14 @@ def test_early_fit_data_measures_the_hold_and_leaves_out_the_filter_edge() -> No
     assert data.t_s[0] > 0.0 and data.t_s[-1] == pytest.approx(3.0 - FILTER_EDGE_S, abs=0.03)
     # the noise of the fit's samples: the sensor's 0.02 through the 20 Hz low-pass at 1 kHz
     np.testing.assert_allclose(data.noise_std_mps2, NOISE * np.sqrt(2 * 20.0 / 1000.0), rtol=0.15)
-    # gravity was removed with the hold's level: the accelerations are the true ones (low-passed)
+    # gravity was removed with the hold's level: the accelerations are the true ones (low-passed, weighted by their
+    # noise), and raw next to the release (weighted by the sensor's noise)
     true = np.interp(data.t_s + r.release_s, r.t_s, r.true_accelerations[:, 0])
-    assert np.max(np.abs(data.accel_mps2[:, 0] - true)) < 0.05 * np.max(np.abs(true))
+    low = np.isclose(data.weight[:, 0], 1.0 / data.noise_std_mps2[0], rtol=1e-9)
+    assert np.count_nonzero(~low) > 100 and np.all(data.t_s[~low] < data.t_s[low][0])
+    np.testing.assert_allclose(1.0 / data.weight[~low, 0], NOISE, rtol=0.15)
+    assert np.max(np.abs(data.accel_mps2[low, 0] - true[low])) < 0.05 * np.max(np.abs(true))
+    assert np.max(np.abs(data.accel_mps2[~low, 0] - true[~low])) < 5.0 * NOISE
 
 
 def test_early_fit_data_refuses_a_test_without_rest_before_the_release() -> None:

@@ -59,8 +59,10 @@ def test_each_fault_kind_identified_with_severity_inside_its_uncertainty(kind: s
     assert result.fault is not None and result.fault.type == kind
     assert result.fault.severity is not None and result.fault.uncertainty is not None
     assert abs(result.fault.severity - severity) <= result.fault.uncertainty
-    # the uncertainty is the healthy spread (2 %) and the noise, at 95 %: a few percent, not tens
-    assert 0.03 < result.fault.uncertainty < 0.08
+    # the uncertainty is the healthy spread (2 % of what remains of the parameter) and the noise, at 95 %: a few
+    # percent of it, not tens
+    remaining = 1 + severity if kind == "head_mass_change" else 1 - severity
+    assert 0.02 < result.fault.uncertainty / remaining < 0.08
 
 
 def test_small_fault_is_degraded_and_healthy_is_healthy() -> None:
@@ -98,7 +100,7 @@ def test_cramer_rao_level_uncertainty_on_c_p() -> None:
 def test_threshold_from_spread_and_rate() -> None:
     b1 = model_baseline(false_alarm_rate=0.01)
     b2 = model_baseline(false_alarm_rate=0.05)
-    assert detection_threshold(b1) == pytest.approx(3.0233, abs=1e-3)  # Phi^-1(1 - 0.01 / 8)
+    assert detection_threshold(b1) == pytest.approx(2.9352, abs=1e-3)  # Phi^-1(1 - 0.01 / 6)
     assert detection_threshold(b2) < detection_threshold(b1)
 
 
@@ -123,8 +125,8 @@ def test_baseline_from_recordings_round_trip_and_provenance(tmp_path: Path) -> N
     for k in FITTED:
         assert b.param_mean[k] == pytest.approx(getattr(PantographParams(), k), rel=0.03)
         assert 0 < b.param_spread[k] < 0.05
-    # the threshold from 4 recordings is wider than the model's (Student t, 3 degrees of freedom)
-    assert detection_threshold(b) > detection_threshold(model_baseline())
+    # the spread from 4 recordings is known to a few degrees of freedom; the model's is taken as known
+    assert 1.0 < b.dof < 50.0 and model_baseline().dof == float("inf")
 
 
 def test_baseline_mismatch_refused(tmp_path: Path) -> None:
@@ -161,7 +163,10 @@ def test_model_baseline_file(tmp_path: Path) -> None:
     out = tmp_path / "model.json"
     assert main(["baseline", "--from-model", "--unit-spread", "0.03", "--out", str(out)]) == 0
     b = load_baseline(out)
-    assert isinstance(b, Baseline) and b.kind == "model" and b.param_spread["k_s"] == 0.03
+    assert isinstance(b, Baseline) and b.kind == "model" and b.provenance["assumed_unit_spread"] == 0.03
+    # the tolerance on each physical parameter, m_p's moving all four identified ones together
+    assert b.param_spread["k_s"] == pytest.approx(0.03 * np.sqrt(2))
+    assert b.covariance_matrix[0, 1] == pytest.approx(0.03 ** 2)
     assert main(["baseline", "--from-model", "--out", str(out)]) == 2  # exists: refused
 
 

@@ -57,7 +57,7 @@ def test_verdict_messages_follow_the_schema(segments: dict[str, Segment], label:
     judged = judge_segment(segments[label], baseline, PantographParams())
     msg = final_verdict(label, 40.0, "model baseline", judged, 6000, 0.12)
     check("verdict", msg)
-    assert list(msg)[:3] == ["verdict", "fault", "test_id"]
+    assert list(msg)[:4] == ["verdict", "unit_id", "test_id", "fault"]
     seen = look_at_segment(segments[label], baseline, PantographParams(), window_s=5.0)
     assert isinstance(seen, Look)
     check("verdict", firm_verdict(label, 9.0, "model baseline", seen))
@@ -80,3 +80,26 @@ def test_numeric_arrays_are_still_checked_element_by_element(segments: dict[str,
         schema = json.loads((SCHEMAS / "phase.schema.json").read_text())
         with pytest.raises(jsonschema.ValidationError):
             jsonschema.validators.validator_for(schema)(schema).validate(broken)
+
+
+@pytest.mark.parametrize("label", ["healthy", "leak"])
+def test_the_first_128_characters_say_what_happened(segments: dict[str, Segment], label: str) -> None:
+    """``ros2 topic echo`` cuts strings at 128 characters: the verdict, the unit, the test id and the fault's type
+    and severity come first, as the node encodes the message."""
+    from pantomon_core.io import messages
+    from pantomon_core.io.events import run_event
+    from pantomon_core.rig.plan import TestPlan, TestRun
+    from pantomon_core.rig.shaker import make_excitation
+
+    test_id = "test-20261215T094743-0001"  # the exciter's test ids
+    judged = judge_segment(segments[label], model_baseline(PantographParams()), PantographParams())
+    head = messages.encode("verdict", final_verdict(test_id, 40.0, "model baseline", judged, 6000, 0.12)
+                           | {"unit_id": "PX-1042"})[:128]
+    assert head.startswith(f'{{"verdict":"{judged.verdict}","unit_id":"PX-1042","test_id":"{test_id}","fault":')
+    if judged.fault is not None:
+        assert judged.fault.severity is not None
+        assert f'"type":"{judged.fault.type}","severity":{round(judged.fault.severity, 4)}' in head
+    plan = TestPlan(make_excitation("release", amplitude_m=0.02, hold_s=1.0), 3.0, 10.0, PantographParams())
+    run = TestRun(test_id, plan, 0, 200.0, unit_id="PX-1042")
+    event = messages.encode("test_event", run_event(run, "start", 1_000_000_000, plan.describe()))[:128]
+    assert event.startswith(f'{{"event":"start","test_id":"{test_id}","unit_id":"PX-1042","stamp_s":1.0')

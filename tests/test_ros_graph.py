@@ -172,8 +172,8 @@ def test_start_beyond_the_limits_is_refused_before_any_motion(rig: tuple[Rig, Ri
     r, client, _ = rig
     # said at start-up already, in the node's log
     log = r.procs["exciter_big"].output()
-    assert "the configured test would be refused at ~/start" in log and "stroke" in log, log
-    assert "would be refused" not in r.procs["exciter"].output()
+    assert "configure refused" in log and "stroke" in log, log
+    assert "configure refused" not in r.procs["exciter"].output()
     before = len(client.events)
     n_commands = len(client.commands)
     resp = client.call("/exciter_big/start")

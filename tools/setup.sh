@@ -1,18 +1,37 @@
 #!/usr/bin/env bash
 # Create .venv/ in the repo root and install pantomon into it (editable), with the ROS 2 Jazzy wheels
-# (the `ros` extra) unless PANTOMON_SYSTEM_ROS=1 says rclpy comes from a ROS 2 install, and the test tools.
+# (the `ros` extra) unless PANTOMON_SYSTEM_ROS=1 says rclpy comes from a ROS 2 install, and the test tools
+# (colcon among them).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY="${PYTHON:-python3}"
 if [ ! -x .venv/bin/python ]; then
     "$PY" -m venv .venv
 fi
-extras="test"
+extras="test,fleet"
 if [ "${PANTOMON_SYSTEM_ROS:-0}" != "1" ]; then
-    extras="ros,test"
+    extras="ros,test,fleet"
 fi
 .venv/bin/python -m pip install --quiet --disable-pip-version-check --upgrade pip
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -e ".[${extras}]"
+# An editable install copies none of pyproject.toml's data files (the ament index marker, package.xml, launch and
+# config files, lib/pantomon_ros/<node>, the schemas): link each into .venv/ from that list, so `ros2 run` and
+# `ros2 launch` find the package with .venv on AMENT_PREFIX_PATH, and edits in the tree take effect at once.
+.venv/bin/python -c '
+import glob, sys, tomllib
+from pathlib import Path
+with open("pyproject.toml", "rb") as f:
+    data_files = tomllib.load(f)["tool"]["setuptools"]["data-files"]
+for dest, patterns in data_files.items():
+    for source in sorted(p for pattern in patterns for p in glob.glob(pattern)):
+        target = Path(sys.prefix, dest, Path(source).name)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        if target.is_symlink() or target.exists():
+            target.unlink()
+        target.symlink_to(Path(source).resolve())
+'
+# PostgreSQL 15 (Debian's package) for the fleet store's tests against a real server, when it is missing.
+bash tools/postgres.sh
 # Headless Chromium (Debian's package) for the report test, when it is missing and apt-get exists (CI
 # containers run as root; elsewhere the report test skips without a browser).
 if ! command -v chromium >/dev/null 2>&1 && command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = "0" ]; then

@@ -21,11 +21,18 @@ SCHEMA_NAMES = ("test_event", "phase", "verdict", "baseline")
 
 
 def schema_dir() -> Path:
-    """Where the schemas are: ``msgs_json/`` beside the packages (source tree) or installed data."""
-    here = Path(__file__).resolve().parents[2] / "msgs_json"
-    if here.is_dir():
-        return here
-    return Path(sys.prefix) / "share" / "pantomon" / "msgs_json"  # installed from a wheel (data-files)
+    """Where the schemas are: ``msgs_json/`` beside the packages (a source tree), else the data installed with them
+    (a wheel's or colcon's ``PREFIX/share/pantomon/msgs_json`` for ``PREFIX/lib/pythonX.Y/site-packages``), else
+    under ``sys.prefix``."""
+    here = Path(__file__).resolve()
+    source = here.parents[2] / "msgs_json"
+    if source.is_dir():
+        return source
+    if len(here.parents) > 5:
+        installed = here.parents[5] / "share" / "pantomon" / "msgs_json"
+        if installed.is_dir():
+            return installed
+    return Path(sys.prefix) / "share" / "pantomon" / "msgs_json"
 
 
 @cache
@@ -100,13 +107,17 @@ def decode(name: str, text: str) -> dict[str, Any]:
 
 
 def test_event(test_id: str, event: str, stamp_s: float, excitation: dict[str, Any] | None = None,
-               reason: str | None = None) -> dict[str, Any]:
-    """A test event: ``start``, ``release``, ``end`` or ``abort`` of test ``test_id`` at ``stamp_s``."""
-    msg: dict[str, Any] = {"schema": "pantomon/test_event/1", "test_id": test_id, "event": event,
-                           "stamp_s": float(stamp_s)}
-    if excitation is not None:
-        msg["excitation"] = excitation
+               reason: str | None = None, unit_id: str | None = None) -> dict[str, Any]:
+    """A test event: ``start``, ``release``, ``end`` or ``abort`` of test ``test_id`` at ``stamp_s``, of the
+    pantograph ``unit_id`` (its serial; None: not named)."""
+    msg: dict[str, Any] = {"event": event, "test_id": test_id}  # what happened first (``ros2 topic echo``)
+    if unit_id is not None:
+        msg["unit_id"] = unit_id
+    msg["stamp_s"] = float(stamp_s)
     if reason is not None:
         msg["reason"] = reason
+    if excitation is not None:
+        msg["excitation"] = excitation
+    msg["schema"] = "pantomon/test_event/1"
     validate("test_event", msg)
     return msg

@@ -91,11 +91,13 @@ def bag_name(test_id: str) -> str:
 
 @dataclass
 class BagSummary:
-    """One bag written: where, which test (None: not split), and how many messages per topic."""
+    """One bag written: where, which test (None: not split), how many messages per topic, and whether it is
+    closed (complete and readable: a test's bag closes at its final verdict, or when the recorder closes)."""
 
     path: Path
     test_id: str | None
     counts: dict[str, int] = field(default_factory=dict)
+    closed: bool = False
 
     @property
     def total(self) -> int:
@@ -251,8 +253,14 @@ class Recorder:
         self.dropped += len(seg.pending)
         if seg.writer is not None:
             seg.writer.close()
+            if seg.summary is not None:
+                seg.summary.closed = True
 
     # --- the end ---------------------------------------------------------------------------------------
+    def closed_bag(self, test_id: str) -> BagSummary | None:
+        """The closed bag of test ``test_id`` (its newest, for a test recorded twice), or None."""
+        return next((b for b in reversed(self.bags) if b.test_id == test_id and b.closed), None)
+
     @property
     def current_test(self) -> str | None:
         return self._segment.test_id if self._segment is not None else None
@@ -263,6 +271,8 @@ class Recorder:
             self._closed = True
             if self._writer is not None:
                 self._writer.close()
+                if self._summary is not None:
+                    self._summary.closed = True
             self._end_segment()
         return self.bags
 

@@ -26,9 +26,10 @@ COMMAND_RATE_HZ = 200.0
 
 
 def write_recording(recording: Recording, path: str | Path, storage: str = "mcap", test_id: str = "sim-0001",
-                    start_ns: int = DEFAULT_START_NS, with_events: bool = True, with_commands: bool = True
-                    ) -> Path:
-    """Write the two accelerometer topics, the shaker commands and the test events to a new bag."""
+                    start_ns: int = DEFAULT_START_NS, with_events: bool = True, with_commands: bool = True,
+                    unit_id: str | None = None) -> Path:
+    """Write the two accelerometer topics, the shaker commands and the test events (of the pantograph
+    ``unit_id``, when given) to a new bag; the first sample is stamped ``start_ns`` (ns since the epoch)."""
     out = Path(path)
     rate = recording.rate_hz
     stamps = start_ns + np.round(recording.t_s * 1e9).astype(np.int64)
@@ -44,7 +45,8 @@ def write_recording(recording: Recording, path: str | Path, storage: str = "mcap
             instants.append(("release", recording.release_s))
         instants.append(("end", float(recording.t_s[-1])))
         for name, when in instants:
-            msg = messages.test_event(test_id, name, t0 + when, exc if name == "start" else None)
+            msg = messages.test_event(test_id, name, t0 + when, exc if name == "start" else None,
+                                      unit_id=unit_id)
             events.append((start_ns + round(when * 1e9), messages.encode("test_event", msg)))
     with BagWriter(out, storage) as bag:
         store = bag.store

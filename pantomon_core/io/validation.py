@@ -23,7 +23,8 @@ Policy (the README's table "Bad input: what pantomon does" lists every case):
   small.
 - A vertical reading constant over the whole recording (a dead sensor, or a range below gravity): refused.
 - Linear range: a release test's preload beyond :data:`LINEAR_RANGE_M` is refused: from the test event's
-  excitation when recorded, from accelerations that imply it (before the reconstruction), and from the
+  excitation when recorded, from the initial state both accelerometers' first readings after the release imply
+  (``K x0 = -M a0``, any initial state: the paper's, the rig's; before the reconstruction), and from the
   reconstructed initial displacement (after it, :func:`check_result`).
 - Test events (JSON on ``std_msgs/String``) failing their schema are ignored (warning); an aborted test,
   or an excitation other than a release, is refused.
@@ -39,6 +40,7 @@ import numpy.typing as npt
 
 from pantomon_core.errors import AnalysisError
 from pantomon_core.model.constants import LINEAR_RANGE_M, STANDARD_GRAVITY_MPS2
+from pantomon_core.model.lumped import state_matrix
 from pantomon_core.model.params import PantographParams
 from pantomon_core.signals import robust_noise_std
 
@@ -71,6 +73,12 @@ def median5(v: FloatArray) -> FloatArray:
     with numpy alone): a spike of one or two samples does not pass it."""
     padded = np.pad(np.asarray(v, float), 2, mode="edge")
     return np.asarray(np.median(np.lib.stride_tricks.sliding_window_view(padded, 5), axis=1))
+
+
+def median3(v: FloatArray) -> FloatArray:
+    """The running median of 3 samples, the ends repeated: a one-sample spike does not pass it."""
+    padded = np.pad(np.asarray(v, float), 1, mode="edge")
+    return np.asarray(np.median(np.lib.stride_tricks.sliding_window_view(padded, 3), axis=1))
 
 
 AXES = {f"{s}{a}": (i, 1.0 if s == "+" else -1.0) for i, a in enumerate("xyz") for s in "+-"}
@@ -326,25 +334,86 @@ def check_not_constant(v: FloatArray, name: str) -> None:
             "motion was recorded, or the sensor is dead or saturated (its range below that reading)")
 
 
-def check_excitation_size(frame_vertical: FloatArray, params: PantographParams | None = None,
-                          limit_m: float = LINEAR_RANGE_M) -> None:
-    """Refuse accelerations of the frame that imply a preload far beyond the linear range.
+FIRST_READINGS_S = 0.005
+"""The first readings clear of the anti-alias filter's smear of the release step: this long (at least one sample)
+from this long after the step on, s."""
 
-    Just after a release the frame's acceleration is ``-k_p x0 / m_p``; its largest (5-sample median
-    filtered, against spikes) deviation from rest bounds that step from above. Refused when the implied
-    ``x0`` exceeds ``EXCITATION_MARGIN * limit_m``; :func:`check_result` checks the reconstructed ``x0``.
+
+def release_accelerations(frame_vertical: FloatArray, head_vertical: FloatArray, rate_hz: float,
+                          params: PantographParams | None = None) -> tuple[float, float]:
+    """Both DOFs' accelerations from rest at the release instant (m/s^2), roughly.
+
+    The step is the first sample beyond half the frame's largest deviation from its median (the readings 3-sample
+    median filtered against a spike; the median is the reading at rest). The anti-alias filter smears it over a
+    few samples, so the first readings clear of it (:data:`FIRST_READINGS_S` after the step, at least two samples)
+    are carried back to the step by the model: over those milliseconds the frame's damper and the pan head's mode
+    already change the readings by several percent (``a(t) = G(t) x0`` with ``G(t)`` the acceleration rows of
+    ``A exp(A t)`` on the displacements; ``x0`` by least squares over those readings, and ``a0 = G(0) x0 = -M^-1 K
+    x0``). At 100 Hz the first clear reading is 20 ms after the release: enough for a factor-two check of the
+    preload.
+    """
+    p = params or PantographParams()
+    n = frame_vertical.shape[0]
+    smooth = [median3(v) for v in (frame_vertical, head_vertical)]
+    rest = [float(np.median(v)) for v in smooth]
+    dev = np.abs(smooth[0] - rest[0])
+    k = int(np.argmax(dev > 0.5 * float(np.max(dev))))
+    first = min(n - 1, k + max(2, math.ceil(FIRST_READINGS_S * rate_hz)))
+    idx = np.arange(first, min(n, first + max(1, math.ceil(FIRST_READINGS_S * rate_hz))))
+    a = state_matrix(p)
+    lam, vec = np.linalg.eig(a)
+    inv = np.linalg.inv(vec)
+    rows, targets = [], []
+    for i in idx:
+        tau = (i - k + 0.5) / rate_hz  # the step lies between samples k - 1 and k
+        g = np.real((a @ vec * np.exp(lam * tau)) @ inv)[2:, :2]
+        rows.append(g)
+        targets.append([smooth[0][i] - rest[0], smooth[1][i] - rest[1]])
+    x0 = np.linalg.lstsq(np.vstack(rows), np.concatenate(targets), rcond=None)[0]
+    a0 = a[2:, :2] @ x0
+    return float(a0[0]), float(a0[1])
+
+
+def implied_initial_state(a0_mps2: tuple[float, float], params: PantographParams) -> tuple[float, float]:
+    """The displacements (m) a release from rest starts from, given both DOFs' first accelerations:
+    ``K x0 = -M a0`` (at rest the velocities are zero, so the dampers do not act)."""
+    p = params
+    m = np.diag([p.m_p, p.m_s])
+    k = np.array([[p.k_p + p.k_s, -p.k_s], [-p.k_s, p.k_s]])
+    x0 = -np.linalg.solve(k, m @ np.asarray(a0_mps2, float))
+    return float(x0[0]), float(x0[1])
+
+
+def check_excitation_size(frame_vertical: FloatArray, params: PantographParams | None = None,
+                          limit_m: float = LINEAR_RANGE_M, head_vertical: FloatArray | None = None,
+                          rate_hz: float | None = None) -> None:
+    """Refuse accelerations that imply a preload far beyond the linear range.
+
+    Just after a release from rest at ``x0`` the accelerations are ``a0 = -M^-1 K x0``, whatever the initial state
+    (the paper's, head at its equilibrium: ``-(k_p + k_s) x0 / m_p`` and ``k_s x0 / m_s``; the rig's, head at the
+    frame's offset: ``-k_p x0 / m_p`` and 0): the initial state both accelerometers imply is ``x0 = -K^-1 M a0``
+    (:func:`release_accelerations`, :func:`implied_initial_state`). Without the head's readings the frame's largest
+    deviation from rest (5-sample median filtered) bounds its step, and the head is taken at the frame's offset.
+    Refused when the larger implied displacement exceeds ``EXCITATION_MARGIN * limit_m``; :func:`check_result`
+    checks the reconstructed ``x0``.
     """
     p = params or PantographParams()
     if frame_vertical.shape[0] < 5:
         return
-    dev = np.abs(median5(frame_vertical) - float(np.median(frame_vertical)))
-    peak = float(np.max(dev))
-    implied = peak * p.m_p / p.k_p
+    if head_vertical is None:
+        peak = float(np.max(np.abs(median5(frame_vertical) - float(np.median(frame_vertical)))))
+        x0 = (peak * p.m_p / p.k_p,) * 2
+        shown = f"the frame's acceleration reaches {peak:.3g} m/s^2 from rest"
+    else:
+        a0 = release_accelerations(frame_vertical, head_vertical, 1000.0 if rate_hz is None else rate_hz, p)
+        x0 = implied_initial_state(a0, p)
+        shown = (f"the accelerations at the release (frame {a0[0]:.3g}, head {a0[1]:.3g} m/s^2 from rest) imply a "
+                 f"release from x_p = {x0[0]:.3g} m, x_s = {x0[1]:.3g} m")
+    implied = max(abs(x0[0]), abs(x0[1]))
     if implied > EXCITATION_MARGIN * limit_m:
         raise AnalysisError(
-            f"the frame's acceleration reaches {peak:.3g} m/s^2 from rest: for a release test that is a preload "
-            f"of about {implied:.3g} m, beyond the linear range of the model ({limit_m:g} m); repeat the test "
-            "with a smaller preload")
+            f"{shown}: for a release test that is a preload of about {implied:.3g} m, beyond the linear range of the "
+            f"model ({limit_m:g} m); repeat the test with a smaller preload")
 
 
 def validate_recording(frame_stamps: npt.ArrayLike, frame_xyz: npt.ArrayLike, head_stamps: npt.ArrayLike,
@@ -377,7 +446,7 @@ def validate_recording(frame_stamps: npt.ArrayLike, frame_xyz: npt.ArrayLike, he
     notes += w
     fv = vertical(f, vertical_axis)
     hv = vertical(h, vertical_axis)
-    check_excitation_size(fv, params)
+    check_excitation_size(fv, params, head_vertical=hv, rate_hz=1.0 / float(np.median(np.diff(t))))
     return CleanRecording(t, f, h, fv, hv, tuple(notes))
 
 
@@ -396,8 +465,10 @@ __all__ = [
     "check_not_constant",
     "check_saturation",
     "fill_gaps",
+    "implied_initial_state",
     "order_stamps",
     "pair_by_stamp",
+    "release_accelerations",
     "release_step_time",
     "validate_recording",
     "validate_signals",

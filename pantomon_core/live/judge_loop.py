@@ -8,6 +8,10 @@ verdicts out, in test order.
   each at the newest window of the look grid whose samples have arrived: a judge that falls behind skips
   windows instead of queueing stale work. The decision rule (:class:`~pantomon_core.method.early.FirmVerdict`)
   says when the verdict is firm; a firm verdict is published at once, and the looks stop.
+- With a fleet store (``fleet``), the baseline of the test's unit is read from the store by the worker before the
+  first look (its own history when it has enough healthy tests, else the judge's); the looks and the final
+  judgement use it, and the worker records each final verdict in the store (those the loop makes itself, UNKNOWN
+  without analysis, too).
 
 :meth:`JudgeLoop.poll` returns what is ready to publish; the node turns each into a message.
 """
@@ -17,13 +21,15 @@ from __future__ import annotations
 import concurrent.futures
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
-from pantomon_core.live.judging import JudgeBaseline, Judged
+from pantomon_core.live.judging import FleetConfig, JudgeBaseline, Judged, events_unit
 from pantomon_core.live.segmenter import Segment, Segmenter
 from pantomon_core.live.watchdog import PhaseCover
 from pantomon_core.live.worker import JudgeWorker
+from pantomon_core.method.baseline import Baseline
 from pantomon_core.method.decision import FirmVerdict, Look, NoLook
+from pantomon_core.method.fleet_judgement import UnitBaseline
 
 Clock = Callable[[], float]
 SNAPSHOT_BEFORE_RELEASE_S = 1.5
@@ -43,10 +49,13 @@ class _Job:
 
 @dataclass(frozen=True)
 class FirmOut:
-    """A firm verdict to publish, for the test under way."""
+    """A firm verdict to publish, for the test under way: of the unit ``unit_id``, judged against ``baseline``
+    (its unit's history; empty: the judge's baseline)."""
 
     test_id: str
     look: Look
+    unit_id: str | None = None
+    baseline: str = ""
 
 
 @dataclass(frozen=True)
@@ -69,11 +78,12 @@ class JudgeLoop:
         phase_grace_s: how long a test whose phase-space node went silent waits for its final message.
         processes: run the worker in a process of its own (else a thread).
         clock: seconds, monotonic.
+        fleet: the fleet store the final verdicts are recorded in (None: none).
     """
 
     def __init__(self, judge: JudgeBaseline, vertical_axis: str = "+z", early: bool = True,
                  firm_verdicts: bool = True, phase_grace_s: float = 2.0, processes: bool = True,
-                 clock: Clock = time.monotonic) -> None:
+                 clock: Clock = time.monotonic, fleet: FleetConfig | None = None) -> None:
         self.judge = judge
         self.vertical_axis = vertical_axis
         self.early = early
@@ -88,6 +98,10 @@ class JudgeLoop:
         self._look: concurrent.futures.Future[Look | NoLook] | None = None
         self._look_test: str | None = None
         self._look_window = 0.0
+        self._look_baseline = ""
+        self.fleet = fleet
+        self._unit: concurrent.futures.Future[UnitBaseline] | None = None
+        self._unit_test: str | None = None
 
     # --- tests in ------------------------------------------------------------------------------------
     def test_started(self) -> None:
@@ -116,7 +130,11 @@ class JudgeLoop:
 
     def _submit(self, job: _Job) -> None:
         j = self.judge
-        job.future = self.worker.judge(job.seg, j.baseline, j.params, self.vertical_axis, self.early)
+        if self.fleet is None:
+            job.future = self.worker.judge(job.seg, j.baseline, j.params, self.vertical_axis, self.early)
+        else:
+            job.future = self.worker.judge_and_record(job.seg, j, self.vertical_axis, self.early, self.fleet,
+                                                      self._unit_baseline(job.seg.test_id))
 
     # --- verdicts out --------------------------------------------------------------------------------
     def poll(self, segmenter: Segmenter, looks_allowed: bool = True) -> list[FirmOut | FinalOut]:
@@ -131,13 +149,50 @@ class JudgeLoop:
         while self.jobs and (self.jobs[0].judged is not None
                              or (self.jobs[0].future is not None and self.jobs[0].future.done())):
             job = self.jobs.pop(0)
-            out.append(FinalOut(job.seg, self._judged(job), self.clock() - job.ended_at))
+            out.append(FinalOut(job.seg, self._final(job), self.clock() - job.ended_at))
         firm = self._take_look(segmenter)
         if firm is not None:
             out.append(firm)
         if looks_allowed:
             self._next_look(segmenter)
         return out
+
+    def _final(self, job: _Job) -> Judged:
+        """The job's judgement, naming its unit; one the worker did not record (the loop made it) is sent to the
+        store now."""
+        judged = self._judged(job)
+        if judged.unit_id is None:
+            judged = replace(judged, unit_id=events_unit(job.seg.events))
+        if self.fleet is not None and not judged.store:
+            self.worker.record(job.seg, judged, self.fleet, self.judge)
+        return judged
+
+    def _unit_baseline(self, test_id: str) -> UnitBaseline | None:
+        """The unit baseline read for ``test_id``, when it has been (else None: the worker reads it itself)."""
+        future = self._unit
+        if future is None or self._unit_test != test_id or not future.done():
+            return None
+        try:
+            return future.result()
+        except Exception:  # the store could not be read: the final judgement tries again, and says so
+            return None
+
+    def _looks_baseline(self, s: Segmenter) -> tuple[Baseline, str] | None:
+        """The baseline the looks at the test under way use, and its words when it is the unit's history; None
+        while the worker reads it from the fleet store."""
+        if self.fleet is None:
+            return self.judge.baseline, ""
+        assert s.test_id is not None and s.start_s is not None
+        if self._unit_test != s.test_id or self._unit is None:
+            self._unit_test = s.test_id
+            self._unit = self.worker.unit_baseline(self.fleet, tuple(s.events), s.start_s, self.judge)
+            return None
+        if not self._unit.done():
+            return None
+        unit = self._unit_baseline(s.test_id)
+        if unit is None:
+            return self.judge.baseline, ""
+        return unit.baseline, unit.description if unit.unit_history else ""
 
     def _judged(self, job: _Job) -> Judged:
         if job.judged is not None:
@@ -163,7 +218,7 @@ class JudgeLoop:
         if firm is None:
             return None
         self.firm_published += 1
-        return FirmOut(test_id, firm)
+        return FirmOut(test_id, firm, events_unit(s.events), self._look_baseline)
 
     def _next_look(self, s: Segmenter) -> None:
         if self._look is not None or not self.firm_verdicts or self.jobs:
@@ -173,17 +228,21 @@ class JudgeLoop:
         window = self.rule.next_window(s.latest() - s.release_s)
         if window is None:
             return
+        looks_baseline = self._looks_baseline(s)
+        if looks_baseline is None:
+            return
         seg = s.snapshot(since_s=s.release_s - SNAPSHOT_BEFORE_RELEASE_S)
         if seg is None:
             return
         j = self.judge
-        self._look = self.worker.look(seg, j.baseline, j.params, self.vertical_axis, self.rule.start, window)
-        self._look_test, self._look_window = s.test_id, window
+        self._look = self.worker.look(seg, looks_baseline[0], j.params, self.vertical_axis, self.rule.start, window)
+        self._look_test, self._look_window, self._look_baseline = s.test_id, window, looks_baseline[1]
 
     def _restart_worker(self) -> None:
         self.worker_restarts += 1
         self.worker = self.worker.restarted()
         self._look = None
+        self._unit = self._unit_test = None
 
     def shutdown(self) -> None:
         self.worker.shutdown()

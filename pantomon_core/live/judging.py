@@ -1,18 +1,29 @@
 """The health judge's core calls on a live test, ROS-free: its baseline, the final judgement of a test by the call
 ``pantomon analyse`` makes for a bag (:func:`pantomon_core.method.pipeline.judge_recording`), and the early looks
 at a test under way (:func:`pantomon_core.method.early.look`, on the samples validated as a recording is).
+
+With a fleet store (:class:`FleetConfig`), a unit with enough healthy tests in it is judged against its own
+history, and each final verdict is recorded there (:func:`judge_and_record`, in the judge's worker: the store is
+never written from the node's callbacks); a live test's digest is that of its samples (:func:`segment_digest`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
+import hashlib
+import json
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
-from pantomon_core.errors import PantomonError
+import numpy as np
+
+from pantomon_core.errors import AnalysisError, MessageError, PantomonError
+from pantomon_core.io.events import test_unit
+from pantomon_core.io.fleet import open_store
 from pantomon_core.live.segmenter import Segment
 from pantomon_core.method.baseline import Baseline, load_baseline, model_baseline
 from pantomon_core.method.decision import Look, NoLook
+from pantomon_core.method.fleet_judgement import DEFAULT_MIN_HISTORY, UnitBaseline, test_record, unit_baseline
 from pantomon_core.method.verdict import FaultEstimate, Verdict
 from pantomon_core.model.params import PantographParams, load_params
 
@@ -57,6 +68,10 @@ class Judged:
         verdict, reason, fault, decided_after_s: as :class:`~pantomon_core.method.analysis.AnalysisResult`'s.
         analysis: ``AnalysisResult.as_dict()`` (the JSON of ``pantomon analyse --json``); None when the test was
             not analysed (aborted, the pipeline failed).
+        unit_id: the pantograph judged (from the test's events), or None.
+        baseline: what it was judged against when not the judge's own baseline (its unit's history), else empty.
+        store: what the fleet store did with it: ``recorded``, ``already recorded``, ``not recorded: <why>``;
+            empty when it was not offered to a store.
     """
 
     verdict: Verdict
@@ -64,6 +79,9 @@ class Judged:
     fault: FaultEstimate | None = None
     decided_after_s: float | None = None
     analysis: dict[str, Any] | None = None
+    unit_id: str | None = None
+    baseline: str = ""
+    store: str = ""
 
     @classmethod
     def unknown(cls, reason: str) -> Judged:
@@ -77,7 +95,13 @@ class Judged:
 
 def judge_segment(seg: Segment, baseline: Baseline, params: PantographParams, vertical_axis: str = "+z",
                   early: bool = True) -> Judged:
-    """One test's final judgement (see :class:`Judged`). Never raises: anything wrong is UNKNOWN with the reason."""
+    """One test's final judgement (see :class:`Judged`), naming the unit its events name. Never raises: anything
+    wrong is UNKNOWN with the reason."""
+    return replace(_judge_segment(seg, baseline, params, vertical_axis, early), unit_id=events_unit(seg.events))
+
+
+def _judge_segment(seg: Segment, baseline: Baseline, params: PantographParams, vertical_axis: str, early: bool
+                   ) -> Judged:
     from pantomon_core.method.pipeline import judge_recording
 
     if seg.aborted:
@@ -90,6 +114,97 @@ def judge_segment(seg: Segment, baseline: Baseline, params: PantographParams, ve
     except Exception as exc:  # the analysis must never take the judge down; UNKNOWN, never HEALTHY
         return Judged.unknown(f"analysis failed: {type(exc).__name__}: {exc}")
     return Judged.of(result)
+
+
+def events_unit(events: Iterable[Any]) -> str | None:
+    """The unit a test's events name (None: none, or several: such a test is in no unit's history)."""
+    try:
+        return test_unit(events)
+    except (AnalysisError, MessageError):
+        return None
+
+
+@dataclass(frozen=True)
+class FleetConfig:
+    """The judge's fleet store: where (an SQLite file or a ``postgresql://`` URL), from how many healthy tests a
+    unit is judged against its own history, and the records' source (``live:<node>``)."""
+
+    location: str
+    min_history: int = DEFAULT_MIN_HISTORY
+    source: str = "live:health_judge"
+
+
+def check_fleet(fleet: FleetConfig) -> str:
+    """Open the judge's fleet store once (creating or migrating it), at the judge's start: a corrupt or foreign
+    file, or an unreachable server, refuses the start. Returns the store in words.
+
+    Raises:
+        StoreError: with the reason.
+    """
+    with open_store(fleet.location) as store:
+        return (f"fleet store {store.location} (schema {store.schema_version}, {store.count()} tests; own history "
+                f"from {fleet.min_history} healthy tests)")
+
+
+def segment_digest(seg: Segment) -> str:
+    """``sha256:<hex>`` of a live test: of its id, unit and window (JSON), then its samples as received (stamps and
+    specific force of the frame, then of the head, float64 little-endian): the key the store keeps it by."""
+    h = hashlib.sha256(json.dumps({"test_id": seg.test_id, "unit_id": events_unit(seg.events),
+                                   "start_s": seg.start_s, "end_s": seg.end_s}, sort_keys=True).encode())
+    for a in (seg.frame_t, seg.frame_xyz, seg.head_t, seg.head_xyz):
+        h.update(np.ascontiguousarray(a, dtype="<f8").tobytes())
+    return f"sha256:{h.hexdigest()}"
+
+
+def resolve_unit_baseline(fleet: FleetConfig, events: Sequence[Any], start_s: float, judge: JudgeBaseline
+                          ) -> UnitBaseline:
+    """The baseline for a test of the unit its events name, started at ``start_s``: its own history when the store
+    holds enough of its healthy tests, else the judge's (:func:`pantomon_core.method.fleet_judgement.unit_baseline`).
+
+    Raises:
+        StoreError: the store cannot be opened or read.
+    """
+    unit = events_unit(events)
+    if unit is None:
+        return UnitBaseline(judge.baseline, judge.description)
+    with open_store(fleet.location) as store:
+        return unit_baseline(store, unit, start_s, judge.baseline, judge.description, fleet.min_history)
+
+
+def record_judged(seg: Segment, judged: Judged, fleet: FleetConfig, used: UnitBaseline) -> Judged:
+    """Record a test's final judgement in the fleet store: ``judged`` with what the store did (:attr:`Judged.store`;
+    a store that fails leaves a note in the reason, the verdict stands). Never raises."""
+    analysis = judged.analysis or {"verdict": str(judged.verdict), "reason": judged.reason,
+                                   "fault": judged.fault.as_dict() if judged.fault else None}
+    try:
+        rec = test_record(analysis, unit_id=judged.unit_id, test_id=seg.test_id, started_s=seg.start_s,
+                          baseline=used, source=fleet.source, digest=segment_digest(seg))
+        with open_store(fleet.location) as store:
+            new = store.record(rec)
+    except PantomonError as exc:
+        why = " ".join(str(exc).split())
+        return replace(judged, store=f"not recorded: {why}",
+                       reason=f"{judged.reason}; note: not recorded in the fleet store: {why}"[:2000])
+    except Exception as exc:  # the store must never take the verdict down
+        return replace(judged, store=f"not recorded: {type(exc).__name__}: {exc}")
+    return replace(judged, store="recorded" if new else "already recorded")
+
+
+def judge_and_record(seg: Segment, judge: JudgeBaseline, vertical_axis: str, early: bool, fleet: FleetConfig,
+                     unit: UnitBaseline | None = None) -> Judged:
+    """A test's final judgement with a fleet store: against its unit's history (``unit``, resolved at the test's
+    start, else now) or the judge's baseline, then recorded (:func:`record_judged`). Never raises."""
+    note = ""
+    if unit is None:
+        try:
+            unit = resolve_unit_baseline(fleet, seg.events, seg.start_s, judge)
+        except PantomonError as exc:
+            unit = UnitBaseline(judge.baseline, judge.description)
+            note = f"; note: the fleet store could not be read, judged against the judge's baseline: {exc}"
+    judged = judge_segment(seg, unit.baseline, judge.params, vertical_axis, early)
+    judged = replace(judged, baseline=unit.description if unit.unit_history else "",
+                     reason=f"{judged.reason}{' '.join(note.split())}"[:2000] if note else judged.reason)
+    return record_judged(seg, judged, fleet, unit)
 
 
 def look_at_segment(seg: Segment, baseline: Baseline, params: PantographParams, vertical_axis: str = "+z",
@@ -114,4 +229,5 @@ def look_at_segment(seg: Segment, baseline: Baseline, params: PantographParams, 
         return NoLook(f"look failed: {type(exc).__name__}: {exc}")
 
 
-__all__ = ["JudgeBaseline", "Judged", "judge_segment", "load_judge_baseline", "look_at_segment"]
+__all__ = ["FleetConfig", "JudgeBaseline", "Judged", "check_fleet", "events_unit", "judge_and_record", "judge_segment",
+           "load_judge_baseline", "look_at_segment", "record_judged", "resolve_unit_baseline", "segment_digest"]

@@ -2,8 +2,11 @@
 ``msgs_json/`` when it is encoded (:func:`pantomon_core.io.messages.encode`).
 
 A message begins with what happened, so that the first line an operator sees (``ros2 topic echo`` cuts strings
-at 128 characters) says it: a verdict message starts with the verdict, the fault's type and severity and the
-test id; a phase message with the test id, its status and the sample count.
+at 128 characters) says it: a verdict message starts with the verdict, the unit (the pantograph's serial, or null),
+the test id, then the fault's type and severity (rounded to 1e-4: the first 128 characters hold all five for a
+unit id of up to 8 characters and the exciter's test ids); a phase message with the test id, its status and the
+sample count; a test event (:func:`pantomon_core.io.messages.test_event`) with the event, the test id and the
+unit.
 """
 
 from __future__ import annotations
@@ -27,10 +30,12 @@ def _fault(fault: FaultEstimate | None) -> dict[str, Any] | None:
 def verdict_message(*, test_id: str, stamp_s: float, status: str, verdict: Verdict, reason: str,
                     fault: FaultEstimate | None, decided_after_s: float | None, baseline: str,
                     samples: int | None = None, analysis_s: float | None = None,
-                    analysis: dict[str, Any] | None = None) -> dict[str, Any]:
+                    analysis: dict[str, Any] | None = None, unit_id: str | None = None) -> dict[str, Any]:
     """A verdict message (``msgs_json/verdict.schema.json``): ``status`` is ``firm`` (during the test) or
-    ``final`` (at its end, the record); ``stamp_s`` ROS time, s."""
-    msg: dict[str, Any] = {"verdict": str(verdict), "fault": _fault(fault), "test_id": test_id, "status": status,
+    ``final`` (at its end, the record); ``stamp_s`` ROS time, s; ``unit_id`` the pantograph judged (None: not
+    named)."""
+    msg: dict[str, Any] = {"verdict": str(verdict), "unit_id": unit_id, "test_id": test_id, "fault": _fault(fault),
+                           "status": status,
                            "decided_after_s": decided_after_s,
                            "reason": reason[:2000], "stamp_s": max(0.0, stamp_s), "baseline": baseline,
                            "schema": VERDICT_SCHEMA_ID}
@@ -45,18 +50,22 @@ def verdict_message(*, test_id: str, stamp_s: float, status: str, verdict: Verdi
 
 def final_verdict(test_id: str, stamp_s: float, baseline: str, judged: Judged, samples: int,
                   analysis_s: float) -> dict[str, Any]:
-    """The end-of-test verdict of a judged test."""
+    """The end-of-test verdict of a judged test (of its unit; against its unit's history when it was judged so,
+    else against ``baseline``)."""
     return verdict_message(test_id=test_id, stamp_s=stamp_s, status="final", verdict=judged.verdict,
                            reason=judged.reason, fault=judged.fault, decided_after_s=judged.decided_after_s,
-                           baseline=baseline, samples=samples, analysis_s=analysis_s, analysis=judged.analysis)
+                           baseline=(judged.baseline or baseline)[:1000], samples=samples, analysis_s=analysis_s,
+                           analysis=judged.analysis, unit_id=judged.unit_id)
 
 
-def firm_verdict(test_id: str, stamp_s: float, baseline: str, firm: Look) -> dict[str, Any]:
+def firm_verdict(test_id: str, stamp_s: float, baseline: str, firm: Look, unit_id: str | None = None
+                 ) -> dict[str, Any]:
     """The verdict published during a test as soon as it is firm (the look that made it firm)."""
     return verdict_message(test_id=test_id, stamp_s=stamp_s, status="firm", verdict=firm.verdict,
                            reason=f"{firm.reason} (firm after {firm.after_release_s:.1f} s of response; the test goes "
                                   "on)",
-                           fault=firm.fault, decided_after_s=firm.after_release_s, baseline=baseline)
+                           fault=firm.fault, decided_after_s=firm.after_release_s, baseline=baseline[:1000],
+                           unit_id=unit_id)
 
 
 def phase_message(*, test_id: str, stamp_s: float, status: str, samples: int, session: str,

@@ -26,7 +26,7 @@ from pantomon_core.model.faults import Fault, PlantModel, apply_faults
 from pantomon_core.model.params import PantographParams
 from pantomon_core.rig.commands import CommandSchedule, parse_command
 from pantomon_core.rig.plant import LinearPlant
-from pantomon_core.rig.shaker import ShakerLimits
+from pantomon_core.rig.shaker import RIG_HEAD_OFFSET, ShakerLimits, head_hold_gain
 from pantomon_core.rig.simulation import RigSimulator, SimulationConfig
 
 FloatArray = npt.NDArray[np.float64]
@@ -80,15 +80,21 @@ def plant_with_faults(params: PantographParams, faults: Sequence[str]) -> PlantM
 
 class SimulatedRig:
     """See the module docstring. ``origin_ns``: the rig's clock at its start (with publish_clock); ``clock``:
-    seconds, steady."""
+    seconds, steady. ``head_offset``: where the simulated head holder keeps the pan head while the shaker holds the
+    frame, as a fraction of the frame's offset (1: no holder, the head follows the frame as on the rig; 0: the
+    paper's test, the head at its equilibrium; :func:`~pantomon_core.rig.shaker.head_hold_gain`). The exciter's
+    release test must name the same (``excitation.options: [head_offset=0]``) for its hold command to put the frame
+    exactly at the preload against the stretched head spring."""
 
     def __init__(self, plant: PlantModel, config: SimulationConfig, limits: ShakerLimits, pacing: Pacing,
-                 origin_ns: int | None = None, clock: Clock = time.monotonic) -> None:
+                 origin_ns: int | None = None, clock: Clock = time.monotonic, head_offset: float = RIG_HEAD_OFFSET
+                 ) -> None:
         self.config = config
         self.limits = limits
         self.pacing = pacing
         self.clock = clock
-        self.sim = RigSimulator(plant, config)
+        self.head_offset = head_offset
+        self.sim = RigSimulator(plant, config, head_gain=self._head_gain(plant))
         self.internal_hz = config.rate_hz * config.oversample
         self.block_inputs = max(1, round(self.internal_hz / pacing.block_hz))
         self.schedule = CommandSchedule(round(pacing.command_timeout_s * 1e9))
@@ -111,12 +117,17 @@ class SimulatedRig:
     def plant(self) -> PlantModel:
         return self.sim.plant
 
+    def _head_gain(self, plant: PlantModel) -> float | None:
+        p = plant.params
+        return head_hold_gain(self.head_offset, p.k_p, p.k_s, self.config.coupling)
+
     def swap_plant(self, plant: PlantModel) -> None:
         """New parameters from the current state on (the accelerometers' filters keep their history)."""
         old = self.sim.linear
         assert old is not None
         self.sim.plant = plant
-        self.sim.linear = LinearPlant(plant.params, self.sim.dt_internal_s, self.config.coupling, old.state)
+        self.sim.linear = LinearPlant(plant.params, self.sim.dt_internal_s, self.config.coupling, old.state,
+                                      self._head_gain(plant))
 
     def sim_now_ns(self) -> int:
         """The rig's time reached (the end of the last block), ns."""

@@ -14,12 +14,24 @@ import signal
 import threading
 import time
 from collections.abc import Sequence
+from typing import Any
 
 from pantomon_core.live import heap
-from pantomon_core.live.judging import Judged, judge_segment, load_judge_baseline, look_at_segment
+from pantomon_core.live.judging import (
+    FleetConfig,
+    JudgeBaseline,
+    Judged,
+    judge_and_record,
+    judge_segment,
+    load_judge_baseline,
+    look_at_segment,
+    record_judged,
+    resolve_unit_baseline,
+)
 from pantomon_core.live.segmenter import Segment
 from pantomon_core.method.baseline import Baseline
 from pantomon_core.method.decision import FIRST_LOOK_S, Look, NoLook
+from pantomon_core.method.fleet_judgement import UnitBaseline
 from pantomon_core.model.params import PantographParams
 
 
@@ -78,6 +90,21 @@ class JudgeWorker:
     def look(self, seg: Segment, baseline: Baseline, params: PantographParams, vertical_axis: str,
              start: Sequence[float] | None, window_s: float) -> concurrent.futures.Future[Look | NoLook]:
         return self.pool.submit(look_at_segment, seg, baseline, params, vertical_axis, start, window_s)
+
+    def judge_and_record(self, seg: Segment, judge: JudgeBaseline, vertical_axis: str, early: bool,
+                         fleet: FleetConfig, unit: UnitBaseline | None) -> concurrent.futures.Future[Judged]:
+        """The final judgement with a fleet store (against the unit's history when it has one) and its record."""
+        return self.pool.submit(judge_and_record, seg, judge, vertical_axis, early, fleet, unit)
+
+    def unit_baseline(self, fleet: FleetConfig, events: Sequence[dict[str, Any]], start_s: float,
+                      judge: JudgeBaseline) -> concurrent.futures.Future[UnitBaseline]:
+        """The baseline of a test's unit from the fleet store (read in the worker)."""
+        return self.pool.submit(resolve_unit_baseline, fleet, events, start_s, judge)
+
+    def record(self, seg: Segment, judged: Judged, fleet: FleetConfig, judge: JudgeBaseline
+               ) -> concurrent.futures.Future[Judged]:
+        """Record a final verdict the loop made itself (UNKNOWN without analysis) in the fleet store."""
+        return self.pool.submit(record_judged, seg, judged, fleet, UnitBaseline(judge.baseline, judge.description))
 
     def restarted(self) -> JudgeWorker:
         """A new worker of the same kind, this one shut down (after it died)."""

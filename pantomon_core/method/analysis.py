@@ -1,8 +1,10 @@
 """Judging one release test from its two accelerometers: the paper's method and the judgement a depot acts on.
 
-The paper's method: the reconstruction of the phase trajectories, their reference points, pair distances and
-discrepancy indices against the healthy model's response to the same test (:mod:`.phase_plot`), and the
-frequency-shift comparison (:mod:`.frequency_shift`). They are reported, with the paper's plain index test.
+The paper's method: the reconstruction of the phase trajectories (the Kalman/RTS smoother on the identified
+model, :mod:`.smoother`), their reference points, pair distances and discrepancy indices against the healthy
+model's response to the same test from the same initial state, with a healthy spread and the index test at the
+baseline's false-alarm rate (:mod:`.phase_plot`), and the frequency-shift comparison (:mod:`.frequency_shift`).
+They are reported beside the verdict.
 
 The verdict itself comes from the model-based identification (:mod:`.identification`) judged against a
 baseline's healthy spread at a stated false-alarm rate (:mod:`.judgement`); when it was decided
@@ -21,12 +23,22 @@ import numpy.typing as npt
 from pantomon_core.errors import AnalysisError
 from pantomon_core.method.baseline import Baseline, model_baseline
 from pantomon_core.method.early import RestLevels, replay
-from pantomon_core.method.frequency_shift import ModeShift, frequency_shift
+from pantomon_core.method.frequency_shift import ModeShift, mode_shifts, try_identify_modes
 from pantomon_core.method.identification import Identification, fit_data, identify
 from pantomon_core.method.judgement import Decision, decide
-from pantomon_core.method.phase_plot import DofResult, phase_indices, plain_index_verdict
+from pantomon_core.method.phase_plot import (
+    PAIR_COUNT,
+    DofResult,
+    HealthySpread,
+    IndexTest,
+    index_test,
+    phase_indices,
+    reference_points,
+)
 from pantomon_core.method.reconstruction import DofTrajectory, Reconstruction, reconstruct
+from pantomon_core.method.smoother import smoothed_reconstruction
 from pantomon_core.method.verdict import FaultEstimate, Verdict
+from pantomon_core.model.lumped import state_matrix
 from pantomon_core.model.params import FITTED, PantographParams
 from pantomon_core.rig.plant import LinearPlant
 
@@ -47,7 +59,8 @@ class AnalysisResult:
         identification, decision: the model fit and its judgement against the baseline.
         fault: the faulty component and how badly (DEGRADED, FAULTY).
         decided_after_s: how much response it took to decide, s from the release (the early decision's rule).
-        phase_plot_verdict: the paper's plain index test, for comparison.
+        phase_plot_verdict: the paper's detector (the index test at the baseline's false-alarm rate), for
+            comparison; index_test: its details.
         baseline: what healthy looks like for this judgement.
     """
 
@@ -63,6 +76,7 @@ class AnalysisResult:
     fault: FaultEstimate | None = None
     decided_after_s: float | None = None
     phase_plot_verdict: str | None = None
+    index_test: IndexTest | None = None
     baseline: Baseline | None = None
 
     def __post_init__(self) -> None:
@@ -95,14 +109,19 @@ class AnalysisResult:
                                "decided_after_s": self.decided_after_s,
                                "dofs": {k: v.as_dict() for k, v in self.dofs.items()},
                                "frequency_shift": [m.as_dict() for m in self.frequency_shift],
-                               "phase_plot_verdict": self.phase_plot_verdict}
+                               "phase_plot_verdict": self.phase_plot_verdict,
+                              "phase_plot": self.index_test.as_dict() if self.index_test else None}
         if self.identification is not None:
             i = self.identification
             out["identification"] = {
                 "params": {k: getattr(i.params, k) for k in FITTED},
                 "relative_std": {k: float(v) for k, v in zip(FITTED, i.relative_std, strict=True)},
+                "relative_cov": [[float(x) for x in row] for row in np.asarray(i.relative_cov, float)]
+                if np.all(np.isfinite(i.relative_cov)) else None,
                 "z": dict(self.decision.z) if self.decision else {},
                 "threshold": self.decision.threshold if self.decision else None,
+                "joint_t2": self.decision.statistic if self.decision else None,
+                "joint_t2_threshold": self.decision.statistic_threshold if self.decision else None,
                 "fit_ratio": i.fit_ratio, "window_s": i.window_s,
             }
         if self.baseline is not None:
@@ -112,7 +131,7 @@ class AnalysisResult:
             out["test"] = {"release_s": r.release_time_s, "release_detected": r.release_detected,
                            "hold_s": r.hold_s, "settle_s": r.settle_s, "rate_hz": r.rate_hz,
                            "initial_displacement_m": list(r.initial_displacement_m),
-                           "noise_std_mps2": list(r.noise_std_mps2)}
+                           "noise_std_mps2": list(r.noise_std_mps2), "reconstruction": r.method}
         return out
 
 
@@ -126,23 +145,114 @@ def reference_response(params: PantographParams, initial_displacement_m: tuple[f
             DofTrajectory(t_s, states[:, 1], states[:, 3], accels[:, 1]))
 
 
+SENSITIVITY_STEP = 1e-3
+"""The relative step of each parameter for the pair distances' sensitivities (finite differences)."""
+
+
+def _turning_displacements(params: PantographParams, initial_displacement_m: tuple[float, float], dof: int,
+                           t_guess: FloatArray) -> FloatArray:
+    """The displacements of one DOF at its zero-velocity instants near ``t_guess`` (s) in the model's free
+    response from rest at the initial displacements: the closed-form response ``z(t) = V exp(lambda t) V^-1 z0``,
+    each instant refined by Newton's steps on the velocity."""
+    lam, vec = np.linalg.eig(state_matrix(params))
+    coef = np.linalg.solve(vec, np.array([*initial_displacement_m, 0.0, 0.0]))
+    t = np.asarray(t_guess, float).copy()
+    for _ in range(3):
+        e = np.exp(np.outer(t, lam)) * coef
+        v = np.real(e @ vec[2 + dof])
+        a = np.real((e * lam) @ vec[2 + dof])
+        t -= np.where(a != 0, v / np.where(a != 0, a, 1.0), 0.0)
+    return np.asarray(np.real((np.exp(np.outer(t, lam)) * coef) @ vec[dof]))
+
+
+def pair_sensitivities(params: PantographParams, initial_displacement_m: tuple[float, float],
+                       reference: tuple[DofTrajectory, DofTrajectory]) -> dict[str, FloatArray]:
+    """The derivative of the logarithm of each of the first :data:`~.phase_plot.PAIR_COUNT` healthy pair distances
+    of each DOF in the logarithms of c_p, k_p, k_s, m_s, shape (pairs, 4) per DOF, by finite differences of
+    :data:`SENSITIVITY_STEP`: the turning points of the model's response from the same state, found in closed
+    form near the reference's."""
+    out: dict[str, FloatArray] = {}
+    for dof, (name, traj) in enumerate(zip(("frame", "head"), reference, strict=True)):
+        points = reference_points(traj, name)[:2 * PAIR_COUNT]
+        pairs = len(points) // 2
+        if pairs == 0:
+            out[name] = np.zeros((0, len(FITTED)))
+            continue
+        times = np.array([p.t_s for p in points[:2 * pairs]])
+
+        def distances(p: PantographParams, times: FloatArray = times, dof: int = dof) -> FloatArray:
+            x = _turning_displacements(p, initial_displacement_m, dof, times)
+            return np.asarray(np.abs(x[1::2] - x[0::2]))
+
+        base = distances(params)
+        rows = np.empty((pairs, len(FITTED)))
+        for k, name_k in enumerate(FITTED):
+            moved = distances(params.replace(**{name_k: getattr(params, name_k) * np.exp(SENSITIVITY_STEP)}))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                rows[:, k] = (np.log(moved) - np.log(base)) / SENSITIVITY_STEP
+        finite = np.all(np.isfinite(rows), axis=1)
+        out[name] = rows[:int(np.argmin(finite))] if not finite.all() else rows
+    return out
+
+
 @dataclass(frozen=True)
 class PhaseAnalysis:
     """The paper's part of a test's analysis: its phase trajectories, the healthy model's response to the same
-    test, and the features of both DOFs."""
+    test, the features of both DOFs and the index test; with what it was found with, for the rest of the analysis:
+    the modes (frequency shift), the identification (or why it failed) and the fit's samples."""
 
     reconstruction: Reconstruction
     reference: tuple[DofTrajectory, DofTrajectory]
     dofs: dict[str, DofResult]
+    index_test: IndexTest = field(default_factory=lambda: IndexTest("UNKNOWN", "not judged"))
+    frequency_shift: list[ModeShift] = field(default_factory=list)
+    identification: Identification | None = None
+    identification_error: str | None = None
+
+
+def healthy_params(baseline: Baseline) -> PantographParams:
+    """The healthy model the phase plots are compared with: the baseline's healthy mean."""
+    return baseline.params.replace(**{k: float(v) for k, v in baseline.param_mean.items()})
 
 
 def phase_analysis(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
-                   params: PantographParams, release_time_s: float | None = None) -> PhaseAnalysis:
+                   params: PantographParams, release_time_s: float | None = None,
+                   baseline: Baseline | None = None) -> PhaseAnalysis:
     """Reconstruct a release test's phase trajectories and compute the paper's features against the healthy
-    model (shapes and units as :func:`analyse_signals`). Raises AnalysisError when the data cannot support it."""
+    model (shapes and units as :func:`analyse_signals`).
+
+    The steps: the release, the rest and the gravity-free accelerations (:func:`reconstruct`); the two modes
+    (:func:`~.frequency_shift.try_identify_modes`), the identification started from them; the Kalman/RTS smoother
+    on the identified model (:func:`~.smoother.smoothed_reconstruction`: the integration's trajectories stay when
+    the model cannot be identified); the healthy model's response from the smoothed initial state and its
+    sensitivities; the pair features, their healthy spread (the baseline's variation and the identification's
+    uncertainty) and the index test at the baseline's false-alarm rate.
+
+    Raises AnalysisError when the data cannot support it.
+    """
+    if baseline is None:
+        baseline = model_baseline(params)
     rec = reconstruct(t_s, frame_vertical, head_vertical, release_time_s)
-    ref = reference_response(params, rec.initial_displacement_m, rec.frame.t_s)
-    return PhaseAnalysis(rec, ref, phase_indices(rec, ref))
+    modes: list[tuple[float, float]] | None = None
+    ident: Identification | None = None
+    error: str | None = None
+    try:
+        data = fit_data(rec)
+        modes = try_identify_modes(rec, params, data)
+        ident = identify(data, params, rec.initial_displacement_m, modes=modes)
+        rec = smoothed_reconstruction(rec, ident, data)
+    except (AnalysisError, np.linalg.LinAlgError, ValueError) as exc:
+        error = str(exc)
+    healthy = healthy_params(baseline)
+    x0 = rec.initial_displacement_m
+    ref = reference_response(healthy, x0, rec.frame.t_s)
+    covariance = baseline.predictive_covariance
+    if ident is not None and np.all(np.isfinite(ident.relative_cov)):
+        covariance = covariance + np.asarray(ident.relative_cov, float)
+    spread = HealthySpread(pair_sensitivities(healthy, x0, ref), covariance, baseline.uncertainty_matrix)
+    dofs = phase_indices(rec, ref, spread)
+    return PhaseAnalysis(rec, ref, dofs, index_test(dofs, baseline.false_alarm_rate),
+                         [] if modes is None else mode_shifts(modes, params), ident, error)
 
 
 def analyse_signals(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
@@ -168,18 +278,19 @@ def analyse_signals(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: 
         params = baseline.params
     baseline.check_fits(params=params)
     try:
-        phase = phase_analysis(t_s, frame_vertical, head_vertical, params, release_time_s)
+        phase = phase_analysis(t_s, frame_vertical, head_vertical, params, release_time_s, baseline)
     except AnalysisError as exc:
         return AnalysisResult.unknown(str(exc), source, baseline)
     rec = phase.reconstruction
     baseline.check_fits(rate_hz=rec.rate_hz)
     evidence: dict[str, Any] = {"source": source, "reconstruction": rec, "reference": phase.reference,
-                                "dofs": phase.dofs, "frequency_shift": frequency_shift(rec, params),
-                                "phase_plot_verdict": plain_index_verdict(phase.dofs)[0], "baseline": baseline}
-    try:
-        ident = identify(fit_data(rec), params, rec.initial_displacement_m)
-    except (AnalysisError, np.linalg.LinAlgError, ValueError) as exc:
-        return AnalysisResult(verdict=Verdict.UNKNOWN, reason=f"cannot identify the model from this response: {exc}",
+                                "dofs": phase.dofs, "frequency_shift": phase.frequency_shift,
+                                "phase_plot_verdict": phase.index_test.verdict, "index_test": phase.index_test,
+                                "baseline": baseline}
+    ident = phase.identification
+    if ident is None:
+        return AnalysisResult(verdict=Verdict.UNKNOWN,
+                              reason=f"cannot identify the model from this response: {phase.identification_error}",
                               **evidence)
     decision = decide(ident, baseline)
     reason = decision.reason
@@ -207,5 +318,5 @@ def decided_after(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: Fl
     return float(final_ident.window_s)
 
 
-__all__ = ["AnalysisResult", "PhaseAnalysis", "analyse_signals", "decided_after", "phase_analysis",
-           "reference_response"]
+__all__ = ["AnalysisResult", "PhaseAnalysis", "analyse_signals", "decided_after", "healthy_params",
+           "pair_sensitivities", "phase_analysis", "reference_response"]

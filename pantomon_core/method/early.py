@@ -93,7 +93,7 @@ def initial_displacement_guess(data: FitData, params: PantographParams) -> tuple
     bias = [np.zeros((n, 2)) for _ in range(2)]
     bias[0][:, 0] = 1.0
     bias[1][:, 1] = 1.0
-    w = 1.0 / data.noise_std_mps2
+    w = data.weight
     design = np.column_stack([(c * w).ravel() for c in (*columns, *bias)])
     coef, *_ = np.linalg.lstsq(design, (data.accel_mps2 * w).ravel(), rcond=None)
     return float(coef[0]), float(coef[1])

@@ -9,19 +9,13 @@ import numpy as np
 import numpy.typing as npt
 
 from pantomon_core.errors import AnalysisError
+from pantomon_core.method.identification import FitData, fit_data
 from pantomon_core.method.lsq import forward_difference, levenberg_marquardt
 from pantomon_core.method.reconstruction import Reconstruction
 from pantomon_core.model.lumped import modal_analysis
 from pantomon_core.model.params import PantographParams
-from pantomon_core.signals import zero_phase_lowpass
 
 FloatArray = npt.NDArray[np.float64]
-
-IDENT_RATE_HZ = 50.0
-"""The accelerations are low-passed and decimated to this rate before the fit (the modes are below 10 Hz)."""
-SKIP_AFTER_RELEASE_S = 0.02
-"""The anti-alias filter's smear of the release step, left out of the fit."""
-
 
 @dataclass(frozen=True)
 class ModeShift:
@@ -43,21 +37,19 @@ class ModeShift:
                 "reference_damping_ratio": self.reference_damping_ratio, "shift_percent": self.shift_percent}
 
 
-def identify_modes(rec: Reconstruction, guess: PantographParams) -> list[tuple[float, float]]:
+def identify_modes(rec: Reconstruction, guess: PantographParams, data: FitData | None = None
+                   ) -> list[tuple[float, float]]:
     """Damped frequency (Hz) and damping ratio of the two modes, fitted to both DOFs' accelerations.
 
-    Variable projection: for trial poles the modal amplitudes of each DOF are linear (least squares); the
+    Variable projection: for trial poles the modal amplitudes of each DOF are linear (weighted least squares); the
     poles are found by Levenberg-Marquardt (:mod:`pantomon_core.method.lsq`) from the reference model's as first
-    guess.
+    guess. The samples are the identification's (:func:`pantomon_core.method.identification.fit_data`).
     """
-    rate = rec.rate_hz
-    t = rec.frame.t_s
-    skip = int(np.ceil(SKIP_AFTER_RELEASE_S * rate))
-    step = max(1, round(rate / IDENT_RATE_HZ))
-    y = zero_phase_lowpass(np.column_stack([rec.frame.a_mps2, rec.head.a_mps2]), rate,
-                           min(0.4 * IDENT_RATE_HZ, 0.4 * rate))
-    y = y[skip::step]
-    tt = t[skip::step]
+    if data is None:  # low-passed and decimated; raw next to the release, where the low-pass would reach back
+        data = fit_data(rec)
+    tt = data.t_s
+    w = (data.weight[:, 0] / np.max(data.weight[:, 0]))[:, None]  # the raw samples next to the release weigh less
+    y = data.accel_mps2 * w
     if tt.shape[0] < 20:
         raise AnalysisError("too little response to identify the modes")
     modes0 = modal_analysis(guess).modes
@@ -71,7 +63,7 @@ def identify_modes(rec: Reconstruction, guess: PantographParams) -> list[tuple[f
         return np.column_stack(cols)
 
     def residual(p: FloatArray) -> FloatArray:
-        b = basis(p)
+        b = basis(p) * w
         coef, *_ = np.linalg.lstsq(b, y, rcond=None)
         return np.asarray((b @ coef - y).ravel())
 
@@ -85,11 +77,22 @@ def identify_modes(rec: Reconstruction, guess: PantographParams) -> list[tuple[f
     return out
 
 
-def frequency_shift(rec: Reconstruction, params: PantographParams) -> list[ModeShift]:
-    """Both modes identified from the response against the healthy model's (empty when the fit fails)."""
-    try:
-        identified = identify_modes(rec, params)
-    except (AnalysisError, np.linalg.LinAlgError, ValueError):
-        return []
+def mode_shifts(identified: list[tuple[float, float]], params: PantographParams) -> list[ModeShift]:
+    """Identified modes (damped frequency, Hz; damping ratio) against the healthy model's."""
     return [ModeShift(fd, zeta, m.damped_frequency_hz, m.damping_ratio)
             for (fd, zeta), m in zip(identified, modal_analysis(params).modes, strict=False)]
+
+
+def try_identify_modes(rec: Reconstruction, guess: PantographParams, data: FitData | None = None
+                       ) -> list[tuple[float, float]] | None:
+    """:func:`identify_modes`, or None when the fit fails."""
+    try:
+        return identify_modes(rec, guess, data)
+    except (AnalysisError, np.linalg.LinAlgError, ValueError):
+        return None
+
+
+def frequency_shift(rec: Reconstruction, params: PantographParams) -> list[ModeShift]:
+    """Both modes identified from the response against the healthy model's (empty when the fit fails)."""
+    identified = try_identify_modes(rec, params)
+    return [] if identified is None else mode_shifts(identified, params)

@@ -16,7 +16,7 @@ structured residual).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
@@ -26,7 +26,7 @@ from pantomon_core.method.lsq import LsqResult, levenberg_marquardt
 from pantomon_core.method.reconstruction import Reconstruction
 from pantomon_core.model.lumped import state_matrix, state_matrix_log_derivatives, state_matrix_of
 from pantomon_core.model.params import FITTED, PantographParams
-from pantomon_core.signals import lowpass_noise_gain, zero_phase_lowpass
+from pantomon_core.signals import lowpass_noise_gain, lowpass_taps, zero_phase_lowpass
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -34,18 +34,29 @@ FIT_RATE_HZ = 50.0
 FIT_LOWPASS_HZ = 20.0
 SKIP_AFTER_RELEASE_S = 0.02
 """The anti-alias filter smears the release step over a few milliseconds: left out of the fit."""
-NOISE_FLOOR_RELATIVE = 3e-3
+SKIP_AFTER_RELEASE_SAMPLES = 4.5
+"""... and over about four samples at a low rate (a linear-phase FIR of 8 output samples): at least so much is left
+out."""
+NOISE_FLOOR_RELATIVE = 3e-4
 """Noise floor relative to the peak acceleration (a noise-free simulation still has round-off)."""
 
 
 @dataclass(frozen=True)
 class FitData:
-    """Decimated accelerations of both DOFs from the release: ``t_s`` (n,), ``accel_mps2`` (n, 2),
-    and the per-DOF noise standard deviation of these samples, m/s^2."""
+    """The accelerations of both DOFs from the release that the fit uses: ``t_s`` (n,), ``accel_mps2`` (n, 2), the
+    per-DOF noise standard deviation of the low-passed samples, m/s^2 (2,), and each sample's weight ``weight`` (n,
+    2), the inverse of its noise (1/(m/s^2)): the first stretch after the release, where the zero-phase low-pass
+    would reach back across the release, is taken raw at the full rate (noisier, weighted less)."""
 
     t_s: FloatArray
     accel_mps2: FloatArray
     noise_std_mps2: FloatArray
+    weight: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+
+    def __post_init__(self) -> None:
+        if self.weight.shape != self.accel_mps2.shape:  # every sample low-passed: weighted by the noise alone
+            object.__setattr__(self, "weight", np.broadcast_to(1.0 / np.asarray(self.noise_std_mps2, float),
+                                                               self.accel_mps2.shape).copy())
 
 
 @dataclass(frozen=True)
@@ -85,6 +96,34 @@ RESTARTS = ((0.1, 1.0, 1.0, 1.0), (0.3, 1.0, 1.0, 1.0), (1.0, 0.5, 1.0, 1.0), (1
 """Relative (c_p, k_p, k_s, m_s) starting points tried when the first fit leaves a large residual."""
 
 
+def params_from_modes(modes: Sequence[tuple[float, float]], guess: PantographParams) -> PantographParams | None:
+    """The parameter set whose two modes are ``modes`` (damped frequency, Hz; damping ratio), with ``m_p`` and
+    ``c_s = 0`` of ``guess``: the characteristic polynomial ``det(M s^2 + C s + K) / (m_p m_s) = s^4 + a3 s^3 + a2
+    s^2 + a1 s + a0`` has ``a3 = c_p / m_p``, ``a1 / a3 = k_s / m_s``, ``a0 = k_p k_s / (m_p m_s)`` and ``a2 = k_s /
+    m_s + (k_p + k_s) / m_p``, which give the four in closed form. None when ``c_s`` is not zero or the modes fit no
+    positive parameters."""
+    if guess.c_s != 0.0 or len(modes) != 2:
+        return None
+    sums = []
+    for f_d, zeta in modes:
+        if not (np.isfinite(f_d) and np.isfinite(zeta) and f_d > 0 and 0 < zeta < 1):
+            return None
+        w_n = 2.0 * np.pi * f_d / np.sqrt(1.0 - zeta ** 2)
+        sums.append((2.0 * zeta * w_n, w_n ** 2))  # s^2 + b s + c of each pole pair
+    (b1, c1), (b2, c2) = sums
+    a3, a2, a1, a0 = b1 + b2, c1 + c2 + b1 * b2, b1 * c2 + b2 * c1, c1 * c2
+    m_p = guess.m_p
+    ratio = a1 / a3
+    c_p = a3 * m_p
+    k_p = a0 * m_p / ratio
+    k_s = (a2 - ratio) * m_p - k_p
+    m_s = k_s / ratio
+    values = {"c_p": c_p, "k_p": k_p, "k_s": k_s, "m_s": m_s}
+    if not all(np.isfinite(v) and v > 0 for v in values.values()):
+        return None
+    return guess.replace(**{k: float(v) for k, v in values.items()})
+
+
 def _ratio(fit: LsqResult) -> float:
     dof = max(1, fit.fun.size - fit.x.size)
     return float(np.sqrt(np.sum(fit.fun ** 2) / dof))
@@ -113,16 +152,28 @@ def fit_samples(t_s: FloatArray, accel_mps2: FloatArray, noise_std_mps2: FloatAr
     if raw.shape[0] < 64:
         raise AnalysisError("too little response to identify the parameters")
     filtered = zero_phase_lowpass(raw, rate, cutoff, axis=0)
-    skip = int(np.ceil(SKIP_AFTER_RELEASE_S * rate))
+    skip = int(np.ceil(max(SKIP_AFTER_RELEASE_S * rate, SKIP_AFTER_RELEASE_SAMPLES)))
+    # the zero-phase low-pass reaches half its length into the past: closer to the release it would mix the
+    # response with the mirror image the filter pads the start with, so the samples there are taken raw
+    clean = skip + lowpass_taps(rate, cutoff).shape[0] // 2
     keep = raw.shape[0] - int(np.ceil(drop_end_s * rate))
-    t = np.asarray(t_s, float)[skip:keep:step]
-    y = filtered[skip:keep:step]
+    t_all = np.asarray(t_s, float)
+    raw_part = slice(skip, min(clean, keep))
+    low_part = slice(min(clean, keep), keep, step)
+    t = np.concatenate([t_all[raw_part], t_all[low_part]])
+    y = np.concatenate([raw[raw_part], filtered[low_part]])
     if t.shape[0] < 20:
         raise AnalysisError("too little response to identify the parameters")
     # noise of the filtered samples: white input noise sigma through the low-pass
-    sigma = np.asarray(noise_std_mps2, float) * lowpass_noise_gain(rate, cutoff)
-    floor = NOISE_FLOOR_RELATIVE * np.max(np.abs(y), axis=0)
-    return FitData(t, y, np.maximum(sigma, np.maximum(floor, 1e-12)))
+    gain = lowpass_noise_gain(rate, cutoff)
+    noise = np.asarray(noise_std_mps2, float)
+    floor = np.maximum(NOISE_FLOOR_RELATIVE * np.max(np.abs(y), axis=0), 1e-12)
+    sigma = np.maximum(noise * gain, floor)
+    sample_sigma = np.empty_like(y)
+    n_raw = t_all[raw_part].shape[0]
+    sample_sigma[:n_raw] = np.maximum(noise, floor)
+    sample_sigma[n_raw:] = sigma
+    return FitData(t, y, sigma, 1.0 / sample_sigma)
 
 
 def free_response_accel(params: PantographParams, x0: tuple[float, float], t_s: FloatArray) -> FloatArray:
@@ -237,14 +288,14 @@ class _FreeResponseFit:
 
 def _linear_start(response: _FreeResponseFit, theta: FloatArray, y: FloatArray, w: FloatArray,
                   mask: npt.NDArray[np.bool_] | None) -> FloatArray:
-    """``theta`` with the initial displacements and biases that fit best for its parameters: the model is linear
-    in them (weighted linear least squares), so the nonlinear fit starts from the guess's best explanation of
-    the data rather than from the reconstruction's displacements alone."""
+    """``theta`` with the initial displacements and biases that fit best for its parameters (``w``: the samples'
+    weights, (n, 2)): the model is linear in them (weighted linear least squares), so the nonlinear fit starts from
+    the guess's best explanation of the data rather than from the reconstruction's displacements alone."""
     n = y.shape[0] if mask is None else int(np.count_nonzero(mask))
     _, jac = response.evaluate(theta, n, jacobian=True)
     assert jac is not None
-    linear = (jac[:, :, 4:8] * w[None, :, None]).reshape(2 * n, 4)
-    target = (y[:n] * w).ravel()
+    linear = (jac[:, :, 4:8] * w[:n, :, None]).reshape(2 * n, 4)
+    target = (y[:n] * w[:n]).ravel()
     if not (np.all(np.isfinite(linear)) and np.all(np.isfinite(target))):
         return theta
     coef = np.linalg.lstsq(linear, target, rcond=None)[0]
@@ -254,22 +305,27 @@ def _linear_start(response: _FreeResponseFit, theta: FloatArray, y: FloatArray, 
 
 
 def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, float],
-             t_max_s: float | None = None, start: Sequence[float] | None = None) -> Identification:
+             t_max_s: float | None = None, start: Sequence[float] | None = None,
+             modes: Sequence[tuple[float, float]] | None = None) -> Identification:
     """Fit c_p, k_p, k_s, m_s, the initial displacements and a bias per DOF to the accelerations.
 
     Args:
         data: from :func:`fit_data`.
-        guess: the starting parameters (the healthy model); m_p and c_s are kept.
+        guess: the healthy model; m_p and c_s are kept.
         x0_guess: starting initial displacements (the reconstruction's), m.
         t_max_s: fit only the response up to this time from the release (early verdicts).
         start: a previous fit's ``Identification.solution`` to start from (warm start).
+        modes: the two modes identified from the same response (damped frequency, Hz; damping ratio;
+            :func:`pantomon_core.method.frequency_shift.identify_modes`): the fit starts from the parameters they
+            give (:func:`params_from_modes`), then from the healthy ones if that leaves a large residual. A lightly
+            damped fault is a phase away from the healthy model after a few cycles, and its modes are not.
     """
     use = data.t_s <= (t_max_s if t_max_s is not None else np.inf)
     t = data.t_s[use]
     y = data.accel_mps2[use]
     if t.shape[0] < 20:
         raise AnalysisError("too little response to identify the parameters")
-    w = 1.0 / data.noise_std_mps2
+    w = data.weight[use]
     x_scale = max(abs(x0_guess[0]), abs(x0_guess[1]), 1e-4)
     response = _FreeResponseFit(guess, t, x_scale, data.noise_std_mps2)
 
@@ -280,25 +336,41 @@ def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, floa
             with np.errstate(over="ignore", invalid="ignore"):
                 model, jac = response.evaluate(theta, n, jacobian=True)
             assert jac is not None
-            r = ((model - y[:n]) * w).ravel()
-            j = (jac * w[None, :, None]).reshape(2 * n, theta.size)
+            r = ((model - y[:n]) * w[:n]).ravel()
+            j = (jac * w[:n, :, None]).reshape(2 * n, theta.size)
             bad = ~np.isfinite(r) | ~np.all(np.isfinite(j), axis=1)
             return np.where(bad, 1e6, r), np.where(bad[:, None], 0.0, j)
 
         return levenberg_marquardt(evaluate, theta_start, max_nfev=200)
 
-    theta0 = np.asarray(start, float) if start is not None else np.array(
-        [0.0, 0.0, 0.0, 0.0, x0_guess[0] / x_scale, x0_guess[1] / x_scale, 0.0, 0.0, 0.0])
-    if start is None:
-        theta0 = _linear_start(response, theta0, y, w, t <= CONTINUATION_S if t[-1] > 2 * CONTINUATION_S else None)
-    if start is None and t[-1] > 2 * CONTINUATION_S:
-        # a long, lightly damped response has local minima a phase away: fit the first seconds first
-        theta0 = solve(theta0, t <= CONTINUATION_S).x
-    fit = solve(theta0)
+    leading = t <= CONTINUATION_S if t[-1] > 2 * CONTINUATION_S else None
+
+    def from_params(log_factors: FloatArray) -> LsqResult:
+        theta = _linear_start(response, np.array([*log_factors, x0_guess[0] / x_scale, x0_guess[1] / x_scale,
+                                                  0.0, 0.0, 0.0]), y, w, leading)
+        if leading is not None:
+            # a long, lightly damped response has local minima a phase away: fit the first seconds first
+            theta = solve(theta, leading).x
+        return solve(theta)
+
+    fit: LsqResult | None = None
+    if start is not None:
+        fit = solve(np.asarray(start, float))
+    else:
+        from_modes = params_from_modes(modes, guess) if modes is not None else None
+        if from_modes is not None:
+            factors = np.array([getattr(from_modes, k) / getattr(guess, k) for k in FITTED])
+            if np.all(np.abs(np.log(factors)) < 5.0):
+                fit = from_params(np.log(factors))
+        if fit is None or _ratio(fit) > RETRY_FIT_RATIO:
+            healthy = from_params(np.zeros(4))
+            fit = healthy if fit is None or healthy.cost < fit.cost else fit
+    assert fit is not None
     if _ratio(fit) > RETRY_FIT_RATIO and start is None:
         # before calling the response nonlinear, make sure no other start explains it linearly
-        for factors in RESTARTS:
-            restart = np.array([*np.log(factors), x0_guess[0] / x_scale, x0_guess[1] / x_scale, 0.0, 0.0, 0.0])
+        for restart_factors in RESTARTS:
+            restart = np.array([*np.log(restart_factors), x0_guess[0] / x_scale, x0_guess[1] / x_scale, 0.0, 0.0,
+                                0.0])
             early = t <= CONTINUATION_S
             trial = solve(solve(_linear_start(response, restart, y, w, early), early).x)
             if trial.cost < fit.cost:

@@ -1,52 +1,97 @@
 """The judgement: is the identified pantograph inside the healthy spread, and if not, what is faulty?
 
-For each identified parameter ``k`` in (c_p, k_p, k_s, m_s) the relative deviation from the baseline's
-healthy mean, ``delta_k = theta_k / mean_k - 1``, is compared with its expected spread for a healthy
-unit, ``s_k^2 = spread_k^2 + stat_k^2`` (unit-to-unit and test-to-test spread from the baseline, plus this
-test's statistical uncertainty from the fit). ``z_k = delta_k / s_k``. A fault is detected when
-``max |z_k|`` exceeds the threshold that a healthy pantograph passes with the stated false-alarm rate
-``alpha`` over the four parameters (Sidak: ``Phi^-1(1 - alpha / 8)`` two-sided; from ``n`` recordings
-the Student-t quantile with ``n - 1`` degrees of freedom, widened by ``sqrt(1 + 1/n)``).
+Everything is judged in the joint space of the four identified parameters (c_p, k_p, k_s, m_s), in the logarithms
+of their ratios to the baseline's healthy mean: ``d = log(theta / mean)``. A free response fixes only ratios to
+m_p, so a unit whose m_p is 2 % off moves all four together; the baseline's covariance holds that correlation,
+and this test's identification covariance (from its fit's Jacobian) holds the correlations of its noise. A healthy
+test's ``d`` has the covariance ``V = baseline variation + uncertainty of the baseline mean + this test's
+identification covariance``; the baseline's part is known only to its degrees of freedom (few recordings), this
+test's part is known (Welch-Satterthwaite degrees of freedom ``nu_a = (a' V a / a' Omega a)**2`` in direction
+``a``; Student-t with ``nu_a - 3``, the multivariate-t predictive of a normal-inverse-Wishart posterior).
+
+Checks, each at ``alpha / 6`` (so a healthy pantograph fails one of them with probability at most ``alpha``, the
+stated false-alarm rate):
+
+- five **fault signatures**, one-sided: ``c_p`` falls (dashpot leak), ``k_p`` falls (principal spring loss),
+  ``k_s`` falls (head spring loss), ``m_s`` rises or falls (head mass change). Each is the generalised likelihood
+  ratio for a change of that one parameter: ``z_k = (V^-1 d)_k / sqrt((V^-1)_kk)``, whose estimate of the change,
+  ``(V^-1 d)_k / (V^-1)_kk``, takes out what the other three explain (such as a common m_p offset);
+- the **joint** Hotelling statistic ``T^2 = d' V^-1 d`` (F distribution), for any other change.
+
+The ``z`` reported are normal-equivalent (the normal quantile of each signature's t tail probability), so one
+threshold, ``Phi^-1(1 - alpha / 6)`` (2.94 at 1 %), applies to all.
 
 Verdicts:
-- ``HEALTHY``: every parameter inside the healthy spread.
+- ``HEALTHY``: no check fails.
 - ``DEGRADED``: a significant change (detected) whose severity is below ``FAULTY_SEVERITY`` (20 %):
   keep the pantograph in service, plan the repair of the named component.
 - ``FAULTY``: a detected fault of severity >= 20 %, or a response the linear model cannot explain
   (fit residual over ``NONLINEAR_FIT_RATIO`` times the noise: friction, free play): pull the pantograph.
 - ``UNKNOWN``: the data cannot support a judgement (never ``HEALTHY`` on bad data).
+
+The fault named is the failed signature with the largest ``|z|`` (when only the joint check fails: the parameter
+with the largest ``|z|``, a rise then being reported as a negative loss); its severity is the signature's estimate
+of the change, with a 95 % half-width.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from pantomon_core.method.baseline import Baseline
 from pantomon_core.method.identification import Identification
 from pantomon_core.method.verdict import COMPONENT, FaultEstimate, Verdict, VerdictKey
 from pantomon_core.model.params import FITTED
-from pantomon_core.stats import normal_ppf, student_t_ppf
+from pantomon_core.stats import NORMAL_DOF, chi2_sf, f_sf, normal_isf, student_t_ppf, student_t_sf
+
+FloatArray = npt.NDArray[np.float64]
 
 FAULT_OF_PARAMETER = {"c_p": "dashpot_leak", "k_p": "principal_spring_loss", "k_s": "head_spring_loss",
                       "m_s": "head_mass_change"}
+SIGNATURES = (("c_p", -1), ("k_p", -1), ("k_s", -1), ("m_s", -1), ("m_s", +1))
+"""The fault library's changes, each tested one-sided: the parameter and the sign of its change."""
+CHECKS = len(SIGNATURES) + 1
+"""The five signatures and the joint statistic share the false-alarm rate equally."""
+
+
+def has_joint_check(baseline: Baseline) -> bool:
+    """Whether the joint statistic is one of the checks: not against a baseline whose spread was estimated without
+    its correlations (a version-1 file of recordings: independent spreads), whose ``T^2`` would read every common
+    shift as a fault."""
+    u = baseline.predictive_covariance
+    return bool(np.any(u - np.diag(np.diag(u)))) or not np.any(baseline.uncertainty_matrix)
+
+
+def checks(baseline: Baseline) -> int:
+    """How many checks share the false-alarm rate against ``baseline``."""
+    return CHECKS if has_joint_check(baseline) else len(SIGNATURES)
 
 FAULTY_SEVERITY = 0.20
 NONLINEAR_FIT_RATIO = 1.5
 MAX_STATISTICAL_STD = 0.25
 """A test whose parameters are known worse than this (relative 1-sigma) cannot be judged."""
+WEAK_BASELINE_DOF = 3.0
+"""A signature known to fewer degrees of freedom than this sees only gross faults: the reason says so."""
+_P = len(FITTED)
+
 
 @dataclass(frozen=True)
 class Decision:
     """The judgement of one identification: the verdict, why, the fault (None for HEALTHY and UNKNOWN), the
-    z of each parameter and the threshold on max |z|."""
+    normal-equivalent z of each parameter's signature, the threshold on them, and the joint statistic ``T^2``
+    with its threshold (None when no statistic was computed)."""
 
     verdict: Verdict
     reason: str
     fault: FaultEstimate | None
     z: dict[str, float]
     threshold: float
+    statistic: float | None = None
+    statistic_threshold: float | None = None
 
     def __post_init__(self) -> None:
         if (self.fault is None) != (self.verdict in (Verdict.HEALTHY, Verdict.UNKNOWN)):
@@ -58,17 +103,110 @@ class Decision:
 
 
 def detection_threshold(baseline: Baseline) -> float:
-    """|z| a healthy pantograph exceeds on any of the four parameters with the false-alarm rate."""
-    level = 1.0 - baseline.false_alarm_rate / (2 * len(FITTED))
-    if baseline.kind == "recordings" and baseline.n_recordings >= 2:
-        n = baseline.n_recordings
-        return float(student_t_ppf(level, n - 1) * np.sqrt(1.0 + 1.0 / n))
-    return float(normal_ppf(level))
+    """The normal-equivalent |z| a healthy pantograph's fault signature exceeds with ``alpha / 6``."""
+    return float(normal_isf(baseline.false_alarm_rate / checks(baseline)))
+
+
+def _dof(v_aa: float, omega_aa: float, coupled: bool) -> float:
+    """Welch-Satterthwaite degrees of freedom of a variance ``v_aa`` whose uncertain part has ``Omega`` ``omega_aa``,
+    less the three other directions estimated with it when the baseline's correlations were estimated
+    (``coupled``; a version-1 baseline has none)."""
+    if omega_aa <= 0 or not math.isfinite(omega_aa):
+        return math.inf
+    nu = (v_aa / omega_aa) ** 2
+    return math.inf if nu >= NORMAL_DOF else max(nu - (_P - 1 if coupled else 0), 1.0)
+
+
+def _tail(stat: float, nu: float) -> float:
+    """The probability that a healthy t-distributed signature exceeds ``stat`` (the statistic scaled to the
+    multivariate-t predictive)."""
+    return student_t_sf(stat, nu)
+
+
+def _normal_equivalent(stat: float, nu: float) -> float:
+    """The signed normal-equivalent z of a t statistic with ``nu`` degrees of freedom: the normal quantile of its
+    tail probability (the statistic itself where that tail underflows, far beyond any threshold)."""
+    tail = _tail(abs(stat), nu)
+    return math.copysign(float(normal_isf(tail)) if tail > 0 else abs(stat), stat)
+
+
+@dataclass(frozen=True)
+class JointTest:
+    """The joint statistics of one test against a baseline (log deviations, see the module docstring).
+
+    Attributes:
+        deviation: ``d``, (4,); covariance: ``V``, (4, 4).
+        z: normal-equivalent signed z of each parameter's change, (4,).
+        change: each parameter's estimated log change under its signature, (4,); change_std: its 1-sigma, (4,).
+        dof: the degrees of freedom of each signature (``inf``: normal), (4,).
+        t2: the joint ``T^2``; t2_dof: its degrees of freedom; t2_p: its tail probability.
+    """
+
+    deviation: FloatArray
+    covariance: FloatArray
+    z: FloatArray
+    change: FloatArray
+    change_std: FloatArray
+    dof: FloatArray
+    t2: float
+    t2_dof: float
+    t2_p: float
+
+
+def joint_test(log_params: FloatArray, ident_cov: FloatArray, baseline: Baseline) -> JointTest:
+    """The signatures and the joint statistic of identified log-parameters (with their identification
+    covariance, (4, 4)) against a baseline."""
+    d = np.asarray(log_params, float) - baseline.mean_log
+    u = baseline.predictive_covariance
+    omega = baseline.uncertainty_matrix
+    v = u + np.asarray(ident_cov, float)
+    v = 0.5 * (v + v.T)
+    w = np.linalg.inv(v)
+    wd = w @ d
+    z = np.zeros(_P)
+    change = np.zeros(_P)
+    change_std = np.zeros(_P)
+    dofs = np.zeros(_P)
+    coupled = bool(np.any(u - np.diag(np.diag(u))))
+    lost = _P - 1 if coupled else 0
+    for k in range(_P):
+        a = w[:, k]
+        v_aa = float(w[k, k])
+        nu = _dof(v_aa, float(a @ omega @ a), coupled)
+        raw = float(wd[k]) / math.sqrt(v_aa)
+        scale = 1.0 if math.isinf(nu) else math.sqrt(nu / (nu + lost))
+        stat = raw * scale
+        z[k] = _normal_equivalent(stat, nu)
+        change[k] = float(wd[k]) / v_aa
+        change_std[k] = 1.0 / math.sqrt(v_aa) / scale
+        dofs[k] = nu
+    t2 = float(d @ wd)
+    # the joint statistic's degrees of freedom: those of the least known direction
+    evals, evecs = np.linalg.eigh(v)
+    half = evecs / np.sqrt(np.clip(evals, 1e-300, None))
+    top = float(np.max(np.linalg.eigvalsh(half.T @ omega @ half))) if np.any(omega) else 0.0
+    nu_joint = math.inf if top <= 0 or 1.0 / top ** 2 >= NORMAL_DOF else 1.0 / top ** 2
+    if math.isinf(nu_joint):
+        t2_p = chi2_sf(t2, _P)
+    else:
+        nu_joint = max(nu_joint, float(_P))
+        t2_p = f_sf(t2 * (nu_joint - _P + 1) / (_P * nu_joint), _P, nu_joint - _P + 1)
+    return JointTest(d, v, z, change, change_std, dofs, t2, nu_joint, t2_p)
+
+
+def t2_threshold(alpha: float, nu: float) -> float:
+    """The joint ``T^2`` a healthy test exceeds with probability ``alpha`` (``nu`` degrees of freedom)."""
+    from pantomon_core.stats import chi2_ppf, f_ppf
+
+    if math.isinf(nu):
+        return float(chi2_ppf(1.0 - alpha, _P))
+    return float(f_ppf(1.0 - alpha, _P, nu - _P + 1) * _P * nu / (nu - _P + 1))
 
 
 def decide(ident: Identification, baseline: Baseline) -> Decision:
     """The verdict for one identification against a baseline."""
     threshold = detection_threshold(baseline)
+    alpha = baseline.false_alarm_rate
     if ident.fit_ratio > NONLINEAR_FIT_RATIO:
         return Decision(
             Verdict.FAULTY,
@@ -76,33 +214,52 @@ def decide(ident: Identification, baseline: Baseline) -> Decision:
             "nonlinear fault such as dry friction in the hinges or free play in the pan-head guide",
             FaultEstimate("nonlinear", None, None), {}, threshold)
     stat = ident.relative_std
-    if not np.all(np.isfinite(stat)) or float(np.max(stat)) > MAX_STATISTICAL_STD:
+    cov = np.asarray(ident.relative_cov, float)
+    if (not np.all(np.isfinite(stat)) or float(np.max(stat)) > MAX_STATISTICAL_STD
+            or not np.all(np.isfinite(cov))):
         worst = FITTED[int(np.nanargmax(np.where(np.isfinite(stat), stat, np.inf)))]
+        known = np.where(np.isfinite(stat), stat, np.nan)
+        shown = f"{100 * float(np.nanmax(known)):.0f} %" if np.any(np.isfinite(known)) else "not at all"
         return Decision(Verdict.UNKNOWN, f"too little information in the response to judge ({worst} known only to "
-                        f"{100 * float(np.nanmax(np.where(np.isfinite(stat), stat, np.nan))):.0f} %)", None, {},
-                        threshold)
-    z: dict[str, float] = {}
-    sigma: dict[str, float] = {}
-    delta: dict[str, float] = {}
-    for i, k in enumerate(FITTED):
-        delta[k] = getattr(ident.params, k) / baseline.param_mean[k] - 1.0
-        sigma[k] = float(np.hypot(baseline.param_spread[k], stat[i]))
-        z[k] = delta[k] / sigma[k]
-    worst = max(FITTED, key=lambda k: abs(z[k]))
-    if abs(z[worst]) <= threshold:
+                        f"{shown})", None, {}, threshold)
+    log_params = np.log(np.array([getattr(ident.params, k) for k in FITTED]))
+    jt = joint_test(log_params, cov, baseline)
+    z = {k: float(jt.z[i]) for i, k in enumerate(FITTED)}
+    share = alpha / checks(baseline)
+    joint = has_joint_check(baseline)
+    t2_limit = t2_threshold(share, jt.t2_dof) if joint else None
+    joint_text = (f"joint T2 {jt.t2:.1f}, threshold {t2_limit:.1f}" if t2_limit is not None else
+                  "no joint statistic: the baseline has no correlations")
+    fired = [(k, sign) for k, sign in SIGNATURES if sign * z[k] > threshold]
+    joint_fired = joint and jt.t2_p < share
+    rate = f"{100 * alpha:g} % false alarms"
+    weakest = float(np.min(jt.dof))
+    if weakest < WEAK_BASELINE_DOF:
+        rate += (f"; note: the baseline knows its spread to only {weakest:.1f} degrees of freedom (few recordings, "
+                 "no prior): only gross faults show")
+    if not fired and not joint_fired:
+        worst = max(FITTED, key=lambda k: abs(z[k]))
         return Decision(Verdict.HEALTHY, f"every identified parameter inside the healthy spread (largest |z| "
-                        f"{abs(z[worst]):.2f} on {worst}, threshold {threshold:.2f} for "
-                        f"{100 * baseline.false_alarm_rate:g} % false alarms)", None, z, threshold)
+                        f"{abs(z[worst]):.2f} on {worst}, threshold {threshold:.2f}; {joint_text}; for {rate})", None,
+                        z, threshold, jt.t2, t2_limit)
+    candidates = [k for k, _ in fired] or list(FITTED)
+    worst = max(candidates, key=lambda k: abs(z[k]))
+    i = FITTED.index(worst)
     kind = FAULT_OF_PARAMETER[worst]
-    severity = delta[worst] if kind == "head_mass_change" else -delta[worst]
-    uncertainty = float(1.96 * sigma[worst])
+    relative = math.expm1(float(jt.change[i]))
+    severity = relative if kind == "head_mass_change" else -relative
+    nu = float(jt.dof[i])
+    q = 1.959963984540054 if math.isinf(nu) else student_t_ppf(0.975, round(nu, 1))
+    uncertainty = float(q * jt.change_std[i] * math.exp(float(jt.change[i])))
     fault = FaultEstimate(kind, float(severity), uncertainty)
     change = "loss" if kind != "head_mass_change" else "change"
     if severity < 0 and kind != "head_mass_change":
         change = "increase (negative loss)"
+    evidence = (f"|z| {abs(z[worst]):.1f} > {threshold:.2f}" if fired else
+                f"joint T2 {jt.t2:.1f} > {t2_limit:.1f}, largest |z| {abs(z[worst]):.1f} on {worst}")
     text = (f"{COMPONENT[kind]}: {worst} {change} of {100 * abs(severity):.1f} % +- {100 * uncertainty:.1f} % "
-            f"(|z| {abs(z[worst]):.1f} > {threshold:.2f} for {100 * baseline.false_alarm_rate:g} % false alarms)")
+            f"({evidence} for {rate})")
     if abs(severity) >= FAULTY_SEVERITY:
-        return Decision(Verdict.FAULTY, text, fault, z, threshold)
+        return Decision(Verdict.FAULTY, text, fault, z, threshold, jt.t2, t2_limit)
     return Decision(Verdict.DEGRADED, text + f"; below the {100 * FAULTY_SEVERITY:g} % repair limit", fault, z,
-                    threshold)
+                    threshold, jt.t2, t2_limit)

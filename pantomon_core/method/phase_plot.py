@@ -6,16 +6,25 @@ for the pan head, in time order; the release itself is not one. The feature is t
 the points of the disjoint pairs A-B, C-D, E-F, ... (at zero velocity, |dx|), and the discrepancy index of a pair
 is ``|d - d_healthy| / d_healthy x 100 %`` against the healthy model's response to the same test.
 
+The index is defined only for the leading pairs whose healthy distance stands clear of the noise of the
+reconstruction (:data:`PAIR_SNR` times it): a pair lost in the noise has no index. Each defined pair has a healthy
+spread: how far a healthy pantograph's pair falls from the model's, from the baseline's healthy variation of the
+parameters and this test's own identification uncertainty carried through the pair's sensitivity to them, and the
+reconstruction's noise. The paper's detector, made usable (:func:`index_test`): FAULTY when a pair's discrepancy
+exceeds what a healthy one shows at the stated false-alarm rate (``|z|`` over a threshold shared by the pairs
+looked at), HEALTHY otherwise, UNKNOWN with too few defined pairs.
+
 :func:`phase_indices` is the one place these are computed for a reconstructed test, offline (``pantomon
 analyse``) and live (the phase-space node), with the same noise band on the velocity.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 if TYPE_CHECKING:  # (importing this module must stay light: the command line names its constants in its help)
     from pantomon_core.method.reconstruction import DofTrajectory, Reconstruction
@@ -25,12 +34,21 @@ GREEK = ("alpha", "beta", "gamma", "delta", "epsilon", "zeta", "eta", "theta", "
 _GREEK_SYMBOLS = "αβγδεζηθικλμνξοπρστυφχψω"
 
 DISCREPANCY_THRESHOLD_PERCENT = 10.0
-"""The paper's plain index test: a pair whose distance differs from the healthy model's by more than this."""
-PAIR_COUNT = 3
-"""How many of the first pairs (A-B, C-D, E-F) of each DOF the plain index test looks at."""
+"""The paper's own criterion, a pair whose distance differs from the healthy model's by more than this; it has no
+false-alarm rate (a healthy unit's spread is not in it) and :func:`index_test` replaces it."""
+PAIR_COUNT = 4
+"""How many of the first pairs (A-B, C-D, E-F, G-H) of each DOF the index test looks at."""
+MIN_PAIRS = 2
+"""The index test needs at least this many defined pairs (both DOFs together)."""
+PAIR_SNR = 20.0
+"""A pair's index is defined when its healthy distance is at least this many times the noise of a reconstructed
+pair distance."""
 MIN_RELATIVE_STEP = 1e-3
 """A zero crossing of the velocity counts once |v| has left a band of this fraction of its peak (or of the noise,
 whichever is larger) since the previous one."""
+RELEASE_EXCLUSION_S = 0.02
+"""The velocity's first excursion counts from this long after the release on (s): the release is no reference
+point, and no swing of the pantograph turns within it (a quarter period of the pan head's mode is 60 ms)."""
 VELOCITY_NOISE_WINDOW_S = 0.05
 """The velocity's jitter is that of the acceleration noise integrated over this long."""
 
@@ -97,8 +115,9 @@ def reference_points(traj: DofTrajectory, labels: str = "frame", min_relative_st
     band = max(4.0 * noise_std_mps, min_relative_step * float(np.max(np.abs(v))) if v.size else 0.0)
     points_t: list[float] = []
     points_x: list[float] = []
-    # hysteresis: a crossing counts once |v| has left the band with the other sign since the last one
-    outside = np.nonzero(np.abs(v) > band)[0]
+    # hysteresis: a crossing counts once |v| has left the band with the other sign since the last one; the first
+    # milliseconds are the release itself, at rest (a reconstruction's velocity there is its error, not a swing)
+    outside = np.nonzero((np.abs(v) > band) & (t > RELEASE_EXCLUSION_S))[0]
     if outside.size:
         signs = np.sign(v[outside])
         flips = np.nonzero(signs[1:] != signs[:-1])[0]
@@ -127,12 +146,25 @@ def discrepancy(measured: list[float], reference: list[float]) -> list[float]:
 
 @dataclass(frozen=True)
 class DofResult:
-    """The phase-plot features of one DOF against the healthy reference."""
+    """The phase-plot features of one DOF against the healthy reference.
+
+    Attributes:
+        reference_points: the zero-velocity points of the test's phase plot.
+        pair_distances_m: its pair distances, m; reference_pair_distances_m: the healthy model's.
+        discrepancy_percent: the index of each defined pair (the leading pairs clear of the noise), %.
+        healthy_spread_percent: the 1-sigma of a healthy pantograph's discrepancy of each defined pair (signed
+            index ``100 (d / d_healthy - 1)``), %.
+        z: each defined pair's signed discrepancy over its healthy spread.
+        pair_noise_m: the noise of a reconstructed pair distance, m.
+    """
 
     reference_points: list[ReferencePoint]
     pair_distances_m: list[float]
     reference_pair_distances_m: list[float]
     discrepancy_percent: list[float]
+    healthy_spread_percent: list[float] = field(default_factory=list)
+    z: list[float] = field(default_factory=list)
+    pair_noise_m: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -140,39 +172,136 @@ class DofResult:
             "pair_distances_m": self.pair_distances_m,
             "reference_pair_distances_m": self.reference_pair_distances_m,
             "discrepancy_percent": self.discrepancy_percent,
+            "healthy_spread_percent": self.healthy_spread_percent,
+            "z": self.z,
+            "pair_noise_m": self.pair_noise_m,
         }
 
 
+@dataclass(frozen=True)
+class HealthySpread:
+    """What a healthy pantograph's pair distances do, for :func:`phase_indices`.
+
+    Attributes:
+        sensitivity: per DOF (``frame``, ``head``), the derivative of each healthy pair distance's logarithm in the
+            logarithms of c_p, k_p, k_s, m_s, shape (pairs, 4) (fewer rows than pairs: the later ones unknown).
+        covariance: the covariance of a healthy test's log-parameters about the model's (the baseline's healthy
+            variation, plus this test's identification uncertainty), (4, 4).
+        uncertainty: how well ``covariance`` is known (the baseline's ``Omega``: degrees of freedom ``(a' V a / a'
+            Omega a)^2``; zero: known), (4, 4).
+    """
+
+    sensitivity: dict[str, npt.NDArray[np.float64]]
+    covariance: npt.NDArray[np.float64]
+    uncertainty: npt.NDArray[np.float64]
+
+
 def velocity_noise_mps(rec: Reconstruction) -> float:
-    """The velocity's jitter from the acceleration noise (m/s): zero crossings closer than that to the previous
-    one are noise."""
+    """The velocity's jitter (m/s): zero crossings closer than that to the previous one are noise. The smoother's
+    own standard deviation; for an integration, the acceleration noise integrated over
+    :data:`VELOCITY_NOISE_WINDOW_S`."""
+    if rec.method == "smoother":
+        return float(max(rec.velocity_std_mps))
     return float(max(rec.noise_std_mps2) / rec.rate_hz * np.sqrt(rec.rate_hz * VELOCITY_NOISE_WINDOW_S))
 
 
-def phase_indices(rec: Reconstruction, reference: tuple[DofTrajectory, DofTrajectory]) -> dict[str, DofResult]:
+def pair_noise_m(rec: Reconstruction, dof: int) -> float:
+    """The noise of a reconstructed pair distance of one DOF (0 frame, 1 head), m: two displacements' worth of the
+    smoother's standard deviation; for an integration, the random walk of the noise over the response's first 10 s
+    (``sigma_a / rate sqrt(n^3 / 3)``)."""
+    if rec.method == "smoother":
+        return float(np.sqrt(2.0) * rec.displacement_std_m[dof])
+    n = 10.0 * rec.rate_hz
+    return float(np.sqrt(2.0) * rec.noise_std_mps2[dof] / rec.rate_hz ** 2 * np.sqrt(n ** 3 / 3.0))
+
+
+def _tail_z(z: float, nu: float) -> float:
+    """The normal-equivalent of a t statistic with ``nu`` degrees of freedom (itself for ``nu`` infinite)."""
+    if not np.isfinite(nu):
+        return z
+    from pantomon_core.stats import normal_isf, student_t_sf
+
+    tail = student_t_sf(abs(z), nu)
+    return float(np.copysign(float(normal_isf(tail)) if tail > 0 else abs(z), z))
+
+
+def phase_indices(rec: Reconstruction, reference: tuple[DofTrajectory, DofTrajectory],
+                  spread: HealthySpread | None = None) -> dict[str, DofResult]:
     """Reference points, pair distances and discrepancies of both DOFs of a reconstructed test against the
-    healthy model's response to the same test (``reference``: frame, head)."""
+    healthy model's response to the same test (``reference``: frame, head), with each defined pair's healthy
+    spread and ``z`` when ``spread`` is given."""
     noise = velocity_noise_mps(rec)
     out: dict[str, DofResult] = {}
-    for name, measured, model in (("frame", rec.frame, reference[0]), ("head", rec.head, reference[1])):
+    for k, (name, measured, model) in enumerate((("frame", rec.frame, reference[0]), ("head", rec.head, reference[1]))):
         points = reference_points(measured, name, noise_std_mps=noise)
         d = pair_distances(points)
         d_ref = pair_distances(reference_points(model, name))
-        out[name] = DofResult(points, d, d_ref, discrepancy(d, d_ref))
+        sigma = pair_noise_m(rec, k)
+        defined = 0
+        for j in range(min(len(d), len(d_ref))):
+            if d_ref[j] < PAIR_SNR * sigma:
+                break
+            defined = j + 1
+        disc = discrepancy(d[:defined], d_ref[:defined])
+        spread_pct: list[float] = []
+        zs: list[float] = []
+        if spread is not None:
+            sens = spread.sensitivity.get(name, np.zeros((0, 4)))
+            for j in range(min(defined, sens.shape[0])):
+                a = sens[j]
+                var_params = float(a @ spread.covariance @ a)
+                var = var_params + (sigma / d_ref[j]) ** 2
+                omega = float(a @ spread.uncertainty @ a)
+                nu = np.inf if omega <= 0 else max(1.0, (var_params / omega) ** 2)
+                s_j = float(np.sqrt(var))
+                spread_pct.append(100.0 * s_j)
+                zs.append(_tail_z((d[j] / d_ref[j] - 1.0) / s_j, nu))
+        out[name] = DofResult(points, d, d_ref, disc, spread_pct, zs, sigma)
     return out
 
 
-def plain_index_verdict(dofs: dict[str, DofResult]) -> tuple[str, str]:
-    """The paper's plain index test: FAULTY if a discrepancy of the first :data:`PAIR_COUNT` pairs of either DOF
-    exceeds :data:`DISCREPANCY_THRESHOLD_PERCENT`, else HEALTHY; UNKNOWN with too few pairs. ``(verdict, why)``."""
-    usable = {k: v.discrepancy_percent[:PAIR_COUNT] for k, v in dofs.items()}
-    if any(len(v) < PAIR_COUNT for v in usable.values()):
-        short = ", ".join(f"{k} {len(v)}" for k, v in usable.items() if len(v) < PAIR_COUNT)
-        return "UNKNOWN", (f"too few reference-point pairs to judge ({short}; {PAIR_COUNT} per DOF needed): "
-                           "the response is too small for the noise, or the test was not a release")
-    worst_dof, worst = max(((k, max(v)) for k, v in usable.items()), key=lambda kv: kv[1])
-    if worst > DISCREPANCY_THRESHOLD_PERCENT:
-        return "FAULTY", (f"phase-plot discrepancy {worst:.1f} % on the {worst_dof} DOF exceeds "
-                          f"{DISCREPANCY_THRESHOLD_PERCENT:g} % (first {PAIR_COUNT} pairs)")
-    return "HEALTHY", (f"phase-plot discrepancies within {DISCREPANCY_THRESHOLD_PERCENT:g} % "
-                       f"(largest {worst:.1f} % on the {worst_dof} DOF, first {PAIR_COUNT} pairs)")
+@dataclass(frozen=True)
+class IndexTest:
+    """The paper's detector on one test: the verdict (``HEALTHY``, ``FAULTY`` or ``UNKNOWN``), why, the largest
+    ``|z|`` of the pairs looked at and the threshold it was held against (None when not judged), and how many pairs
+    were looked at."""
+
+    verdict: str
+    reason: str
+    statistic: float | None = None
+    threshold: float | None = None
+    pairs: int = 0
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"verdict": self.verdict, "reason": self.reason, "max_abs_z": self.statistic,
+                "threshold": self.threshold, "pairs": self.pairs}
+
+
+def index_threshold(false_alarm_rate: float, pairs: int) -> float:
+    """The ``|z|`` a healthy pantograph's pair exceeds with probability ``false_alarm_rate / pairs``: so that it
+    exceeds it on any of ``pairs`` pairs with at most ``false_alarm_rate`` (two-sided, Bonferroni)."""
+    from pantomon_core.stats import normal_isf
+
+    return float(normal_isf(false_alarm_rate / (2.0 * max(1, pairs))))
+
+
+def index_test(dofs: dict[str, DofResult], false_alarm_rate: float) -> IndexTest:
+    """The paper's detector with a stated false-alarm rate: the first :data:`PAIR_COUNT` defined pairs of each DOF,
+    FAULTY when one's ``|z|`` exceeds :func:`index_threshold`, HEALTHY otherwise; UNKNOWN with fewer than
+    :data:`MIN_PAIRS` defined pairs (the response too small for the noise, or not a release)."""
+    used = [(name, j + 1, z) for name, r in dofs.items() for j, z in enumerate(r.z[:PAIR_COUNT])]
+    if len(used) < MIN_PAIRS:
+        counts = ", ".join(f"{name} {len(r.z[:PAIR_COUNT])}" for name, r in dofs.items())
+        return IndexTest("UNKNOWN", f"too few reference-point pairs clear of the noise to judge ({counts}; "
+                                    f"{MIN_PAIRS} needed): the response is too small for the noise, or the test was "
+                                    "not a release")
+    threshold = index_threshold(false_alarm_rate, len(used))
+    name, pair, z = max(used, key=lambda u: abs(u[2]))
+    disc = dofs[name].discrepancy_percent[pair - 1]
+    rate = f"{100 * false_alarm_rate:g} % false alarms"
+    where = f"pair {pair} of the {name} ({disc:.1f} %, |z| {abs(z):.1f}"
+    if abs(z) > threshold:
+        return IndexTest("FAULTY", f"phase-plot discrepancy beyond the healthy spread: {where} > {threshold:.2f} for "
+                                   f"{rate}; {len(used)} pairs)", abs(z), threshold, len(used))
+    return IndexTest("HEALTHY", f"phase-plot discrepancies inside the healthy spread (largest: {where} <= "
+                                f"{threshold:.2f} for {rate}; {len(used)} pairs)", abs(z), threshold, len(used))

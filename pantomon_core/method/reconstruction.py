@@ -4,8 +4,9 @@ Only what a real rig has is used: the vertical specific force of each DOF (gravi
 unknown). The free response starts and ends at rest, which fixes what integration cannot:
 
 1. *Release*: the test event when recorded; otherwise detected from the data as the onset of the
-   acceleration step (the released frame jumps from 0 to ``-k_p x_0 / m_p``), refined to the crossing of
-   half the step, which is where a linear-phase anti-alias filter puts the true instant.
+   acceleration step (the released frame jumps from 0 to ``-k_p x_0 / m_p`` with the pan head at the frame's
+   offset, to ``-(k_p + k_s) x_0 / m_p`` with the head at its equilibrium), refined to the crossing of half the
+   step, which is where a linear-phase anti-alias filter puts the true instant.
 2. *At rest*: the hold before the release (when recorded) and the tail once the response has died out:
    the last time either DOF's low-passed acceleration leaves a band of ``max(6 sigma, 3e-4 peak)``
    around its tail level, ``sigma`` being the noise measured in the tail.
@@ -18,7 +19,11 @@ unknown). The free response starts and ends at rest, which fixes what integratio
    the preload too, so any amplitude is reconstructed.
 
 Accuracy reached (``bench/reconstruction.py``, noise-free 1 kHz): x and v within 0.1 % of their
-amplitude of the simulator's true states; see the benchmark for noise.
+amplitude of the simulator's true states. With a real sensor's noise the double integration walks away (at
+0.02 m/s^2 and 1 kHz, several percent of the amplitude and more on a lightly damped response): the analysis then
+takes the phase trajectories from the Kalman/RTS smoother on the identified model
+(:func:`pantomon_core.method.smoother.smoothed_reconstruction`), which starts from what this module finds (the
+release, the rest, the gravity-free accelerations) and keeps them within 1 % of the amplitude.
 """
 
 from __future__ import annotations
@@ -78,6 +83,13 @@ class Reconstruction:
         settled: False when the recording ends still moving a little (< 5 % of the peak): the last
             second was taken as the rest.
         rest_level_mps2: the vertical reading at rest per DOF (gravity and bias), m/s^2.
+        method: how the trajectories were found: ``integration`` (:func:`reconstruct`: the accelerations integrated
+            twice, the drift removed) or ``smoother`` (:func:`pantomon_core.method.smoother.smoothed_reconstruction`:
+            the Kalman/RTS smoother on the identified model).
+        initial_state_m: the smoother's displacements at the release itself (frame, head), m (None: the first
+            sample's).
+        displacement_std_m, velocity_std_mps: the smoother's standard deviation of each DOF's displacement (m) and
+            velocity (m/s) from the noise (0 for an integration).
     """
 
     frame: DofTrajectory
@@ -91,9 +103,15 @@ class Reconstruction:
     rate_hz: float
     settled: bool = True
     rest_level_mps2: tuple[float, float] = (0.0, 0.0)
+    method: str = "integration"
+    initial_state_m: tuple[float, float] | None = None
+    displacement_std_m: tuple[float, float] = (0.0, 0.0)
+    velocity_std_mps: tuple[float, float] = (0.0, 0.0)
 
     @property
     def initial_displacement_m(self) -> tuple[float, float]:
+        if self.initial_state_m is not None:
+            return self.initial_state_m
         return float(self.frame.x_m[0]), float(self.head.x_m[0])
 
 

@@ -37,7 +37,10 @@ class FaultEstimate:
     uncertainty: float | None
 
     def as_dict(self) -> dict[str, object]:
-        return {"type": self.type, "severity": self.severity, "uncertainty": self.uncertainty,
+        """As the JSON results carry it: severity and uncertainty rounded to 1e-4 (0.01 %, far below any test's
+        uncertainty), so that a message's first line holds them."""
+        return {"type": self.type, "severity": None if self.severity is None else round(self.severity, 4),
+                "uncertainty": None if self.uncertainty is None else round(self.uncertainty, 4),
                 "component": COMPONENT[self.type]}
 
 

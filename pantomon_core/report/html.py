@@ -253,8 +253,10 @@ img{max-width:100%;border:1px solid #ddd}td.ok,td.warn,td.bad,td.unknown{color:#
 
 
 def render_report(entries: Sequence[ReportEntry], title: str = "pantomon test report",
-                  baseline_features: dict[str, Any] | None = None, generated: str | None = None) -> str:
-    """The report as one HTML document (UTF-8 text)."""
+                  baseline_features: dict[str, Any] | None = None, generated: str | None = None,
+                  sections: Sequence[str] = ()) -> str:
+    """The report as one HTML document (UTF-8 text); ``sections``: more HTML sections after the summary (the units'
+    histories, :func:`pantomon_core.report.history.history_section`)."""
     features = baseline_features or {}
     when = generated or _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat()
     software = f"pantomon {__version__}"
@@ -269,20 +271,20 @@ def render_report(entries: Sequence[ReportEntry], title: str = "pantomon test re
                      _num(sev, ".1f", 100) + (" %" if isinstance(sev, (int, float)) else ""),
                      _num(d.get("decided_after_s"), ".1f")])
     summary = _table(["bag", "verdict", "fault", "severity", "decided after (s)"], rows, "summary")
-    sections = "".join(_section(i, e, features) for i, e in enumerate(entries))
+    tests = "".join(_section(i, e, features) for i, e in enumerate(entries))
     return (f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
             f'<meta name="viewport" content="width=device-width, initial-scale=1">'
             f"<title>{_e(title)}</title><style>{_CSS}</style></head><body>"
             f"<h1>{_e(title)}</h1><p class='small'>Generated {_e(when)} by {_e(software)}; {len(entries)} "
             f"test(s). Method: Santamato, Solazzi, Frisoli, dynamic phase plots of a 2-DOF pantograph model.</p>"
-            f"<h2 id='summary'>Summary</h2>{summary}{sections}</body></html>\n")
+            f"<h2 id='summary'>Summary</h2>{summary}{''.join(sections)}{tests}</body></html>\n")
 
 
 def write_report(entries: Sequence[ReportEntry], out: str | Path, title: str = "pantomon test report",
-                 baseline_features: dict[str, Any] | None = None) -> Path:
+                 baseline_features: dict[str, Any] | None = None, sections: Sequence[str] = ()) -> Path:
     """Write the report to ``out`` (HTML); return the path."""
     path = Path(out)
-    path.write_text(render_report(entries, title, baseline_features), encoding="utf-8")
+    path.write_text(render_report(entries, title, baseline_features, sections=sections), encoding="utf-8")
     return path
 
 

@@ -51,6 +51,7 @@ class NonlinearSimulator:
         self.rtol = rtol
         self.atol = atol
         self.event_count = 0
+        self.head_gain: float | None = None
 
     # --- forces --------------------------------------------------------------------------------------
     def _head_spring(self, z: FloatArray, contact: int) -> float:
@@ -82,10 +83,22 @@ class NonlinearSimulator:
         r = z[1] - z[0]
         return 1 if r > g else (-1 if r < -g else 0)
 
+    def _head_holder(self, t: float, z: FloatArray, command: Callable[[float], tuple[int, float, float, float]]
+                     ) -> float:
+        """Force of the simulated head holder on the head (N): in position mode, towards ``head_gain * u``."""
+        gain = self.head_gain
+        if gain is None:
+            return 0.0
+        mode, u, ud, _ = command(t)
+        if mode != ShakerMode.POSITION:
+            return 0.0
+        c = self.coupling
+        return float(c.head_stiffness_n_per_m * (gain * u - z[1]) + c.head_damping_ns_per_m * (gain * ud - z[3]))
+
     def accelerations(self, t: float, z: FloatArray, regime: _Regime,
                       command: Callable[[float], tuple[int, float, float, float]]) -> tuple[float, float]:
         p = self.plant.params
-        head = self._head_spring(z, regime.contact) / p.m_s
+        head = (self._head_spring(z, regime.contact) + self._head_holder(t, z, command)) / p.m_s
         frame_force = self._frame_force_without_friction(t, z, regime.contact, command)
         friction = self.plant.hinge_friction_n
         if friction > 0.0:
@@ -106,6 +119,7 @@ class NonlinearSimulator:
             return int(c.mode[0]), float(c.position_m[0]), float(c.velocity_mps[0]), float(c.force_n[0])
 
         z = plan.initial_state() if initial_state is None else np.asarray(initial_state, float)
+        self.head_gain = plan.head_gain
         t_end = float(t_eval[-1])
         breaks = sorted({0.0, *[b for b in _profile_breaks(plan) if 0.0 < b < t_end], t_end})
         states = np.empty((t_eval.shape[0], 4))

@@ -256,6 +256,9 @@ class TestRun:
     release_announced: bool = False
     ended: bool = False
     last_mode: ShakerMode | None = None
+    unit_id: str | None = None
+    """The pantograph under test (its serial), named in every test event of the run
+    (:func:`pantomon_core.io.events.run_event`); None: not named."""
 
     @property
     def release_ns(self) -> int | None:

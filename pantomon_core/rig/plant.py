@@ -39,14 +39,29 @@ _POWERS_KEPT = 8  # block lengths whose powers of the modal multipliers are kept
 _RECURSION_CHUNK = 64  # samples per chunk of the varying-input recursion (first_order_recursion)
 
 
-def input_matrix(p: PantographParams, coupling: ShakerCoupling, coupled: bool) -> FloatArray:
-    """B, shape (4, 3), for inputs ``(u, u_dot, f)``."""
+def input_matrix(p: PantographParams, coupling: ShakerCoupling, coupled: bool, head_gain: float | None = None
+                 ) -> FloatArray:
+    """B, shape (4, 3), for inputs ``(u, u_dot, f)``; with ``head_gain`` the coupled configuration also pulls the
+    pan head towards ``head_gain * u`` (the simulated head holder, :func:`~pantomon_core.rig.shaker.head_hold_gain`)."""
     b = np.zeros((4, 3))
     if coupled:
         b[2, 0] = coupling.stiffness_n_per_m / p.m_p
         b[2, 1] = coupling.damping_ns_per_m / p.m_p
+        if head_gain is not None:
+            b[3, 0] = head_gain * coupling.head_stiffness_n_per_m / p.m_s
+            b[3, 1] = head_gain * coupling.head_damping_ns_per_m / p.m_s
     b[2, 2] = 1.0 / p.m_p
     return b
+
+
+def coupled_state_matrix(p: PantographParams, coupling: ShakerCoupling, head_gain: float | None = None) -> FloatArray:
+    """A of position mode: the shaker's coupling on the frame, and with ``head_gain`` the head holder's on the
+    head (both to the ground)."""
+    a = state_matrix(p, coupling.stiffness_n_per_m, coupling.damping_ns_per_m)
+    if head_gain is not None:
+        a[3, 1] -= coupling.head_stiffness_n_per_m / p.m_s
+        a[3, 3] -= coupling.head_damping_ns_per_m / p.m_s
+    return a
 
 
 def zoh_discretise(a: FloatArray, b: FloatArray, dt_s: float) -> tuple[FloatArray, FloatArray]:
@@ -188,20 +203,23 @@ class LinearPlant:
         dt_s: the step, s.
         coupling: the shaker's position-mode coupling.
         initial_state: ``(x_p, x_s, v_p, v_s)`` (m, m/s) at the first step.
+        head_gain: the simulated head holder's target per metre of the frame's command in position mode (None: no
+            holder, the head free on its springs, as on the rig; :func:`~pantomon_core.rig.shaker.head_hold_gain`).
     """
 
     def __init__(self, params: PantographParams, dt_s: float, coupling: ShakerCoupling | None = None,
-                 initial_state: FloatArray | None = None) -> None:
+                 initial_state: FloatArray | None = None, head_gain: float | None = None) -> None:
         if not (np.isfinite(dt_s) and dt_s > 0):
             raise ParameterError(f"sample time must be positive, got {dt_s!r}")
         self.params = params
         self.dt_s = float(dt_s)
         self.coupling = coupling or ShakerCoupling()
+        self.head_gain = head_gain
         c = self.coupling
         self._forms = {
             False: _modal_form(state_matrix(params), input_matrix(params, c, False), dt_s),
-            True: _modal_form(state_matrix(params, c.stiffness_n_per_m, c.damping_ns_per_m),
-                              input_matrix(params, c, True), dt_s),
+            True: _modal_form(coupled_state_matrix(params, c, head_gain), input_matrix(params, c, True, head_gain),
+                              dt_s),
         }
         self._coupled = False
         self._powers_cache: dict[tuple[bool, int], tuple[int, int, int, FloatArray, ComplexArray, ComplexArray]] = {}

@@ -72,10 +72,45 @@ class ShakerLimits:
 
 @dataclass(frozen=True)
 class ShakerCoupling:
-    """The stiff servo coupling of position mode: stiffness (N/m) and damping (N s/m) on the frame."""
+    """The stiff servo coupling of position mode: stiffness (N/m) and damping (N s/m) on the frame.
+
+    ``head_stiffness_n_per_m`` and ``head_damping_ns_per_m`` are the simulated plant's head holder (see
+    :func:`head_hold_gain`): the rig's shaker is clamped to the frame alone and cannot hold the pan head, so only a
+    simulated test puts the head elsewhere than at the frame's offset before the release.
+    """
 
     stiffness_n_per_m: float = 1.0e6
     damping_ns_per_m: float = 4000.0
+    head_stiffness_n_per_m: float = 1.0e6
+    head_damping_ns_per_m: float = 5500.0
+
+
+RIG_HEAD_OFFSET = 1.0
+"""The rig's release test: the pan head follows the frame to the preload (``x_s = x_p = x0``)."""
+PAPER_HEAD_OFFSET = 0.0
+"""The paper's release test: the pan head at its equilibrium (``x_s = 0``, ``x_p = x0``)."""
+
+
+def hold_command_per_preload(head_offset: float, k_p: float, k_s: float, coupling: ShakerCoupling) -> float:
+    """The frame's commanded position per metre of preload that holds the frame exactly at the preload against
+    ``k_p`` and the pan-head spring (stretched by ``(1 - head_offset) x0`` when the head is held away)."""
+    return 1.0 + (k_p + k_s * (1.0 - head_offset)) / coupling.stiffness_n_per_m
+
+
+def head_hold_gain(head_offset: float, k_p: float, k_s: float, coupling: ShakerCoupling) -> float | None:
+    """The simulated head holder's target per metre of the frame's commanded position, or None (no holder: the
+    head free, following the frame; the rig's test, ``head_offset`` 1).
+
+    In position mode the holder pulls the pan head towards ``gain * u`` (``u`` the frame's command) through
+    ``head_stiffness_n_per_m`` and ``head_damping_ns_per_m``; the gain puts the head exactly at ``head_offset *
+    x0`` when the frame is held at ``x0``. It lets go with the frame. Along the smooth approach both follow the
+    command in proportion, so the head stays at rest relative to its target.
+    """
+    if head_offset == RIG_HEAD_OFFSET:
+        return None
+    k_h = coupling.head_stiffness_n_per_m
+    head_target = head_offset + k_s * (head_offset - 1.0) / k_h
+    return head_target / hold_command_per_preload(head_offset, k_p, k_s, coupling)
 
 
 @dataclass(frozen=True)
@@ -122,8 +157,8 @@ class Excitation:
         """The release instant of a release test (None for other profiles)."""
         return None
 
-    def commands(self, t_s: FloatArray, coupling: ShakerCoupling, k_p: float) -> CommandSeries:
-        """The commands at times ``t_s`` (shape (n,))."""
+    def commands(self, t_s: FloatArray, coupling: ShakerCoupling, k_p: float, k_s: float = 0.0) -> CommandSeries:
+        """The commands at times ``t_s`` (shape (n,)); ``k_p`` and ``k_s`` (N/m) are the model's, for a hold."""
         raise NotImplementedError
 
     def initial_state(self) -> FloatArray:
@@ -168,11 +203,18 @@ def _check_timing(name: str, **values: float) -> None:
 
 @dataclass(frozen=True)
 class Release(Excitation):
-    """The paper's test: hold the frame at ``amplitude_m`` (pan head at the same offset, both at rest)
-    for ``hold_s``, then release. ``hold_s = 0`` starts at the release itself."""
+    """A release test: hold the frame at ``amplitude_m`` and the pan head at ``head_offset * amplitude_m``, both at
+    rest, for ``hold_s``, then release. ``hold_s = 0`` starts at the release itself.
+
+    ``head_offset`` 1 (the default) is the rig's test: the head follows the frame to the same offset. 0 is the
+    paper's: the head at its equilibrium. Anything else in between (or beyond) is a head held at that fraction of
+    the preload. Only the simulated plant can hold the head (:func:`head_hold_gain`); with ``hold_s = 0`` the test
+    starts at the release, from that state.
+    """
 
     amplitude_m: float = 0.02
     hold_s: float = 2.0
+    head_offset: float = RIG_HEAD_OFFSET
     kind: str = field(init=False, default="release")
 
     @property
@@ -184,22 +226,31 @@ class Release(Excitation):
         return self.hold_s
 
     def initial_state(self) -> FloatArray:
-        return np.array([self.amplitude_m, self.amplitude_m, 0.0, 0.0])
+        return np.array([self.amplitude_m, self.head_offset * self.amplitude_m, 0.0, 0.0])
 
-    def hold_command_m(self, coupling: ShakerCoupling, k_p: float) -> float:
-        """Commanded position that holds the frame exactly at the amplitude against k_p."""
-        k_c = coupling.stiffness_n_per_m
-        return self.amplitude_m * (k_c + k_p) / k_c
+    def hold_command_m(self, coupling: ShakerCoupling, k_p: float, k_s: float = 0.0) -> float:
+        """Commanded position that holds the frame exactly at the amplitude against k_p (and the head spring
+        ``k_s``, N/m, stretched when the head is held away from the frame's offset)."""
+        return self.amplitude_m * hold_command_per_preload(self.head_offset, k_p, k_s, coupling)
 
-    def commands(self, t_s: FloatArray, coupling: ShakerCoupling, k_p: float) -> CommandSeries:
+    def commands(self, t_s: FloatArray, coupling: ShakerCoupling, k_p: float, k_s: float = 0.0) -> CommandSeries:
         out = _released(t_s)
         held = t_s < self.hold_s
         out.mode[held] = ShakerMode.POSITION
-        out.position_m[held] = self.hold_command_m(coupling, k_p)
+        out.position_m[held] = self.hold_command_m(coupling, k_p, k_s)
+        return out
+
+    def describe(self) -> dict[str, float | str]:
+        out = super().describe()
+        if self.head_offset == RIG_HEAD_OFFSET:
+            del out["head_offset"]  # the rig's test, as test events have always described it
         return out
 
     def check_commands(self, limits: ShakerLimits) -> None:
         _check_timing("release", hold_s=self.hold_s)
+        if not math.isfinite(self.head_offset) or abs(self.head_offset) > 2.0:
+            raise ShakerLimitError(f"release: head_offset must be a fraction of the preload between -2 and 2 (0 the "
+                                   f"paper's test, 1 the rig's), got {self.head_offset!r}")
         if not math.isfinite(self.amplitude_m) or self.amplitude_m == 0.0:
             raise ShakerLimitError(f"release: amplitude must be a finite, non-zero displacement, got "
                                    f"{self.amplitude_m!r} m")
@@ -223,7 +274,7 @@ class Impulse(Excitation):
     def active_s(self) -> float:
         return self.at_s + self.width_s
 
-    def commands(self, t_s: FloatArray, coupling: ShakerCoupling, k_p: float) -> CommandSeries:
+    def commands(self, t_s: FloatArray, coupling: ShakerCoupling, k_p: float, k_s: float = 0.0) -> CommandSeries:
         out = _released(t_s)
         on = (t_s >= self.at_s) & (t_s < self.at_s + self.width_s)
         out.mode[on] = ShakerMode.FORCE
@@ -251,7 +302,7 @@ class Step(Excitation):
     def active_s(self) -> float:
         return self.at_s + self.on_s
 
-    def commands(self, t_s: FloatArray, coupling: ShakerCoupling, k_p: float) -> CommandSeries:
+    def commands(self, t_s: FloatArray, coupling: ShakerCoupling, k_p: float, k_s: float = 0.0) -> CommandSeries:
         out = _released(t_s)
         on = (t_s >= self.at_s) & (t_s < self.at_s + self.on_s)
         out.mode[on] = ShakerMode.FORCE
@@ -279,7 +330,7 @@ class SweptSine(Excitation):
     def active_s(self) -> float:
         return self.at_s + self.sweep_s
 
-    def commands(self, t_s: FloatArray, coupling: ShakerCoupling, k_p: float) -> CommandSeries:
+    def commands(self, t_s: FloatArray, coupling: ShakerCoupling, k_p: float, k_s: float = 0.0) -> CommandSeries:
         from scipy.signal import chirp  # here: importing the profiles must not import scipy.signal
 
         out = _released(t_s)
@@ -314,7 +365,7 @@ class SineDwell(Excitation):
     def active_s(self) -> float:
         return self.at_s + self.dwell_s
 
-    def commands(self, t_s: FloatArray, coupling: ShakerCoupling, k_p: float) -> CommandSeries:
+    def commands(self, t_s: FloatArray, coupling: ShakerCoupling, k_p: float, k_s: float = 0.0) -> CommandSeries:
         out = _released(t_s)
         on = (t_s >= self.at_s) & (t_s < self.at_s + self.dwell_s)
         out.mode[on] = ShakerMode.FORCE

@@ -96,15 +96,16 @@ class RigSimulator:
     which needs the whole excitation up front (:func:`simulate_test`).
     """
 
-    def __init__(self, plant: PlantModel, config: SimulationConfig, initial_state: FloatArray | None = None
-                 ) -> None:
+    def __init__(self, plant: PlantModel, config: SimulationConfig, initial_state: FloatArray | None = None,
+                 head_gain: float | None = None) -> None:
         self.plant = plant
         self.config = config
         self.dt_internal_s = 1.0 / (config.rate_hz * config.oversample)
         seeds = np.random.SeedSequence(config.seed).spawn(2)
         self.frame_sensor = Accelerometer(config.frame_sensor, config.rate_hz, config.oversample, seeds[0])
         self.head_sensor = Accelerometer(config.head_sensor, config.rate_hz, config.oversample, seeds[1])
-        self.linear = LinearPlant(plant.params, self.dt_internal_s, config.coupling, initial_state) \
+        self.head_gain = head_gain
+        self.linear = LinearPlant(plant.params, self.dt_internal_s, config.coupling, initial_state, head_gain) \
             if plant.is_linear else None
 
     @property
@@ -163,7 +164,7 @@ def simulate_test(plant: PlantModel, test: Excitation | TestPlan, config: Simula
             f"{plan.excitation.kind}: the shaker stays engaged until {plan.engaged_until_s:g} s, beyond the "
             f"{config.duration_s:g} s recording")
     n = round(config.duration_s * config.rate_hz)
-    rig = RigSimulator(plant, config, plan.initial_state())
+    rig = RigSimulator(plant, config, plan.initial_state(), plan.head_gain)
     n_internal = n * config.oversample + rig.delay_internal_samples
     t_internal = np.arange(n_internal, dtype=np.float64) * rig.dt_internal_s
     cmd = plan.commands(t_internal)

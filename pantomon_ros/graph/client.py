@@ -168,6 +168,22 @@ class RigClient:
         self.wait_for(future.done, timeout_s, f"the response of {service}")
         return future.result()
 
+    def lifecycle_state(self, node: str = "exciter") -> str:
+        """A managed node's state (``ros2 lifecycle get``): unconfigured, inactive, active, finalized."""
+        from lifecycle_msgs.srv import GetState
+
+        return str(self.call(f"/{node}/get_state", srv_type=GetState).current_state.label)
+
+    def lifecycle(self, transition: str, node: str = "exciter") -> bool:
+        """A managed node's transition by its label (``ros2 lifecycle set``: configure, activate, deactivate,
+        cleanup, shutdown); whether it succeeded."""
+        from lifecycle_msgs.msg import Transition
+        from lifecycle_msgs.srv import ChangeState
+
+        req = ChangeState.Request()
+        req.transition = Transition(label=transition)
+        return bool(self.call(f"/{node}/change_state", srv_type=ChangeState, request=req).success)
+
     def wait_ready(self, nodes: Sequence[str] = NODE_NAMES, timeout_s: float = DISCOVERY_S, since: float = 0.0,
                    pids: dict[str, int] | None = None) -> None:
         """Until each node's diagnostics (received after ``since``, monotonic; from process ``pids[name]`` if
@@ -222,10 +238,14 @@ class RigClient:
                 raise RigError(f"{exciter} refused the test: {resp.message}")
             self.spin_for(0.2)
 
-    def set_parameter(self, node: str, name: str, value: list[str]) -> None:
+    def set_parameter(self, node: str, name: str, value: Any) -> None:
+        """``ros2 param set``: raises RigError with the node's reason when it refuses."""
         req = SetParameters.Request()
-        req.parameters = [ParameterMsg(name=name, value=ParameterValue(type=ParameterType.PARAMETER_STRING_ARRAY,
-                                                                       string_array_value=list(value) or [""]))]
+        if isinstance(value, list) and all(isinstance(v, str) for v in value):
+            pv = ParameterValue(type=ParameterType.PARAMETER_STRING_ARRAY, string_array_value=list(value) or [""])
+        else:
+            pv = Parameter(name, value=value).get_parameter_value()  # type: ignore[no-untyped-call]
+        req.parameters = [ParameterMsg(name=name, value=pv)]
         resp = self.call(f"/{node}/set_parameters", srv_type=SetParameters, request=req)
         result = resp.results[0]
         if not result.successful:

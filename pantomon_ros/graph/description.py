@@ -61,12 +61,15 @@ class GraphArgs:
             running up to ``time_scale`` times real time; false: everything on the system clock, in real time.
         time_scale: simulated seconds per real second, at most.
         faults: the simulated plant's faults, ``KIND=SEVERITY``.
+        arm_exciter: the exciter (a managed node) configures and activates itself at start-up; false: it stays
+            unconfigured until an operator arms it (``ros2 lifecycle set /exciter configure``, then ``activate``).
     """
 
     simulated: bool = True
     sim_clock: bool = True
     time_scale: float = 1.0
     faults: tuple[str, ...] = ()
+    arm_exciter: bool = True
 
     @property
     def sim_time(self) -> bool:
@@ -79,6 +82,8 @@ LAUNCH_ARGUMENTS: dict[str, tuple[str, str]] = {
                           "false: real time on the system clock"),
     "time_scale": ("1.0", "simulated seconds per real second, at most"),
     "fault": ("", "the simulated plant's fault, KIND=SEVERITY (e.g. dashpot_leak=0.9)"),
+    "arm_exciter": ("true", "the exciter (a lifecycle node) configures and activates itself; false: it waits "
+                            "unconfigured for an operator (ros2 lifecycle set /exciter configure, then activate)"),
 }
 """The launch file's arguments: name -> (default, description)."""
 
@@ -93,7 +98,7 @@ def graph_args(values: dict[str, str]) -> GraphArgs:
 
     fault = values.get("fault", "").strip()
     return GraphArgs(flag("simulated"), flag("sim_clock"), float(values.get("time_scale", "1.0")),
-                     (fault,) if fault else ())
+                     (fault,) if fault else (), flag("arm_exciter"))
 
 
 def nodes(args: GraphArgs) -> list[NodeSpec]:
@@ -109,6 +114,8 @@ def argument_parameters(node: str, args: GraphArgs) -> dict[str, Any]:
     out: dict[str, Any] = {"use_sim_time": args.sim_time}
     if args.simulated:
         out["sensor_reliable"] = True  # the simulated plant offers reliable delivery: no sample lost on a busy host
+    if node == "exciter":
+        out["autostart"] = args.arm_exciter
     if node == "exciter" and args.simulated:
         out |= {"command_lead_s": SIM_COMMAND_LEAD_S, "start_margin_s": SIM_START_MARGIN_S}
     return out

@@ -1,0 +1,337 @@
+"""The rows of ``bench/detection.py`` on baselines: few-recording fleet baselines with a prior, a unit's own history,
+the tolerated test-to-test variation, and the drift test.
+
+Every test is simulated (1 kHz, 40 s, 20 mm release, 0.02 m/s^2 white accelerometer noise) and identified directly on
+the simulated arrays (reconstruction, identification: what ``analyse_signals`` does, without the paper's features);
+the judgement is ``decide`` against each baseline. Healthy units differ from the nominal set by 2 % on each physical
+parameter, m_p included (which moves all four identified ones together). The simulations are the cost, so they are
+reused: baselines are drawn many times from one pool of healthy tests, and judged on the tests they were not made of.
+
+Run through ``bench/detection.py --baselines`` (``--quick`` for a rough table).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from pantomon_core.errors import PantomonError
+from pantomon_core.method.baseline import Baseline, baseline_from_identifications, model_baseline
+from pantomon_core.method.history import trend, unit_history_baseline
+from pantomon_core.method.identification import Identification, fit_data, identify
+from pantomon_core.method.judgement import decide
+from pantomon_core.method.reconstruction import reconstruct
+from pantomon_core.model.faults import Fault, apply_faults
+from pantomon_core.model.params import FITTED, PantographParams
+from pantomon_core.rig.accelerometer import AccelerometerModel
+from pantomon_core.rig.shaker import Release
+from pantomon_core.rig.simulation import SimulationConfig, simulate_test
+from pantomon_core.rig.variation import vary_params
+
+RATE = 1000.0
+DURATION = 40.0
+NOISE = 0.02
+PRELOAD = 0.02
+UNIT_SPREAD = 0.02
+ALPHA = 0.01
+NOMINAL = PantographParams()
+WORKERS = 2
+FLEET_FAULTS = (("dashpot_leak", 0.2), ("principal_spring_loss", 0.2), ("head_spring_loss", 0.2),
+                ("head_mass_change", 0.2), ("head_mass_change", -0.2))
+LEAKS = (0.01, 0.02, 0.03, 0.04, 0.05)
+DAY_S = 86400.0
+COLOUR_FACTOR = 1.30
+"""The fits' covariance is too small by this (the low-pass's noise is not white at the fit's 50 Hz)."""
+
+
+@dataclass(frozen=True)
+class Job:
+    """One simulated test: the unit (its seed), the test-to-test variation and its seed, faults, a drift of c_p."""
+
+    unit_seed: int
+    test_seed: int
+    variation: float = 0.0
+    faults: tuple[str, ...] = ()
+    c_p_factor: float = 1.0
+
+
+def unit_params(seed: int) -> PantographParams:
+    """A healthy unit: each physical parameter (m_p, m_s, k_p, k_s, c_p) off the nominal by 2 % (1-sigma)."""
+    rng = np.random.default_rng([seed, 0xB45E])
+    return NOMINAL.replace(**{k: getattr(NOMINAL, k) * (1 + UNIT_SPREAD * float(rng.standard_normal()))
+                              for k in ("m_p", "m_s", "k_p", "k_s", "c_p")})
+
+
+def run(job: Job) -> Identification | None:
+    """Simulate and identify one test (None: the identification failed)."""
+    params = vary_params(unit_params(job.unit_seed), job.variation, job.test_seed)
+    if job.c_p_factor != 1.0:
+        params = params.replace(c_p=params.c_p * job.c_p_factor)
+    plant = apply_faults(params, [Fault.parse(f) for f in job.faults])
+    sensor = AccelerometerModel.with_noise_std(NOISE, RATE)
+    r = simulate_test(plant, Release(amplitude_m=PRELOAD, hold_s=1.0),
+                      SimulationConfig(rate_hz=RATE, duration_s=DURATION, seed=job.test_seed, frame_sensor=sensor,
+                                       head_sensor=sensor))
+    try:
+        rec = reconstruct(r.t_s, r.frame_specific_force[:, 2], r.head_specific_force[:, 2], None)
+        return identify(fit_data(rec), NOMINAL, rec.initial_displacement_m)
+    except (PantomonError, np.linalg.LinAlgError, ValueError):
+        return None
+
+
+def simulate(pool: ProcessPoolExecutor, jobs: Sequence[Job]) -> list[Identification | None]:
+    return list(pool.map(run, jobs, chunksize=8))
+
+
+def _flag(ident: Identification | None, baseline: Baseline) -> tuple[bool, str | None]:
+    """(abnormal, fault type) of a test against a baseline; a failed identification counts as abnormal (it would be
+    UNKNOWN: repeat the test, never HEALTHY)."""
+    if ident is None:
+        return True, None
+    d = decide(ident, baseline)
+    return d.verdict in ("DEGRADED", "FAULTY", "UNKNOWN"), d.fault.type if d.fault else None
+
+
+def _rate(hits: Sequence[bool]) -> str:
+    return f"{100 * float(np.mean(hits)):5.1f} %" if hits else "   -   "
+
+
+# --- fleet baselines from few recordings --------------------------------------------------------------------------
+
+def _fleet_draw(args: tuple[list[Identification | None], list[list[Identification | None]], int, int, float]
+                ) -> tuple[list[bool], list[list[tuple[bool, bool]]]]:
+    """One drawn baseline: (false alarms on the healthy tests it was not made of, per fault (detected, type
+    right))."""
+    healthy, faulty, size, seed, strength = args
+    rng = np.random.default_rng([seed, size])
+    ok = [i for i, x in enumerate(healthy) if x is not None]
+    chosen = set(rng.choice(ok, size=size, replace=False).tolist())
+    idents = [x for x in (healthy[i] for i in sorted(chosen)) if x is not None]
+    if size == 0:  # the model alone, its tolerance known
+        b = model_baseline(NOMINAL, UNIT_SPREAD, ALPHA)
+    elif strength < 0:  # as a version-1 file: each parameter's sample spread, no covariance, no prior
+        values = np.array([[getattr(x.params, k) for k in FITTED] for x in idents])
+        b = Baseline(kind="recordings", params=NOMINAL,
+                     param_mean={k: float(v) for k, v in zip(FITTED, values.mean(axis=0), strict=True)},
+                     param_spread={k: float(v) for k, v in zip(FITTED, values.std(axis=0, ddof=1) /
+                                                               values.mean(axis=0), strict=True)},
+                     n_recordings=size, false_alarm_rate=ALPHA)
+    else:
+        b = baseline_from_identifications(idents, NOMINAL, ["sim"] * size, RATE, ("/frame", "/head"),
+                                          false_alarm_rate=ALPHA,
+                                          prior=model_baseline(NOMINAL, UNIT_SPREAD) if strength > 0 else None,
+                                          prior_strength=strength)
+    alarms = [_flag(x, b)[0] for i, x in enumerate(healthy) if i not in chosen]
+    per_fault = []
+    for (kind, _), tests in zip(FLEET_FAULTS, faulty, strict=True):
+        per_fault.append([(flag, t == kind) for flag, t in (_flag(x, b) for x in tests)])
+    return alarms, per_fault
+
+
+def fleet_rows(pool: ProcessPoolExecutor, n_healthy: int, n_fault: int, n_draws: int) -> None:
+    t0 = time.perf_counter()
+    jobs = [Job(unit_seed=1000 + i, test_seed=1000 + i) for i in range(n_healthy)]
+    for f, (kind, sev) in enumerate(FLEET_FAULTS):
+        jobs += [Job(unit_seed=5000 + 100 * f + i, test_seed=5000 + 100 * f + i, faults=(f"{kind}={sev}",))
+                 for i in range(n_fault)]
+    out = simulate(pool, jobs)
+    healthy = out[:n_healthy]
+    faulty = [out[n_healthy + f * n_fault: n_healthy + (f + 1) * n_fault] for f in range(len(FLEET_FAULTS))]
+    sims = time.perf_counter() - t0
+    print(f"\nfleet baselines from few healthy recordings ({n_healthy} healthy and {len(FLEET_FAULTS)} x {n_fault} "
+          f"faulty units simulated in {sims:.0f} s; {n_draws} baselines drawn per row, each judged on the healthy "
+          "units it was not made of)")
+    print("prior: the model with a 2 % tolerance on each parameter (m_p included), counting as N recordings; "
+          "N 0: the recordings alone; v1: each parameter's sample spread alone (a version-1 file)")
+    head = " ".join(f"{k.replace('_', ' ')[:14]:>14} {100 * s:+.0f}%" for k, s in FLEET_FAULTS)
+    print(f"{'recordings':>10} {'prior N':>7} {'false alarms':>14} | detected (type right): {head}")
+    for size, strength in ((0, 0.0), (5, 10.0), (5, 0.0), (5, -1.0), (3, 10.0), (3, 0.0), (3, -1.0)):
+        draws = list(pool.map(_fleet_draw, [(healthy, faulty, size, d, strength)
+                                            for d in range(1 if size == 0 else n_draws)]))
+        alarms = [a for d in draws for a in d[0]]
+        cells = []
+        for f in range(len(FLEET_FAULTS)):
+            hits = [h for d in draws for h in d[1][f]]
+            cells.append(f"{_rate([h[0] for h in hits])} ({_rate([h[0] and h[1] for h in hits]).strip()})")
+        label = "model" if size == 0 else "v1" if strength < 0 else f"{strength:g}"
+        print(f"{size:>10} {label:>7} {100 * np.mean(alarms):8.2f} % {int(np.sum(alarms)):>4}/{len(alarms)} | "
+              + " ".join(f"{c:>19}" for c in cells))
+    failed = sum(x is None for x in out)
+    print(f"(failed identifications, counted as alarms/detections: {failed} of {len(out)}; "
+          f"{time.perf_counter() - t0:.0f} s)")
+
+
+# --- a unit's own history ----------------------------------------------------------------------------------------
+
+def scaled(ident: Identification | None, factor: float) -> Identification | None:
+    """``ident`` with its identification covariance scaled by ``factor``."""
+    if ident is None or factor == 1.0:
+        return ident
+    return replace(ident, relative_cov=ident.relative_cov * factor,
+                   relative_std=ident.relative_std * float(np.sqrt(factor)))
+
+
+def _history_case(args: tuple[list[Identification | None], dict[float, list[Identification | None]], int, int,
+                              float, float, int, float]) -> dict[str, list[bool]]:
+    """One unit: ``draws`` histories of ``size`` tests drawn from its healthy tests, each judged on its other
+    healthy tests and its leaks; the leaks also against the fleet (the model baseline). The tests' identification
+    covariances are scaled by the last argument (1: as the fits give them)."""
+    healthy, leaks, size, seed, variation_prior, strength, draws, factor = args
+    healthy = [scaled(x, factor) for x in healthy]
+    leaks = {sev: [scaled(x, factor) for x in tests] for sev, tests in leaks.items()}
+    rng = np.random.default_rng([seed, size])
+    fleet = model_baseline(NOMINAL, UNIT_SPREAD)
+    ok = [i for i, x in enumerate(healthy) if x is not None]
+    out: dict[str, list[bool]] = {"fa": []}
+    for sev in leaks:
+        out[f"leak{sev}"] = []
+        out[f"fleet{sev}"] = [(_flag(x, fleet)[0]) for x in leaks[sev]]
+    if len(ok) <= size:
+        return out
+    for _ in range(draws):
+        chosen = sorted(rng.choice(ok, size=size, replace=False).tolist())
+        hist = [healthy[i] for i in chosen]
+        b = unit_history_baseline(
+            [{k: getattr(h.params, k) for k in FITTED} for h in hist if h is not None],
+            [{k: float(s) for k, s in zip(FITTED, h.relative_std, strict=True)} for h in hist if h is not None],
+            [DAY_S * i for i in range(size)], fleet,
+            covariances=[h.relative_cov.tolist() for h in hist if h is not None], test_variation=variation_prior,
+            prior_tests=strength)
+        out["fa"] += [_flag(x, b)[0] for i, x in enumerate(healthy) if i not in chosen]
+        for sev in leaks:
+            out[f"leak{sev}"] += [(lambda r: r[0] and r[1] == "dashpot_leak")(_flag(x, b)) for x in leaks[sev]]
+    return out
+
+
+def _unit_jobs(unit: int, variation: float, n_healthy: int, leaks: Sequence[float], per_leak: int) -> list[Job]:
+    jobs = [Job(unit, 100_000 + 100 * unit + t, variation) for t in range(n_healthy)]
+    for j, sev in enumerate(leaks):
+        jobs += [Job(unit, 200_000 + 1000 * unit + 10 * j + k, variation, (f"dashpot_leak={sev}",))
+                 for k in range(per_leak)]
+    return jobs
+
+
+def _history_sims(pool: ProcessPoolExecutor, units: Sequence[int], variation: float, n_healthy: int,
+                  leaks: Sequence[float], per_leak: int
+                  ) -> list[tuple[list[Identification | None], dict[float, list[Identification | None]]]]:
+    jobs = [j for u in units for j in _unit_jobs(u, variation, n_healthy, leaks, per_leak)]
+    out = simulate(pool, jobs)
+    per_unit = n_healthy + len(leaks) * per_leak
+    cases = []
+    for i, _ in enumerate(units):
+        block = out[i * per_unit:(i + 1) * per_unit]
+        leak_block = block[n_healthy:]
+        cases.append((block[:n_healthy],
+                      {sev: leak_block[j * per_leak:(j + 1) * per_leak] for j, sev in enumerate(leaks)}))
+    return cases
+
+
+def _history_table(pool: ProcessPoolExecutor, cases: Sequence[tuple[list[Identification | None],
+                   dict[float, list[Identification | None]]]], size: int, variation_prior: float, strength: float,
+                   draws: int, label: str, fleet: bool, factor: float = 1.0) -> None:
+    res = list(pool.map(_history_case, [(h, lk, size, 7 * i + size, variation_prior, strength, draws, factor)
+                                        for i, (h, lk) in enumerate(cases)]))
+    fa = [a for r in res for a in r["fa"]]
+    leaks = sorted(cases[0][1])
+    cells = " ".join(f"{_rate([a for r in res for a in r[f'leak{s}']]):>8}" for s in leaks)
+    print(f"{label} {size:>6} {100 * np.mean(fa):7.2f} % {int(np.sum(fa)):>4}/{len(fa):<5} | {cells}")
+    if fleet:
+        cells = " ".join(f"{_rate([a for r in res for a in r[f'fleet{s}']]):>8}" for s in leaks)
+        print(f"{'  (the same leaks against the fleet model baseline)':<51} | {cells}")
+
+
+def history_rows(pool: ProcessPoolExecutor, n_units: int, n_healthy: int, per_leak: int, sweep_units: int,
+                 draws: int) -> None:
+    t0 = time.perf_counter()
+    cases = _history_sims(pool, range(n_units), 0.003, n_healthy, LEAKS, per_leak)
+    print(f"\na unit against its own history ({n_units} units x ({n_healthy} healthy + {len(LEAKS)} x {per_leak} "
+          f"leaky) tests simulated in {time.perf_counter() - t0:.0f} s; test-to-test variation 0.3 % per parameter; "
+          f"{draws} histories drawn per unit from its healthy tests, judged on its other ones)")
+    print("prior: the unit's mean about the fleet's (model, 2 %), a stated test-to-test variation counting as N tests")
+    head = " ".join(f"{100 * s:>7.0f}%" for s in LEAKS)
+    print(f"{'true variation, stated (N)':<26} {'tests':>6} {'false alarms':>18} | dashpot leak found: {head}")
+    for size in (8, 5):
+        _history_table(pool, cases, size, 0.003, 5.0, draws, f"{'0.3 %, 0.3 % (5)':<26}", size == 8)
+    # the cost of a prior too confident, or too vague
+    _history_table(pool, cases, 8, 0.003, 20.0, draws, f"{'0.3 %, 0.3 % (20)':<26}", False)
+    _history_table(pool, cases, 8, 0.003, 1.0, draws, f"{'0.3 %, 0.3 % (1)':<26}", False)
+    # the fits' covariance treats the decimated low-passed noise as white; in the signal band its density is
+    # 1 / (step sum(h^2)) = 1.30 times higher (the raw data's Cramer-Rao bound on c_p is 0.64 %, not 0.54 %)
+    _history_table(pool, cases, 8, 0.003, 5.0, draws, f"{'  fits cov x 1.30, (5)':<26}", False, COLOUR_FACTOR)
+    # the tolerated variation: the truth swept, the stated prior kept; and the prior stated right
+    print(f"(tolerated test-to-test variation: {sweep_units} units each, 3 % leaks)")
+    for variation in (0.001, 0.004, 0.005, 0.01):
+        sweep = _history_sims(pool, range(10_000, 10_000 + sweep_units), variation, n_healthy, (0.03,), per_leak)
+        _history_table(pool, sweep, 8, 0.003, 5.0, draws, f"{f'{100 * variation:g} %, 0.3 % (5)':<26}", False)
+        if variation > 0.003:
+            _history_table(pool, sweep, 8, variation, 5.0, draws,
+                           f"{f'{100 * variation:g} %, {100 * variation:g} % (5)':<26}", False)
+    print(f"({time.perf_counter() - t0:.0f} s)")
+    trend_rows(pool, cases, n_units)
+
+
+# --- drift ------------------------------------------------------------------------------------------------------
+
+def _trend_of(tests: Sequence[Identification | None], interval_days: float) -> tuple[bool, str | None, float | None]:
+    kept = [(i, x) for i, x in enumerate(tests) if x is not None]
+    found = trend([{k: getattr(x.params, k) for k in FITTED} for _, x in kept],
+                  [{k: float(s) for k, s in zip(FITTED, x.relative_std, strict=True)} for _, x in kept],
+                  [DAY_S * interval_days * i for i, _ in kept],
+                  covariances=[x.relative_cov.tolist() for _, x in kept])
+    if found is None:
+        return False, None, None
+    return True, found.parameter, found.rate_per_day
+
+
+def trend_rows(pool: ProcessPoolExecutor, healthy_cases: Sequence[tuple[list[Identification | None], object]],
+               n_units: int) -> None:
+    """A c_p drift of -0.25 % per weekly test (each test alone inside its history) over 12 and 20 tests, and the drift
+    test's false alarms on the units without drift (their healthy tests in random orders)."""
+    t0 = time.perf_counter()
+    per_test, interval = -0.0025, 7.0
+    units = range(20_000, 20_000 + max(10, n_units // 2))
+    longest = 20
+    jobs = [Job(u, 300_000 + 100 * u + t, 0.003, (), 1.0 + per_test * t) for u in units for t in range(longest)]
+    out = simulate(pool, jobs)
+    drifting = [out[i * longest:(i + 1) * longest] for i in range(len(units))]
+    print(f"\ndrift: c_p {100 * per_test:+.2f} % per weekly test ({100 * per_test / interval:+.3f} %/day), "
+          "test-to-test variation 0.3 %; weighted regression on time, 1 % false alarms over the four parameters")
+    for n_tests in (12, longest):
+        found = [_trend_of(tests[:n_tests], interval) for tests in drifting]
+        rates = [r for ok, k, r in found if ok and k == "c_p" and r is not None]
+        print(f"  {n_tests} tests ({100 * per_test * (n_tests - 1):+.2g} % in all): caught "
+              f"{_rate([ok and k == 'c_p' for ok, k, _ in found])} of {len(found)} units; rate found "
+              + (f"{100 * float(np.median(rates)):+.3f} %/day (median; 10-90 %: {100 * np.quantile(rates, 0.1):+.3f} "
+                 f"to {100 * np.quantile(rates, 0.9):+.3f})" if rates else "-"))
+    rng = np.random.default_rng(77)
+    quiet = [_trend_of([h[i] for i in rng.permutation(len(h))], interval) for h, _ in healthy_cases
+             for _ in range(10)]
+    print(f"  units without drift (their healthy tests, 10 random orders each): false alarms "
+          f"{_rate([ok for ok, _, _ in quiet])} of {len(quiet)} ({time.perf_counter() - t0:.0f} s)")
+
+
+def main(quick: bool, workers: int = WORKERS, parts: Sequence[str] = ("fleet", "history"),
+         log: Callable[[str], None] = print) -> None:
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        if "fleet" in parts:
+            if quick:
+                fleet_rows(pool, n_healthy=60, n_fault=10, n_draws=20)
+            else:
+                fleet_rows(pool, n_healthy=400, n_fault=60, n_draws=100)
+        if "history" in parts:
+            if quick:
+                history_rows(pool, n_units=12, n_healthy=11, per_leak=2, sweep_units=6, draws=4)
+            else:
+                history_rows(pool, n_units=80, n_healthy=12, per_leak=3, sweep_units=30, draws=10)
+    log(f"\nbaseline rows: {time.perf_counter() - t0:.0f} s on {workers} processes")
+
+
+if __name__ == "__main__":
+    import sys
+
+    main("--quick" in sys.argv, parts=[p for p in ("fleet", "history") if p in sys.argv] or ("fleet", "history"))

@@ -1,0 +1,147 @@
+"""``pantomon analyse --db``: judge the bags' tests in the order of their start times and record each in the fleet
+store, each unit judged against its own history once the store holds enough of its healthy tests (the tests
+judged before it in the same command included), else against the fleet's baseline
+(:mod:`pantomon_core.method.fleet_judgement`).
+
+The tests are judged one after another (each one's baseline may depend on the verdicts before it); a bag that
+cannot be read, or whose events name another unit than ``--unit-id``, is reported and left out, the others go on.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import TYPE_CHECKING, Any
+
+from pantomon_cli import analyse as verb
+from pantomon_cli.bags import Progress
+from pantomon_core.errors import EXIT_ERROR, EXIT_OK, PantomonError
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    from pantomon_core.io.events import TestIdentity
+    from pantomon_core.io.fleet import FleetStore
+    from pantomon_core.method.baseline import Baseline
+    from pantomon_core.method.fleet_judgement import UnitBaseline
+    from pantomon_core.model.params import PantographParams
+
+
+def fleet_baseline(baseline_file: str | None, params: PantographParams) -> tuple[Baseline, str]:
+    """The fleet's baseline (``--baseline``, else the model's) and its words."""
+    from pantomon_core.method.baseline import load_baseline, model_baseline
+
+    if baseline_file:
+        b = load_baseline(baseline_file)
+        extra = f" ({b.n_recordings} healthy recordings)" if b.n_recordings else ""
+        return b, f"{b.kind} baseline from {baseline_file}{extra}"
+    return model_baseline(params), "model baseline (default unit spread)"
+
+
+def tagged(d: dict[str, Any], test: TestIdentity, used: UnitBaseline | None = None) -> dict[str, Any]:
+    """The JSON of one judged test with its identity: ``unit_id``, ``test_id``, ``time`` (ISO 8601 UTC), and with
+    a unit-history baseline its ``kind`` and number of tests."""
+    import datetime as dt
+
+    out = dict(d)
+    out["unit_id"] = test.unit_id
+    out["test_id"] = test.test_id
+    out["time"] = dt.datetime.fromtimestamp(test.start_s, dt.UTC).isoformat(timespec="milliseconds") \
+        .replace("+00:00", "Z")
+    if used is not None and used.unit_history and isinstance(out.get("baseline"), dict):
+        from pantomon_core.method.fleet_judgement import UNIT_HISTORY
+
+        out["baseline"] = dict(out["baseline"]) | {"kind": UNIT_HISTORY, "n_tests": used.tests,
+                                                   "description": used.description}
+    return out
+
+
+def _judge(store: FleetStore, index: int, bag: Path, test: TestIdentity, digest: str, args: argparse.Namespace,
+           params: PantographParams, prior: Baseline, prior_words: str, plot: str | None) -> dict[str, Any]:
+    """Judge one test against its unit's baseline and record it: the outcome as :func:`verb.analyse_one`'s, the
+    result tagged, with ``recorded`` (new in the store?)."""
+    from pantomon_core.method.fleet_judgement import test_record, unit_baseline, unit_trend
+
+    used = unit_baseline(store, test.unit_id, test.start_s, prior, prior_words, args.min_history, digest)
+    outcome = verb.analyse_one(verb.Job(index, str(bag), params, used.baseline, args.frame_topic, args.head_topic,
+                                        plot))
+    if "error" in outcome:
+        return outcome
+    d = tagged(outcome["result"], test, used)
+    rec = test_record(outcome["result"], unit_id=test.unit_id, test_id=test.test_id, started_s=test.start_s,
+                      baseline=used, source=str(bag), digest=digest)
+    d["recorded"] = store.record(rec)
+    if not d["recorded"]:
+        same = store.existing(rec)
+        d["recorded_as"] = same.source if same is not None else None
+    if test.unit_id is not None:
+        trend = unit_trend(store.healthy_history(test.unit_id))
+        if trend is not None:
+            d["trend"] = trend.as_dict() | {"text": trend.describe()}
+    return {"index": index, "bag": str(bag), "result": d}
+
+
+def _store_line(d: dict[str, Any]) -> str:
+    unit = d.get("unit_id") or "no unit"
+    what = "recorded" if d.get("recorded") else \
+        f"already in the store (from {d.get('recorded_as')}), not recorded again"
+    base = d.get("baseline") or {}
+    against = (f"judged against its own history ({base.get('n_tests')} healthy tests)"
+               if base.get("kind") == "unit_history" else f"judged against the {base.get('kind', 'model')} baseline")
+    line = f"  store: {what}: unit {unit}, test {d.get('test_id')} at {d.get('time')}; {against}"
+    if "trend" in d:
+        line += f"\n  drift: {d['trend']['text']}"
+    return line
+
+
+def analyse_into_store(args: argparse.Namespace, params: PantographParams, bags: list[Path],
+                       arg_errors: list[str]) -> int:
+    """``pantomon analyse ... --db PATH`` (see the module docstring)."""
+    from pathlib import Path
+
+    from pantomon_core.io.fleet import bag_digest, bag_identity, open_store
+
+    if args.min_history < 1:
+        raise PantomonError(f"--min-history must be at least 1, got {args.min_history}")
+    prior, prior_words = fleet_baseline(args.baseline, params)
+    failed = len(arg_errors)
+    tests: list[tuple[float, int, Path, TestIdentity, str]] = []
+    for i, bag in enumerate(bags):
+        try:
+            test = bag_identity(bag, args.unit_id)
+            tests.append((test.start_s, i, bag, test, bag_digest(bag)))
+        except PantomonError as exc:
+            failed += 1
+            print(f"pantomon analyse: error: {' '.join(str(exc).split())}", file=sys.stderr)
+    tests.sort(key=lambda t: (t[0], t[1]))
+    outcomes: list[dict[str, Any]] = []
+    with open_store(args.db) as store:
+        progress = Progress(len(tests), sys.stderr)
+        progress.draw()
+        for k, (_, i, bag, test, digest) in enumerate(tests):
+            plot = None
+            if args.plot:
+                out = Path(args.plot)
+                plot = str(out.with_name(f"{out.stem}_{i}{out.suffix or '.png'}") if len(bags) > 1 else out)
+            o = _judge(store, k, bag, test, digest, args, params, prior, prior_words, plot)
+            progress.advance()
+            progress.clear()
+            if "error" in o:
+                failed += 1
+                print(f"pantomon analyse: error: {o['error']}", file=sys.stderr)
+            elif args.json:
+                print(json.dumps(o["result"], allow_nan=False), flush=True)
+            else:
+                verb._print_details(o["result"], sys.stdout)
+                print(_store_line(o["result"]), flush=True)
+            progress.draw()
+            outcomes.append(o)
+        progress.clear()
+    if not args.json and outcomes:
+        print()
+        print(verb.format_table(verb.summary_rows(outcomes)))
+    return EXIT_ERROR if failed else EXIT_OK
+
+
+__all__ = ["analyse_into_store", "fleet_baseline", "tagged"]

@@ -1,0 +1,662 @@
+"""The fleet store: every judged test of every pantograph, in an embedded SQLite file (a path) or a PostgreSQL
+database (a ``postgresql://`` URL, for an operator whose rigs share one store).
+
+One row per judged test (:class:`TestRecord`): the unit (the pantograph's serial) and the test id, the test's start,
+the verdict and its reason, the fault's kind, severity and uncertainty, the identified parameters (c_p N s/m, k_p
+N/m, k_s N/m, m_s kg) with their relative 1-sigma uncertainties, the z of each and the threshold, the baseline it
+was judged against (kind, digest, description), where it came from (a bag's path, or the live judge) with the
+digest of that source, and the software version. Opening a store creates it (an empty or missing file) or migrates
+it to the current schema; :meth:`FleetStore.history` gives a unit's tests in time order,
+:meth:`FleetStore.healthy_history` only those judged HEALTHY (DEGRADED, FAULTY and UNKNOWN tests never join it).
+
+Schema versions (table ``schema_version``, one row; :data:`MIGRATIONS`, all pending ones in one transaction):
+
+1. ``store_info`` (what the database is: ``application = pantomon fleet store``), ``tests`` (one row per test,
+   unique by ``digest``), an index by unit and time.
+2. ``tests.sigmas`` and ``tests.covariance`` (the parameters' uncertainties; NULL on rows written at version 1:
+   such tests join no history), ``tests.duplicate_of``,
+   and one test kept once by its identity: unique (``unit_id``, ``test_id``, ``started_s``) among the rows that are
+   no duplicate (rows of version 1 that repeat an earlier row's identity are marked ``duplicate_of`` it, never
+   deleted).
+
+The same test is kept once: a second record with the digest of one stored (the same bag, however named or
+copied: :func:`bag_digest`; the same live test) or, for a named unit, with the identity of one stored (the test
+recorded live and then from its bag) is not written, and :meth:`FleetStore.record` returns False.
+
+Concurrency: each write is one transaction. SQLite: WAL journal, ``BEGIN IMMEDIATE`` (one writer at a time, the
+others wait up to :data:`BUSY_TIMEOUT_S`), readers never blocked; PostgreSQL: transactions and the unique
+constraints (a concurrent duplicate waits for the first and is then skipped), an advisory lock around migrations.
+
+A file that is not an SQLite database (corrupt, or another kind of file), an SQLite database that fails its
+integrity check, or one that holds other tables than a pantomon store's is refused (:class:`StoreError`) before
+anything is written: the file is left as it was. So is a store of a newer schema than this software's.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import json
+import math
+import sqlite3
+import time
+import urllib.parse
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+from pantomon_core.errors import MessageError, StoreError
+from pantomon_core.io.events import TestIdentity, check_unit_id, test_identity
+from pantomon_core.model.params import FITTED
+
+SCHEMA_VERSION = 2
+"""The schema this software writes; older stores are migrated when opened, newer ones refused."""
+APPLICATION = "pantomon fleet store"
+SQLITE_APPLICATION_ID = 0x50544D4E
+"""``PRAGMA application_id`` of a pantomon store file (``PTMN``)."""
+SQLITE_MAGIC = b"SQLite format 3\x00"
+BUSY_TIMEOUT_S = 30.0
+"""How long a writer waits for another's transaction (SQLite's busy timeout), s."""
+PG_SCHEMA = "pantomon"
+"""The PostgreSQL schema (namespace) the store's tables live in, inside the URL's database."""
+PG_MIGRATION_LOCK = 0x50544D4E
+"""The advisory lock key that serialises migrations of a PostgreSQL store."""
+PG_CONNECT_TIMEOUT_S = 10
+HEALTHY = "HEALTHY"
+"""The verdict word of a healthy test (:class:`pantomon_core.method.verdict.Verdict`): the healthy history."""
+
+
+def _iso(seconds: float) -> str:
+    return _dt.datetime.fromtimestamp(seconds, _dt.UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
+
+
+def _now_iso() -> str:
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds").replace("+00:00", "Z")
+
+
+@dataclass(frozen=True)
+class TestRecord:
+    """One judged test as the store keeps it.
+
+    Attributes:
+        unit_id: the pantograph's serial (None: not named; such a test is in no unit's history).
+        test_id: the test's id (its events'; a bag without events: the bag's name).
+        started_s: the test's start, s since the epoch (UTC; ROS time of its start event).
+        verdict, reason: HEALTHY, DEGRADED, FAULTY or UNKNOWN, and why.
+        fault_type, fault_severity, fault_uncertainty: the fault found (DEGRADED, FAULTY): its kind, the fraction
+            and its 95 % half-width (None when there is none or it was not estimated).
+        params: identified c_p (N s/m), k_p (N/m), k_s (N/m), m_s (kg); empty when not identified.
+        sigmas: their relative 1-sigma uncertainties from the test's noise (empty: unknown).
+        covariance: their relative covariance, 4 x 4 in the order c_p, k_p, k_s, m_s (empty: unknown).
+        z: each parameter's z against the baseline; threshold: the detection threshold on it (None: not judged).
+        baseline_kind, baseline_digest, baseline: the baseline judged against (``model``, ``recordings``,
+            ``unit_history``, ...), a digest of its numbers, and in words.
+        source: where the test came from: a bag's path, or ``live:<node>``.
+        digest: ``sha256:...`` of the source (:func:`bag_digest`; a live test: of its samples), the test's key.
+        software_version: pantomon's version that judged it.
+        recorded: when the store took it (ISO 8601 UTC; set by the store).
+    """
+
+    unit_id: str | None
+    test_id: str
+    started_s: float
+    verdict: str
+    reason: str = ""
+    fault_type: str | None = None
+    fault_severity: float | None = None
+    fault_uncertainty: float | None = None
+    params: Mapping[str, float] = field(default_factory=dict)
+    sigmas: Mapping[str, float] = field(default_factory=dict)
+    covariance: Sequence[Sequence[float]] = ()
+    z: Mapping[str, float] = field(default_factory=dict)
+    threshold: float | None = None
+    baseline_kind: str = ""
+    baseline_digest: str = ""
+    baseline: str = ""
+    source: str = ""
+    digest: str = ""
+    software_version: str = ""
+    recorded: str | None = None
+
+    def __post_init__(self) -> None:
+        try:
+            if self.unit_id is not None:
+                check_unit_id(self.unit_id)
+        except MessageError as exc:
+            raise StoreError(f"test record: {exc}") from None
+        if not self.test_id:
+            raise StoreError("test record: no test id")
+        if not self.digest:
+            raise StoreError(f"test record {self.test_id}: no digest")
+        if not self.verdict:
+            raise StoreError(f"test record {self.test_id}: no verdict")
+        if not (isinstance(self.started_s, (int, float)) and math.isfinite(self.started_s)):
+            raise StoreError(f"test record {self.test_id}: start {self.started_s!r} is no time")
+        for name in ("params", "sigmas", "z"):
+            values: Mapping[str, float] = getattr(self, name)
+            bad = [k for k, v in values.items() if not (isinstance(v, (int, float)) and math.isfinite(v))]
+            if bad:
+                raise StoreError(f"test record {self.test_id}: {name} of {', '.join(bad)} not finite numbers")
+        if self.covariance and not (len(self.covariance) == len(FITTED)
+                                    and all(len(row) == len(FITTED) for row in self.covariance)
+                                    and all(math.isfinite(x) for row in self.covariance for x in row)):
+            raise StoreError(f"test record {self.test_id}: the covariance must be {len(FITTED)} x {len(FITTED)} "
+                             "finite numbers")
+        for name in ("fault_severity", "fault_uncertainty", "threshold"):
+            v = getattr(self, name)
+            if v is not None and not math.isfinite(v):
+                raise StoreError(f"test record {self.test_id}: {name} {v!r} not a finite number")
+
+    @property
+    def started(self) -> str:
+        """The test's start, ISO 8601 UTC (milliseconds)."""
+        return _iso(self.started_s)
+
+    @property
+    def healthy(self) -> bool:
+        return self.verdict == HEALTHY
+
+    def fault(self) -> dict[str, Any] | None:
+        """The fault as a verdict message carries it (``type``, ``severity``, ``uncertainty``), or None."""
+        if self.fault_type is None:
+            return None
+        return {"type": self.fault_type, "severity": self.fault_severity, "uncertainty": self.fault_uncertainty}
+
+    def as_dict(self) -> dict[str, Any]:
+        """The record as JSON (``pantomon history --json``)."""
+        return {"test_id": self.test_id, "unit_id": self.unit_id, "time": self.started, "time_s": self.started_s,
+                "verdict": self.verdict, "fault": self.fault(), "reason": self.reason, "params": dict(self.params),
+                "sigmas": dict(self.sigmas), "covariance": [list(row) for row in self.covariance] or None,
+                "z": dict(self.z), "threshold": self.threshold,
+                "baseline": {"kind": self.baseline_kind, "digest": self.baseline_digest,
+                             "description": self.baseline},
+                "source": self.source, "digest": self.digest, "software_version": self.software_version,
+                "recorded": self.recorded}
+
+
+TestRecord.__test__ = False  # type: ignore[attr-defined]
+
+
+# --- what a bag gives a record ---------------------------------------------------------------------------------
+def bag_digest(path: str | Path) -> str:
+    """``sha256:<hex>`` of a bag's content: for a bag directory, of its files (recursively) in the order of their
+    paths relative to it, each as its relative POSIX path, a NUL, its size in bytes in decimal, a NUL and its
+    bytes; for a bare storage file (``.mcap``, ``.db3``), of its bytes. A bag copied or renamed keeps its digest.
+
+    Raises:
+        StoreError: the bag cannot be read.
+    """
+    bag = Path(path)
+    h = hashlib.sha256()
+    try:
+        if bag.is_dir():
+            files = sorted((p for p in bag.rglob("*") if p.is_file()), key=lambda p: p.relative_to(bag).as_posix())
+            for f in files:
+                h.update(f.relative_to(bag).as_posix().encode("utf-8") + b"\0")
+                h.update(str(f.stat().st_size).encode("ascii") + b"\0")
+                _hash_file(h, f)
+        else:
+            _hash_file(h, bag)
+    except OSError as exc:
+        raise StoreError(f"{bag}: cannot read the bag to take its digest: {exc.strerror or exc}") from None
+    return f"sha256:{h.hexdigest()}"
+
+
+def _hash_file(h: Any, path: Path) -> None:
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+
+
+def bag_identity(path: str | Path, unit_id: str | None = None) -> TestIdentity:
+    """Which test a bag holds (:func:`pantomon_core.io.events.test_identity`): its start event's test id and stamp,
+    else the bag's name and its first message's time; its unit from its events, else ``unit_id``.
+
+    Raises:
+        BagError: the bag cannot be read.
+        AnalysisError: its events name another unit than ``unit_id``, or several.
+    """
+    from rosbags.rosbag2 import Reader
+
+    from pantomon_core.errors import BagError
+    from pantomon_core.io.bagio import read_bag
+    from pantomon_core.io.topics import TEST_EVENTS_TOPIC
+
+    bag = Path(path)
+    contents = read_bag(bag, [], TEST_EVENTS_TOPIC)
+    try:
+        with Reader(bag) as reader:
+            start_s = reader.start_time * 1e-9 if reader.message_count else 0.0
+    except Exception as exc:  # rosbags raises many kinds for a corrupt bag
+        raise BagError(f"{bag}: cannot read bag ({type(exc).__name__}: {exc})") from None
+    name = bag.name[:-len(bag.suffix)] if bag.is_file() and bag.suffix else bag.name
+    return test_identity(contents.events, name or "bag", start_s, unit_id, where=str(bag))
+
+
+# --- the schema ------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Dialect:
+    name: str
+    id_column: str
+    real: str
+    integer: str
+
+    def sql(self, query: str) -> str:
+        """``?`` placeholders as the driver takes them."""
+        return query if self.name == "sqlite" else query.replace("?", "%s")
+
+
+SQLITE = _Dialect("sqlite", "INTEGER PRIMARY KEY", "REAL", "INTEGER")
+POSTGRES = _Dialect("postgresql", "BIGINT GENERATED BY DEFAULT AS IDENTITY PRIMARY KEY", "DOUBLE PRECISION",
+                    "BIGINT")
+
+_SAME_IDENTITY = ("SELECT MIN(o.id) FROM tests o WHERE o.unit_id = tests.unit_id AND o.test_id = tests.test_id "
+                  "AND o.started_s = tests.started_s")
+
+
+def _v1(d: _Dialect) -> list[str]:
+    return [
+        "CREATE TABLE store_info (key TEXT PRIMARY KEY, value TEXT NOT NULL)",
+        f"INSERT INTO store_info (key, value) VALUES ('application', '{APPLICATION}')",
+        "CREATE TABLE schema_version (version INTEGER NOT NULL, migrated TEXT NOT NULL)",
+        "INSERT INTO schema_version (version, migrated) VALUES (1, '')",
+        f"CREATE TABLE tests (id {d.id_column}, unit_id TEXT, test_id TEXT NOT NULL, started_s {d.real} NOT NULL, "
+        f"started TEXT NOT NULL, verdict TEXT NOT NULL, reason TEXT NOT NULL, fault_type TEXT, "
+        f"fault_severity {d.real}, fault_uncertainty {d.real}, params TEXT NOT NULL, z TEXT NOT NULL, "
+        f"threshold {d.real}, baseline_kind TEXT NOT NULL, baseline_digest TEXT NOT NULL, baseline TEXT NOT NULL, "
+        "source TEXT NOT NULL, digest TEXT NOT NULL UNIQUE, software_version TEXT NOT NULL, recorded TEXT NOT NULL)",
+        "CREATE INDEX tests_unit_time ON tests (unit_id, started_s)",
+    ]
+
+
+def _v2(d: _Dialect) -> list[str]:
+    return [
+        "ALTER TABLE tests ADD COLUMN sigmas TEXT",
+        "ALTER TABLE tests ADD COLUMN covariance TEXT",
+        f"ALTER TABLE tests ADD COLUMN duplicate_of {d.integer}",
+        f"UPDATE tests SET duplicate_of = ({_SAME_IDENTITY}) WHERE unit_id IS NOT NULL AND id > ({_SAME_IDENTITY})",
+        "CREATE UNIQUE INDEX tests_identity ON tests (unit_id, test_id, started_s) WHERE duplicate_of IS NULL",
+    ]
+
+
+MIGRATIONS = {1: _v1, 2: _v2}
+"""Version -> the statements that bring a store of the version before to it (for a dialect)."""
+
+_COLUMNS = ("unit_id", "test_id", "started_s", "started", "verdict", "reason", "fault_type", "fault_severity",
+            "fault_uncertainty", "params", "z", "threshold", "baseline_kind", "baseline_digest", "baseline", "source",
+            "digest", "software_version", "recorded", "sigmas", "covariance")
+_SELECT = f"SELECT {', '.join(_COLUMNS)} FROM tests"
+
+
+def _json(values: Mapping[str, float]) -> str:
+    return json.dumps({str(k): float(v) for k, v in values.items()}, sort_keys=True, allow_nan=False)
+
+
+def _row(rec: TestRecord, recorded: str) -> tuple[Any, ...]:
+    return (rec.unit_id, rec.test_id, float(rec.started_s), rec.started, rec.verdict, rec.reason, rec.fault_type,
+            rec.fault_severity, rec.fault_uncertainty, _json(rec.params), _json(rec.z), rec.threshold,
+            rec.baseline_kind, rec.baseline_digest, rec.baseline, rec.source, rec.digest, rec.software_version,
+            recorded, _json(rec.sigmas),
+            json.dumps([[float(x) for x in row] for row in rec.covariance], allow_nan=False) if rec.covariance
+            else None)
+
+
+def _mapping(text: Any, where: str) -> dict[str, float]:
+    if text is None:
+        return {}
+    try:
+        data = json.loads(text)
+        return {str(k): float(v) for k, v in data.items()}
+    except (ValueError, TypeError, AttributeError) as exc:
+        raise StoreError(f"fleet store is corrupt: {where}: {exc}") from None
+
+
+def _matrix(text: Any, where: str) -> tuple[tuple[float, ...], ...]:
+    if text is None:
+        return ()
+    try:
+        return tuple(tuple(float(x) for x in row) for row in json.loads(text))
+    except (ValueError, TypeError) as exc:
+        raise StoreError(f"fleet store is corrupt: {where}: {exc}") from None
+
+
+def _record(row: Sequence[Any]) -> TestRecord:
+    v = dict(zip(_COLUMNS, row, strict=True))
+    where = f"test {v['test_id']}"
+    return TestRecord(
+        unit_id=v["unit_id"], test_id=v["test_id"], started_s=float(v["started_s"]), verdict=v["verdict"],
+        reason=v["reason"], fault_type=v["fault_type"],
+        fault_severity=None if v["fault_severity"] is None else float(v["fault_severity"]),
+        fault_uncertainty=None if v["fault_uncertainty"] is None else float(v["fault_uncertainty"]),
+        params=_mapping(v["params"], where), sigmas=_mapping(v["sigmas"], where),
+        covariance=_matrix(v["covariance"], where), z=_mapping(v["z"], where),
+        threshold=None if v["threshold"] is None else float(v["threshold"]), baseline_kind=v["baseline_kind"],
+        baseline_digest=v["baseline_digest"], baseline=v["baseline"], source=v["source"], digest=v["digest"],
+        software_version=v["software_version"], recorded=v["recorded"])
+
+
+# --- the store -------------------------------------------------------------------------------------------------
+class FleetStore:
+    """A fleet store (see the module docstring); use :func:`open_store`. A context manager (closes on exit); one
+    store object per thread."""
+
+    dialect: _Dialect
+    location: str
+
+    def __init__(self) -> None:
+        self.schema_version = 0
+
+    # --- the driver -----------------------------------------------------------------------------------------
+    def _execute(self, query: str, args: Sequence[Any] = ()) -> Any:
+        raise NotImplementedError
+
+    @contextmanager
+    def _transaction(self) -> Iterator[None]:
+        raise NotImplementedError
+        yield  # pragma: no cover
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self) -> FleetStore:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _fetch(self, query: str, args: Sequence[Any] = ()) -> list[tuple[Any, ...]]:
+        return [tuple(r) for r in self._execute(self.dialect.sql(query), args).fetchall()]
+
+    # --- schema ---------------------------------------------------------------------------------------------
+    def _migrate(self, found: int) -> None:
+        """Bring the store (inside the caller's transaction) from version ``found`` to :data:`SCHEMA_VERSION`."""
+        for version in range(found + 1, SCHEMA_VERSION + 1):
+            for statement in MIGRATIONS[version](self.dialect):
+                self._execute(statement)
+            self._execute(self.dialect.sql("UPDATE schema_version SET version = ?, migrated = ?"),
+                          (version, _now_iso()))
+        self.schema_version = SCHEMA_VERSION
+
+    def _refuse_newer(self, version: int) -> None:
+        if version > SCHEMA_VERSION:
+            raise StoreError(f"fleet store {self.location} has schema version {version}, newer than this pantomon's "
+                             f"({SCHEMA_VERSION}): use a newer pantomon (the store is left unchanged)")
+
+    # --- writing --------------------------------------------------------------------------------------------
+    def record(self, rec: TestRecord) -> bool:
+        """Keep one judged test, in one transaction. Returns True when it is new, False when the store holds it
+        already (the same digest, or the same unit, test id and start): nothing is then written."""
+        query = (f"INSERT INTO tests ({', '.join(_COLUMNS)}) VALUES ({', '.join('?' * len(_COLUMNS))}) "
+                 "ON CONFLICT DO NOTHING")
+        try:
+            with self._transaction():
+                cur = self._execute(self.dialect.sql(query), _row(rec, _now_iso()))
+                return bool(cur.rowcount == 1)
+        except StoreError:
+            raise
+        except Exception as exc:
+            raise StoreError(f"fleet store {self.location}: cannot record test {rec.test_id}: "
+                             f"{type(exc).__name__}: {exc}") from None
+
+    # --- reading --------------------------------------------------------------------------------------------
+    def _read(self, query: str, args: Sequence[Any] = ()) -> list[tuple[Any, ...]]:
+        try:
+            return self._fetch(query, args)
+        except StoreError:
+            raise
+        except Exception as exc:
+            raise StoreError(f"fleet store {self.location}: cannot read it: {type(exc).__name__}: {exc}") from None
+
+    def _records(self, where: str, args: Sequence[Any]) -> list[TestRecord]:
+        rows = self._read(f"{_SELECT} WHERE duplicate_of IS NULL AND {where} ORDER BY started_s, id", args)
+        return [_record(r) for r in rows]
+
+    def history(self, unit_id: str) -> list[TestRecord]:
+        """Every test of the unit, in the order of their start times."""
+        return self._records("unit_id = ?", (unit_id,))
+
+    def healthy_history(self, unit_id: str, before_s: float | None = None) -> list[TestRecord]:
+        """The unit's tests judged HEALTHY (started before ``before_s``, s since the epoch, when given), in time
+        order: what its own history baseline is made of."""
+        if before_s is None:
+            return self._records("unit_id = ? AND verdict = ?", (unit_id, HEALTHY))
+        return self._records("unit_id = ? AND verdict = ? AND started_s < ?", (unit_id, HEALTHY, float(before_s)))
+
+    def existing(self, rec: TestRecord) -> TestRecord | None:
+        """The stored record that ``rec`` repeats (same digest, or same unit, test id and start), else None."""
+        found = self._records("(digest = ? OR (unit_id = ? AND test_id = ? AND started_s = ?))",
+                              (rec.digest, rec.unit_id, rec.test_id, float(rec.started_s)))
+        return found[0] if found else None
+
+    def units(self) -> list[str]:
+        """The units the store holds tests of, sorted."""
+        return [str(r[0]) for r in self._read("SELECT DISTINCT unit_id FROM tests WHERE unit_id IS NOT NULL "
+                                              "ORDER BY unit_id")]
+
+    def count(self) -> int:
+        """How many tests the store holds."""
+        return int(self._read("SELECT COUNT(*) FROM tests WHERE duplicate_of IS NULL")[0][0])
+
+
+T = TypeVar("T")
+
+
+def _when_free(step: Callable[[], T], timeout_s: float = BUSY_TIMEOUT_S) -> T:
+    """``step()``, tried again while SQLite reports the database locked or busy (what its busy timeout does not
+    cover: a change of journal mode, a read while another connection changes it), for up to ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    delay = 0.005
+    while True:
+        try:
+            return step()
+        except sqlite3.OperationalError as exc:
+            text = str(exc).lower()
+            if ("locked" not in text and "busy" not in text) or time.monotonic() > deadline:
+                raise
+        time.sleep(delay)
+        delay = min(0.1, 2 * delay)
+
+
+class SqliteStore(FleetStore):
+    """A store in one SQLite file (see the module docstring)."""
+
+    dialect = SQLITE
+
+    def __init__(self, path: str | Path, create: bool = True) -> None:
+        super().__init__()
+        self.path = Path(path)
+        self.location = str(self.path)
+        self._check_file(create)
+        try:
+            self.conn = sqlite3.connect(self.path, timeout=BUSY_TIMEOUT_S, isolation_level=None)
+        except sqlite3.Error as exc:
+            raise StoreError(f"cannot open fleet store {self.path}: {exc}") from None
+        try:
+            self._open()
+        except BaseException:
+            self.conn.close()
+            raise
+
+    def _check_file(self, create: bool) -> None:
+        p = self.path
+        if not p.exists():
+            if not create:
+                raise StoreError(f"no fleet store at {p}")
+            if not p.parent.is_dir():
+                raise StoreError(f"cannot create fleet store {p}: no directory {p.parent}")
+            return
+        if not p.is_file():
+            raise StoreError(f"fleet store {p} is not a file")
+        try:
+            with p.open("rb") as f:
+                head = f.read(len(SQLITE_MAGIC))
+        except OSError as exc:
+            raise StoreError(f"cannot read fleet store {p}: {exc.strerror or exc}") from None
+        if head and head != SQLITE_MAGIC:
+            raise StoreError(f"{p} is not a pantomon fleet store: not an SQLite database (corrupt, or another kind of "
+                             "file); refused, the file is left unchanged")
+
+    def _open(self) -> None:
+        p = self.path
+        try:  # reads only: a corrupt or foreign file is refused before anything is written
+            check = _when_free(lambda: [str(r[0]) for r in self.conn.execute("PRAGMA quick_check").fetchall()])
+            if check != ["ok"]:
+                raise StoreError(f"fleet store {p} is corrupt (integrity check: {'; '.join(check[:3])}); refused, the "
+                                 "file is left unchanged")
+            app = int(_when_free(lambda: self.conn.execute("PRAGMA application_id").fetchone()[0]))
+            found = _when_free(self._found_version)
+        except sqlite3.OperationalError as exc:
+            raise StoreError(f"fleet store {p} cannot be read: {exc}") from None
+        except sqlite3.DatabaseError as exc:
+            raise StoreError(f"fleet store {p} is corrupt ({exc}); refused, the file is left unchanged") from None
+        if app not in (0, SQLITE_APPLICATION_ID):
+            raise StoreError(f"{p} is not a pantomon fleet store (an SQLite database of another application, id "
+                             f"{app:#x}); refused, the file is left unchanged")
+        self._refuse_newer(found)
+        self.schema_version = found
+        try:
+            if str(self.conn.execute("PRAGMA journal_mode").fetchone()[0]).lower() != "wal":
+                # switching needs the file to itself: another process opening it at the same moment is waited for
+                _when_free(lambda: self.conn.execute("PRAGMA journal_mode=WAL").fetchone())
+            if found < SCHEMA_VERSION:
+                with self._transaction():
+                    again = self._found_version()  # another process may have migrated it meanwhile
+                    self._refuse_newer(again)
+                    if again < SCHEMA_VERSION:
+                        self.conn.execute(f"PRAGMA application_id = {SQLITE_APPLICATION_ID}")
+                        self._migrate(again)
+                    self.schema_version = SCHEMA_VERSION
+        except sqlite3.Error as exc:
+            raise StoreError(f"fleet store {p}: cannot set it up: {exc}") from None
+
+    def _found_version(self) -> int:
+        tables = {str(r[0]) for r in self.conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        return _version_of(self, tables)
+
+    def _execute(self, query: str, args: Sequence[Any] = ()) -> Any:
+        return self.conn.execute(query, tuple(args))
+
+    @contextmanager
+    def _transaction(self) -> Iterator[None]:
+        self.conn.execute("BEGIN IMMEDIATE")
+        try:
+            yield
+        except BaseException:
+            self.conn.execute("ROLLBACK")
+            raise
+        self.conn.execute("COMMIT")
+
+    def close(self) -> None:
+        self.conn.close()
+
+
+def _version_of(store: FleetStore, tables: set[str]) -> int:
+    """The schema version of a store whose tables are ``tables`` (0: none, a new store); refuses a database that
+    is not a pantomon store."""
+    if not tables:
+        return 0
+    if not {"store_info", "schema_version", "tests"} <= tables:
+        shown = ", ".join(sorted(tables)[:6])
+        raise StoreError(f"{store.location} is not a pantomon fleet store (it holds the tables {shown}); refused, "
+                         "left unchanged")
+    app = store._fetch("SELECT value FROM store_info WHERE key = 'application'")
+    if not app or app[0][0] != APPLICATION:
+        raise StoreError(f"{store.location} is not a pantomon fleet store (store_info names "
+                         f"{app[0][0] if app else 'no application'}); refused, left unchanged")
+    rows = store._fetch("SELECT version FROM schema_version")
+    if len(rows) != 1 or not isinstance(rows[0][0], int):
+        raise StoreError(f"fleet store {store.location} is corrupt: its schema_version table holds {len(rows)} rows")
+    return int(rows[0][0])
+
+
+def redact(url: str) -> str:
+    """A URL with its password replaced by ``***`` (for messages)."""
+    parts = urllib.parse.urlsplit(url)
+    if parts.password is None:
+        return url
+    netloc = parts.netloc.replace(f":{parts.password}@", ":***@", 1)
+    return urllib.parse.urlunsplit(parts._replace(netloc=netloc))
+
+
+class PostgresStore(FleetStore):
+    """A store in a PostgreSQL database (its tables in the schema :data:`PG_SCHEMA`), through psycopg 3 (the
+    ``fleet`` extra), imported only here."""
+
+    dialect = POSTGRES
+
+    def __init__(self, url: str) -> None:
+        super().__init__()
+        self.location = redact(url)
+        try:
+            import psycopg
+        except ImportError:
+            raise StoreError("a postgresql:// fleet store needs psycopg 3: pip install 'pantomon[fleet]'") from None
+        self._errors = psycopg.Error
+        try:
+            self.conn = psycopg.connect(url, autocommit=True, connect_timeout=PG_CONNECT_TIMEOUT_S)
+        except psycopg.Error as exc:
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise StoreError(f"cannot reach the fleet store {self.location}: {first}") from None
+        try:
+            self._open()
+        except BaseException:
+            self.conn.close()
+            raise
+
+    def _open(self) -> None:
+        try:
+            self.conn.execute(f"SET search_path TO {PG_SCHEMA}")
+            found = self._found_version()
+            self._refuse_newer(found)
+            self.schema_version = found
+            if found < SCHEMA_VERSION:
+                with self._transaction():
+                    self.conn.execute("SELECT pg_advisory_xact_lock(%s)", (PG_MIGRATION_LOCK,))
+                    self.conn.execute(f"CREATE SCHEMA IF NOT EXISTS {PG_SCHEMA}")
+                    again = self._found_version()
+                    self._refuse_newer(again)
+                    if again < SCHEMA_VERSION:
+                        self._migrate(again)
+                    self.schema_version = SCHEMA_VERSION
+        except self._errors as exc:
+            raise StoreError(f"fleet store {self.location}: cannot set it up: {exc}") from None
+
+    def _found_version(self) -> int:
+        rows = self.conn.execute("SELECT table_name FROM information_schema.tables WHERE table_schema = %s",
+                                 (PG_SCHEMA,)).fetchall()
+        return _version_of(self, {str(r[0]) for r in rows})
+
+    def _execute(self, query: str, args: Sequence[Any] = ()) -> Any:
+        return self.conn.execute(query, tuple(args))
+
+    @contextmanager
+    def _transaction(self) -> Iterator[None]:
+        with self.conn.transaction():
+            yield
+
+    def close(self) -> None:
+        self.conn.close()
+
+
+def is_url(location: str | Path) -> bool:
+    """A PostgreSQL URL (``postgresql://`` or ``postgres://``), not a file path."""
+    return isinstance(location, str) and location.startswith(("postgresql://", "postgres://"))
+
+
+def open_store(location: str | Path, create: bool = True) -> FleetStore:
+    """The fleet store at ``location``: an SQLite file's path (created when missing or empty, unless ``create`` is
+    False) or a ``postgresql://`` URL; migrated to the current schema.
+
+    Raises:
+        StoreError: corrupt, not a pantomon store, of a newer schema, missing (``create=False``), or unreachable;
+            with the reason (nothing is written then).
+    """
+    if is_url(location):
+        return PostgresStore(str(location))
+    return SqliteStore(location, create)
+
+
+__all__ = ["APPLICATION", "MIGRATIONS", "SCHEMA_VERSION", "FleetStore", "PostgresStore", "SqliteStore", "TestRecord",
+           "bag_digest", "bag_identity", "is_url", "open_store", "redact"]

@@ -1,0 +1,155 @@
+"""Judging a test with the fleet store (:mod:`pantomon_core.io.fleet`): which baseline, and what is kept.
+
+A unit (a pantograph's serial) whose store holds at least ``min_history`` (default :data:`DEFAULT_MIN_HISTORY`)
+tests judged HEALTHY, started before the test to judge, is judged against its own history
+(:func:`pantomon_core.method.history.unit_history_baseline`, with the fleet's baseline as the prior; its kind
+``unit_history``); any other test against the fleet's baseline (the model's, or a file from ``pantomon baseline``).
+Only HEALTHY tests make the history: a DEGRADED, FAULTY or UNKNOWN test never joins it, and the test being judged
+is never part of its own baseline (it is left out by its digest). ``pantomon analyse --db`` and the health judge
+with ``fleet_db`` both judge so, and record every judged test with :func:`test_record`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from pantomon_core.io.fleet import FleetStore, TestRecord
+from pantomon_core.method.baseline import Baseline, software_version
+from pantomon_core.method.history import MIN_HISTORY_TESTS, TrendResult, trend, unit_history_baseline
+from pantomon_core.model.params import FITTED
+
+DEFAULT_MIN_HISTORY = MIN_HISTORY_TESTS
+"""Healthy tests of a unit from which it is judged against its own history."""
+UNIT_HISTORY = "unit_history"
+"""The kind of a baseline made from a unit's own healthy tests."""
+
+
+def baseline_digest(baseline: Baseline) -> str:
+    """A short hash of what a baseline judges with (kind, healthy parameters, mean, spread, number of recordings,
+    false-alarm rate, rate, topics; not its provenance or creation time): two judgements against the same numbers
+    share it."""
+    data = {"kind": baseline.kind, "params": baseline.params.as_dict(), "param_mean": dict(baseline.param_mean),
+            "param_spread": dict(baseline.param_spread), "n_recordings": baseline.n_recordings,
+            "false_alarm_rate": baseline.false_alarm_rate, "rate_hz": baseline.rate_hz,
+            "topics": list(baseline.topics) if baseline.topics else None}
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class UnitBaseline:
+    """The baseline a test is judged against, in words, and how many healthy tests of its unit it comes from (0:
+    the fleet's baseline)."""
+
+    baseline: Baseline
+    description: str
+    tests: int = 0
+
+    @property
+    def unit_history(self) -> bool:
+        return self.tests > 0
+
+
+def usable(record: TestRecord) -> bool:
+    """A healthy test that can join a history: its four parameters identified, with their uncertainties (a test
+    recorded by a store of schema version 1 has none)."""
+    return set(FITTED) <= set(record.params) and set(FITTED) <= set(record.sigmas)
+
+
+def unit_baseline(store: FleetStore, unit_id: str | None, before_s: float, prior: Baseline,
+                  prior_description: str, min_history: int = DEFAULT_MIN_HISTORY,
+                  exclude_digest: str | None = None) -> UnitBaseline:
+    """The baseline for a test of ``unit_id`` started at ``before_s`` (s since the epoch): its unit's own history
+    when the store holds ``min_history`` usable healthy tests of it started earlier (the one with
+    ``exclude_digest``, the test itself, left out), else ``prior`` (the fleet's).
+
+    Raises:
+        StoreError: the store cannot be read.
+    """
+    if unit_id is None:
+        return UnitBaseline(prior, prior_description)
+    history = [r for r in store.healthy_history(unit_id, before_s) if r.digest != exclude_digest and usable(r)]
+    if len(history) < max(1, min_history):
+        return UnitBaseline(prior, prior_description)
+    baseline = history_baseline(history, prior, unit_id)
+    n = len(history)
+    description = (f"{UNIT_HISTORY} baseline: {n} healthy tests of unit {unit_id} ({history[0].started} to "
+                   f"{history[-1].started}; prior: {prior_description})")
+    return UnitBaseline(baseline, description[:1000], n)
+
+
+def _series(records: Sequence[TestRecord]) -> tuple[list[dict[str, float]], list[dict[str, float]], list[float],
+                                                    list[list[list[float]]] | None]:
+    """The tests' parameters, uncertainties, times and (when every one has it) covariances, as the history's
+    functions take them."""
+    params = [{k: float(r.params[k]) for k in FITTED} for r in records]
+    sigmas = [{k: float(r.sigmas[k]) for k in FITTED} for r in records]
+    covs = [[list(row) for row in r.covariance] for r in records] if all(r.covariance for r in records) else None
+    return params, sigmas, [float(r.started_s) for r in records], covs
+
+
+def history_baseline(records: Sequence[TestRecord], prior: Baseline, unit_id: str | None = None) -> Baseline:
+    """The baseline of a unit's healthy tests (usable ones, in time order), with ``prior`` (the fleet's)
+    (:func:`pantomon_core.method.history.unit_history_baseline`)."""
+    params, sigmas, times, covs = _series(records)
+    return unit_history_baseline(params, sigmas, times, prior, covariances=covs, unit_id=unit_id)
+
+
+def unit_trend(records: Sequence[TestRecord]) -> TrendResult | None:
+    """The most significant drift of a unit's healthy tests over time (:func:`pantomon_core.method.history.trend`),
+    or None (too few tests, or no drift)."""
+    usable_records = [r for r in records if usable(r)]
+    if not usable_records:
+        return None
+    params, sigmas, times, covs = _series(usable_records)
+    return trend(params, sigmas, times, covariances=covs)
+
+
+def _finite(values: Any) -> dict[str, float]:
+    if not isinstance(values, Mapping):
+        return {}
+    return {str(k): float(v) for k, v in values.items()
+            if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)}
+
+
+def _covariance(rows: Any) -> tuple[tuple[float, ...], ...]:
+    """A 4 x 4 relative covariance of finite numbers, else empty (unknown)."""
+    try:
+        m = tuple(tuple(float(x) for x in row) for row in rows)
+    except (TypeError, ValueError):
+        return ()
+    ok = len(m) == len(FITTED) and all(len(r) == len(FITTED) and all(math.isfinite(x) for x in r) for r in m)
+    return m if ok else ()
+
+
+def _number(x: Any) -> float | None:
+    return float(x) if isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) else None
+
+
+def test_record(analysis: Mapping[str, Any], *, unit_id: str | None, test_id: str, started_s: float,
+                baseline: UnitBaseline, source: str, digest: str) -> TestRecord:
+    """The store's record of a judged test from its analysis (``AnalysisResult.as_dict()``, the JSON of
+    ``pantomon analyse --json``) and the baseline it was judged against."""
+    fault = analysis.get("fault") if isinstance(analysis.get("fault"), Mapping) else None
+    ident = analysis.get("identification") if isinstance(analysis.get("identification"), Mapping) else {}
+    assert ident is not None
+    return TestRecord(
+        unit_id=unit_id, test_id=test_id, started_s=float(started_s), verdict=str(analysis["verdict"]),
+        reason=str(analysis.get("reason", "")), fault_type=None if fault is None else str(fault.get("type")),
+        fault_severity=None if fault is None else _number(fault.get("severity")),
+        fault_uncertainty=None if fault is None else _number(fault.get("uncertainty")),
+        params=_finite(ident.get("params")), sigmas=_finite(ident.get("relative_std")),
+        covariance=_covariance(ident.get("relative_cov")), z=_finite(ident.get("z")),
+        threshold=_number(ident.get("threshold")), baseline_kind=baseline.baseline.kind,
+        baseline_digest=baseline_digest(baseline.baseline), baseline=baseline.description, source=source,
+        digest=digest, software_version=software_version())
+
+
+test_record.__test__ = False  # type: ignore[attr-defined]
+
+__all__ = ["DEFAULT_MIN_HISTORY", "UNIT_HISTORY", "UnitBaseline", "baseline_digest", "history_baseline",
+           "test_record", "unit_baseline", "unit_trend", "usable"]

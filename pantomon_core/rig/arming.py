@@ -1,0 +1,95 @@
+"""Who may move the shaker: the exciter's managed (lifecycle) states, ROS-free.
+
+A managed node is brought up in steps (ROS 2's node lifecycle, as for ros2_control's hardware components):
+
+- ``unconfigured``: nothing loaded; a start is refused.
+- configure: the shaker's limits and the planned test are loaded and checked (a test beyond the limits is
+  refused here, with the reason, and the node stays unconfigured): ``inactive``.
+- activate: the shaker is armed: ``active``, the only state in which a start is accepted.
+- deactivate, cleanup, shutdown and every error: the shaker is commanded to its safe state first (released),
+  whatever test was running is aborted, and the node is disarmed.
+
+:class:`Arming` holds that state and says why a start is refused; the node (``pantomon_ros.exciter``) maps the
+lifecycle callbacks onto it and sends the safe command it asks for.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from pantomon_core.errors import PantomonError
+from pantomon_core.rig.plan import TestPlan
+
+UNCONFIGURED, INACTIVE, ACTIVE, FINALIZED = "unconfigured", "inactive", "active", "finalized"
+
+
+@dataclass(frozen=True)
+class Transition:
+    """The outcome of a lifecycle transition: whether it succeeded, what to log, and whether the shaker must be
+    put in its safe state (before anything else)."""
+
+    ok: bool
+    message: str
+    safe_state: bool = False
+
+
+class Arming:
+    """The exciter's managed state; see the module docstring. ``load_plan`` builds and checks the configured test
+    (raising :class:`PantomonError`, e.g. ``ShakerLimitError``, for one that must be refused)."""
+
+    def __init__(self, load_plan: Callable[[], TestPlan]) -> None:
+        self.load_plan = load_plan
+        self.state = UNCONFIGURED
+        self.plan: TestPlan | None = None
+        self.refused: str | None = None  # why the last configure failed
+
+    def configure(self) -> Transition:
+        try:
+            plan = self.load_plan()
+        except PantomonError as exc:
+            self.refused = " ".join(str(exc).split())
+            self.plan = None
+            return Transition(False, f"configure refused: {self.refused}")
+        self.plan, self.refused, self.state = plan, None, INACTIVE
+        return Transition(True, f"configured: {plan.describe()}")
+
+    def activate(self) -> Transition:
+        self.state = ACTIVE
+        return Transition(True, "active: the shaker is armed, ~/start runs the configured test")
+
+    def deactivate(self) -> Transition:
+        self.state = INACTIVE
+        return Transition(True, "inactive: shaker in its safe state, disarmed", safe_state=True)
+
+    def cleanup(self) -> Transition:
+        self.state, self.plan = UNCONFIGURED, None
+        return Transition(True, "unconfigured: shaker in its safe state, test plan unloaded", safe_state=True)
+
+    def shutdown(self) -> Transition:
+        self.state, self.plan = FINALIZED, None
+        return Transition(True, "shut down: shaker in its safe state", safe_state=True)
+
+    def error(self, what: str) -> Transition:
+        self.state, self.plan = UNCONFIGURED, None
+        return Transition(True, f"error ({what}): shaker in its safe state, back to unconfigured", safe_state=True)
+
+    def start_refusal(self, node: str = "/exciter") -> str | None:
+        """Why a start is refused now (None: it may start); ``node``: the exciter's full name, for the advice."""
+        if self.state == ACTIVE:
+            return None
+        if self.state == INACTIVE:
+            return f"refused: the exciter is inactive (not armed): activate it first (ros2 lifecycle set {node} " \
+                   "activate)"
+        if self.state == UNCONFIGURED:
+            why = f" (the last configure was refused: {self.refused})" if self.refused else ""
+            return f"refused: the exciter is unconfigured{why}: configure and activate it first (ros2 lifecycle " \
+                   f"set {node} configure, then activate)"
+        return f"refused: the exciter is {self.state}"
+
+    def parameter_refusal(self) -> str | None:
+        """Why a parameter change of the test or the limits is refused now: an armed exciter keeps the test it
+        was configured with (deactivate and configure again to load another)."""
+        if self.state == ACTIVE:
+            return "the exciter is active (armed): deactivate it, change the parameter, then configure again"
+        return None

@@ -1,0 +1,51 @@
+"""The exciter's managed states, ROS-free: who may start a test, and when the safe state is commanded."""
+
+from __future__ import annotations
+
+import pytest
+
+from pantomon_core.errors import ShakerLimitError
+from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.arming import ACTIVE, INACTIVE, UNCONFIGURED, Arming
+from pantomon_core.rig.plan import TestPlan
+from pantomon_core.rig.shaker import ShakerLimits, make_excitation
+
+
+def _plan(amplitude_m: float) -> TestPlan:
+    plan = TestPlan(make_excitation("release", amplitude_m=amplitude_m, hold_s=1.0), 3.0, 10.0, PantographParams(),
+                    limits=ShakerLimits())
+    plan.check()
+    return plan
+
+
+def test_only_an_active_exciter_may_start() -> None:
+    arming = Arming(lambda: _plan(0.02))
+    assert arming.state == UNCONFIGURED and "unconfigured" in (arming.start_refusal() or "")
+    assert arming.configure().ok and arming.state == INACTIVE and arming.plan is not None
+    assert "inactive" in (arming.start_refusal("/rig/exciter") or "") and "/rig/exciter" in arming.start_refusal(
+        "/rig/exciter")  # type: ignore[operator]
+    assert arming.parameter_refusal() is None
+    assert arming.activate().ok and arming.state == ACTIVE
+    assert arming.start_refusal() is None
+    assert arming.parameter_refusal() is not None
+
+
+def test_leaving_the_active_state_always_asks_for_the_safe_state() -> None:
+    arming = Arming(lambda: _plan(0.02))
+    arming.configure()
+    arming.activate()
+    for leave in (arming.deactivate, arming.cleanup, arming.shutdown, lambda: arming.error("in activating")):
+        assert leave().safe_state
+    assert not arming.configure().safe_state and not arming.activate().safe_state
+    arming.error("in active")
+    assert arming.state == UNCONFIGURED and arming.plan is None
+
+
+def test_a_plan_beyond_the_limits_is_refused_at_configure_with_the_reason() -> None:
+    with pytest.raises(ShakerLimitError):
+        _plan(0.08)
+    arming = Arming(lambda: _plan(0.08))
+    outcome = arming.configure()
+    assert not outcome.ok and "stroke" in outcome.message and arming.state == UNCONFIGURED
+    refusal = arming.start_refusal() or ""
+    assert "stroke" in refusal and "0.08" in refusal

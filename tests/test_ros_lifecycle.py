@@ -1,0 +1,122 @@
+"""The exciter as a managed (lifecycle) node, driven through its lifecycle services as ``ros2 lifecycle`` does:
+only an active exciter moves the shaker; every way out of the active state commands the safe state first.
+
+The simulated plant and an exciter left unconfigured (``autostart`` false, what ``arm_exciter:=false`` launches);
+short tests at 200 Hz on the batched stream.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+from pantomon_core.rig.shaker import SAFE_COMMAND
+from pantomon_ros.errors import RigError
+from pantomon_ros.graph.client import RigClient
+from pantomon_ros.graph.processes import Rig, RigConfig
+
+pytestmark = pytest.mark.ros
+
+SAFE_MODE = SAFE_COMMAND.as_array()[0]
+
+
+@pytest.fixture(scope="module")
+def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Rig, RigClient]]:
+    tmp = tmp_path_factory.mktemp("lifecycle")
+    config = RigConfig(rate_hz=200.0, time_scale=2.0, stream="batch", approach_s=3.0, hold_s=1.0, duration_s=8.0,
+                       extra={"exciter": {"autostart": False}})
+    r = Rig(config, log_dir=tmp / "logs")
+    client: RigClient | None = None
+    try:
+        r.start_all(("plant_sim", "exciter"))
+        client = RigClient(r.domain_id, stream="batch")
+        client.wait_ready(("plant_sim", "exciter"), timeout_s=60.0)
+        yield r, client
+    finally:
+        if client is not None:
+            client.close()
+        r.close()
+        for log in sorted((tmp / "logs").glob("*.log")):
+            print(f"--- {log.name} ---\n{log.read_text(errors='replace')[-2500:]}")
+
+
+def _safe_since(client: RigClient, since: float) -> bool:
+    return any(at >= since and data[0] == SAFE_MODE for at, data, _ in client.commands)
+
+
+def _moving_since(client: RigClient, since: float) -> bool:
+    return any(at >= since and data[0] != SAFE_MODE for at, data, _ in client.commands)
+
+
+def test_an_unconfigured_or_inactive_exciter_refuses_to_start_and_moves_nothing(rig: tuple[Rig, RigClient]) -> None:
+    _, client = rig
+    assert client.lifecycle_state() == "unconfigured"
+    since = time.monotonic()
+    resp = client.call("/exciter/start")
+    assert not resp.success and "unconfigured" in resp.message and "configure" in resp.message
+    assert client.lifecycle("configure")
+    assert client.lifecycle_state() == "inactive"
+    resp = client.call("/exciter/start")
+    assert not resp.success and "inactive" in resp.message and "activate" in resp.message
+    client.spin_for(0.5)
+    assert not _moving_since(client, since)
+    assert not any(e for e in client.events if e["event"] == "start")
+    # configure is not a transition of the inactive state (the lifecycle's own rule)
+    assert not client.lifecycle("configure")
+
+
+def test_parameters_change_only_while_not_armed_and_load_at_configure(rig: tuple[Rig, RigClient]) -> None:
+    _, client = rig
+    assert client.lifecycle_state() == "inactive"
+    client.set_parameter("exciter", "excitation.amplitude_m", 0.08)  # beyond the 0.05 m stroke
+    assert client.lifecycle("cleanup") and client.lifecycle_state() == "unconfigured"
+    assert not client.lifecycle("configure")  # refused: the plan is beyond the shaker's stroke
+    assert client.lifecycle_state() == "unconfigured"
+    resp = client.call("/exciter/start")
+    assert not resp.success and "stroke" in resp.message and "0.08" in resp.message
+    with pytest.raises(RigError, match="expected 1 to 64"):
+        client.set_parameter("exciter", "unit_id", "no spaces allowed")
+    client.set_parameter("exciter", "excitation.amplitude_m", 0.02)
+    assert client.lifecycle("configure") and client.lifecycle("activate")
+    assert client.lifecycle_state() == "active"
+    with pytest.raises(RigError, match="active"):
+        client.set_parameter("exciter", "excitation.amplitude_m", 0.01)
+
+
+def test_active_it_runs_a_test_and_deactivate_puts_the_shaker_in_its_safe_state(rig: tuple[Rig, RigClient]) -> None:
+    _, client = rig
+    assert client.lifecycle_state() == "active"
+    test_id = client.start_test()
+    started = time.monotonic()
+    client.wait_for(lambda: _moving_since(client, started - 1.0), 20.0, "position commands")
+    before = time.monotonic()
+    assert client.lifecycle("deactivate")
+    assert client.lifecycle_state() == "inactive"
+    client.wait_for(lambda: _safe_since(client, before), 10.0, "the safe command")
+    client.wait_for(lambda: "abort" in client.events_of(test_id), 10.0, "the abort event")
+    after = time.monotonic() + 0.5
+    client.spin_for(1.5)
+    assert not _moving_since(client, after), "the exciter moved the shaker after it was deactivated"
+    resp = client.call("/exciter/start")
+    assert not resp.success and "inactive" in resp.message
+
+
+def test_cleanup_and_shutdown_command_the_safe_state(rig: tuple[Rig, RigClient]) -> None:
+    r, client = rig
+    assert client.lifecycle("activate")
+    before = time.monotonic()
+    assert client.lifecycle("deactivate") and client.lifecycle("cleanup")
+    client.wait_for(lambda: sum(1 for at, d, _ in client.commands if at >= before and d[0] == SAFE_MODE) >= 2,
+                    10.0, "a safe command on deactivate and on cleanup")
+    assert client.lifecycle("configure") and client.lifecycle("activate")
+    before = time.monotonic()
+    assert client.lifecycle("shutdown")
+    assert client.lifecycle_state() == "finalized"
+    client.wait_for(lambda: _safe_since(client, before), 10.0, "the safe command on shutdown")
+    resp = client.call("/exciter/start")
+    assert not resp.success and "finalized" in resp.message
+    assert "shut down: shaker in its safe state" in r.procs["exciter"].output()

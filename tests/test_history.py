@@ -79,7 +79,7 @@ def test_history_baseline_kind_count_and_round_trip(tmp_path: Path) -> None:
     assert np.max(np.abs(b.mean_log - u)) < 0.006
     b.save(tmp_path / "h.json")
     back = load_baseline(tmp_path / "h.json")
-    assert back.kind == "unit_history" and back.summary()["n_recordings"] == 8
+    assert back.kind == "unit_history" and back.summary()["n_tests"] == 8
     with pytest.raises(BaselineError, match="times"):
         unit_history_baseline([{k: 1.0 for k in FITTED}], [{k: 0.01 for k in FITTED}], [], FLEET)
     with pytest.raises(BaselineError, match="c_p, k_p, k_s, m_s"):

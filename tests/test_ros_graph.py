@@ -106,7 +106,9 @@ def test_healthy_test_is_healthy_on_verdict_and_diagnostics(rig: tuple[Rig, RigC
     assert ev["release"] - ev["start"] == pytest.approx(cfg.approach_s + cfg.hold_s, abs=1e-6)
     assert ev["end"] - ev["release"] == pytest.approx(cfg.duration_s, abs=1e-6)
     # the hold was at rest: the reconstruction found it (the approach did not leave the pan head moving)
-    assert verdict["analysis"]["test"]["hold_s"] > 0.5 * cfg.hold_s
+    plant = {kv.key: kv.value for kv in client.statuses("plant_sim")[-1].values}
+    assert verdict["analysis"]["test"]["hold_s"] > 0.5 * cfg.hold_s, \
+        f"no quiet hold found before the release; the plant: {plant}; {r.procs['plant_sim'].output()[-1500:]}"
     # the verdict on /diagnostics too
     st = judge_status(client, test_id)
     values = {kv.key: kv.value for kv in st.values}

@@ -232,9 +232,12 @@ class Baseline:
     def summary(self) -> dict[str, Any]:
         """What a verdict quotes of its baseline."""
         dof = self.dof
-        return {"kind": self.kind, "n_recordings": self.n_recordings, "false_alarm_rate": self.false_alarm_rate,
-                "param_spread": dict(self.param_spread), "dof": dof if math.isfinite(dof) else None,
-                "provenance": self.provenance}
+        out = {"kind": self.kind, "n_recordings": self.n_recordings, "false_alarm_rate": self.false_alarm_rate,
+               "param_spread": dict(self.param_spread), "dof": dof if math.isfinite(dof) else None,
+               "provenance": self.provenance}
+        if self.kind == "unit_history":
+            out["n_tests"] = self.n_recordings
+        return out
 
     def save(self, path: str | Path) -> None:
         data = self.as_dict()

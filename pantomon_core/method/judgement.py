@@ -10,7 +10,8 @@ test's part is known (Welch-Satterthwaite degrees of freedom ``nu_a = (a' V a / 
 ``a``; Student-t with ``nu_a - 3``, the multivariate-t predictive of a normal-inverse-Wishart posterior).
 
 Checks, each at ``alpha / 6`` (so a healthy pantograph fails one of them with probability at most ``alpha``, the
-stated false-alarm rate):
+stated false-alarm rate; against a version-1 baseline, independent spreads without correlations, the joint check is
+left out and the five signatures share ``alpha``):
 
 - five **fault signatures**, one-sided: ``c_p`` falls (dashpot leak), ``k_p`` falls (principal spring loss),
   ``k_s`` falls (head spring loss), ``m_s`` rises or falls (head mass change). Each is the generalised likelihood
@@ -46,7 +47,16 @@ from pantomon_core.method.baseline import Baseline
 from pantomon_core.method.identification import Identification
 from pantomon_core.method.verdict import COMPONENT, FaultEstimate, Verdict, VerdictKey
 from pantomon_core.model.params import FITTED
-from pantomon_core.stats import NORMAL_DOF, chi2_sf, f_sf, normal_isf, student_t_ppf, student_t_sf
+from pantomon_core.stats import (
+    NORMAL_DOF,
+    chi2_ppf,
+    chi2_sf,
+    f_ppf,
+    f_sf,
+    normal_isf,
+    student_t_ppf,
+    student_t_sf,
+)
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -172,7 +182,10 @@ def joint_test(log_params: FloatArray, ident_cov: FloatArray, baseline: Baseline
     for k in range(_P):
         a = w[:, k]
         v_aa = float(w[k, k])
-        nu = _dof(v_aa, float(a @ omega @ a), coupled)
+        # a baseline of independent spreads (a version-1 file) measured them with the recordings' own noise in:
+        # this test's noise is no known extra part, and its degrees of freedom are the recordings'
+        known = v_aa if coupled else float(a @ u @ a)
+        nu = _dof(known, float(a @ omega @ a), coupled)
         raw = float(wd[k]) / math.sqrt(v_aa)
         scale = 1.0 if math.isinf(nu) else math.sqrt(nu / (nu + lost))
         stat = raw * scale
@@ -196,8 +209,6 @@ def joint_test(log_params: FloatArray, ident_cov: FloatArray, baseline: Baseline
 
 def t2_threshold(alpha: float, nu: float) -> float:
     """The joint ``T^2`` a healthy test exceeds with probability ``alpha`` (``nu`` degrees of freedom)."""
-    from pantomon_core.stats import chi2_ppf, f_ppf
-
     if math.isinf(nu):
         return float(chi2_ppf(1.0 - alpha, _P))
     return float(f_ppf(1.0 - alpha, _P, nu - _P + 1) * _P * nu / (nu - _P + 1))

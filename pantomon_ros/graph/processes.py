@@ -196,7 +196,10 @@ class Rig:
         return proc.stop()
 
     def kill(self, name: str) -> None:
+        """SIGKILL a node (a crash), then remove the shared-memory ports it left behind, as after any crash on a
+        rig: a node started next must not inherit a dead participant's port."""
         self.procs.pop(name).kill()
+        clean_shared_memory(self.env)
 
     def dead(self) -> list[str]:
         return [n for n, p in self.procs.items() if not p.alive()]

@@ -39,19 +39,15 @@ from pantomon_core.io import messages
 from pantomon_core.io.events import check_unit_id, run_event
 from pantomon_core.io.topics import DIAGNOSTICS_TOPIC, SHAKER_COMMAND_TOPIC, TEST_EVENTS_TOPIC
 from pantomon_core.live.watchdog import SilenceWatchdog
-from pantomon_core.model.params import PantographParams, load_params
-from pantomon_core.rig.arming import ACTIVE, Arming, Transition
+from pantomon_core.rig.arming import ACTIVE, Arming, Transition, is_plan_setting, plan_from_settings
 from pantomon_core.rig.commands import command_dims
-from pantomon_core.rig.plan import TestPlan, TestRun, parse_options
-from pantomon_core.rig.shaker import SAFE_COMMAND, ShakerCommand, ShakerLimits, make_excitation
+from pantomon_core.rig.plan import TestPlan, TestRun
+from pantomon_core.rig.shaker import SAFE_COMMAND, ShakerCommand
 from pantomon_ros import diagnostics, qos, runtime
 from pantomon_ros.accel_input import AccelInput
 from pantomon_ros.parameters import EXCITER, declare
 
 NODE_NAME = "exciter"
-PLAN_PARAMETERS = frozenset(p.name for p in EXCITER if p.name.startswith(("excitation.", "limits.")) or
-                            p.name in ("duration_s", "params_file"))
-"""What configure loads: changed only while the exciter is not active."""
 
 
 def command_message(cmd: ShakerCommand, stamp_ns: int | None = None) -> Float64MultiArray:
@@ -97,29 +93,9 @@ class Exciter(LifecycleNode):
             if self.arming.plan is not None:
                 self.trigger_activate()  # type: ignore[no-untyped-call]
 
-    @property
-    def limits(self) -> ShakerLimits:
-        p = self.p
-        return ShakerLimits(p.number("limits.stroke_m"), p.number("limits.force_n"), p.number("limits.velocity_mps"),
-                            p.number("limits.frequency_hz"))
-
-    # --- the plan ------------------------------------------------------------------------------------
     def plan(self) -> TestPlan:
-        """The configured test, loaded from the parameters and checked (raises ShakerLimitError beyond the
-        shaker's limits, PantomonError for a bad parameter file)."""
-        p = self.p
-        params = load_params(p.text("params_file")) if p.text("params_file") else PantographParams()
-        kind = p.text("excitation.kind")
-        options = parse_options(p.texts("excitation.options"))
-        if kind == "release":
-            options.setdefault("amplitude_m", p.number("excitation.amplitude_m"))
-            options.setdefault("hold_s", p.number("excitation.hold_s"))
-        plan = TestPlan(make_excitation(kind, **options), p.number("excitation.approach_s") if kind == "release"
-                        else 0.0, p.number("duration_s"), params, limits=self.limits)
-        plan.check()
-        for tau_s in (0.0, 0.5 * plan.approach_s, plan.approach_s + 0.1):  # what a start runs, loaded now
-            plan.command_at(tau_s)
-        return plan
+        """The configured test, from the parameters (:func:`pantomon_core.rig.arming.plan_from_settings`)."""
+        return plan_from_settings(self.p.values)
 
     # --- the lifecycle -------------------------------------------------------------------------------
     def _transition(self, outcome: Transition) -> TransitionCallbackReturn:
@@ -152,12 +128,10 @@ class Exciter(LifecycleNode):
                 check_unit_id(str(changes["unit_id"]))
             except PantomonError as exc:
                 return str(exc)
-        if self.run is not None:
-            return f"test {self.run.test_id} is running (abort it first)"
-        return self.arming.parameter_refusal() if set(changes) & PLAN_PARAMETERS else None
+        return self.arming.parameter_refusal(changes, self.run.test_id if self.run is not None else None)
 
     def _applied_parameters(self, names: list[str]) -> None:
-        if set(names) & PLAN_PARAMETERS and self.arming.plan is not None:
+        if any(map(is_plan_setting, names)) and self.arming.plan is not None:
             self.log.info(f"{', '.join(names)} changed: loaded at the next configure (cleanup, then configure)")
 
     # --- services ------------------------------------------------------------------------------------

@@ -49,3 +49,21 @@ def test_a_plan_beyond_the_limits_is_refused_at_configure_with_the_reason() -> N
     assert not outcome.ok and "stroke" in outcome.message and arming.state == UNCONFIGURED
     refusal = arming.start_refusal() or ""
     assert "stroke" in refusal and "0.08" in refusal
+
+
+def test_the_plan_from_the_exciters_parameters_and_who_may_change_them() -> None:
+    from pantomon_core.rig.arming import is_plan_setting, plan_from_settings
+    from pantomon_ros.parameters import EXCITER
+
+    settings = {p.name: p.default for p in EXCITER}
+    plan = plan_from_settings(settings)
+    assert plan.approach_s == settings["excitation.approach_s"] and plan.response_s == settings["duration_s"]
+    with pytest.raises(ShakerLimitError, match="stroke"):
+        plan_from_settings(settings | {"excitation.amplitude_m": 0.08})
+    assert is_plan_setting("limits.stroke_m") and not is_plan_setting("unit_id")
+    arming = Arming(lambda: plan_from_settings(settings))
+    arming.configure()
+    arming.activate()
+    assert arming.parameter_refusal(["unit_id"]) is None
+    assert "active" in (arming.parameter_refusal(["excitation.hold_s"]) or "")
+    assert "t-1 is running" in (arming.parameter_refusal(["unit_id"], "t-1") or "")

@@ -15,11 +15,14 @@ lifecycle callbacks onto it and sends the safe command it asks for.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, fields
+from typing import Any
 
 from pantomon_core.errors import PantomonError
-from pantomon_core.rig.plan import TestPlan
+from pantomon_core.model.params import PantographParams, load_params
+from pantomon_core.rig.plan import TestPlan, parse_options
+from pantomon_core.rig.shaker import ShakerLimits, make_excitation
 
 UNCONFIGURED, INACTIVE, ACTIVE, FINALIZED = "unconfigured", "inactive", "active", "finalized"
 
@@ -32,6 +35,36 @@ class Transition:
     ok: bool
     message: str
     safe_state: bool = False
+
+
+def is_plan_setting(name: str) -> bool:
+    """Whether a setting is one that configure loads (the test and the shaker's limits)."""
+    return name.startswith(("excitation.", "limits.")) or name in ("duration_s", "params_file")
+
+
+def plan_from_settings(settings: Mapping[str, Any]) -> TestPlan:
+    """The configured test from the exciter's settings by their parameter names (``excitation.*``, ``limits.*``,
+    ``duration_s``, ``params_file``), checked against the limits, and what a start runs loaded now.
+
+    Raises:
+        ShakerLimitError: beyond the shaker's limits.
+        PantomonError: a bad parameter file or excitation option.
+    """
+    limits = ShakerLimits(**{f.name: float(settings[f"limits.{f.name}"]) for f in fields(ShakerLimits)})
+    params_file = str(settings["params_file"])
+    params = load_params(params_file) if params_file else PantographParams()
+    kind = str(settings["excitation.kind"])
+    options = parse_options([str(o) for o in settings["excitation.options"] if str(o).strip()])
+    if kind == "release":
+        options.setdefault("amplitude_m", float(settings["excitation.amplitude_m"]))
+        options.setdefault("hold_s", float(settings["excitation.hold_s"]))
+    approach_s = float(settings["excitation.approach_s"]) if kind == "release" else 0.0
+    plan = TestPlan(make_excitation(kind, **options), approach_s, float(settings["duration_s"]), params,
+                    limits=limits)
+    plan.check()
+    for tau_s in (0.0, 0.5 * plan.approach_s, plan.approach_s + 0.1):
+        plan.command_at(tau_s)
+    return plan
 
 
 class Arming:
@@ -87,9 +120,12 @@ class Arming:
                    f"set {node} configure, then activate)"
         return f"refused: the exciter is {self.state}"
 
-    def parameter_refusal(self) -> str | None:
-        """Why a parameter change of the test or the limits is refused now: an armed exciter keeps the test it
-        was configured with (deactivate and configure again to load another)."""
-        if self.state == ACTIVE:
+    def parameter_refusal(self, names: Iterable[str] = ("excitation.kind",), running_test: str | None = None
+                          ) -> str | None:
+        """Why a change of the settings ``names`` is refused now: none while a test runs; and an armed exciter
+        keeps the test and limits it was configured with (deactivate and configure again to load others)."""
+        if running_test is not None:
+            return f"test {running_test} is running (abort it first)"
+        if self.state == ACTIVE and any(is_plan_setting(n) for n in names):
             return "the exciter is active (armed): deactivate it, change the parameter, then configure again"
         return None

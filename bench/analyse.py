@@ -12,7 +12,11 @@ and times, in this process, best of ``--repeat`` runs (the machine's other load 
 
 and prints the times, the ratio generic / fast, and whether the targets hold. ``--cli`` also times
 ``pantomon analyse BAG`` as a fresh process (Python start-up and imports included), best of ``--repeat``, and
-``pantomon analyse`` of five copies of the bag in one process, for the time each bag adds to a batch.
+``pantomon analyse`` of five copies of the bag in one command (its worker processes, one per core), for the time
+each bag adds to a batch. Beside each wall-clock time the CPU time it took (this process', or the command's and its
+workers'): on a machine shared with other work the wall-clock times grow with the load, the CPU times much less.
+The analysis runs here as in ``pantomon analyse``: numpy's BLAS single-threaded
+(:data:`pantomon_cli.main.SINGLE_THREADED_BLAS`).
 
 Targets: the analysis itself (judged - read) <= 0.25 s; ``pantomon analyse BAG`` <= 0.8 s as a new process; each
 more bag of a batch <= 0.25 s.
@@ -24,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -34,14 +39,18 @@ from pathlib import Path
 from typing import Any
 from unittest import mock
 
-from pantomon_core.io.bagio import read_bag
-from pantomon_core.io.recording_bag import write_recording
-from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
-from pantomon_core.method import pipeline as bag_analysis
-from pantomon_core.model.faults import Fault, apply_faults
-from pantomon_core.model.params import PantographParams
-from pantomon_core.rig.shaker import Release
-from pantomon_core.rig.simulation import SimulationConfig, simulate_test
+from pantomon_core.live.heap import single_threaded_blas
+
+single_threaded_blas()  # as `pantomon analyse` runs the analysis (before numpy is first imported)
+
+from pantomon_core.io.bagio import read_bag  # noqa: E402
+from pantomon_core.io.recording_bag import write_recording  # noqa: E402
+from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC  # noqa: E402
+from pantomon_core.method import pipeline as bag_analysis  # noqa: E402
+from pantomon_core.model.faults import Fault, apply_faults  # noqa: E402
+from pantomon_core.model.params import PantographParams  # noqa: E402
+from pantomon_core.rig.shaker import Release  # noqa: E402
+from pantomon_core.rig.simulation import SimulationConfig, simulate_test  # noqa: E402
 
 ANALYSIS_TARGET_S = 0.25
 CLI_TARGET_S = 0.8
@@ -52,13 +61,27 @@ RATE_HZ = 1000.0
 IMU_TOPICS = (FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC)
 
 
+CPU = {"value": 0.0}
+"""The CPU time (s) of the best run of the last :func:`_best`: this process' and its children's."""
+
+
+def _cpu_s() -> float:
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
 def _best(fn: Callable[[], Any], repeat: int) -> tuple[float, Any]:
+    """The best wall-clock time of ``repeat`` runs and the last result (:data:`CPU`: the least CPU time)."""
     best = float("inf")
+    CPU["value"] = float("inf")
     out: Any = None
     for _ in range(repeat):
+        c0 = _cpu_s()
         t0 = time.perf_counter()
         out = fn()
         best = min(best, time.perf_counter() - t0)
+        CPU["value"] = min(CPU["value"], _cpu_s() - c0)
     return best, out
 
 
@@ -89,13 +112,16 @@ def main(argv: list[str] | None = None) -> int:
           "verdict")
     ok = False
     cli_lines: list[str] = []
+    cpu_lines: list[str] = []
     with tempfile.TemporaryDirectory() as tmp:
         for storage in args.storage:
             bag = write_recording(recording, Path(tmp) / f"bag_{storage}", storage=storage)
             size = sum(p.stat().st_size for p in bag.iterdir()) / 1e6
             read_fast, _ = _best(lambda b=bag: read_bag(b, IMU_TOPICS), args.repeat)
+            read_cpu = CPU["value"]
             read_generic, _ = _best(lambda b=bag: read_bag(b, IMU_TOPICS, generic=True), args.repeat)
             fast, result = _best(lambda b=bag: bag_analysis.analyse_bag(b), args.repeat)
+            fast_cpu = CPU["value"]
             with mock.patch.object(bag_analysis, "read_bag", _generic_read):
                 generic, result_g = _best(lambda b=bag: bag_analysis.analyse_bag(b), args.repeat)
             assert result_g.verdict == result.verdict and result_g.reason == result.reason
@@ -105,6 +131,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{storage:>8} {size:8.1f} {read_fast:11.3f} {read_generic:14.3f} {read_generic / read_fast:10.1f} "
                   f"{fast:13.3f} {generic:16.3f} {generic / fast:6.1f} {1e6 * read_generic / n_msgs:14.1f} "
                   f"{analysis:10.3f}  {result.verdict}")
+            if storage == "mcap":
+                cpu_lines.append(f"CPU time (mcap): read {read_cpu:.3f} s, judged {fast_cpu:.3f} s, the analysis "
+                                 f"{fast_cpu - read_cpu:.3f} s")
             if args.cli and storage == "mcap":
                 copies = [bag]
                 for k in range(1, BATCH):
@@ -112,17 +141,20 @@ def main(argv: list[str] | None = None) -> int:
                     shutil.copytree(bag, copy)
                     copies.append(copy)
                 one, _ = _best(lambda b=bag: _cli([b]), args.repeat)
+                one_cpu = CPU["value"]
                 many, _ = _best(lambda c=copies: _cli(c), args.repeat)
+                many_cpu = CPU["value"]
                 per_bag = (many - one) / (BATCH - 1)
                 met = "met" if one <= CLI_TARGET_S else "NOT met"
-                cli_lines.append(f"`pantomon analyse BAG` as a new process: {one:.3f} s wall (start-up and imports "
-                                 f"included; target <= {CLI_TARGET_S:g} s: {met})")
-                cli_lines.append(f"`pantomon analyse` of {BATCH} bags: {many:.3f} s, {per_bag:.3f} s per bag beyond "
-                                 f"the first (target <= {BATCH_TARGET_S:g} s: "
+                cli_lines.append(f"`pantomon analyse BAG` as a new process: {one:.3f} s wall, {one_cpu:.3f} s CPU "
+                                 f"(start-up and imports included; target <= {CLI_TARGET_S:g} s: {met})")
+                cli_lines.append(f"`pantomon analyse` of {BATCH} bags: {many:.3f} s wall, {many_cpu:.3f} s CPU; "
+                                 f"{per_bag:.3f} s wall and {(many_cpu - one_cpu) / (BATCH - 1):.3f} s CPU per bag "
+                                 f"beyond the first (target <= {BATCH_TARGET_S:g} s wall: "
                                  f"{'met' if per_bag <= BATCH_TARGET_S else 'NOT met'})")
     print(f"the analysis itself is 'judged fast' - 'read fast'; target (mcap, the default storage): <= "
           f"{ANALYSIS_TARGET_S:g} s: {'met' if ok else 'NOT met'}")
-    for line in cli_lines:
+    for line in cpu_lines + cli_lines:
         print(line)
     load = os.getloadavg()
     print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} cores")

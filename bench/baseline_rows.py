@@ -2,8 +2,10 @@
 the tolerated test-to-test variation, and the drift test.
 
 Every test is simulated (1 kHz, 40 s, 20 mm release, 0.02 m/s^2 white accelerometer noise) and identified directly on
-the simulated arrays (reconstruction, identification: what ``analyse_signals`` does, without the paper's features);
-the judgement is ``decide`` against each baseline. Healthy units differ from the nominal set by 2 % on each physical
+the simulated arrays (reconstruction, identification: what ``analyse_signals`` does, without the paper's features),
+with the test plan's initial state fused as ``pantomon analyse`` and the live judge fuse it from the test events the
+rig's tests carry (``InitialStatePrior``), and, for comparison, without it (a recording with no events); the
+judgement is ``decide`` against each baseline. Healthy units differ from the nominal set by 2 % on each physical
 parameter, m_p included (which moves all four identified ones together). The simulations are the cost, so they are
 reused: baselines are drawn many times from one pool of healthy tests, and judged on the tests they were not made of.
 
@@ -23,14 +25,15 @@ from pantomon_core.errors import PantomonError
 from pantomon_core.method.baseline import Baseline, baseline_from_identifications, model_baseline
 from pantomon_core.method.history import trend, unit_history_baseline
 from pantomon_core.method.identification import Identification, fit_data, identify
-from pantomon_core.method.judgement import decide
-from pantomon_core.method.reconstruction import reconstruct
+from pantomon_core.method.judgement import CHECKS, FAULT_OF_PARAMETER, SIGNATURES, decide, joint_test
+from pantomon_core.method.reconstruction import InitialStatePrior, reconstruct
 from pantomon_core.model.faults import Fault, apply_faults
 from pantomon_core.model.params import FITTED, PantographParams
 from pantomon_core.rig.accelerometer import AccelerometerModel
 from pantomon_core.rig.shaker import Release
 from pantomon_core.rig.simulation import SimulationConfig, simulate_test
 from pantomon_core.rig.variation import vary_params
+from pantomon_core.stats import normal_isf
 
 RATE = 1000.0
 DURATION = 40.0
@@ -44,8 +47,10 @@ FLEET_FAULTS = (("dashpot_leak", 0.2), ("principal_spring_loss", 0.2), ("head_sp
                 ("head_mass_change", 0.2), ("head_mass_change", -0.2))
 LEAKS = (0.01, 0.02, 0.03, 0.04, 0.05)
 DAY_S = 86400.0
-COLOUR_FACTOR = 1.30
-"""The fits' covariance is too small by this (the low-pass's noise is not white at the fit's 50 Hz)."""
+WHITE_FACTOR = 1.0 / 1.2
+"""The covariance the fits reported while they took the decimated low-passed noise as independent (``H^-1`` alone,
+without the sandwich of :func:`pantomon_core.method.identification.parameter_covariance`): about this much of the
+estimates' actual variance."""
 
 
 @dataclass(frozen=True)
@@ -66,24 +71,43 @@ def unit_params(seed: int) -> PantographParams:
                               for k in ("m_p", "m_s", "k_p", "k_s", "c_p")})
 
 
-def run(job: Job) -> Identification | None:
-    """Simulate and identify one test (None: the identification failed)."""
+Pair = tuple[Identification | None, Identification | None]
+"""One test identified with the test plan's initial state fused (as ``pantomon analyse`` does it from the test's
+events) and without it (None: the identification failed)."""
+
+
+def run(job: Job) -> Pair:
+    """Simulate and identify one test, with the plan's initial state and without it."""
     params = vary_params(unit_params(job.unit_seed), job.variation, job.test_seed)
     if job.c_p_factor != 1.0:
         params = params.replace(c_p=params.c_p * job.c_p_factor)
     plant = apply_faults(params, [Fault.parse(f) for f in job.faults])
     sensor = AccelerometerModel.with_noise_std(NOISE, RATE)
-    r = simulate_test(plant, Release(amplitude_m=PRELOAD, hold_s=1.0),
-                      SimulationConfig(rate_hz=RATE, duration_s=DURATION, seed=job.test_seed, frame_sensor=sensor,
-                                       head_sensor=sensor))
+    release = Release(amplitude_m=PRELOAD, hold_s=1.0)
+    r = simulate_test(plant, release, SimulationConfig(rate_hz=RATE, duration_s=DURATION, seed=job.test_seed,
+                                                       frame_sensor=sensor, head_sensor=sensor))
+    # the start event's excitation, as the rig records it and ``pantomon analyse`` reads it
+    plan = InitialStatePrior.from_events([{"event": "start", "excitation": release.describe()}])
     try:
         rec = reconstruct(r.t_s, r.frame_specific_force[:, 2], r.head_specific_force[:, 2], None)
-        return identify(fit_data(rec), NOMINAL, rec.initial_displacement_m)
+        data = fit_data(rec)
     except (PantomonError, np.linalg.LinAlgError, ValueError):
-        return None
+        return None, None
+    out: list[Identification | None] = []
+    for prior in (plan, None):
+        try:
+            out.append(identify(data, NOMINAL, rec.initial_displacement_m, prior=prior))
+        except (PantomonError, np.linalg.LinAlgError, ValueError):
+            out.append(None)
+    return out[0], out[1]
 
 
-def simulate(pool: ProcessPoolExecutor, jobs: Sequence[Job]) -> list[Identification | None]:
+def simulate(pool: ProcessPoolExecutor, jobs: Sequence[Job], planned: bool = True) -> list[Identification | None]:
+    """The tests identified with the plan's initial state (``planned``), else without it."""
+    return [p[0 if planned else 1] for p in simulate_pairs(pool, jobs)]
+
+
+def simulate_pairs(pool: ProcessPoolExecutor, jobs: Sequence[Job]) -> list[Pair]:
     return list(pool.map(run, jobs, chunksize=8))
 
 
@@ -96,7 +120,7 @@ def _flag(ident: Identification | None, baseline: Baseline) -> tuple[bool, str |
     return d.verdict in ("DEGRADED", "FAULTY", "UNKNOWN"), d.fault.type if d.fault else None
 
 
-def _rate(hits: Sequence[bool]) -> str:
+def _rate(hits: Sequence[float]) -> str:
     return f"{100 * float(np.mean(hits)):5.1f} %" if hits else "   -   "
 
 
@@ -176,7 +200,7 @@ def scaled(ident: Identification | None, factor: float) -> Identification | None
 
 
 def _history_case(args: tuple[list[Identification | None], dict[float, list[Identification | None]], int, int,
-                              float, float, int, float]) -> dict[str, list[bool]]:
+                              float, float, int, float]) -> dict[str, list[float]]:
     """One unit: ``draws`` histories of ``size`` tests drawn from its healthy tests, each judged on its other
     healthy tests and its leaks; the leaks also against the fleet (the model baseline). The tests' identification
     covariances are scaled by the last argument (1: as the fits give them)."""
@@ -186,9 +210,12 @@ def _history_case(args: tuple[list[Identification | None], dict[float, list[Iden
     rng = np.random.default_rng([seed, size])
     fleet = model_baseline(NOMINAL, UNIT_SPREAD)
     ok = [i for i, x in enumerate(healthy) if x is not None]
-    out: dict[str, list[bool]] = {"fa": []}
+    out: dict[str, list[float]] = {"fa": [], "fa_cp": [], "fa_split": [], "z_cp": [],
+                                   "fa_fleet": [_flag(x, fleet)[0] for x in healthy]}
     for sev in leaks:
         out[f"leak{sev}"] = []
+        out[f"cp{sev}"] = []
+        out[f"split{sev}"] = []
         out[f"fleet{sev}"] = [(_flag(x, fleet)[0]) for x in leaks[sev]]
     if len(ok) <= size:
         return out
@@ -202,9 +229,44 @@ def _history_case(args: tuple[list[Identification | None], dict[float, list[Iden
             covariances=[h.relative_cov.tolist() for h in hist if h is not None], test_variation=variation_prior,
             prior_tests=strength)
         out["fa"] += [_flag(x, b)[0] for i, x in enumerate(healthy) if i not in chosen]
+        out["fa_cp"] += [_cp_alone(x, b) for i, x in enumerate(healthy) if i not in chosen]
+        out["fa_split"] += [_equal_split(x, b)[0] for i, x in enumerate(healthy) if i not in chosen]
+        out["z_cp"] += [_z(x, b)[0] for i, x in enumerate(healthy) if i not in chosen and x is not None]
         for sev in leaks:
             out[f"leak{sev}"] += [(lambda r: r[0] and r[1] == "dashpot_leak")(_flag(x, b)) for x in leaks[sev]]
+            out[f"cp{sev}"] += [_cp_alone(x, b) for x in leaks[sev]]
+            out[f"split{sev}"] += [(lambda r: r[0] and r[1] == "dashpot_leak")(_equal_split(x, b))
+                                   for x in leaks[sev]]
     return out
+
+
+def _z(ident: Identification, baseline: Baseline) -> list[float]:
+    """The normal-equivalent z of each signature against ``baseline``."""
+    jt = joint_test(np.log(np.array([getattr(ident.params, k) for k in FITTED])), ident.relative_cov, baseline)
+    return [float(v) for v in jt.z]
+
+
+def _equal_split(ident: Identification | None, baseline: Baseline) -> tuple[bool, str | None]:
+    """(abnormal, fault) by the checks each at ``alpha / 6`` (the conservative split the calibrated threshold
+    replaced), for comparison."""
+    if ident is None:
+        return True, None
+    jt = joint_test(np.log(np.array([getattr(ident.params, k) for k in FITTED])), ident.relative_cov, baseline)
+    share = baseline.false_alarm_rate / CHECKS
+    c = float(normal_isf(share))
+    fired = [(k, sign) for k, sign in SIGNATURES if sign * jt.z[FITTED.index(k)] > c]
+    if fired:
+        return True, FAULT_OF_PARAMETER[max(fired, key=lambda f: abs(jt.z[FITTED.index(f[0])]))[0]]
+    return (jt.t2_p < share), None
+
+
+def _cp_alone(ident: Identification | None, baseline: Baseline) -> bool:
+    """The dashpot-leak signature alone at the whole false-alarm rate (one-sided): the most a test could find of a
+    leak at that rate, were no other fault looked for."""
+    if ident is None:
+        return True
+    jt = joint_test(np.log(np.array([getattr(ident.params, k) for k in FITTED])), ident.relative_cov, baseline)
+    return bool(jt.z[0] < -float(normal_isf(baseline.false_alarm_rate)))
 
 
 def _unit_jobs(unit: int, variation: float, n_healthy: int, leaks: Sequence[float], per_leak: int) -> list[Job]:
@@ -215,23 +277,28 @@ def _unit_jobs(unit: int, variation: float, n_healthy: int, leaks: Sequence[floa
     return jobs
 
 
+Case = tuple[list[Identification | None], dict[float, list[Identification | None]]]
+"""One unit's healthy tests and its leaky ones (per severity)."""
+
+
 def _history_sims(pool: ProcessPoolExecutor, units: Sequence[int], variation: float, n_healthy: int,
-                  leaks: Sequence[float], per_leak: int
-                  ) -> list[tuple[list[Identification | None], dict[float, list[Identification | None]]]]:
+                  leaks: Sequence[float], per_leak: int) -> tuple[list[Case], list[Case]]:
+    """The units' cases identified with the plan's initial state, and without it."""
     jobs = [j for u in units for j in _unit_jobs(u, variation, n_healthy, leaks, per_leak)]
-    out = simulate(pool, jobs)
+    pairs = simulate_pairs(pool, jobs)
     per_unit = n_healthy + len(leaks) * per_leak
-    cases = []
-    for i, _ in enumerate(units):
-        block = out[i * per_unit:(i + 1) * per_unit]
-        leak_block = block[n_healthy:]
-        cases.append((block[:n_healthy],
-                      {sev: leak_block[j * per_leak:(j + 1) * per_leak] for j, sev in enumerate(leaks)}))
-    return cases
+    both: tuple[list[Case], list[Case]] = ([], [])
+    for which, cases in enumerate(both):
+        out = [p[which] for p in pairs]
+        for i, _ in enumerate(units):
+            block = out[i * per_unit:(i + 1) * per_unit]
+            leak_block = block[n_healthy:]
+            cases.append((block[:n_healthy],
+                          {sev: leak_block[j * per_leak:(j + 1) * per_leak] for j, sev in enumerate(leaks)}))
+    return both
 
 
-def _history_table(pool: ProcessPoolExecutor, cases: Sequence[tuple[list[Identification | None],
-                   dict[float, list[Identification | None]]]], size: int, variation_prior: float, strength: float,
+def _history_table(pool: ProcessPoolExecutor, cases: Sequence[Case], size: int, variation_prior: float, strength: float,
                    draws: int, label: str, fleet: bool, factor: float = 1.0) -> None:
     res = list(pool.map(_history_case, [(h, lk, size, 7 * i + size, variation_prior, strength, draws, factor)
                                         for i, (h, lk) in enumerate(cases)]))
@@ -241,31 +308,46 @@ def _history_table(pool: ProcessPoolExecutor, cases: Sequence[tuple[list[Identif
     print(f"{label} {size:>6} {100 * np.mean(fa):7.2f} % {int(np.sum(fa)):>4}/{len(fa):<5} | {cells}")
     if fleet:
         cells = " ".join(f"{_rate([a for r in res for a in r[f'fleet{s}']]):>8}" for s in leaks)
-        print(f"{'  (the same leaks against the fleet model baseline)':<51} | {cells}")
+        fa_fleet = [a for r in res for a in r["fa_fleet"]]
+        print(f"{'  (the same against the fleet model baseline)':<33} {100 * np.mean(fa_fleet):7.2f} % "
+              f"{int(np.sum(fa_fleet)):>4}/{len(fa_fleet):<5} | {cells}")
+        fa_cp = [a for r in res for a in r["fa_cp"]]
+        cells = " ".join(f"{_rate([a for r in res for a in r[f'cp{s}']]):>8}" for s in leaks)
+        print(f"{'  (leak signature alone at 1 %: the ceiling)':<33} {100 * np.mean(fa_cp):7.2f} % "
+              f"{int(np.sum(fa_cp)):>4}/{len(fa_cp):<5} | {cells}")
+        fa_split = [a for r in res for a in r["fa_split"]]
+        cells = " ".join(f"{_rate([a for r in res for a in r[f'split{s}']]):>8}" for s in leaks)
+        print(f"{'  (six checks each at 1 %/6: before)':<33} {100 * np.mean(fa_split):7.2f} % "
+              f"{int(np.sum(fa_split)):>4}/{len(fa_split):<5} | {cells}")
+        z_cp = np.array([z for r in res for z in r["z_cp"]])
+        print(f"  (healthy tests' c_p z against their history: mean {np.mean(z_cp):+.3f}, std {np.std(z_cp):.3f}; "
+              "1 if the stated spread were exact)")
 
 
 def history_rows(pool: ProcessPoolExecutor, n_units: int, n_healthy: int, per_leak: int, sweep_units: int,
                  draws: int) -> None:
     t0 = time.perf_counter()
-    cases = _history_sims(pool, range(n_units), 0.003, n_healthy, LEAKS, per_leak)
+    cases, unplanned = _history_sims(pool, range(n_units), 0.003, n_healthy, LEAKS, per_leak)
     print(f"\na unit against its own history ({n_units} units x ({n_healthy} healthy + {len(LEAKS)} x {per_leak} "
           f"leaky) tests simulated in {time.perf_counter() - t0:.0f} s; test-to-test variation 0.3 % per parameter; "
           f"{draws} histories drawn per unit from its healthy tests, judged on its other ones)")
-    print("prior: the unit's mean about the fleet's (model, 2 %), a stated test-to-test variation counting as N tests")
+    print("prior: the unit's mean about the fleet's (model, 2 %), a stated test-to-test variation counting as N tests; "
+          "the tests identified with the plan's initial state (as `pantomon analyse` does), and without it")
     head = " ".join(f"{100 * s:>7.0f}%" for s in LEAKS)
     print(f"{'true variation, stated (N)':<26} {'tests':>6} {'false alarms':>18} | dashpot leak found: {head}")
     for size in (8, 5):
         _history_table(pool, cases, size, 0.003, 5.0, draws, f"{'0.3 %, 0.3 % (5)':<26}", size == 8)
+    for size in (8, 5):
+        _history_table(pool, unplanned, size, 0.003, 5.0, draws, f"{'  without the plan':<26}", size == 8)
     # the cost of a prior too confident, or too vague
     _history_table(pool, cases, 8, 0.003, 20.0, draws, f"{'0.3 %, 0.3 % (20)':<26}", False)
     _history_table(pool, cases, 8, 0.003, 1.0, draws, f"{'0.3 %, 0.3 % (1)':<26}", False)
-    # the fits' covariance treats the decimated low-passed noise as white; in the signal band its density is
-    # 1 / (step sum(h^2)) = 1.30 times higher (the raw data's Cramer-Rao bound on c_p is 0.64 %, not 0.54 %)
-    _history_table(pool, cases, 8, 0.003, 5.0, draws, f"{'  fits cov x 1.30, (5)':<26}", False, COLOUR_FACTOR)
+    # the covariance the fits reported while they took the decimated low-passed noise as independent (too small)
+    _history_table(pool, cases, 8, 0.003, 5.0, draws, f"{'  fits cov / 1.2, (5)':<26}", False, WHITE_FACTOR)
     # the tolerated variation: the truth swept, the stated prior kept; and the prior stated right
     print(f"(tolerated test-to-test variation: {sweep_units} units each, 3 % leaks)")
     for variation in (0.001, 0.004, 0.005, 0.01):
-        sweep = _history_sims(pool, range(10_000, 10_000 + sweep_units), variation, n_healthy, (0.03,), per_leak)
+        sweep = _history_sims(pool, range(10_000, 10_000 + sweep_units), variation, n_healthy, (0.03,), per_leak)[0]
         _history_table(pool, sweep, 8, 0.003, 5.0, draws, f"{f'{100 * variation:g} %, 0.3 % (5)':<26}", False)
         if variation > 0.003:
             _history_table(pool, sweep, 8, variation, 5.0, draws,

@@ -9,14 +9,20 @@ m/s^2), over several noise seeds. The methods:
 - ``model fit``: the identified model's free response from the identified initial state (a constrained fit: no
   room for what the model does not explain);
 - ``smoother, healthy model``: the Kalman/RTS smoother on the healthy model (wrong for a faulty unit);
-- ``smoother, identified model``: the Kalman/RTS smoother on the identified model, what ``pantomon analyse`` uses.
+- ``smoother, identified model``: the Kalman/RTS smoother on the identified model, from the accelerometers alone
+  (what ``pantomon analyse`` does with a recording whose test events do not state the preload);
+- ``smoother + the plan's x0``: the same with the initial displacements the test's plan states (the frame at the
+  commanded preload, the head where the test's kind puts it; 0.1 % of the preload, at least 10 um) fused into the
+  identification, what ``pantomon analyse`` does with a recording of the rig's or the simulator's test events.
 
 Printed per method and case, the worst over the seeds (and the median in brackets): the largest displacement and
 velocity errors over the first 10 s relative to each DOF's amplitude (the worse DOF), the largest relative error of
 the first four pair distances of each DOF (those at least 1 % of the preload in the truth), and the error of the
-initial displacement relative to the preload. Then the targets, and the initial displacement's Cramer-Rao bound
-(what any estimator from the two accelerometers can reach, with the model's parameters unknown). Also the
-trajectory errors of a nonlinear fault (hinge friction), where only the smoother follows the data.
+initial displacement relative to the preload. Then, for the last two methods, each case against each target (the
+worst over the seeds), and the Cramer-Rao bounds (what any estimator can reach with the model's parameters
+unknown: from the two accelerometers alone, with the hold's known static state as well, with the plan's initial
+displacements as well): of the initial displacement and of the first four pair distances. Also the trajectory
+errors of a nonlinear fault (hinge friction), where only the smoother follows the data.
 
 Run: ``.venv/bin/python bench/reconstruction.py [--seeds 5] [--jobs 2]``
 """
@@ -32,9 +38,9 @@ from dataclasses import replace
 import numpy as np
 
 from pantomon_core.errors import AnalysisError
-from pantomon_core.method.analysis import phase_analysis, reference_response
+from pantomon_core.method.analysis import _turning_displacements, phase_analysis, reference_response
 from pantomon_core.method.phase_plot import pair_distances, reference_points
-from pantomon_core.method.reconstruction import DofTrajectory, Reconstruction, reconstruct
+from pantomon_core.method.reconstruction import DofTrajectory, InitialStatePrior, Reconstruction, reconstruct
 from pantomon_core.method.smoother import (
     N_STATES,
     SKIP_SMEAR_S,
@@ -54,7 +60,9 @@ PAIRS = 4
 PAIR_FLOOR = 0.01
 """Pairs of at least this fraction of the preload in the truth are compared."""
 BIAS_MPS2 = 0.05
-METHODS = ("integration", "model fit", "smoother, healthy model", "smoother, identified model")
+METHODS = ("integration", "model fit", "smoother, healthy model", "smoother, identified model",
+           "smoother + the plan's x0")
+CHOSEN = ("smoother, identified model", "smoother + the plan's x0")
 SETTINGS = {"1 kHz": (1000.0, 0.02, 0.0), "100 Hz": (100.0, 0.005, 0.0048)}
 CASES = [(fault, offset) for fault in ("healthy", "dashpot_leak=0.9")
          for offset in (PAPER_HEAD_OFFSET, RIG_HEAD_OFFSET)]
@@ -107,6 +115,7 @@ def run_case(job: tuple[str, str, float, int]) -> dict[str, object]:
         t0 = time.perf_counter()
         phase = phase_analysis(t, f, h, PantographParams())
         out["seconds"] = time.perf_counter() - t0
+        planned = phase_analysis(t, f, h, PantographParams(), prior=InitialStatePrior.from_plan(PRELOAD_M, offset))
     except AnalysisError as exc:
         out["error"] = str(exc)
         return out
@@ -114,7 +123,9 @@ def run_case(job: tuple[str, str, float, int]) -> dict[str, object]:
     ident = phase.identification
     i = rec.release_index
     x0_true = r.true_states[i - 1, :2]
-    results = {"integration": integrated, "smoother, identified model": rec}
+    results = {"integration": integrated, "smoother, identified model": rec,
+               "smoother + the plan's x0": planned.reconstruction}
+    out["prior"] = planned.identification.initial_prior if planned.identification else "not identified"
     if ident is not None:
         shift = float(ident.solution[8]) * 1e-3
         fit = reference_response(ident.params, ident.initial_displacement_m, rec.frame.t_s - shift)
@@ -150,8 +161,13 @@ def run_friction(job: tuple[int]) -> dict[str, object]:
     return out
 
 
-def cramer_rao_x0(fault: str, offset: float, seed: int = 0) -> float:
-    """The initial displacement's 1-sigma (% of the preload) from the identification's covariance at 1 kHz."""
+def cramer_rao(fault: str, offset: float, seed: int = 0) -> dict[str, tuple[float, float]]:
+    """The Cramer-Rao bounds at 1 kHz, 0.02 m/s^2, the model's parameters unknown, 1-sigma in %: of the initial
+    displacement (the worse DOF, of the preload) and of the first four pair distances of each DOF (the worst,
+    relative), from the identification's information ``J' J`` (its unknowns: four log-parameters, the initial
+    displacements, the biases and the release instant; the samples' noise as the fit weights it) alone, with the
+    hold's static state (the rest level over the 2 s hold: a prior on the biases), and with the plan's initial
+    displacements too (:class:`InitialStatePrior`). Returned as ``{information: (x0, pairs)}``."""
     import pantomon_core.method.identification as idm
 
     captured: dict[str, object] = {}
@@ -170,11 +186,51 @@ def cramer_rao_x0(fault: str, offset: float, seed: int = 0) -> float:
         ident = idm.identify(data, PantographParams(), rec.initial_displacement_m)
     finally:
         idm.levenberg_marquardt = original  # type: ignore[assignment]
-    fit = captured["fit"]
-    cov = np.linalg.inv(fit.jac.T @ fit.jac)  # type: ignore[attr-defined]
+    jac = captured["fit"].jac  # type: ignore[attr-defined]
+    info = jac.T @ jac
     x_scale = max(abs(x) for x in (*rec.initial_displacement_m, 1e-4))
-    del ident
-    return float(100 * np.sqrt(cov[4, 4]) * x_scale / PRELOAD_M)
+    # the pair distances' derivatives in the fit's unknowns (log-parameters and scaled displacements)
+    x0 = ident.initial_displacement_m
+    params = ident.params
+    truth = [DofTrajectory(rec.frame.t_s, r.true_states[rec.release_index:, dof][:rec.frame.t_s.shape[0]],
+                           r.true_states[rec.release_index:, 2 + dof][:rec.frame.t_s.shape[0]],
+                           rec.frame.a_mps2) for dof in (0, 1)]
+
+    def pairs(p: PantographParams, z0: tuple[float, float]) -> np.ndarray:
+        out = []
+        for dof, name in enumerate(("frame", "head")):
+            points = reference_points(truth[dof], name)[:2 * PAIRS]
+            times = np.array([q.t_s for q in points[:2 * (len(points) // 2)]])
+            x = _turning_displacements(p, z0, dof, times)
+            d = np.abs(x[1::2] - x[0::2])
+            out.extend(d[d >= PAIR_FLOOR * PRELOAD_M])
+        return np.array(out)
+
+    base = pairs(params, x0)
+    step = 1e-4
+    sens = np.zeros((base.size, jac.shape[1]))
+    for k, name in enumerate(("c_p", "k_p", "k_s", "m_s")):
+        moved = params.replace(**{name: getattr(params, name) * np.exp(step)})
+        sens[:, k] = (pairs(moved, x0) / base - 1.0) / step
+    for k in (0, 1):
+        z = list(x0)
+        z[k] += step * x_scale
+        sens[:, 4 + k] = (pairs(params, (z[0], z[1])) / base - 1.0) / step
+    hold_n = 2.0 * 1000.0 - 10
+    bias = info.copy()
+    for k in (0, 1):  # the rest level over the hold: the bias known to sigma / sqrt(n) (the fit's bias unit)
+        bias[6 + k, 6 + k] += (float(data.noise_std_mps2[k]) / (0.02 / np.sqrt(hold_n))) ** 2
+    planned = bias.copy()
+    prior = InitialStatePrior.from_plan(PRELOAD_M, offset)
+    for k in (0, 1):
+        planned[4 + k, 4 + k] += (x_scale / prior.std_m[k]) ** 2
+    out: dict[str, tuple[float, float]] = {}
+    for label, fisher in (("accelerometers", info), ("+ the hold", bias), ("+ the plan's x0", planned)):
+        cov = np.linalg.inv(fisher)
+        sx = float(np.max(np.sqrt(np.diag(cov)[4:6]))) * x_scale / PRELOAD_M
+        sp = float(np.max(np.sqrt(np.einsum("ia,ab,ib->i", sens, cov, sens))))
+        out[label] = (100 * sx, 100 * sp)
+    return out
 
 
 def main() -> None:
@@ -211,21 +267,40 @@ def main() -> None:
             if failed:
                 print(f"{'':>6} {case:<22} UNKNOWN in {len(failed)} seed(s): {failed[0]['error']}")
         print()
-    for setting, (tx, tp, t0_) in TARGETS.items():
-        chosen = np.array([r["smoother, identified model"] for r in rows
-                           if r["setting"] == setting and "smoother, identified model" in r], float)
-        within = np.mean((np.maximum(chosen[:, 0], chosen[:, 1]) <= tx) & (chosen[:, 2] <= tp) & (chosen[:, 3] <= t0_))
-        print(f"{setting}: the chosen reconstruction meets the targets (x, v <= {tx:g} %, pairs <= {tp:g} %, x0 <= "
-              f"{t0_:g} %) in {100 * within:.0f} % of the tests; worst x {np.max(chosen[:, 0]):.2f} %, v "
-              f"{np.max(chosen[:, 1]):.2f} %, pairs {np.max(chosen[:, 2]):.2f} %, x0 {np.max(chosen[:, 3]):.2f} %")
+    print("the targets, per case: the worst over the seeds (x, v <= 1 %, pairs <= 2 %, x0 <= 1 % at 1 kHz; all <= 3 % "
+          "at 100 Hz); ok: met in every seed")
+    for method in CHOSEN:
+        print(f"  {method}:")
+        for setting, (tx, tp, t0_) in TARGETS.items():
+            limits = np.array([tx, tx, tp, t0_])
+            every = []
+            for fault, offset in CASES:
+                case = f"{'healthy' if fault == 'healthy' else '90 % leak'}, {'paper' if offset == 0 else 'rig'}"
+                vals = np.array([r[method] for r in rows if r["setting"] == setting and r["fault"] == fault
+                                 and r["offset"] == offset and method in r], float)
+                if vals.size == 0:
+                    print(f"    {setting:>6} {case:<20} no result")
+                    continue
+                worst = np.max(vals, axis=0)
+                every.append(np.all(vals <= limits, axis=1))
+                cells = "  ".join(f"{label} {w:5.2f} {'ok' if w <= lim else 'NO'}"
+                                  for label, w, lim in zip(("x", "v", "pairs", "x0"), worst, limits, strict=True))
+                print(f"    {setting:>6} {case:<20} {cells}")
+            met = np.concatenate(every) if every else np.zeros(0, bool)
+            print(f"    {setting:>6} all four targets met in {100 * np.mean(met):.0f} % of the {met.size} tests")
+    priors = [str(r.get("prior", "")) for r in rows if "prior" in r]
+    print(f"  the plan's x0 fused in {sum(p == 'fused' for p in priors)} of {len(priors)} tests"
+          + ("" if all(p == "fused" for p in priors) else f" (else: {next(p for p in priors if p != 'fused')})"))
     times = [float(r["seconds"]) for r in rows if "seconds" in r and r["setting"] == "1 kHz"]
     print(f"phase_analysis of a 75 s 1 kHz test: median {np.median(times):.2f} s (identification and smoother "
           "included, under the benchmark's own load)")
-    print("\nCramer-Rao bound of the initial displacement (1 kHz, 0.02 m/s^2, the model's parameters unknown), "
-          "1-sigma in % of the preload:")
+    print("\nCramer-Rao bounds (1 kHz, 0.02 m/s^2, the model's parameters unknown), 1-sigma in %: initial displacement "
+          "(of the preload) / the worst of the first four pair distances")
+    print(f"  {'case':<20} {'accelerometers':>16} {'+ the hold':>16} {'+ the plan x0':>16}")
     for fault, offset in CASES:
-        print(f"  {'healthy' if fault == 'healthy' else '90 % leak'}, {'paper' if offset == 0 else 'rig'}: "
-              f"{cramer_rao_x0(fault, offset):.2f} %")
+        bounds = cramer_rao(fault, offset)
+        case = f"{'healthy' if fault == 'healthy' else '90 % leak'}, {'paper' if offset == 0 else 'rig'}"
+        print(f"  {case:<20} " + " ".join(f"{a:7.3f} / {b:6.3f}" for a, b in bounds.values()))
     print("\nnonlinear fault (hinge friction 10 %, rig's state, 1 kHz, 0.02 m/s^2), errors in % (x, v, pairs, x0):")
     for method in ("model fit", "smoother, identified model"):
         vals = np.array([r[method] for r in friction if method in r], float)

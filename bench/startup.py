@@ -6,7 +6,8 @@ what each verb's module imports at start-up that it should not (numpy, scipy, rc
 
     .venv/bin/python bench/startup.py [--runs 10]
 
-Target: `pantomon --help` <= 0.3 s.
+Targets: `pantomon --help` <= 0.3 s; `pantomon analyse --help` imports neither numpy nor scipy (a verb imports what
+it needs when it runs, not to build its parser).
 """
 
 from __future__ import annotations
@@ -49,16 +50,20 @@ def main() -> int:
     print(f"{'command':32} {'median s':>9} {'/ python -c pass':>17}  heavy modules imported")
     print(f"{'python -c pass':32} {floor:9.3f} {1.0:17.2f}")
     results = {}
+    heavy_of: dict[str, list[str]] = {}
     for argv in (["--help"], ["analyse", "--help"], ["simulate", "--help"], ["demo", "--help"]):
         wall = _median_wall([sys.executable, "-m", "pantomon_cli", *argv], args.runs)
         results[" ".join(argv)] = wall
-        heavy = ", ".join(_imported(argv)) or "none"
+        heavy_of[" ".join(argv)] = _imported(argv)
+        heavy = ", ".join(heavy_of[" ".join(argv)]) or "none"
         print(f"{'pantomon ' + ' '.join(argv):32} {wall:9.3f} {wall / floor:17.2f}  {heavy}")
     load = os.getloadavg()
     met = results["--help"] <= TARGET_S
-    print(f"target: pantomon --help <= {TARGET_S:g} s: {'met' if met else 'NOT met'} "
+    lean = not {"numpy", "scipy"} & set(heavy_of["analyse --help"])
+    print(f"target: pantomon --help <= {TARGET_S:g} s: {'met' if met else 'NOT met'}; pantomon analyse --help "
+          f"without numpy and scipy: {'met' if lean else 'NOT met'} "
           f"(load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f})")
-    return 0 if met else 1
+    return 0 if met and lean else 1
 
 
 if __name__ == "__main__":

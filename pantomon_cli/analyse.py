@@ -19,9 +19,12 @@ from typing import Any, TextIO
 from pantomon_cli import options
 from pantomon_cli.bags import Progress, expand_bags, failure, run_parallel
 from pantomon_core.errors import EXIT_ERROR, EXIT_OK
-from pantomon_core.method.phase_plot import PAIR_COUNT
 from pantomon_core.model.params import PantographParams
 from pantomon_core.report.text import severity_text
+
+PAIR_COUNT = 4
+"""``pantomon_core.method.phase_plot.PAIR_COUNT`` (the pairs of the index test), written here so that building the
+parser imports no numpy (``tests/test_batch.py`` checks that the two agree)."""
 
 
 @dataclass(frozen=True)
@@ -61,6 +64,11 @@ def analyse_one(job: Job) -> dict[str, Any]:
         return {"index": job.index, "bag": job.bag, "result": d}
     except Exception as exc:  # one bad bag must not cost the others their results
         return failure(job.index, job.bag, exc)
+
+
+def _worker_failure(job: Job, exc: BaseException) -> dict[str, Any]:
+    """The outcome of a bag whose worker process died (killed, out of memory) before it gave one."""
+    return failure(job.index, job.bag, exc)
 
 
 def _fault_cells(d: dict[str, Any]) -> tuple[str, str]:
@@ -151,7 +159,8 @@ def _analyse(args: argparse.Namespace) -> int:
     done: dict[int, dict[str, Any]] = {}
     next_out = 0
     failed = len(arg_errors)
-    for outcome in run_parallel(analyse_one, jobs, args.jobs):
+    for outcome in run_parallel(analyse_one, jobs, args.jobs, on_error=_worker_failure,
+                                preload=("pantomon_core.method.pipeline",)):
         done[outcome["index"]] = outcome
         progress.advance()
         while next_out in done:  # print in the order given, as soon as possible

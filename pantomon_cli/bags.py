@@ -6,11 +6,13 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from pathlib import Path
-from typing import Any, TextIO, TypeVar
+from typing import TYPE_CHECKING, Any, TextIO, TypeVar
 
 from pantomon_core.errors import PantomonError
+
+if TYPE_CHECKING:
+    from concurrent.futures import Future
 
 J = TypeVar("J")
 DEFAULT_JOBS = os.cpu_count() or 1
@@ -84,17 +86,36 @@ class Progress:
             self.stream.flush()
 
 
-def run_parallel(work: Callable[[J], dict[str, Any]], jobs: Sequence[J], workers: int) -> Iterator[dict[str, Any]]:
+def run_parallel(work: Callable[[J], dict[str, Any]], jobs: Sequence[J], workers: int,
+                 on_error: Callable[[J, BaseException], dict[str, Any]] | None = None,
+                 preload: Sequence[str] = ()) -> Iterator[dict[str, Any]]:
     """``work(job)`` for every job, the outcomes as they complete (in this process for one job or one worker).
-    ``work`` must be a module-level function (it is sent to the workers) that never raises."""
+    ``work`` must be a module-level function (it is sent to the workers) that never raises; a worker that dies
+    nevertheless (killed, out of memory) gives ``on_error(job, exc)`` for its jobs (raised when None).
+    ``preload``: modules the work needs, imported here before the workers start, so that forked workers inherit
+    them instead of each importing them again."""
     if workers <= 1 or len(jobs) <= 1:
         for job in jobs:
             yield work(job)
         return
-    with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
-        futures: list[Future[dict[str, Any]]] = [pool.submit(work, job) for job in jobs]
+    import importlib
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    for module in preload:
+        importlib.import_module(module)
+    # fork where there is one: the workers start with this process' imports (spawn would import them again)
+    context = multiprocessing.get_context("fork") if "fork" in multiprocessing.get_all_start_methods() else None
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=context) as pool:
+        futures: dict[Future[dict[str, Any]], J] = {pool.submit(work, job): job for job in jobs}
         for fut in as_completed(futures):
-            yield fut.result()
+            try:
+                outcome = fut.result()
+            except Exception as exc:  # the worker process died (BrokenProcessPool) or the job could not be sent
+                if on_error is None:
+                    raise
+                outcome = on_error(futures[fut], exc)
+            yield outcome
 
 
 def failure(index: int, bag: str, exc: BaseException) -> dict[str, Any]:

@@ -28,32 +28,20 @@ from pantomon_core.model.faults import Fault
 from pantomon_core.report.text import fault_text
 
 DEFAULT_FAULT = "dashpot_leak=0.9"
+HEALTH_ENTRIES = ("plant_sim:", "exciter: shaker tests", "phase_space: phase", "health_judge: inputs")
+"""The diagnostics entries whose counts the demo checks at its end (samples lost, the plant's safety releases)."""
 
 
-def plot_test(bag: Path, verdict: dict[str, Any], out: Path, title: str) -> Path:
-    """The test's phase-plot figure from its bag (the phase analysis of ``pantomon analyse``), titled with the live
-    verdict (no second identification)."""
-    from pantomon_core.errors import AnalysisError
-    from pantomon_core.io.bagio import read_bag
-    from pantomon_core.io.events import release_from_events
-    from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC, TEST_EVENTS_TOPIC
-    from pantomon_core.io.validation import validate_recording
-    from pantomon_core.method.analysis import phase_analysis
-    from pantomon_core.model.params import PantographParams
+def plot_test(result: Any, verdict: dict[str, Any], out: Path, title: str) -> Path:
+    """The test's phase-plot figure from ``pantomon analyse`` of its bag (``result``, an ``AnalysisResult``: its
+    phase analysis, no second one), titled with the live verdict."""
+    from pantomon_core.method.analysis import PhaseAnalysis
     from pantomon_core.report.plots import plot_phase
 
-    contents = read_bag(bag, [FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC], TEST_EVENTS_TOPIC)
-    f, h = contents.imu[FRAME_ACCEL_TOPIC], contents.imu[HEAD_ACCEL_TOPIC]
-    release = release_from_events(contents.events)
     headline = f"live verdict {verdict['verdict']}: {verdict['reason']}"
-    try:
-        clean = validate_recording(f.stamps_s, f.linear_acceleration, h.stamps_s, h.linear_acceleration)
-        t0 = float(clean.t_s[0])
-        phase = phase_analysis(clean.t_s - t0, clean.frame_vertical, clean.head_vertical, PantographParams(),
-                               None if release is None else release - t0)
-    except AnalysisError as exc:
-        return plot_phase(None, out, title, f"{headline} (no phase plot: {exc})")
-    return plot_phase(phase, out, title, headline)
+    if result.reconstruction is None or result.reference is None:
+        return plot_phase(None, out, title, f"{headline} (no phase plot: {result.reason})")
+    return plot_phase(PhaseAnalysis(result.reconstruction, result.reference, result.dofs), out, title, headline)
 
 
 def _report(label: str, test_id: str, verdict: dict[str, Any], firm: dict[str, Any] | None,
@@ -74,6 +62,7 @@ def _report(label: str, test_id: str, verdict: dict[str, Any], firm: dict[str, A
 def cmd_demo(args: argparse.Namespace) -> int:
     options.require_ros("demo")
     from pantomon_core.io.recorder import Recorder
+    from pantomon_core.live.heap import single_threaded_blas
     from pantomon_ros.errors import RigError
     from pantomon_ros.graph.client import RigClient
     from pantomon_ros.graph.dds import default_domain_id
@@ -106,6 +95,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     started = time.monotonic()
     # each test's bag is judged offline (and its figure drawn) in a worker as soon as the bag is closed, while the
     # graph goes on with the next test or shuts down
+    single_threaded_blas()  # the offline worker's numpy: its BLAS threads would spin on the graph's cores
     pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))  # no fork of DDS
     pending: list[tuple[OfflineJob, Future[dict[str, Any]]]] = []
     expected = Fault.parse(faults[0]).kind.value if len(faults) == 1 else None
@@ -134,7 +124,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
             dead = rig.dead()
             if dead:
                 raise RigError(f"node(s) {', '.join(dead)} stopped; see {out / 'logs'}")
-        client.spin_for(1.5)  # every node's diagnostics once more (at least one a second)
+        heard_from = time.monotonic()  # every node's diagnostics once more (at least one a second)
+        with contextlib.suppress(RigError):
+            client.wait_for(lambda: all(client.statuses(entry, heard_from) for entry in HEALTH_ENTRIES), 3.0,
+                            "the nodes' diagnostics")
         health = client.graph_health()
     except RigError as exc:
         print(f"pantomon demo: error: {exc}", file=sys.stderr)
@@ -192,15 +185,18 @@ def offline_check(job: OfflineJob) -> dict[str, Any]:
         failures.append(f"the faulty pantograph's fault was found as {_fault_type(live)}, not {job.expected_fault}")
     if job.bag is None:
         return {"line": f"{job.label}: no bag recorded", "failures": [*failures, f"no bag of the {job.label} test"]}
-    figure = plot_test(job.bag, live, job.out / f"{job.label}.png", f"{job.label} test {job.test_id}")
-    offline = _offline(job.bag)
+    analysed = _analyse(job.bag)
+    offline: dict[str, Any] = analysed.as_dict() if not isinstance(analysed, dict) else analysed
+    figure = (plot_test(analysed, live, job.out / f"{job.label}.png", f"{job.label} test {job.test_id}")
+              if not isinstance(analysed, dict) else None)
     same = (offline.get("verdict") == live["verdict"] and _fault_type(offline) == _fault_type(live)
             and offline.get("decided_after_s") == live.get("decided_after_s"))
     if not same:
         failures.append(f"the {job.label} test's bag is judged otherwise: {offline.get('verdict')} "
                         f"{fault_text(offline.get('fault'))} ({offline.get('reason')})")
     agreement = "the same as live" if same else f"DIFFERS from live: {offline.get('reason')}"
-    return {"line": f"{job.label}: bag {job.bag}, figure {figure}; `pantomon analyse` of the bag: "
+    return {"line": f"{job.label}: bag {job.bag}, figure {figure or '(none: the bag is unreadable)'}; "
+                    "`pantomon analyse` of the bag: "
                     f"{offline.get('verdict')} {fault_text(offline.get('fault'))} ({agreement})",
             "failures": failures}
 
@@ -210,16 +206,15 @@ def _fault_type(verdict: dict[str, Any]) -> str | None:
     return str(fault.get("type")) if isinstance(fault, dict) else None
 
 
-def _offline(bag: Path) -> dict[str, Any]:
-    """``pantomon analyse`` of a bag (its JSON)."""
+def _analyse(bag: Path) -> Any:
+    """``pantomon analyse`` of a bag: its ``AnalysisResult``, or the JSON of an error when the bag is unreadable."""
     from pantomon_core.errors import BagError
     from pantomon_core.method.pipeline import analyse_bag
 
     try:
-        result: dict[str, Any] = analyse_bag(bag).as_dict()
+        return analyse_bag(bag)
     except BagError as exc:
         return {"verdict": "ERROR", "reason": str(exc), "fault": None}
-    return result
 
 
 def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ignore[type-arg]

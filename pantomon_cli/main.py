@@ -48,8 +48,20 @@ def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+SINGLE_THREADED_BLAS = ("analyse", "baseline", "report")
+"""The verbs that judge bags: numpy's BLAS runs single-threaded in them, set before numpy is imported (unless the
+environment says otherwise; :func:`pantomon_core.live.heap.single_threaded_blas`). Their matrices are skinny
+(thousands of rows, a few columns), where BLAS threads gain nothing and, with one worker process per core, only
+contend for the cores: half the CPU time per bag."""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser(sys.argv[1:] if argv is None else argv).parse_args(argv)
+    given = list(sys.argv[1:] if argv is None else argv)
+    if next((a for a in given if not a.startswith("-")), "") in SINGLE_THREADED_BLAS and "numpy" not in sys.modules:
+        from pantomon_core.live.heap import single_threaded_blas
+
+        single_threaded_blas()
+    args = build_parser(given).parse_args(argv)
     try:
         code: int = args.func(args)
     except PantomonError as exc:

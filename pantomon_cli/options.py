@@ -38,7 +38,7 @@ def add_jobs(p: argparse.ArgumentParser) -> None:
     from pantomon_cli.bags import DEFAULT_JOBS
 
     p.add_argument("--jobs", type=int, default=DEFAULT_JOBS, metavar="N",
-                   help="worker processes (default: one per core)")
+                   help="worker processes (default: one per core, at most one per bag)")
 
 
 def add_unit_id(p: argparse.ArgumentParser, what: str) -> None:
@@ -50,9 +50,12 @@ def add_db(p: argparse.ArgumentParser, what: str, required: bool = False) -> Non
                    help=f"the fleet store: an SQLite file, or a postgresql:// URL (with the fleet extra); {what}")
 
 
-def add_min_history(p: argparse.ArgumentParser) -> None:
-    from pantomon_core.method.fleet_judgement import DEFAULT_MIN_HISTORY
+DEFAULT_MIN_HISTORY = 5
+"""``pantomon_core.method.fleet_judgement.DEFAULT_MIN_HISTORY``, written here so that building the parser imports
+no numpy (``tests/test_batch.py`` checks that the two agree)."""
 
+
+def add_min_history(p: argparse.ArgumentParser) -> None:
     p.add_argument("--min-history", type=int, default=DEFAULT_MIN_HISTORY, metavar="N",
                    help="healthy tests of a unit in the store from which it is judged against its own history "
                         f"(default {DEFAULT_MIN_HISTORY})")

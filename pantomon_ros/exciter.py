@@ -80,6 +80,7 @@ class Exciter(LifecycleNode):
         self.create_service(Trigger, "~/abort", self._on_abort)
         self.tests_started = 0
         self.aborts = 0
+        messages.test_event("warm-up", "start", 0.0)  # its validator built now, not at the first start
         # the commands go out on their grid whatever the timer's period; with a lead, a few ticks per lead suffice
         rate = p.number("command_rate_hz")
         self.create_timer(max(1.0 / rate, p.number("command_lead_s") / 4.0), self._on_command_tick)

@@ -41,7 +41,7 @@ from pantomon_core.io import messages
 from pantomon_core.io.topics import DIAGNOSTICS_TOPIC, PHASE_TOPIC, TEST_EVENTS_TOPIC, VERDICT_TOPIC
 from pantomon_core.live.judge_loop import FinalOut, FirmOut, JudgeLoop
 from pantomon_core.live.judging import FleetConfig, Judged, check_fleet, load_judge_baseline
-from pantomon_core.live.messages import final_verdict, firm_verdict
+from pantomon_core.live.messages import final_verdict, firm_verdict, prepare_schemas
 from pantomon_core.live.segmenter import Segment, Segmenter
 from pantomon_core.live.watchdog import Notice, PhaseWatchdog
 from pantomon_core.method.verdict import Verdict
@@ -78,6 +78,7 @@ class HealthJudge(Node):
         self.verdicts = 0
         self.last_verdict: dict[str, Any] | None = None
         self.end_seen_at: float | None = None
+        prepare_schemas("test_event", "phase", "verdict")  # not in the first test's callbacks
         self.verdict_pub = self.create_publisher(String, VERDICT_TOPIC, qos.LATCHED)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.inputs = AccelInput(self, self._on_block, p.text("accel_stream"), p.integer("sensor_qos_depth"),
@@ -114,6 +115,8 @@ class HealthJudge(Node):
         if event["event"] == "end" and event["test_id"] == self.segmenter.test_id:
             self.end_seen_at = time.monotonic()
         self._finished(seg)
+        if self.segmenter.end_s is not None:
+            self.inputs.poll()  # the samples up to the end may be waiting: the test is judged without a poll's delay
 
     def _on_phase(self, msg: String) -> None:
         try:

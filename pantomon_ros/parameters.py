@@ -256,6 +256,11 @@ PLANT_SIM = (
     Param("sensor.range_g", 16.0, "sensor full scale", "g", 0.1, 1000.0),
     Param("sensor.resolution_mps2", 0.0, "sensor resolution (one LSB); 0: none", "m/s^2", 0.0, 10.0),
     Param("seed", 0, "noise seed", "", 0, 2**31 - 1),
+    Param("test_variation", 0.0, "test-to-test variation of the unit (relative 1-sigma): c_p, k_p, k_s and m_s each "
+          "multiplied by 1 + test_variation * N(0, 1), drawn from variation_seed (settable while the node runs: a new "
+          "seed per test draws the unit's next test); 0: none", "", 0.0, 0.2, read_only=False),
+    Param("variation_seed", 0, "seed of the test-to-test variation (settable while the node runs)", "", 0, 2**31 - 1,
+          read_only=False),
     *SHAKER_LIMITS,
     Param("sensor_qos_depth", 10_000, "accelerometer publisher queue depth (reliable: what may be sent again)",
           "messages", 1, 100_000),

@@ -28,7 +28,7 @@ from std_msgs.msg import String
 from pantomon_core.errors import MessageError, PantomonError
 from pantomon_core.io import messages
 from pantomon_core.io.topics import DIAGNOSTICS_TOPIC, PHASE_TOPIC, TEST_EVENTS_TOPIC
-from pantomon_core.live.messages import phase_message
+from pantomon_core.live.messages import phase_message, prepare_schemas
 from pantomon_core.live.phase import reconstruct_segment
 from pantomon_core.live.segmenter import Segment, Segmenter, warm_up_segment
 from pantomon_core.model.params import PantographParams
@@ -68,6 +68,7 @@ class PhaseSpace(Node):
         self.pending: list[tuple[Segment, Future[dict[str, Any]]]] = []
         self.create_timer(0.05, self._publish_done, clock=steady)
         started = time.monotonic()
+        prepare_schemas("test_event")
         warm_up = warm_up_segment()  # imports, caches, memory before the first test
         messages.encode("phase", self._message_of(warm_up, self.pool.submit(self._body, warm_up)))
         warm_s = time.monotonic() - started

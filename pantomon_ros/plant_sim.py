@@ -11,8 +11,10 @@ could not deliver at once sent again, see :func:`pantomon_ros.qos.sensor`) at ``
 :mod:`pantomon_core.io.imu_codec`). With
 ``publish_clock`` it is the rig's clock (``/clock``, up to ``time_scale`` times real time).
 
-``faults`` may be changed while the node runs (``ros2 param set /plant_sim faults "['dashpot_leak=0.9']"``): the
-plant goes on from its current state with the new parameters. Nonlinear faults (hinge_friction, head_free_play)
+``faults``, ``test_variation`` and ``variation_seed`` may be changed while the node runs (``ros2 param set
+/plant_sim faults "['dashpot_leak=0.9']"``; a new ``variation_seed`` per test draws the unit's test-to-test variation
+anew, :func:`pantomon_core.rig.variation.vary_params`): the plant goes on from its current state with the new
+parameters. Nonlinear faults (hinge_friction, head_free_play)
 need the whole excitation up front and are refused: simulate them offline with ``pantomon simulate``.
 """
 
@@ -47,15 +49,19 @@ from pantomon_core.io.topics import (
 from pantomon_core.live.simulated_rig import Pacing, SampleBlock, SimulatedRig, plant_with_faults
 from pantomon_core.live.watchdog import Notice
 from pantomon_core.model.constants import STANDARD_GRAVITY_MPS2
+from pantomon_core.model.faults import PlantModel
 from pantomon_core.model.params import PantographParams, load_params
 from pantomon_core.rig.accelerometer import AccelerometerModel
 from pantomon_core.rig.shaker import ShakerLimits
 from pantomon_core.rig.simulation import SimulationConfig
+from pantomon_core.rig.variation import vary_params
 from pantomon_ros import diagnostics, qos, raw, runtime
 from pantomon_ros.parameters import PLANT_SIM, declare
 
 NODE_NAME = "plant_sim"
 LIVE_DURATION_S = 3600.0
+PLANT_CHANGES = {"faults", "test_variation", "variation_seed"}
+"""Parameters that make a new plant when changed while the node runs."""
 
 
 def to_time(t_ns: int) -> Time:
@@ -71,7 +77,7 @@ class PlantSim(Node):
         p = declare(self, PLANT_SIM, refuse=self._refuse, apply=self._apply)
         self.p = p
         self.params = load_params(p.text("params_file")) if p.text("params_file") else PantographParams()
-        plant = plant_with_faults(self.params, p.texts("faults"))
+        plant = self._plant()
         bias = p.numbers("sensor.bias_mps2")
         if len(bias) != 3:
             raise PantomonError(f"sensor.bias_mps2 must have 3 values, got {len(bias)}")
@@ -127,18 +133,25 @@ class PlantSim(Node):
 
     def _refuse(self, changes: dict[str, Any]) -> str | None:
         """A change of ``faults`` is checked before it is taken: known faults the running plant can take."""
-        if "faults" in changes:
+        if PLANT_CHANGES & set(changes):
             try:
-                plant_with_faults(self.params, changes["faults"])
+                self._plant(changes)
             except PantomonError as exc:
                 return str(exc)
         return None
 
     def _apply(self, names: list[str]) -> None:
-        if "faults" in names:
-            plant = plant_with_faults(self.params, self.p.texts("faults"))
+        if PLANT_CHANGES & set(names):
+            plant = self._plant()
             self.rig.swap_plant(plant)
-            self.log.info(f"faults now: {', '.join(map(str, plant.faults)) or 'none'}")
+            self.log.info(f"faults now: {', '.join(map(str, plant.faults)) or 'none'}; test variation "
+                          f"{self.p.number('test_variation'):g} (seed {self.p.integer('variation_seed')})")
+
+    def _plant(self, changes: dict[str, Any] | None = None) -> PlantModel:
+        """The unit with its test-to-test variation and its faults, from the parameters (``changes`` over them)."""
+        c = {k: self.p.values[k] for k in PLANT_CHANGES} | (changes or {})
+        unit = vary_params(self.params, float(c["test_variation"]), int(c["variation_seed"]))
+        return plant_with_faults(unit, [str(f) for f in c["faults"] if str(f).strip()])
 
     # --- the simulation ------------------------------------------------------------------------------
     def _take_commands(self) -> None:

@@ -75,3 +75,12 @@ def built_wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
     assert build.returncode == 0, build.stdout + build.stderr
     (wheel,) = wheels.glob("pantomon-*.whl")
     return wheel
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """With pytest-xdist (``-n 2 --dist loadgroup``, as tools/test.sh runs the suite), every test that starts ROS 2
+    nodes runs on one worker, one after another, while the other worker takes the numerical tests: the live graph's
+    tests meet at most one competing process, the load a rig computer is built to bear."""
+    for item in items:
+        if item.get_closest_marker("ros") is not None:
+            item.add_marker(pytest.mark.xdist_group("ros"))

@@ -82,8 +82,8 @@ def test_tolerance_covariance_holds_the_common_m_p() -> None:
 
 
 def test_model_baseline_false_alarm_rate_is_the_stated_one() -> None:
-    """Units from the stated tolerance, judged against the model baseline (known spread): the union of the six
-    checks keeps the rate at or below the stated one (a union bound), and not far below."""
+    """Units from the stated tolerance, judged against the model baseline (known spread): the six checks at their
+    calibrated common threshold keep the rate at the stated one."""
     b = model_baseline(false_alarm_rate=0.05)
     rng = np.random.default_rng(11)
     n = 3000

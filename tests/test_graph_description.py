@@ -53,7 +53,8 @@ def test_rig_yaml_sets_only_declared_parameters_and_only_other_values_than_their
 
 @pytest.mark.parametrize("args", [description.GraphArgs(), description.GraphArgs(simulated=False),
                                   description.GraphArgs(sim_clock=False, time_scale=1.0),
-                                  description.GraphArgs(time_scale=10.0, faults=("dashpot_leak=0.9",))])
+                                  description.GraphArgs(time_scale=10.0, faults=("dashpot_leak=0.9",)),
+                                  description.GraphArgs(fleet_db="/var/lib/pantomon/fleet.db", unit_id="PX-7")])
 def test_what_the_arguments_set_is_declared(args: description.GraphArgs) -> None:
     launched = description.describe(args)
     assert [n.spec.name for n in launched] == (["plant_sim"] if args.simulated else []) + \
@@ -68,12 +69,20 @@ def test_what_the_arguments_set_is_declared(args: description.GraphArgs) -> None
     exciter = next(n for n in launched if n.spec.name == "exciter")
     assert exciter.parameters["use_sim_time"] is args.sim_time
     assert exciter.parameters.get("command_lead_s", 0.0) == (description.SIM_COMMAND_LEAD_S if args.simulated else 0.0)
+    judge = next(n for n in launched if n.spec.name == "health_judge")
+    # empty: the tables' defaults (none) stand
+    assert exciter.parameters.get("unit_id", "") == args.unit_id
+    assert judge.parameters.get("fleet_db", "") == args.fleet_db
+    assert ("unit_id" in exciter.parameters) == bool(args.unit_id)
 
 
 def test_launch_arguments_parse_and_bad_ones_are_refused() -> None:
     args = description.graph_args({"simulated": "true", "sim_clock": "false", "time_scale": "5", "fault": "x=1"})
     assert args == description.GraphArgs(True, False, 5.0, ("x=1",))
     assert description.graph_args({}) == description.GraphArgs()
+    fleet = description.graph_args({"fleet_db": " postgresql://rig@db/fleet ", "unit_id": "PX-7"})
+    assert (fleet.fleet_db, fleet.unit_id) == ("postgresql://rig@db/fleet", "PX-7")
+    assert {"fleet_db", "unit_id"} <= set(description.LAUNCH_ARGUMENTS)
     with pytest.raises(ValueError, match="expected true or false"):
         description.graph_args({"simulated": "yes"})
 

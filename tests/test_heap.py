@@ -54,3 +54,33 @@ def test_a_users_malloc_setting_is_left_alone() -> None:
     fixed_set, excess = _resident_beyond_use("fixed", env)
     assert fixed_set == "False"
     assert excess > 15.0  # the user's 32 MiB threshold applies
+
+
+def test_single_threaded_blas_sets_what_is_unset_and_keeps_the_users_choice() -> None:
+    from pantomon_core.live.heap import BLAS_THREADS_VARIABLES, single_threaded_blas
+
+    env = {"OMP_NUM_THREADS": "4", "PATH": "/bin"}
+    out = single_threaded_blas(env)
+    assert out == env  # changed in place, and returned
+    assert env["OMP_NUM_THREADS"] == "4"
+    assert all(env[name] == "1" for name in BLAS_THREADS_VARIABLES if name != "OMP_NUM_THREADS")
+    assert env["PATH"] == "/bin"
+
+
+def test_the_graph_and_the_judges_worker_run_single_threaded_blas(monkeypatch: pytest.MonkeyPatch) -> None:
+    from pantomon_core.live.heap import BLAS_THREADS_VARIABLES
+    from pantomon_core.live.worker import JudgeWorker
+
+    for name in BLAS_THREADS_VARIABLES:
+        monkeypatch.delenv(name, raising=False)
+    worker = JudgeWorker(processes=True)
+    try:
+        seen = worker.pool.submit(os.getenv, "OPENBLAS_NUM_THREADS").result(timeout=120)
+    finally:
+        worker.shutdown()
+    assert seen == "1"
+    pytest.importorskip("rclpy")
+    from pantomon_ros.graph.dds import graph_env
+
+    env = graph_env(7, {"OPENBLAS_NUM_THREADS": "2"})
+    assert env["OPENBLAS_NUM_THREADS"] == "2" and env["MKL_NUM_THREADS"] == "1"

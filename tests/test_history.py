@@ -35,9 +35,10 @@ from pantomon_core.rig.variation import vary_params
 
 P = PantographParams()
 REF = np.log(np.array([getattr(P, k) for k in FITTED]))
-# a 1 kHz, 40 s, 20 mm, 0.02 m/s^2 test's identification covariance (relative; from the fit's Jacobian)
-STD = np.array([0.0058, 0.0058, 0.0025, 0.0067])
-CORR = np.array([[1.0, 0.15, 0.21, 0.19], [0.15, 1.0, 0.64, 0.76], [0.21, 0.64, 1.0, 0.86], [0.19, 0.76, 0.86, 1.0]])
+# a 1 kHz, 40 s, 20 mm, 0.02 m/s^2 test's identification covariance (relative; as the fit reports it, which is the
+# scatter of its estimates over noise seeds)
+STD = np.array([0.0062, 0.0061, 0.0027, 0.0070])
+CORR = np.array([[1.0, 0.17, 0.25, 0.22], [0.17, 1.0, 0.66, 0.77], [0.25, 0.66, 1.0, 0.88], [0.22, 0.77, 0.88, 1.0]])
 S = CORR * np.outer(STD, STD)
 S_CHOL = np.linalg.cholesky(S)
 
@@ -214,6 +215,19 @@ def test_variation_is_seeded_and_of_the_stated_size() -> None:
     for bad in (-0.1, 0.5, float("nan")):
         with pytest.raises(ParameterError, match="test-to-test variation"):
             vary_params(P, bad, 0)
+
+
+def test_the_plant_node_takes_the_test_variation_as_a_parameter() -> None:
+    """The simulated plant's ``test_variation`` and ``variation_seed``: declared with their ranges, settable while it
+    runs (a new seed per test), the draw the core's (the node passes them to :func:`vary_params`)."""
+    from pantomon_ros import parameters
+
+    table = parameters.table("plant_sim")
+    variation, seed = table["test_variation"], table["variation_seed"]
+    assert (variation.default, variation.low, variation.high, variation.read_only) == (0.0, 0.0, 0.2, False)
+    assert (seed.default, seed.low, seed.read_only) == (0, 0, False)
+    source = (Path(__file__).resolve().parent.parent / "pantomon_ros" / "plant_sim.py").read_text()
+    assert "vary_params(" in source and "default_rng" not in source
 
 
 def test_pantomon_simulate_test_variation(tmp_path: Path) -> None:

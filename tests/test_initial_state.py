@@ -18,6 +18,7 @@ from pantomon_core.live.simulated_rig import Pacing, SimulatedRig
 from pantomon_core.method.analysis import analyse_signals
 from pantomon_core.model.faults import Fault, apply_faults
 from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.accelerometer import AccelerometerModel
 from pantomon_core.rig.plan import TestPlan
 from pantomon_core.rig.shaker import PAPER_HEAD_OFFSET, RIG_HEAD_OFFSET, Release, ShakerLimits
 from pantomon_core.rig.simulation import SimulationConfig, simulate_test
@@ -77,39 +78,53 @@ def test_the_live_plant_holds_the_head_like_the_batch_simulation() -> None:
     np.testing.assert_allclose(states[3999, :2], (X0, 0.0), atol=1e-9)
 
 
-def _vertical(head_offset: float, rate: float = 1000.0, hold_s: float = 2.0, x0: float = X0
+def _vertical(head_offset: float, rate: float = 1000.0, hold_s: float = 2.0, x0: float = X0, noise: float = 0.0
               ) -> tuple[np.ndarray, np.ndarray]:
+    sensor = AccelerometerModel.with_noise_std(noise, rate) if noise else None
+    sensors = {"frame_sensor": sensor, "head_sensor": sensor} if sensor else {}
     r = simulate_test(apply_faults(PantographParams()), Release(x0, hold_s, head_offset=head_offset),
-                      SimulationConfig(rate_hz=rate, duration_s=10.0))
+                      SimulationConfig(rate_hz=rate, duration_s=10.0, seed=1, **sensors))
     return r.frame_specific_force[:, 2], r.head_specific_force[:, 2]
 
 
-@pytest.mark.parametrize("rate", [1000.0, 200.0])
+@pytest.mark.parametrize("noise", [0.0, 0.02], ids=["noise-free", "noisy"])
+@pytest.mark.parametrize("rate", [1000.0, 200.0, 100.0])
 @pytest.mark.parametrize("hold_s", [2.0, 0.0], ids=["hold", "from-release"])
 @pytest.mark.parametrize("head_offset", [PAPER_HEAD_OFFSET, 0.5, RIG_HEAD_OFFSET])
-def test_both_accelerometers_imply_the_initial_state(head_offset: float, hold_s: float, rate: float) -> None:
+def test_both_accelerometers_imply_the_initial_state(head_offset: float, hold_s: float, rate: float,
+                                                     noise: float) -> None:
     """K x0 = -M a0 from the first accelerations: the frame's step is (k_p + k_s) x0 / m_p with the head at its
-    equilibrium, k_p x0 / m_p with the head at the frame's offset. Within 30 % (a factor-two pre-check; the
-    reconstruction measures x0), noise-free."""
-    f, h = _vertical(head_offset, rate, hold_s)
+    equilibrium, k_p x0 / m_p with the head at the frame's offset. Within 10 % of the preload (20 % with 0.02 m/s^2
+    of noise) at every rate down to the sample bags' 100 Hz, where the anti-alias filter's smear of the step lasts
+    45 ms (the readings inside it once made the paper's 20 mm read as 33 mm): the factor-two pre-check holds with
+    room; the reconstruction measures x0."""
+    f, h = _vertical(head_offset, rate, hold_s, noise=noise)
     a0 = release_accelerations(f, h, rate, PantographParams())
     p = PantographParams()
     expected_a0 = -np.linalg.solve(np.diag([p.m_p, p.m_s]),
                                    np.array([[p.k_p + p.k_s, -p.k_s], [-p.k_s, p.k_s]]) @ [X0, head_offset * X0])
-    np.testing.assert_allclose(a0, expected_a0, atol=0.1 * max(abs(expected_a0)))
-    np.testing.assert_allclose(implied_initial_state(a0, p), (X0, head_offset * X0), atol=0.3 * X0)
+    np.testing.assert_allclose(a0, expected_a0, atol=0.1 * max(abs(expected_a0)) + 5 * noise)
+    np.testing.assert_allclose(implied_initial_state(a0, p), (X0, head_offset * X0), atol=(0.1 + 5 * noise) * X0)
 
 
-def test_the_papers_test_passes_the_linear_range_check_and_a_huge_preload_does_not() -> None:
-    f, h = _vertical(PAPER_HEAD_OFFSET)
-    check_excitation_size(f, head_vertical=h, rate_hz=1000.0)  # 8.68 m/s^2 at the release: a 20 mm preload
-    # beyond the shaker's stroke, simulated from the state itself
-    r = simulate_test(apply_faults(PantographParams()), TestPlan(Release(0.2, 2.0, head_offset=PAPER_HEAD_OFFSET),
-                                                                 limits=ShakerLimits(stroke_m=0.5)),
-                      SimulationConfig(duration_s=10.0, limits=ShakerLimits(stroke_m=0.5)))
-    with pytest.raises(AnalysisError, match=r"imply a release from x_p = 0\.(19|2)"):
+@pytest.mark.parametrize("rate", [1000.0, 100.0])
+@pytest.mark.parametrize("head_offset", [PAPER_HEAD_OFFSET, RIG_HEAD_OFFSET])
+def test_the_linear_range_check_passes_20_mm_and_refuses_a_027_m_preload(head_offset: float, rate: float) -> None:
+    """The paper's 20 mm (8.68 m/s^2 at the frame) and the rig's pass; the 0.27 m preload a frame-only check once
+    read into the paper's test is refused, with the initial state both accelerometers imply as the reason."""
+    f, h = _vertical(head_offset, rate, noise=0.02)
+    check_excitation_size(f, head_vertical=h, rate_hz=rate)
+    limits = ShakerLimits(stroke_m=0.5)  # beyond the real stroke: simulated from the state itself
+    r = simulate_test(apply_faults(PantographParams()), TestPlan(Release(0.27, 2.0, head_offset=head_offset),
+                                                                 limits=limits),
+                      SimulationConfig(rate_hz=rate, duration_s=10.0, limits=limits))
+    with pytest.raises(AnalysisError, match=r"imply a release from x_p = 0\.2[5-9]\d* m, x_s = (-?0\.0\d*|0\.2[5-9]"
+                       r"\d*) m: for a release test that is a preload of about 0\.2[5-9]\d* m, beyond the linear "
+                       r"range of the model \(0\.05 m\)") as refused:
         check_excitation_size(r.frame_specific_force[:, 2], head_vertical=r.head_specific_force[:, 2],
-                              rate_hz=1000.0)
+                              rate_hz=rate)
+    head = float(str(refused.value).split("x_s = ")[1].split(" m")[0])
+    assert head == pytest.approx(head_offset * 0.27, abs=0.03)
 
 
 @pytest.mark.parametrize("head_offset", [PAPER_HEAD_OFFSET, 0.5])

@@ -3,16 +3,25 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy import stats
 
 from pantomon_cli.main import main
 from pantomon_core.errors import BaselineError
 from pantomon_core.method.analysis import analyse_signals
 from pantomon_core.method.baseline import Baseline, load_baseline, model_baseline
-from pantomon_core.method.judgement import FAULTY_SEVERITY, detection_threshold
+from pantomon_core.method.identification import Identification
+from pantomon_core.method.judgement import (
+    FAULTY_SEVERITY,
+    decide,
+    detection_threshold,
+    signature_correlation,
+    t2_threshold,
+)
 from pantomon_core.model.faults import Fault, apply_faults
 from pantomon_core.model.params import FITTED, PantographParams
 from pantomon_core.rig.accelerometer import AccelerometerModel
@@ -45,7 +54,7 @@ def test_false_alarm_rate_close_to_the_stated_one() -> None:
         result = analyse_signals(t, f, h, baseline=baseline, early=False)
         assert result.verdict in ("HEALTHY", "DEGRADED", "FAULTY")
         alarms += result.verdict != "HEALTHY"
-    # binomial(120, 0.10): mean 12, sd 3.3; the Sidak threshold is at most the stated rate
+    # binomial(120, 0.10): mean 12, sd 3.3; the checks' common threshold is calibrated to the stated rate
     assert 2 <= alarms <= 22, alarms
 
 
@@ -102,6 +111,93 @@ def test_threshold_from_spread_and_rate() -> None:
     b2 = model_baseline(false_alarm_rate=0.05)
     assert detection_threshold(b1) == pytest.approx(2.9352, abs=1e-3)  # Phi^-1(1 - 0.01 / 6)
     assert detection_threshold(b2) < detection_threshold(b1)
+
+
+# a 1 kHz, 40 s, 20 mm, 0.02 m/s^2 test's relative identification covariance
+_STD = np.array([0.0058, 0.0058, 0.0025, 0.0067])
+_CORR = np.array([[1.0, 0.15, 0.21, 0.19], [0.15, 1.0, 0.64, 0.76], [0.21, 0.64, 1.0, 0.86],
+                  [0.19, 0.76, 0.86, 1.0]])
+_S = _CORR * np.outer(_STD, _STD)
+_REF = np.log(np.array([getattr(PantographParams(), k) for k in FITTED]))
+
+
+def _version_1(alpha: float) -> Baseline:
+    """A baseline of independent spreads (no correlations: no joint check, five signatures)."""
+    p = PantographParams()
+    return Baseline(kind="recordings", params=p, param_mean={k: getattr(p, k) for k in FITTED},
+                    param_spread={k: 0.004 for k in FITTED}, n_recordings=400, false_alarm_rate=alpha)
+
+
+def _family_failures(v: np.ndarray, c: float, joint: bool, n: int, seed: int) -> float:
+    """The fraction of healthy deviations ``d ~ N(0, V)`` (scipy's sampler) failing any check at the common
+    threshold ``c``: a one-sided signature beyond it, or ``T^2`` beyond the chi-square quantile of its tail."""
+    d = stats.multivariate_normal(np.zeros(4), v, seed=seed).rvs(n)
+    w = np.linalg.inv(v)
+    z = (d @ w) / np.sqrt(np.diag(w))
+    fail = (z[:, 0] < -c) | (z[:, 1] < -c) | (z[:, 2] < -c) | (np.abs(z[:, 3]) > c)
+    if joint:
+        fail |= np.einsum("ij,jk,ik->i", d, w, d) > stats.chi2.isf(stats.norm.sf(c), 4)
+    return float(np.mean(fail))
+
+
+def test_calibrated_threshold_against_the_multivariate_normal_rectangle() -> None:
+    """Five signatures alone (a version-1 baseline): at the calibrated threshold the healthy test's signatures,
+    normal with the correlation of ``V^-1``, all pass with probability ``1 - alpha``, by scipy's multivariate normal
+    CDF over the rectangle; the equal split's threshold is above it, the single check's below."""
+    alpha = 0.01
+    b = _version_1(alpha)
+    v = b.predictive_covariance + _S
+    c = detection_threshold(b, v)
+    w = np.linalg.inv(v)
+    r = w / np.sqrt(np.outer(np.diag(w), np.diag(w)))
+    np.testing.assert_allclose(signature_correlation(v), r, rtol=1e-12)
+    inside = stats.multivariate_normal(np.zeros(4), r).cdf(np.array([np.inf, np.inf, np.inf, c]),
+                                                         lower_limit=np.array([-c, -c, -c, -c]))
+    assert 1.0 - inside == pytest.approx(alpha, rel=0.08)
+    assert stats.norm.isf(alpha) < c < stats.norm.isf(alpha / 5)
+    assert detection_threshold(b, v) == c  # deterministic
+
+
+@pytest.mark.parametrize("alpha", [0.01, 0.05])
+def test_calibrated_threshold_keeps_the_family_rate_with_the_joint_check(alpha: float) -> None:
+    """The model baseline (known spread, six checks): healthy deviations drawn by scipy fail any check at the
+    calibrated threshold with the stated rate, where the equal split's ``alpha / 6`` fails fewer."""
+    b = model_baseline(false_alarm_rate=alpha)
+    v = b.predictive_covariance + _S
+    c = detection_threshold(b, v)
+    n = 200_000
+    rate = _family_failures(v, c, True, n, seed=3)
+    se = math.sqrt(alpha * (1 - alpha) / n)
+    assert abs(rate - alpha) < 0.04 * alpha + 3 * se, rate
+    assert _family_failures(v, float(stats.norm.isf(alpha / 6)), True, n, seed=3) < rate
+    # decide uses the same threshold, and the joint check at the same tail probability
+    y = _REF.copy()
+    y[0] -= 0.5 * c * math.sqrt(v[0, 0])
+    ident = Identification(PantographParams().replace(**{k: float(np.exp(x)) for k, x in zip(FITTED, y, strict=True)}),
+                           _STD, _S, (0.02, 0.02), 1.0, 40.0, 2000)
+    decision = decide(ident, b)
+    assert decision.verdict == "HEALTHY" and decision.threshold == c
+    assert decision.statistic_threshold == pytest.approx(t2_threshold(float(stats.norm.sf(c)), math.inf))
+
+
+def test_family_rate_kept_against_a_baseline_known_to_few_degrees_of_freedom() -> None:
+    """Healthy tests from the multivariate-t predictive of a baseline known to 15 degrees of freedom (scipy's
+    multivariate_t), judged with the threshold calibrated in the normal limit: the family's rate stays at or below
+    the stated one."""
+    alpha = 0.05
+    p = PantographParams()
+    sigma = 0.02 ** 2 * (np.eye(4) + np.ones((4, 4)))
+    nu = 15.0
+    b = Baseline(kind="recordings", params=p, param_mean={k: getattr(p, k) for k in FITTED},
+                 param_spread={k: float(x) for k, x in zip(FITTED, np.sqrt(np.diag(sigma)), strict=True)},
+                 n_recordings=16, false_alarm_rate=alpha, covariance=tuple(map(tuple, sigma)),
+                 mean_covariance=tuple(map(tuple, np.zeros((4, 4)))),
+                 spread_uncertainty=tuple(map(tuple, sigma / math.sqrt(nu))))
+    draws = stats.multivariate_t(loc=np.zeros(4), shape=sigma * nu / (nu - 3), df=nu - 3, seed=8).rvs(4000)
+    alarms = [decide(Identification(p.replace(**{k: float(np.exp(x)) for k, x in zip(FITTED, _REF + d, strict=True)}),
+                                    np.zeros(4), np.zeros((4, 4)), (0.02, 0.02), 1.0, 40.0, 2000), b).verdict
+              != "HEALTHY" for d in draws]
+    assert np.mean(alarms) <= alpha + 3 * math.sqrt(alpha * (1 - alpha) / len(draws)), np.mean(alarms)
 
 
 def _baseline_from_bags(tmp_path: Path) -> Path:

@@ -103,3 +103,11 @@ def test_the_first_128_characters_say_what_happened(segments: dict[str, Segment]
     run = TestRun(test_id, plan, 0, 200.0, unit_id="PX-1042")
     event = messages.encode("test_event", run_event(run, "start", 1_000_000_000, plan.describe()))[:128]
     assert event.startswith(f'{{"event":"start","test_id":"{test_id}","unit_id":"PX-1042","stamp_s":1.0')
+
+
+def test_prepare_schemas_builds_each_validator_from_a_valid_message() -> None:
+    from pantomon_core.live.messages import prepare_schemas
+
+    prepare_schemas("test_event", "phase", "verdict")  # raises MessageError if a sample no longer fits its schema
+    with pytest.raises(KeyError):
+        prepare_schemas("baseline")

@@ -8,15 +8,17 @@ by signalling its group.
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 import time
 from collections.abc import Iterator
-from typing import Any
 
 import pytest
 
 pytest.importorskip("rclpy")
+
+from live_rig import judged, running_rig
 
 from pantomon_ros.errors import RigError
 from pantomon_ros.graph.client import RigClient
@@ -26,7 +28,6 @@ from pantomon_ros.graph.processes import Rig, RigConfig
 pytestmark = pytest.mark.ros
 
 TEST_S = 90.0
-NODES = ("plant_sim", "exciter", "phase_space", "health_judge")
 
 
 def domain_id(offset: int) -> int:
@@ -38,25 +39,8 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Rig, RigClie
     tmp = tmp_path_factory.mktemp("faults")
     config = RigConfig(rate_hz=200.0, time_scale=4.0, stream="batch", approach_s=3.0, hold_s=2.0, duration_s=12.0,
                        early_decision=False, extra={"plant_sim": {"lockstep_timeout_s": 1.0}})
-    r = Rig(config, log_dir=tmp / "logs")  # a domain id free on this host
-    client: RigClient | None = None
-    try:
-        r.start_all()
-        client = RigClient(r.domain_id, stream="batch")
-        client.wait_ready(NODES, timeout_s=60.0)
-        yield r, client
-    finally:
-        if client is not None:
-            client.close()
-        r.close()
-        for log in sorted((tmp / "logs").glob("*.log")):
-            print(f"--- {log.name} ---\n{log.read_text(errors='replace')[-2500:]}")
-
-
-def judged(client: RigClient) -> tuple[str, dict[str, Any]]:
-    test_id = client.start_test()
-    client.wait_for(lambda: {"end", "abort"} & set(client.events_of(test_id)), TEST_S, f"the end of {test_id}")
-    return test_id, client.wait_verdict(test_id, TEST_S)
+    with running_rig(config, tmp) as rig_and_client:  # a domain id free on this host
+        yield rig_and_client
 
 
 def restart_after_a_crash(r: Rig, client: RigClient, name: str, join_s: float = 30.0) -> None:
@@ -85,16 +69,21 @@ def test_phase_space_killed_during_a_test_then_restarted(rig: tuple[Rig, RigClie
     client.spin_for(0.5)
     r.kill("phase_space")
     killed = time.monotonic()
-    stale = client.wait_for(lambda: next((t for t, st in client.diagnostics if t > killed
+    # How soon STALE follows the kill depends on the machine's load (the watch forgives the time the judge itself
+    # was descheduled; its timing is tested with a clock of the test's own in test_watchdog.py): here, only that
+    # it comes, and says why, with a silence longer than the timeout.
+    stale = client.wait_for(lambda: next((st for t, st in client.diagnostics if t > killed
                                           and st.name.startswith("health_judge: pantograph health")
-                                          and st.level == DiagnosticStatus.STALE), None), 10.0,
+                                          and st.level == DiagnosticStatus.STALE), None), 15.0,
                             "STALE on /diagnostics")
-    assert stale - killed < 2.0, f"STALE {stale - killed:.2f} s after the kill"
+    silence = re.search(r"no heartbeat for ([0-9.]+) s, timeout ([0-9.]+) s", stale.message)
+    assert silence is not None, stale.message
+    assert float(silence[1]) > float(silence[2]), stale.message
     client.wait_for(lambda: "end" in client.events_of(test_id), TEST_S, "the end of the test")
     verdict = client.wait_verdict(test_id, TEST_S)
     assert verdict["verdict"] == "UNKNOWN" and "phase-space node" in verdict["reason"]
     restart_after_a_crash(r, client, "phase_space")
-    _, verdict2 = judged(client)
+    _, verdict2 = judged(client, TEST_S)
     assert verdict2["verdict"] == "HEALTHY", verdict2["reason"]
 
 
@@ -108,7 +97,7 @@ def test_judge_restarted_reloads_its_baseline_and_goes_on(rig: tuple[Rig, RigCli
     assert any(kv.key == "baseline" and kv.value.startswith("model baseline")
                for st in client.statuses("health_judge: pantograph health") for kv in st.values)
     n_verdicts = len(client.verdicts)
-    test_id, verdict = judged(client)
+    test_id, verdict = judged(client, TEST_S)
     assert verdict["verdict"] == "HEALTHY", verdict["reason"]
     assert [v["test_id"] for v in client.verdicts[n_verdicts:]] == [test_id]
 

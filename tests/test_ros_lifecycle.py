@@ -14,6 +14,8 @@ import pytest
 
 pytest.importorskip("rclpy")
 
+from live_rig import running_rig
+
 from pantomon_core.rig.shaker import SAFE_COMMAND
 from pantomon_ros.errors import RigError
 from pantomon_ros.graph.client import RigClient
@@ -29,19 +31,8 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Rig, RigClie
     tmp = tmp_path_factory.mktemp("lifecycle")
     config = RigConfig(rate_hz=200.0, time_scale=2.0, stream="batch", approach_s=3.0, hold_s=1.0, duration_s=8.0,
                        extra={"exciter": {"autostart": False}})
-    r = Rig(config, log_dir=tmp / "logs")
-    client: RigClient | None = None
-    try:
-        r.start_all(("plant_sim", "exciter"))
-        client = RigClient(r.domain_id, stream="batch")
-        client.wait_ready(("plant_sim", "exciter"), timeout_s=60.0)
-        yield r, client
-    finally:
-        if client is not None:
-            client.close()
-        r.close()
-        for log in sorted((tmp / "logs").glob("*.log")):
-            print(f"--- {log.name} ---\n{log.read_text(errors='replace')[-2500:]}")
+    with running_rig(config, tmp, nodes=("plant_sim", "exciter")) as rig_and_client:
+        yield rig_and_client
 
 
 def _safe_since(client: RigClient, since: float) -> bool:

@@ -12,8 +12,19 @@ extras="test,fleet"
 if [ "${PANTOMON_SYSTEM_ROS:-0}" != "1" ]; then
     extras="ros,test,fleet"
 fi
-.venv/bin/python -m pip install --quiet --disable-pip-version-check --upgrade pip
-.venv/bin/python -m pip install --quiet --disable-pip-version-check -e ".[${extras}]"
+# uv resolves and downloads in parallel: the install takes about 30 s here where pip takes about 3 min (most of
+# it waiting on the package index one request at a time). pip stays the fallback when uv cannot be had.
+if [ ! -x .venv/bin/uv ]; then
+    .venv/bin/python -m pip install --quiet --disable-pip-version-check uv 2>/dev/null \
+        || echo "setup: could not install uv; installing with pip (slower)" >&2
+fi
+if [ -x .venv/bin/uv ]; then
+    # --compile-bytecode: the installed packages' .pyc, as pip writes them (uv does not by default)
+    .venv/bin/uv pip install --quiet --compile-bytecode --python .venv/bin/python -e ".[${extras}]"
+else
+    .venv/bin/python -m pip install --quiet --disable-pip-version-check --upgrade pip
+    .venv/bin/python -m pip install --quiet --disable-pip-version-check -e ".[${extras}]"
+fi
 # An editable install copies none of pyproject.toml's data files (the ament index marker, package.xml, launch and
 # config files, lib/pantomon_ros/<node>, the schemas): link each into .venv/ from that list, so `ros2 run` and
 # `ros2 launch` find the package with .venv on AMENT_PREFIX_PATH, and edits in the tree take effect at once.
@@ -30,6 +41,9 @@ for dest, patterns in data_files.items():
             target.unlink()
         target.symlink_to(Path(source).resolve())
 '
+# The project's own bytecode, written now: where PYTHONDONTWRITEBYTECODE is set (as on this project's machine) every
+# process would compile the sources it imports again, about 0.2 s for `pantomon analyse` and for each node.
+.venv/bin/python -m compileall -q pantomon_core pantomon_cli pantomon_ros
 # PostgreSQL 15 (Debian's package) for the fleet store's tests against a real server, when it is missing.
 bash tools/postgres.sh
 # Headless Chromium (Debian's package) for the report test, when it is missing and apt-get exists (CI

@@ -15,11 +15,13 @@ from __future__ import annotations
 
 import itertools
 import json
+import os
 import struct
+import sys
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -28,11 +30,12 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.rosbag2.storage_mcap import McapReader
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
-from rosbags.typesys import Stores, get_typestore
-from rosbags.typesys.store import Typestore
 
 from pantomon_core.errors import BagError
 from pantomon_core.io.cdr import ImuLayout, decode_string, encode_string, imu_frame_id
+
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Typestore
 
 _mcap_decompress: Callable[[bytes, str, int, int], bytes] | None
 try:  # rosbags' chunk decompressor (zstd, lz4, none); without it mcap bags are read generically
@@ -46,9 +49,12 @@ STRING_TYPE = "std_msgs/msg/String"
 FLOAT64_ARRAY_TYPE = "std_msgs/msg/Float64MultiArray"
 
 def typestore() -> Typestore:
-    """The Jazzy message definitions (loaded once: it takes a fifth of a second)."""
+    """The Jazzy message definitions (loaded once: it takes a fifth of a second; imported only here, so that
+    reading a bag's fixed-layout records imports no message definitions at all)."""
     global _STORE
     if _STORE is None:
+        from rosbags.typesys import Stores, get_typestore
+
         _STORE = get_typestore(Stores.ROS2_JAZZY)
     return _STORE
 
@@ -233,6 +239,33 @@ def _u64_at(buf: npt.NDArray[np.uint8], offsets: npt.NDArray[np.int64]) -> npt.N
     return np.lib.stride_tricks.sliding_window_view(buf, 8)[offsets].copy().view("<u8").reshape(-1).astype(np.int64)
 
 
+DECOMPRESS_THREADS = 2
+"""Threads decompressing an mcap file's chunks (zstd and lz4 release the GIL while they work): one bag read alone
+is read sooner; a worker process of a batch (one per core already) decompresses in its own thread, where the
+threads would only add their cost."""
+DECOMPRESS_THREADED_CHUNKS = 8
+"""Fewer chunks than this are decompressed in the calling thread (a pool costs more than it saves)."""
+
+
+def _in_worker_process() -> bool:
+    """Whether this is a child process of :mod:`multiprocessing` (a batch's worker)."""
+    mp = sys.modules.get("multiprocessing")
+    return mp is not None and mp.parent_process() is not None
+
+
+def _decompressed(chunks: list[tuple[bytes, str, int, int]]) -> Iterable[bytes]:
+    """Each chunk's records (compressed bytes, compression, uncompressed size, CRC), in order."""
+    assert _mcap_decompress is not None
+    decompress = _mcap_decompress
+    threads = min(DECOMPRESS_THREADS, os.cpu_count() or 1)
+    if threads < 2 or len(chunks) < DECOMPRESS_THREADED_CHUNKS or _in_worker_process():
+        return [decompress(*c) for c in chunks]
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(threads) as pool:
+        return list(pool.map(lambda c: decompress(*c), chunks))
+
+
 def _mcap_records(storage: Any, wanted: dict[int, str]) -> dict[str, list[RawRecords]] | None:
     """Records of the wanted channels (id -> topic) of an indexed mcap file, located through the chunk
     indexes and message indexes of its summary: only chunks holding a wanted channel are decompressed, and
@@ -248,6 +281,7 @@ def _mcap_records(storage: Any, wanted: dict[int, str]) -> dict[str, list[RawRec
     raw = data.data
     out: dict[str, list[RawRecords]] = {t: [] for t in wanted.values()}
     found = dict.fromkeys(wanted, 0)
+    jobs: list[tuple[Any, list[int], tuple[bytes, str, int, int]]] = []
     for chunk in chunks:
         cids = [c for c in chunk.message_index_offsets if c in wanted]
         if not cids:
@@ -257,8 +291,9 @@ def _mcap_records(storage: Any, wanted: dict[int, str]) -> dict[str, list[RawRec
             raise BagError(f"no chunk record at offset {start}")
         (crc,) = struct.unpack_from("<I", raw, start + 9 + 24)
         body = start + 9 + 40 + len(chunk.compression)
-        blob = _mcap_decompress(bytes(raw[body:body + chunk.compressed_size]), chunk.compression,
-                                chunk.uncompressed_size, crc)
+        jobs.append((chunk, cids, (bytes(raw[body:body + chunk.compressed_size]), chunk.compression,
+                                   chunk.uncompressed_size, crc)))
+    for (chunk, cids, _), blob in zip(jobs, _decompressed([j[2] for j in jobs]), strict=True):
         buf = np.frombuffer(blob, np.uint8)
         for cid in cids:
             at = int(chunk.message_index_offsets[cid])

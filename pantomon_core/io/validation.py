@@ -335,8 +335,13 @@ def check_not_constant(v: FloatArray, name: str) -> None:
 
 
 FIRST_READINGS_S = 0.005
-"""The first readings clear of the anti-alias filter's smear of the release step: this long (at least one sample)
-from this long after the step on, s."""
+"""The first readings clear of the anti-alias filter's smear of the release step: this long (at least
+:data:`FIRST_READINGS_MIN` samples) from this long (at least :data:`SMEAR_SAMPLES`) after the step on, s."""
+SMEAR_SAMPLES = 4.5
+"""The anti-alias filter smears the step over about four output samples (a linear-phase FIR of 8 output samples):
+at a low rate that is longer than :data:`FIRST_READINGS_S` (45 ms at 100 Hz), and a reading inside it is not yet
+the response (at 100 Hz the paper's 20 mm read as 33 mm and the head at 11 mm from its equilibrium)."""
+FIRST_READINGS_MIN = 3
 
 
 def release_accelerations(frame_vertical: FloatArray, head_vertical: FloatArray, rate_hz: float,
@@ -349,23 +354,29 @@ def release_accelerations(frame_vertical: FloatArray, head_vertical: FloatArray,
     are carried back to the step by the model: over those milliseconds the frame's damper and the pan head's mode
     already change the readings by several percent (``a(t) = G(t) x0`` with ``G(t)`` the acceleration rows of
     ``A exp(A t)`` on the displacements; ``x0`` by least squares over those readings, and ``a0 = G(0) x0 = -M^-1 K
-    x0``). At 100 Hz the first clear reading is 20 ms after the release: enough for a factor-two check of the
-    preload.
+    x0``). At 100 Hz the first clear reading is 50 ms after the release, and the model carries it back to within
+    a few percent of the preload (``tests/test_initial_state.py``): enough for a factor-two check of the preload.
     """
     p = params or PantographParams()
     n = frame_vertical.shape[0]
     smooth = [median3(v) for v in (frame_vertical, head_vertical)]
     rest = [float(np.median(v)) for v in smooth]
     dev = np.abs(smooth[0] - rest[0])
-    k = int(np.argmax(dev > 0.5 * float(np.max(dev))))
-    first = min(n - 1, k + max(2, math.ceil(FIRST_READINGS_S * rate_hz)))
-    idx = np.arange(first, min(n, first + max(1, math.ceil(FIRST_READINGS_S * rate_hz))))
+    half = 0.5 * float(np.max(dev))
+    k = int(np.argmax(dev > half))
+    # the step's instant: the sub-sample crossing of half the peak deviation (a linear-phase filter puts the step
+    # there), in samples after sample k - 1
+    crossing = 1.0
+    if k > 0 and dev[k] > dev[k - 1]:
+        crossing = float(np.clip((half - dev[k - 1]) / (dev[k] - dev[k - 1]), 0.0, 1.0))
+    first = min(n - 1, k + max(2, math.ceil(FIRST_READINGS_S * rate_hz), math.ceil(SMEAR_SAMPLES)))
+    idx = np.arange(first, min(n, first + max(FIRST_READINGS_MIN, math.ceil(FIRST_READINGS_S * rate_hz))))
     a = state_matrix(p)
     lam, vec = np.linalg.eig(a)
     inv = np.linalg.inv(vec)
     rows, targets = [], []
     for i in idx:
-        tau = (i - k + 0.5) / rate_hz  # the step lies between samples k - 1 and k
+        tau = (i - (k - 1) - crossing) / rate_hz  # the step lies between samples k - 1 and k
         g = np.real((a @ vec * np.exp(lam * tau)) @ inv)[2:, :2]
         rows.append(g)
         targets.append([smooth[0][i] - rest[0], smooth[1][i] - rest[1]])

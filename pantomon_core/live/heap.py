@@ -1,6 +1,6 @@
-"""The heap settings of pantomon's long-running processes (the nodes and the judge's analysis worker).
+"""The heap and thread settings of pantomon's long-running processes (the nodes and the judge's analysis worker).
 
-Kept free of rclpy: the judge's worker imports it.
+Kept free of rclpy and numpy: the judge's worker and the graph's start-up import it.
 """
 
 from __future__ import annotations
@@ -8,7 +8,10 @@ from __future__ import annotations
 import ctypes
 import os
 import sys
+from collections.abc import MutableMapping
 
+BLAS_THREADS_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+"""What makes numpy's BLAS single-threaded when set to 1 before numpy is imported."""
 MMAP_THRESHOLD_BYTES = 128 * 1024
 """Heap blocks at least this large are mapped on their own and returned to the system when freed (glibc)."""
 
@@ -30,3 +33,17 @@ def fix_mmap_threshold(threshold_bytes: int = MMAP_THRESHOLD_BYTES) -> bool:
         return False
     m_mmap_threshold = -3  # <malloc.h>
     return bool(mallopt(m_mmap_threshold, int(threshold_bytes)))
+
+
+def single_threaded_blas(env: MutableMapping[str, str] | None = None) -> dict[str, str]:
+    """``env`` (default: this process's, changed in place) with numpy's BLAS limited to one thread, unless the
+    variables are set already (the user's choice); for a process started from it, before it imports numpy.
+
+    The analysis's linear algebra is on small matrices: OpenBLAS's extra threads make it no faster, and they spin
+    while they wait, so on a rig computer whose cores the graph's nodes share they cost several times the CPU of
+    the analysis itself, and its time on a busy machine (measured: a final judgement 0.10 s of CPU single-threaded,
+    0.44 s with two threads on two cores)."""
+    target: MutableMapping[str, str] = os.environ if env is None else env
+    for name in BLAS_THREADS_VARIABLES:
+        target.setdefault(name, "1")
+    return dict(target)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from pantomon_core.io import messages
 from pantomon_core.live.judging import Judged
 from pantomon_core.method.decision import Look
 from pantomon_core.method.verdict import FaultEstimate, Verdict
@@ -81,5 +82,17 @@ def phase_message(*, test_id: str, stamp_s: float, status: str, samples: int, se
     return msg
 
 
+def prepare_schemas(*names: str) -> None:
+    """Build the validators of the message kinds ``names`` (``test_event``, ``phase``, ``verdict``) now, with a
+    message of each: the first message of a kind otherwise pays for importing jsonschema and compiling its schema,
+    tenths of a second in a node's callback at a test's start or end."""
+    samples = {"test_event": lambda: messages.test_event("warm-up", "start", 0.0),
+               "phase": lambda: phase_message(test_id="warm-up", stamp_s=0.0, status="recording", samples=0,
+                                              session="warm-up"),
+               "verdict": lambda: final_verdict("warm-up", 0.0, "warm-up", Judged.unknown("warm-up"), 0, 0.0)}
+    for name in names:
+        messages.decode(name, messages.encode(name, samples[name]()))
+
+
 __all__ = ["PHASE_SCHEMA_ID", "VERDICT_SCHEMA_ID", "final_verdict", "firm_verdict", "phase_message",
-           "verdict_message"]
+           "prepare_schemas", "verdict_message"]

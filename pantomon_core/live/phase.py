@@ -11,6 +11,7 @@ from pantomon_core.errors import AnalysisError
 from pantomon_core.io.validation import validate_recording
 from pantomon_core.live.segmenter import Segment
 from pantomon_core.method.analysis import phase_analysis
+from pantomon_core.method.reconstruction import InitialStatePrior
 from pantomon_core.model.params import PantographParams
 
 MIN_SAMPLES = 10
@@ -30,7 +31,8 @@ def reconstruct_segment(seg: Segment, params: PantographParams, vertical_axis: s
     clean = validate_recording(seg.frame_t, seg.frame_xyz, seg.head_t, seg.head_xyz, params, vertical_axis)
     t0 = float(clean.t_s[0])
     release = None if seg.release_s is None else seg.release_s - t0
-    phase = phase_analysis(clean.t_s - t0, clean.frame_vertical, clean.head_vertical, params, release)
+    phase = phase_analysis(clean.t_s - t0, clean.frame_vertical, clean.head_vertical, params, release,
+                           prior=InitialStatePrior.from_events(seg.events))
     rec = phase.reconstruction
     step = max(1, math.ceil(rec.frame.t_s.shape[0] / max_points))
     dofs: dict[str, Any] = {}

@@ -8,6 +8,12 @@ Commands take effect at their stamps (:class:`~pantomon_core.rig.commands.Comman
 for them (at most ``lockstep_timeout_s`` of real time, then goes on as a real plant would), so a busy machine slows
 the simulated rig down instead of changing its motion. No command for ``command_timeout_s`` (simulated time):
 the shaker is taken to be in its safe state (released).
+
+Idle, the simulated rig keeps real time: with ``publish_clock``, once the shaker is released and no command has come
+(or is queued) for :data:`IDLE_AFTER_S` of simulated time, it runs at :data:`IDLE_TIME_SCALE` (at most
+``time_scale``), and at ``time_scale`` again from the next command on (a test's first command engages the shaker
+at once). Between tests there is nothing to hurry, and a rig at ten times real time would make every node receive
+ten times the samples for nothing, on the cores a test's judgement or a node's start-up needs.
 """
 
 from __future__ import annotations
@@ -31,6 +37,10 @@ from pantomon_core.rig.simulation import RigSimulator, SimulationConfig
 
 FloatArray = npt.NDArray[np.float64]
 Clock = Callable[[], float]
+IDLE_TIME_SCALE = 1.0
+"""Simulated seconds per real second of an idle rig (at most ``time_scale``; see the module docstring)."""
+IDLE_AFTER_S = 2.0
+"""The rig is idle this long (simulated) after the last command activity with the shaker released, s."""
 MAX_BLOCKS_PER_STEP = 2
 """Blocks simulated between two looks at the commands received: a burst of catching up would otherwise run past
 commands on their way (the exciter's lead is a few blocks)."""
@@ -112,6 +122,7 @@ class SimulatedRig:
         self._lagging = False
         self._sched_t0 = clock()
         self._sched_blocks = 0
+        self._scale = self.time_scale()
 
     @property
     def plant(self) -> PlantModel:
@@ -154,11 +165,23 @@ class SimulatedRig:
         return node_now_ns if self.origin_ns is None else self.sim_now_ns()
 
     # --- the simulation ------------------------------------------------------------------------------
+    def idle(self) -> bool:
+        """The shaker is released and no command has come or is queued for :data:`IDLE_AFTER_S` (simulated)."""
+        last = self.schedule.last_activity_ns
+        return not self.schedule.engaged() and (last is None or self.sim_now_ns() - last >= IDLE_AFTER_S * 1e9)
+
+    def time_scale(self) -> float:
+        """Simulated seconds per real second now, at most (with publish_clock)."""
+        scale = self.pacing.time_scale
+        return min(scale, IDLE_TIME_SCALE) if self.idle() else scale
+
     def blocks_due(self, node_now_ns: int) -> int:
         """How many blocks the rig is behind its clock."""
         if self.pacing.publish_clock:
-            due = self._sched_blocks + math.floor((self.clock() - self._sched_t0) * self.pacing.time_scale
-                                                  * self.pacing.block_hz)
+            scale = self.time_scale()
+            if scale != self._scale:  # from now on at the new pace (nothing owed at the old one is caught up)
+                self._sched_t0, self._sched_blocks, self._scale = self.clock(), self.blocks_done, scale
+            due = self._sched_blocks + math.floor((self.clock() - self._sched_t0) * scale * self.pacing.block_hz)
             return min(due - self.blocks_done, MAX_BLOCKS_PER_STEP)
         if self.origin_ns is None:
             self.origin_ns = node_now_ns
@@ -232,4 +255,4 @@ class SimulatedRig:
         return SampleBlock(stamps, frame, head), inputs.timed_out
 
 
-__all__ = ["Pacing", "SampleBlock", "SimulatedRig", "plant_with_faults"]
+__all__ = ["IDLE_AFTER_S", "IDLE_TIME_SCALE", "Pacing", "SampleBlock", "SimulatedRig", "plant_with_faults"]

@@ -109,7 +109,8 @@ class PhaseWatchdog:
             # seen on two polls in a row: messages that waited while this node was descheduled are taken first
             self._suspect = True
             return None
-        self.lost = (f"the phase-space node went silent during the test (no heartbeat for {silence:.1f} s, "
+        self.lost = (f"the phase-space node went silent during the test (no heartbeat for "
+                     f"{_shown_above(silence, self.timeout_s)} s, "
                      f"timeout {self.timeout_s:g} s): the rig's pipeline failed while the test ran")
         return Notice("error", self.lost)
 
@@ -122,6 +123,16 @@ class PhaseWatchdog:
         self.session = None
         self._suspect = False
         return cover
+
+
+def _shown_above(value: float, limit: float) -> str:
+    """``value`` (above ``limit``) with the fewest decimals, 1 to 3, that still show it above ``limit`` (a silence
+    of 1.52 s past a 1.5 s timeout reads 1.52, not 1.5)."""
+    for digits in (1, 2):
+        text = f"{value:.{digits}f}"
+        if float(text) > limit:
+            return text
+    return f"{value:.3f}"
 
 
 __all__ = ["Notice", "PhaseCover", "PhaseWatchdog", "SilenceWatchdog"]

@@ -2,7 +2,8 @@
 
 One worker process (spawned, not forked: a ROS node's DDS threads must not be forked), warmed up at its start
 with a simulated test, so the first real test is judged as fast as the rest; in-process (a thread) with
-``processes=False``.
+``processes=False``. Its numpy's BLAS is single-threaded (:func:`pantomon_core.live.heap.single_threaded_blas`):
+the analysis's small matrices gain nothing from more threads, which would spin on the cores the nodes need.
 """
 
 from __future__ import annotations
@@ -69,6 +70,7 @@ class JudgeWorker:
         self.processes = processes
         self.pool: concurrent.futures.Executor
         if processes:
+            heap.single_threaded_blas()  # the worker's environment, before it imports numpy
             ctx = multiprocessing.get_context("spawn")
             self.pool = concurrent.futures.ProcessPoolExecutor(1, mp_context=ctx, initializer=_worker_init,
                                                                initargs=(os.getpid(),))

@@ -35,7 +35,7 @@ from pantomon_core.method.phase_plot import (
     phase_indices,
     reference_points,
 )
-from pantomon_core.method.reconstruction import DofTrajectory, Reconstruction, reconstruct
+from pantomon_core.method.reconstruction import DofTrajectory, InitialStatePrior, Reconstruction, reconstruct
 from pantomon_core.method.smoother import smoothed_reconstruction
 from pantomon_core.method.verdict import FaultEstimate, Verdict
 from pantomon_core.model.lumped import state_matrix
@@ -131,7 +131,8 @@ class AnalysisResult:
             out["test"] = {"release_s": r.release_time_s, "release_detected": r.release_detected,
                            "hold_s": r.hold_s, "settle_s": r.settle_s, "rate_hz": r.rate_hz,
                            "initial_displacement_m": list(r.initial_displacement_m),
-                           "noise_std_mps2": list(r.noise_std_mps2), "reconstruction": r.method}
+                           "noise_std_mps2": list(r.noise_std_mps2), "reconstruction": r.method,
+                           "initial_state_prior": self.identification.initial_prior if self.identification else ""}
         return out
 
 
@@ -217,7 +218,7 @@ def healthy_params(baseline: Baseline) -> PantographParams:
 
 def phase_analysis(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
                    params: PantographParams, release_time_s: float | None = None,
-                   baseline: Baseline | None = None) -> PhaseAnalysis:
+                   baseline: Baseline | None = None, prior: InitialStatePrior | None = None) -> PhaseAnalysis:
     """Reconstruct a release test's phase trajectories and compute the paper's features against the healthy
     model (shapes and units as :func:`analyse_signals`).
 
@@ -226,7 +227,8 @@ def phase_analysis(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: F
     on the identified model (:func:`~.smoother.smoothed_reconstruction`: the integration's trajectories stay when
     the model cannot be identified); the healthy model's response from the smoothed initial state and its
     sensitivities; the pair features, their healthy spread (the baseline's variation and the identification's
-    uncertainty) and the index test at the baseline's false-alarm rate.
+    uncertainty) and the index test at the baseline's false-alarm rate. ``prior``: the initial displacements the
+    test's plan states (the identification fuses them when the data agree, :func:`~.identification.identify`).
 
     Raises AnalysisError when the data cannot support it.
     """
@@ -239,7 +241,7 @@ def phase_analysis(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: F
     try:
         data = fit_data(rec)
         modes = try_identify_modes(rec, params, data)
-        ident = identify(data, params, rec.initial_displacement_m, modes=modes)
+        ident = identify(data, params, rec.initial_displacement_m, modes=modes, prior=prior)
         rec = smoothed_reconstruction(rec, ident, data)
     except (AnalysisError, np.linalg.LinAlgError, ValueError) as exc:
         error = str(exc)
@@ -257,7 +259,8 @@ def phase_analysis(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: F
 
 def analyse_signals(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
                     params: PantographParams | None = None, release_time_s: float | None = None,
-                    source: str = "", baseline: Baseline | None = None, early: bool = True) -> AnalysisResult:
+                    source: str = "", baseline: Baseline | None = None, early: bool = True,
+                    prior: InitialStatePrior | None = None) -> AnalysisResult:
     """Judge one release test from the vertical readings of the two accelerometers.
 
     Args:
@@ -266,6 +269,7 @@ def analyse_signals(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: 
         release_time_s: the release instant on the stamps' clock, when a test event recorded it.
         baseline: what healthy looks like (default: the model with 2 % unit spread).
         early: also find when the verdict was decided (``decided_after_s``: the early decision's rule replayed).
+        prior: the initial displacements the test's plan states (its start event), with their uncertainty.
 
     Never raises for bad data: an :class:`AnalysisResult` with verdict ``UNKNOWN`` and the reason.
 
@@ -278,7 +282,7 @@ def analyse_signals(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: 
         params = baseline.params
     baseline.check_fits(params=params)
     try:
-        phase = phase_analysis(t_s, frame_vertical, head_vertical, params, release_time_s, baseline)
+        phase = phase_analysis(t_s, frame_vertical, head_vertical, params, release_time_s, baseline, prior)
     except AnalysisError as exc:
         return AnalysisResult.unknown(str(exc), source, baseline)
     rec = phase.reconstruction

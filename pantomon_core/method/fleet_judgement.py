@@ -30,13 +30,16 @@ UNIT_HISTORY = "unit_history"
 
 
 def baseline_digest(baseline: Baseline) -> str:
-    """A short hash of what a baseline judges with (kind, healthy parameters, mean, spread, number of recordings,
-    false-alarm rate, rate, topics; not its provenance or creation time): two judgements against the same numbers
-    share it."""
+    """A short hash of what a baseline judges with (kind, healthy parameters, mean, spread, its covariances (the
+    variation, the uncertainty of the mean and how well the two are known), number of recordings, false-alarm rate,
+    rate, topics; not its provenance or creation time): two judgements against the same numbers share it."""
     data = {"kind": baseline.kind, "params": baseline.params.as_dict(), "param_mean": dict(baseline.param_mean),
             "param_spread": dict(baseline.param_spread), "n_recordings": baseline.n_recordings,
             "false_alarm_rate": baseline.false_alarm_rate, "rate_hz": baseline.rate_hz,
-            "topics": list(baseline.topics) if baseline.topics else None}
+            "topics": list(baseline.topics) if baseline.topics else None,
+            "covariance": [list(r) for r in baseline.covariance or ()],
+            "mean_covariance": [list(r) for r in baseline.mean_covariance or ()],
+            "spread_uncertainty": [list(r) for r in baseline.spread_uncertainty or ()]}
     return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
 
 

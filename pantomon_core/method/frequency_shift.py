@@ -55,15 +55,27 @@ def identify_modes(rec: Reconstruction, guess: PantographParams, data: FitData |
     modes0 = modal_analysis(guess).modes
     p0 = np.array([v for m in modes0 for v in (-m.pole.real, m.pole.imag)])
 
+    columns: dict[tuple[float, float], FloatArray] = {}
+
+    def mode_columns(decay: float, frequency: float) -> FloatArray:
+        """A mode's two weighted columns, kept for the next evaluations: a forward difference moves one mode at
+        a time, so the other's columns are those of the point it differentiates about."""
+        key = (decay, frequency)
+        cols = columns.get(key)
+        if cols is None:
+            env = np.exp(-decay * tt)
+            cols = np.column_stack([env * np.cos(frequency * tt), env * np.sin(frequency * tt)]) * w
+            if len(columns) >= 8:
+                columns.clear()
+            columns[key] = cols
+        return cols
+
     def basis(p: FloatArray) -> FloatArray:
-        cols = []
-        for k in range(0, p.shape[0], 2):
-            env = np.exp(-p[k] * tt)
-            cols += [env * np.cos(p[k + 1] * tt), env * np.sin(p[k + 1] * tt)]
-        return np.column_stack(cols)
+        """The modes' weighted columns (envelope times cosine and sine), (n, len(p))."""
+        return np.hstack([mode_columns(float(p[k]), float(p[k + 1])) for k in range(0, p.shape[0], 2)])
 
     def residual(p: FloatArray) -> FloatArray:
-        b = basis(p) * w
+        b = basis(p)
         coef, *_ = np.linalg.lstsq(b, y, rcond=None)
         return np.asarray((b @ coef - y).ravel())
 

@@ -4,18 +4,19 @@ The free response from rest at ``(x_p0, x_s0)`` is, with the state matrix ``A = 
 ``a(t) = Re[(A V)_acc diag(exp(lambda t)) V^-1 z0]``. It is fitted (Levenberg-Marquardt,
 :mod:`pantomon_core.method.lsq`, with the exact Jacobian of :class:`_FreeResponseFit`) to both DOFs'
 gravity-free accelerations, low-passed at 20 Hz (zero phase; pass band to 16 Hz, stop band from 24 Hz) and
-decimated to 50 Hz, where the pantograph's content (< 10 Hz) is intact and the samples' noise is nearly
-independent. Unknowns: ``c_p,
+decimated to 50 Hz, where the pantograph's content (< 10 Hz) is intact. Unknowns: ``c_p,
 k_p, k_s, m_s`` (``m_p`` fixed: with it the four are identifiable from a free response), the initial
-displacements, a residual bias per DOF and the release instant. The parameter covariance is
-``sigma^2 (J^T J)^-1`` with the noise ``sigma`` measured at rest; the fit ratio (residual RMS over that
-noise) tells whether the linear model explains the response at all (friction and free play leave a
-structured residual).
+displacements, a residual bias per DOF and the release instant. Each sample is weighted by its noise (``sigma``
+measured at rest, through the low-pass); the parameter covariance is the sandwich ``H^-1 J' R J H^-1``
+(:func:`parameter_covariance`) with the correlation ``R`` the low-pass leaves between neighbouring decimated
+samples, marginal over the nuisance unknowns; the fit ratio (residual RMS over that noise) tells whether the
+linear model explains the response at all (friction and free play leave a structured residual).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import functools
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -23,7 +24,7 @@ import numpy.typing as npt
 
 from pantomon_core.errors import AnalysisError
 from pantomon_core.method.lsq import LsqResult, levenberg_marquardt
-from pantomon_core.method.reconstruction import Reconstruction
+from pantomon_core.method.reconstruction import InitialStatePrior, Reconstruction
 from pantomon_core.model.lumped import state_matrix, state_matrix_log_derivatives, state_matrix_of
 from pantomon_core.model.params import FITTED, PantographParams
 from pantomon_core.signals import lowpass_noise_gain, lowpass_taps, zero_phase_lowpass
@@ -52,6 +53,14 @@ class FitData:
     accel_mps2: FloatArray
     noise_std_mps2: FloatArray
     weight: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    sample_index: npt.NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+    """Each sample's index in the recording it was taken from, (n,) (empty: unknown, the samples' noise taken as
+    independent)."""
+    filtered: npt.NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, bool))
+    """Whether each sample is low-passed by ``taps`` (else raw), (n,)."""
+    taps: FloatArray = field(default_factory=lambda: np.zeros(0))
+    """The low-pass FIR the filtered samples went through (empty: none): the noise of neighbouring filtered
+    samples is correlated through it, which the parameters' covariance accounts for."""
 
     def __post_init__(self) -> None:
         if self.weight.shape != self.accel_mps2.shape:  # every sample low-passed: weighted by the noise alone
@@ -73,6 +82,8 @@ class Identification:
         samples: number of fitted samples per DOF.
         solution: the fit's solution vector (log-parameters, scaled displacements, biases, release shift): the
             warm start of a later fit of the same test (``identify(..., start=solution)``).
+        initial_prior: what became of the test plan's initial state (``identify(..., prior=...)``): ``""`` none
+            given, ``"fused"``, or why it was not (the data disagree with it).
     """
 
     params: PantographParams
@@ -83,6 +94,7 @@ class Identification:
     window_s: float
     samples: int
     solution: tuple[float, ...] = ()
+    initial_prior: str = ""
 
 
 
@@ -173,7 +185,9 @@ def fit_samples(t_s: FloatArray, accel_mps2: FloatArray, noise_std_mps2: FloatAr
     n_raw = t_all[raw_part].shape[0]
     sample_sigma[:n_raw] = np.maximum(noise, floor)
     sample_sigma[n_raw:] = sigma
-    return FitData(t, y, sigma, 1.0 / sample_sigma)
+    index = np.concatenate([np.arange(raw.shape[0])[raw_part], np.arange(raw.shape[0])[low_part]])
+    return FitData(t, y, sigma, 1.0 / sample_sigma, index.astype(np.int64), np.arange(t.shape[0]) >= n_raw,
+                   lowpass_taps(rate, cutoff))
 
 
 def free_response_accel(params: PantographParams, x0: tuple[float, float], t_s: FloatArray) -> FloatArray:
@@ -202,23 +216,69 @@ _UPPER = np.triu_indices(4)
 """The pole pairs ``i <= j`` of the divided exponentials (they are symmetric in ``i, j``)."""
 
 
+def _conjugates(lam: npt.NDArray[np.complex128]) -> tuple[int, ...]:
+    """For each pole the index of its complex conjugate among ``lam`` (itself for a real pole), -1 where there is
+    none exactly (the eigenvalues of a real matrix come as exact conjugate pairs)."""
+    match = lam[None, :] == np.conj(lam)[:, None]
+    return tuple(int(np.argmax(row)) if row.any() else -1 for row in match)
+
+
+@functools.cache
+def _mirrored_pairs(conj: tuple[int, ...]) -> npt.NDArray[np.int64]:
+    """For each pole pair of :data:`_UPPER` the earlier pair it is the complex conjugate of (poles paired as
+    ``conj``, :func:`_conjugates`), -1 for the pairs computed."""
+    i, j = _UPPER
+    index = {(int(a), int(b)): p for p, (a, b) in enumerate(zip(i, j, strict=True))}
+    mirror = np.full(i.size, -1, np.int64)
+    for p, (a, b) in enumerate(zip(i, j, strict=True)):
+        ca, cb = conj[a], conj[b]
+        if ca >= 0 and cb >= 0:
+            q = index[(min(ca, cb), max(ca, cb))]
+            if q < p and mirror[q] < 0:
+                mirror[p] = q
+    mirror.setflags(write=False)
+    return mirror
+
+
 def _divided_exponentials(lam: npt.NDArray[np.complex128], t_s: FloatArray, e: npt.NDArray[np.complex128]
                           ) -> npt.NDArray[np.complex128]:
     """``Phi[n, p] = (e_i - e_j) / (lambda_i - lambda_j)`` for the pole pairs ``p = (i, j)`` of :data:`_UPPER`
     at the times ``t_s`` (``t e_i`` where the poles coincide), with ``e = exp(outer(t_s, lam))``; written as
     ``e_k expm1(s t) / s`` about the slower-decaying pole ``k`` of the pair, so neither close poles nor a long,
-    fast decay lose it to round-off or overflow."""
+    fast decay lose it to round-off or overflow. A pair whose conjugate pair comes earlier is that one's complex
+    conjugate (the same arithmetic on conjugate numbers): only the others are computed."""
     i, j = _UPPER
     diff = lam[i] - lam[j]
     slow_i = diff.real >= 0
     about = np.where(slow_i, i, j)
     step = np.where(slow_i, -diff, diff)
     same = np.abs(diff) <= 1e-12 * max(1.0, float(np.max(np.abs(lam))))
-    step_safe = np.where(same, 1.0, step)
-    with np.errstate(over="ignore", invalid="ignore"):
-        ratio = np.expm1(np.multiply.outer(t_s, step_safe)) / step_safe
-    ratio[:, same] = t_s[:, None]
-    return np.asarray(e[:, about] * ratio)
+    mirror = _mirrored_pairs(_conjugates(lam))
+    out = np.empty((t_s.shape[0], i.size), complex)
+    compute = np.flatnonzero((mirror < 0) & ~same)
+    if compute.size:
+        with np.errstate(over="ignore", invalid="ignore"):
+            ratio = np.expm1(np.multiply.outer(t_s, step[compute])) / step[compute]
+        out[:, compute] = e[:, about[compute]] * ratio
+    diagonal = np.flatnonzero((mirror < 0) & same)
+    if diagonal.size:
+        out[:, diagonal] = e[:, about[diagonal]] * t_s[:, None]
+    for column in np.flatnonzero(mirror >= 0):
+        np.conjugate(out[:, mirror[column]], out=out[:, column])
+    return out
+
+
+def _exponentials(lam: npt.NDArray[np.complex128], t_s: FloatArray) -> npt.NDArray[np.complex128]:
+    """``exp(outer(t_s, lam))``, (n, 4): a pole's column the conjugate of its conjugate's where that comes
+    first (the same arithmetic on conjugate numbers)."""
+    conj = _conjugates(lam)
+    first = [k for k in range(lam.shape[0]) if not 0 <= conj[k] < k]
+    e = np.empty((t_s.shape[0], lam.shape[0]), complex)
+    e[:, first] = np.exp(np.outer(t_s, lam[first]))
+    for k in range(lam.shape[0]):
+        if 0 <= conj[k] < k:
+            np.conjugate(e[:, conj[k]], out=e[:, k])
+    return e
 
 
 class _FreeResponseFit:
@@ -255,7 +315,7 @@ class _FreeResponseFit:
         tau = self.t_s[:n] - float(theta[8]) * RELEASE_SHIFT_UNIT_S
         z0 = np.array([theta[4] * self.x_scale, theta[5] * self.x_scale, 0.0, 0.0])
         coef = modes.vec_inv @ z0
-        e = np.exp(np.outer(tau, lam))  # (n, 4)
+        e = _exponentials(lam, tau)  # (n, 4)
         model = np.real((e * coef) @ modes.out.T) + theta[6:8] * self.noise_std
         if not jacobian:
             return model, None
@@ -306,7 +366,8 @@ def _linear_start(response: _FreeResponseFit, theta: FloatArray, y: FloatArray, 
 
 def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, float],
              t_max_s: float | None = None, start: Sequence[float] | None = None,
-             modes: Sequence[tuple[float, float]] | None = None) -> Identification:
+             modes: Sequence[tuple[float, float]] | None = None,
+             prior: InitialStatePrior | None = None) -> Identification:
     """Fit c_p, k_p, k_s, m_s, the initial displacements and a bias per DOF to the accelerations.
 
     Args:
@@ -319,6 +380,9 @@ def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, floa
             :func:`pantomon_core.method.frequency_shift.identify_modes`): the fit starts from the parameters they
             give (:func:`params_from_modes`), then from the healthy ones if that leaves a large residual. A lightly
             damped fault is a phase away from the healthy model after a few cycles, and its modes are not.
+        prior: the initial displacements the test's plan states, with their uncertainty: once the accelerations
+            alone are fitted, they are fused as two more measurements (the fit refined from its solution) unless
+            the two disagree by more than :data:`PRIOR_CONSISTENCY_Z` standard deviations of their difference.
     """
     use = data.t_s <= (t_max_s if t_max_s is not None else np.inf)
     t = data.t_s[use]
@@ -329,7 +393,8 @@ def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, floa
     x_scale = max(abs(x0_guess[0]), abs(x0_guess[1]), 1e-4)
     response = _FreeResponseFit(guess, t, x_scale, data.noise_std_mps2)
 
-    def solve(theta_start: FloatArray, mask: npt.NDArray[np.bool_] | None = None) -> LsqResult:
+    def solve(theta_start: FloatArray, mask: npt.NDArray[np.bool_] | None = None,
+              planned: InitialStatePrior | None = None) -> LsqResult:
         n = t.shape[0] if mask is None else int(np.count_nonzero(mask))  # a mask is a leading stretch
 
         def evaluate(theta: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -339,7 +404,14 @@ def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, floa
             r = ((model - y[:n]) * w[:n]).ravel()
             j = (jac * w[:n, :, None]).reshape(2 * n, theta.size)
             bad = ~np.isfinite(r) | ~np.all(np.isfinite(j), axis=1)
-            return np.where(bad, 1e6, r), np.where(bad[:, None], 0.0, j)
+            r, j = np.where(bad, 1e6, r), np.where(bad[:, None], 0.0, j)
+            if planned is not None:  # the plan's displacements as two more measurements
+                std = np.asarray(planned.std_m, float)
+                rows = np.zeros((2, theta.size))
+                rows[[0, 1], [4, 5]] = x_scale / std
+                r = np.concatenate([r, (theta[4:6] * x_scale - np.asarray(planned.displacement_m, float)) / std])
+                j = np.vstack([j, rows])
+            return r, j
 
         return levenberg_marquardt(evaluate, theta_start, max_nfev=200)
 
@@ -375,16 +447,108 @@ def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, floa
             trial = solve(solve(_linear_start(response, restart, y, w, early), early).x)
             if trial.cost < fit.cost:
                 fit = trial
+    ratio = _ratio(fit)
+    fused = ""
+    if prior is not None:
+        found = fit.x
+        fit, ratio, fused = _fuse_prior(fit, ratio, prior, x_scale, lambda: solve(found, planned=prior))
     p = guess.replace(**{k: response.values(fit.x)[k] for k in FITTED})
     x0 = (float(fit.x[4] * x_scale), float(fit.x[5] * x_scale))
-    j = fit.jac
-    ratio = _ratio(fit)
-    try:
-        cov = np.linalg.inv(j.T @ j)
-    except np.linalg.LinAlgError:
-        cov = np.full((fit.x.size, fit.x.size), np.inf)
+    cov = parameter_covariance(fit.jac, data, use)
     # log-parameters: their covariance is the relative covariance of the parameters
     rel_cov = np.asarray(cov[:4, :4], float)
     rel_std = np.sqrt(np.clip(np.diag(rel_cov), 0.0, None))
     return Identification(p, rel_std, rel_cov, x0, ratio, float(t[-1]), int(t.shape[0]),
-                          tuple(float(v) for v in fit.x))
+                          tuple(float(v) for v in fit.x), fused)
+
+
+PRIOR_CONSISTENCY_Z = 5.0
+"""The test plan's initial displacements are fused only within so many standard deviations of the fit's (the fit's
+covariance and the plan's stated uncertainty): a plan the data contradict (a head held elsewhere than the plan
+says, a preload off the command) is left out, not forced on the response."""
+
+
+def _fuse_prior(fit: LsqResult, ratio: float, prior: InitialStatePrior, x_scale: float,
+                refit: Callable[[], LsqResult]) -> tuple[LsqResult, float, str]:
+    """``(fit, fit ratio, what became of the prior)``: the fit refined with the prior (``refit``) when the two agree
+    (:data:`PRIOR_CONSISTENCY_Z`), the accelerations' own fit otherwise; the fit ratio stays the accelerations'."""
+    try:
+        cov = np.linalg.inv(fit.jac.T @ fit.jac)
+    except np.linalg.LinAlgError:
+        return fit, ratio, "not fused: the fit has no covariance"
+    fitted = fit.x[4:6] * x_scale
+    var = np.clip(np.diag(cov)[4:6], 0.0, None) * x_scale ** 2 * max(1.0, ratio) ** 2
+    z = np.abs(fitted - np.asarray(prior.displacement_m, float)) / np.sqrt(var + np.square(prior.std_m))
+    if not np.all(z <= PRIOR_CONSISTENCY_Z):
+        return fit, ratio, (f"not fused: the plan's initial displacements ({prior.displacement_m[0]:.4g}, "
+                            f"{prior.displacement_m[1]:.4g} m) are {float(np.max(z)):.1f} standard deviations from "
+                            f"the accelerations' ({fitted[0]:.4g}, {fitted[1]:.4g} m)")
+    fused = refit()
+    n = fused.fun.size - 2
+    return fused, float(np.sqrt(np.sum(fused.fun[:n] ** 2) / max(1, n - fused.x.size))), "fused"
+
+
+def residual_correlation_information(jw: FloatArray, data: FitData, use: npt.NDArray[np.bool_]) -> FloatArray:
+    """``Jw' R Jw`` for the weighted Jacobian ``jw`` (n, 2, p) of the samples ``use`` of ``data``, with ``R`` the
+    correlation of their weighted noise: white noise at the recording's rate, each sample weighted by the inverse
+    of its own noise, the filtered samples correlated through the low-pass (``rho = acf(dq) / acf(0)`` between two
+    filtered samples ``dq`` recording samples apart, ``taps[dq] / sqrt(acf(0))`` between a raw and a filtered
+    one), the two DOFs independent. Without the samples' indices or a filter: ``Jw' Jw`` (independent samples).
+
+    The low-passed samples decimated to the fit's rate are not independent: in the pantograph's band their noise
+    density is ``1 / (step * sum(taps**2))`` times (1.30 at 1 kHz) what independent samples of their variance
+    would have."""
+    taps = np.asarray(data.taps, float)
+    n = data.t_s.shape[0]
+    if taps.size == 0 or data.sample_index.shape[0] != n or data.filtered.shape[0] != n:
+        return np.asarray(np.einsum("nda,ndb->ab", jw, jw), float)
+    q = data.sample_index[use]
+    lp = data.filtered[use]
+    size = taps.shape[0]
+    half = size // 2
+    acf = np.correlate(taps, taps, "full")[size - 1:]
+    gain = float(np.sqrt(acf[0]))
+    raw_i, lp_i = np.flatnonzero(~lp), np.flatnonzero(lp)
+    ql = q[lp_i]
+    out = np.zeros((jw.shape[2], jw.shape[2]))
+    for d in range(jw.shape[1]):
+        gr, gl = jw[raw_i, d, :], jw[lp_i, d, :]
+        out += gr.T @ gr
+        for lag in range(ql.shape[0]):
+            dq = ql[lag:] - ql[:ql.shape[0] - lag]
+            near = np.abs(dq) < size
+            if not np.any(near):
+                break
+            rho = np.where(near, acf[np.minimum(np.abs(dq), size - 1)], 0.0) / acf[0]
+            term = gl[:ql.shape[0] - lag].T @ (gl[lag:] * rho[:, None])
+            out += term if lag == 0 else term + term.T
+        if raw_i.size and lp_i.size:
+            close = ql <= int(np.max(q[raw_i])) + half
+            dq = q[raw_i][:, None] - ql[close][None, :]
+            mix = np.where(np.abs(dq) <= half, taps[np.clip(half + dq, 0, size - 1)], 0.0) / gain
+            term = gr.T @ mix @ gl[close]
+            out += term + term.T
+    return out
+
+
+def parameter_covariance(jac: FloatArray, data: FitData, use: npt.NDArray[np.bool_]) -> FloatArray:
+    """The covariance of the fit's unknowns (all of them: the parameters' block is marginal over the initial
+    displacements, biases and release instant) from its weighted Jacobian ``jac`` (2 n rows of samples, DOF
+    fastest, then any rows of independent extra measurements such as a prior): the sandwich ``H^-1 (Jw' R Jw +
+    Je' Je) H^-1`` with ``H = J' J`` the fit's own normal matrix and ``R`` the samples' noise correlation
+    (:func:`residual_correlation_information`). The weights are those of independent samples, so the fit is a
+    little short of efficient, and ``H^-1`` alone would be too small (by about 1.2 in variance at 1 kHz); the
+    sandwich is the estimate's actual covariance, and agrees with the scatter of estimates over noise seeds and
+    with the Cramer-Rao bound of the raw samples."""
+    p = jac.shape[1]
+    n = int(np.count_nonzero(use))
+    try:
+        h_inv = np.linalg.inv(jac.T @ jac)
+    except np.linalg.LinAlgError:
+        return np.full((p, p), np.inf)
+    if jac.shape[0] < 2 * n or not np.all(np.isfinite(h_inv)):
+        return np.asarray(h_inv, float)
+    extra = jac[2 * n:]
+    info = residual_correlation_information(jac[:2 * n].reshape(n, 2, p), data, use) + extra.T @ extra
+    cov = h_inv @ info @ h_inv
+    return np.asarray(0.5 * (cov + cov.T), float)

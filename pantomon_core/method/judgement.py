@@ -9,9 +9,9 @@ identification covariance``; the baseline's part is known only to its degrees of
 test's part is known (Welch-Satterthwaite degrees of freedom ``nu_a = (a' V a / a' Omega a)**2`` in direction
 ``a``; Student-t with ``nu_a - 3``, the multivariate-t predictive of a normal-inverse-Wishart posterior).
 
-Checks, each at ``alpha / 6`` (so a healthy pantograph fails one of them with probability at most ``alpha``, the
-stated false-alarm rate; against a version-1 baseline, independent spreads without correlations, the joint check is
-left out and the five signatures share ``alpha``):
+Checks, each at one common tail probability ``alpha*``, calibrated so that a healthy pantograph fails any of them
+with the stated false-alarm rate ``alpha`` (against a version-1 baseline, independent spreads without correlations,
+the joint check is left out and the five signatures share ``alpha``):
 
 - five **fault signatures**, one-sided: ``c_p`` falls (dashpot leak), ``k_p`` falls (principal spring loss),
   ``k_s`` falls (head spring loss), ``m_s`` rises or falls (head mass change). Each is the generalised likelihood
@@ -20,7 +20,16 @@ left out and the five signatures share ``alpha``):
 - the **joint** Hotelling statistic ``T^2 = d' V^-1 d`` (F distribution), for any other change.
 
 The ``z`` reported are normal-equivalent (the normal quantile of each signature's t tail probability), so one
-threshold, ``Phi^-1(1 - alpha / 6)`` (2.94 at 1 %), applies to all.
+threshold ``c = Phi^-1(1 - alpha*)`` applies to all, and the joint check fails where its tail probability is below
+``alpha*``. The checks are strongly correlated (the five signatures are the scaled components of ``V^-1 d``, whose
+correlation under the null is that of ``V^-1``, and ``T^2`` is their Mahalanobis length), so splitting ``alpha``
+equally (``alpha / 6``: 2.94 at 1 %) would make the family's rate well below the stated one. ``c`` is the
+``1 - alpha`` quantile of the largest of the six normal-equivalent statistics under the null, from a fixed seeded
+sample of standard normal vectors (:data:`NULL_DRAWS`, antithetic) mapped through that correlation (cached on it,
+rounded to :data:`CORRELATION_STEP`): deterministic, a few milliseconds. It is calibrated in the normal limit; with a
+baseline known to few degrees of freedom the statistics share one uncertain spread, which makes their failures more
+alike and the family's rate, if anything, lower. ``c`` never exceeds the equal split's nor falls below the single
+check's; for ``alpha`` below :data:`MIN_CALIBRATED_RATE` (too few null draws beyond it) it is the equal split's.
 
 Verdicts:
 - ``HEALTHY``: no check fails.
@@ -37,6 +46,7 @@ of the change, with a 95 % half-width.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -54,6 +64,7 @@ from pantomon_core.stats import (
     f_ppf,
     f_sf,
     normal_isf,
+    normal_sf,
     student_t_ppf,
     student_t_sf,
 )
@@ -65,7 +76,8 @@ FAULT_OF_PARAMETER = {"c_p": "dashpot_leak", "k_p": "principal_spring_loss", "k_
 SIGNATURES = (("c_p", -1), ("k_p", -1), ("k_s", -1), ("m_s", -1), ("m_s", +1))
 """The fault library's changes, each tested one-sided: the parameter and the sign of its change."""
 CHECKS = len(SIGNATURES) + 1
-"""The five signatures and the joint statistic share the false-alarm rate equally."""
+"""The five signatures and the joint statistic: an equal split of the false-alarm rate over them bounds the family's
+rate for any correlation (the threshold where a test's covariance is not known)."""
 
 
 def has_joint_check(baseline: Baseline) -> bool:
@@ -112,9 +124,90 @@ class Decision:
         return self.verdict, self.fault.type if self.fault else None
 
 
-def detection_threshold(baseline: Baseline) -> float:
-    """The normal-equivalent |z| a healthy pantograph's fault signature exceeds with ``alpha / 6``."""
-    return float(normal_isf(baseline.false_alarm_rate / checks(baseline)))
+NULL_DRAWS = 1 << 18
+"""Standard normal vectors (4,) drawn once, seeded, half of them the other half negated: the null sample the checks'
+common threshold is calibrated on."""
+_NULL_SEED = 0x7A5E
+CORRELATION_STEP = 0.01
+"""The null correlations of the signatures are rounded to this before the calibration (its cache key)."""
+MIN_CALIBRATED_RATE = 2e-3
+"""Below this false-alarm rate the null sample has too few draws beyond the threshold: the equal split is used."""
+
+
+@functools.lru_cache(maxsize=1)
+def _null_sample() -> tuple[FloatArray, FloatArray]:
+    """The null sample ``u`` (4, NULL_DRAWS) and the normal-equivalent of each draw's ``T^2 = |u|^2`` (chi-square with
+    4 degrees of freedom, whose tail is ``exp(-x/2) (1 + x/2)``)."""
+    half = np.random.default_rng(_NULL_SEED).standard_normal((_P, NULL_DRAWS // 2))
+    u = np.ascontiguousarray(np.hstack([half, -half]))
+    x = np.sum(u * u, axis=0)
+    minus_log_tail = 0.5 * x - np.log1p(0.5 * x)
+    grid = np.linspace(-2.0, 12.0, 2801)
+    minus_log_grid = np.array([-math.log(normal_sf(float(g))) for g in grid])
+    return u, np.interp(minus_log_tail, minus_log_grid, grid)
+
+
+@functools.lru_cache(maxsize=16)
+def _null_tail(alpha: float) -> tuple[FloatArray, FloatArray]:
+    """The draws of the null sample that can exceed the single check's threshold ``Phi^-1(1 - alpha)`` (no statistic
+    of a draw exceeds its length ``|u|``, and the family's threshold is never below the single check's)."""
+    u, joint_z = _null_sample()
+    keep = np.sum(u * u, axis=0) > float(normal_isf(alpha)) ** 2
+    return np.ascontiguousarray(u[:, keep]), joint_z[keep]
+
+
+@functools.lru_cache(maxsize=1 << 16)
+def _calibrated_threshold(corr: tuple[float, ...], alpha: float, joint: bool) -> float:
+    """The ``1 - alpha`` quantile of the largest normal-equivalent check statistic of healthy tests whose signatures
+    have the null correlation ``corr`` (flattened 4 x 4)."""
+    r = np.array(corr, float).reshape(_P, _P)
+    evals, evecs = np.linalg.eigh(r)
+    factor = evecs * np.sqrt(np.clip(evals, 0.0, None))  # factor @ factor.T = r, also where rounding left it singular
+    u, joint_z = _null_tail(alpha)
+    beyond = round(alpha * NULL_DRAWS)  # draws whose largest statistic exceeds the threshold
+    if beyond + 1 >= u.shape[1]:
+        return float(normal_isf(alpha))
+    largest = joint_z.copy() if joint else np.full(u.shape[1], -np.inf)
+    rows: dict[int, FloatArray] = {}
+    for name, sign in SIGNATURES:
+        k = FITTED.index(name)
+        if k not in rows:  # a row of factor @ u, as sums of rows (a (4, n) matrix product is slower on few cores)
+            rows[k] = sum((float(factor[k, j]) * u[j] for j in range(_P)), np.zeros(u.shape[1]))
+        np.maximum(largest, sign * rows[k], out=largest)
+    k = largest.shape[0] - beyond - 1  # ``beyond`` draws lie above it
+    return float(np.partition(largest, k)[k])
+
+
+def signature_correlation(covariance: FloatArray) -> FloatArray:
+    """The correlation of a healthy test's five signatures (the scaled components of ``V^-1 d``, ``d ~ N(0, V)``):
+    that of ``V^-1``."""
+    w = np.linalg.inv(0.5 * (covariance + covariance.T))
+    s = np.sqrt(np.diag(w))
+    return np.asarray(w / np.outer(s, s), float)
+
+
+def detection_threshold(baseline: Baseline, covariance: FloatArray | None = None) -> float:
+    """The normal-equivalent |z| beyond which a fault signature fails (and, at its tail probability, the joint
+    statistic): calibrated so that a healthy test whose deviation has the covariance ``covariance`` (``V``, (4, 4))
+    fails any of the checks with the baseline's false-alarm rate (see the module docstring). Without ``V`` (nothing
+    to judge, or not known), or for a rate below :data:`MIN_CALIBRATED_RATE`: the equal split's
+    ``Phi^-1(1 - alpha / checks)``, which bounds the family's rate for any correlation."""
+    alpha = baseline.false_alarm_rate
+    split = float(normal_isf(alpha / checks(baseline)))
+    if covariance is None or alpha < MIN_CALIBRATED_RATE:
+        return split
+    v = np.asarray(covariance, float)
+    if v.shape != (_P, _P) or not np.all(np.isfinite(v)):
+        return split
+    try:
+        corr = signature_correlation(v)
+    except np.linalg.LinAlgError:
+        return split
+    if not np.all(np.isfinite(corr)):
+        return split
+    key = tuple(float(x) for x in (np.round(corr / CORRELATION_STEP) * CORRELATION_STEP).ravel())
+    calibrated = _calibrated_threshold(key, float(alpha), has_joint_check(baseline))
+    return min(split, max(float(normal_isf(alpha)), calibrated))
 
 
 def _dof(v_aa: float, omega_aa: float, coupled: bool) -> float:
@@ -216,7 +309,7 @@ def t2_threshold(alpha: float, nu: float) -> float:
 
 def decide(ident: Identification, baseline: Baseline) -> Decision:
     """The verdict for one identification against a baseline."""
-    threshold = detection_threshold(baseline)
+    threshold = detection_threshold(baseline)  # until the test's covariance is known
     alpha = baseline.false_alarm_rate
     if ident.fit_ratio > NONLINEAR_FIT_RATIO:
         return Decision(
@@ -236,7 +329,8 @@ def decide(ident: Identification, baseline: Baseline) -> Decision:
     log_params = np.log(np.array([getattr(ident.params, k) for k in FITTED]))
     jt = joint_test(log_params, cov, baseline)
     z = {k: float(jt.z[i]) for i, k in enumerate(FITTED)}
-    share = alpha / checks(baseline)
+    threshold = detection_threshold(baseline, jt.covariance)
+    share = normal_sf(threshold)  # each check's tail probability
     joint = has_joint_check(baseline)
     t2_limit = t2_threshold(share, jt.t2_dof) if joint else None
     joint_text = (f"joint T2 {jt.t2:.1f}, threshold {t2_limit:.1f}" if t2_limit is not None else

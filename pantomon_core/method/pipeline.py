@@ -23,6 +23,7 @@ from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC, TEST_EV
 from pantomon_core.io.validation import validate_recording
 from pantomon_core.method.analysis import AnalysisResult, analyse_signals
 from pantomon_core.method.baseline import Baseline
+from pantomon_core.method.reconstruction import InitialStatePrior
 from pantomon_core.method.verdict import Verdict
 from pantomon_core.model.constants import LINEAR_RANGE_M
 from pantomon_core.model.params import PantographParams
@@ -74,7 +75,7 @@ def judge_recording(frame_t: FloatArray, frame_xyz: FloatArray, head_t: FloatArr
     t0 = float(t[0])
     result = analyse_signals(t - t0, clean.frame_vertical, clean.head_vertical, params,
                              None if release is None else release - t0, source=source, baseline=baseline,
-                             early=early)
+                             early=early, prior=InitialStatePrior.from_events(checked))
     return check_result(result, notes)
 
 

@@ -28,7 +28,9 @@ release, the rest, the gravity-free accelerations) and keeps them within 1 % of 
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -113,6 +115,63 @@ class Reconstruction:
         if self.initial_state_m is not None:
             return self.initial_state_m
         return float(self.frame.x_m[0]), float(self.head.x_m[0])
+
+
+HOLD_POSITION_RELATIVE_STD = 1e-3
+HOLD_POSITION_FLOOR_M = 1e-5
+"""The stated uncertainty of where the shaker holds the frame before the release: 0.1 % of the preload, at least
+10 um (the servo holds the commanded position through a coupling 1e6 N/m stiff; a unit's springs a few percent off
+the nominal ones the command was planned with move the frame by well under a micrometre)."""
+
+
+@dataclass(frozen=True)
+class InitialStatePrior:
+    """The initial displacements the test's plan states, and how well (a measurement the accelerometers cannot
+    make: they see displacements only through the response).
+
+    The shaker held the frame at the commanded preload; the pan head is where the test's kind puts it: at the
+    frame's offset on the rig's test (it follows the frame, at rest on its springs), at its equilibrium on the
+    paper's, ``head_offset`` times the preload in between (held by the head holder).
+
+    Attributes:
+        displacement_m: (frame, head) at the release, m.
+        std_m: their stated 1-sigma uncertainty (frame, head), m, positive.
+    """
+
+    displacement_m: tuple[float, float]
+    std_m: tuple[float, float]
+
+    def __post_init__(self) -> None:
+        if not all(np.isfinite(v) for v in self.displacement_m) or not all(
+                np.isfinite(s) and s > 0 for s in self.std_m):
+            raise ValueError(f"an initial-state prior needs finite displacements and positive standard deviations, "
+                             f"got {self.displacement_m} m +- {self.std_m} m")
+
+    @classmethod
+    def from_plan(cls, amplitude_m: float, head_offset: float = 1.0,
+                  relative_std: float = HOLD_POSITION_RELATIVE_STD,
+                  floor_m: float = HOLD_POSITION_FLOOR_M) -> InitialStatePrior:
+        """A release test's: the frame at ``amplitude_m``, the head at ``head_offset * amplitude_m``."""
+        std = max(relative_std * abs(amplitude_m), floor_m)
+        return cls((float(amplitude_m), float(head_offset * amplitude_m)), (std, std))
+
+    @classmethod
+    def from_events(cls, events: Iterable[Any]) -> InitialStatePrior | None:
+        """The prior of the one release test the (checked) test events start: its ``start`` event's excitation
+        (``kind`` release, ``amplitude_m``, ``head_offset``, 1 when left out: the rig's test). None when the events
+        do not describe exactly one release test with its preload."""
+        starts = [e for e in events if isinstance(e, dict) and e.get("event") == "start"]
+        if len(starts) != 1:
+            return None
+        exc = starts[0].get("excitation")
+        if not isinstance(exc, dict) or exc.get("kind") != "release":
+            return None
+        amp, offset = exc.get("amplitude_m"), exc.get("head_offset", 1.0)
+        if not (isinstance(amp, (int, float)) and isinstance(offset, (int, float))) or isinstance(amp, bool):
+            return None
+        if not (np.isfinite(amp) and np.isfinite(offset)) or amp == 0.0:
+            return None
+        return cls.from_plan(float(amp), float(offset))
 
 
 def _lowpass(a: FloatArray, rate_hz: float) -> FloatArray:

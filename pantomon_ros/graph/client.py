@@ -42,6 +42,8 @@ from pantomon_ros.recorder import RecorderNode
 DISCOVERY_S = 30.0
 DRAIN_S = 0.01
 """The client takes the recorded messages waiting at least this often while it spins (s)."""
+SPIN_BURST = 20
+"""With a recorder, callbacks run at most this many more times between two of its turns."""
 
 
 class RigClient:
@@ -81,7 +83,8 @@ class RigClient:
         n.create_subscription(String, VERDICT_TOPIC, self._on_verdict, qos.profile(10, True, True))
         n.create_subscription(String, PHASE_TOPIC, self._on_phase, qos.profile(10, True, True))
         n.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, qos.DIAGNOSTICS)
-        n.create_subscription(Float64MultiArray, SHAKER_COMMAND_TOPIC, self._on_command, qos.COMMANDS, raw=True)
+        if keep_commands:  # else none: at 10x real time they are thousands of callbacks a second for nothing
+            n.create_subscription(Float64MultiArray, SHAKER_COMMAND_TOPIC, self._on_command, qos.COMMANDS, raw=True)
         self.recorder: RecorderNode | None = None
         if recorder is not None:
             self.recorder = RecorderNode(recorder, stream, use_sim_time, "pantomon_rig_recorder", self.context)
@@ -135,6 +138,11 @@ class RigClient:
     # --- waiting -------------------------------------------------------------------------------------
     def _spin_once(self, timeout_s: float) -> None:
         self.executor.spin_once(timeout_sec=timeout_s)
+        if self.recorder is not None:
+            # one callback per turn would leave the rest (a service's response, /clock, the verdicts) queued behind
+            # the recorder's writing, seconds late at 10x real time: the callbacks waiting first, a burst of them
+            for _ in range(SPIN_BURST):
+                self.executor.spin_once(timeout_sec=0.0)
         if self.recorder is not None and time.monotonic() - self._drained_at >= DRAIN_S:
             # not only by the timer: on a busy machine its turn comes after every callback queued before it (the
             # shaker commands, the diagnostics), seconds late, while the accelerometers' queues fill up
@@ -188,6 +196,10 @@ class RigClient:
                    pids: dict[str, int] | None = None) -> None:
         """Until each node's diagnostics (received after ``since``, monotonic; from process ``pids[name]`` if
         given) say it receives accelerometer data (the plant's: that it runs)."""
+        for name in nodes:  # the exciters' start services: discovered both ways while the nodes warm up, not at the
+            if name.split(":")[0].startswith("exciter"):  # first start (its response would wait for it)
+                self._client(Trigger, f"/{name.split(':')[0]}/start")
+
         def not_ready(name: str) -> str | None:
             """None if ready, else what the node's newest diagnostics lack (its entries' values merged, newest
             last)."""

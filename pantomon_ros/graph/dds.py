@@ -7,6 +7,7 @@ import contextlib
 import os
 from pathlib import Path
 
+from pantomon_core.live.heap import single_threaded_blas
 from pantomon_ros.errors import RigError
 from pantomon_ros.graph.description import config_file
 
@@ -83,12 +84,14 @@ def fastdds_env(env: dict[str, str], localhost: bool) -> dict[str, str]:
 
 def graph_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:
     """The environment of the rig's processes: DDS on this host (localhost discovery; with Fast DDS, the localhost
-    profile, :func:`fastdds_env`), the rig's domain id."""
+    profile, :func:`fastdds_env`), the rig's domain id, numpy's BLAS single-threaded
+    (:func:`pantomon_core.live.heap.single_threaded_blas`)."""
     env = dict(os.environ if base is None else base)
     env["ROS_DOMAIN_ID"] = str(domain_id)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env.pop("ROS_STATIC_PEERS", None)
     env["PYTHONUNBUFFERED"] = "1"
+    single_threaded_blas(env)
     return fastdds_env(env, localhost=True)
 
 

@@ -63,6 +63,9 @@ class GraphArgs:
         faults: the simulated plant's faults, ``KIND=SEVERITY``.
         arm_exciter: the exciter (a managed node) configures and activates itself at start-up; false: it stays
             unconfigured until an operator arms it (``ros2 lifecycle set /exciter configure``, then ``activate``).
+        fleet_db: the health judge's fleet store (an SQLite file or a ``postgresql://`` URL): each final verdict
+            recorded, a unit with enough healthy tests judged against its own history; empty: none.
+        unit_id: the exciter's unit under test (the pantograph's serial), named in every test event; empty: none.
     """
 
     simulated: bool = True
@@ -70,6 +73,8 @@ class GraphArgs:
     time_scale: float = 1.0
     faults: tuple[str, ...] = ()
     arm_exciter: bool = True
+    fleet_db: str = ""
+    unit_id: str = ""
 
     @property
     def sim_time(self) -> bool:
@@ -84,6 +89,10 @@ LAUNCH_ARGUMENTS: dict[str, tuple[str, str]] = {
     "fault": ("", "the simulated plant's fault, KIND=SEVERITY (e.g. dashpot_leak=0.9)"),
     "arm_exciter": ("true", "the exciter (a lifecycle node) configures and activates itself; false: it waits "
                             "unconfigured for an operator (ros2 lifecycle set /exciter configure, then activate)"),
+    "fleet_db": ("", "the health judge's fleet store, an SQLite file or a postgresql:// URL: each final verdict "
+                     "recorded, a unit with enough healthy tests judged against its own history; empty: none"),
+    "unit_id": ("", "the pantograph under test (its serial: letters, digits, _ . -), named in every test event; "
+                    "empty: none"),
 }
 """The launch file's arguments: name -> (default, description)."""
 
@@ -98,7 +107,8 @@ def graph_args(values: dict[str, str]) -> GraphArgs:
 
     fault = values.get("fault", "").strip()
     return GraphArgs(flag("simulated"), flag("sim_clock"), float(values.get("time_scale", "1.0")),
-                     (fault,) if fault else (), flag("arm_exciter"))
+                     (fault,) if fault else (), flag("arm_exciter"), values.get("fleet_db", "").strip(),
+                     values.get("unit_id", "").strip())
 
 
 def nodes(args: GraphArgs) -> list[NodeSpec]:
@@ -116,6 +126,10 @@ def argument_parameters(node: str, args: GraphArgs) -> dict[str, Any]:
         out["sensor_reliable"] = True  # the simulated plant offers reliable delivery: no sample lost on a busy host
     if node == "exciter":
         out["autostart"] = args.arm_exciter
+        if args.unit_id:
+            out["unit_id"] = args.unit_id
+    if node == "health_judge" and args.fleet_db:
+        out["fleet_db"] = args.fleet_db
     if node == "exciter" and args.simulated:
         out |= {"command_lead_s": SIM_COMMAND_LEAD_S, "start_margin_s": SIM_START_MARGIN_S}
     return out

@@ -54,6 +54,7 @@ class RigConfig:
         early_decision: the judge finds when each final verdict was decided.
         realtime: the plant follows the system clock (no /clock, no lockstep), stamps are wall-clock time.
         also_batch: with ``stream = "imu"``: the plant publishes the batched stream as well (for a recorder).
+        fleet_db, unit_id: the graph's arguments of the same names (the judge's fleet store, the exciter's unit).
         extra: more parameters by node name (a renamed node's too).
     """
 
@@ -68,6 +69,8 @@ class RigConfig:
     early_decision: bool = True
     realtime: bool = False
     also_batch: bool = False
+    fleet_db: str = ""
+    unit_id: str = ""
     extra: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -77,7 +80,7 @@ class RigConfig:
     @property
     def args(self) -> GraphArgs:
         return GraphArgs(simulated=True, sim_clock=not self.realtime, time_scale=self.time_scale,
-                         faults=tuple(self.faults))
+                         faults=tuple(self.faults), fleet_db=self.fleet_db, unit_id=self.unit_id)
 
     def overrides(self, node: str) -> dict[str, Any]:
         """What this run sets on a node (by kind) beyond the description."""

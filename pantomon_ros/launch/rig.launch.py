@@ -20,6 +20,7 @@ from launch.conditions import IfCondition
 from launch.substitutions import EnvironmentVariable, LaunchConfiguration
 from launch_ros.actions import Node
 
+from pantomon_core.live.heap import single_threaded_blas
 from pantomon_ros.graph.dds import fastdds_env
 from pantomon_ros.graph.description import LAUNCH_ARGUMENTS, PACKAGE, describe, graph_args
 
@@ -28,8 +29,9 @@ def _nodes(context: Any) -> list[Node]:
     args = graph_args({name: LaunchConfiguration(name).perform(context) for name in LAUNCH_ARGUMENTS})
     localhost = LaunchConfiguration("localhost_only").perform(context).strip().lower() == "true"
     # pantomon's Fast DDS profile (a large shared-memory port queue; loopback only on a single host), unless the
-    # environment names one
-    env = {k: v for k, v in fastdds_env(dict(os.environ), localhost).items() if os.environ.get(k) != v}
+    # environment names one; numpy's BLAS single-threaded (its spinning threads would take the nodes' cores)
+    env = {k: v for k, v in single_threaded_blas(fastdds_env(dict(os.environ), localhost)).items()
+           if os.environ.get(k) != v}
     return [Node(package=PACKAGE, executable=n.spec.executable, name=n.spec.name, output="screen",
                  parameters=[str(n.params_file), n.parameters], ros_arguments=["--enclave", n.spec.enclave],
                  additional_env=env)

@@ -19,12 +19,9 @@ from typing import Any, TextIO
 from pantomon_cli import options
 from pantomon_cli.bags import Progress, expand_bags, failure, run_parallel
 from pantomon_core.errors import EXIT_ERROR, EXIT_OK
+from pantomon_core.method.defaults import PAIR_COUNT
 from pantomon_core.model.params import PantographParams
 from pantomon_core.report.text import severity_text
-
-PAIR_COUNT = 4
-"""``pantomon_core.method.phase_plot.PAIR_COUNT`` (the pairs of the index test), written here so that building the
-parser imports no numpy (``tests/test_batch.py`` checks that the two agree)."""
 
 
 @dataclass(frozen=True)

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
+from pantomon_core.method.defaults import MIN_HISTORY_TESTS as DEFAULT_MIN_HISTORY
 
 if TYPE_CHECKING:
     from pantomon_core.method.baseline import Baseline
@@ -48,11 +49,6 @@ def add_unit_id(p: argparse.ArgumentParser, what: str) -> None:
 def add_db(p: argparse.ArgumentParser, what: str, required: bool = False) -> None:
     p.add_argument("--db", metavar="PATH", required=required,
                    help=f"the fleet store: an SQLite file, or a postgresql:// URL (with the fleet extra); {what}")
-
-
-DEFAULT_MIN_HISTORY = 5
-"""``pantomon_core.method.fleet_judgement.DEFAULT_MIN_HISTORY``, written here so that building the parser imports
-no numpy (``tests/test_batch.py`` checks that the two agree)."""
 
 
 def add_min_history(p: argparse.ArgumentParser) -> None:

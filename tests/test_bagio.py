@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,7 +12,7 @@ from rosbags.rosbag2 import Reader
 
 from pantomon_cli.main import main
 from pantomon_core.errors import BagError, MessageError
-from pantomon_core.io import messages
+from pantomon_core.io import bagio, messages
 from pantomon_core.io.bagio import (
     IMU_TYPE,
     BagWriter,
@@ -38,6 +39,7 @@ from pantomon_core.rig.shaker import Release
 from pantomon_core.rig.simulation import SimulationConfig, simulate_test
 
 IMU_TOPICS = (FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC)
+SAMPLES = Path(__file__).resolve().parents[1] / "bags"
 RATE, DURATION, HOLD, NOISE = 200.0, 6.0, 1.0, 0.02
 
 
@@ -205,3 +207,17 @@ def test_events_are_json_on_std_msgs_string(tmp_path, recording) -> None:
     assert [json.loads(t)["event"] for t in texts] == ["start", "release", "end"]
     assert [s for s, _ in raw] == [DEFAULT_START_NS, DEFAULT_START_NS + round(HOLD * 1e9),
                                    DEFAULT_START_NS + round(recording.t_s[-1] * 1e9)]
+
+
+def test_threaded_chunk_decompression_reads_what_one_thread_reads(monkeypatch: pytest.MonkeyPatch) -> None:
+    topics = [FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC]
+    monkeypatch.setattr(bagio, "DECOMPRESS_THREADS", 1)
+    one = bagio.read_bag(SAMPLES / "dashpot_leak_90", topics)
+    monkeypatch.setattr(bagio, "DECOMPRESS_THREADS", 2)
+    monkeypatch.setattr(bagio, "DECOMPRESS_THREADED_CHUNKS", 1)
+    threaded = bagio.read_bag(SAMPLES / "dashpot_leak_90", topics)
+    assert threaded.events == one.events
+    for topic in topics:
+        assert one.imu[topic].stamps_s.shape[0] > 1000
+        assert np.array_equal(threaded.imu[topic].stamps_s, one.imu[topic].stamps_s)
+        assert np.array_equal(threaded.imu[topic].linear_acceleration, one.imu[topic].linear_acceleration)

@@ -12,16 +12,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytest
 
 from pantomon_cli import bags as batch
 from pantomon_cli.main import main
-from pantomon_core.io import bagio
-from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
-from pantomon_core.method.identification import _divided_exponentials, _exponentials
-from pantomon_core.model.lumped import state_matrix
-from pantomon_core.model.params import PantographParams
 
 SAMPLES = Path(__file__).resolve().parents[1] / "bags"
 GOOD = [SAMPLES / "healthy", SAMPLES / "dashpot_leak_90", SAMPLES / "head_spring_loss_50"]
@@ -96,40 +90,3 @@ def test_a_dead_worker_gives_an_error_outcome_not_a_traceback() -> None:
     assert sorted(by_index) == [0, 1]
     assert by_index[1] == {"index": 1, "error": "BrokenProcessPool"}
     assert by_index[0] in ({"index": 0, "result": 0}, {"index": 0, "error": "BrokenProcessPool"})
-
-
-def _direct_divided(lam: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """(e_i - e_j) / (lambda_i - lambda_j) as written, t e_i for i == j: exact enough over a short time."""
-    i, j = np.triu_indices(4)
-    e = np.exp(np.outer(t, lam))
-    out = np.empty((t.size, i.size), complex)
-    for p, (a, b) in enumerate(zip(i, j, strict=True)):
-        out[:, p] = t * e[:, a] if a == b else (e[:, a] - e[:, b]) / (lam[a] - lam[b])
-    return out
-
-
-@pytest.mark.parametrize("c_p_factor", [1.0, 0.1, 60.0])  # healthy, a leak, overdamped (two real poles)
-def test_divided_exponentials_equal_the_direct_formula(c_p_factor: float) -> None:
-    p = PantographParams()
-    lam = np.linalg.eigvals(state_matrix(p.replace(c_p=p.c_p * c_p_factor)))
-    t = np.linspace(0.0, 2.0, 401)
-    e = _exponentials(lam, t)
-    assert np.allclose(e, np.exp(np.outer(t, lam)), rtol=1e-14, atol=0.0)
-    phi = _divided_exponentials(lam, t, e)
-    ref = _direct_divided(lam, t)
-    scale = np.max(np.abs(ref), axis=0)
-    assert np.all(np.abs(phi - ref) <= 1e-9 * scale)
-
-
-def test_threaded_chunk_decompression_reads_what_one_thread_reads(monkeypatch: pytest.MonkeyPatch) -> None:
-    topics = [FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC]
-    monkeypatch.setattr(bagio, "DECOMPRESS_THREADS", 1)
-    one = bagio.read_bag(SAMPLES / "dashpot_leak_90", topics)
-    monkeypatch.setattr(bagio, "DECOMPRESS_THREADS", 2)
-    monkeypatch.setattr(bagio, "DECOMPRESS_THREADED_CHUNKS", 1)
-    threaded = bagio.read_bag(SAMPLES / "dashpot_leak_90", topics)
-    assert threaded.events == one.events
-    for topic in topics:
-        assert one.imu[topic].stamps_s.shape[0] > 1000
-        assert np.array_equal(threaded.imu[topic].stamps_s, one.imu[topic].stamps_s)
-        assert np.array_equal(threaded.imu[topic].linear_acceleration, one.imu[topic].linear_acceleration)

@@ -8,7 +8,14 @@ import pytest
 from scipy.linalg import expm
 from scipy.optimize._numdiff import approx_derivative
 
-from pantomon_core.method.identification import FitData, _FreeResponseFit, free_response_accel, identify
+from pantomon_core.method.identification import (
+    FitData,
+    _divided_exponentials,
+    _exponentials,
+    _FreeResponseFit,
+    free_response_accel,
+    identify,
+)
 from pantomon_core.model.lumped import state_matrix, state_matrix_log_derivatives, state_matrix_of
 from pantomon_core.model.params import FITTED, PantographParams
 
@@ -64,3 +71,26 @@ def test_fit_of_a_noise_free_response_finds_the_parameters() -> None:
     np.testing.assert_allclose(found, [getattr(truth, k) for k in FITTED], rtol=1e-6)
     np.testing.assert_allclose(fit.initial_displacement_m, (0.02, 0.0205), rtol=1e-6)
     assert fit.fit_ratio < 1e-3
+
+
+def _direct_divided(lam: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """(e_i - e_j) / (lambda_i - lambda_j) as written, t e_i for i == j: exact enough over a short time."""
+    i, j = np.triu_indices(4)
+    e = np.exp(np.outer(t, lam))
+    out = np.empty((t.size, i.size), complex)
+    for p, (a, b) in enumerate(zip(i, j, strict=True)):
+        out[:, p] = t * e[:, a] if a == b else (e[:, a] - e[:, b]) / (lam[a] - lam[b])
+    return out
+
+
+@pytest.mark.parametrize("c_p_factor", [1.0, 0.1, 60.0])  # healthy, a leak, overdamped (two real poles)
+def test_divided_exponentials_equal_the_direct_formula(c_p_factor: float) -> None:
+    p = PantographParams()
+    lam = np.linalg.eigvals(state_matrix(p.replace(c_p=p.c_p * c_p_factor)))
+    t = np.linspace(0.0, 2.0, 401)
+    e = _exponentials(lam, t)
+    assert np.allclose(e, np.exp(np.outer(t, lam)), rtol=1e-14, atol=0.0)
+    phi = _divided_exponentials(lam, t, e)
+    ref = _direct_divided(lam, t)
+    scale = np.max(np.abs(ref), axis=0)
+    assert np.all(np.abs(phi - ref) <= 1e-9 * scale)

@@ -34,13 +34,12 @@ from pantomon_core.method.baseline import (
     combine_with_prior,
     software_version,
 )
+from pantomon_core.method.defaults import MIN_HISTORY_TESTS
 from pantomon_core.model.params import FITTED
 from pantomon_core.stats import student_t_ppf, student_t_sf
 
 FloatArray = npt.NDArray[np.float64]
 
-MIN_HISTORY_TESTS = 5
-"""Healthy tests of a unit from which it is judged against its own history (fewer: against the fleet)."""
 DEFAULT_TEST_VARIATION = 0.003
 """The stated test-to-test variation of each identified parameter of one unit (relative 1-sigma): the prior of the
 unit's history."""

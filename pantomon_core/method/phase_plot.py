@@ -26,6 +26,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
+from pantomon_core.method.defaults import PAIR_COUNT as PAIR_COUNT  # re-exported: the index test's count
+
 if TYPE_CHECKING:  # (importing this module must stay light: the command line names its constants in its help)
     from pantomon_core.method.reconstruction import DofTrajectory, Reconstruction
 
@@ -36,8 +38,6 @@ _GREEK_SYMBOLS = "αβγδεζηθικλμνξοπρστυφχψω"
 DISCREPANCY_THRESHOLD_PERCENT = 10.0
 """The paper's own criterion, a pair whose distance differs from the healthy model's by more than this; it has no
 false-alarm rate (a healthy unit's spread is not in it) and :func:`index_test` replaces it."""
-PAIR_COUNT = 4
-"""How many of the first pairs (A-B, C-D, E-F, G-H) of each DOF the index test looks at."""
 MIN_PAIRS = 2
 """The index test needs at least this many defined pairs (both DOFs together)."""
 PAIR_SNR = 20.0

@@ -36,6 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 from pantomon_core.errors import AnalysisError
+from pantomon_core.rig.shaker import RIG_HEAD_OFFSET
 from pantomon_core.signals import (
     cumulative_trapezoid,
     lowpass_noise_gain,
@@ -148,7 +149,7 @@ class InitialStatePrior:
                              f"got {self.displacement_m} m +- {self.std_m} m")
 
     @classmethod
-    def from_plan(cls, amplitude_m: float, head_offset: float = 1.0,
+    def from_plan(cls, amplitude_m: float, head_offset: float = RIG_HEAD_OFFSET,
                   relative_std: float = HOLD_POSITION_RELATIVE_STD,
                   floor_m: float = HOLD_POSITION_FLOOR_M) -> InitialStatePrior:
         """A release test's: the frame at ``amplitude_m``, the head at ``head_offset * amplitude_m``."""
@@ -166,7 +167,7 @@ class InitialStatePrior:
         exc = starts[0].get("excitation")
         if not isinstance(exc, dict) or exc.get("kind") != "release":
             return None
-        amp, offset = exc.get("amplitude_m"), exc.get("head_offset", 1.0)
+        amp, offset = exc.get("amplitude_m"), exc.get("head_offset", RIG_HEAD_OFFSET)
         if not (isinstance(amp, (int, float)) and isinstance(offset, (int, float))) or isinstance(amp, bool):
             return None
         if not (np.isfinite(amp) and np.isfinite(offset)) or amp == 0.0:

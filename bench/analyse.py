@@ -13,7 +13,8 @@ and times, in this process, best of ``--repeat`` runs (the machine's other load 
 and prints the times, the ratio generic / fast, and whether the targets hold. ``--cli`` also times
 ``pantomon analyse BAG`` as a fresh process (Python start-up and imports included), best of ``--repeat``, and
 ``pantomon analyse`` of five copies of the bag in one command (its worker processes, one per core), for the time
-each bag adds to a batch. Beside each wall-clock time the CPU time it took (this process', or the command's and its
+each bag adds to a batch, and what the command imports (one run under ``-X importtime``: the total and the largest
+modules). Beside each wall-clock time the CPU time it took (this process', or the command's and its
 workers'): on a machine shared with other work the wall-clock times grow with the load, the CPU times much less.
 The analysis runs here as in ``pantomon analyse``: numpy's BLAS single-threaded
 (:data:`pantomon_cli.main.SINGLE_THREADED_BLAS`).
@@ -95,6 +96,24 @@ def _cli(bags: list[Path]) -> None:
         raise SystemExit(f"pantomon analyse failed ({done.returncode}): {done.stderr.decode()[-500:]}")
 
 
+def _import_times(bag: Path, shown: int = 6) -> str:
+    """What ``pantomon analyse BAG`` imports, from one run under ``-X importtime``: the total of the modules it
+    imports (the interpreter's own start-up, ``site``, left out) and the largest of them, cumulative."""
+    done = subprocess.run([sys.executable, "-X", "importtime", "-m", "pantomon_cli", "analyse", str(bag)],
+                          capture_output=True, text=True)
+    top: list[tuple[float, str]] = []
+    for line in done.stderr.splitlines():
+        if not line.startswith("import time:") or "cumulative" in line:
+            continue
+        _, cumulative, name = line.split("|", 2)
+        if not name.startswith("  ") and name.strip() not in ("site", "encodings"):  # a top-level import
+            top.append((int(cumulative) * 1e-6, name.strip()))
+    top.sort(reverse=True)
+    total = sum(t for t, _ in top)
+    return (f"imports of `pantomon analyse BAG` (one run, -X importtime, start-up's own left out): {total:.3f} s; "
+            + ", ".join(f"{name} {t:.3f}" for t, name in top[:shown]))
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeat", type=int, default=3, help="runs per measurement; the best counts (default 3)")
@@ -148,6 +167,7 @@ def main(argv: list[str] | None = None) -> int:
                 met = "met" if one <= CLI_TARGET_S else "NOT met"
                 cli_lines.append(f"`pantomon analyse BAG` as a new process: {one:.3f} s wall, {one_cpu:.3f} s CPU "
                                  f"(start-up and imports included; target <= {CLI_TARGET_S:g} s: {met})")
+                cli_lines.append(_import_times(bag))
                 cli_lines.append(f"`pantomon analyse` of {BATCH} bags: {many:.3f} s wall, {many_cpu:.3f} s CPU; "
                                  f"{per_bag:.3f} s wall and {(many_cpu - one_cpu) / (BATCH - 1):.3f} s CPU per bag "
                                  f"beyond the first (target <= {BATCH_TARGET_S:g} s wall: "

@@ -22,8 +22,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from pantomon_core.errors import PantomonError
-from pantomon_core.method.baseline import Baseline, baseline_from_identifications, model_baseline
-from pantomon_core.method.history import trend, unit_history_baseline
+from pantomon_core.method.baseline import Baseline, PooledScatter, baseline_from_identifications, model_baseline
+from pantomon_core.method.history import fleet_scatter, trend, unit_history_baseline
 from pantomon_core.method.identification import Identification, fit_data, identify
 from pantomon_core.method.judgement import CHECKS, FAULT_OF_PARAMETER, SIGNATURES, decide, joint_test
 from pantomon_core.method.reconstruction import InitialStatePrior, reconstruct
@@ -200,11 +200,12 @@ def scaled(ident: Identification | None, factor: float) -> Identification | None
 
 
 def _history_case(args: tuple[list[Identification | None], dict[float, list[Identification | None]], int, int,
-                              float, float, int, float]) -> dict[str, list[float]]:
+                              float, float, int, float, PooledScatter | None, float | None]) -> dict[str, list[float]]:
     """One unit: ``draws`` histories of ``size`` tests drawn from its healthy tests, each judged on its other
     healthy tests and its leaks; the leaks also against the fleet (the model baseline). The tests' identification
-    covariances are scaled by the last argument (1: as the fits give them)."""
-    healthy, leaks, size, seed, variation_prior, strength, draws, factor = args
+    covariances are scaled by ``factor`` (1: as the fits give them); ``pooled``: the variation measured on the
+    other units' histories (None: the stated one alone); ``alpha``: the stated false-alarm rate (None: 1 %)."""
+    healthy, leaks, size, seed, variation_prior, strength, draws, factor, pooled, alpha = args
     healthy = [scaled(x, factor) for x in healthy]
     leaks = {sev: [scaled(x, factor) for x in tests] for sev, tests in leaks.items()}
     rng = np.random.default_rng([seed, size])
@@ -227,7 +228,7 @@ def _history_case(args: tuple[list[Identification | None], dict[float, list[Iden
             [{k: float(s) for k, s in zip(FITTED, h.relative_std, strict=True)} for h in hist if h is not None],
             [DAY_S * i for i in range(size)], fleet,
             covariances=[h.relative_cov.tolist() for h in hist if h is not None], test_variation=variation_prior,
-            prior_tests=strength)
+            prior_tests=strength, fleet_scatter=pooled, false_alarm_rate=alpha)
         out["fa"] += [_flag(x, b)[0] for i, x in enumerate(healthy) if i not in chosen]
         out["fa_cp"] += [_cp_alone(x, b) for i, x in enumerate(healthy) if i not in chosen]
         out["fa_split"] += [_equal_split(x, b)[0] for i, x in enumerate(healthy) if i not in chosen]
@@ -298,10 +299,24 @@ def _history_sims(pool: ProcessPoolExecutor, units: Sequence[int], variation: fl
     return both
 
 
+def _others_scatter(cases: Sequence[Case], size: int) -> list[PooledScatter | None]:
+    """For each unit, the variation measured on the other units' histories (each one's first ``size`` healthy
+    tests), as a fleet store of those units gives it (:func:`pantomon_core.method.history.fleet_scatter`)."""
+    series = []
+    for healthy, _ in cases:
+        kept = [x for x in healthy if x is not None][:size]
+        series.append(([{k: getattr(x.params, k) for k in FITTED} for x in kept],
+                       [{k: float(v) for k, v in zip(FITTED, x.relative_std, strict=True)} for x in kept],
+                       [x.relative_cov.tolist() for x in kept]))
+    return [fleet_scatter([s for j, s in enumerate(series) if j != i]) for i in range(len(cases))]
+
+
 def _history_table(pool: ProcessPoolExecutor, cases: Sequence[Case], size: int, variation_prior: float, strength: float,
-                   draws: int, label: str, fleet: bool, factor: float = 1.0) -> None:
-    res = list(pool.map(_history_case, [(h, lk, size, 7 * i + size, variation_prior, strength, draws, factor)
-                                        for i, (h, lk) in enumerate(cases)]))
+                   draws: int, label: str, fleet: bool, factor: float = 1.0, pooled: bool = False,
+                   alpha: float | None = None) -> None:
+    scatters = _others_scatter(cases, size) if pooled else [None] * len(cases)
+    res = list(pool.map(_history_case, [(h, lk, size, 7 * i + size, variation_prior, strength, draws, factor,
+                                         scatters[i], alpha) for i, (h, lk) in enumerate(cases)]))
     fa = [a for r in res for a in r["fa"]]
     leaks = sorted(cases[0][1])
     cells = " ".join(f"{_rate([a for r in res for a in r[f'leak{s}']]):>8}" for s in leaks)
@@ -337,6 +352,11 @@ def history_rows(pool: ProcessPoolExecutor, n_units: int, n_healthy: int, per_le
     print(f"{'true variation, stated (N)':<26} {'tests':>6} {'false alarms':>18} | dashpot leak found: {head}")
     for size in (8, 5):
         _history_table(pool, cases, size, 0.003, 5.0, draws, f"{'0.3 %, 0.3 % (5)':<26}", size == 8)
+    # the variation also measured on the other units' histories, as `pantomon analyse --db` and the judge do it
+    for size in (8, 5):
+        _history_table(pool, cases, size, 0.003, 5.0, draws, f"{'  + other units, 1 %':<26}", False, pooled=True)
+    _history_table(pool, cases, 8, 0.003, 5.0, draws, f"{'  + other units, 0.5 %':<26}", False, pooled=True,
+                   alpha=0.005)
     for size in (8, 5):
         _history_table(pool, unplanned, size, 0.003, 5.0, draws, f"{'  without the plan':<26}", size == 8)
     # the cost of a prior too confident, or too vague
@@ -352,6 +372,8 @@ def history_rows(pool: ProcessPoolExecutor, n_units: int, n_healthy: int, per_le
         if variation > 0.003:
             _history_table(pool, sweep, 8, variation, 5.0, draws,
                            f"{f'{100 * variation:g} %, {100 * variation:g} % (5)':<26}", False)
+        _history_table(pool, sweep, 8, 0.003, 5.0, draws, f"{f'{100 * variation:g} %, 0.3 % + others':<26}", False,
+                       pooled=True)
     print(f"({time.perf_counter() - t0:.0f} s)")
     trend_rows(pool, cases, n_units)
 
@@ -409,7 +431,7 @@ def main(quick: bool, workers: int = WORKERS, parts: Sequence[str] = ("fleet", "
             if quick:
                 history_rows(pool, n_units=12, n_healthy=11, per_leak=2, sweep_units=6, draws=4)
             else:
-                history_rows(pool, n_units=80, n_healthy=12, per_leak=3, sweep_units=30, draws=10)
+                history_rows(pool, n_units=120, n_healthy=12, per_leak=3, sweep_units=30, draws=10)
     log(f"\nbaseline rows: {time.perf_counter() - t0:.0f} s on {workers} processes")
 
 

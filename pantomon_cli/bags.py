@@ -92,8 +92,9 @@ def run_parallel(work: Callable[[J], dict[str, Any]], jobs: Sequence[J], workers
     """``work(job)`` for every job, the outcomes as they complete (in this process for one job or one worker).
     ``work`` must be a module-level function (it is sent to the workers) that never raises; a worker that dies
     nevertheless (killed, out of memory) gives ``on_error(job, exc)`` for its jobs (raised when None).
-    ``preload``: modules the work needs, imported here before the workers start, so that forked workers inherit
-    them instead of each importing them again."""
+    ``preload``: modules the work needs (``module`` or ``module:function``, the function then called without
+    arguments), imported here before the workers start, so that forked workers inherit them instead of each
+    importing them again."""
     if workers <= 1 or len(jobs) <= 1:
         for job in jobs:
             yield work(job)
@@ -102,8 +103,11 @@ def run_parallel(work: Callable[[J], dict[str, Any]], jobs: Sequence[J], workers
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    for module in preload:
-        importlib.import_module(module)
+    for name in preload:
+        module, _, function = name.partition(":")
+        loaded = importlib.import_module(module)
+        if function:
+            getattr(loaded, function)()
     # fork where there is one: the workers start with this process' imports (spawn would import them again)
     context = multiprocessing.get_context("fork") if "fork" in multiprocessing.get_all_start_methods() else None
     with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=context) as pool:

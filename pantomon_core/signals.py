@@ -92,7 +92,9 @@ def zero_phase_lowpass(a: FloatArray, rate_hz: float, cutoff_hz: float, transiti
     padded = np.pad(x, pad, mode="reflect")
     size = padded.shape[0] + taps.shape[0] - 1
     nfft = _fast_length(size)
-    spectrum = np.fft.rfft(padded, nfft, axis=0) * np.fft.rfft(taps, nfft).reshape((-1,) + (1,) * (x.ndim - 1))
+    response = _taps_spectrum(float(rate_hz), float(cutoff_hz), None if transition_hz is None else float(transition_hz),
+                              nfft)
+    spectrum = np.fft.rfft(padded, nfft, axis=0) * response.reshape((-1,) + (1,) * (x.ndim - 1))
     full = np.fft.irfft(spectrum, nfft, axis=0)
     out = full[2 * half: 2 * half + n]
     return np.asarray(np.moveaxis(out, 0, axis))
@@ -103,6 +105,16 @@ def lowpass_noise_gain(rate_hz: float, cutoff_hz: float, transition_hz: float | 
     return float(np.sqrt(np.sum(lowpass_taps(rate_hz, cutoff_hz, transition_hz) ** 2)))
 
 
+@functools.lru_cache(maxsize=8)
+def _taps_spectrum(rate_hz: float, cutoff_hz: float, transition_hz: float | None, nfft: int
+                   ) -> npt.NDArray[np.complex128]:
+    """``rfft`` of :func:`lowpass_taps` at length ``nfft`` (read-only): the same for every signal of a length."""
+    spectrum = np.fft.rfft(_lowpass_taps(rate_hz, cutoff_hz, transition_hz), nfft)
+    spectrum.setflags(write=False)
+    return spectrum
+
+
+@functools.lru_cache(maxsize=64)
 def _fast_length(n: int) -> int:
     """The smallest ``2^a 3^b 5^c >= n``: an FFT length numpy's pocketfft transforms fast."""
     best = 1 << max(0, (n - 1).bit_length())

@@ -95,4 +95,7 @@ def test_judging_a_recording_imports_no_scipy() -> None:
         f"r = analyse_bag({str(CORE.parent / 'bags' / 'dashpot_leak_90')!r})\n"
         "assert r.verdict == 'FAULTY', r.reason\n")
     assert "scipy" not in loaded
-    assert "jsonschema" in loaded  # the probe does reach the event checks
+    # the bag's events are checked against their schema without jsonschema (it is imported for a message the
+    # quick check refuses), and a bag directory of mcap files is read without rosbags' reader
+    assert "jsonschema" not in loaded
+    assert "rosbags" not in loaded and "ruamel" not in loaded

@@ -302,6 +302,31 @@ def test_the_unit_history_baseline_from_the_store(tmp_path: Path) -> None:
         assert unit_baseline(store, "PX-1", T0 + 86400 * 10, prior, "model", min_history=6).tests == 0
 
 
+def test_the_variation_is_also_measured_on_the_other_units(tmp_path: Path) -> None:
+    """The store's other units' healthy tests (never the unit's own, nor a test after the one judged, nor a FAULTY
+    one) measure the test-to-test variation beside the unit's history."""
+    prior = model_baseline(NOMINAL)
+    with open_store(tmp_path / "fleet.db") as store:
+        for i in range(5):
+            store.record(rec(f"h{i}", day=i))
+        alone = unit_baseline(store, "PX-1", T0 + 86400 * 10, prior, "model")
+        assert "other units" not in alone.description and "pooled_units" not in (alone.baseline.prior or {})
+        for u, n in (("PX-2", 3), ("PX-3", 4), ("PX-4", 1)):  # PX-4: one test says nothing of the variation
+            for i in range(n):
+                store.record(rec(f"{u}-{i}", unit=u, day=i, scale=1.0 + 0.01 * (i - 1)))
+        store.record(rec("PX-2-late", unit="PX-2", day=20, scale=1.3))
+        store.record(rec("PX-3-leak", unit="PX-3", day=5, verdict="FAULTY", scale=0.7))
+        pooled = unit_baseline(store, "PX-1", T0 + 86400 * 10, prior, "model")
+        assert pooled.tests == 5
+        assert "measured on 7 tests of 2 other units" in pooled.description
+        assert pooled.baseline.prior is not None and pooled.baseline.prior["pooled_units"] == 2
+        # the others' c_p scatters by 1 % against their 1.4 % noise: the pooled excess is negative on c_p (noise),
+        # so the variation it measures stays below the stated one, and the unit's own mean is unchanged
+        assert pooled.baseline.prior["pooled_variation"]["c_p"] < 0
+        assert pooled.baseline.param_mean["c_p"] == pytest.approx(alone.baseline.param_mean["c_p"], rel=1e-9)
+        assert pooled.baseline.param_spread["c_p"] <= alone.baseline.param_spread["c_p"]
+
+
 # --- unit ids in test events ---------------------------------------------------------------------------------
 def test_test_events_name_their_unit(tmp_path: Path) -> None:
     from pantomon_core.errors import AnalysisError, MessageError

@@ -13,10 +13,11 @@ from pantomon_cli.main import main
 from pantomon_core.errors import BaselineError, MessageError, ParameterError
 from pantomon_core.io import messages
 from pantomon_core.method.analysis import analyse_signals
-from pantomon_core.method.baseline import load_baseline, model_baseline
+from pantomon_core.method.baseline import combine_with_prior, load_baseline, model_baseline, pooled_scatter
 from pantomon_core.method.history import (
     MIN_HISTORY_TESTS,
     TrendResult,
+    fleet_scatter,
     trend,
     trend_fits,
     unit_history_baseline,
@@ -117,6 +118,83 @@ def test_leak_found_against_history_and_missed_against_the_fleet() -> None:
             fleet += decide(ident(y), FLEET).verdict != "HEALTHY"
             n += 1
     assert own / n >= 0.9 and fleet / n <= 0.3, (own / n, fleet / n)
+
+
+def series(tests: list[np.ndarray], cov: np.ndarray = S) -> tuple[list[dict[str, float]], list[dict[str, float]],
+                                                                   list[list[list[float]]]]:
+    """A unit's tests as the history's functions take them."""
+    return ([{k: float(np.exp(v)) for k, v in zip(FITTED, y, strict=True)} for y in tests],
+            [{k: float(s) for k, s in zip(FITTED, np.sqrt(np.diag(cov)), strict=True)} for _ in tests],
+            [cov.tolist()] * len(tests))
+
+
+def test_the_pooled_scatter_is_the_within_unit_variation() -> None:
+    """Over many sets of units, the pooled excess averages to the true variation (an independent draw: each test
+    its unit's mean + the variation + its identification noise), with ``sum (n_u - 1)`` degrees of freedom."""
+    rng = np.random.default_rng(41)
+    true = np.diag([0.004, 0.003, 0.005, 0.002]) ** 2
+    root = np.linalg.cholesky(true)
+    estimates = []
+    for _ in range(300):
+        groups = []
+        for n in (8, 5, 1, 12):
+            u = unit(rng)
+            y = np.array([u + root @ rng.standard_normal(4) + S_CHOL @ rng.standard_normal(4) for _ in range(n)])
+            groups.append((y, np.repeat(S[None], n, axis=0)))
+        pooled = pooled_scatter(groups)
+        assert pooled is not None and (pooled.dof, pooled.units, pooled.tests) == (7 + 4 + 11, 3, 25)
+        estimates.append(pooled.excess)
+    mean = np.mean(estimates, axis=0)
+    # each estimate's diagonal scatters by about sqrt(2 / dof) (S + variation): 300 of them within 4 sigma of it
+    sd = np.sqrt(2.0 / 22) * (np.diag(S) + np.diag(true)) / np.sqrt(300)
+    assert np.all(np.abs(np.diag(mean) - np.diag(true)) < 4 * sd), (np.diag(mean), np.diag(true), sd)
+    assert pooled_scatter([(np.zeros((1, 4)), np.zeros((1, 4, 4)))]) is None
+    assert fleet_scatter([]) is None
+
+
+def test_a_pooled_scatter_of_many_tests_outweighs_the_stated_variation() -> None:
+    """With the variation measured to many degrees of freedom the posterior follows it, whatever was stated; with none
+    it is the stated one (bit for bit the same posterior as without the argument)."""
+    rng = np.random.default_rng(42)
+    y = np.array([0.001 * rng.standard_normal(4) for _ in range(6)])
+    noise = np.repeat(S[None], 6, axis=0)
+    measured = np.diag([0.006, 0.004, 0.003, 0.005]) ** 2
+    stated = 0.003 ** 2 * np.eye(4)
+    from pantomon_core.method.baseline import PooledScatter
+
+    post = combine_with_prior(y, noise, np.zeros(4), None, stated, 5.0, PooledScatter(measured, 100_000, 5000, 1e5))
+    np.testing.assert_allclose(np.sqrt(np.diag(post.covariance)), np.sqrt(np.diag(measured)), rtol=0.02)
+    plain = combine_with_prior(y, noise, np.zeros(4), None, stated, 5.0)
+    same = combine_with_prior(y, noise, np.zeros(4), None, stated, 5.0, None)
+    np.testing.assert_array_equal(plain.covariance, same.covariance)
+
+
+def test_the_other_units_hold_the_false_alarm_rate_when_the_variation_is_understated() -> None:
+    """Units that vary by 0.6 % where 0.3 % is stated: against their own 8 tests alone the stated rate is broken;
+    with the variation measured on 100 other units' histories it holds again (within its sampling error)."""
+    rng = np.random.default_rng(43)
+    variation = 0.006
+    others = []
+    for _ in range(100):
+        u = unit(rng)
+        others.append(series([unit_test(rng, u, variation) for _ in range(8)]))
+    pooled = fleet_scatter(others)
+    assert pooled is not None and pooled.dof == 100 * 7
+    alone, measured = [], []
+    for _ in range(150):
+        u = unit(rng)
+        tests = [unit_test(rng, u, variation) for _ in range(8)]
+        b_alone = history_of(tests)
+        b_measured = history_of(tests, fleet_scatter=pooled)  # type: ignore[arg-type]
+        b_alone = b_alone.__class__(**{**b_alone.__dict__, "false_alarm_rate": 0.05})
+        b_measured = b_measured.__class__(**{**b_measured.__dict__, "false_alarm_rate": 0.05})
+        for _ in range(10):
+            x = ident(unit_test(rng, u, variation))
+            alone.append(decide(x, b_alone).verdict != "HEALTHY")
+            measured.append(decide(x, b_measured).verdict != "HEALTHY")
+    assert np.mean(alone) > 0.08, np.mean(alone)
+    assert np.mean(measured) <= 0.06 and np.mean(measured) < np.mean(alone) - 0.025, (np.mean(measured),
+                                                                                       np.mean(alone))
 
 
 def test_a_history_shrinks_towards_the_stated_variation_while_it_is_short() -> None:

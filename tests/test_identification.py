@@ -8,6 +8,7 @@ import pytest
 from scipy.linalg import expm
 from scipy.optimize._numdiff import approx_derivative
 
+from pantomon_core.method import identification
 from pantomon_core.method.identification import (
     FitData,
     _divided_exponentials,
@@ -94,3 +95,30 @@ def test_divided_exponentials_equal_the_direct_formula(c_p_factor: float) -> Non
     ref = _direct_divided(lam, t)
     scale = np.max(np.abs(ref), axis=0)
     assert np.all(np.abs(phi - ref) <= 1e-9 * scale)
+
+
+@pytest.mark.parametrize("params", CASES.values(), ids=CASES.keys())
+def test_modal_jacobian_equals_the_divided_exponentials(params: PantographParams, monkeypatch: pytest.MonkeyPatch
+                                                        ) -> None:
+    """For poles apart the Jacobian is formed from the single exponentials; the divided exponentials' own form
+    (taken for close poles) gives the same columns."""
+    t = np.arange(0.02, 75.0, 0.02)
+    model = _FreeResponseFit(params, t, 0.02, np.array([0.01, 0.02]))
+    for theta in (np.array([0.1, -0.05, 0.02, 0.03, 1.0, 1.1, 0.5, -0.3, 0.2]),
+                  np.array([6.5, -0.05, 0.02, 0.03, 1.0, 1.1, 0.5, -0.3, 0.2])):  # c_p clipped
+        lam = np.linalg.eigvals(state_matrix_of(**model.values(theta)))
+        if not identification._separated(lam):
+            continue
+        modal = model.evaluate(theta, t.size, jacobian=True)[1]
+        with monkeypatch.context() as patched:
+            patched.setattr(identification, "SEPARATION", np.inf)
+            divided = model.evaluate(theta, t.size, jacobian=True)[1]
+        assert modal is not None and divided is not None
+        scale = np.maximum(np.abs(divided).max(axis=(0, 1)), 1e-300)
+        assert np.all(np.abs(modal - divided).max(axis=(0, 1)) <= 1e-12 * scale)
+
+
+def test_close_poles_are_not_separated() -> None:
+    assert identification._separated(np.array([-1 + 5j, -1 - 5j, -2 + 30j, -2 - 30j]))
+    assert not identification._separated(np.array([-1 + 5j, -1 - 5j, -1 + 5.001j, -1 - 5.001j]))
+    assert not identification._separated(np.array([-3.0, -3.0, -1 + 5j, -1 - 5j]))  # a repeated real pole

@@ -71,3 +71,34 @@ def test_covariance_is_the_cramer_rao_bound_of_the_raw_samples() -> None:
     # the whole matrix, not only its diagonal: the generalised eigenvalues
     eig = np.linalg.eigvals(np.linalg.solve(crb, fit.relative_cov)).real
     assert np.all(eig > 0.98) and np.all(eig < 1.08), eig
+
+
+def test_noise_correlation_of_unevenly_spaced_samples() -> None:
+    """The general path (samples not evenly decimated: here every third filtered one left out) against the dense
+    ``Jw' R Jw`` with ``R`` from the filter's autocorrelation; the evenly spaced prefix takes the per-lag path and
+    agrees with the same reference."""
+    rate, n = 200.0, 700
+    t = np.arange(n) / rate
+    data = fit_samples(t, np.zeros((n, 2)), np.array([0.01, 0.03]), rate)
+    taps = np.asarray(data.taps)
+    size, half = taps.shape[0], taps.shape[0] // 2
+    acf = np.correlate(taps, taps, "full")[size - 1:] / float(np.sum(taps ** 2))
+    m = data.t_s.shape[0]
+    rng = np.random.default_rng(5)
+    for use in (np.arange(m) % 3 != 1, data.t_s <= 2.0):
+        jw = rng.standard_normal((int(np.count_nonzero(use)), 2, 4))
+        q, lp = data.sample_index[use], data.filtered[use]
+        r = np.zeros((q.shape[0], q.shape[0]))
+        for a in range(q.shape[0]):
+            for b in range(q.shape[0]):
+                dq = abs(int(q[a] - q[b]))
+                if lp[a] and lp[b]:
+                    r[a, b] = acf[dq] if dq < size else 0.0
+                elif lp[a] != lp[b]:
+                    r[a, b] = taps[half + int(q[b] - q[a]) * (1 if lp[a] else -1)] / np.sqrt(np.sum(taps ** 2)) \
+                        if dq <= half else 0.0
+                else:
+                    r[a, b] = float(a == b)
+        expected = sum(jw[:, d, :].T @ r @ jw[:, d, :] for d in range(2))
+        found = residual_correlation_information(jw, data, use)
+        np.testing.assert_allclose(found, expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())

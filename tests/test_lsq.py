@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.optimize import least_squares
 
-from pantomon_core.method.lsq import forward_difference, levenberg_marquardt
+from pantomon_core.method.lsq import _damped_step, forward_difference, levenberg_marquardt
 
 T = np.linspace(0.0, 4.0, 200)
 TRUTH = np.array([2.0, 1.3, 9.0, 0.4])
@@ -72,3 +72,22 @@ def test_scaled_unknowns_converge_alike() -> None:
     plain = levenberg_marquardt(base, start)
     rescaled = levenberg_marquardt(scaled, start / scale)
     np.testing.assert_allclose(rescaled.x * scale, plain.x, rtol=1e-7)
+
+
+def test_damped_step_is_the_stacked_least_squares_solution() -> None:
+    """The step from the normal equations equals the least-squares solution of ``[J; sqrt(mu) I] s = [-r; 0]``, and
+    an ill-conditioned Jacobian takes that least-squares route itself."""
+    rng = np.random.default_rng(7)
+    for cond in (1.0, 1e3, 1e9):
+        u, _ = np.linalg.qr(rng.normal(size=(300, 5)))
+        v, _ = np.linalg.qr(rng.normal(size=(5, 5)))
+        js = u @ np.diag(np.geomspace(1.0, 1.0 / cond, 5)) @ v.T
+        r = rng.normal(size=300)
+        for mu in (0.0, 1e-3, 10.0):
+            ref = np.linalg.lstsq(np.vstack([js, np.sqrt(mu) * np.eye(5)]), np.concatenate([-r, np.zeros(5)]),
+                                  rcond=None)[0]
+            step = _damped_step(js, r, js.T @ r, js.T @ js, mu)
+            if cond > 1e5 and mu == 0.0:  # too ill-conditioned for the normal equations: least squares itself
+                np.testing.assert_array_equal(step, ref)
+            else:
+                np.testing.assert_allclose(step, ref, rtol=1e-8, atol=1e-12 * np.abs(ref).max())

@@ -5,10 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import yaml
 from rosbags.rosbag2 import Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
 from rosbags.typesys.store import Typestore
 
+from pantomon_core.errors import BagError
+from pantomon_core.io import bagio
 from pantomon_core.io.bagio import IMU_TYPE, RawRecords, imu_message, read_bag, typestore
 from pantomon_core.io.recording_bag import write_recording
 from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
@@ -148,3 +151,85 @@ def test_raw_records_columns_across_buffers() -> None:
     assert [bytes(r) for r in both.columns(1, 3)] == [b"hij", b"nop", b"bcd"]
     assert both.blobs() == [b"ghijkl", b"mnopqr", b"abcdef"]
     assert len(RawRecords.concatenate([])) == 0
+
+
+DIRECT = {"mcap", "late_message", "big_endian", "frame_id_changes"}
+"""The bags of other writers read without rosbags (a bag directory of indexed mcap files); the others through
+rosbags' reader (sqlite3, per-message compression, an mcap file without a summary)."""
+
+
+@pytest.mark.parametrize("case", ["mcap", "late_message", "sqlite3", "message_compression", "unindexed_mcap",
+                                  "big_endian", "frame_id_changes"])
+def test_which_bags_are_read_without_rosbags(tmp_path, leak, case: str) -> None:
+    path = tmp_path / case
+    kwargs: dict = {"little_endian": case != "big_endian", "shuffle_receive": case == "late_message",
+                    "compression": CompressionMode.MESSAGE if case == "message_compression" else None}
+    if case == "frame_id_changes":
+        kwargs["frame_ids"] = ("imu_a", lambda i: "imu_b" if i < 3000 else "imu_b_replaced")
+    _live_like_bag(path, leak, STORE, StoragePlugin.SQLITE3 if case == "sqlite3" else StoragePlugin.MCAP, **kwargs)
+    if case == "unindexed_mcap":
+        mcap = next(path.glob("*.mcap"))
+        data = bytearray(mcap.read_bytes())
+        data[-37 + 9:-37 + 17] = bytes(8)
+        mcap.write_bytes(bytes(data))
+    direct = bagio._direct_records(path, OTHER, None)
+    assert (direct is not None) == (case in DIRECT)
+    if direct is not None:
+        topics, records = direct
+        assert topics == read_bag(path, OTHER, generic=True).topics
+        assert {t: len(r) for t, r in records.items()} == {t: leak.t_s.shape[0] for t in OTHER}
+    _same_as_generic(read_bag(path, OTHER), read_bag(path, OTHER, generic=True))
+
+
+def _same_as_generic(fast, generic) -> None:
+    assert fast.topics == generic.topics and fast.events == generic.events
+    for topic in OTHER:
+        x, y = fast.imu[topic], generic.imu[topic]
+        assert x.frame_id == y.frame_id
+        np.testing.assert_array_equal(x.stamps_s, y.stamps_s)
+        np.testing.assert_array_equal(x.linear_acceleration, y.linear_acceleration)
+        np.testing.assert_array_equal(x.receive_stamps_ns, y.receive_stamps_ns)
+
+
+def test_a_bag_split_into_several_files_reads_as_rosbags_reads_it(tmp_path, leak) -> None:
+    """Two mcap files named by one metadata.yaml (as `ros2 bag record --max-bag-duration` splits a recording):
+    both files' records, in receive order, as rosbags' reader gives them."""
+    n = leak.t_s.shape[0] // 2
+    first, second = write_recording(leak, tmp_path / "a", test_id="split-1"), tmp_path / "b"
+    _live_like_bag(second, leak, STORE, StoragePlugin.MCAP)
+    bag = tmp_path / "split"
+    bag.mkdir()
+    meta_a = yaml.safe_load((first / "metadata.yaml").read_text())
+    meta_b = yaml.safe_load((second / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    info = meta_a["rosbag2_bagfile_information"]
+    for src, name in ((next(first.glob("*.mcap")), "split_0.mcap"), (next(second.glob("*.mcap")), "split_1.mcap")):
+        (bag / name).write_bytes(src.read_bytes())
+    info["relative_file_paths"] = ["split_0.mcap", "split_1.mcap"]
+    info["files"] = []
+    info["topics_with_message_count"] += meta_b["topics_with_message_count"]
+    info["message_count"] += meta_b["message_count"]
+    (bag / "metadata.yaml").write_text(yaml.safe_dump(meta_a))
+    wanted = [*TOPICS, *OTHER]
+    assert bagio._direct_records(bag, wanted, "/pantomon/test_events") is not None
+    fast, generic = read_bag(bag, wanted), read_bag(bag, wanted, generic=True)
+    assert fast.topics == generic.topics and fast.events == generic.events and len(fast.events) == 3
+    for topic in wanted:
+        x, y = fast.imu[topic], generic.imu[topic]
+        assert x.stamps_s.shape[0] == 2 * n
+        np.testing.assert_array_equal(x.stamps_s, y.stamps_s)
+        np.testing.assert_array_equal(x.linear_acceleration, y.linear_acceleration)
+        np.testing.assert_array_equal(x.receive_stamps_ns, y.receive_stamps_ns)
+
+
+def test_a_damaged_chunk_is_a_bag_error(tmp_path, leak) -> None:
+    bag = write_recording(leak, tmp_path / "bag")
+    mcap = next(bag.glob("*.mcap"))
+    data = bytearray(mcap.read_bytes())
+    summary = bagio.mcap_summary(mcap)
+    assert summary is not None and summary.chunks
+    chunk = summary.chunks[0]
+    middle = chunk.chunk_start_offset + 9 + 40 + len(chunk.compression) + chunk.compressed_size // 2
+    data[middle] ^= 0xFF
+    mcap.write_bytes(bytes(data))
+    with pytest.raises(BagError, match=r"cannot read bag \(\w+: .*"):
+        read_bag(bag, TOPICS)

@@ -42,9 +42,10 @@ def test_lowpass_meets_its_band_edges(rate_hz: float) -> None:
     assert np.interp(cutoff, f, gain) == pytest.approx(0.5, abs=1e-3)
 
 
-def test_zero_phase_lowpass_is_the_centred_convolution_with_mirrored_ends() -> None:
-    rng = np.random.default_rng(1)
-    x = rng.normal(size=(3000, 2))
+@pytest.mark.parametrize("n", [3000, 1700, 3000])  # lengths again and anew: the filter's spectrum is kept per length
+def test_zero_phase_lowpass_is_the_centred_convolution_with_mirrored_ends(n: int) -> None:
+    rng = np.random.default_rng(n)
+    x = rng.normal(size=(n, 2))
     taps = lowpass_taps(1000.0, 25.0)
     half = taps.shape[0] // 2
     out = zero_phase_lowpass(x, 1000.0, 25.0)

@@ -14,12 +14,14 @@ from pantomon_core.errors import AnalysisError
 from pantomon_core.io.events import check_events
 from pantomon_core.io.validation import (
     AXES,
+    _sorted_median,
     check_excitation_size,
     check_finite,
     check_gravity,
     check_not_constant,
     check_saturation,
     fill_gaps,
+    median3,
     order_stamps,
     pair_by_stamp,
     validate_recording,
@@ -394,3 +396,19 @@ def test_supported_vertical_axis_end_to_end() -> None:
         validate_signals(t, b, b)
     with pytest.raises(AnalysisError, match="unknown vertical axis 'z'"):
         validate_signals(t, a, a, vertical_axis="z")
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-20.0, 20.0, allow_nan=False), min_size=1, max_size=40), st.integers(0, 39))
+def test_median3_and_the_sorted_median_are_numpys(values: list[float], nan_at: int) -> None:
+    """The running median of 3 by comparisons picks what ``numpy.median`` of each window does (NaN where a window
+    holds one), and the median of sorted readings is ``numpy.median``'s."""
+    v = np.round(np.array(values), 1)  # ties, as a quantised sensor reads
+    padded = np.pad(v, 1, mode="edge")
+    windows = np.lib.stride_tricks.sliding_window_view(padded, 3)
+    np.testing.assert_array_equal(median3(v), np.median(windows, axis=1))
+    assert _sorted_median(np.sort(v)) == np.median(v)
+    if nan_at < v.shape[0]:
+        v[nan_at] = np.nan
+        windows = np.lib.stride_tricks.sliding_window_view(np.pad(v, 1, mode="edge"), 3)
+        np.testing.assert_array_equal(median3(v), np.median(windows, axis=1))

@@ -8,11 +8,16 @@ that template. Other message types go through rosbags' generic (de)serialiser.
 Reading skips rosbags' per-message iteration where the storage allows it: an indexed mcap file's
 message indexes give every record's offset in its (decompressed) chunk, and SQLite concatenates a
 topic's rows itself; bags that allow neither (per-message compression, unindexed mcap) are read
-through rosbags' reader, one message at a time.
+through rosbags' reader, one message at a time. A bag directory of indexed mcap files (what ``ros2 bag
+record`` and :class:`BagWriter` write) is read without rosbags at all: ``metadata.yaml`` with PyYAML, each
+file's summary (channels, chunk indexes, statistics) here; importing ``rosbags.rosbag2`` (its YAML parser,
+both storage plugins, ``importlib.metadata``) would cost a command a tenth of a second. Anything else in such a
+bag (another storage, file compression, an unindexed file) goes to rosbags' reader.
 """
 
 from __future__ import annotations
 
+import binascii
 import itertools
 import json
 import os
@@ -20,28 +25,20 @@ import struct
 import sys
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from functools import cache
+from pathlib import Path, PurePath
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
-from rosbags.interfaces import Connection, Qos
-from rosbags.rosbag2 import Reader, StoragePlugin, Writer
-from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
-from rosbags.rosbag2.storage_mcap import McapReader
-from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
 
 from pantomon_core.errors import BagError
 from pantomon_core.io.cdr import ImuLayout, decode_string, encode_string, imu_frame_id
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # rosbags is imported where it is used: reading a bag directory of mcap files needs none of it
+    from rosbags.interfaces import Connection, Qos
+    from rosbags.rosbag2 import Reader
     from rosbags.typesys.store import Typestore
-
-_mcap_decompress: Callable[[bytes, str, int, int], bytes] | None
-try:  # rosbags' chunk decompressor (zstd, lz4, none); without it mcap bags are read generically
-    from rosbags.rosbag2.storage_mcap import decompress as _mcap_decompress
-except ImportError:  # pragma: no cover - older rosbags
-    _mcap_decompress = None
 
 FloatArray = npt.NDArray[np.float64]
 IMU_TYPE = "sensor_msgs/msg/Imu"
@@ -253,17 +250,83 @@ def _in_worker_process() -> bool:
     return mp is not None and mp.parent_process() is not None
 
 
+@cache
+def _decompressor(compression: str) -> Callable[[bytes], bytes] | None:
+    """The mcap chunk decompressor of ``compression`` ("", "zstd", "lz4"): the codec packages rosbags reads them
+    with, else rosbags' own table; None when there is none here (rosbags' reader then reads the file, or says
+    what is wrong)."""
+    try:
+        if compression == "":
+            return bytes
+        if compression == "zstd":
+            if sys.version_info >= (3, 14):  # pragma: no cover - the standard library's
+                from compression import zstd  # type: ignore[import-not-found,unused-ignore]
+            else:
+                from backports import zstd  # type: ignore[import-not-found,unused-ignore]
+            return zstd.decompress  # type: ignore[no-any-return,unused-ignore]
+        if compression == "lz4":
+            from lz4.frame import decompress  # type: ignore[import-untyped,unused-ignore]
+
+            return decompress  # type: ignore[no-any-return,unused-ignore]
+    except ImportError:  # pragma: no cover - another rosbags' dependencies
+        pass
+    try:
+        from rosbags.rosbag2.storage_mcap import DECOMPRESSORS
+    except ImportError:  # pragma: no cover - another rosbags
+        return None
+    table = DECOMPRESSORS.get(compression)
+    return None if table is None else (lambda data: table(data, 0))
+
+
+def prepare_reading() -> None:
+    """Import now what reading a bag directory imports on first use (the metadata's YAML parser, the chunk
+    decompressors): a batch's parent process calls it before it forks its workers, which then inherit them
+    instead of each importing them again."""
+    import yaml  # noqa: F401
+
+    _decompressor("zstd")
+    _decompressor("lz4")
+
+
+def _decompress(data: bytes, compression: str, size: int, crc: int) -> bytes:
+    """A chunk's records, checked against its size and CRC as rosbags checks them."""
+    decompress = _decompressor(compression)
+    assert decompress is not None  # (checked before any chunk is read)
+    raw = decompress(data)
+    if len(raw) != size:
+        raise ValueError(f"chunk size mismatch: expected {size} bytes, got {len(raw)}")
+    if crc and binascii.crc32(raw) != crc:
+        raise ValueError("chunk checksum mismatch")
+    return raw
+
+
 def _decompressed(chunks: list[tuple[bytes, str, int, int]]) -> Iterable[bytes]:
     """Each chunk's records (compressed bytes, compression, uncompressed size, CRC), in order."""
-    assert _mcap_decompress is not None
-    decompress = _mcap_decompress
+    decompress = _decompress
     threads = min(DECOMPRESS_THREADS, os.cpu_count() or 1)
     if threads < 2 or len(chunks) < DECOMPRESS_THREADED_CHUNKS or _in_worker_process():
         return [decompress(*c) for c in chunks]
-    from concurrent.futures import ThreadPoolExecutor
+    import threading  # (not concurrent.futures: its import, logging with it, costs more than a chunk)
 
-    with ThreadPoolExecutor(threads) as pool:
-        return list(pool.map(lambda c: decompress(*c), chunks))
+    out: list[bytes] = [b""] * len(chunks)
+    failed: list[BaseException] = []
+
+    def work(first: int) -> None:
+        try:
+            for i in range(first, len(chunks), threads):
+                out[i] = decompress(*chunks[i])
+        except BaseException as exc:  # raised in the calling thread below
+            failed.append(exc)
+
+    helpers = [threading.Thread(target=work, args=(k,), daemon=True) for k in range(1, threads)]
+    for h in helpers:
+        h.start()
+    work(0)
+    for h in helpers:
+        h.join()
+    if failed:
+        raise failed[0]
+    return out
 
 
 def _mcap_records(storage: Any, wanted: dict[int, str]) -> dict[str, list[RawRecords]] | None:
@@ -273,10 +336,12 @@ def _mcap_records(storage: Any, wanted: dict[int, str]) -> dict[str, list[RawRec
     """
     chunks = getattr(storage, "chunks", None)
     path = getattr(storage, "path", None)
-    if not chunks or _mcap_decompress is None or path is None:
+    if not chunks or path is None:
         return None
     if any(not c.message_index_offsets and not c.message_index_length for c in chunks):
         return None  # chunks without message indexes: only a scan finds their records
+    if any(_decompressor(c.compression) is None for c in chunks):
+        return None  # a compression without a codec here
     data = np.fromfile(path, np.uint8)
     raw = data.data
     out: dict[str, list[RawRecords]] = {t: [] for t in wanted.values()}
@@ -345,9 +410,166 @@ def _sqlite3_records(storage: Any, wanted: dict[int, str]) -> dict[str, list[Raw
     return out
 
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+class McapChunk(NamedTuple):  # (named tuples: a frozen dataclass costs an import a millisecond more each)
+    """One chunk index record of an mcap file's summary: where the chunk is and its message indexes."""
+
+    chunk_start_offset: int
+    message_index_offsets: dict[int, int]
+    message_index_length: int
+    compression: str
+    compressed_size: int
+    uncompressed_size: int
+
+
+class McapStatistics(NamedTuple):
+    channel_message_counts: dict[int, int]
+
+
+class McapSummary(NamedTuple):
+    """What reading an indexed mcap file's records needs, from its summary section: the channels (id -> topic),
+    the chunk indexes and the statistics' message counts (None: the summary has none)."""
+
+    path: Path
+    channels: dict[int, str]
+    chunks: list[McapChunk]
+    statistics: McapStatistics | None
+
+
+def _counts(body: bytes, at: int) -> tuple[dict[int, int], int]:
+    """An mcap map<uint16, uint64> at ``at`` and the offset after it."""
+    (n,) = struct.unpack_from("<I", body, at)
+    if n % 10 or at + 4 + n > len(body):
+        raise ValueError("malformed map")
+    return dict(struct.iter_unpack("<HQ", body[at + 4:at + 4 + n])), at + 4 + n
+
+
+def _string(body: bytes, at: int) -> tuple[str, int]:
+    (n,) = struct.unpack_from("<I", body, at)
+    if at + 4 + n > len(body):
+        raise ValueError("string past the end of its record")
+    return body[at + 4:at + 4 + n].decode(), at + 4 + n
+
+
+def mcap_summary(path: Path) -> McapSummary | None:
+    """The summary of an indexed ``ros2``-profile mcap file (the checks rosbags' reader makes on its header and
+    footer); None when the file has no summary, another profile, or anything unexpected (rosbags' reader then
+    reads it, or says what is wrong)."""
+    try:
+        with path.open("rb") as f:
+            head = f.read(17)
+            if len(head) < 17 or head[:8] != MCAP_MAGIC or head[8] != 0x01:
+                return None
+            (header_length,) = struct.unpack_from("<Q", head, 9)
+            header = f.read(header_length)
+            if len(header) != header_length or _string(header, 0)[0] != "ros2":
+                return None
+            data_start = 17 + header_length
+            size = f.seek(0, os.SEEK_END)
+            if size < data_start + 37:
+                return None
+            f.seek(size - 37)
+            footer = f.read(37)
+            if footer[-8:] != MCAP_MAGIC or footer[:9] != b"\x02\x14" + bytes(7):
+                return None
+            (summary_start,) = struct.unpack_from("<Q", footer, 9)
+            if not summary_start or not data_start <= summary_start <= size - 37:
+                return None
+            f.seek(summary_start)
+            summary = f.read(size - 37 - summary_start)
+        channels: dict[int, str] = {}
+        chunks: list[McapChunk] = []
+        statistics = None
+        at = 0
+        while at < len(summary):
+            op = summary[at]
+            (length,) = struct.unpack_from("<Q", summary, at + 1)
+            body = summary[at + 9:at + 9 + length]
+            if len(body) != length:
+                return None
+            at += 9 + length
+            if op == 0x04:  # channel: id, schema id, topic, message encoding, metadata
+                (cid,) = struct.unpack_from("<H", body, 0)
+                channels[cid], _ = _string(body, 4)
+            elif op == 0x08:  # chunk index
+                (start,) = struct.unpack_from("<Q", body, 16)
+                offsets, k = _counts(body, 32)
+                (index_length,) = struct.unpack_from("<Q", body, k)
+                compression, k = _string(body, k + 8)
+                compressed, uncompressed = struct.unpack_from("<QQ", body, k)
+                chunks.append(McapChunk(start, offsets, index_length, compression, compressed, uncompressed))
+            elif op == 0x0B:  # statistics: counts, times, then the messages per channel
+                statistics = McapStatistics(_counts(body, 42)[0])
+            elif op in (0x02, 0x0E):  # the footer, the summary offsets: nothing more to read
+                break
+    except (OSError, ValueError, struct.error, IndexError, UnicodeDecodeError):
+        return None
+    return McapSummary(path, channels, chunks, statistics) if channels else None
+
+
+def _direct_records(bag: Path, wanted: list[str], event_topic: str | None
+                    ) -> tuple[dict[str, str], dict[str, RawRecords]] | None:
+    """The bag's topics (topic -> type) and the records of the wanted ones, read without rosbags: a bag directory
+    whose ``metadata.yaml`` names indexed mcap files without file or message compression. None for any other bag
+    (rosbags' reader reads it, or says what is wrong)."""
+    meta = bag / "metadata.yaml"
+    if not meta.is_file():
+        return None
+    import yaml
+
+    try:
+        info = yaml.load(meta.read_text(), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
+        info = info["rosbag2_bagfile_information"]
+        names = info["relative_file_paths"]
+        if (type(info["version"]) is not int or info["version"] > 9 or info["storage_identifier"] != "mcap"
+                or str(info.get("compression_mode") or "none").lower() != "none"
+                or not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names)):
+            return None
+        topics: dict[str, str] = {}
+        for entry in info["topics_with_message_count"]:
+            t = entry["topic_metadata"]
+            if not (isinstance(t["name"], str) and isinstance(t["type"], str)
+                    and t["serialization_format"] == "cdr"):
+                return None
+            topics[t["name"]] = t["type"]
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError, AttributeError):
+        return None
+    files = [bag / PurePath(n).name for n in names]
+    if not all(f.suffix == ".mcap" and f.is_file() for f in files):
+        return None
+    selected = _selected(bag, topics, wanted, event_topic)
+    parts: dict[str, list[RawRecords]] = {t: [] for t in selected}
+    for f in files:
+        summary = mcap_summary(f)
+        if summary is None:
+            return None
+        got = _mcap_records(summary, {cid: t for cid, t in summary.channels.items() if t in selected})
+        if got is None:
+            return None
+        for topic, recs in got.items():
+            parts[topic].extend(recs)
+    return topics, {t: RawRecords.concatenate(p) for t, p in parts.items()}
+
+
+def _selected(bag: Path, topics: dict[str, str], wanted: list[str], event_topic: str | None) -> set[str]:
+    """The topics to read: the wanted Imu topics the bag has (one of another type is refused) and the events'."""
+    for topic in wanted:
+        if topic in topics and topics[topic] != IMU_TYPE:
+            raise BagError(f"{bag}: topic {topic} holds {topics[topic]}, expected {IMU_TYPE}")
+    selected = {t for t in wanted if t in topics}
+    if event_topic is not None and topics.get(event_topic) == STRING_TYPE:
+        selected.add(event_topic)
+    return selected
+
+
 def _fast_records(reader: Reader, topics: set[str]) -> dict[str, RawRecords] | None:
     """The records of ``topics`` read past rosbags' per-message iteration (indexed mcap, sqlite3), or None
     when the bag needs the generic path (per-message compression, unindexed mcap, another storage)."""
+    from rosbags.rosbag2.storage_mcap import McapReader
+    from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
+
     if reader.compression_mode == "message":
         return None
     storage = reader.storage
@@ -408,17 +630,17 @@ def read_bag(path: str | Path, imu_topics: Iterable[str], event_topic: str | Non
     if not bag.exists():
         raise BagError(f"{bag}: no such bag")
     try:
-        with Reader(bag) as reader:
-            topics = {c.topic: c.msgtype for c in reader.connections}
-            for topic in wanted:
-                if topic in topics and topics[topic] != IMU_TYPE:
-                    raise BagError(f"{bag}: topic {topic} holds {topics[topic]}, expected {IMU_TYPE}")
-            selected = {t for t in wanted if t in topics}
-            if event_topic is not None and topics.get(event_topic) == STRING_TYPE:
-                selected.add(event_topic)
-            records = None if generic else _fast_records(reader, selected)
-            if records is None:
-                records = _generic_records(reader, selected)
+        direct = None if generic else _direct_records(bag, wanted, event_topic)
+        if direct is not None:
+            topics, records = direct
+        else:
+            from rosbags.rosbag2 import Reader
+
+            with Reader(bag) as reader:
+                topics = {c.topic: c.msgtype for c in reader.connections}
+                selected = _selected(bag, topics, wanted, event_topic)
+                fast = None if generic else _fast_records(reader, selected)
+                records = _generic_records(reader, selected) if fast is None else fast
     except BagError:
         raise
     except Exception as exc:  # rosbags raises many kinds for corrupt or truncated storage
@@ -457,6 +679,9 @@ class BagWriter:
     which ``ros2 bag``, Foxglove and PlotJuggler read."""
 
     def __init__(self, path: str | Path, storage: str = "mcap") -> None:
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+
         self.path = Path(path)
         if storage not in ("mcap", "sqlite3"):
             raise BagError(f"unknown storage {storage!r}: use mcap or sqlite3")

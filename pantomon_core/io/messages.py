@@ -1,12 +1,16 @@
 """JSON messages (on ``std_msgs/String``) and their schemas in ``msgs_json/``.
 
-The schemas are the source of truth; every message built or received is validated with
-``jsonschema`` against them.
+The schemas are the source of truth; every message built or received is validated against them. A message is
+first checked by :func:`conforms`, an exact reading of the keywords the schemas use that imports nothing (a
+command's start-up would otherwise pay a seventh of a second for ``jsonschema``); a message it refuses, or one it
+cannot decide (a keyword it does not know, a value of no JSON type), goes to ``jsonschema``, whose verdict is
+final and whose words the error carries.
 """
 
 from __future__ import annotations
 
 import json
+import re
 import sys
 from functools import cache
 from pathlib import Path
@@ -70,8 +74,177 @@ def _validator(name: str) -> jsonschema.protocols.Validator:
     return fast(s)  # type: ignore[no-any-return]
 
 
+class Undecided(Exception):
+    """:func:`conforms` cannot decide: a keyword it does not read, a reference it does not follow, or a value of no
+    plain JSON type (``jsonschema`` decides)."""
+
+
+DRAFT_2020_12 = "https://json-schema.org/draft/2020-12/schema"
+ANNOTATIONS = frozenset({"$schema", "$comment", "$defs", "title", "description", "default", "examples",
+                         "deprecated", "readOnly", "writeOnly"})
+"""Keywords that assert nothing."""
+_PLAIN = (dict, list, str, int, float, bool, type(None))
+_TYPES: dict[str, Any] = {
+    "object": lambda v: type(v) is dict,
+    "array": lambda v: type(v) is list,
+    "string": lambda v: type(v) is str,
+    "boolean": lambda v: type(v) is bool,
+    "null": lambda v: v is None,
+    "number": lambda v: type(v) is int or type(v) is float,
+    "integer": lambda v: type(v) is int or (type(v) is float and v.is_integer()),
+}
+"""JSON Schema's types as ``jsonschema`` reads them (a bool is no number), for values of the plain types."""
+
+
+def _equal(a: Any, b: Any) -> bool:
+    """``enum`` and ``const`` equality as ``jsonschema`` has it: ``True`` is not ``1``, ``1`` is ``1.0``."""
+    if a is b:
+        return True
+    if type(a) not in _PLAIN or type(b) not in _PLAIN:
+        raise Undecided(f"a value of type {type(b).__name__ if type(a) in _PLAIN else type(a).__name__}")
+    if type(a) is str or type(b) is str:
+        return bool(a == b)
+    if type(a) is list and type(b) is list:
+        return len(a) == len(b) and all(_equal(x, y) for x, y in zip(a, b, strict=True))
+    if type(a) is dict and type(b) is dict:
+        return len(a) == len(b) and all(k in b and _equal(v, b[k]) for k, v in a.items())
+    if type(a) is bool or type(b) is bool:
+        return type(a) is type(b) and a == b
+    return bool(a == b)
+
+
+def _resolve(root: dict[str, Any], ref: Any) -> Any:
+    if not isinstance(ref, str) or not ref.startswith("#"):
+        raise Undecided(f"$ref {ref!r}")
+    node: Any = root
+    for part in ref[1:].split("/")[1:] if ref != "#" else []:
+        part = part.replace("~1", "/").replace("~0", "~")
+        if not isinstance(node, dict) or part not in node:
+            raise Undecided(f"$ref {ref!r}")
+        node = node[part]
+    return node
+
+
+def conforms(schema: Any, instance: Any, root: Any = None) -> bool:
+    """Whether ``instance`` (parsed JSON: dict, list, str, int, float, bool, None) conforms to ``schema`` (JSON
+    Schema draft 2020-12), exactly as ``jsonschema`` decides, for the keywords the message schemas use: ``type``,
+    ``enum``, ``const``, the string, number, array and object bounds, ``pattern`` (``re.search``, as
+    ``jsonschema``), ``properties``, ``required``, ``additionalProperties``, ``items``, ``allOf``, ``anyOf``,
+    ``oneOf``, ``not``, ``if``/``then``/``else`` and ``$ref`` within the schema.
+
+    Raises:
+        Undecided: any other keyword, a reference outside the schema, or a value of another type (a tuple, a
+            numpy scalar): ``jsonschema`` decides those.
+    """
+    if root is None:
+        root = schema
+        if type(schema) is dict and schema.get("$schema", DRAFT_2020_12) != DRAFT_2020_12:
+            raise Undecided(f"$schema {schema['$schema']!r}")  # another draft reads some keywords otherwise
+    if schema is True:
+        return True
+    if schema is False:
+        return False
+    if type(schema) is not dict:
+        raise Undecided("a schema that is neither an object nor a boolean")
+    t = type(instance)
+    if t not in _PLAIN:
+        raise Undecided(f"a value of type {t.__name__}")
+    number = t is int or t is float
+    for key, sub in schema.items():
+        if key in ANNOTATIONS or (key == "$id" and schema is root):
+            continue
+        if key == "type":
+            names = sub if isinstance(sub, list) else [sub]
+            if any(n not in _TYPES for n in names):
+                raise Undecided(f"type {sub!r}")
+            if not any(_TYPES[n](instance) for n in names):
+                return False
+        elif key == "enum":
+            if not any(_equal(e, instance) for e in sub):
+                return False
+        elif key == "const":
+            if not _equal(instance, sub):
+                return False
+        elif key in ("minLength", "maxLength", "pattern"):
+            if t is str and ((key == "minLength" and len(instance) < sub) or
+                             (key == "maxLength" and len(instance) > sub) or
+                             (key == "pattern" and re.search(sub, instance) is None)):
+                return False
+        elif key in ("minimum", "maximum", "exclusiveMinimum", "exclusiveMaximum"):
+            if number and ((key == "minimum" and instance < sub) or (key == "maximum" and instance > sub) or
+                           (key == "exclusiveMinimum" and instance <= sub) or
+                           (key == "exclusiveMaximum" and instance >= sub)):
+                return False
+        elif key in ("minItems", "maxItems"):
+            if t is list and ((key == "minItems" and len(instance) < sub) or
+                              (key == "maxItems" and len(instance) > sub)):
+                return False
+        elif key == "items":
+            if t is list and not _items_conform(sub, instance, root):
+                return False
+        elif key == "required":
+            if t is dict and any(k not in instance for k in sub):
+                return False
+        elif key == "properties":
+            if t is dict and not all(conforms(s, instance[k], root) for k, s in sub.items() if k in instance):
+                return False
+        elif key == "additionalProperties":
+            if t is dict:
+                if "patternProperties" in schema:
+                    raise Undecided("patternProperties")
+                known = schema.get("properties", {})
+                if not all(conforms(sub, v, root) for k, v in instance.items() if k not in known):
+                    return False
+        elif key == "allOf":
+            if not all(conforms(s, instance, root) for s in sub):
+                return False
+        elif key == "anyOf":
+            if not any([conforms(s, instance, root) for s in sub]):  # each decided: Undecided is never hidden
+                return False
+        elif key == "oneOf":
+            if sum(conforms(s, instance, root) for s in sub) != 1:
+                return False
+        elif key == "not":
+            if conforms(sub, instance, root):
+                return False
+        elif key == "if":
+            branch = "then" if conforms(sub, instance, root) else "else"
+            if branch in schema and not conforms(schema[branch], instance, root):
+                return False
+        elif key in ("then", "else"):
+            continue  # with "if"
+        elif key == "$ref":
+            if not conforms(_resolve(root, sub), instance, root):
+                return False
+        else:
+            raise Undecided(f"keyword {key!r}")
+    return True
+
+
+def _items_conform(sub: Any, items: list[Any], root: Any) -> bool:
+    if sub == _NUMBER:  # arrays of numbers (a phase message's trajectories) in one pass
+        kinds = {type(x) for x in items}
+        if kinds <= {int, float}:
+            return True
+        if kinds <= set(_PLAIN):
+            return False
+        raise Undecided("an array holding values of no plain JSON type")
+    return all(conforms(sub, x, root) for x in items)
+
+
+def prepare(name: str) -> None:
+    """Build schema ``name``'s ``jsonschema`` validator now (importing jsonschema): a long-running process (a node)
+    calls it at start-up, so that the first message :func:`conforms` refuses costs no import in a callback."""
+    _validator(name)
+
+
 def validate(name: str, message: Any) -> None:
     """Raise :class:`MessageError` (with the first violation) if ``message`` breaks schema ``name``."""
+    try:
+        if conforms(schema(name), message):
+            return
+    except (Undecided, TypeError, ValueError, re.error, RecursionError):
+        pass  # jsonschema decides
     errors = sorted(_validator(name).iter_errors(message), key=lambda e: list(e.path))
     if errors:
         e = errors[0]

@@ -76,9 +76,18 @@ def median5(v: FloatArray) -> FloatArray:
 
 
 def median3(v: FloatArray) -> FloatArray:
-    """The running median of 3 samples, the ends repeated: a one-sample spike does not pass it."""
+    """The running median of 3 samples, the ends repeated: a one-sample spike does not pass it. The middle of each
+    three by comparisons (``max(min(a, b), min(max(a, b), c))``: one of the three, as ``numpy.median`` picks it,
+    NaN where there is one) rather than a median per window."""
     padded = np.pad(np.asarray(v, float), 1, mode="edge")
-    return np.asarray(np.median(np.lib.stride_tricks.sliding_window_view(padded, 3), axis=1))
+    a, b, c = padded[:-2], padded[1:-1], padded[2:]
+    return np.asarray(np.maximum(np.minimum(a, b), np.minimum(np.maximum(a, b), c)))
+
+
+def _sorted_median(s: FloatArray) -> float:
+    """``numpy.median`` of the values sorted ascending in ``s`` (the middle one, or the mean of the middle two)."""
+    n = s.shape[0]
+    return float(s[n // 2]) if n % 2 else float(np.mean(s[n // 2 - 1:n // 2 + 1]))
 
 
 AXES = {f"{s}{a}": (i, 1.0 if s == "+" else -1.0) for i, a in enumerate("xyz") for s in "+-"}
@@ -116,6 +125,8 @@ def _as_series(stamps: npt.ArrayLike, xyz: npt.ArrayLike, name: str) -> tuple[Fl
 
 def check_finite(stamps: FloatArray, xyz: FloatArray, name: str) -> None:
     """Refuse NaN or infinite stamps or readings, naming how many and when the first one is."""
+    if np.isfinite(stamps).all() and np.isfinite(xyz).all():
+        return
     bad_t = ~np.isfinite(stamps)
     if np.any(bad_t):
         raise AnalysisError(f"{name}: {int(np.count_nonzero(bad_t))} sample(s) with a NaN or infinite stamp")
@@ -202,6 +213,14 @@ def fill_gaps(stamps: FloatArray, frame_xyz: FloatArray, head_xyz: FloatArray,
 
     ``stamps`` must be strictly increasing. Returns ``(stamps, frame_xyz, head_xyz, warnings)``.
     """
+    return _fill_gaps(stamps, frame_xyz, head_xyz, frame_vertical, max_gap_samples, max_fraction)[:4]
+
+
+def _fill_gaps(stamps: FloatArray, frame_xyz: FloatArray, head_xyz: FloatArray, frame_vertical: FloatArray | None,
+               max_gap_samples: int, max_fraction: float
+               ) -> tuple[FloatArray, FloatArray, FloatArray, list[str], float | None]:
+    """:func:`fill_gaps`, and the median sample period of the stamps returned when no gap was filled (None
+    otherwise), s."""
     n = stamps.shape[0]
     if n < MIN_SAMPLES:
         raise AnalysisError(f"recording too short: {n} sample(s)")
@@ -209,7 +228,7 @@ def fill_gaps(stamps: FloatArray, frame_xyz: FloatArray, head_xyz: FloatArray,
     nominal = float(np.median(dt))
     gap_at = np.nonzero(dt > 1.5 * nominal)[0]
     if gap_at.size == 0:
-        return stamps, frame_xyz, head_xyz, []
+        return stamps, frame_xyz, head_xyz, [], nominal
     missing = np.rint(dt[gap_at] / nominal).astype(np.int64) - 1
     missing = np.maximum(missing, 1)
     worst = int(np.argmax(dt[gap_at]))
@@ -236,7 +255,7 @@ def fill_gaps(stamps: FloatArray, frame_xyz: FloatArray, head_xyz: FloatArray,
     t = np.sort(np.concatenate(new_t))
     f = np.column_stack([np.interp(t, stamps, frame_xyz[:, i]) for i in range(3)])
     h = np.column_stack([np.interp(t, stamps, head_xyz[:, i]) for i in range(3)])
-    return t, f, h, [f"{total} dropped sample(s) in {gap_at.size} gap(s) filled by linear interpolation"]
+    return t, f, h, [f"{total} dropped sample(s) in {gap_at.size} gap(s) filled by linear interpolation"], None
 
 
 def check_gravity(xyz: FloatArray, name: str, vertical_axis: str = "+z") -> list[str]:
@@ -247,7 +266,11 @@ def check_gravity(xyz: FloatArray, name: str, vertical_axis: str = "+z") -> list
     """
     if vertical_axis not in AXES:
         raise AnalysisError(f"unknown vertical axis {vertical_axis!r}; use one of {', '.join(AXES)}")
-    rest = np.median(xyz, axis=0)
+    return _check_gravity_at(np.median(xyz, axis=0), name, vertical_axis)
+
+
+def _check_gravity_at(rest: FloatArray, name: str, vertical_axis: str) -> list[str]:
+    """:func:`check_gravity` from the reading at rest, the median of each axis (3,)."""
     mag = float(np.linalg.norm(rest))
     g = STANDARD_GRAVITY_MPS2
     shown = "(" + ", ".join(f"{v + 0.0:.3f}" for v in np.round(rest, 3)) + ")"
@@ -301,21 +324,34 @@ def check_saturation(v: FloatArray, name: str) -> None:
     is beyond the range, and an unquantised signal repeats no value at all. A flat top shallower than about
     3 steps (or the noise) is not told from a peak, and matters as little.
     """
+    _check_saturation(v, name)
+
+
+def _check_saturation(v: FloatArray, name: str) -> float | None:
+    """:func:`check_saturation`; returns the channel's median (None for too few samples to check)."""
     n = v.shape[0]
     if n < 2 * SATURATION_RUN:
-        return
-    rest = float(np.median(v))
-    noise = robust_noise_std(v)
-    same = 1e-9 * max(1.0, float(np.max(np.abs(v))))  # equal up to the rounding of a quantised reading
-    steps = np.diff(np.unique(v))
+        return None
+    ordered = np.sort(v)  # the median, the distinct readings, the extremes and the counts at them from one sort
+    rest = _sorted_median(ordered)
+    top, bottom = float(ordered[-1]), float(ordered[0])
+    same = 1e-9 * max(1.0, abs(top), abs(bottom))  # equal up to the rounding of a quantised reading
+    distinct = ordered[np.concatenate([[True], ordered[1:] != ordered[:-1]])]
+    steps = np.diff(distinct)
     steps = steps[steps > same]
     lsb = float(np.min(steps)) if steps.size else 0.0
-    top, bottom = float(np.max(v)), float(np.min(v))
     far = max(3.0 * lsb, 1e-3)
+    near = 2.0 * max(same, 1.5 * lsb)  # beyond this from the extreme a reading counts in neither step
     for level, other, sign, side in ((top, bottom, 1.0, "top"), (bottom, top, -1.0, "bottom")):
-        if abs(level - rest) <= far and abs(other - rest) <= max(far, 6.0 * noise):
+        if abs(level - rest) <= far and abs(other - rest) <= max(far, 6.0 * robust_noise_std(v)):
             continue  # flat at rest both ways: no motion recorded (refused later as no release), not clipped
-        below = sign * (level - v)
+        # the readings within ``near`` of the extreme: the end of the sorted readings (``below`` grows
+        # monotonically away from the extreme, and ``near`` is many roundings of it)
+        if sign > 0:
+            end = ordered[int(np.searchsorted(ordered, level - near, side="left")):]
+        else:
+            end = ordered[:int(np.searchsorted(ordered, level + near, side="right"))]
+        below = sign * (level - end)
         at_top = int(np.count_nonzero(below <= same))
         next_step = int(np.count_nonzero((below > same) & (below <= 1.5 * lsb)))
         if at_top >= SATURATION_RUN and at_top > SATURATION_RATIO * (next_step + 2):
@@ -323,6 +359,7 @@ def check_saturation(v: FloatArray, name: str) -> None:
             raise AnalysisError(
                 f"{name}: saturated: flat at its {side} reading {level:.4g} m/s^2 ({share}): the accelerations "
                 "went beyond the sensor's range; use a larger range (or a smaller excitation)")
+    return rest
 
 
 def check_not_constant(v: FloatArray, name: str) -> None:
@@ -449,15 +486,18 @@ def validate_recording(frame_stamps: npt.ArrayLike, frame_xyz: npt.ArrayLike, he
     t, f, h, w = pair_by_stamp(series[0][0], series[0][1], series[1][0], series[1][1])
     notes += w
     for readings, name in ((f, frame_name), (h, head_name)):
-        for i, axis in enumerate("xyz"):  # first: a range below gravity would read as a wrong scale
-            check_saturation(readings[:, i], f"{name}, axis {axis}")
+        # first: a range below gravity would read as a wrong scale; each axis' median is its reading at rest
+        rest = [_check_saturation(readings[:, i], f"{name}, axis {axis}") for i, axis in enumerate("xyz")]
         check_not_constant(vertical(readings, vertical_axis), name)
-        notes += check_gravity(readings, name, vertical_axis)
-    t, f, h, w = fill_gaps(t, f, h, vertical(f, vertical_axis))
+        medians = np.array(rest) if all(r is not None for r in rest) else np.median(readings, axis=0)
+        notes += _check_gravity_at(medians, name, vertical_axis)
+    t, f, h, w, period = _fill_gaps(t, f, h, vertical(f, vertical_axis), MAX_FILLED_GAP_SAMPLES, MAX_FILLED_FRACTION)
     notes += w
     fv = vertical(f, vertical_axis)
     hv = vertical(h, vertical_axis)
-    check_excitation_size(fv, params, head_vertical=hv, rate_hz=1.0 / float(np.median(np.diff(t))))
+    if period is None:  # gaps filled: the new stamps' period
+        period = float(np.median(np.diff(t)))
+    check_excitation_size(fv, params, head_vertical=hv, rate_hz=1.0 / period)
     return CleanRecording(t, f, h, fv, hv, tuple(notes))
 
 

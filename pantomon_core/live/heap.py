@@ -5,7 +5,6 @@ Kept free of rclpy and numpy: the judge's worker and the graph's start-up import
 
 from __future__ import annotations
 
-import ctypes
 import os
 import sys
 from collections.abc import MutableMapping
@@ -27,6 +26,8 @@ def fix_mmap_threshold(threshold_bytes: int = MMAP_THRESHOLD_BYTES) -> bool:
     """
     if "MALLOC_MMAP_THRESHOLD_" in os.environ or not sys.platform.startswith("linux"):
         return False
+    import ctypes  # here: the command line imports this module for its BLAS setting alone
+
     try:
         mallopt = ctypes.CDLL(None).mallopt  # the C library this process runs on
     except AttributeError:  # no mallopt (not glibc)

@@ -83,14 +83,15 @@ def phase_message(*, test_id: str, stamp_s: float, status: str, samples: int, se
 
 
 def prepare_schemas(*names: str) -> None:
-    """Build the validators of the message kinds ``names`` (``test_event``, ``phase``, ``verdict``) now, with a
-    message of each: the first message of a kind otherwise pays for importing jsonschema and compiling its schema,
-    tenths of a second in a node's callback at a test's start or end."""
+    """Build the validators of the message kinds ``names`` (``test_event``, ``phase``, ``verdict``) now, and check a
+    message of each: the first message of a kind otherwise pays for reading its schema, and the first one refused
+    for importing jsonschema and compiling the schema, tenths of a second in a node's callback."""
     samples = {"test_event": lambda: messages.test_event("warm-up", "start", 0.0),
                "phase": lambda: phase_message(test_id="warm-up", stamp_s=0.0, status="recording", samples=0,
                                               session="warm-up"),
                "verdict": lambda: final_verdict("warm-up", 0.0, "warm-up", Judged.unknown("warm-up"), 0, 0.0)}
     for name in names:
+        messages.prepare(name)
         messages.decode(name, messages.encode(name, samples[name]()))
 
 

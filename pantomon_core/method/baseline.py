@@ -350,9 +350,51 @@ class Posterior:
     data_weight: FloatArray
 
 
+@dataclass(frozen=True)
+class PooledScatter:
+    """The variation of other units like this one, measured on their own repeated tests: each unit's scatter about
+    its own mean less what its tests' identification noise explains, pooled (log-parameters, (4, 4)).
+
+    Attributes:
+        excess: the pooled estimate of the variation, ``sum_u (Q_u - (1 - 1/n_u) sum_i S_ui) / sum_u (n_u - 1)``
+            (unbiased when every unit varies alike; it may have negative directions, noise).
+        dof: its degrees of freedom, ``sum_u (n_u - 1)``.
+        units: how many units it pools (each with at least 2 tests); tests: how many tests.
+    """
+
+    excess: FloatArray
+    dof: int
+    units: int
+    tests: int
+
+
+def pooled_scatter(groups: Sequence[tuple[FloatArray, FloatArray]]) -> PooledScatter | None:
+    """The pooled within-group variation of groups of repeated tests (each: (n, 4) log-parameters and their (n, 4,
+    4) identification covariances); None when no group has two tests."""
+    total = np.zeros((_P, _P))
+    dof = 0
+    units = 0
+    tests = 0
+    for values, noise in groups:
+        y = np.asarray(values, float).reshape(-1, _P)
+        s = np.asarray(noise, float).reshape(-1, _P, _P)
+        n = y.shape[0]
+        if n < 2 or s.shape[0] != n:
+            continue
+        centred = y - y.mean(axis=0)
+        total += centred.T @ centred - (1.0 - 1.0 / n) * s.sum(axis=0)
+        dof += n - 1
+        units += 1
+        tests += n
+    if dof == 0:
+        return None
+    excess = total / dof
+    return PooledScatter(0.5 * (excess + excess.T), dof, units, tests)
+
+
 def combine_with_prior(values: FloatArray, noise: FloatArray, prior_mean: FloatArray,
                        prior_mean_covariance: FloatArray | None, prior_covariance: FloatArray,
-                       prior_strength: float) -> Posterior:
+                       prior_strength: float, pooled: PooledScatter | None = None) -> Posterior:
     """The healthy mean and variation from ``n`` recordings and a prior.
 
     The model: a recording's log-parameters are ``y_i = mu + u_i + e_i`` with the healthy variation
@@ -374,6 +416,9 @@ def combine_with_prior(values: FloatArray, noise: FloatArray, prior_mean: FloatA
         values: (n, 4) log-parameters; noise: (n, 4, 4) their identification covariances.
         prior_mean: (4,); prior_mean_covariance: (4, 4) or None; prior_covariance: (4, 4), ``Sigma_0``.
         prior_strength: pseudo-recordings of ``Sigma_0`` (>= 0, ``inf`` allowed).
+        pooled: the same variation measured on other units' repeated tests (a unit's history judged with its
+            fleet): their pooled excess counts with its degrees of freedom beside the recordings' own ``n - 1``
+            (the units assumed to vary alike; their tests' noise taken as about these recordings').
     """
     y = np.asarray(values, float).reshape(-1, _P)
     s = np.asarray(noise, float).reshape(-1, _P, _P)
@@ -382,13 +427,20 @@ def combine_with_prior(values: FloatArray, noise: FloatArray, prior_mean: FloatA
     m = float(prior_strength)
     if not (m >= 0):
         raise BaselineError(f"prior strength must be >= 0 pseudo-recordings, got {prior_strength!r}")
-    if n < 2 and m == 0:
+    own_dof = max(n - 1, 0)
+    extra_dof = pooled.dof if pooled is not None else 0
+    dof = own_dof + extra_dof
+    if dof == 0 and m == 0:
         raise BaselineError("with no prior on the spread, a baseline needs at least 2 healthy recordings")
     s_bar = s.mean(axis=0) if n else np.zeros((_P, _P))
-    if n >= 2 and math.isfinite(m):
-        centred = y - y.mean(axis=0)
-        scatter = centred.T @ centred
-        excess = (scatter - (1.0 - 1.0 / n) * s.sum(axis=0)) / (n - 1)
+    if dof > 0 and math.isfinite(m):
+        excess = np.zeros((_P, _P))
+        if own_dof:
+            centred = y - y.mean(axis=0)
+            excess += centred.T @ centred - (1.0 - 1.0 / n) * s.sum(axis=0)
+        if pooled is not None:
+            excess += pooled.dof * np.asarray(pooled.excess, float)
+        excess /= dof
         total0 = sigma0 + s_bar
         total0 = total0 + 1e-12 * max(float(np.trace(total0)) / _P, 1e-30) * np.eye(_P)
         chol_inv = np.linalg.inv(np.linalg.cholesky(total0))
@@ -397,12 +449,12 @@ def combine_with_prior(values: FloatArray, noise: FloatArray, prior_mean: FloatA
         to_white = rot.T @ chol_inv
         back = np.linalg.inv(to_white)
         w_prior = m / rho ** 2
-        weight = (n - 1) / (w_prior + (n - 1))
+        weight = dof / (w_prior + dof)
         e_white = to_white @ excess @ to_white.T
         root = np.sqrt(weight)
         sigma_white = psd_part(np.diag((1.0 - weight) * rho) + root[:, None] * e_white * root[None, :])
         est = np.diag(sigma_white)
-        var = weight ** 2 * 2.0 * (est + 1.0 - rho) ** 2 / (n - 1)
+        var = weight ** 2 * 2.0 * (est + 1.0 - rho) ** 2 / dof
         if m > 0:
             var = var + (1.0 - weight) ** 2 * 2.0 * est ** 2 / m
         sigma = back @ sigma_white @ back.T

@@ -45,7 +45,8 @@ class RestLevels:
 
 
 def early_fit_data(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
-                   release_time_s: float, window_s: float | None = None, rest: RestLevels | None = None) -> FitData:
+                   release_time_s: float, window_s: float | None = None, rest: RestLevels | None = None,
+                   rate_hz: float | None = None) -> FitData:
     """The fit's samples of a test cut short: from the release to ``window_s`` after it (default: as far as the
     samples go, less :data:`FILTER_EDGE_S`).
 
@@ -53,12 +54,13 @@ def early_fit_data(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: F
         t_s: stamps, s, shape (n,) (no gaps: validated and paired); frame_vertical, head_vertical: vertical
             specific force, m/s^2, shape (n,); release_time_s: the release instant (from the test event), s.
         rest: the levels at rest when there is no hold before the release to measure them.
+        rate_hz: ``sample_rate(t_s)`` when known already (the looks of one recording share it).
 
     Raises:
         AnalysisError: no rest before the release (and no ``rest``), or too little response yet.
     """
     t = np.asarray(t_s, float)
-    rate = sample_rate(t)
+    rate = sample_rate(t) if rate_hz is None else rate_hz
     if not (t[0] <= release_time_s <= t[-1]):
         raise AnalysisError("the release instant lies outside the samples received")
     idx = int(np.searchsorted(t, release_time_s - 0.5 / rate))
@@ -111,15 +113,17 @@ def died_out(data: FitData) -> bool:
 
 def look(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray, release_time_s: float,
          params: PantographParams, baseline: Baseline, start: Sequence[float] | None = None,
-         window_s: float | None = None, rest: RestLevels | None = None) -> Look:
+         window_s: float | None = None, rest: RestLevels | None = None, rate_hz: float | None = None) -> Look:
     """Judge the response up to ``window_s`` after the release (default: all received; shapes and units as
     :func:`early_fit_data`).
 
-    ``start``: the previous look's ``solution`` (warm start). Raises AnalysisError when there is not enough
-    to look at yet (or no rest before the release), BaselineError for a baseline of another rate.
+    ``start``: the previous look's ``solution`` (warm start); ``rate_hz``: ``sample_rate(t_s)`` when known. Raises
+    AnalysisError when there is not enough to look at yet (or no rest before the release), BaselineError for a
+    baseline of another rate.
     """
-    data = early_fit_data(t_s, frame_vertical, head_vertical, release_time_s, window_s, rest)
-    baseline.check_fits(rate_hz=sample_rate(np.asarray(t_s, float)))
+    rate = sample_rate(np.asarray(t_s, float)) if rate_hz is None else rate_hz
+    data = early_fit_data(t_s, frame_vertical, head_vertical, release_time_s, window_s, rest, rate)
+    baseline.check_fits(rate_hz=rate)
     x0 = initial_displacement_guess(data, params)
     try:
         ident = identify(data, params, x0, start=start or None)
@@ -137,10 +141,14 @@ def replay(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArra
     rule = FirmVerdict()
     t = np.asarray(t_s, float)
     available = float(t[-1]) - release_time_s
+    try:
+        rate: float | None = sample_rate(t)  # the same for every look
+    except AnalysisError:
+        rate = None  # each look refuses the stamps in turn
     while (window := rule.next_window(available, newest=False)) is not None:
         try:
             seen: Look | NoLook = look(t, frame_vertical, head_vertical, release_time_s, params, baseline,
-                                       rule.start, window, rest)
+                                       rule.start, window, rest, rate)
         except AnalysisError as exc:
             seen = NoLook(str(exc))
         rule.add(seen, window)

@@ -5,7 +5,10 @@ tests judged HEALTHY, started before the test to judge, is judged against its ow
 (:func:`pantomon_core.method.history.unit_history_baseline`, with the fleet's baseline as the prior; its kind
 ``unit_history``); any other test against the fleet's baseline (the model's, or a file from ``pantomon baseline``).
 Only HEALTHY tests make the history: a DEGRADED, FAULTY or UNKNOWN test never joins it, and the test being judged
-is never part of its own baseline (it is left out by its digest). ``pantomon analyse --db`` and the health judge
+is never part of its own baseline (it is left out by its digest). The test-to-test variation is the stated one
+updated with what the unit's own tests and the store's other units' healthy tests measure of it
+(:func:`others_scatter`: each unit's scatter about its own mean less its tests' noise, pooled; one store is taken to
+hold units of one type tested on one kind of rig, which vary alike). ``pantomon analyse --db`` and the health judge
 with ``fleet_db`` both judge so, and record every judged test with :func:`test_record`.
 """
 
@@ -19,8 +22,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from pantomon_core.io.fleet import FleetStore, TestRecord
-from pantomon_core.method.baseline import Baseline, software_version
-from pantomon_core.method.history import MIN_HISTORY_TESTS, TrendResult, trend, unit_history_baseline
+from pantomon_core.method.baseline import Baseline, PooledScatter, software_version
+from pantomon_core.method.history import MIN_HISTORY_TESTS, TrendResult, fleet_scatter, trend, unit_history_baseline
 from pantomon_core.model.params import FITTED
 
 DEFAULT_MIN_HISTORY = MIN_HISTORY_TESTS
@@ -78,11 +81,33 @@ def unit_baseline(store: FleetStore, unit_id: str | None, before_s: float, prior
     history = [r for r in store.healthy_history(unit_id, before_s) if r.digest != exclude_digest and usable(r)]
     if len(history) < max(1, min_history):
         return UnitBaseline(prior, prior_description)
-    baseline = history_baseline(history, prior, unit_id)
+    pooled = others_scatter(store, unit_id, before_s, exclude_digest)
+    baseline = history_baseline(history, prior, unit_id, pooled)
     n = len(history)
+    measured = ("" if pooled is None else
+                f"; test-to-test variation also measured on {pooled.tests} tests of {pooled.units} other units")
     description = (f"{UNIT_HISTORY} baseline: {n} healthy tests of unit {unit_id} ({history[0].started} to "
-                   f"{history[-1].started}; prior: {prior_description})")
+                   f"{history[-1].started}{measured}; prior: {prior_description})")
     return UnitBaseline(baseline, description[:1000], n)
+
+
+def others_scatter(store: FleetStore, unit_id: str, before_s: float, exclude_digest: str | None = None
+                   ) -> PooledScatter | None:
+    """The test-to-test variation measured on the store's other units: the usable healthy tests of each, started
+    before ``before_s`` (:func:`pantomon_core.method.history.fleet_scatter`); None when no other unit has two.
+
+    Raises:
+        StoreError: the store cannot be read.
+    """
+    groups = []
+    for other in store.units():
+        if other == unit_id:
+            continue
+        records = [r for r in store.healthy_history(other, before_s) if r.digest != exclude_digest and usable(r)]
+        if len(records) >= 2:
+            params, sigmas, _, covs = _series(records)
+            groups.append((params, sigmas, covs))
+    return fleet_scatter(groups) if groups else None
 
 
 def _series(records: Sequence[TestRecord]) -> tuple[list[dict[str, float]], list[dict[str, float]], list[float],
@@ -95,11 +120,13 @@ def _series(records: Sequence[TestRecord]) -> tuple[list[dict[str, float]], list
     return params, sigmas, [float(r.started_s) for r in records], covs
 
 
-def history_baseline(records: Sequence[TestRecord], prior: Baseline, unit_id: str | None = None) -> Baseline:
-    """The baseline of a unit's healthy tests (usable ones, in time order), with ``prior`` (the fleet's)
-    (:func:`pantomon_core.method.history.unit_history_baseline`)."""
+def history_baseline(records: Sequence[TestRecord], prior: Baseline, unit_id: str | None = None,
+                     pooled: PooledScatter | None = None) -> Baseline:
+    """The baseline of a unit's healthy tests (usable ones, in time order), with ``prior`` (the fleet's) and the
+    variation measured on other units (``pooled``) (:func:`pantomon_core.method.history.unit_history_baseline`)."""
     params, sigmas, times, covs = _series(records)
-    return unit_history_baseline(params, sigmas, times, prior, covariances=covs, unit_id=unit_id)
+    return unit_history_baseline(params, sigmas, times, prior, covariances=covs, unit_id=unit_id,
+                                 fleet_scatter=pooled)
 
 
 def unit_trend(records: Sequence[TestRecord]) -> TrendResult | None:
@@ -155,4 +182,4 @@ def test_record(analysis: Mapping[str, Any], *, unit_id: str | None, test_id: st
 test_record.__test__ = False  # type: ignore[attr-defined]
 
 __all__ = ["DEFAULT_MIN_HISTORY", "UNIT_HISTORY", "UnitBaseline", "baseline_digest", "history_baseline",
-           "test_record", "unit_baseline", "unit_trend", "usable"]
+           "others_scatter", "test_record", "unit_baseline", "unit_trend", "usable"]

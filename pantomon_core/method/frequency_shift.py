@@ -10,7 +10,7 @@ import numpy.typing as npt
 
 from pantomon_core.errors import AnalysisError
 from pantomon_core.method.identification import FitData, fit_data
-from pantomon_core.method.lsq import forward_difference, levenberg_marquardt
+from pantomon_core.method.lsq import levenberg_marquardt
 from pantomon_core.method.reconstruction import Reconstruction
 from pantomon_core.model.lumped import modal_analysis
 from pantomon_core.model.params import PantographParams
@@ -37,13 +37,46 @@ class ModeShift:
                 "reference_damping_ratio": self.reference_damping_ratio, "shift_percent": self.shift_percent}
 
 
+def _projected_residual(p: FloatArray, t_s: FloatArray, w: FloatArray, y: FloatArray, scale: float
+                        ) -> tuple[FloatArray, FloatArray]:
+    """The variable-projection residual of the modes ``p`` = (decay 1/s, angular frequency rad/s) per mode and its
+    Jacobian, both over ``scale``: ``r = B c - y`` with ``B`` the modes' weighted columns (envelope times cosine and
+    sine, ``w`` the samples' weights, (n, 1)), ``c`` the amplitudes that fit ``y`` (n, 2) best (least squares; the
+    singular values below numpy's ``lstsq`` cut-off left out), flattened sample by sample. The Jacobian is
+    Kaufman's, ``P dB/dp c`` with ``P`` the projection off the columns' span: it leaves out a term orthogonal to
+    the residual, so the gradient ``J' r``, and with it where the fit stops, is exact, and one evaluation replaces
+    a forward difference's one per unknown."""
+    columns = []
+    for k in range(0, p.shape[0], 2):
+        env = np.exp(-float(p[k]) * t_s)
+        phase = float(p[k + 1]) * t_s
+        columns += [env * np.cos(phase), env * np.sin(phase)]
+    b = np.column_stack(columns) * w  # (n, 2 modes)
+    u, s, vt = np.linalg.svd(b, full_matrices=False)
+    kept = s > np.finfo(float).eps * max(b.shape) * s[0]
+    u = u[:, kept]
+    coef = vt[kept].T @ ((u.T @ y) / s[kept, None])  # (columns, 2)
+    r = b @ coef - y
+    # d(B c) / d(decay) = -t (b_cos c_cos + b_sin c_sin), d(B c) / d(frequency) = t (b_cos c_sin - b_sin c_cos):
+    # the columns times a (columns, DOF, unknown) matrix, then times -t or t
+    mix = np.zeros((b.shape[1], y.shape[1], p.shape[0]))
+    for k in range(0, p.shape[0], 2):
+        mix[k, :, k], mix[k + 1, :, k] = -coef[k], -coef[k + 1]
+        mix[k, :, k + 1], mix[k + 1, :, k + 1] = coef[k + 1], -coef[k]
+    moved = (b @ mix.reshape(b.shape[1], -1)) * t_s[:, None]  # (n, DOF x unknown)
+    off = moved - u @ (u.T @ moved)
+    jac = off.reshape(-1, y.shape[1], p.shape[0]).reshape(-1, p.shape[0])
+    return np.asarray(r.ravel() / scale), np.asarray(jac / scale)
+
+
 def identify_modes(rec: Reconstruction, guess: PantographParams, data: FitData | None = None
                    ) -> list[tuple[float, float]]:
     """Damped frequency (Hz) and damping ratio of the two modes, fitted to both DOFs' accelerations.
 
     Variable projection: for trial poles the modal amplitudes of each DOF are linear (weighted least squares); the
-    poles are found by Levenberg-Marquardt (:mod:`pantomon_core.method.lsq`) from the reference model's as first
-    guess. The samples are the identification's (:func:`pantomon_core.method.identification.fit_data`).
+    poles are found by Levenberg-Marquardt (:mod:`pantomon_core.method.lsq`, with the Jacobian of
+    :func:`_projected_residual`) from the reference model's as first guess. The samples are the identification's
+    (:func:`pantomon_core.method.identification.fit_data`).
     """
     if data is None:  # low-passed and decimated; raw next to the release, where the low-pass would reach back
         data = fit_data(rec)
@@ -54,33 +87,8 @@ def identify_modes(rec: Reconstruction, guess: PantographParams, data: FitData |
         raise AnalysisError("too little response to identify the modes")
     modes0 = modal_analysis(guess).modes
     p0 = np.array([v for m in modes0 for v in (-m.pole.real, m.pole.imag)])
-
-    columns: dict[tuple[float, float], FloatArray] = {}
-
-    def mode_columns(decay: float, frequency: float) -> FloatArray:
-        """A mode's two weighted columns, kept for the next evaluations: a forward difference moves one mode at
-        a time, so the other's columns are those of the point it differentiates about."""
-        key = (decay, frequency)
-        cols = columns.get(key)
-        if cols is None:
-            env = np.exp(-decay * tt)
-            cols = np.column_stack([env * np.cos(frequency * tt), env * np.sin(frequency * tt)]) * w
-            if len(columns) >= 8:
-                columns.clear()
-            columns[key] = cols
-        return cols
-
-    def basis(p: FloatArray) -> FloatArray:
-        """The modes' weighted columns (envelope times cosine and sine), (n, len(p))."""
-        return np.hstack([mode_columns(float(p[k]), float(p[k + 1])) for k in range(0, p.shape[0], 2)])
-
-    def residual(p: FloatArray) -> FloatArray:
-        b = basis(p)
-        coef, *_ = np.linalg.lstsq(b, y, rcond=None)
-        return np.asarray((b @ coef - y).ravel())
-
     scale = float(np.max(np.abs(y))) or 1.0
-    fit = levenberg_marquardt(forward_difference(lambda p: residual(p) / scale), p0)
+    fit = levenberg_marquardt(lambda p: _projected_residual(p, tt, w, y, scale), p0)
     out = []
     for k in range(0, fit.x.shape[0], 2):
         sigma, wd = float(fit.x[k]), abs(float(fit.x[k + 1]))

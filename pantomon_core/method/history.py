@@ -30,8 +30,10 @@ import numpy.typing as npt
 from pantomon_core.errors import BaselineError
 from pantomon_core.method.baseline import (
     Baseline,
+    PooledScatter,
     baseline_from_posterior,
     combine_with_prior,
+    pooled_scatter,
     software_version,
 )
 from pantomon_core.method.defaults import MIN_HISTORY_TESTS
@@ -82,7 +84,7 @@ def unit_history_baseline(params: Sequence[Mapping[str, float]], sigmas: Sequenc
                           covariances: Sequence[Sequence[Sequence[float]]] | None = None,
                           test_variation: float = DEFAULT_TEST_VARIATION,
                           prior_tests: float = DEFAULT_PRIOR_TESTS, false_alarm_rate: float | None = None,
-                          unit_id: str | None = None) -> Baseline:
+                          unit_id: str | None = None, fleet_scatter: PooledScatter | None = None) -> Baseline:
     """A unit's own baseline (kind ``unit_history``) from its past healthy tests.
 
     Args:
@@ -97,6 +99,9 @@ def unit_history_baseline(params: Sequence[Mapping[str, float]], sigmas: Sequenc
         prior_tests: how many tests the stated variation counts as (0: the unit's scatter alone).
         false_alarm_rate: the stated false-alarm rate (default: the prior's).
         unit_id: the unit's serial, for the provenance.
+        fleet_scatter: the test-to-test variation measured on other units' histories (:func:`fleet_scatter`):
+            with the unit's own scatter it updates the stated variation, so that the variation is measured, not
+            only stated, once the store holds enough tests.
 
     Only HEALTHY tests belong in a history: a test judged DEGRADED or FAULTY never does.
     """
@@ -110,18 +115,32 @@ def unit_history_baseline(params: Sequence[Mapping[str, float]], sigmas: Sequenc
     logs, noise = _arrays(params, sigmas, covariances)
     ref = np.log(np.array([getattr(prior.params, k) for k in FITTED]))
     post = combine_with_prior(logs - ref, noise, prior.mean_log - ref, prior.predictive_covariance,
-                              test_variation ** 2 * np.eye(_P), prior_tests)
+                              test_variation ** 2 * np.eye(_P), prior_tests, fleet_scatter)
     times = [float(t) for t in times_s]
     desc: dict[str, Any] = {"kind": "fleet", "fleet_kind": prior.kind, "fleet_n_recordings": prior.n_recordings,
                             "fleet_param_mean": dict(prior.param_mean), "fleet_param_spread": dict(prior.param_spread),
                             "test_variation": test_variation, "strength": prior_tests,
                             "fleet_provenance": dict(prior.provenance)}
+    if fleet_scatter is not None:
+        desc["pooled_units"] = fleet_scatter.units
+        desc["pooled_tests"] = fleet_scatter.tests
+        desc["pooled_variation"] = {k: math.copysign(math.sqrt(abs(float(v))), float(v))
+                                    for k, v in zip(FITTED, np.diag(fleet_scatter.excess), strict=True)}
     provenance: dict[str, Any] = {"source": "unit_history", "unit_id": unit_id, "n_tests": n,
                                   "first_test_time_s": min(times), "last_test_time_s": max(times),
                                   "software_version": software_version()}
     return baseline_from_posterior(post, "unit_history", prior.params, n,
                                    prior.false_alarm_rate if false_alarm_rate is None else false_alarm_rate, desc,
                                    provenance, prior.rate_hz, prior.topics, prior.features)
+
+
+def fleet_scatter(units: Sequence[tuple[Sequence[Mapping[str, float]], Sequence[Mapping[str, float]],
+                                        Sequence[Sequence[Sequence[float]]] | None]]) -> PooledScatter | None:
+    """The test-to-test variation measured on the histories of other units (each: its healthy tests' parameters,
+    uncertainties and, where known, covariances, as :func:`unit_history_baseline` takes them): every unit's scatter
+    about its own mean less its tests' identification noise, pooled (the units of one type on one rig are taken to
+    vary alike). None when no unit has two tests."""
+    return pooled_scatter([_arrays(p, s, c) for p, s, c in units])
 
 
 @dataclass(frozen=True)
@@ -245,5 +264,15 @@ def trend(params: Sequence[Mapping[str, float]], sigmas: Sequence[Mapping[str, f
     return max(found, key=lambda f: abs(f.statistic)) if found else None
 
 
-__all__ = ["DEFAULT_PRIOR_TESTS", "DEFAULT_TEST_VARIATION", "DEFAULT_TREND_FALSE_ALARM_RATE", "MIN_HISTORY_TESTS",
-           "MIN_TREND_TESTS", "TrendResult", "trend", "trend_fits", "unit_history_baseline"]
+__all__ = [
+    "DEFAULT_PRIOR_TESTS",
+    "DEFAULT_TEST_VARIATION",
+    "DEFAULT_TREND_FALSE_ALARM_RATE",
+    "MIN_HISTORY_TESTS",
+    "MIN_TREND_TESTS",
+    "TrendResult",
+    "fleet_scatter",
+    "trend",
+    "trend_fits",
+    "unit_history_baseline",
+]

@@ -268,10 +268,11 @@ def _divided_exponentials(lam: npt.NDArray[np.complex128], t_s: FloatArray, e: n
     return out
 
 
-def _exponentials(lam: npt.NDArray[np.complex128], t_s: FloatArray) -> npt.NDArray[np.complex128]:
+def _exponentials(lam: npt.NDArray[np.complex128], t_s: FloatArray, conj: tuple[int, ...] | None = None
+                  ) -> npt.NDArray[np.complex128]:
     """``exp(outer(t_s, lam))``, (n, 4): a pole's column the conjugate of its conjugate's where that comes
-    first (the same arithmetic on conjugate numbers)."""
-    conj = _conjugates(lam)
+    first (the same arithmetic on conjugate numbers); ``conj``: :func:`_conjugates` of ``lam`` when known."""
+    conj = _conjugates(lam) if conj is None else conj
     first = [k for k in range(lam.shape[0]) if not 0 <= conj[k] < k]
     e = np.empty((t_s.shape[0], lam.shape[0]), complex)
     e[:, first] = np.exp(np.outer(t_s, lam[first]))
@@ -298,11 +299,12 @@ class _FreeResponseFit:
         self.t_s = t_s
         self.x_scale = x_scale
         self.noise_std = noise_std_mps2
+        self._given = {k: float(getattr(guess, k)) for k in ("m_p", "m_s", "k_p", "k_s", "c_p", "c_s")}
 
     def values(self, theta: FloatArray) -> dict[str, float]:
         """The six parameter values at ``theta`` (the fitted four within a factor 400 of the guess)."""
         fitted = self.ref * np.exp(np.clip(theta[:4], -6.0, 6.0))
-        v = {k: float(getattr(self.guess, k)) for k in ("m_p", "m_s", "k_p", "k_s", "c_p", "c_s")}
+        v = dict(self._given)
         v.update({k: float(x) for k, x in zip(FITTED, fitted, strict=True)})
         return v
 
@@ -315,10 +317,13 @@ class _FreeResponseFit:
         tau = self.t_s[:n] - float(theta[8]) * RELEASE_SHIFT_UNIT_S
         z0 = np.array([theta[4] * self.x_scale, theta[5] * self.x_scale, 0.0, 0.0])
         coef = modes.vec_inv @ z0
-        e = _exponentials(lam, tau)  # (n, 4)
+        conj = _conjugates(lam)
+        e = _exponentials(lam, tau, conj)  # (n, 4)
         model = np.real((e * coef) @ modes.out.T) + theta[6:8] * self.noise_std
         if not jacobian:
             return model, None
+        if _separated(lam):
+            return model, self._modal_jacobian(theta, modes, coef, tau, e, v, conj)
         jac = np.zeros((n, 2, theta.size))
         # initial displacements: the response to a unit displacement of each DOF
         for col, dof in ((4, 0), (5, 1)):
@@ -344,6 +349,60 @@ class _FreeResponseFit:
             direct[:, :, col] = da[2:].T
         jac[:, :, :4] = (np.real(phi @ weights.reshape(i.size, 8)) + states @ direct.reshape(4, 8)).reshape(-1, 2, 4)
         return model, jac
+
+    def _modal_jacobian(self, theta: FloatArray, modes: _Modes, coef: npt.NDArray[np.complex128], tau: FloatArray,
+                        e: npt.NDArray[np.complex128], v: dict[str, float], conj: tuple[int, ...]) -> FloatArray:
+        """The Jacobian (n, 2, len(theta)) for poles apart (:func:`_separated`): every column is a combination of
+        the modes' ``exp(lambda_k t)`` and ``t exp(lambda_k t)``. The divided exponentials of the parameters'
+        columns split as ``Phi_ij = (e_i - e_j) / (lambda_i - lambda_j)``, so the columns are one product of those
+        functions with a small matrix of their weights, the same sums :meth:`evaluate` forms otherwise by pole
+        pair. Of a complex-conjugate pair of poles (``conj``, :func:`_conjugates`) only the first is taken, twice:
+        the weights of the other are the conjugates, and the columns are real parts."""
+        lam, vec, vec_inv, out = modes.lam, modes.vec, modes.vec_inv, modes.out
+        p = theta.size
+        weights = np.zeros((8, 2, p), complex)  # rows: exp(lambda_k t), then t exp(lambda_k t); (DOF, unknown)
+        weights[:4, :, 4] = (out * vec_inv[:, 0]).T * self.x_scale
+        weights[:4, :, 5] = (out * vec_inv[:, 1]).T * self.x_scale
+        weights[:4, :, 8] = -(out * (coef * lam)).T * RELEASE_SHIFT_UNIT_S
+        derivatives = state_matrix_log_derivatives(**v)
+        da = np.stack([derivatives[name] for name in FITTED])  # (4 parameters, 4, 4)
+        g = vec_inv @ da @ vec  # V^-1 dA V per parameter
+        w = out[None, :, :, None] * g[:, None, :, :] * coef  # (parameter, DOF, i, j): out_di g_ij coef_j
+        diff = lam[:, None] - lam[None, :]
+        off = ~np.eye(4, dtype=bool)
+        inverse = np.divide(1.0, diff, out=np.zeros((4, 4), complex), where=off)
+        pair = np.einsum("mdkj,kj->mdk", w + np.swapaxes(w, 2, 3), inverse)  # the e_k of the pairs (k, j != k)
+        direct = (da[:, 2:, :] @ vec) * coef  # dA z(t) on the acceleration rows, (parameter, DOF, k)
+        weights[:4, :, :4] = np.transpose(pair + direct, (2, 1, 0))
+        weights[4:, :, :4] = np.transpose(np.diagonal(w, axis1=2, axis2=3), (2, 1, 0))  # t e_k from i == j
+        weights[:, :, :4] *= np.abs(theta[:4]) < 6.0  # clipped: the model does not move with it
+        first = [k for k in range(4) if not 0 <= conj[k] < k]
+        twice = np.array([2.0 if conj[k] > k else 1.0 for k in first])
+        rows = [*first, *(4 + k for k in first)]
+        used = weights[rows].reshape(len(rows), 2 * p) * np.concatenate([twice, twice])[:, None]
+        basis = np.empty((tau.shape[0], len(rows)), complex)
+        basis[:, :len(first)] = e[:, first]
+        np.multiply(basis[:, :len(first)], tau[:, None], out=basis[:, len(first):])
+        # Re(basis @ used) as one real product: the basis' real and imaginary parts interleaved
+        real_weights = np.stack([used.real, -used.imag], axis=1).reshape(2 * len(rows), 2 * p)
+        jac = (basis.view(float) @ real_weights).reshape(-1, 2, p)
+        jac[:, 0, 6] = self.noise_std[0]
+        jac[:, 1, 7] = self.noise_std[1]
+        return np.asarray(jac)
+
+
+SEPARATION = 1e-3
+"""Poles at least this far apart, relative to the largest, make the Jacobian's divided exponentials safe to split
+into the single exponentials (:meth:`_FreeResponseFit._modal_jacobian`): the split loses about ``eps / (|lambda_i
+- lambda_j| t)`` of a column near the release (1e-12 at worst), less than any step of the fit notices; closer
+poles
+take the divided exponentials' own form (:func:`_divided_exponentials`)."""
+
+
+def _separated(lam: npt.NDArray[np.complex128]) -> bool:
+    """Whether every two poles are at least :data:`SEPARATION` of the largest apart."""
+    diff = np.abs(lam[:, None] - lam[None, :])[~np.eye(lam.shape[0], dtype=bool)]
+    return bool(np.min(diff) >= SEPARATION * float(np.max(np.abs(lam))))
 
 
 def _linear_start(response: _FreeResponseFit, theta: FloatArray, y: FloatArray, w: FloatArray,
@@ -403,8 +462,9 @@ def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, floa
             assert jac is not None
             r = ((model - y[:n]) * w[:n]).ravel()
             j = (jac * w[:n, :, None]).reshape(2 * n, theta.size)
-            bad = ~np.isfinite(r) | ~np.all(np.isfinite(j), axis=1)
-            r, j = np.where(bad, 1e6, r), np.where(bad[:, None], 0.0, j)
+            if not (np.isfinite(r).all() and np.isfinite(j).all()):  # overflow: those samples left out
+                bad = ~np.isfinite(r) | ~np.all(np.isfinite(j), axis=1)
+                r, j = np.where(bad, 1e6, r), np.where(bad[:, None], 0.0, j)
             if planned is not None:  # the plan's displacements as two more measurements
                 std = np.asarray(planned.std_m, float)
                 rows = np.zeros((2, theta.size))
@@ -511,10 +571,19 @@ def residual_correlation_information(jw: FloatArray, data: FitData, use: npt.NDA
     raw_i, lp_i = np.flatnonzero(~lp), np.flatnonzero(lp)
     ql = q[lp_i]
     out = np.zeros((jw.shape[2], jw.shape[2]))
+    m = ql.shape[0]
+    uniform = m > 1 and bool(np.all(np.diff(ql) == ql[1] - ql[0]))
+    if uniform:  # evenly decimated (as fit_samples takes them): one correlation per lag, both DOFs at once
+        by_dof = np.ascontiguousarray(np.swapaxes(jw[lp_i], 0, 1))  # (DOF, m, unknown)
+        spacing = abs(int(ql[1] - ql[0]))
+        for lag in range(min(m, (size - 1) // spacing + 1) if spacing else m):
+            products = np.matmul(np.swapaxes(by_dof[:, :m - lag], 1, 2), by_dof[:, lag:])
+            term = (acf[lag * spacing] / acf[0]) * products.sum(axis=0)
+            out += term if lag == 0 else term + term.T
     for d in range(jw.shape[1]):
         gr, gl = jw[raw_i, d, :], jw[lp_i, d, :]
         out += gr.T @ gr
-        for lag in range(ql.shape[0]):
+        for lag in range(0 if uniform else ql.shape[0]):
             dq = ql[lag:] - ql[:ql.shape[0] - lag]
             near = np.abs(dq) < size
             if not np.any(near):

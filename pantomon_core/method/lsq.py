@@ -4,9 +4,9 @@ residuals).
 ``scipy.optimize.least_squares(method="lm", x_scale="jac")`` solves the same problems (the tests compare the two);
 importing scipy.optimize takes about a second and 70 MB, which is more than ``pantomon analyse`` may spend on a
 whole bag and more than the judge's worker may hold, so the loop is written here with numpy: each step solves the
-damped Gauss-Newton system on the column-scaled Jacobian by least squares (``numpy.linalg.lstsq`` of the stacked
-``[J D^-1; sqrt(mu) I]``, no normal equations), the damping ``mu`` follows Nielsen's rule, and the stopping tests
-are MINPACK's (``ftol``, ``xtol``, ``gtol``).
+damped Gauss-Newton system on the column-scaled Jacobian ``J D^-1`` (its normal equations while they are well
+conditioned, else ``numpy.linalg.lstsq`` of the stacked ``[J D^-1; sqrt(mu) I]``: :func:`_damped_step`), the
+damping ``mu`` follows Nielsen's rule, and the stopping tests are MINPACK's (``ftol``, ``xtol``, ``gtol``).
 """
 
 from __future__ import annotations
@@ -62,12 +62,34 @@ def forward_difference(fun: Callable[[FloatArray], FloatArray], rel_step: float 
     return both
 
 
+NORMAL_EQUATIONS_RCOND = 1e-10
+"""The damped normal matrix ``J' J + mu I`` (column-scaled) is solved directly when its smallest eigenvalue is at
+least this much of its largest (the Jacobian's condition number ``kappa`` at most 1e5), else the stacked
+least-squares problem. A fit to noisy data has residuals as large as the noise, and then the least-squares step
+itself moves by ``kappa^2 eps`` with the rounding of the data, QR or not: the normal equations lose nothing more
+(the method's fits have ``kappa`` below about 1e3, so the steps agree with a QR solution's to 1e-10)."""
+
+
+def _damped_step(js: FloatArray, r: FloatArray, gradient: FloatArray, gram: FloatArray, mu: float) -> FloatArray:
+    """The step ``s`` minimising ``|js s + r|^2 + mu |s|^2`` (``gradient = js' r``, ``gram = js' js``): from the
+    normal equations (a product of the Jacobian's size once per Jacobian instead of a factorisation of it per step),
+    or by least squares on ``[js; sqrt(mu) I]`` when they are ill-conditioned (:data:`NORMAL_EQUATIONS_RCOND`)."""
+    n = gram.shape[0]
+    normal = gram + mu * np.eye(n)
+    if np.all(np.isfinite(normal)):
+        eig = np.linalg.eigvalsh(normal)
+        if eig[0] > NORMAL_EQUATIONS_RCOND * eig[-1] > 0:
+            return np.asarray(np.linalg.solve(normal, -gradient))
+    system = np.vstack([js, np.sqrt(mu) * np.eye(n)])
+    return np.asarray(np.linalg.lstsq(system, np.concatenate([-r, np.zeros(n)]), rcond=None)[0])
+
+
 def levenberg_marquardt(fun: ResidualAndJacobian, x0: FloatArray, max_nfev: int = 200, ftol: float = 1e-8,
                         xtol: float = 1e-8, gtol: float = 1e-8) -> LsqResult:
     """Minimise ``0.5 |r(x)|^2`` from ``x0``; ``fun(x)`` returns the residuals (m,) and the Jacobian (m, n).
 
     Scale invariant like MINPACK with ``x_scale="jac"``: the unknowns are scaled by the largest column norms of
-    the Jacobian seen so far.
+    the Jacobian seen so far. Each step solves the damped Gauss-Newton system (:func:`_damped_step`).
     """
     x = np.array(x0, float)
     r, jac = fun(x)
@@ -76,17 +98,22 @@ def levenberg_marquardt(fun: ResidualAndJacobian, x0: FloatArray, max_nfev: int 
     scale = np.maximum(np.linalg.norm(jac, axis=0), np.finfo(float).tiny)
     mu = 1e-3
     nu = 2.0
-    n = x.shape[0]
     status = 0
+    fresh = False  # whether jac is new since the scaled Jacobian and the gradient were formed
+    js = jac / scale
+    gradient = js.T @ r
+    gram = js.T @ js
     while nfev < max_nfev:
-        scale = np.maximum(scale, np.linalg.norm(jac, axis=0))
-        js = jac / scale
-        gradient = js.T @ r
+        if fresh:  # after a rejected step the Jacobian, its scaling and the gradient are those of the last try
+            scale = np.maximum(scale, np.linalg.norm(jac, axis=0))
+            js = jac / scale
+            gradient = js.T @ r
+            gram = js.T @ js
+            fresh = False
         if float(np.max(np.abs(gradient))) <= gtol * max(np.sqrt(2.0 * cost), np.finfo(float).tiny):
             status = 1
             break
-        system = np.vstack([js, np.sqrt(mu) * np.eye(n)])
-        step_scaled = np.linalg.lstsq(system, np.concatenate([-r, np.zeros(n)]), rcond=None)[0]
+        step_scaled = _damped_step(js, r, gradient, gram, mu)
         step = step_scaled / scale
         x_new = x + step
         r_new, jac_new = fun(x_new)
@@ -99,6 +126,7 @@ def levenberg_marquardt(fun: ResidualAndJacobian, x0: FloatArray, max_nfev: int 
             small_step = float(np.linalg.norm(step_scaled)) <= xtol * (float(np.linalg.norm(x * scale)) + xtol)
             small_gain = actual <= ftol * cost and predicted <= ftol * cost and rho > 0.5
             x, r, jac, cost = x_new, r_new, jac_new, cost_new
+            fresh = True
             mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
             nu = 2.0
             if small_gain:

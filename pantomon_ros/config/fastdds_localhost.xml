@@ -1,7 +1,11 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!-- pantomon's rig on one host: Fast DDS on this host only (shared memory, and UDP on the loopback interface for
      what cannot go through shared memory), with a shared-memory segment and port queue large enough that a burst
-     of accelerometer samples is not dropped when a receiving process is briefly descheduled on a busy machine. -->
+     of accelerometer samples is not dropped when a receiving process is briefly descheduled on a busy machine; and
+     writers that keep a sample sent "under way" to a reliable reader for 5 ms before a NACK of it is answered
+     (Fast DDS's default of 0 wakes the writer's event thread, and contends for the writer's lock, once per sample
+     and reader: a fifth of the simulated plant's CPU at 1 kHz). A sample lost on the way is still sent again, at
+     most 5 ms later than it would have been. -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
     <transport_descriptor>
@@ -25,4 +29,9 @@
       <useBuiltinTransports>false</useBuiltinTransports>
     </rtps>
   </participant>
+  <data_writer profile_name="pantomon_writer" is_default_profile="true">
+    <times>
+      <nackSupressionDuration><sec>0</sec><nanosec>5000000</nanosec></nackSupressionDuration>
+    </times>
+  </data_writer>
 </profiles>

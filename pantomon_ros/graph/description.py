@@ -21,9 +21,11 @@ SIM_COMMAND_LEAD_S = 0.3
 """The simulated plant honours the commands' stamps: the exciter sends them this far ahead, s."""
 SIM_START_MARGIN_S = 1.0
 """... and starts the motion this much later again: room for its view of the plant's clock to lag, s."""
-BLOCKS_PER_REAL_S = 50.0
-"""The simulated plant advances in blocks of 20 ms of real time (between 10 and 100 blocks per simulated second):
-faster than real time, fewer and longer blocks, since the simulation's cost is mostly per block."""
+BLOCKS_PER_REAL_S = 25.0
+"""The simulated plant advances in blocks of 40 ms of real time (between 10 and 100 blocks per simulated second):
+faster than real time, fewer and longer blocks, since the plant's cost is mostly per block (a timer wake-up, a
+simulation step, a burst of samples to each reader; at 1 kHz 40 ms blocks cost it about two thirds of the CPU of
+20 ms blocks). A sample reaches the nodes at most one block after its stamp."""
 
 
 def block_hz(time_scale: float) -> float:

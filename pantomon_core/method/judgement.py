@@ -136,24 +136,32 @@ MIN_CALIBRATED_RATE = 2e-3
 
 @functools.lru_cache(maxsize=1)
 def _null_sample() -> tuple[FloatArray, FloatArray]:
-    """The null sample ``u`` (4, NULL_DRAWS) and the normal-equivalent of each draw's ``T^2 = |u|^2`` (chi-square with
-    4 degrees of freedom, whose tail is ``exp(-x/2) (1 + x/2)``)."""
+    """The first half of the null sample, ``u`` (4, NULL_DRAWS / 2) (the other half is ``-u``), and each draw's
+    ``T^2 = |u|^2`` (the same for both halves)."""
     half = np.random.default_rng(_NULL_SEED).standard_normal((_P, NULL_DRAWS // 2))
-    u = np.ascontiguousarray(np.hstack([half, -half]))
-    x = np.sum(u * u, axis=0)
-    minus_log_tail = 0.5 * x - np.log1p(0.5 * x)
+    return half, np.sum(half * half, axis=0)
+
+
+@functools.lru_cache(maxsize=1)
+def _chi2_4_normal_grid() -> tuple[FloatArray, FloatArray]:
+    """``-log`` of the normal tail on a grid of z (for the normal-equivalent of a ``T^2``), and the grid."""
     grid = np.linspace(-2.0, 12.0, 2801)
-    minus_log_grid = np.array([-math.log(normal_sf(float(g))) for g in grid])
-    return u, np.interp(minus_log_tail, minus_log_grid, grid)
+    return np.array([-math.log(normal_sf(float(g))) for g in grid]), grid
 
 
 @functools.lru_cache(maxsize=16)
 def _null_tail(alpha: float) -> tuple[FloatArray, FloatArray]:
     """The draws of the null sample that can exceed the single check's threshold ``Phi^-1(1 - alpha)`` (no statistic
-    of a draw exceeds its length ``|u|``, and the family's threshold is never below the single check's)."""
-    u, joint_z = _null_sample()
-    keep = np.sum(u * u, axis=0) > float(normal_isf(alpha)) ** 2
-    return np.ascontiguousarray(u[:, keep]), joint_z[keep]
+    of a draw exceeds its length ``|u|``, and the family's threshold is never below the single check's), and the
+    normal-equivalent of each one's ``T^2`` (chi-square with 4 degrees of freedom, whose tail is ``exp(-x/2) (1 +
+    x/2)``): only these, as a new process pays for every draw it maps."""
+    half, x = _null_sample()
+    keep = x > float(normal_isf(alpha)) ** 2
+    kept = half[:, keep]
+    x_kept = x[keep]
+    minus_log_grid, grid = _chi2_4_normal_grid()
+    joint_z = np.interp(0.5 * x_kept - np.log1p(0.5 * x_kept), minus_log_grid, grid)
+    return np.ascontiguousarray(np.hstack([kept, -kept])), np.concatenate([joint_z, joint_z])
 
 
 @functools.lru_cache(maxsize=1 << 16)

@@ -61,7 +61,12 @@ def lowpass_taps(rate_hz: float, cutoff_hz: float, transition_hz: float | None =
     ``cutoff_hz - transition_hz / 2`` and stop band from ``cutoff_hz + transition_hz / 2`` (default transition:
     ``0.4 cutoff_hz``) with :data:`STOPBAND_DB` attenuation (Kaiser's design formulas). Designed once per set of
     arguments (the Kaiser window's Bessel function costs more than the filtering of a test) and read-only."""
-    return _lowpass_taps(float(rate_hz), float(cutoff_hz), None if transition_hz is None else float(transition_hz))
+    return _lowpass_taps(*_filter_key(rate_hz, cutoff_hz, transition_hz))
+
+
+def _filter_key(rate_hz: float, cutoff_hz: float, transition_hz: float | None) -> tuple[float, float, float | None]:
+    """The filter's arguments as the caches key them."""
+    return float(rate_hz), float(cutoff_hz), None if transition_hz is None else float(transition_hz)
 
 
 @functools.lru_cache(maxsize=32)
@@ -83,7 +88,8 @@ def zero_phase_lowpass(a: FloatArray, rate_hz: float, cutoff_hz: float, transiti
     applied centred (so a step still crosses half-way at its instant) by FFT convolution, each end extended by
     its mirror image (no step at the ends)."""
     x = np.moveaxis(np.asarray(a, float), axis, 0)
-    taps = lowpass_taps(rate_hz, cutoff_hz, transition_hz)
+    key = _filter_key(rate_hz, cutoff_hz, transition_hz)
+    taps = _lowpass_taps(*key)
     half = taps.shape[0] // 2
     n = x.shape[0]
     if n < 2:
@@ -92,8 +98,7 @@ def zero_phase_lowpass(a: FloatArray, rate_hz: float, cutoff_hz: float, transiti
     padded = np.pad(x, pad, mode="reflect")
     size = padded.shape[0] + taps.shape[0] - 1
     nfft = _fast_length(size)
-    response = _taps_spectrum(float(rate_hz), float(cutoff_hz), None if transition_hz is None else float(transition_hz),
-                              nfft)
+    response = _taps_spectrum(*key, nfft)
     spectrum = np.fft.rfft(padded, nfft, axis=0) * response.reshape((-1,) + (1,) * (x.ndim - 1))
     full = np.fft.irfft(spectrum, nfft, axis=0)
     out = full[2 * half: 2 * half + n]

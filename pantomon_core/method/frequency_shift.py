@@ -65,7 +65,7 @@ def _projected_residual(p: FloatArray, t_s: FloatArray, w: FloatArray, y: FloatA
         mix[k, :, k + 1], mix[k + 1, :, k + 1] = coef[k + 1], -coef[k]
     moved = (b @ mix.reshape(b.shape[1], -1)) * t_s[:, None]  # (n, DOF x unknown)
     off = moved - u @ (u.T @ moved)
-    jac = off.reshape(-1, y.shape[1], p.shape[0]).reshape(-1, p.shape[0])
+    jac = off.reshape(-1, p.shape[0])  # rows sample by sample, each DOF's in turn, as the residual
     return np.asarray(r.ravel() / scale), np.asarray(jac / scale)
 
 

@@ -99,10 +99,7 @@ def levenberg_marquardt(fun: ResidualAndJacobian, x0: FloatArray, max_nfev: int 
     mu = 1e-3
     nu = 2.0
     status = 0
-    fresh = False  # whether jac is new since the scaled Jacobian and the gradient were formed
-    js = jac / scale
-    gradient = js.T @ r
-    gram = js.T @ js
+    fresh = True  # whether jac is new since the scaled Jacobian and the gradient were formed
     while nfev < max_nfev:
         if fresh:  # after a rejected step the Jacobian, its scaling and the gradient are those of the last try
             scale = np.maximum(scale, np.linalg.norm(jac, axis=0))

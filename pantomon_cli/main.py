@@ -52,15 +52,18 @@ SINGLE_THREADED_BLAS = ("analyse", "baseline", "report")
 """The verbs that judge bags: numpy's BLAS runs single-threaded in them, set before numpy is imported (unless the
 environment says otherwise; :func:`pantomon_core.live.heap.single_threaded_blas`). Their matrices are skinny
 (thousands of rows, a few columns), where BLAS threads gain nothing and, with one worker process per core, only
-contend for the cores: half the CPU time per bag."""
+contend for the cores: half the CPU time per bag. They also keep freed heap memory for reuse
+(:func:`pantomon_core.live.heap.reuse_freed_memory`): a bag's chunks and the analysis's arrays then reuse the pages
+of those before them instead of faulting in fresh ones."""
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     given = list(sys.argv[1:] if argv is None else argv)
     if next((a for a in given if not a.startswith("-")), "") in SINGLE_THREADED_BLAS and "numpy" not in sys.modules:
-        from pantomon_core.live.heap import single_threaded_blas
+        from pantomon_core.live.heap import reuse_freed_memory, single_threaded_blas
 
         single_threaded_blas()
+        reuse_freed_memory()
     args = build_parser(given).parse_args(argv)
     try:
         code: int = args.func(args)

@@ -4,6 +4,7 @@ of a reading."""
 from __future__ import annotations
 
 import functools
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -11,6 +12,26 @@ import numpy.typing as npt
 from pantomon_core.errors import AnalysisError
 
 FloatArray = npt.NDArray[np.float64]
+
+
+def median(a: npt.ArrayLike, axis: int | None = None) -> Any:
+    """``numpy.median(a, axis)``, the same numbers (the middle value, or the mean of the middle two; NaN where a
+    NaN is among the values), without the masked-array module ``numpy.median`` imports on its first call (a
+    seventieth of a second, paid by every new ``pantomon analyse``): a float for ``axis=None``, else an array."""
+    values = np.asarray(a, float)
+    if axis is None:
+        values, axis = values.reshape(-1), 0
+    n = values.shape[axis]
+    if n == 0:  # (NaN, as numpy gives it, with its warning)
+        return np.median(values, axis=axis)
+    half = n // 2
+    kth = [half - 1, half, n - 1] if n % 2 == 0 else [half, n - 1]
+    part = np.partition(values, sorted(set(kth)), axis=axis)
+    middle = np.take(part, half, axis=axis)
+    if n % 2 == 0:
+        middle = (np.take(part, half - 1, axis=axis) + middle) / 2.0
+    middle = np.where(np.isnan(np.take(part, n - 1, axis=axis)), np.nan, middle)
+    return float(middle) if middle.ndim == 0 else middle
 
 
 def sample_rate(t_s: FloatArray) -> float:
@@ -21,7 +42,7 @@ def sample_rate(t_s: FloatArray) -> float:
     if np.any(dt <= 0):
         bad = int(np.count_nonzero(dt <= 0))
         raise AnalysisError(f"stamps not strictly increasing ({bad} repeated or out-of-order samples)")
-    nominal = float(np.median(dt))
+    nominal = float(median(dt))
     gaps = np.count_nonzero(dt > 1.5 * nominal)
     if gaps:
         raise AnalysisError(f"{gaps} gap(s) in the samples (dropped messages); the largest is "
@@ -35,7 +56,7 @@ def robust_noise_std(a: FloatArray) -> float:
     """Per-sample white-noise standard deviation from the median absolute first difference."""
     if a.shape[0] < 4:
         return 0.0
-    return float(np.median(np.abs(np.diff(a))) / (0.6744897501960817 * np.sqrt(2.0)))
+    return float(median(np.abs(np.diff(a))) / (0.6744897501960817 * np.sqrt(2.0)))
 
 
 def fir_lowpass(numtaps: int, cutoff: float, kaiser_beta: float | None = None) -> FloatArray:

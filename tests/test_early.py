@@ -11,7 +11,15 @@ from pantomon_core.errors import AnalysisError
 from pantomon_core.method.analysis import analyse_signals
 from pantomon_core.method.baseline import model_baseline
 from pantomon_core.method.decision import FILTER_EDGE_S, FirmVerdict, Look
-from pantomon_core.method.early import DIED_OUT_WINDOW_S, died_out, early_fit_data, initial_displacement_guess, look
+from pantomon_core.method.early import (
+    DIED_OUT_WINDOW_S,
+    died_out,
+    early_fit_data,
+    initial_displacement_guess,
+    look,
+    replay,
+)
+from pantomon_core.method.identification import identify
 from pantomon_core.method.verdict import FaultEstimate
 from pantomon_core.model.faults import Fault, apply_faults
 from pantomon_core.model.params import PantographParams
@@ -170,3 +178,48 @@ def test_looks_are_due_every_step_from_the_first_until_the_last() -> None:
     assert not fv.due(1.4 + FILTER_EDGE_S) and fv.due(1.5 + FILTER_EDGE_S)
     fv.add(_lk(3.0, "HEALTHY"))
     assert not fv.due(30.0)  # looked long enough: the end-of-test verdict decides
+
+
+def _replay_counting(monkeypatch: pytest.MonkeyPatch, r: Recording, frame: np.ndarray) -> tuple[FirmVerdict, int]:
+    """:func:`replay` on ``r`` (frame readings ``frame``), and how many identifications it ran."""
+    from pantomon_core.method import early
+
+    calls = []
+
+    def counted(*args: object, **kwargs: object) -> object:
+        calls.append(1)
+        return identify(*args, **kwargs)
+
+    monkeypatch.setattr(early, "identify", counted)
+    assert r.release_s is not None
+    rule = replay(r.t_s, frame, r.head_specific_force[:, 2], r.release_s, PARAMS, model_baseline(PARAMS))
+    monkeypatch.setattr(early, "identify", identify)
+    return rule, len(calls)
+
+
+def test_a_replay_reuses_the_looks_already_taken_on_the_same_samples(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The judge's worker takes a test's looks while it runs; its final judgement's replay of them, on the same
+    samples, finds each one taken (no identification) and decides exactly as a replay that took them all; one
+    sample changed is another look, taken afresh from there."""
+    from pantomon_core.method import early
+
+    r = _test("dashpot_leak=0.9", seed=4)
+    frame = r.frame_specific_force[:, 2]
+    early._LOOKS.clear()
+    fresh, fresh_calls = _replay_counting(monkeypatch, r, frame)
+    assert fresh.firm is not None and fresh_calls >= len(fresh.looks) >= 3
+    again, again_calls = _replay_counting(monkeypatch, r, frame)
+    assert again_calls == 0
+    assert again.looks == fresh.looks and again.firm == fresh.firm
+    assert r.release_s is not None
+    changed = frame.copy()
+    k = int(np.searchsorted(r.t_s, r.release_s + fresh.looks[1].after_release_s - 0.2))
+    changed[k] += 1e-6  # within the second look's window: the first look stands, the others are taken again
+    other, other_calls = _replay_counting(monkeypatch, r, changed)
+    assert 1 <= other_calls <= fresh_calls - 1
+    assert other.looks[0] == fresh.looks[0] and other.looks[1] != fresh.looks[1]
+    early._LOOKS.clear()
+    for w in np.arange(1, early.LOOKS_KEPT + 10):  # the memory of looks is bounded
+        early._LOOKS[bytes([w % 256, w // 256])] = fresh.looks[0]
+    look(r.t_s, frame, r.head_specific_force[:, 2], r.release_s, PARAMS, model_baseline(PARAMS), window_s=1.0)
+    assert len(early._LOOKS) == early.LOOKS_KEPT

@@ -84,3 +84,58 @@ def test_the_graph_and_the_judges_worker_run_single_threaded_blas(monkeypatch: p
 
     env = graph_env(7, {"OPENBLAS_NUM_THREADS": "2"})
     assert env["OPENBLAS_NUM_THREADS"] == "2" and env["MKL_NUM_THREADS"] == "1"
+
+
+# 40 chunk-sized blocks (about 2 MB, a decompressed mcap chunk; each a little larger than the one before, as a
+# file's chunks differ in size), each freed before the next: the page faults it costs.
+REUSE = """
+import resource, sys
+import numpy as np
+from pantomon_core.live.heap import reuse_freed_memory
+print(reuse_freed_memory() if sys.argv[1] == "reuse" else "-")
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for k in range(40):
+    block = np.ones((2_000_000 + 16_384 * k) // 8)
+    del block
+print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+"""
+
+
+def _faults(mode: str, env: dict[str, str] | None = None) -> tuple[str, int]:
+    r = subprocess.run([sys.executable, "-c", REUSE, mode], capture_output=True, text=True, timeout=120, env=env)
+    assert r.returncode == 0, r.stderr
+    set_line, faults = r.stdout.split()
+    return set_line, int(faults)
+
+
+def test_a_command_reuses_the_pages_of_freed_blocks() -> None:
+    """The command line's setting (``pantomon analyse``): a freed block's pages serve the next block instead of
+    being unmapped, and the next one faulting in fresh pages. 40 x 2 MB is about 20 000 pages."""
+    default_set, default_faults = _faults("default")
+    reuse_set, reuse_faults = _faults("reuse")
+    assert (default_set, reuse_set) == ("-", "True")
+    assert default_faults > 15_000  # each block mapped afresh
+    assert reuse_faults < 2_000  # about one block's pages
+    env = dict(os.environ, MALLOC_TRIM_THRESHOLD_="131072")
+    user_set, user_faults = _faults("reuse", env)
+    assert user_set == "False" and user_faults > 15_000  # the user's setting stands
+
+
+def test_the_judging_verbs_set_the_command_heap_and_blas() -> None:
+    """``pantomon analyse`` (and the other verbs that judge bags) keep freed memory and run BLAS single-threaded;
+    the others leave both alone."""
+    probe = ("import os, sys\n"
+             "import pantomon_core.live.heap as heap\n"
+             "seen = []\n"
+             "heap.reuse_freed_memory = lambda: seen.append('reuse') or True\n"
+             "from pantomon_cli.main import main\n"
+             "try:\n"
+             "    main([sys.argv[1], '--help'])\n"
+             "except SystemExit:\n"
+             "    pass\n"
+             "print(seen, os.environ.get('OPENBLAS_NUM_THREADS'), file=sys.stderr)\n")
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    for verb, expected in (("analyse", "['reuse'] 1"), ("simulate", "[] None")):
+        r = subprocess.run([sys.executable, "-c", probe, verb], capture_output=True, text=True, timeout=120,
+                           env=env)
+        assert r.stderr.strip().splitlines()[-1] == expected, r.stderr

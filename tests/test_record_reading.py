@@ -151,6 +151,32 @@ def test_raw_records_columns_across_buffers() -> None:
     assert [bytes(r) for r in both.columns(1, 3)] == [b"hij", b"nop", b"bcd"]
     assert both.blobs() == [b"ghijkl", b"mnopqr", b"abcdef"]
     assert len(RawRecords.concatenate([])) == 0
+    own = a.compact()
+    assert own.blobs() == a.blobs() and own.log_ns.tolist() == [3, 1] and len(own.buffers) == 1
+
+
+def test_imu_decoded_chunk_by_chunk_is_the_imu_of_all_the_records(tmp_path) -> None:
+    """A bag's Imu records are decoded chunk by chunk as each chunk is decompressed; put together, the parts are
+    the decoding of all the records in receive order (as rosbags' reader gives them), whatever the chunks'
+    order and frame ids."""
+    layout_stamps = np.arange(12, dtype=np.int64) * 1_000_000 + 5_000_000_000
+    accel = np.arange(36, dtype=float).reshape(12, 3)
+    def records(frame_id: str, idx: list[int], log: list[int]) -> RawRecords:
+        blobs = [bytes(STORE.serialize_cdr(imu_message(STORE, int(layout_stamps[i] // 10**9),
+                                                       int(layout_stamps[i] % 10**9), frame_id, accel[i]), IMU_TYPE))
+                 for i in idx]
+        return RawRecords.from_blobs(log, blobs)
+
+    parts = [records("imu_b", [4, 5, 6, 7], [40, 50, 60, 70]), records("imu_a", [0, 1, 2, 3], [0, 10, 20, 30]),
+             records("imu_a", [8, 9, 10, 11], [80, 90, 100, 35])]  # one late message: received before 40
+    decoded = bagio.ImuSeries.concatenate("/t", [bagio.decode_imu(p, "/t") for p in parts])
+    whole = bagio.decode_imu(RawRecords.concatenate(parts), "/t")
+    assert decoded.frame_id == whole.frame_id == "imu_a"
+    np.testing.assert_array_equal(decoded.receive_stamps_ns, whole.receive_stamps_ns)
+    np.testing.assert_array_equal(decoded.stamps_s, whole.stamps_s)
+    np.testing.assert_array_equal(decoded.linear_acceleration, whole.linear_acceleration)
+    assert decoded.receive_stamps_ns.tolist() == [0, 10, 20, 30, 35, 40, 50, 60, 70, 80, 90, 100]
+    assert len(decoded) == 12 and len(bagio.ImuSeries.concatenate("/t", [])) == 0
 
 
 DIRECT = {"mcap", "late_message", "big_endian", "frame_id_changes"}

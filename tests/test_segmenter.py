@@ -33,11 +33,14 @@ def test_snapshot_is_the_test_so_far_and_leaves_it_running() -> None:
     assert snap.frame_t[0] == pytest.approx(1.5) and snap.frame_t[-1] == pytest.approx(4.49)
     assert snap.head_t[-1] == pytest.approx(4.49)
     assert seg.snapshot(since_s=0.0).frame_t[0] == pytest.approx(1.0)  # type: ignore[union-attr]
+    # its time origin: the test's first frame sample, which the final judgement measures time from
+    assert snap.origin_s == t[100]
     # the test goes on and completes as before
     seg.on_event(_event("a", "end", 8.0))
     seg.add_block("frame", t[500:], xyz[500:])
     done = seg.add_block("head", t[450:], xyz[450:])
     assert done is not None and done.frame_t[0] == pytest.approx(1.0) and done.frame_t[-1] == pytest.approx(8.0)
+    assert done.origin_s is None  # the whole test: its own first sample
 
 
 def test_a_start_heard_after_its_samples_were_dropped_gives_an_aborted_test_with_the_reason() -> None:

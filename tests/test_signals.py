@@ -14,6 +14,7 @@ from pantomon_core.signals import (
     fir_lowpass,
     lowpass_noise_gain,
     lowpass_taps,
+    median,
     zero_phase_lowpass,
 )
 
@@ -83,3 +84,26 @@ def test_cumulative_trapezoid_is_scipys() -> None:
 @pytest.mark.parametrize(("n", "expected"), [(1, 1), (7, 8), (1000, 1000), (1001, 1024), (76006, 76800)])
 def test_fast_length_is_the_next_5_smooth_number(n: int, expected: int) -> None:
     assert _fast_length(n) == expected
+
+
+def test_median_is_numpys_to_the_last_bit() -> None:
+    """``median`` stands in for ``numpy.median`` (whose first call imports numpy.ma): the same numbers, the middle
+    value or the mean of the middle two, NaN where a NaN is among them, along any axis."""
+    rng = np.random.default_rng(7)
+    compared = 0
+    for _ in range(400):
+        shape = tuple(int(n) for n in rng.integers(1, 8, size=int(rng.integers(1, 4))))
+        a = rng.standard_normal(shape) * 10.0 ** float(rng.integers(-6, 6))
+        if rng.random() < 0.3:
+            a = np.round(a, 1)  # ties
+        if rng.random() < 0.15:
+            a.flat[int(rng.integers(a.size))] = np.nan
+        for axis in (None, *range(a.ndim)):
+            expected, got = np.median(a, axis=axis), median(a, axis=axis)
+            assert np.array_equal(np.asarray(expected), np.asarray(got), equal_nan=True), (shape, axis)
+            assert np.ndim(got) == np.ndim(expected)
+            compared += 1
+    assert compared > 1000
+    assert median([3.0, 1.0, 2.0, 10.0]) == 2.5 and median([5.0]) == 5.0
+    with pytest.warns(RuntimeWarning):
+        assert np.isnan(median(np.zeros(0)))  # as numpy: NaN, with its warning

@@ -23,11 +23,11 @@ import json
 import os
 import struct
 import sys
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path, PurePath
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -44,6 +44,7 @@ FloatArray = npt.NDArray[np.float64]
 IMU_TYPE = "sensor_msgs/msg/Imu"
 STRING_TYPE = "std_msgs/msg/String"
 FLOAT64_ARRAY_TYPE = "std_msgs/msg/Float64MultiArray"
+T = TypeVar("T")
 
 def typestore() -> Typestore:
     """The Jazzy message definitions (loaded once: it takes a fifth of a second; imported only here, so that
@@ -102,6 +103,31 @@ class ImuSeries:
     linear_acceleration: FloatArray
     receive_stamps_ns: npt.NDArray[np.int64]
 
+    def __len__(self) -> int:
+        return int(self.stamps_s.shape[0])
+
+    @classmethod
+    def concatenate(cls, topic: str, parts: Sequence[ImuSeries]) -> ImuSeries:
+        """One topic's series from parts decoded apart (a file's chunks, several files), in receive-time order
+        (a stable sort, as :meth:`RawRecords.concatenate` orders records); the frame id is the first
+        record's."""
+        parts = [p for p in parts if p.stamps_s.shape[0]]
+        if not parts:
+            return cls(topic, "", np.zeros(0), np.zeros((0, 3)), np.zeros(0, np.int64))
+        if len(parts) == 1:
+            return parts[0]
+        log_ns = np.concatenate([p.receive_stamps_ns for p in parts])
+        stamps = np.concatenate([p.stamps_s for p in parts])
+        acc = np.concatenate([p.linear_acceleration for p in parts])
+        frame_ids = [p.frame_id for p in parts]
+        first = 0
+        if np.any(np.diff(log_ns) < 0):
+            order = np.argsort(log_ns, kind="stable")
+            log_ns, stamps, acc = log_ns[order], stamps[order], acc[order]
+            sizes = np.array([p.stamps_s.shape[0] for p in parts])
+            first = int(np.searchsorted(np.cumsum(sizes), order[0], side="right"))
+        return cls(topic, frame_ids[first], stamps, acc, log_ns)
+
 
 @dataclass(frozen=True)
 class RawRecords:
@@ -149,6 +175,10 @@ class RawRecords:
 
     def __len__(self) -> int:
         return int(self.log_ns.shape[0])
+
+    def compact(self) -> RawRecords:
+        """The same records in one buffer of their own (a few records no longer keep a whole chunk alive)."""
+        return RawRecords.from_blobs(self.log_ns.tolist(), self.blobs())
 
     def blob(self, i: int) -> bytes:
         o, n = int(self.offsets[i]), int(self.sizes[i])
@@ -300,21 +330,23 @@ def _decompress(data: bytes, compression: str, size: int, crc: int) -> bytes:
     return raw
 
 
-def _decompressed(chunks: list[tuple[bytes, str, int, int]]) -> Iterable[bytes]:
-    """Each chunk's records (compressed bytes, compression, uncompressed size, CRC), in order."""
-    decompress = _decompress
+def _each_chunk(chunks: list[tuple[bytes, str, int, int]], use: Callable[[int, bytes], T]) -> list[T]:
+    """``use(i, records)`` for each chunk's records (compressed bytes, compression, uncompressed size, CRC), in
+    order, each chunk decompressed just before its use and dropped after it: a file's chunks are never all in
+    memory at once, and a chunk's buffer is reused for the next (see
+    :func:`pantomon_core.live.heap.reuse_freed_memory`) instead of mapping and faulting fresh pages for each."""
     threads = min(DECOMPRESS_THREADS, os.cpu_count() or 1)
     if threads < 2 or len(chunks) < DECOMPRESS_THREADED_CHUNKS or _in_worker_process():
-        return [decompress(*c) for c in chunks]
+        return [use(i, _decompress(*c)) for i, c in enumerate(chunks)]
     import threading  # (not concurrent.futures: its import, logging with it, costs more than a chunk)
 
-    out: list[bytes] = [b""] * len(chunks)
+    out: list[Any] = [None] * len(chunks)
     failed: list[BaseException] = []
 
     def work(first: int) -> None:
         try:
             for i in range(first, len(chunks), threads):
-                out[i] = decompress(*chunks[i])
+                out[i] = use(i, _decompress(*chunks[i]))
         except BaseException as exc:  # raised in the calling thread below
             failed.append(exc)
 
@@ -329,10 +361,13 @@ def _decompressed(chunks: list[tuple[bytes, str, int, int]]) -> Iterable[bytes]:
     return out
 
 
-def _mcap_records(storage: Any, wanted: dict[int, str]) -> dict[str, list[RawRecords]] | None:
+def _mcap_records(storage: Any, wanted: dict[int, str],
+                  shrink: Callable[[str, RawRecords], Any] | None = None) -> dict[str, list[Any]] | None:
     """Records of the wanted channels (id -> topic) of an indexed mcap file, located through the chunk
     indexes and message indexes of its summary: only chunks holding a wanted channel are decompressed, and
-    the records are sliced out of them with numpy. None when the file is not indexed (read it generically).
+    the records are sliced out of them with numpy. Each chunk's records of a topic are one part, or
+    ``shrink(topic, records)`` of them, taken while the chunk is in memory (decoded, or copied out of it).
+    None when the file is not indexed (read it generically).
     """
     chunks = getattr(storage, "chunks", None)
     path = getattr(storage, "path", None)
@@ -344,8 +379,6 @@ def _mcap_records(storage: Any, wanted: dict[int, str]) -> dict[str, list[RawRec
         return None  # a compression without a codec here
     data = np.fromfile(path, np.uint8)
     raw = data.data
-    out: dict[str, list[RawRecords]] = {t: [] for t in wanted.values()}
-    found = dict.fromkeys(wanted, 0)
     jobs: list[tuple[Any, list[int], tuple[bytes, str, int, int]]] = []
     for chunk in chunks:
         cids = [c for c in chunk.message_index_offsets if c in wanted]
@@ -358,8 +391,11 @@ def _mcap_records(storage: Any, wanted: dict[int, str]) -> dict[str, list[RawRec
         body = start + 9 + 40 + len(chunk.compression)
         jobs.append((chunk, cids, (bytes(raw[body:body + chunk.compressed_size]), chunk.compression,
                                    chunk.uncompressed_size, crc)))
-    for (chunk, cids, _), blob in zip(jobs, _decompressed([j[2] for j in jobs]), strict=True):
+
+    def parts_of(i: int, blob: bytes) -> list[tuple[int, Any, int]]:
+        chunk, cids, _ = jobs[i]
         buf = np.frombuffer(blob, np.uint8)
+        got = []
         for cid in cids:
             at = int(chunk.message_index_offsets[cid])
             if data[at] != 0x07:
@@ -376,9 +412,16 @@ def _mcap_records(storage: Any, wanted: dict[int, str]) -> dict[str, list[RawRec
             sizes = _u64_at(buf, offs + 1) - 22
             if np.any(sizes < 0) or np.any(offs + 31 + sizes > buf.shape[0]):
                 raise BagError("message record runs past the end of its chunk")
-            out[wanted[cid]].append(RawRecords(entries[:, 0], sizes, offs + 31, np.zeros(offs.shape[0], np.int64),
-                                               (buf,)))
-            found[cid] += offs.shape[0]
+            records = RawRecords(entries[:, 0], sizes, offs + 31, np.zeros(offs.shape[0], np.int64), (buf,))
+            got.append((cid, records if shrink is None else shrink(wanted[cid], records), offs.shape[0]))
+        return got
+
+    out: dict[str, list[Any]] = {t: [] for t in wanted.values()}
+    found = dict.fromkeys(wanted, 0)
+    for got in _each_chunk([j[2] for j in jobs], parts_of):
+        for cid, part, n in got:
+            out[wanted[cid]].append(part)
+            found[cid] += n
     stats = getattr(storage, "statistics", None)
     counts = getattr(stats, "channel_message_counts", None)
     if counts and any(counts.get(cid, 0) != n for cid, n in found.items()):
@@ -510,10 +553,11 @@ def mcap_summary(path: Path) -> McapSummary | None:
 
 
 def _direct_records(bag: Path, wanted: list[str], event_topic: str | None
-                    ) -> tuple[dict[str, str], dict[str, RawRecords]] | None:
-    """The bag's topics (topic -> type) and the records of the wanted ones, read without rosbags: a bag directory
-    whose ``metadata.yaml`` names indexed mcap files without file or message compression. None for any other bag
-    (rosbags' reader reads it, or says what is wrong)."""
+                    ) -> tuple[dict[str, str], dict[str, RawRecords | ImuSeries]] | None:
+    """The bag's topics (topic -> type) and what it holds of the wanted ones, read without rosbags: a bag directory
+    whose ``metadata.yaml`` names indexed mcap files without file or message compression. The Imu topics come
+    decoded, chunk by chunk as each is decompressed (:func:`decode_imu`), the others as records. None for any
+    other bag (rosbags' reader reads it, or says what is wrong)."""
     meta = bag / "metadata.yaml"
     if not meta.is_file():
         return None
@@ -540,17 +584,32 @@ def _direct_records(bag: Path, wanted: list[str], event_topic: str | None
     if not all(f.suffix == ".mcap" and f.is_file() for f in files):
         return None
     selected = _selected(bag, topics, wanted, event_topic)
-    parts: dict[str, list[RawRecords]] = {t: [] for t in selected}
+    imu_topics = set(wanted)
+
+    def shrink(topic: str, records: RawRecords) -> RawRecords | ImuSeries:
+        if topic in imu_topics:
+            return _decoded(bag, records, topic)
+        return records.compact()
+
+    parts: dict[str, list[Any]] = {t: [] for t in selected}
     for f in files:
         summary = mcap_summary(f)
         if summary is None:
             return None
-        got = _mcap_records(summary, {cid: t for cid, t in summary.channels.items() if t in selected})
+        got = _mcap_records(summary, {cid: t for cid, t in summary.channels.items() if t in selected}, shrink)
         if got is None:
             return None
         for topic, recs in got.items():
             parts[topic].extend(recs)
-    return topics, {t: RawRecords.concatenate(p) for t, p in parts.items()}
+    return topics, {t: ImuSeries.concatenate(t, p) if t in imu_topics else RawRecords.concatenate(p)
+                    for t, p in parts.items()}
+
+
+def _decoded(bag: Path, records: RawRecords, topic: str) -> ImuSeries:
+    try:
+        return decode_imu(records, topic)
+    except Exception as exc:
+        raise BagError(f"{bag}: cannot decode {topic} ({type(exc).__name__}: {exc})") from None
 
 
 def _selected(bag: Path, topics: dict[str, str], wanted: list[str], event_topic: str | None) -> set[str]:
@@ -630,6 +689,7 @@ def read_bag(path: str | Path, imu_topics: Iterable[str], event_topic: str | Non
     if not bag.exists():
         raise BagError(f"{bag}: no such bag")
     try:
+        records: Mapping[str, RawRecords | ImuSeries]
         direct = None if generic else _direct_records(bag, wanted, event_topic)
         if direct is not None:
             topics, records = direct
@@ -645,8 +705,8 @@ def read_bag(path: str | Path, imu_topics: Iterable[str], event_topic: str | Non
         raise
     except Exception as exc:  # rosbags raises many kinds for corrupt or truncated storage
         raise BagError(f"{bag}: cannot read bag ({type(exc).__name__}: {exc})") from None
-    if event_topic in records and event_topic not in wanted:
-        ev = records[event_topic]
+    ev = records.get(event_topic) if event_topic is not None and event_topic not in wanted else None
+    if isinstance(ev, RawRecords):
         for i in range(len(ev)):
             try:
                 text = decode_string(ev.blob(i))
@@ -659,16 +719,20 @@ def read_bag(path: str | Path, imu_topics: Iterable[str], event_topic: str | Non
     imu = {}
     empty = RawRecords.concatenate([])
     for topic in wanted:
+        got = records.get(topic, empty)
+        if isinstance(got, ImuSeries):  # decoded as it was read
+            imu[topic] = got
+            continue
         try:
             if generic:
                 store = typestore()
-                recs = records.get(topic, empty)
+                recs = got
                 stamps, acc = _imu_generic(recs.blobs(), store)
                 first: Any = store.deserialize_cdr(recs.blob(0), IMU_TYPE) if len(recs) else None
                 imu[topic] = ImuSeries(topic, str(first.header.frame_id) if first is not None else "", stamps,
                                        acc, recs.log_ns)
             else:
-                imu[topic] = decode_imu(records.get(topic, empty), topic)
+                imu[topic] = decode_imu(got, topic)
         except Exception as exc:
             raise BagError(f"{bag}: cannot decode {topic} ({type(exc).__name__}: {exc})") from None
     return BagContents(path=bag, imu=imu, events=events, topics=topics)

@@ -42,7 +42,7 @@ from pantomon_core.errors import AnalysisError
 from pantomon_core.model.constants import LINEAR_RANGE_M, STANDARD_GRAVITY_MPS2
 from pantomon_core.model.lumped import state_matrix
 from pantomon_core.model.params import PantographParams
-from pantomon_core.signals import robust_noise_std
+from pantomon_core.signals import median, robust_noise_std
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -72,7 +72,7 @@ def median5(v: FloatArray) -> FloatArray:
     """The running median of 5 samples, the ends repeated (``scipy.ndimage.median_filter(v, 5, mode="nearest")``,
     with numpy alone): a spike of one or two samples does not pass it."""
     padded = np.pad(np.asarray(v, float), 2, mode="edge")
-    return np.asarray(np.median(np.lib.stride_tricks.sliding_window_view(padded, 5), axis=1))
+    return np.asarray(median(np.lib.stride_tricks.sliding_window_view(padded, 5), axis=1))
 
 
 def median3(v: FloatArray) -> FloatArray:
@@ -200,7 +200,7 @@ def release_step_time(stamps: FloatArray, frame_vertical: FloatArray) -> float:
     deviation from the level at the end (a 5-sample median filter keeps a glitch from counting)."""
     n = frame_vertical.shape[0]
     smooth = median5(frame_vertical) if n >= 5 else frame_vertical
-    dev = np.abs(smooth - float(np.median(smooth[-max(3, n // 10):])))
+    dev = np.abs(smooth - float(median(smooth[-max(3, n // 10):])))
     return float(stamps[int(np.argmax(dev > 0.5 * float(np.max(dev))))])
 
 
@@ -225,7 +225,7 @@ def _fill_gaps(stamps: FloatArray, frame_xyz: FloatArray, head_xyz: FloatArray, 
     if n < MIN_SAMPLES:
         raise AnalysisError(f"recording too short: {n} sample(s)")
     dt = np.diff(stamps)
-    nominal = float(np.median(dt))
+    nominal = float(median(dt))
     gap_at = np.nonzero(dt > 1.5 * nominal)[0]
     if gap_at.size == 0:
         return stamps, frame_xyz, head_xyz, [], nominal
@@ -266,7 +266,7 @@ def check_gravity(xyz: FloatArray, name: str, vertical_axis: str = "+z") -> list
     """
     if vertical_axis not in AXES:
         raise AnalysisError(f"unknown vertical axis {vertical_axis!r}; use one of {', '.join(AXES)}")
-    return _check_gravity_at(np.median(xyz, axis=0), name, vertical_axis)
+    return _check_gravity_at(median(xyz, axis=0), name, vertical_axis)
 
 
 def _check_gravity_at(rest: FloatArray, name: str, vertical_axis: str) -> list[str]:
@@ -397,7 +397,7 @@ def release_accelerations(frame_vertical: FloatArray, head_vertical: FloatArray,
     p = params or PantographParams()
     n = frame_vertical.shape[0]
     smooth = [median3(v) for v in (frame_vertical, head_vertical)]
-    rest = [float(np.median(v)) for v in smooth]
+    rest = [float(median(v)) for v in smooth]
     dev = np.abs(smooth[0] - rest[0])
     half = 0.5 * float(np.max(dev))
     k = int(np.argmax(dev > half))
@@ -449,7 +449,7 @@ def check_excitation_size(frame_vertical: FloatArray, params: PantographParams |
     if frame_vertical.shape[0] < 5:
         return
     if head_vertical is None:
-        peak = float(np.max(np.abs(median5(frame_vertical) - float(np.median(frame_vertical)))))
+        peak = float(np.max(np.abs(median5(frame_vertical) - float(median(frame_vertical)))))
         x0 = (peak * p.m_p / p.k_p,) * 2
         shown = f"the frame's acceleration reaches {peak:.3g} m/s^2 from rest"
     else:
@@ -489,14 +489,14 @@ def validate_recording(frame_stamps: npt.ArrayLike, frame_xyz: npt.ArrayLike, he
         # first: a range below gravity would read as a wrong scale; each axis' median is its reading at rest
         rest = [_check_saturation(readings[:, i], f"{name}, axis {axis}") for i, axis in enumerate("xyz")]
         check_not_constant(vertical(readings, vertical_axis), name)
-        medians = np.array(rest) if all(r is not None for r in rest) else np.median(readings, axis=0)
+        medians = np.array(rest) if all(r is not None for r in rest) else median(readings, axis=0)
         notes += _check_gravity_at(medians, name, vertical_axis)
     t, f, h, w, period = _fill_gaps(t, f, h, vertical(f, vertical_axis), MAX_FILLED_GAP_SAMPLES, MAX_FILLED_FRACTION)
     notes += w
     fv = vertical(f, vertical_axis)
     hv = vertical(h, vertical_axis)
     if period is None:  # gaps filled: the new stamps' period
-        period = float(np.median(np.diff(t)))
+        period = float(median(np.diff(t)))
     check_excitation_size(fv, params, head_vertical=hv, rate_hz=1.0 / period)
     return CleanRecording(t, f, h, fv, hv, tuple(notes))
 

@@ -212,7 +212,10 @@ def look_at_segment(seg: Segment, baseline: Baseline, params: PantographParams, 
     """An early look at a test under way, on its samples so far validated as ``pantomon analyse`` validates a
     recording: the :class:`~pantomon_core.method.early.Look` at ``window_s`` after the release (default: all
     received), or why there is none yet (too little response, bad data: the end-of-test verdict will say).
-    Never raises."""
+    Never raises.
+
+    Its time runs from the test's first sample (``seg.origin_s``), as the final judgement's does: the final
+    judgement's replay of the looks then has the same inputs, bit for bit, and finds this look already taken."""
     from pantomon_core.io.validation import validate_recording
     from pantomon_core.method.early import look
 
@@ -221,8 +224,9 @@ def look_at_segment(seg: Segment, baseline: Baseline, params: PantographParams, 
     try:
         clean = validate_recording(seg.frame_t, seg.frame_xyz, seg.head_t, seg.head_xyz, params, vertical_axis,
                                    frame_name="frame accelerometer", head_name="head accelerometer")
-        return look(clean.t_s, clean.frame_vertical, clean.head_vertical, seg.release_s, params, baseline, start,
-                    window_s)
+        origin = float(clean.t_s[0]) if seg.origin_s is None else seg.origin_s
+        return look(clean.t_s - origin, clean.frame_vertical, clean.head_vertical, seg.release_s - origin, params,
+                    baseline, start, window_s)
     except PantomonError as exc:
         return NoLook(" ".join(str(exc).split()))
     except Exception as exc:  # an early look must never take the judge down

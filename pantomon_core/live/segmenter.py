@@ -22,6 +22,7 @@ import numpy.typing as npt
 from pantomon_core.io import messages
 from pantomon_core.io.events import samples_within
 from pantomon_core.model.params import PantographParams
+from pantomon_core.signals import median
 
 FloatArray = npt.NDArray[np.float64]
 HISTORY_S = 20.0
@@ -105,6 +106,9 @@ class Segment:
         release_s: the release instant (ROS time) from a release event, or None.
         aborted: the exciter aborted the test, or it was cut (reason in ``reason``).
         events: the test's events as received (for the same checks as ``pantomon analyse``).
+        origin_s: the earliest frame stamp of the whole test, for a part of it (:meth:`Segmenter.snapshot`): the
+            final judgement measures the test's time from there, and a look from there is the look its replay takes
+            (:func:`pantomon_core.live.judging.look_at_segment`). None: the segment's own first stamp.
     """
 
     test_id: str
@@ -118,6 +122,7 @@ class Segment:
     start_s: float = 0.0
     end_s: float = 0.0
     events: tuple[dict[str, Any], ...] = field(default_factory=tuple)
+    origin_s: float | None = None
 
     @property
     def samples(self) -> int:
@@ -203,7 +208,7 @@ class Segmenter:
         t = self.frame.t
         if t.shape[0] < 3:
             return None
-        period = float(np.median(np.diff(t[: min(t.shape[0], 1000)])))
+        period = float(median(np.diff(t[: min(t.shape[0], 1000)])))
         first = float(t[0])
         if first > self.start_s + 1.5 * max(period, 0.0) and first - self.start_s > 1e-3:
             return (f"this node heard the test's start {first - self.start_s:.1f} s late: the samples of the first "
@@ -329,8 +334,12 @@ class Segmenter:
         assert self.test_id is not None and self.start_s is not None
         begin = self.start_s if since_s is None else max(self.start_s, since_s)
         parts = [samples_within(ch.t, ch.a, begin, end_s) for ch in (self.frame, self.head)]
+        origin = None
+        if since_s is not None:
+            in_test = self.frame.t[(self.frame.t >= self.start_s) & (self.frame.t <= end_s)]
+            origin = float(np.min(in_test)) if in_test.shape[0] else None
         return Segment(self.test_id, parts[0][0], parts[0][1], parts[1][0], parts[1][1], self.release_s, aborted,
-                       reason, float(self.start_s), float(end_s), tuple(self.events))
+                       reason, float(self.start_s), float(end_s), tuple(self.events), origin)
 
 
 def warm_up_segment(rate_hz: float = 1000.0, duration_s: float = 12.0) -> Segment:

@@ -10,6 +10,9 @@ window of a recorded test.
 
 from __future__ import annotations
 
+import hashlib
+import pickle
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -23,7 +26,7 @@ from pantomon_core.method.identification import FitData, fit_samples, free_respo
 from pantomon_core.method.judgement import decide
 from pantomon_core.method.reconstruction import MIN_HOLD_S
 from pantomon_core.model.params import PantographParams
-from pantomon_core.signals import robust_noise_std, sample_rate
+from pantomon_core.signals import median, robust_noise_std, sample_rate
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -107,7 +110,7 @@ def died_out(data: FitData) -> bool:
         return False
     last = data.t_s >= data.t_s[-1] - DIED_OUT_WINDOW_S
     y = data.accel_mps2[last]
-    spread = np.max(np.abs(y - np.median(y, axis=0)), axis=0)
+    spread = np.max(np.abs(y - median(y, axis=0)), axis=0)
     return bool(np.all(spread <= DIED_OUT_SIGMAS * data.noise_std_mps2))
 
 
@@ -124,14 +127,46 @@ def look(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
     rate = sample_rate(np.asarray(t_s, float)) if rate_hz is None else rate_hz
     data = early_fit_data(t_s, frame_vertical, head_vertical, release_time_s, window_s, rest, rate)
     baseline.check_fits(rate_hz=rate)
+    after = float(data.t_s[-1]) if window_s is None else float(window_s)
+    key = _look_key(data, params, baseline, start or None, after)
+    seen = _LOOKS.get(key)
+    if seen is not None:
+        _LOOKS.move_to_end(key)
+        return seen
     x0 = initial_displacement_guess(data, params)
     try:
         ident = identify(data, params, x0, start=start or None)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise AnalysisError(f"cannot identify the model from this response: {exc}") from exc
     decision = decide(ident, baseline)
-    after = float(data.t_s[-1]) if window_s is None else float(window_s)
-    return Look(after, decision.verdict, decision.reason, decision.fault, died_out(data), ident.solution)
+    taken = Look(after, decision.verdict, decision.reason, decision.fault, died_out(data), ident.solution)
+    _LOOKS[key] = taken
+    while len(_LOOKS) > LOOKS_KEPT:
+        _LOOKS.popitem(last=False)
+    return taken
+
+
+LOOKS_KEPT = 64
+"""The last looks taken in this process, kept by a digest of everything they are computed from (:func:`look`): the
+health judge's worker takes a test's looks while it runs, and its final judgement replays them (:func:`replay`)
+on the same samples, where each then costs a digest instead of an identification. A replay whose samples, warm
+start, parameters or baseline differ in any bit finds none and computes its own."""
+_LOOKS: OrderedDict[bytes, Look] = OrderedDict()
+
+
+def _look_key(data: FitData, params: PantographParams, baseline: Baseline, start: Sequence[float] | None,
+              after_s: float) -> bytes:
+    """A digest of what a look computes its result from: its fit data, parameters, baseline, warm start and
+    window."""
+    h = hashlib.blake2b(digest_size=24)
+    for a in (data.t_s, data.accel_mps2, data.noise_std_mps2, data.weight, data.sample_index, data.filtered,
+              data.taps):
+        arr = np.ascontiguousarray(a)
+        h.update(f"{arr.dtype.str}{arr.shape}".encode())
+        h.update(arr.data)
+    h.update(repr((params, None if start is None else tuple(float(x) for x in start), after_s)).encode())
+    h.update(pickle.dumps(baseline, protocol=pickle.HIGHEST_PROTOCOL))
+    return h.digest()
 
 
 def replay(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray, release_time_s: float,

@@ -40,6 +40,7 @@ from pantomon_core.rig.shaker import RIG_HEAD_OFFSET
 from pantomon_core.signals import (
     cumulative_trapezoid,
     lowpass_noise_gain,
+    median,
     robust_noise_std,
     sample_rate,
     zero_phase_lowpass,
@@ -197,7 +198,7 @@ def detect_release(a_frame: FloatArray, rate_hz: float, noise_std: float) -> tup
     # found on the low-passed reading (zero phase: a step still crosses half-way at its instant)
     smooth = _lowpass(a_frame, rate_hz) if n > 64 else a_frame
     noise_lp = _lowpass_noise(noise_std, rate_hz)
-    tail_level = float(np.median(smooth[-max(3, n // 10):]))
+    tail_level = float(median(smooth[-max(3, n // 10):]))
     dev = np.abs(smooth - tail_level)
     peak = float(np.max(dev))
     if peak <= max(10.0 * noise_lp, 1e-6):
@@ -209,9 +210,9 @@ def detect_release(a_frame: FloatArray, rate_hz: float, noise_std: float) -> tup
         return 0, 0.0  # no quiet stretch before the step: the recording starts at the release
     # refine on the raw reading: the low-pass rounds the step's corner, the raw samples do not
     raw_hold = a_frame[max(0, big - int(0.3 * rate_hz)): max(0, big - before)]
-    hold_level = float(np.median(raw_hold))
+    hold_level = float(median(raw_hold))
     after = a_frame[min(n - 1, big + 2): min(n, big + 2 + max(3, int(0.005 * rate_hz)))]
-    jump = float(np.median(after) - hold_level)
+    jump = float(median(after) - hold_level)
     half = hold_level + 0.5 * jump
     lo = max(1, big - int(0.03 * rate_hz))
     above = np.nonzero((a_frame[lo: big + int(0.03 * rate_hz)] - half) * np.sign(jump) > 0)[0]
@@ -231,7 +232,7 @@ def _settle_index(signals: list[FloatArray], rate_hz: float, noise: list[float])
     last = 0
     for a, s in zip(signals, noise, strict=True):
         smooth = _lowpass(a, rate_hz)
-        tail_level = float(np.median(smooth[-max(3, smooth.shape[0] // 20):]))
+        tail_level = float(median(smooth[-max(3, smooth.shape[0] // 20):]))
         dev = np.abs(smooth - tail_level)
         band = max(6.0 * _lowpass_noise(s, rate_hz) + 1e-12,
                    SETTLE_RELATIVE * float(np.max(dev)))
@@ -246,7 +247,7 @@ def _nearly_at_rest(signals: list[FloatArray], rate_hz: float) -> bool:
     last = round(MIN_TAIL_S * rate_hz)
     for a in signals:
         smooth = _lowpass(a, rate_hz)
-        level = float(np.median(smooth[-last:]))
+        level = float(median(smooth[-last:]))
         dev = np.abs(smooth - level)
         if float(np.max(dev[-last:])) > NEARLY_AT_REST_RELATIVE * float(np.max(dev)):
             return False
@@ -262,7 +263,7 @@ def _quiet_start(signals: list[FloatArray], rate_hz: float, noise: list[float]) 
     first = 0
     for a, s in zip(signals, noise, strict=True):
         smooth = _lowpass(a, rate_hz) if n > 64 else a
-        end_level = float(np.median(smooth[-max(3, min(n, int(0.2 * rate_hz))):]))
+        end_level = float(median(smooth[-max(3, min(n, int(0.2 * rate_hz))):]))
         band = max(6.0 * _lowpass_noise(s, rate_hz), 1e-4)
         outside = np.nonzero(np.abs(smooth - end_level) > band)[0]
         if outside.size:

@@ -16,8 +16,8 @@ and prints the times, the ratio generic / fast, and whether the targets hold. ``
 each bag adds to a batch, and what the command imports (one run under ``-X importtime``: the total and the largest
 modules). Beside each wall-clock time the CPU time it took (this process', or the command's and its
 workers'): on a machine shared with other work the wall-clock times grow with the load, the CPU times much less.
-The analysis runs here as in ``pantomon analyse``: numpy's BLAS single-threaded
-(:data:`pantomon_cli.main.SINGLE_THREADED_BLAS`).
+The analysis runs here as in ``pantomon analyse``: numpy's BLAS single-threaded and freed memory kept for reuse
+(:data:`pantomon_cli.main.SINGLE_THREADED_BLAS`), each run without the looks the one before it took.
 
 Targets: the analysis itself (judged - read) <= 0.25 s; ``pantomon analyse BAG`` <= 0.8 s as a new process; each
 more bag of a batch <= 0.25 s.
@@ -40,13 +40,15 @@ from pathlib import Path
 from typing import Any
 from unittest import mock
 
-from pantomon_core.live.heap import single_threaded_blas
+from pantomon_core.live.heap import reuse_freed_memory, single_threaded_blas
 
 single_threaded_blas()  # as `pantomon analyse` runs the analysis (before numpy is first imported)
+reuse_freed_memory()  # and keeps freed memory for its next blocks
 
 from pantomon_core.io.bagio import read_bag  # noqa: E402
 from pantomon_core.io.recording_bag import write_recording  # noqa: E402
 from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC  # noqa: E402
+from pantomon_core.method import early  # noqa: E402
 from pantomon_core.method import pipeline as bag_analysis  # noqa: E402
 from pantomon_core.model.faults import Fault, apply_faults  # noqa: E402
 from pantomon_core.model.params import PantographParams  # noqa: E402
@@ -84,6 +86,13 @@ def _best(fn: Callable[[], Any], repeat: int) -> tuple[float, Any]:
         best = min(best, time.perf_counter() - t0)
         CPU["value"] = min(CPU["value"], _cpu_s() - c0)
     return best, out
+
+
+def _analysed(bag: Path) -> Any:
+    """``analyse_bag`` as a new process runs it: without the looks an earlier run of it took (a process keeps its
+    last looks, for the health judge's final judgement; a repeat of the same bag would find them all)."""
+    early._LOOKS.clear()
+    return bag_analysis.analyse_bag(bag)
 
 
 def _generic_read(path: Any, imu_topics: Any, event_topic: Any = "/pantomon/test_events") -> Any:
@@ -139,10 +148,10 @@ def main(argv: list[str] | None = None) -> int:
             read_fast, _ = _best(lambda b=bag: read_bag(b, IMU_TOPICS), args.repeat)
             read_cpu = CPU["value"]
             read_generic, _ = _best(lambda b=bag: read_bag(b, IMU_TOPICS, generic=True), args.repeat)
-            fast, result = _best(lambda b=bag: bag_analysis.analyse_bag(b), args.repeat)
+            fast, result = _best(lambda b=bag: _analysed(b), args.repeat)
             fast_cpu = CPU["value"]
             with mock.patch.object(bag_analysis, "read_bag", _generic_read):
-                generic, result_g = _best(lambda b=bag: bag_analysis.analyse_bag(b), args.repeat)
+                generic, result_g = _best(lambda b=bag: _analysed(b), args.repeat)
             assert result_g.verdict == result.verdict and result_g.reason == result.reason
             analysis = fast - read_fast
             if storage == "mcap":

@@ -62,7 +62,7 @@ def _report(label: str, test_id: str, verdict: dict[str, Any], firm: dict[str, A
 def cmd_demo(args: argparse.Namespace) -> int:
     options.require_ros("demo")
     from pantomon_core.io.recorder import Recorder
-    from pantomon_core.live.heap import single_threaded_blas
+    from pantomon_core.live.heap import reuse_freed_memory, single_threaded_blas
     from pantomon_ros.errors import RigError
     from pantomon_ros.graph.client import RigClient
     from pantomon_ros.graph.dds import default_domain_id
@@ -96,7 +96,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     # each test's bag is judged offline (and its figure drawn) in a worker as soon as the bag is closed, while the
     # graph goes on with the next test or shuts down
     single_threaded_blas()  # the offline worker's numpy: its BLAS threads would spin on the graph's cores
-    pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))  # no fork of DDS
+    pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),  # no fork of DDS
+                               initializer=reuse_freed_memory)  # it reads bags as `pantomon analyse` does
     pending: list[tuple[OfflineJob, Future[dict[str, Any]]]] = []
     expected = Fault.parse(faults[0]).kind.value if len(faults) == 1 else None
     try:

@@ -46,6 +46,7 @@ STRING_TYPE = "std_msgs/msg/String"
 FLOAT64_ARRAY_TYPE = "std_msgs/msg/Float64MultiArray"
 T = TypeVar("T")
 
+
 def typestore() -> Typestore:
     """The Jazzy message definitions (loaded once: it takes a fifth of a second; imported only here, so that
     reading a bag's fixed-layout records imports no message definitions at all)."""

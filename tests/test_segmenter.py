@@ -88,3 +88,28 @@ def test_warm_up_segment_is_a_complete_release_test() -> None:
     before = seg.frame_t < seg.release_s - 0.1
     assert np.allclose(seg.frame_xyz[before, 2], 9.80665, atol=1e-6)
     assert np.ptp(seg.frame_xyz[~before, 2]) > 0.5  # 20 mm released: 0.8 m/s^2 peak to peak
+
+
+def test_a_snapshots_origin_is_where_the_final_judgements_time_starts() -> None:
+    """The first frame stamp the head shares, as the validation of the whole test pairs them: here the head's first
+    two samples of the test are missing, and a frame sample arrives late."""
+    from pantomon_core.io.validation import validate_recording
+
+    seg = Segmenter(auto=False)
+    t = np.arange(0.0, 6.0, 0.01)
+    xyz = _rest(t)
+    xyz[:, 2] += 0.01 * np.sin(7 * t)
+    seg.on_event(_event("b", "start", 1.0))
+    seg.on_event(_event("b", "release", 2.0))
+    order = np.r_[np.arange(0, 102), np.arange(103, 300), 102]  # the sample at 1.02 s arrives last
+    head = np.r_[np.arange(0, 100), np.arange(102, 300)]  # no head sample at 1.00 and 1.01 s
+    seg.add_block("frame", t[order], xyz[order])
+    seg.add_block("head", t[head], xyz[head])
+    snap = seg.snapshot(since_s=1.5)
+    assert snap is not None and snap.origin_s == t[102]
+    seg.on_event(_event("b", "end", 2.95))
+    done = seg.add_block("head", t[300:], xyz[300:])
+    done = seg.add_block("frame", t[300:], xyz[300:]) or done
+    assert done is not None
+    clean = validate_recording(done.frame_t, done.frame_xyz, done.head_t, done.head_xyz)
+    assert clean.t_s[0] == snap.origin_s

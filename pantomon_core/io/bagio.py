@@ -11,8 +11,9 @@ topic's rows itself; bags that allow neither (per-message compression, unindexed
 through rosbags' reader, one message at a time. A bag directory of indexed mcap files (what ``ros2 bag
 record`` and :class:`BagWriter` write) is read without rosbags at all: ``metadata.yaml`` with PyYAML, each
 file's summary (channels, chunk indexes, statistics) here; importing ``rosbags.rosbag2`` (its YAML parser,
-both storage plugins, ``importlib.metadata``) would cost a command a tenth of a second. Anything else in such a
-bag (another storage, file compression, an unindexed file) goes to rosbags' reader.
+both storage plugins, ``importlib.metadata``) would cost a command a tenth of a second; its Imu records are decoded
+chunk by chunk as each chunk is decompressed, so that a file's chunks are never all in memory. Anything else in
+such a bag (another storage, file compression, an unindexed file) goes to rosbags' reader.
 """
 
 from __future__ import annotations

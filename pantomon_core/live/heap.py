@@ -1,4 +1,5 @@
-"""The heap and thread settings of pantomon's long-running processes (the nodes and the judge's analysis worker).
+"""The heap and thread settings of pantomon's processes: the long-running ones (the nodes and the judge's analysis
+worker) and the commands that judge bags.
 
 Kept free of rclpy and numpy: the judge's worker and the graph's start-up import it.
 """
@@ -55,11 +56,13 @@ def reuse_freed_memory(block_bytes: int = REUSED_BLOCK_BYTES) -> bool:
     ends when its work is done (``pantomon analyse``), not for the long-running nodes
     (:func:`fix_mmap_threshold`).
 
-    By default glibc maps a block of more than a few hundred kB on its own and unmaps it when freed, so each new
-    one faults in fresh, zeroed pages: reading a bag chunk by chunk (a few MB each) and the analysis's test-long
-    arrays then spend more time in page faults than in decompressing and computing (measured: a 75 s bag's
-    57 MB of chunks decompressed in 0.031 s with their memory reused, 0.085 s each in fresh pages). Left alone
-    when ``MALLOC_MMAP_THRESHOLD_`` or ``MALLOC_TRIM_THRESHOLD_`` is set (the user's choice), or off glibc.
+    By default glibc maps a large block on its own (its threshold starts at 128 kB and follows the blocks freed)
+    and gives the top of its heap back to the system when freed, so the next block faults in fresh, zeroed pages.
+    A bag read chunk by chunk (about 1 MB each, and the decompressor's context with each) then spends more time
+    in page faults than in decompressing. Measured on a 75 s bag's 55 chunks (57 MB), decompressed one by one and
+    each dropped: 830 page faults and 0.031 s with this setting, 41 800 and 0.16–0.25 s without it (all kept: 15 000
+    and 0.085 s). Left alone when ``MALLOC_MMAP_THRESHOLD_`` or ``MALLOC_TRIM_THRESHOLD_`` is set (the user's
+    choice), or off glibc.
     """
     if "MALLOC_MMAP_THRESHOLD_" in os.environ or "MALLOC_TRIM_THRESHOLD_" in os.environ:
         return False

@@ -106,9 +106,10 @@ class Segment:
         release_s: the release instant (ROS time) from a release event, or None.
         aborted: the exciter aborted the test, or it was cut (reason in ``reason``).
         events: the test's events as received (for the same checks as ``pantomon analyse``).
-        origin_s: the earliest frame stamp of the whole test, for a part of it (:meth:`Segmenter.snapshot`): the
-            final judgement measures the test's time from there, and a look from there is the look its replay takes
-            (:func:`pantomon_core.live.judging.look_at_segment`). None: the segment's own first stamp.
+        origin_s: the whole test's first frame stamp that the head shares, for a part of it
+            (:meth:`Segmenter.snapshot`): the final judgement measures the test's time from there, and a look
+            from there is the look its replay takes (:func:`pantomon_core.live.judging.look_at_segment`). None:
+            the segment's own first stamp.
     """
 
     test_id: str
@@ -334,12 +335,21 @@ class Segmenter:
         assert self.test_id is not None and self.start_s is not None
         begin = self.start_s if since_s is None else max(self.start_s, since_s)
         parts = [samples_within(ch.t, ch.a, begin, end_s) for ch in (self.frame, self.head)]
-        origin = None
-        if since_s is not None:
-            in_test = self.frame.t[(self.frame.t >= self.start_s) & (self.frame.t <= end_s)]
-            origin = float(np.min(in_test)) if in_test.shape[0] else None
+        origin = None if since_s is None else _first_shared_stamp(self.frame.t, self.head.t, self.start_s, end_s)
         return Segment(self.test_id, parts[0][0], parts[0][1], parts[1][0], parts[1][1], self.release_s, aborted,
                        reason, float(self.start_s), float(end_s), tuple(self.events), origin)
+
+
+def _first_shared_stamp(frame_t: FloatArray, head_t: FloatArray, start_s: float, end_s: float) -> float | None:
+    """The test's first frame stamp that the head shares (to 1 us, as the recording's validation pairs them): where
+    the final judgement's time starts. None before both have a sample in the test."""
+    frame = np.sort(frame_t[(frame_t >= start_s) & (frame_t <= end_s)])
+    head = head_t[(head_t >= start_s) & (head_t <= end_s)]
+    if frame.shape[0] == 0 or head.shape[0] == 0:
+        return None
+    first = frame[:64]
+    shared = np.isin(np.round(first, 6), np.round(head, 6))
+    return float(first[int(np.argmax(shared))]) if np.any(shared) else float(frame[0])
 
 
 def warm_up_segment(rate_hz: float = 1000.0, duration_s: float = 12.0) -> Segment:

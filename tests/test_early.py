@@ -180,6 +180,10 @@ def test_looks_are_due_every_step_from_the_first_until_the_last() -> None:
     assert not fv.due(30.0)  # looked long enough: the end-of-test verdict decides
 
 
+BASELINE = model_baseline(PARAMS)
+"""One baseline for the replays compared (a baseline made again may carry another creation time: another look)."""
+
+
 def _replay_counting(monkeypatch: pytest.MonkeyPatch, r: Recording, frame: np.ndarray) -> tuple[FirmVerdict, int]:
     """:func:`replay` on ``r`` (frame readings ``frame``), and how many identifications it ran."""
     from pantomon_core.method import early
@@ -192,7 +196,7 @@ def _replay_counting(monkeypatch: pytest.MonkeyPatch, r: Recording, frame: np.nd
 
     monkeypatch.setattr(early, "identify", counted)
     assert r.release_s is not None
-    rule = replay(r.t_s, frame, r.head_specific_force[:, 2], r.release_s, PARAMS, model_baseline(PARAMS))
+    rule = replay(r.t_s, frame, r.head_specific_force[:, 2], r.release_s, PARAMS, BASELINE)
     monkeypatch.setattr(early, "identify", identify)
     return rule, len(calls)
 
@@ -221,5 +225,5 @@ def test_a_replay_reuses_the_looks_already_taken_on_the_same_samples(monkeypatch
     early._LOOKS.clear()
     for w in np.arange(1, early.LOOKS_KEPT + 10):  # the memory of looks is bounded
         early._LOOKS[bytes([w % 256, w // 256])] = fresh.looks[0]
-    look(r.t_s, frame, r.head_specific_force[:, 2], r.release_s, PARAMS, model_baseline(PARAMS), window_s=1.0)
+    look(r.t_s, frame, r.head_specific_force[:, 2], r.release_s, PARAMS, BASELINE, window_s=1.0)
     assert len(early._LOOKS) == early.LOOKS_KEPT

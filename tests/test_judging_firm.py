@@ -94,7 +94,8 @@ def test_the_final_judgement_replays_the_live_looks_without_taking_them_again(mo
             segmenter.on_event(events[1])
         segmenter.add_block("frame", stamps[k:k + step], r.frame_specific_force[k:k + step])
         segmenter.add_block("head", stamps[k:k + step], r.head_specific_force[k:k + step])
-        for _ in range(50):  # as the judge keeps up: each look done before the next block
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:  # as a judge that keeps up: each look done before the next block
             outs += loop.poll(segmenter)
             if loop._look is None:
                 break

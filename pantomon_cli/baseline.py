@@ -17,6 +17,7 @@ from pantomon_core.method.baseline import (
     DEFAULT_PRIOR_STRENGTH,
     DEFAULT_UNIT_SPREAD,
 )
+from pantomon_core.signals import median
 
 
 def _feature_spread(results: list[Any]) -> dict[str, Any]:
@@ -79,7 +80,7 @@ def cmd_baseline(args: argparse.Namespace) -> int:
         raise BaselineError(f"the recordings have different sample rates ({min(rates):g} to {max(rates):g} Hz)")
     idents = [r.identification for r in results if r.identification is not None]
     b = baseline_from_identifications(
-        idents, params, [str(x) for x in args.bags], float(np.median(rates)),
+        idents, params, [str(x) for x in args.bags], median(rates),
         (args.frame_topic, args.head_topic), _feature_spread(results), args.false_alarm_rate,
         prior=model if with_prior else None, prior_strength=args.prior_strength,
         prior_mean_strength=args.prior_mean_strength)

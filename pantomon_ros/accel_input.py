@@ -35,6 +35,7 @@ from std_msgs.msg import Float64MultiArray
 
 from pantomon_core.io.imu_codec import Decoded, batch_topic, decode_batch, decode_imu
 from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
+from pantomon_core.signals import median
 from pantomon_ros import qos as qos_profiles
 from pantomon_ros import raw as raw_messages
 from pantomon_ros.parameters import STREAMS
@@ -180,7 +181,7 @@ class AccelInput:
             positive = steps[steps > 0]
             if positive.size == 0:
                 return
-            st.period_s = float(np.median(positive))
+            st.period_s = float(median(positive))
         gaps = steps[steps > 1.5 * st.period_s]
         if gaps.size:
             st.lost += int(np.sum(np.round(gaps / st.period_s) - 1))

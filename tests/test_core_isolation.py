@@ -103,7 +103,7 @@ def test_judging_a_recording_imports_no_scipy() -> None:
 
 def test_judging_a_recording_imports_no_masked_arrays() -> None:
     """``numpy.median`` imports numpy.ma on its first call (a seventieth of a second of every new ``pantomon
-    analyse``); the core's medians are :func:`pantomon_core.signals.median`."""
+    analyse``); the project's medians are :func:`pantomon_core.signals.median`."""
     probe = ("import sys\n"
              "from pantomon_core.method.pipeline import analyse_bag\n"
              f"r = analyse_bag({str(CORE.parent / 'bags' / 'dashpot_leak_90')!r})\n"
@@ -112,6 +112,8 @@ def test_judging_a_recording_imports_no_masked_arrays() -> None:
     proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split()[-1] == "False"
-    calls = [f"{path.relative_to(CORE.parent)}:{n}" for path in sorted(CORE.rglob("*.py"))
+    calls = [f"{path.relative_to(CORE.parent)}:{n}"
+             for package in ("pantomon_core", "pantomon_cli", "pantomon_ros")
+             for path in sorted((CORE.parent / package).rglob("*.py"))
              for n, line in enumerate(path.read_text().splitlines(), 1) if "np.median(" in line]
     assert calls == ["pantomon_core/signals.py:26"]  # the fallback for no values

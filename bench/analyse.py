@@ -91,7 +91,7 @@ def _best(fn: Callable[[], Any], repeat: int) -> tuple[float, Any]:
 def _analysed(bag: Path) -> Any:
     """``analyse_bag`` as a new process runs it: without the looks an earlier run of it took (a process keeps its
     last looks, for the health judge's final judgement; a repeat of the same bag would find them all)."""
-    early._LOOKS.clear()
+    early.forget_looks()
     return bag_analysis.analyse_bag(bag)
 
 

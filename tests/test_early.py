@@ -209,7 +209,7 @@ def test_a_replay_reuses_the_looks_already_taken_on_the_same_samples(monkeypatch
 
     r = _test("dashpot_leak=0.9", seed=4)
     frame = r.frame_specific_force[:, 2]
-    early._LOOKS.clear()
+    early.forget_looks()
     fresh, fresh_calls = _replay_counting(monkeypatch, r, frame)
     assert fresh.firm is not None and fresh_calls >= len(fresh.looks) >= 3
     again, again_calls = _replay_counting(monkeypatch, r, frame)
@@ -222,7 +222,7 @@ def test_a_replay_reuses_the_looks_already_taken_on_the_same_samples(monkeypatch
     other, other_calls = _replay_counting(monkeypatch, r, changed)
     assert 1 <= other_calls <= fresh_calls - 1
     assert other.looks[0] == fresh.looks[0] and other.looks[1] != fresh.looks[1]
-    early._LOOKS.clear()
+    early.forget_looks()
     for w in np.arange(1, early.LOOKS_KEPT + 10):  # the memory of looks is bounded
         early._LOOKS[bytes([w % 256, w // 256])] = fresh.looks[0]
     look(r.t_s, frame, r.head_specific_force[:, 2], r.release_s, PARAMS, BASELINE, window_s=1.0)

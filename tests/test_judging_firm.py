@@ -86,7 +86,7 @@ def test_the_final_judgement_replays_the_live_looks_without_taking_them_again(mo
     segmenter.on_event(events[0])
     loop = JudgeLoop(judge, processes=False)
     loop.test_started()
-    early._LOOKS.clear()
+    early.forget_looks()
     outs: list[FirmOut | FinalOut] = []
     step = 50  # 0.1 s blocks
     for k in range(0, stamps.shape[0], step):
@@ -120,7 +120,7 @@ def test_the_final_judgement_replays_the_live_looks_without_taking_them_again(mo
     final = next(o for o in outs if isinstance(o, FinalOut)).judged
     assert final.verdict == "FAULTY", final.reason
     assert calls == []  # every look of the replay was taken live
-    early._LOOKS.clear()
+    early.forget_looks()
     alone = judge_segment(finished, judge.baseline, judge.params)
     assert len(calls) >= 3  # taken afresh
     assert final.analysis == alone.analysis and final.decided_after_s == alone.decided_after_s

@@ -109,26 +109,30 @@ class ImuSeries:
         return int(self.stamps_s.shape[0])
 
     @classmethod
+    def empty(cls, topic: str) -> ImuSeries:
+        """A topic without records."""
+        return cls(topic, "", np.zeros(0), np.zeros((0, 3)), np.zeros(0, np.int64))
+
+    @classmethod
     def concatenate(cls, topic: str, parts: Sequence[ImuSeries]) -> ImuSeries:
         """One topic's series from parts decoded apart (a file's chunks, several files), in receive-time order
         (a stable sort, as :meth:`RawRecords.concatenate` orders records); the frame id is the first
         record's."""
         parts = [p for p in parts if p.stamps_s.shape[0]]
         if not parts:
-            return cls(topic, "", np.zeros(0), np.zeros((0, 3)), np.zeros(0, np.int64))
+            return cls.empty(topic)
         if len(parts) == 1:
             return parts[0]
         log_ns = np.concatenate([p.receive_stamps_ns for p in parts])
         stamps = np.concatenate([p.stamps_s for p in parts])
         acc = np.concatenate([p.linear_acceleration for p in parts])
-        frame_ids = [p.frame_id for p in parts]
         first = 0
         if np.any(np.diff(log_ns) < 0):
             order = np.argsort(log_ns, kind="stable")
             log_ns, stamps, acc = log_ns[order], stamps[order], acc[order]
             sizes = np.array([p.stamps_s.shape[0] for p in parts])
             first = int(np.searchsorted(np.cumsum(sizes), order[0], side="right"))
-        return cls(topic, frame_ids[first], stamps, acc, log_ns)
+        return cls(topic, parts[first].frame_id, stamps, acc, log_ns)
 
 
 @dataclass(frozen=True)
@@ -242,7 +246,7 @@ def decode_imu(records: RawRecords, topic: str, store: Typestore | None = None) 
     default :func:`typestore`)."""
     n = len(records)
     if n == 0:
-        return ImuSeries(topic, "", np.zeros(0), np.zeros((0, 3)), np.zeros(0, np.int64))
+        return ImuSeries.empty(topic)
     first = records.blob(0)
     frame_id = imu_frame_id(first)
     fixed = None if frame_id is None else _imu_fixed(records, ImuLayout.for_frame_id(frame_id))

@@ -343,13 +343,14 @@ class Segmenter:
 def _first_shared_stamp(frame_t: FloatArray, head_t: FloatArray, start_s: float, end_s: float) -> float | None:
     """The test's first frame stamp that the head shares (to 1 us, as the recording's validation pairs them): where
     the final judgement's time starts. None before both have a sample in the test."""
-    frame = np.sort(frame_t[(frame_t >= start_s) & (frame_t <= end_s)])
+    frame = frame_t[(frame_t >= start_s) & (frame_t <= end_s)]
     head = head_t[(head_t >= start_s) & (head_t <= end_s)]
     if frame.shape[0] == 0 or head.shape[0] == 0:
         return None
-    first = frame[:64]
-    shared = np.isin(np.round(first, 6), np.round(head, 6))
-    return float(first[int(np.argmax(shared))]) if np.any(shared) else float(frame[0])
+    first = np.sort(frame if frame.shape[0] <= 64 else np.partition(frame, 63)[:64])  # the 64 earliest, in order
+    near = head[head <= first[-1] + 2e-6]  # the only head stamps that can pair with them
+    shared = np.isin(np.round(first, 6), np.round(near, 6))
+    return float(first[int(np.argmax(shared))]) if np.any(shared) else float(first[0])
 
 
 def warm_up_segment(rate_hz: float = 1000.0, duration_s: float = 12.0) -> Segment:

@@ -128,14 +128,15 @@ def look(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
     data = early_fit_data(t_s, frame_vertical, head_vertical, release_time_s, window_s, rest, rate)
     baseline.check_fits(rate_hz=rate)
     after = float(data.t_s[-1]) if window_s is None else float(window_s)
-    key = _look_key(data, params, baseline, start or None, after)
+    start = start or None
+    key = _look_key(data, params, baseline, start, after)
     seen = _LOOKS.get(key)
     if seen is not None:
         _LOOKS.move_to_end(key)
         return seen
     x0 = initial_displacement_guess(data, params)
     try:
-        ident = identify(data, params, x0, start=start or None)
+        ident = identify(data, params, x0, start=start)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise AnalysisError(f"cannot identify the model from this response: {exc}") from exc
     decision = decide(ident, baseline)
@@ -152,6 +153,11 @@ health judge's worker takes a test's looks while it runs, and its final judgemen
 on the same samples, where each then costs a digest instead of an identification. A replay whose samples, warm
 start, parameters or baseline differ in any bit finds none and computes its own."""
 _LOOKS: OrderedDict[bytes, Look] = OrderedDict()
+
+
+def forget_looks() -> None:
+    """Forget the looks kept (:data:`LOOKS_KEPT`): the next ones are taken afresh, as in a new process."""
+    _LOOKS.clear()
 
 
 def _look_key(data: FitData, params: PantographParams, baseline: Baseline, start: Sequence[float] | None,

@@ -71,11 +71,13 @@ def test_phase_space_killed_during_a_test_then_restarted(rig: tuple[Rig, RigClie
     killed = time.monotonic()
     # How soon STALE follows the kill depends on the machine's load (the watch forgives the time the judge itself
     # was descheduled; its timing is tested with a clock of the test's own in test_watchdog.py): here, only that
-    # it comes, and says why, with a silence longer than the timeout.
+    # it comes, and says why, with a silence longer than the timeout. A stall of the accelerometers after the kill
+    # (the plant's writers meeting the dead reader) may be reported STALE first, and for itself.
     stale = client.wait_for(lambda: next((st for t, st in client.diagnostics if t > killed
                                           and st.name.startswith("health_judge: pantograph health")
-                                          and st.level == DiagnosticStatus.STALE), None), 15.0,
-                            "STALE on /diagnostics")
+                                          and st.level == DiagnosticStatus.STALE
+                                          and "accelerometer data" not in st.message), None), 15.0,
+                            "STALE on /diagnostics for the phase-space node")
     silence = re.search(r"no heartbeat for ([0-9.]+) s, timeout ([0-9.]+) s", stale.message)
     assert silence is not None, stale.message
     assert float(silence[1]) > float(silence[2]), stale.message

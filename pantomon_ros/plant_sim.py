@@ -149,7 +149,7 @@ class PlantSim(Node):
 
     def _plant(self, changes: dict[str, Any] | None = None) -> PlantModel:
         """The unit with its test-to-test variation and its faults, from the parameters (``changes`` over them)."""
-        c = {k: self.p.values[k] for k in PLANT_CHANGES} | (changes or {})
+        c: dict[str, Any] = {k: self.p.values[k] for k in PLANT_CHANGES} | (changes or {})
         unit = vary_params(self.params, float(c["test_variation"]), int(c["variation_seed"]))
         return plant_with_faults(unit, [str(f) for f in c["faults"] if str(f).strip()])
 

@@ -73,7 +73,7 @@ class AccelerometerModel:
 
     def noise_std(self, rate_hz: float) -> FloatArray:
         """Per-sample noise standard deviation per axis at ``rate_hz``, m/s^2."""
-        return np.asarray(self.noise_density) * math.sqrt(rate_hz / 2.0)
+        return np.asarray(self.noise_density, dtype=np.float64) * math.sqrt(rate_hz / 2.0)
 
 
 @dataclass

@@ -65,7 +65,8 @@ def test_what_the_arguments_set_is_declared(args: description.GraphArgs) -> None
     plant = next((n for n in launched if n.spec.name == "plant_sim"), None)
     if plant is not None:
         assert plant.parameters["publish_clock"] is args.sim_time
-        assert plant.parameters["faults"] == list(args.faults)
+        assert plant.parameters.get("faults", []) == list(args.faults)
+        assert "faults" in plant.parameters or not args.faults  # an empty list is no launch_ros parameter value
     exciter = next(n for n in launched if n.spec.name == "exciter")
     assert exciter.parameters["use_sim_time"] is args.sim_time
     assert exciter.parameters.get("command_lead_s", 0.0) == (description.SIM_COMMAND_LEAD_S if args.simulated else 0.0)

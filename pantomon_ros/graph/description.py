@@ -121,8 +121,11 @@ def nodes(args: GraphArgs) -> list[NodeSpec]:
 def argument_parameters(node: str, args: GraphArgs) -> dict[str, Any]:
     """What the graph's arguments set on a node, beyond ``rig.yaml``."""
     if node == "plant_sim":
-        return {"publish_clock": args.sim_time, "time_scale": args.time_scale, "faults": list(args.faults),
-                "block_hz": block_hz(args.time_scale) if args.sim_time else BLOCKS_PER_REAL_S}
+        plant: dict[str, Any] = {"publish_clock": args.sim_time, "time_scale": args.time_scale,
+                                 "block_hz": block_hz(args.time_scale) if args.sim_time else BLOCKS_PER_REAL_S}
+        if args.faults:  # none: the table's default stands (launch_ros refuses an empty list as a value)
+            plant["faults"] = list(args.faults)
+        return plant
     out: dict[str, Any] = {"use_sim_time": args.sim_time}
     if args.simulated:
         out["sensor_reliable"] = True  # the simulated plant offers reliable delivery: no sample lost on a busy host

@@ -36,6 +36,8 @@ class Job:
     unit_id: str | None = None
     tag: bool = False
     """Name the test and its unit in the result (``--unit-id``): a bag whose events name another unit is refused."""
+    sensors: Any = None
+    """Each accelerometer's mount and delay (:class:`pantomon_core.io.sensors.Sensors`; None: upright, on time)."""
 
 
 def analyse_one(job: Job) -> dict[str, Any]:
@@ -48,7 +50,7 @@ def analyse_one(job: Job) -> dict[str, Any]:
             from pantomon_core.io.fleet import bag_identity
 
             test = bag_identity(job.bag, job.unit_id)
-        result = analyse_bag(job.bag, job.params, job.frame_topic, job.head_topic, job.baseline)
+        result = analyse_bag(job.bag, job.params, job.frame_topic, job.head_topic, job.baseline, sensors=job.sensors)
         if job.plot:
             from pantomon_core.report.plots import plot_analysis
 
@@ -133,6 +135,7 @@ def _analyse(args: argparse.Namespace) -> int:
 
         check_unit_id(args.unit_id)
     params = options.params(args.params)
+    sensors = options.sensors(args)
     baseline = options.baseline(args.baseline)
     bags, arg_errors = expand_bags(args.bags)
     for line in arg_errors:
@@ -150,7 +153,7 @@ def _analyse(args: argparse.Namespace) -> int:
                 out = out.with_name(f"{out.stem}_{i}{out.suffix or '.png'}")
             plot = str(out)
         jobs.append(Job(i, str(bag), params, baseline, args.frame_topic, args.head_topic, plot, args.unit_id,
-                        args.unit_id is not None))
+                        args.unit_id is not None, sensors))
     progress = Progress(len(jobs), sys.stderr)
     progress.draw()
     done: dict[int, dict[str, Any]] = {}
@@ -201,6 +204,7 @@ def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ign
     options.add_params(p, healthy=True)
     options.add_baseline(p)
     options.add_topics(p)
+    options.add_sensors(p)
     p.add_argument("--json", action="store_true", help="one JSON object per bag per line (no table)")
     p.add_argument("--plot", metavar="PNG", help="draw time histories and phase plots (one PNG per bag: "
                                                   "NAME_0.png, NAME_1.png, ... for several)")

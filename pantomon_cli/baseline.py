@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from pantomon_cli import options
 from pantomon_core.errors import BaselineError, PantomonError
 from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
 from pantomon_core.method.baseline import (
@@ -42,6 +43,7 @@ def cmd_baseline(args: argparse.Namespace) -> int:
     from pantomon_core.model.params import PantographParams, load_params
 
     params = load_params(args.params) if args.params else PantographParams()
+    sensors = options.sensors(args)
     out = Path(args.out)
     if out.exists() and not args.force:
         raise PantomonError(f"{out} exists already; use --force to replace it")
@@ -66,7 +68,8 @@ def cmd_baseline(args: argparse.Namespace) -> int:
     results = []
     rates = []
     for bag in args.bags:
-        r = analyse_bag(bag, params, args.frame_topic, args.head_topic, baseline=reference, early=False)
+        r = analyse_bag(bag, params, args.frame_topic, args.head_topic, baseline=reference, early=False,
+                        sensors=sensors)
         if r.identification is None or r.reconstruction is None:
             raise BaselineError(f"{bag} cannot serve as a healthy recording: {r.reason}")
         if r.fault is not None and r.fault.type == "nonlinear":
@@ -127,5 +130,6 @@ def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ign
                         f"{DEFAULT_FALSE_ALARM_RATE:g})")
     p.add_argument("--frame-topic", default=FRAME_ACCEL_TOPIC, help="frame Imu topic")
     p.add_argument("--head-topic", default=HEAD_ACCEL_TOPIC, help="pan-head Imu topic")
+    options.add_sensors(p)
     p.add_argument("--force", action="store_true", help="replace an existing file")
     p.set_defaults(func=cmd_baseline)

@@ -10,6 +10,7 @@ from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
 from pantomon_core.method.defaults import MIN_HISTORY_TESTS as DEFAULT_MIN_HISTORY
 
 if TYPE_CHECKING:
+    from pantomon_core.io.sensors import Sensors
     from pantomon_core.method.baseline import Baseline
     from pantomon_core.model.faults import Fault
     from pantomon_core.model.params import PantographParams
@@ -60,6 +61,29 @@ def add_min_history(p: argparse.ArgumentParser) -> None:
 def add_topics(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frame-topic", default=FRAME_ACCEL_TOPIC, help=f"frame Imu topic (default {FRAME_ACCEL_TOPIC})")
     p.add_argument("--head-topic", default=HEAD_ACCEL_TOPIC, help=f"pan-head Imu topic (default {HEAD_ACCEL_TOPIC})")
+
+
+def add_sensors(p: argparse.ArgumentParser) -> None:
+    """Each accelerometer's mount and delay (over the ``--params`` file's ``sensors`` section)."""
+    g = p.add_argument_group(
+        "accelerometers", "how each accelerometer is mounted and how late its stamps are (default: the --params "
+        "file's sensors section, else upright, +z, with no delay). A MOUNT is the sensor's axis that points up "
+        "(+x, -x, +y, -y, +z, -z) or the rotation from the sensor's frame to the pantograph's (z up) as a static "
+        "transform gives it: rpy:ROLL,PITCH,YAW (radians) or quat:QX,QY,QZ,QW. A tilt of up to 15 deg from the "
+        "mount's up is measured from gravity at rest and projected out")
+    for role in ("frame", "head"):
+        g.add_argument(f"--{role}-mount", metavar="MOUNT", help=f"the {role} accelerometer's mount")
+        g.add_argument(f"--{role}-delay", type=float, metavar="S",
+                       help=f"the {role} accelerometer's stamps are this late (a latency its driver leaves in them), "
+                            "s")
+
+
+def sensors(args: argparse.Namespace) -> Sensors:
+    """The accelerometers as the options (and the ``--params`` file) say."""
+    from pantomon_core.io.sensors import resolve_sensors
+
+    return resolve_sensors(getattr(args, "params", None), args.frame_mount, args.head_mount, args.frame_delay,
+                           args.head_delay)
 
 
 def params(path: str | None) -> PantographParams:

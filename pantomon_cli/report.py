@@ -15,6 +15,7 @@ from pantomon_core.errors import EXIT_ERROR, EXIT_OK, PantomonError
 from pantomon_core.method.verdict import Verdict
 
 if TYPE_CHECKING:
+    from pantomon_core.io.sensors import Sensors
     from pantomon_core.method.baseline import Baseline
     from pantomon_core.model.params import PantographParams
 
@@ -27,6 +28,7 @@ class ReportJob:
     baseline: Baseline | None
     frame_topic: str
     head_topic: str
+    sensors: Sensors | None = None
 
 
 def report_one(job: ReportJob) -> dict[str, Any]:
@@ -35,7 +37,7 @@ def report_one(job: ReportJob) -> dict[str, Any]:
     from pantomon_core.report.html import figure_png
 
     try:
-        result = analyse_bag(job.bag, job.params, job.frame_topic, job.head_topic, job.baseline)
+        result = analyse_bag(job.bag, job.params, job.frame_topic, job.head_topic, job.baseline, sensors=job.sensors)
         d = json.loads(json.dumps(result.as_dict(), allow_nan=False, default=float))
         return {"index": job.index, "bag": job.bag, "result": d, "png": figure_png(result, title=job.bag)}
     except Exception as exc:  # one bad bag must not cost the others their place in the report
@@ -95,6 +97,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     if out.exists() and not args.force:
         raise PantomonError(f"{out} exists already; use --force to replace it")
     params = options.params(args.params)
+    sensors = options.sensors(args)
     baseline = options.baseline(args.baseline)
     bags, arg_errors = expand_bags(args.bags)
     for line in arg_errors:
@@ -102,7 +105,8 @@ def cmd_report(args: argparse.Namespace) -> int:
     if not bags:
         raise PantomonError("no bags to report on")
     baselines, units = unit_baselines(bags, args, baseline) if args.db else ([baseline] * len(bags), [])
-    jobs = [ReportJob(i, str(b), params, baselines[i], args.frame_topic, args.head_topic) for i, b in enumerate(bags)]
+    jobs = [ReportJob(i, str(b), params, baselines[i], args.frame_topic, args.head_topic, sensors)
+            for i, b in enumerate(bags)]
     progress = Progress(len(jobs), sys.stderr)
     progress.draw()
     outcomes: dict[int, dict[str, Any]] = {}
@@ -144,6 +148,7 @@ def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ign
     options.add_params(p, healthy=True)
     options.add_baseline(p)
     options.add_topics(p)
+    options.add_sensors(p)
     options.add_jobs(p)
     options.add_db(p, "judge each test as `pantomon analyse --db` does (against its unit's own history when the "
                       "store holds enough of it) and show the history of each unit the bags' test events name (the "

@@ -60,7 +60,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from pantomon_core.io.recording_bag import DEFAULT_START_NS, write_recording
     from pantomon_core.model.constants import STANDARD_GRAVITY_MPS2
     from pantomon_core.model.faults import apply_faults
-    from pantomon_core.rig.accelerometer import AccelerometerModel
+    from pantomon_core.rig.accelerometer import AccelerometerModel, SensorClock
     from pantomon_core.rig.plan import TestPlan
     from pantomon_core.rig.shaker import make_excitation
     from pantomon_core.rig.simulation import SimulationConfig, simulate_test
@@ -71,11 +71,20 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     plant = apply_faults(unit, options.faults(args.fault))
     excitation = make_excitation(args.excitation, **_excitation_options(args))
     bias = tuple(args.bias) if args.bias else (0.0, 0.0, 0.0)
-    sensor = AccelerometerModel.with_noise_std(args.noise, args.rate, bias_mps2=bias,
-                                               range_mps2=args.range_g * STANDARD_GRAVITY_MPS2,
-                                               resolution_mps2=args.resolution)
+    sensors: dict[str, AccelerometerModel] = {}
+    clocks: dict[str, SensorClock | None] = {}
+    for role in ("frame", "head"):
+        given = getattr(args, f"{role}_sensor")
+        clock, mount = SensorClock.options(given) if given else (None, None)
+        clocks[role] = clock
+        sensors[role] = AccelerometerModel.with_noise_std(args.noise, args.rate, bias_mps2=bias,
+                                                          range_mps2=args.range_g * STANDARD_GRAVITY_MPS2,
+                                                          resolution_mps2=args.resolution, mount=mount)
+    if any(clock is not None for clock in clocks.values()):  # each on its own clock: both
+        clocks = {role: clock or SensorClock() for role, clock in clocks.items()}
     config = SimulationConfig(rate_hz=args.rate, duration_s=args.duration, seed=args.seed,
-                              frame_sensor=sensor, head_sensor=sensor)
+                              frame_sensor=sensors["frame"], head_sensor=sensors["head"],
+                              frame_clock=clocks["frame"], head_clock=clocks["head"])
     if Path(args.out).exists():
         raise PantomonError(f"{args.out} exists already; choose another --out")
     unit_id = check_unit_id(args.unit_id) if args.unit_id is not None else None
@@ -85,8 +94,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     recording = simulate_test(plant, plan, config)
     write_recording(recording, args.out, storage=args.storage, test_id=args.test_id, with_events=not args.no_events,
                     unit_id=unit_id, start_ns=DEFAULT_START_NS if first_ns is None else first_ns)
-    print(f"wrote {args.out}: {recording.t_s.shape[0]} samples per accelerometer at {args.rate:g} Hz, "
-          f"{args.duration:g} s, excitation {args.excitation}, faults: "
+    if config.own_clocks:
+        counts = (f"{recording.frame_specific_force.shape[0]} frame and {recording.head_specific_force.shape[0]} "
+                  "head samples, each accelerometer on its own clock")
+    else:
+        counts = f"{recording.t_s.shape[0]} samples per accelerometer at {args.rate:g} Hz"
+    print(f"wrote {args.out}: {counts}, {args.duration:g} s, excitation {args.excitation}, faults: "
           f"{', '.join(str(f) for f in plant.faults) or 'none'}")
     return EXIT_OK
 
@@ -129,6 +142,14 @@ def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ign
     p.add_argument("--range-g", type=float, default=16.0, metavar="G", help="sensor full scale, g (default 16)")
     p.add_argument("--resolution", type=float, default=0.0, metavar="MPS2",
                    help="sensor resolution (LSB), m/s^2 (default 0: none)")
+    for role in ("frame", "head"):
+        p.add_argument(f"--{role}-sensor", action="append", metavar="KEY=VALUE",
+                       help=f"the {role} accelerometer as a driver of its own gives it (repeatable): rate_hz (its "
+                            "rate; default --rate), clock_ppm (its clock's rate error), offset_s (its first sample "
+                            "after the recording's start), jitter_s (its stamps off by up to this, uniformly), "
+                            "delay_s (its stamps this late), mount (+x, -z, rpy:ROLL,PITCH,YAW radians, "
+                            "quat:QX,QY,QZ,QW: the rotation from its frame to the pantograph's). Either given: each "
+                            "accelerometer samples on its own clock (the other at --rate, no error)")
     p.add_argument("--seed", type=int, default=0, help="noise seed; the same seed gives the same bag")
     p.add_argument("--test-variation", type=float, default=0.0, metavar="FRACTION",
                    help="test-to-test variation of the unit: c_p, k_p, k_s and m_s each multiplied by 1 + FRACTION "

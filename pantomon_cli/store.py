@@ -15,6 +15,7 @@ import sys
 from typing import TYPE_CHECKING, Any
 
 from pantomon_cli import analyse as verb
+from pantomon_cli import options
 from pantomon_cli.bags import Progress
 from pantomon_core.errors import EXIT_ERROR, EXIT_OK, PantomonError
 
@@ -65,7 +66,7 @@ def _judge(store: FleetStore, index: int, bag: Path, test: TestIdentity, digest:
 
     used = unit_baseline(store, test.unit_id, test.start_s, prior, prior_words, args.min_history, digest)
     outcome = verb.analyse_one(verb.Job(index, str(bag), params, used.baseline, args.frame_topic, args.head_topic,
-                                        plot))
+                                        plot, sensors=args.sensors))
     if "error" in outcome:
         return outcome
     d = tagged(outcome["result"], test, used)
@@ -104,6 +105,7 @@ def analyse_into_store(args: argparse.Namespace, params: PantographParams, bags:
 
     if args.min_history < 1:
         raise PantomonError(f"--min-history must be at least 1, got {args.min_history}")
+    args.sensors = options.sensors(args)
     prior, prior_words = fleet_baseline(args.baseline, params)
     failed = len(arg_errors)
     tests: list[tuple[float, int, Path, TestIdentity, str]] = []

@@ -205,7 +205,7 @@ def test_unknown_vertical_axis_refused() -> None:
         check_gravity(_signal()[1], "frame", vertical_axis="up")
 
 
-@pytest.mark.parametrize(("deg", "outcome"), [(3.0, None), (7.0, "warn"), (12.0, "refuse")])
+@pytest.mark.parametrize(("deg", "outcome"), [(3.0, None), (7.0, "warn"), (14.5, "warn"), (16.0, "refuse")])
 def test_tilt(deg: float, outcome: str | None) -> None:
     _, a = _signal()
     r = math.radians(deg)

@@ -1,4 +1,8 @@
-"""Writing a simulated test to a bag exactly as the live graph publishes it."""
+"""Writing a simulated test to a bag exactly as the live graph publishes it.
+
+Accelerometers on clocks of their own (:attr:`pantomon_core.rig.simulation.Recording.frame_stamps_s`) are written
+with their own stamps, each message received (its log time) no earlier than its stamp and in the order taken, as a
+recorder receives a driver's messages."""
 
 from __future__ import annotations
 
@@ -7,7 +11,8 @@ from pathlib import Path
 import numpy as np
 
 from pantomon_core.io import messages
-from pantomon_core.io.bagio import FLOAT64_ARRAY_TYPE, BagWriter
+from pantomon_core.io.bagio import FLOAT64_ARRAY_TYPE, IMU_TYPE, BagWriter, encode_imu_batch
+from pantomon_core.io.cdr import ImuLayout
 from pantomon_core.io.topics import (
     FRAME_ACCEL_FRAME_ID,
     FRAME_ACCEL_TOPIC,
@@ -50,10 +55,20 @@ def write_recording(recording: Recording, path: str | Path, storage: str = "mcap
             events.append((start_ns + round(when * 1e9), messages.encode("test_event", msg)))
     with BagWriter(out, storage) as bag:
         store = bag.store
-        bag.write_imu_batch(FRAME_ACCEL_TOPIC, FRAME_ACCEL_FRAME_ID, stamps, recording.frame_specific_force,
-                            var_f)
-        bag.write_imu_batch(HEAD_ACCEL_TOPIC, HEAD_ACCEL_FRAME_ID, stamps, recording.head_specific_force,
-                            var_h)
+        if recording.frame_stamps_s is None and recording.head_stamps_s is None:
+            bag.write_imu_batch(FRAME_ACCEL_TOPIC, FRAME_ACCEL_FRAME_ID, stamps, recording.frame_specific_force,
+                                var_f)
+            bag.write_imu_batch(HEAD_ACCEL_TOPIC, HEAD_ACCEL_FRAME_ID, stamps, recording.head_specific_force,
+                                var_h)
+        else:
+            for role, topic, frame_id, values, var in (
+                    ("frame", FRAME_ACCEL_TOPIC, FRAME_ACCEL_FRAME_ID, recording.frame_specific_force, var_f),
+                    ("head", HEAD_ACCEL_TOPIC, HEAD_ACCEL_FRAME_ID, recording.head_specific_force, var_h)):
+                own = start_ns + np.round(recording.stamps(role) * 1e9).astype(np.int64)
+                received = np.maximum.accumulate(own)  # in the order taken, none before its stamp
+                records = encode_imu_batch(ImuLayout.for_frame_id(frame_id, var), own, values)
+                for log_ns, rec in zip(received.tolist(), records, strict=True):
+                    bag.write_raw(topic, IMU_TYPE, log_ns, rec.tobytes())
         if with_commands:
             t = store.types
             layout = t["std_msgs/msg/MultiArrayLayout"](

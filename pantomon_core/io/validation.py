@@ -9,15 +9,23 @@ Policy (the README's table "Bad input: what pantomon does" lists every case):
 - NaN or infinite stamps or readings: refused (the topic, how many, the first one's time).
 - Stamps out of order: sorted by stamp (warning). Duplicates (same stamp, same reading): dropped
   (warning). The same stamp with different readings, or every sample on one stamp: refused.
-- The two accelerometers paired by stamp; a sample that has no partner is a dropped sample.
+- Each sensor's stamps less its delay (:class:`~pantomon_core.io.sensors.Sensors`). Two accelerometers that share
+  their stamps (at least :data:`PAIR_FRACTION` of them, to 1 us) are paired by stamp, the exact path; a sample that
+  has no partner is a dropped sample. Two on clocks of their own (their own rates, a clock rate difference, an
+  offset, stamp jitter) are brought onto one time base (:mod:`pantomon_core.io.clocks`: each clock fitted from its
+  stamps in the order received, the stream of the higher rate resampled at the other's samples); refused only where
+  they cannot be reconciled (stamps going backwards beyond the jitter, a rate that changes during the test, an
+  overlap under 90 % of the test).
 - Dropped samples: gaps of at most :data:`MAX_FILLED_GAP_SAMPLES` consecutive missing samples, and at most
   :data:`MAX_FILLED_FRACTION` of the recording, are filled by linear interpolation (warning: the motion
   is below 10 Hz, and what enters the result is its integral); longer gaps, and any gap at the release
   step (whose area is the velocity the frame gains), are refused.
-- Gravity (the median reading, the recording being mostly at rest) must be ``+9.81 m/s^2`` on the
-  vertical axis (``+z``, REP 103): readings near 1 (g) or 1000 (milli-g) are refused naming the unit;
-  another magnitude, no gravity at all (a gravity-compensated driver), gravity on another axis or sign
-  (the sensor mounted otherwise) and a tilt beyond :data:`MAX_TILT_DEG` are refused naming what was found.
+- Gravity (the median reading, the recording being mostly at rest) must be ``+9.81 m/s^2`` along each sensor's
+  up (its mount: ``+z`` by default, REP 103): readings near 1 (g) or 1000 (milli-g) are refused naming the unit;
+  another magnitude, no gravity at all (a gravity-compensated driver), gravity on another axis or sign (the
+  sensor mounted otherwise than said) and a tilt beyond :data:`MAX_TILT_DEG` are refused naming what was found.
+  The vertical is read along the mount's up within :data:`PROJECT_TILT_DEG`, and beyond that projected on the
+  direction of gravity measured at rest.
 - Saturation: a flat top (at least 3 equal samples at the largest or smallest reading, away from rest,
   many more than a smooth quantised peak leaves in its top step) is refused: the sensor's range is too
   small.
@@ -33,24 +41,34 @@ Policy (the README's table "Bad input: what pantomon does" lists every case):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from pantomon_core.errors import AnalysisError
+from pantomon_core.errors import AnalysisError, ParameterError
+from pantomon_core.io import clocks
+from pantomon_core.io.sensors import Sensors
 from pantomon_core.model.constants import LINEAR_RANGE_M, STANDARD_GRAVITY_MPS2
 from pantomon_core.model.lumped import state_matrix
 from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.accelerometer import AXIS_MOUNTS, Mount
 from pantomon_core.signals import median, robust_noise_std
 
 FloatArray = npt.NDArray[np.float64]
 
 GRAVITY_TOLERANCE = 0.1
 """Accepted relative deviation of the reading at rest from standard gravity (local g, sensor scale)."""
-MAX_TILT_DEG = 10.0
-"""A sensor tilted further than this from the vertical is refused (its vertical reading is off by cos)."""
+MAX_TILT_DEG = 15.0
+"""A sensor whose gravity at rest is further than this from its mount's up is refused (mounted otherwise than
+said)."""
 WARN_TILT_DEG = 5.0
+"""Beyond this tilt a note says the vertical was projected."""
+PROJECT_TILT_DEG = 1.0
+"""Up to this tilt the vertical is the reading along the mount's up (short of the true vertical by at most
+``1 - cos 1 deg`` = 1.5e-4, less than a 0.05 m/s^2 bias across the sensor makes the measured direction uncertain,
+0.3 deg); beyond it, the reading projected on the direction of gravity measured at rest."""
 MAX_FILLED_GAP_SAMPLES = 3
 """Longest run of consecutive dropped samples that is filled by interpolation."""
 MAX_FILLED_FRACTION = 0.01
@@ -90,7 +108,7 @@ def _sorted_median(s: FloatArray) -> float:
     return float(s[n // 2]) if n % 2 else float(np.mean(s[n // 2 - 1:n // 2 + 1]))
 
 
-AXES = {f"{s}{a}": (i, 1.0 if s == "+" else -1.0) for i, a in enumerate("xyz") for s in "+-"}
+AXES = AXIS_MOUNTS
 """Vertical-axis names (``+z`` is REP 103's up) to (axis index, sign)."""
 
 
@@ -103,6 +121,11 @@ class CleanRecording:
         frame_xyz, head_xyz: the two accelerometers' readings (m/s^2), shape (n, 3).
         frame_vertical, head_vertical: the vertical specific force of each (gravity included), shape (n,).
         warnings: what was cleaned, one sentence each.
+        noise_scale: per accelerometer, what the noise measured on its vertical (from first differences) is to
+            be multiplied by to be the white noise of the same density in the signal's band (1 unless it was
+            resampled: :func:`pantomon_core.io.clocks.resample`).
+        sensors: how each sensor was read and paired, for the result (JSON: mount, measured gravity direction,
+            tilt, delay; the pairing, rates, jitter).
     """
 
     t_s: FloatArray
@@ -111,6 +134,8 @@ class CleanRecording:
     frame_vertical: FloatArray
     head_vertical: FloatArray
     warnings: tuple[str, ...] = ()
+    noise_scale: tuple[float, float] = (1.0, 1.0)
+    sensors: dict[str, Any] = field(default_factory=dict)
 
 
 def _as_series(stamps: npt.ArrayLike, xyz: npt.ArrayLike, name: str) -> tuple[FloatArray, FloatArray]:
@@ -217,10 +242,11 @@ def fill_gaps(stamps: FloatArray, frame_xyz: FloatArray, head_xyz: FloatArray,
 
 
 def _fill_gaps(stamps: FloatArray, frame_xyz: FloatArray, head_xyz: FloatArray, frame_vertical: FloatArray | None,
-               max_gap_samples: int, max_fraction: float
+               max_gap_samples: int, max_fraction: float, step_s: float | None = None
                ) -> tuple[FloatArray, FloatArray, FloatArray, list[str], float | None]:
     """:func:`fill_gaps`, and the median sample period of the stamps returned when no gap was filled (None
-    otherwise), s."""
+    otherwise), s. ``step_s``: the release step's instant when known (instead of finding it in
+    ``frame_vertical``)."""
     n = stamps.shape[0]
     if n < MIN_SAMPLES:
         raise AnalysisError(f"recording too short: {n} sample(s)")
@@ -240,8 +266,8 @@ def _fill_gaps(stamps: FloatArray, frame_xyz: FloatArray, head_xyz: FloatArray, 
             f"largest, {float(dt[gap_at[worst]]):.3g} s ({int(missing[worst])} sample(s)), "
             f"{where:.3f} s into the recording. Up to {max_gap_samples} consecutive and "
             f"{100 * max_fraction:g} % of the samples are filled; check the sensor link and the recorder")
-    if frame_vertical is not None:
-        step = release_step_time(stamps, frame_vertical)
+    if frame_vertical is not None or step_s is not None:
+        step = release_step_time(stamps, frame_vertical) if step_s is None else step_s  # type: ignore[arg-type]
         near = (stamps[gap_at + 1] >= step - RELEASE_GUARD_S) & (stamps[gap_at] <= step + RELEASE_GUARD_S)
         if np.any(near):
             k = int(gap_at[np.nonzero(near)[0][0]])
@@ -259,25 +285,54 @@ def _fill_gaps(stamps: FloatArray, frame_xyz: FloatArray, head_xyz: FloatArray, 
 
 
 def check_gravity(xyz: FloatArray, name: str, vertical_axis: str = "+z") -> list[str]:
-    """Check that the reading at rest is +9.81 m/s^2 on the vertical axis; refuse naming what was found.
+    """Check that the reading at rest is +9.81 m/s^2 along the vertical axis; refuse naming what was found.
 
     The reading at rest is the median of each axis (a release test is mostly at rest or nearly so).
-    Returns warnings (a small tilt).
+    Returns warnings (a tilt beyond :data:`WARN_TILT_DEG`).
     """
     if vertical_axis not in AXES:
         raise AnalysisError(f"unknown vertical axis {vertical_axis!r}; use one of {', '.join(AXES)}")
-    return _check_gravity_at(median(xyz, axis=0), name, vertical_axis)
+    return _read_vertical(median(xyz, axis=0), name, Mount.parse(vertical_axis))[1]
 
 
-def _check_gravity_at(rest: FloatArray, name: str, vertical_axis: str) -> list[str]:
-    """:func:`check_gravity` from the reading at rest, the median of each axis (3,)."""
+@dataclass(frozen=True)
+class VerticalReading:
+    """How a sensor's vertical is read: along ``direction`` (its mount's up, or gravity's measured direction), or
+    off one axis (``axis``, sign) exactly."""
+
+    direction: tuple[float, float, float]
+    axis: tuple[int, float] | None
+    record: dict[str, Any]
+
+    def of(self, xyz: FloatArray) -> FloatArray:
+        """The vertical specific force of readings ``xyz`` (n, 3), up positive, m/s^2."""
+        if self.axis is not None:
+            i, sign = self.axis
+            return np.asarray(sign * xyz[:, i], dtype=np.float64)
+        return np.asarray(xyz @ np.asarray(self.direction, float), dtype=np.float64)
+
+
+def _mount_remedy(role: str, found: str = "") -> str:
+    """How a user says a sensor's mount (``role``: frame or head), for a refusal's remedy."""
+    if not role:
+        return ""
+    value = found or "rpy:ROLL,PITCH,YAW"
+    return (f"; if it is mounted so, say it (`--{role}-mount {value}` on the command line, the nodes' "
+            f"`{role}_sensor.mount`, the parameter file's sensors.{role}.mount)")
+
+
+def _read_vertical(rest: FloatArray, name: str, mount: Mount, role: str = "") -> tuple[VerticalReading, list[str]]:
+    """How to read a sensor's vertical from its reading at rest (the median of each axis, (3,)) and its mount, and
+    the warnings; refused (AnalysisError) when gravity is not about 9.81 m/s^2 within :data:`MAX_TILT_DEG` of the
+    mount's up. ``role``: frame or head (names the setting in the remedy)."""
     mag = float(np.linalg.norm(rest))
     g = STANDARD_GRAVITY_MPS2
+    up_text = mount.text
     shown = "(" + ", ".join(f"{v + 0.0:.3f}" for v in np.round(rest, 3)) + ")"
     if mag < 0.1:
         raise AnalysisError(
             f"{name}: reads {mag:.3g} at rest, with no gravity in it: expected the specific force, about +9.81 "
-            f"m/s^2 on {vertical_axis} at rest (a gravity-compensated driver output cannot be checked for axis and "
+            f"m/s^2 on {up_text} at rest (a gravity-compensated driver output cannot be checked for axis and "
             "units)")
     for unit, scale in (("g", 1.0), ("milli-g", 1000.0)):
         if abs(mag / scale - 1.0) < GRAVITY_TOLERANCE:
@@ -288,22 +343,35 @@ def _check_gravity_at(rest: FloatArray, name: str, vertical_axis: str) -> list[s
         raise AnalysisError(
             f"{name}: gravity reads {mag:.4g} at rest {shown}, expected 9.81 m/s^2: the sensor's scale or units "
             "are wrong")
-    k = int(np.argmax(np.abs(rest)))
-    found = ("+" if rest[k] > 0 else "-") + "xyz"[k]
-    if found != vertical_axis:
-        raise AnalysisError(
-            f"{name}: gravity is on {found} ({float(rest[k]):+.2f} m/s^2 at rest), expected on {vertical_axis} "
-            f"(z up, REP 103): the sensor is mounted otherwise (on its side or upside down); mount it with "
-            f"{vertical_axis} up")
-    axis, sign = AXES[vertical_axis]
-    tilt = math.degrees(math.acos(min(1.0, sign * float(rest[axis]) / mag)))
+    up = np.asarray(mount.up, float)
+    gravity = rest / mag
+    tilt = math.degrees(math.acos(float(np.clip(np.dot(gravity, up), -1.0, 1.0))))
     if tilt > MAX_TILT_DEG:
-        raise AnalysisError(f"{name}: tilted {tilt:.1f} deg from the vertical (at rest {shown} m/s^2); at most "
-                            f"{MAX_TILT_DEG:g} deg is accepted: mount it with {vertical_axis} up")
+        k = int(np.argmax(np.abs(rest)))
+        found = ("+" if rest[k] > 0 else "-") + "xyz"[k]
+        found_tilt = math.degrees(math.acos(min(1.0, abs(float(rest[k])) / mag)))
+        if mount.axis is not None and found != up_text and found_tilt <= MAX_TILT_DEG:
+            raise AnalysisError(
+                f"{name}: gravity is on {found} ({float(rest[k]):+.2f} m/s^2 at rest), expected on {up_text} "
+                f"(z up, REP 103): the sensor is mounted otherwise (on its side or upside down)"
+                f"{_mount_remedy(role, found)}; or mount it with {up_text} up")
+        remedy = _mount_remedy(role)
+        raise AnalysisError(f"{name}: tilted {tilt:.1f} deg from the vertical its mount {up_text} gives (at rest "
+                            f"{shown} m/s^2); at most {MAX_TILT_DEG:g} deg is accepted: mount it with {up_text} up"
+                            + (f", or give its mount as the rotation from its frame to the pantograph's{remedy}"
+                               if remedy else ""))
+    record = {"mount": up_text, "up": [float(x) for x in up],
+              "gravity_direction": [round(float(x), 6) for x in gravity], "tilt_deg": round(tilt, 3)}
+    if tilt <= PROJECT_TILT_DEG:
+        reading = VerticalReading(mount.up, mount.axis, record | {"vertical": "along its mount's up"})
+    else:
+        direction = (float(gravity[0]), float(gravity[1]), float(gravity[2]))
+        reading = VerticalReading(direction, None, record | {"vertical": "along gravity measured at rest"})
+    notes = []
     if tilt > WARN_TILT_DEG:
-        return [f"{name}: tilted {tilt:.1f} deg from the vertical (its vertical reading is "
-                f"{100 * (1 - math.cos(math.radians(tilt))):.1f} % low)"]
-    return []
+        notes.append(f"{name}: tilted {tilt:.1f} deg from its mount's up: the vertical taken along gravity's "
+                     "direction measured at rest")
+    return reading, notes
 
 
 def vertical(xyz: FloatArray, vertical_axis: str = "+z") -> FloatArray:
@@ -464,41 +532,159 @@ def check_excitation_size(frame_vertical: FloatArray, params: PantographParams |
             f"model ({limit_m:g} m); repeat the test with a smaller preload")
 
 
+def shares_stamps(frame_t: FloatArray, head_t: FloatArray) -> bool:
+    """Whether two accelerometers share their stamps (at least :data:`PAIR_FRACTION` of them, to 1 us): paired by
+    stamp (:func:`pair_by_stamp`), else each on its own clock (:mod:`pantomon_core.io.clocks`)."""
+    if frame_t.shape == head_t.shape and np.array_equal(frame_t, head_t):
+        return True
+    f, h = np.unique(np.round(frame_t, 6)), np.unique(np.round(head_t, 6))
+    return bool(np.intersect1d(f, h).shape[0] >= PAIR_FRACTION * max(f.shape[0], h.shape[0]))
+
+
+def first_paired_stamp(frame_t: FloatArray, head_t: FloatArray, start_s: float, end_s: float) -> float | None:
+    """Where a test's recording as validated starts, from its samples so far: the test's first frame stamp that the
+    head shares (to 1 us, as :func:`pair_by_stamp` pairs them). None before both have a sample in the test, and for
+    sensors on clocks of their own (whose time base is fitted to the whole test)."""
+    frame = frame_t[(frame_t >= start_s) & (frame_t <= end_s)]
+    head = head_t[(head_t >= start_s) & (head_t <= end_s)]
+    if frame.shape[0] == 0 or head.shape[0] == 0:
+        return None
+    first = np.sort(frame if frame.shape[0] <= 64 else np.partition(frame, 63)[:64])  # the 64 earliest, in order
+    near = head[head <= first[-1] + 2e-6]  # the only head stamps that can pair with them
+    shared = np.isin(np.round(first, 6), np.round(near, 6))
+    return float(first[int(np.argmax(shared))]) if np.any(shared) else None
+
+
 def validate_recording(frame_stamps: npt.ArrayLike, frame_xyz: npt.ArrayLike, head_stamps: npt.ArrayLike,
                        head_xyz: npt.ArrayLike, params: PantographParams | None = None,
                        vertical_axis: str = "+z", frame_name: str = "frame accelerometer",
-                       head_name: str = "head accelerometer") -> CleanRecording:
+                       head_name: str = "head accelerometer", sensors: Sensors | str | None = None
+                       ) -> CleanRecording:
     """Every check on the two accelerometer topics, in order; the cleaned recording or AnalysisError.
 
-    Each topic: shapes, NaN/inf, order and duplicates; then the pairing by stamp, saturation (every axis),
-    gravity (axis, units, tilt), the gaps and the size of the excitation.
+    Each topic: shapes, NaN/inf, its delay taken from its stamps; then, for shared stamps, order and duplicates,
+    the pairing by stamp, saturation (every axis), gravity (mount, units, tilt), the gaps; for sensors on their own
+    clocks, each stream's clock, the overlap, saturation, gravity and gaps on each stream, and the resampling of
+    the stream of the higher rate at the other's samples; last, the size of the excitation. ``sensors``: each
+    sensor's mount and delay (default: both mounted with ``vertical_axis`` up, no delay).
     """
-    if vertical_axis not in AXES:
-        raise AnalysisError(f"unknown vertical axis {vertical_axis!r}; use one of {', '.join(AXES)}")
+    try:
+        spec = Sensors.of(sensors if sensors is not None else vertical_axis)
+    except ParameterError as exc:
+        raise AnalysisError(str(exc)) from None
     notes: list[str] = []
     series = []
-    for stamps, xyz, name in ((frame_stamps, frame_xyz, frame_name), (head_stamps, head_xyz, head_name)):
+    for stamps, xyz, name, sensor in ((frame_stamps, frame_xyz, frame_name, spec.frame),
+                                      (head_stamps, head_xyz, head_name, spec.head)):
         t, a = _as_series(stamps, xyz, name)
         check_finite(t, a, name)
-        t, a, w = order_stamps(t, a, name)
-        notes += w
+        if sensor.delay_s:
+            t = t - sensor.delay_s
         series.append((t, a))
+    names = (frame_name, head_name)
+    if not shares_stamps(series[0][0], series[1][0]):
+        return _validate_own_clocks(series, names, spec, params)
+    for k in range(2):
+        t, a, w = order_stamps(series[k][0], series[k][1], names[k])
+        notes += w
+        series[k] = (t, a)
     t, f, h, w = pair_by_stamp(series[0][0], series[0][1], series[1][0], series[1][1])
     notes += w
-    for readings, name in ((f, frame_name), (h, head_name)):
-        # first: a range below gravity would read as a wrong scale; each axis' median is its reading at rest
-        rest = [_check_saturation(readings[:, i], f"{name}, axis {axis}") for i, axis in enumerate("xyz")]
-        check_not_constant(vertical(readings, vertical_axis), name)
-        medians = np.array(rest) if all(r is not None for r in rest) else median(readings, axis=0)
-        notes += _check_gravity_at(medians, name, vertical_axis)
-    t, f, h, w, period = _fill_gaps(t, f, h, vertical(f, vertical_axis), MAX_FILLED_GAP_SAMPLES, MAX_FILLED_FRACTION)
+    readings = []
+    for xyz, name, role in ((f, frame_name, "frame"), (h, head_name, "head")):
+        reading, w = _sensor_vertical(xyz, name, spec.spec(role).mount, role)
+        readings.append(reading)
+        notes += w
+    t, f, h, w, period = _fill_gaps(t, f, h, readings[0].of(f), MAX_FILLED_GAP_SAMPLES, MAX_FILLED_FRACTION)
     notes += w
-    fv = vertical(f, vertical_axis)
-    hv = vertical(h, vertical_axis)
+    fv = readings[0].of(f)
+    hv = readings[1].of(h)
     if period is None:  # gaps filled: the new stamps' period
         period = float(median(np.diff(t)))
     check_excitation_size(fv, params, head_vertical=hv, rate_hz=1.0 / period)
-    return CleanRecording(t, f, h, fv, hv, tuple(notes))
+    record = {"pairing": "shared stamps",
+              **{role: r.record | {"delay_s": spec.spec(role).delay_s} for role, r in zip(("frame", "head"), readings,
+                                                                                         strict=True)}}
+    return CleanRecording(t, f, h, fv, hv, tuple(notes), sensors=record)
+
+
+def _sensor_vertical(xyz: FloatArray, name: str, mount: Mount, role: str) -> tuple[VerticalReading, list[str]]:
+    """A sensor's checks on its own readings (saturation of every axis, a constant vertical, gravity along its
+    mount) and how its vertical is read."""
+    # first: a range below gravity would read as a wrong scale; each axis' median is its reading at rest
+    rest = [_check_saturation(xyz[:, i], f"{name}, axis {axis}") for i, axis in enumerate("xyz")]
+    check_not_constant(VerticalReading(mount.up, mount.axis, {}).of(xyz), name)
+    medians = np.array(rest) if all(r is not None for r in rest) else median(xyz, axis=0)
+    return _read_vertical(medians, name, mount, role)
+
+
+def _drop_repeats(t: FloatArray, a: FloatArray, name: str) -> tuple[FloatArray, FloatArray, list[str]]:
+    """A stream in the order received without the samples that repeat the one before them exactly (the same stamp
+    and reading: a message delivered twice)."""
+    same = (np.diff(t) == 0) & np.all(a[1:] == a[:-1], axis=1)
+    if not np.any(same):
+        return t, a, []
+    keep = np.concatenate([[True], ~same])
+    return t[keep], a[keep], [f"{name}: {int(np.count_nonzero(same))} duplicate sample(s) (same stamp, same "
+                              "reading) dropped"]
+
+
+def _validate_own_clocks(series: list[tuple[FloatArray, FloatArray]], names: tuple[str, str], spec: Sensors,
+                         params: PantographParams | None) -> CleanRecording:
+    """:func:`validate_recording` for two accelerometers on clocks of their own (see the module docstring)."""
+    notes: list[str] = []
+    fitted = []
+    for k in range(2):
+        t, a, w = _drop_repeats(series[k][0], series[k][1], names[k])
+        notes += w
+        fitted.append((clocks.fit_clock(t, names[k]), a))
+    (fc, fa), (hc, _) = fitted
+    lo, hi = clocks.overlap(fc, hc, names[0], names[1])
+    readings = []
+    for (_, a), name, role in zip(fitted, names, ("frame", "head"), strict=True):
+        reading, w = _sensor_vertical(a, name, spec.spec(role).mount, role)
+        readings.append(reading)
+        notes += w
+    step = release_step_time(fc.instants(), readings[0].of(fa))
+    complete = []
+    for (clock, a), name in zip(fitted, names, strict=True):
+        t = clock.instants()
+        try:
+            filled_t, filled, _, w, _ = _fill_gaps(t, a, a, None, MAX_FILLED_GAP_SAMPLES, MAX_FILLED_FRACTION,
+                                                   step_s=step)
+        except AnalysisError as exc:
+            raise AnalysisError(f"{name}: {exc}") from None
+        notes += [f"{name}: {x}" for x in w]
+        if filled_t.shape[0] != int(clock.index[-1]) + 1:
+            raise AnalysisError(f"{name}: its dropped samples could not be placed on its clock")
+        complete.append(filled)
+    base = 0 if fc.rate_hz <= hc.rate_hz else 1  # the time base: the lower rate's samples, kept as they are
+    other = 1 - base
+    base_clock, other_clock = fitted[base][0], fitted[other][0]
+    rate = base_clock.rate_hz
+    first_s, last_s = clocks.support(other_clock, rate)
+    first_s, last_s = max(first_s, lo), min(last_s, hi)
+    k0 = math.ceil((first_s - base_clock.start_s) / base_clock.period_s - 1e-9)
+    k1 = math.floor((last_s - base_clock.start_s) / base_clock.period_s + 1e-9)
+    k0, k1 = max(k0, 0), min(k1, int(base_clock.index[-1]))
+    index = np.arange(k0, k1 + 1)
+    t = base_clock.instants(index)
+    resampled = clocks.resample(other_clock, complete[other], t, rate)
+    paired = [complete[base][index], resampled.values] if base == 0 else [resampled.values, complete[base][index]]
+    f, h = paired
+    fv, hv = readings[0].of(f), readings[1].of(h)
+    roles = ("frame", "head")
+    scale = [1.0, 1.0]
+    scale[other] = resampled.noise_scale
+    notes.append(f"the two accelerometers on their own clocks ({roles[0]} {fc.rate_hz:.7g} Hz, {roles[1]} "
+                 f"{hc.rate_hz:.7g} Hz): the {roles[other]}'s samples resampled at the {roles[base]}'s")
+    check_excitation_size(fv, params, head_vertical=hv, rate_hz=rate)
+    record: dict[str, Any] = {"pairing": "resampled", "time_base": roles[base], "rate_hz": rate}
+    for k, (clock, reading) in enumerate(zip((fc, hc), readings, strict=True)):
+        record[roles[k]] = reading.record | {
+            "delay_s": spec.spec(roles[k]).delay_s, "rate_hz": clock.rate_hz, "jitter_s": clock.jitter_s,
+            "dropped": clock.missing, "resampled": k == other, "noise_scale": scale[k]}
+    return CleanRecording(t, f, h, fv, hv, tuple(notes), (scale[0], scale[1]), record)
 
 
 def validate_signals(stamps: npt.ArrayLike, frame_xyz: npt.ArrayLike, head_xyz: npt.ArrayLike,
@@ -516,11 +702,13 @@ __all__ = [
     "check_not_constant",
     "check_saturation",
     "fill_gaps",
+    "first_paired_stamp",
     "implied_initial_state",
     "order_stamps",
     "pair_by_stamp",
     "release_accelerations",
     "release_step_time",
+    "shares_stamps",
     "validate_recording",
     "validate_signals",
     "vertical",

@@ -23,6 +23,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
+from pantomon_core.io.sensors import Sensors
 from pantomon_core.live.judging import FleetConfig, JudgeBaseline, Judged, events_unit
 from pantomon_core.live.segmenter import Segment, Segmenter
 from pantomon_core.live.watchdog import PhaseCover
@@ -72,7 +73,8 @@ class JudgeLoop:
 
     Args:
         judge: the baseline and healthy parameters (replace ``loop.judge`` to reload them).
-        vertical_axis: the accelerometers' up axis (REP 103: ``+z``).
+        sensors: each accelerometer's mount and delay (:class:`~pantomon_core.io.sensors.Sensors`; an axis such as
+            ``+z``: both mounted with it up).
         early: find when each final verdict was decided (``decided_after_s``).
         firm_verdicts: look at tests under way and say when their verdict is firm.
         phase_grace_s: how long a test whose phase-space node went silent waits for its final message.
@@ -81,11 +83,11 @@ class JudgeLoop:
         fleet: the fleet store the final verdicts are recorded in (None: none).
     """
 
-    def __init__(self, judge: JudgeBaseline, vertical_axis: str = "+z", early: bool = True,
+    def __init__(self, judge: JudgeBaseline, sensors: Sensors | str = "+z", early: bool = True,
                  firm_verdicts: bool = True, phase_grace_s: float = 2.0, processes: bool = True,
                  clock: Clock = time.monotonic, fleet: FleetConfig | None = None) -> None:
         self.judge = judge
-        self.vertical_axis = vertical_axis
+        self.sensors = Sensors.of(sensors)
         self.early = early
         self.firm_verdicts = firm_verdicts
         self.phase_grace_s = phase_grace_s
@@ -131,9 +133,9 @@ class JudgeLoop:
     def _submit(self, job: _Job) -> None:
         j = self.judge
         if self.fleet is None:
-            job.future = self.worker.judge(job.seg, j.baseline, j.params, self.vertical_axis, self.early)
+            job.future = self.worker.judge(job.seg, j.baseline, j.params, self.sensors, self.early)
         else:
-            job.future = self.worker.judge_and_record(job.seg, j, self.vertical_axis, self.early, self.fleet,
+            job.future = self.worker.judge_and_record(job.seg, j, self.sensors, self.early, self.fleet,
                                                       self._unit_baseline(job.seg.test_id))
 
     # --- verdicts out --------------------------------------------------------------------------------
@@ -235,7 +237,7 @@ class JudgeLoop:
         if seg is None:
             return
         j = self.judge
-        self._look = self.worker.look(seg, looks_baseline[0], j.params, self.vertical_axis, self.rule.start, window)
+        self._look = self.worker.look(seg, looks_baseline[0], j.params, self.sensors, self.rule.start, window)
         self._look_test, self._look_window, self._look_baseline = s.test_id, window, looks_baseline[1]
 
     def _restart_worker(self) -> None:

@@ -20,6 +20,7 @@ import numpy as np
 from pantomon_core.errors import AnalysisError, MessageError, PantomonError
 from pantomon_core.io.events import test_unit
 from pantomon_core.io.fleet import open_store
+from pantomon_core.io.sensors import Sensors
 from pantomon_core.live.segmenter import Segment
 from pantomon_core.method.baseline import Baseline, load_baseline, model_baseline
 from pantomon_core.method.decision import Look, NoLook
@@ -93,14 +94,15 @@ class Judged:
         return cls(result.verdict, result.reason, result.fault, result.decided_after_s, result.as_dict())
 
 
-def judge_segment(seg: Segment, baseline: Baseline, params: PantographParams, vertical_axis: str = "+z",
+def judge_segment(seg: Segment, baseline: Baseline, params: PantographParams, sensors: Sensors | str = "+z",
                   early: bool = True) -> Judged:
-    """One test's final judgement (see :class:`Judged`), naming the unit its events name. Never raises: anything
-    wrong is UNKNOWN with the reason."""
-    return replace(_judge_segment(seg, baseline, params, vertical_axis, early), unit_id=events_unit(seg.events))
+    """One test's final judgement (see :class:`Judged`), naming the unit its events name; ``sensors``: each
+    accelerometer's mount and delay (an axis: both mounted with it up). Never raises: anything wrong is UNKNOWN with
+    the reason."""
+    return replace(_judge_segment(seg, baseline, params, sensors, early), unit_id=events_unit(seg.events))
 
 
-def _judge_segment(seg: Segment, baseline: Baseline, params: PantographParams, vertical_axis: str, early: bool
+def _judge_segment(seg: Segment, baseline: Baseline, params: PantographParams, sensors: Sensors | str, early: bool
                    ) -> Judged:
     from pantomon_core.method.pipeline import judge_recording
 
@@ -108,7 +110,7 @@ def _judge_segment(seg: Segment, baseline: Baseline, params: PantographParams, v
         return Judged.unknown(f"test aborted: {seg.reason}")
     try:
         result = judge_recording(seg.frame_t, seg.frame_xyz, seg.head_t, seg.head_xyz, list(seg.events), params,
-                                 baseline, vertical_axis, early, source=seg.test_id)
+                                 baseline, early=early, source=seg.test_id, sensors=Sensors.of(sensors))
     except PantomonError as exc:
         return Judged.unknown(str(exc))
     except Exception as exc:  # the analysis must never take the judge down; UNKNOWN, never HEALTHY
@@ -190,7 +192,7 @@ def record_judged(seg: Segment, judged: Judged, fleet: FleetConfig, used: UnitBa
     return replace(judged, store="recorded" if new else "already recorded")
 
 
-def judge_and_record(seg: Segment, judge: JudgeBaseline, vertical_axis: str, early: bool, fleet: FleetConfig,
+def judge_and_record(seg: Segment, judge: JudgeBaseline, sensors: Sensors | str, early: bool, fleet: FleetConfig,
                      unit: UnitBaseline | None = None) -> Judged:
     """A test's final judgement with a fleet store: against its unit's history (``unit``, resolved at the test's
     start, else now) or the judge's baseline, then recorded (:func:`record_judged`). Never raises."""
@@ -201,13 +203,13 @@ def judge_and_record(seg: Segment, judge: JudgeBaseline, vertical_axis: str, ear
         except PantomonError as exc:
             unit = UnitBaseline(judge.baseline, judge.description)
             note = f"; note: the fleet store could not be read, judged against the judge's baseline: {exc}"
-    judged = judge_segment(seg, unit.baseline, judge.params, vertical_axis, early)
+    judged = judge_segment(seg, unit.baseline, judge.params, sensors, early)
     judged = replace(judged, baseline=unit.description if unit.unit_history else "",
                      reason=f"{judged.reason}{' '.join(note.split())}"[:2000] if note else judged.reason)
     return record_judged(seg, judged, fleet, unit)
 
 
-def look_at_segment(seg: Segment, baseline: Baseline, params: PantographParams, vertical_axis: str = "+z",
+def look_at_segment(seg: Segment, baseline: Baseline, params: PantographParams, sensors: Sensors | str = "+z",
                     start: Sequence[float] | None = None, window_s: float | None = None) -> Look | NoLook:
     """An early look at a test under way, on its samples so far validated as ``pantomon analyse`` validates a
     recording: the :class:`~pantomon_core.method.early.Look` at ``window_s`` after the release (default: all
@@ -222,11 +224,12 @@ def look_at_segment(seg: Segment, baseline: Baseline, params: PantographParams, 
     if seg.release_s is None:
         return NoLook("no release event")
     try:
-        clean = validate_recording(seg.frame_t, seg.frame_xyz, seg.head_t, seg.head_xyz, params, vertical_axis,
-                                   frame_name="frame accelerometer", head_name="head accelerometer")
+        clean = validate_recording(seg.frame_t, seg.frame_xyz, seg.head_t, seg.head_xyz, params,
+                                   frame_name="frame accelerometer", head_name="head accelerometer",
+                                   sensors=Sensors.of(sensors))
         origin = float(clean.t_s[0]) if seg.origin_s is None else seg.origin_s
         return look(clean.t_s - origin, clean.frame_vertical, clean.head_vertical, seg.release_s - origin, params,
-                    baseline, start, window_s)
+                    baseline, start, window_s, noise_scale=clean.noise_scale)
     except PantomonError as exc:
         return NoLook(" ".join(str(exc).split()))
     except Exception as exc:  # an early look must never take the judge down

@@ -8,6 +8,7 @@ import math
 from typing import Any
 
 from pantomon_core.errors import AnalysisError
+from pantomon_core.io.sensors import Sensors
 from pantomon_core.io.validation import validate_recording
 from pantomon_core.live.segmenter import Segment
 from pantomon_core.method.analysis import phase_analysis
@@ -17,22 +18,24 @@ from pantomon_core.model.params import PantographParams
 MIN_SAMPLES = 10
 
 
-def reconstruct_segment(seg: Segment, params: PantographParams, vertical_axis: str = "+z", max_points: int = 2000
-                        ) -> dict[str, Any]:
+def reconstruct_segment(seg: Segment, params: PantographParams, sensors: Sensors | str = "+z",
+                        max_points: int = 2000) -> dict[str, Any]:
     """The body of a ``final`` phase message for one test: both DOFs' trajectories decimated to at most
     ``max_points`` points (s from the release, m, m/s), their reference points and pair distances (full
-    precision), the release instant (ROS time, s) and the sample rate.
+    precision), the release instant (ROS time, s) and the sample rate. ``sensors``: each accelerometer's mount and
+    delay (an axis: both mounted with it up).
 
     Raises:
         AnalysisError: the data cannot support a reconstruction (the reason says why).
     """
     if min(seg.frame_t.shape[0], seg.head_t.shape[0]) < MIN_SAMPLES:
         raise AnalysisError(f"only {seg.samples} samples in the test")
-    clean = validate_recording(seg.frame_t, seg.frame_xyz, seg.head_t, seg.head_xyz, params, vertical_axis)
+    clean = validate_recording(seg.frame_t, seg.frame_xyz, seg.head_t, seg.head_xyz, params,
+                               sensors=Sensors.of(sensors))
     t0 = float(clean.t_s[0])
     release = None if seg.release_s is None else seg.release_s - t0
     phase = phase_analysis(clean.t_s - t0, clean.frame_vertical, clean.head_vertical, params, release,
-                           prior=InitialStatePrior.from_events(seg.events))
+                           prior=InitialStatePrior.from_events(seg.events), noise_scale=clean.noise_scale)
     rec = phase.reconstruction
     step = max(1, math.ceil(rec.frame.t_s.shape[0] / max_points))
     dofs: dict[str, Any] = {}

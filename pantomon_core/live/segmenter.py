@@ -6,8 +6,10 @@ at-rest level by more than ``threshold_mps2`` starts a test (``pre_s`` of rest b
 ``quiet_s`` back at rest ends it.
 
 Samples arrive in blocks (a burst of messages taken at once). A test's :class:`Segment` holds each channel's
-samples from the start to the end stamp as they came (stamps unpaired): the judge hands them to the same
-validation as ``pantomon analyse`` (pairing by stamp, gaps, gravity), and so does the phase-space node. The test's
+samples from the start to the end stamp as they came (stamps unpaired, each channel at its own rate and in the
+order received): the judge hands them to the same validation as ``pantomon analyse`` (the pairing, by stamp or of
+clocks of their own, gaps, gravity: :func:`pantomon_core.io.validation.validate_recording`), and so does the
+phase-space node. The test's
 window is the one rule of :mod:`pantomon_core.io.events`: the samples stamped from its start to its end.
 """
 
@@ -21,6 +23,7 @@ import numpy.typing as npt
 
 from pantomon_core.io import messages
 from pantomon_core.io.events import samples_within
+from pantomon_core.io.validation import first_paired_stamp
 from pantomon_core.model.params import PantographParams
 from pantomon_core.signals import median
 
@@ -109,7 +112,8 @@ class Segment:
         origin_s: the whole test's first frame stamp that the head shares, for a part of it
             (:meth:`Segmenter.snapshot`): the final judgement measures the test's time from there, and a look
             from there is the look its replay takes (:func:`pantomon_core.live.judging.look_at_segment`). None:
-            the segment's own first stamp.
+            the segment's own first stamp (and for accelerometers on clocks of their own, whose time base the
+            validation fits to the samples it is given: :func:`pantomon_core.io.validation.first_paired_stamp`).
     """
 
     test_id: str
@@ -335,22 +339,9 @@ class Segmenter:
         assert self.test_id is not None and self.start_s is not None
         begin = self.start_s if since_s is None else max(self.start_s, since_s)
         parts = [samples_within(ch.t, ch.a, begin, end_s) for ch in (self.frame, self.head)]
-        origin = None if since_s is None else _first_shared_stamp(self.frame.t, self.head.t, self.start_s, end_s)
+        origin = None if since_s is None else first_paired_stamp(self.frame.t, self.head.t, self.start_s, end_s)
         return Segment(self.test_id, parts[0][0], parts[0][1], parts[1][0], parts[1][1], self.release_s, aborted,
                        reason, float(self.start_s), float(end_s), tuple(self.events), origin)
-
-
-def _first_shared_stamp(frame_t: FloatArray, head_t: FloatArray, start_s: float, end_s: float) -> float | None:
-    """The test's first frame stamp that the head shares (to 1 us, as the recording's validation pairs them): where
-    the final judgement's time starts. None before both have a sample in the test."""
-    frame = frame_t[(frame_t >= start_s) & (frame_t <= end_s)]
-    head = head_t[(head_t >= start_s) & (head_t <= end_s)]
-    if frame.shape[0] == 0 or head.shape[0] == 0:
-        return None
-    first = np.sort(frame if frame.shape[0] <= 64 else np.partition(frame, 63)[:64])  # the 64 earliest, in order
-    near = head[head <= first[-1] + 2e-6]  # the only head stamps that can pair with them
-    shared = np.isin(np.round(first, 6), np.round(near, 6))
-    return float(first[int(np.argmax(shared))]) if np.any(shared) else float(first[0])
 
 
 def warm_up_segment(rate_hz: float = 1000.0, duration_s: float = 12.0) -> Segment:

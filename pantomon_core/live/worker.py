@@ -17,6 +17,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+from pantomon_core.io.sensors import Sensors
 from pantomon_core.live import heap
 from pantomon_core.live.judging import (
     FleetConfig,
@@ -85,18 +86,18 @@ class JudgeWorker:
         """The worker has warmed up (its first judgement will not wait for it)."""
         return self.warm.done()
 
-    def judge(self, seg: Segment, baseline: Baseline, params: PantographParams, vertical_axis: str,
+    def judge(self, seg: Segment, baseline: Baseline, params: PantographParams, sensors: Sensors,
               early: bool) -> concurrent.futures.Future[Judged]:
-        return self.pool.submit(judge_segment, seg, baseline, params, vertical_axis, early)
+        return self.pool.submit(judge_segment, seg, baseline, params, sensors, early)
 
-    def look(self, seg: Segment, baseline: Baseline, params: PantographParams, vertical_axis: str,
+    def look(self, seg: Segment, baseline: Baseline, params: PantographParams, sensors: Sensors,
              start: Sequence[float] | None, window_s: float) -> concurrent.futures.Future[Look | NoLook]:
-        return self.pool.submit(look_at_segment, seg, baseline, params, vertical_axis, start, window_s)
+        return self.pool.submit(look_at_segment, seg, baseline, params, sensors, start, window_s)
 
-    def judge_and_record(self, seg: Segment, judge: JudgeBaseline, vertical_axis: str, early: bool,
+    def judge_and_record(self, seg: Segment, judge: JudgeBaseline, sensors: Sensors, early: bool,
                          fleet: FleetConfig, unit: UnitBaseline | None) -> concurrent.futures.Future[Judged]:
         """The final judgement with a fleet store (against the unit's history when it has one) and its record."""
-        return self.pool.submit(judge_and_record, seg, judge, vertical_axis, early, fleet, unit)
+        return self.pool.submit(judge_and_record, seg, judge, sensors, early, fleet, unit)
 
     def unit_baseline(self, fleet: FleetConfig, events: Sequence[dict[str, Any]], start_s: float,
                       judge: JudgeBaseline) -> concurrent.futures.Future[UnitBaseline]:

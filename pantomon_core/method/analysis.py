@@ -62,6 +62,8 @@ class AnalysisResult:
         phase_plot_verdict: the paper's detector (the index test at the baseline's false-alarm rate), for
             comparison; index_test: its details.
         baseline: what healthy looks like for this judgement.
+        sensors: how the accelerometers were read and paired (their mounts, tilts, delays; shared stamps or
+            resampled, their rates): :attr:`pantomon_core.io.validation.CleanRecording.sensors`.
     """
 
     verdict: Verdict
@@ -78,6 +80,7 @@ class AnalysisResult:
     phase_plot_verdict: str | None = None
     index_test: IndexTest | None = None
     baseline: Baseline | None = None
+    sensors: dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "verdict", Verdict(self.verdict))
@@ -133,6 +136,8 @@ class AnalysisResult:
                            "initial_displacement_m": list(r.initial_displacement_m),
                            "noise_std_mps2": list(r.noise_std_mps2), "reconstruction": r.method,
                            "initial_state_prior": self.identification.initial_prior if self.identification else ""}
+        if self.sensors is not None:
+            out["sensors"] = self.sensors
         return out
 
 
@@ -218,7 +223,8 @@ def healthy_params(baseline: Baseline) -> PantographParams:
 
 def phase_analysis(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
                    params: PantographParams, release_time_s: float | None = None,
-                   baseline: Baseline | None = None, prior: InitialStatePrior | None = None) -> PhaseAnalysis:
+                   baseline: Baseline | None = None, prior: InitialStatePrior | None = None,
+                   noise_scale: tuple[float, float] = (1.0, 1.0)) -> PhaseAnalysis:
     """Reconstruct a release test's phase trajectories and compute the paper's features against the healthy
     model (shapes and units as :func:`analyse_signals`).
 
@@ -229,12 +235,13 @@ def phase_analysis(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: F
     sensitivities; the pair features, their healthy spread (the baseline's variation and the identification's
     uncertainty) and the index test at the baseline's false-alarm rate. ``prior``: the initial displacements the
     test's plan states (the identification fuses them when the data agree, :func:`~.identification.identify`).
+    ``noise_scale``: of a resampled accelerometer's noise (:func:`~.reconstruction.reconstruct`).
 
     Raises AnalysisError when the data cannot support it.
     """
     if baseline is None:
         baseline = model_baseline(params)
-    rec = reconstruct(t_s, frame_vertical, head_vertical, release_time_s)
+    rec = reconstruct(t_s, frame_vertical, head_vertical, release_time_s, noise_scale)
     modes: list[tuple[float, float]] | None = None
     ident: Identification | None = None
     error: str | None = None
@@ -260,7 +267,8 @@ def phase_analysis(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: F
 def analyse_signals(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
                     params: PantographParams | None = None, release_time_s: float | None = None,
                     source: str = "", baseline: Baseline | None = None, early: bool = True,
-                    prior: InitialStatePrior | None = None) -> AnalysisResult:
+                    prior: InitialStatePrior | None = None, noise_scale: tuple[float, float] = (1.0, 1.0)
+                    ) -> AnalysisResult:
     """Judge one release test from the vertical readings of the two accelerometers.
 
     Args:
@@ -270,6 +278,8 @@ def analyse_signals(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: 
         baseline: what healthy looks like (default: the model with 2 % unit spread).
         early: also find when the verdict was decided (``decided_after_s``: the early decision's rule replayed).
         prior: the initial displacements the test's plan states (its start event), with their uncertainty.
+        noise_scale: per DOF, the factor of the noise measured on a resampled accelerometer
+            (:func:`~.reconstruction.reconstruct`).
 
     Never raises for bad data: an :class:`AnalysisResult` with verdict ``UNKNOWN`` and the reason.
 
@@ -282,7 +292,8 @@ def analyse_signals(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: 
         params = baseline.params
     baseline.check_fits(params=params)
     try:
-        phase = phase_analysis(t_s, frame_vertical, head_vertical, params, release_time_s, baseline, prior)
+        phase = phase_analysis(t_s, frame_vertical, head_vertical, params, release_time_s, baseline, prior,
+                               noise_scale)
     except AnalysisError as exc:
         return AnalysisResult.unknown(str(exc), source, baseline)
     rec = phase.reconstruction
@@ -302,21 +313,22 @@ def analyse_signals(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: 
         reason += "; note: the recording ends before the response died out"
     decided = None
     if early and decision.verdict != Verdict.UNKNOWN:
-        decided = decided_after(t_s, frame_vertical, head_vertical, rec, params, baseline, decision, ident)
+        decided = decided_after(t_s, frame_vertical, head_vertical, rec, params, baseline, decision, ident,
+                                noise_scale)
     return AnalysisResult(verdict=decision.verdict, reason=reason, identification=ident, decision=decision,
                           fault=decision.fault, decided_after_s=decided, **evidence)
 
 
 def decided_after(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray, rec: Reconstruction,
-                  params: PantographParams, baseline: Baseline, final: Decision, final_ident: Identification
-                  ) -> float:
+                  params: PantographParams, baseline: Baseline, final: Decision, final_ident: Identification,
+                  noise_scale: tuple[float, float] = (1.0, 1.0)) -> float:
     """How much response it took to decide the final verdict, s from the release: the window at which the early
     decision's rule (:func:`pantomon_core.method.early.replay`) made the same verdict firm, else the whole window
     the final identification fitted (decided only at the end)."""
     t = np.asarray(t_s, float)
     release = float(t[0]) + rec.release_time_s
     rest = None if rec.hold_s > 0 else RestLevels(rec.rest_level_mps2, rec.noise_std_mps2)
-    rule = replay(t, frame_vertical, head_vertical, release, params, baseline, rest)
+    rule = replay(t, frame_vertical, head_vertical, release, params, baseline, rest, noise_scale)
     if rule.firm is not None and rule.firm.key == final.key:
         return rule.firm.after_release_s
     return float(final_ident.window_s)

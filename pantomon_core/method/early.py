@@ -49,7 +49,7 @@ class RestLevels:
 
 def early_fit_data(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
                    release_time_s: float, window_s: float | None = None, rest: RestLevels | None = None,
-                   rate_hz: float | None = None) -> FitData:
+                   rate_hz: float | None = None, noise_scale: tuple[float, float] = (1.0, 1.0)) -> FitData:
     """The fit's samples of a test cut short: from the release to ``window_s`` after it (default: as far as the
     samples go, less :data:`FILTER_EDGE_S`).
 
@@ -58,6 +58,8 @@ def early_fit_data(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: F
             specific force, m/s^2, shape (n,); release_time_s: the release instant (from the test event), s.
         rest: the levels at rest when there is no hold before the release to measure them.
         rate_hz: ``sample_rate(t_s)`` when known already (the looks of one recording share it).
+        noise_scale: per DOF, the factor of the noise measured in the hold
+            (:func:`pantomon_core.method.reconstruction.reconstruct`).
 
     Raises:
         AnalysisError: no rest before the release (and no ``rest``), or too little response yet.
@@ -81,6 +83,8 @@ def early_fit_data(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: F
     for k, a in enumerate((np.asarray(frame_vertical, float), np.asarray(head_vertical, float))):
         if has_hold:
             level, sigma = float(np.mean(a[hold])), robust_noise_std(a[hold])
+            if noise_scale[k] != 1.0:
+                sigma *= noise_scale[k]
         else:
             assert rest is not None
             level, sigma = rest.level_mps2[k], rest.noise_std_mps2[k]
@@ -116,7 +120,8 @@ def died_out(data: FitData) -> bool:
 
 def look(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray, release_time_s: float,
          params: PantographParams, baseline: Baseline, start: Sequence[float] | None = None,
-         window_s: float | None = None, rest: RestLevels | None = None, rate_hz: float | None = None) -> Look:
+         window_s: float | None = None, rest: RestLevels | None = None, rate_hz: float | None = None,
+         noise_scale: tuple[float, float] = (1.0, 1.0)) -> Look:
     """Judge the response up to ``window_s`` after the release (default: all received; shapes and units as
     :func:`early_fit_data`).
 
@@ -125,7 +130,7 @@ def look(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
     baseline of another rate.
     """
     rate = sample_rate(np.asarray(t_s, float)) if rate_hz is None else rate_hz
-    data = early_fit_data(t_s, frame_vertical, head_vertical, release_time_s, window_s, rest, rate)
+    data = early_fit_data(t_s, frame_vertical, head_vertical, release_time_s, window_s, rest, rate, noise_scale)
     baseline.check_fits(rate_hz=rate)
     after = float(data.t_s[-1]) if window_s is None else float(window_s)
     start = start or None
@@ -176,9 +181,10 @@ def _look_key(data: FitData, params: PantographParams, baseline: Baseline, start
 
 
 def replay(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray, release_time_s: float,
-           params: PantographParams, baseline: Baseline, rest: RestLevels | None = None) -> FirmVerdict:
+           params: PantographParams, baseline: Baseline, rest: RestLevels | None = None,
+           noise_scale: tuple[float, float] = (1.0, 1.0)) -> FirmVerdict:
     """Every look of the grid on a recorded test, in order, until the verdict is firm: what a live judge that
-    keeps up decides, offline (shapes, units and ``rest`` as :func:`early_fit_data`)."""
+    keeps up decides, offline (shapes, units, ``rest`` and ``noise_scale`` as :func:`early_fit_data`)."""
     rule = FirmVerdict()
     t = np.asarray(t_s, float)
     available = float(t[-1]) - release_time_s
@@ -189,7 +195,7 @@ def replay(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArra
     while (window := rule.next_window(available, newest=False)) is not None:
         try:
             seen: Look | NoLook = look(t, frame_vertical, head_vertical, release_time_s, params, baseline,
-                                       rule.start, window, rest, rate)
+                                       rule.start, window, rest, rate, noise_scale)
         except AnalysisError as exc:
             seen = NoLook(str(exc))
         rule.add(seen, window)

@@ -10,6 +10,7 @@ live, so the same test gives the same verdict live and offline.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +20,7 @@ import numpy.typing as npt
 from pantomon_core.errors import AnalysisError, BagError
 from pantomon_core.io.bagio import read_bag
 from pantomon_core.io.events import check_events, release_from_events, samples_within, test_window
+from pantomon_core.io.sensors import Sensors
 from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC, TEST_EVENTS_TOPIC
 from pantomon_core.io.validation import validate_recording
 from pantomon_core.method.analysis import AnalysisResult, analyse_signals
@@ -50,7 +52,7 @@ def judge_recording(frame_t: FloatArray, frame_xyz: FloatArray, head_t: FloatArr
                     events: Sequence[Any], params: PantographParams | None = None, baseline: Baseline | None = None,
                     vertical_axis: str = "+z", early: bool = True, source: str = "",
                     frame_name: str = "frame accelerometer", head_name: str = "head accelerometer",
-                    topics: tuple[str, str] | None = None) -> AnalysisResult:
+                    topics: tuple[str, str] | None = None, sensors: Sensors | None = None) -> AnalysisResult:
     """Judge one test from its two accelerometers as received and its test events: what ``pantomon analyse``
     does with a bag and the health judge with a live test.
 
@@ -58,13 +60,14 @@ def judge_recording(frame_t: FloatArray, frame_xyz: FloatArray, head_t: FloatArr
         frame_t, head_t: stamps, s, shapes (n,), (m,); frame_xyz, head_xyz: specific force, m/s^2, (n, 3), (m, 3).
         events: the test events as received (invalid ones are left out with a note).
         topics: the accelerometer topics, checked against the baseline's (a recording baseline names them).
+        sensors: each accelerometer's mount and delay (default: both mounted with ``vertical_axis`` up).
 
     Bad data gives UNKNOWN with the reason. Raises BaselineError for a baseline of another rate or parameter set.
     """
     try:
         checked, notes = check_events(events)
         clean = validate_recording(frame_t, frame_xyz, head_t, head_xyz, params, vertical_axis,
-                                   frame_name=frame_name, head_name=head_name)
+                                   frame_name=frame_name, head_name=head_name, sensors=sensors)
     except AnalysisError as exc:
         return AnalysisResult.unknown(str(exc), source)
     notes += clean.warnings
@@ -75,14 +78,16 @@ def judge_recording(frame_t: FloatArray, frame_xyz: FloatArray, head_t: FloatArr
     t0 = float(t[0])
     result = analyse_signals(t - t0, clean.frame_vertical, clean.head_vertical, params,
                              None if release is None else release - t0, source=source, baseline=baseline,
-                             early=early, prior=InitialStatePrior.from_events(checked))
-    return check_result(result, notes)
+                             early=early, prior=InitialStatePrior.from_events(checked), noise_scale=clean.noise_scale)
+    return check_result(replace(result, sensors=clean.sensors), notes)
 
 
 def analyse_bag(path: str | Path, params: PantographParams | None = None,
                 frame_topic: str = FRAME_ACCEL_TOPIC, head_topic: str = HEAD_ACCEL_TOPIC,
-                baseline: Baseline | None = None, early: bool = True) -> AnalysisResult:
-    """Judge the release test recorded in a bag.
+                baseline: Baseline | None = None, early: bool = True, sensors: Sensors | None = None
+                ) -> AnalysisResult:
+    """Judge the release test recorded in a bag (``sensors``: each accelerometer's mount and delay, default both
+    upright and on time).
 
     Raises:
         BagError: the bag cannot be read (missing, corrupt, unknown storage, wrong message type).
@@ -110,7 +115,8 @@ def analyse_bag(path: str | Path, params: PantographParams | None = None,
                                               f"{window.test_id} (its test events)", src)
     return judge_recording(ft, fa, ht, ha, bag.events, params, baseline, early=early, source=src,
                            frame_name=f"frame accelerometer ({frame_topic})",
-                           head_name=f"head accelerometer ({head_topic})", topics=(frame_topic, head_topic))
+                           head_name=f"head accelerometer ({head_topic})", topics=(frame_topic, head_topic),
+                           sensors=sensors)
 
 
 __all__ = ["BagError", "analyse_bag", "check_result", "judge_recording"]

@@ -272,13 +272,17 @@ def _quiet_start(signals: list[FloatArray], rate_hz: float, noise: list[float]) 
 
 
 def reconstruct(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
-                release_time_s: float | None = None) -> Reconstruction:
+                release_time_s: float | None = None, noise_scale: tuple[float, float] = (1.0, 1.0)
+                ) -> Reconstruction:
     """Reconstruct displacement and velocity of both DOFs from their vertical specific force.
 
     Args:
         t_s: sample stamps, s, shape (n,), strictly increasing at a constant rate.
         frame_vertical, head_vertical: vertical specific force (gravity included), m/s^2, shape (n,).
         release_time_s: the release instant on the same clock as ``t_s`` if a test event recorded it.
+        noise_scale: per DOF, the factor that makes the noise measured from the first differences the white
+            noise of the same density in the signal's band (not 1 for a resampled accelerometer:
+            :attr:`pantomon_core.io.validation.CleanRecording.noise_scale`).
 
     Raises:
         AnalysisError: the data cannot support a reconstruction (the message says why).
@@ -295,6 +299,8 @@ def reconstruct(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: Floa
     n = t.shape[0]
     tail_n = max(3, n // 10)
     noise = (robust_noise_std(af[-tail_n:]), robust_noise_std(ah[-tail_n:]))
+    if noise_scale != (1.0, 1.0):
+        noise = (noise[0] * noise_scale[0], noise[1] * noise_scale[1])
 
     if release_time_s is None:
         idx, frac = detect_release(af, rate, noise[0])

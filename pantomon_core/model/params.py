@@ -6,6 +6,9 @@ keep their defaults. Example::
 
     m_p: 8.0621   # kg
     k_p: 256.99   # N/m
+
+A rig's file may also say how its accelerometers are mounted (a ``sensors`` section, read by
+:mod:`pantomon_core.io.sensors` and left out here).
 """
 
 from __future__ import annotations
@@ -30,6 +33,9 @@ _FIELD_DOC = {
 FITTED = ("c_p", "k_p", "k_s", "m_s")
 """The parameters a free response identifies once m_p is known (it fixes only ratios to m_p); c_s is taken as
 given (0 in the paper)."""
+OTHER_SECTIONS = ("sensors",)
+"""Sections of a rig's parameter file that are not model parameters (the accelerometers' mounts and delays:
+:mod:`pantomon_core.io.sensors`)."""
 _POSITIVE = ("m_p", "m_s", "k_p", "k_s")
 _NON_NEGATIVE = ("c_p", "c_s")
 
@@ -121,6 +127,8 @@ def load_params(path: str | Path) -> PantographParams:
         raise ParameterError(f"parameter file {file} is not valid {kind}: {exc}") from None
     if data is None:
         data = {}
+    if isinstance(data, dict):
+        data = {k: v for k, v in data.items() if k not in OTHER_SECTIONS}
     return PantographParams.from_mapping(data, source=f"parameter file {file}")
 
 

@@ -12,6 +12,10 @@ the same as ``pantomon analyse`` of the test's recording).
 are silent for ``stale_timeout_s``, or the phase-space node's heartbeat stops for ``phase_timeout_s`` during a test
 (:class:`pantomon_core.live.watchdog.PhaseWatchdog`; that test is then UNKNOWN).
 
+The accelerometers: each one's mount and delay (``frame_sensor.mount``, ``frame_sensor.delay_s``, ``head_sensor.*``,
+the former ``vertical_axis`` for both, the ``params_file``'s sensors section), on clocks of their own or sharing their
+stamps (the pairing of :func:`pantomon_core.io.validation.validate_recording`).
+
 The baseline: ``baseline_file`` (from ``pantomon baseline``), or the model's; a missing, corrupt or mismatched file
 refuses the start. ``~/reload_baseline`` (std_srvs/Trigger) reloads it (the previous one stays if the file is bad).
 
@@ -38,6 +42,7 @@ from std_srvs.srv import Trigger
 
 from pantomon_core.errors import MessageError, PantomonError
 from pantomon_core.io import messages
+from pantomon_core.io.sensors import node_sensors
 from pantomon_core.io.topics import DIAGNOSTICS_TOPIC, PHASE_TOPIC, TEST_EVENTS_TOPIC, VERDICT_TOPIC
 from pantomon_core.live.judge_loop import FinalOut, FirmOut, JudgeLoop
 from pantomon_core.live.judging import FleetConfig, Judged, check_fleet, load_judge_baseline
@@ -70,9 +75,9 @@ class HealthJudge(Node):
         fleet = FleetConfig(p.text("fleet_db"), p.integer("fleet_min_history"),
                             f"live:{self.get_fully_qualified_name()}") if p.text("fleet_db") else None
         store = check_fleet(fleet) if fleet is not None else "no fleet store"
-        self.loop = JudgeLoop(load_judge_baseline(p.text("baseline_file"), self.params_file), p.text("vertical_axis"),
-                              p.flag("early_decision"), p.flag("firm_verdicts"), p.number("phase_grace_s"),
-                              p.flag("worker_process"), fleet=fleet)
+        self.loop = JudgeLoop(load_judge_baseline(p.text("baseline_file"), self.params_file),
+                              node_sensors(p.values, self.params_file), p.flag("early_decision"),
+                              p.flag("firm_verdicts"), p.number("phase_grace_s"), p.flag("worker_process"), fleet=fleet)
         self.watchdog = PhaseWatchdog(p.number("phase_timeout_s"))
         self.invalid_messages = 0
         self.verdicts = 0

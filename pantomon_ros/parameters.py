@@ -191,7 +191,16 @@ SEGMENTER = (
     Param("max_test_s", 900.0, "longest test buffered", "s", 1.0, 7200.0),
     Param("end_grace_s", 2.0, "wait this long (steady clock) for the last samples after an end event", "s", 0.0,
           60.0),
-    Param("vertical_axis", "+z", "the accelerometers' up axis and sign (REP 103: +z)", choices=tuple(AXES)),
+    Param("vertical_axis", "", "both accelerometers' up axis and sign (REP 103: +z), the former single mount; empty: "
+          "each its own (frame_sensor.mount, head_sensor.mount), else the params_file's sensors section, else +z",
+          choices=("", *AXES)),
+    *(p for role in ("frame", "head") for p in (
+        Param(f"{role}_sensor.mount", "", f"how the {role} accelerometer is mounted: its axis that points up (+x, -z, "
+              "...) or the rotation from its frame to the pantograph's (z up) as a static transform gives it, "
+              "rpy:ROLL,PITCH,YAW (radians) or quat:QX,QY,QZ,QW; empty: vertical_axis, else the params_file's "
+              "sensors section, else +z"),
+        Param(f"{role}_sensor.delay_s", 0.0, f"the {role} accelerometer's stamps are this late (a latency its driver "
+              "leaves in them); 0: the params_file's sensors section, else none", "s", 0.0, 1.0))),
     Param("sensor_qos_depth", 5000, "accelerometer subscription queue depth", "messages", 1, 100_000),
     Param("input_poll_s", 0.05, "take the waiting accelerometer messages this often (steady clock); 0: on arrival",
           "s", 0.0, 1.0),
@@ -256,6 +265,23 @@ PLANT_SIM = (
     Param("sensor.range_g", 16.0, "sensor full scale", "g", 0.1, 1000.0),
     Param("sensor.resolution_mps2", 0.0, "sensor resolution (one LSB); 0: none", "m/s^2", 0.0, 10.0),
     Param("seed", 0, "noise seed", "", 0, 2**31 - 1),
+    *(p for role in ("frame", "head") for p in (
+        Param(f"{role}_sensor.rate_hz", 0.0, f"the {role} accelerometer's own sample rate; 0: rate_hz (any of "
+              f"{role}_sensor.rate_hz, clock_ppm, offset_s, jitter_s, delay_s set: each accelerometer samples on its "
+              "own clock, as two drivers do)", "Hz", 0.0, 100_000.0),
+        Param(f"{role}_sensor.clock_ppm", 0.0, f"the {role} accelerometer's clock runs this much fast (negative: slow)",
+              "ppm", -10_000.0, 10_000.0),
+        Param(f"{role}_sensor.offset_s", 0.0, f"the {role} accelerometer's first sample this long after the rig's "
+              "start", "s", 0.0, 10.0),
+        Param(f"{role}_sensor.jitter_s", 0.0, f"the {role} accelerometer's stamps off by up to this (uniformly)", "s",
+              0.0, 0.01),
+        Param(f"{role}_sensor.delay_s", 0.0, f"the {role} accelerometer's stamps this late (a latency its driver "
+              "leaves in them)", "s", 0.0, 1.0),
+        Param(f"{role}_sensor.mount", "+z", f"how the {role} accelerometer is mounted (its axis up, +x, -z, ..., or "
+              "rpy:ROLL,PITCH,YAW radians, quat:QX,QY,QZ,QW: the rotation from its frame to the pantograph's)"),
+        Param(f"{role}_sensor.best_effort", False, f"publish the {role} accelerometer best effort, as a driver's "
+              "sensor-data QoS does (a subscriber then must not request reliable delivery: sensor_reliable false); "
+              "false: reliable (nothing lost on a busy host)"))),
     Param("test_variation", 0.0, "test-to-test variation of the unit (relative 1-sigma): c_p, k_p, k_s and m_s each "
           "multiplied by 1 + test_variation * N(0, 1), drawn from variation_seed (settable while the node runs: a new "
           "seed per test draws the unit's next test); 0: none", "", 0.0, 0.2, read_only=False),
@@ -267,6 +293,8 @@ PLANT_SIM = (
 )
 
 PHASE_SPACE = (
+    Param("params_file", "", "healthy model parameters and the accelerometers' mounts (YAML/JSON, its sensors "
+          "section); empty: the paper's, upright"),
     *SEGMENTER,
     *ACCEL_INPUT,
     Param("max_points", 2000, "trajectory points per DOF in a phase message (decimation)", "", 10, 1_000_000),
@@ -276,7 +304,8 @@ PHASE_SPACE = (
 
 HEALTH_JUDGE = (
     Param("baseline_file", "", "baseline file from `pantomon baseline`; empty: the model's", read_only=False),
-    Param("params_file", "", "healthy model parameters (YAML/JSON); empty: the paper's"),
+    Param("params_file", "", "healthy model parameters and the accelerometers' mounts (YAML/JSON, its sensors "
+          "section); empty: the paper's, upright"),
     *SEGMENTER,
     *ACCEL_INPUT,
     Param("stale_timeout_s", 1.0, "inputs silent this long (steady clock): /diagnostics STALE", "s", 0.05, 600.0),

@@ -6,7 +6,9 @@ exciter's test events; cuts the streams into tests (:class:`pantomon_core.live.s
 or auto-detected without them), and at each test's end publishes on ``/pantomon/phase`` (JSON,
 ``msgs_json/phase.schema.json``, transient-local) the trajectories decimated for display and the reference points
 of both DOFs (:func:`pantomon_core.live.phase.reconstruct_segment`, in a thread of its own, so that the inputs
-are taken on time meanwhile); during a test a ``recording`` heartbeat every ``heartbeat_s`` (steady clock), which
+are taken on time meanwhile; the accelerometers' mounts and delays from ``frame_sensor.*``, ``head_sensor.*``,
+``vertical_axis`` and the ``params_file``'s sensors section, each on its own clock or sharing their stamps); during
+a test a ``recording`` heartbeat every ``heartbeat_s`` (steady clock), which
 the health judge watches.
 """
 
@@ -27,11 +29,12 @@ from std_msgs.msg import String
 
 from pantomon_core.errors import MessageError, PantomonError
 from pantomon_core.io import messages
+from pantomon_core.io.sensors import node_sensors
 from pantomon_core.io.topics import DIAGNOSTICS_TOPIC, PHASE_TOPIC, TEST_EVENTS_TOPIC
 from pantomon_core.live.messages import phase_message, prepare_schemas
 from pantomon_core.live.phase import reconstruct_segment
 from pantomon_core.live.segmenter import Segment, Segmenter, warm_up_segment
-from pantomon_core.model.params import PantographParams
+from pantomon_core.model.params import PantographParams, load_params
 from pantomon_ros import diagnostics, qos, runtime
 from pantomon_ros.accel_input import AccelInput
 from pantomon_ros.parameters import PHASE_SPACE, declare
@@ -46,10 +49,10 @@ class PhaseSpace(Node):
         super().__init__(NODE_NAME)
         self.log = self.get_logger()  # type: ignore[no-untyped-call]
         p = declare(self, PHASE_SPACE)
-        self.vertical_axis = p.text("vertical_axis")
+        self.sensors = node_sensors(p.values, p.text("params_file"))
         self.max_points = p.integer("max_points")
         self.end_grace_s = p.number("end_grace_s")
-        self.params = PantographParams()
+        self.params = load_params(p.text("params_file")) if p.text("params_file") else PantographParams()
         self.segmenter = Segmenter(p.flag("auto_detect"), p.number("auto.threshold_mps2"), p.number("auto.quiet_s"),
                                    p.number("pre_s"), p.number("max_test_s"))
         self.invalid_messages = 0
@@ -109,7 +112,7 @@ class PhaseSpace(Node):
         self.pending.append((seg, self.pool.submit(self._body, seg)))
 
     def _body(self, seg: Segment) -> dict[str, Any]:
-        return reconstruct_segment(seg, self.params, self.vertical_axis, self.max_points)
+        return reconstruct_segment(seg, self.params, self.sensors, self.max_points)
 
     def _publish_done(self) -> None:
         while self.pending and self.pending[0][1].done():

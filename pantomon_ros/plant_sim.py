@@ -6,7 +6,9 @@ helper node: the node wakes for its timer only), advances the simulated rig
 (:class:`pantomon_core.live.simulated_rig.SimulatedRig`: commands at their stamps, lockstep, the command timeout)
 and publishes each accelerometer sample as ``sensor_msgs/Imu`` on ``/pantograph/accel/frame`` and
 ``/pantograph/accel/head`` (sensor-data QoS, but reliable: a subscriber that asks for it has what the middleware
-could not deliver at once sent again, see :func:`pantomon_ros.qos.sensor`) at ``rate_hz``; with
+could not deliver at once sent again, see :func:`pantomon_ros.qos.sensor`; ``<sensor>.best_effort``: best effort, as a
+driver's) at ``rate_hz``, or each on a clock of its own as two drivers give them (``frame_sensor.rate_hz``,
+``clock_ppm``, ``offset_s``, ``jitter_s``, ``delay_s``; ``mount``: how it is mounted); with
 ``accel_stream: batch`` (or ``both``) a block of samples per message on ``<topic>/batch`` instead (or as well,
 :mod:`pantomon_core.io.imu_codec`). With
 ``publish_clock`` it is the rig's clock (``/clock``, up to ``time_scale`` times real time).
@@ -46,12 +48,12 @@ from pantomon_core.io.topics import (
     HEAD_ACCEL_TOPIC,
     SHAKER_COMMAND_TOPIC,
 )
-from pantomon_core.live.simulated_rig import Pacing, SampleBlock, SimulatedRig, plant_with_faults
+from pantomon_core.live.simulated_rig import Pacing, SampleBlock, SimulatedRig, own_clocks, plant_with_faults
 from pantomon_core.live.watchdog import Notice
 from pantomon_core.model.constants import STANDARD_GRAVITY_MPS2
 from pantomon_core.model.faults import PlantModel
 from pantomon_core.model.params import PantographParams, load_params
-from pantomon_core.rig.accelerometer import AccelerometerModel
+from pantomon_core.rig.accelerometer import AccelerometerModel, Mount, SensorClock
 from pantomon_core.rig.shaker import ShakerLimits
 from pantomon_core.rig.simulation import SimulationConfig
 from pantomon_core.rig.variation import vary_params
@@ -82,26 +84,32 @@ class PlantSim(Node):
         if len(bias) != 3:
             raise PantomonError(f"sensor.bias_mps2 must have 3 values, got {len(bias)}")
         rate = p.number("rate_hz")
-        sensor = AccelerometerModel.with_noise_std(p.number("sensor.noise_std_mps2"), rate,
-                                                   bias_mps2=(bias[0], bias[1], bias[2]),
-                                                   range_mps2=p.number("sensor.range_g") * STANDARD_GRAVITY_MPS2,
-                                                   resolution_mps2=p.number("sensor.resolution_mps2"))
+        roles = ("frame", "head")
+        sensors = [AccelerometerModel.with_noise_std(p.number("sensor.noise_std_mps2"), rate,
+                                                     bias_mps2=(bias[0], bias[1], bias[2]),
+                                                     range_mps2=p.number("sensor.range_g") * STANDARD_GRAVITY_MPS2,
+                                                     resolution_mps2=p.number("sensor.resolution_mps2"),
+                                                     mount=Mount.parse(p.text(f"{r}_sensor.mount"))) for r in roles]
+        clocks = own_clocks(*(SensorClock(p.number(f"{r}_sensor.rate_hz") or None, p.number(f"{r}_sensor.clock_ppm"),
+                                          p.number(f"{r}_sensor.offset_s"), p.number(f"{r}_sensor.jitter_s"),
+                                          p.number(f"{r}_sensor.delay_s")) for r in roles))
         config = SimulationConfig(rate_hz=rate, duration_s=LIVE_DURATION_S, oversample=p.integer("oversample"),
-                                  seed=p.integer("seed"), frame_sensor=sensor, head_sensor=sensor)
+                                  seed=p.integer("seed"), frame_sensor=sensors[0], head_sensor=sensors[1],
+                                  frame_clock=clocks[0], head_clock=clocks[1])
         limits = ShakerLimits(p.number("limits.stroke_m"), p.number("limits.force_n"),
                               p.number("limits.velocity_mps"), p.number("limits.frequency_hz"))
         pacing = Pacing(p.number("block_hz"), p.flag("publish_clock"), p.number("time_scale"), p.flag("lockstep"),
                         p.number("lockstep_timeout_s"), p.number("command_timeout_s"))
         self.rig = SimulatedRig(plant, config, limits, pacing, origin_ns=int(time.time()) * 1_000_000_000,
                                 head_offset=p.number("head_offset"))
-        variance = float(np.max(sensor.noise_std(rate)) ** 2)
+        variance = float(np.max(sensors[0].noise_std(rate)) ** 2)
         self.encoders = {"frame": ImuEncoder(FRAME_ACCEL_FRAME_ID, variance),
                          "head": ImuEncoder(HEAD_ACCEL_FRAME_ID, variance)}
         stream = p.text("accel_stream")
-        sensor_qos = qos.sensor(p.integer("sensor_qos_depth"), reliable=True)
         self.imu_pubs: dict[str, Any] = {}
         self.batch_pubs: dict[str, Any] = {}
         for channel, topic in (("frame", FRAME_ACCEL_TOPIC), ("head", HEAD_ACCEL_TOPIC)):
+            sensor_qos = qos.sensor(p.integer("sensor_qos_depth"), reliable=not p.flag(f"{channel}_sensor.best_effort"))
             if stream in ("imu", "both"):
                 self.imu_pubs[channel] = self.create_publisher(Imu, topic, sensor_qos)
             if stream in ("batch", "both"):
@@ -176,13 +184,14 @@ class PlantSim(Node):
             self.clock_pub.publish(ClockMsg(clock=to_time(self.rig.sim_now_ns())))
 
     def _publish_samples(self, block: SampleBlock) -> None:
-        if block.stamps_ns.shape[0] == 0:
-            return
         for channel, data in (("frame", block.frame), ("head", block.head)):
+            stamps = block.stamps_of(channel)
+            if stamps.shape[0] == 0:
+                continue
             if channel in self.imu_pubs:
-                raw.publish_records(self.imu_pubs[channel], self.encoders[channel].encode(block.stamps_ns, data))
+                raw.publish_records(self.imu_pubs[channel], self.encoders[channel].encode(stamps, data))
             if channel in self.batch_pubs:
-                dims, flat = encode_batch(block.stamps_ns, data)
+                dims, flat = encode_batch(stamps, data)
                 msg = Float64MultiArray()
                 msg.layout.dim = [MultiArrayDimension(label=lb, size=s, stride=st) for lb, s, st in dims]
                 msg.data = flat

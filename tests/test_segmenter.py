@@ -113,3 +113,72 @@ def test_a_snapshots_origin_is_where_the_final_judgements_time_starts() -> None:
     assert done is not None
     clean = validate_recording(done.frame_t, done.frame_xyz, done.head_t, done.head_xyz)
     assert clean.t_s[0] == snap.origin_s
+
+
+def test_a_test_on_two_clocks_of_their_own_judged_live_as_from_its_recording() -> None:
+    """Two accelerometers on their own clocks (1 kHz 150 ppm fast with 40 us of jitter; 800 Hz, 3 ms late) and the
+    head mounted x up, streamed block by block as the plant node publishes them: the segmenter cuts the test, and
+    the live judgement, a look and the phase reconstruction take it as `pantomon analyse` takes its recording."""
+    from pantomon_core.io.sensors import Sensors, SensorSpec
+    from pantomon_core.live.judging import judge_segment, look_at_segment
+    from pantomon_core.live.phase import reconstruct_segment
+    from pantomon_core.method.baseline import model_baseline
+    from pantomon_core.method.decision import Look
+    from pantomon_core.method.pipeline import judge_recording
+    from pantomon_core.model.faults import Fault, apply_faults
+    from pantomon_core.model.params import PantographParams
+    from pantomon_core.rig.accelerometer import AccelerometerModel, Mount, SensorClock
+    from pantomon_core.rig.plan import TestPlan
+    from pantomon_core.rig.shaker import Release
+    from pantomon_core.rig.simulation import RigSimulator, SimulationConfig
+
+    params = PantographParams()
+    plant = apply_faults(params, [Fault.parse("dashpot_leak=0.6")])
+    frame = AccelerometerModel.with_noise_std(0.02, 1000.0)
+    head = AccelerometerModel.with_noise_std(0.02, 1000.0, mount=Mount.parse("+x"))
+    config = SimulationConfig(rate_hz=1000.0, duration_s=30.0, seed=9, frame_sensor=frame, head_sensor=head,
+                              frame_clock=SensorClock(clock_ppm=150.0, jitter_s=40e-6),
+                              head_clock=SensorClock(rate_hz=800.0, delay_s=3e-3))
+    plan = TestPlan(Release(0.02, 2.0), 0.0, 26.0, plant.params, config.coupling, config.limits)
+    rig = RigSimulator(plant, config, plan.initial_state(), plan.head_gain)
+    internal = 1000.0 * config.oversample
+    t0 = 100.0
+    seg = Segmenter(auto=False)
+    seg.on_event(messages.test_event("c", "start", t0, plan.excitation.describe()))
+    assert plan.release_s is not None
+    seg.on_event(messages.test_event("c", "release", t0 + plan.release_s))
+    seen: dict[str, list[np.ndarray]] = {"ft": [], "fa": [], "ht": [], "ha": []}
+    done = None
+    block = 160  # 40 ms
+    for k in range(round(30.0 * internal / block)):
+        cmd = plan.commands((k * block + np.arange(block)) / internal)
+        rig.advance(cmd.mode, cmd.inputs())
+        out = rig.last_clocked
+        assert out is not None
+        for key, v in (("ft", t0 + out.frame_t_s), ("fa", out.frame), ("ht", t0 + out.head_t_s), ("ha", out.head)):
+            seen[key].append(v)
+        if k == round(12.0 * internal / block):  # a look at the test under way
+            snap = seg.snapshot()
+            assert snap is not None and snap.origin_s is None  # no shared stamps: its own time base
+            sensors = Sensors(SensorSpec(), SensorSpec(Mount.parse("+x"), 3e-3))
+            assert isinstance(look_at_segment(snap, model_baseline(params), params, sensors, window_s=5.0), Look)
+        if k == round(29.0 * internal / block):
+            seg.on_event(messages.test_event("c", "end", t0 + 29.0))
+        done = seg.add_block("frame", t0 + out.frame_t_s, out.frame) or done
+        done = seg.add_block("head", t0 + out.head_t_s, out.head) or done
+        if done is not None:
+            break
+    assert done is not None and not done.aborted
+    sensors = Sensors(SensorSpec(), SensorSpec(Mount.parse("+x"), 3e-3))
+    live = judge_segment(done, model_baseline(params), params, sensors, early=False)
+    assert live.verdict == "FAULTY" and live.fault is not None and live.fault.type == "dashpot_leak"
+    assert live.fault.severity == pytest.approx(0.6, abs=0.05)
+    assert live.analysis is not None and live.analysis["sensors"]["pairing"] == "resampled"
+    assert live.analysis["sensors"]["head"]["mount"] == "+x"
+    ft, fa, ht, ha = (np.concatenate(seen[k]) for k in ("ft", "fa", "ht", "ha"))
+    fi, hi = (ft >= t0) & (ft <= t0 + 29.0), (ht >= t0) & (ht <= t0 + 29.0)
+    offline = judge_recording(ft[fi], fa[fi], ht[hi], ha[hi], list(done.events), params, early=False,
+                              sensors=sensors)
+    assert (offline.verdict, offline.reason) == (live.verdict, live.reason)
+    body = reconstruct_segment(done, params, sensors)
+    assert body["rate_hz"] == pytest.approx(800.0, rel=1e-6) and len(body["dofs"]["head"]["reference_points"]) >= 6

@@ -10,7 +10,7 @@ from scipy.integrate import solve_ivp
 from pantomon_core.errors import ParameterError
 from pantomon_core.model.faults import Fault, apply_faults
 from pantomon_core.model.params import PantographParams
-from pantomon_core.rig.accelerometer import AccelerometerModel
+from pantomon_core.rig.accelerometer import AccelerometerModel, SensorClock
 from pantomon_core.rig.shaker import Release, ShakerMode, SineDwell, Step
 from pantomon_core.rig.simulation import RigSimulator, SimulationConfig, simulate_test
 
@@ -183,3 +183,77 @@ def test_measure_feeds_the_sensors_the_mean_accelerations_of_the_steps() -> None
         mean = np.diff(np.vstack([states[:, 2:], after[None, 2:]]), axis=0) / rig.dt_internal_s
         np.testing.assert_array_equal(frame, ref.frame_sensor.process(mean[:, 0]))
         np.testing.assert_array_equal(head, ref.head_sensor.process(mean[:, 1]))
+
+
+# --- accelerometers on clocks of their own ------------------------------------------------------------------
+
+def _clocked(frame: SensorClock, head: SensorClock, noise: float = 0.0, seed: int = 2, duration_s: float = 8.0,
+             rate_hz: float = 1000.0) -> SimulationConfig:
+    sensor = AccelerometerModel.with_noise_std(noise, rate_hz)
+    return SimulationConfig(rate_hz=rate_hz, duration_s=duration_s, seed=seed, frame_sensor=sensor,
+                            head_sensor=sensor, frame_clock=frame, head_clock=head)
+
+
+def test_a_sensor_on_the_plants_own_instants_reads_what_the_shared_clock_reads() -> None:
+    """A clock of its own at the rig's rate, no error, no offset: its internal steps are the plant's, the cubic
+    interpolation is exact there, and its (noise-free) readings are the shared clock's."""
+    shared = simulate_test(HEALTHY, Release(0.02, 1.0), SimulationConfig(rate_hz=1000.0, duration_s=8.0))
+    own = simulate_test(HEALTHY, Release(0.02, 1.0), _clocked(SensorClock(), SensorClock()))
+    np.testing.assert_allclose(own.stamps("frame"), shared.t_s, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(own.frame_specific_force, shared.frame_specific_force, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(own.head_specific_force, shared.head_specific_force, rtol=0, atol=1e-9)
+
+
+def test_a_sensors_clock_rate_offset_delay_and_jitter_in_its_stamps() -> None:
+    clock = SensorClock(rate_hz=800.0, clock_ppm=-300.0, offset_s=4e-4, jitter_s=50e-6, delay_s=2e-3)
+    rec = simulate_test(HEALTHY, Release(0.02, 1.0), _clocked(SensorClock(), clock))
+    stamps = rec.stamps("head")
+    period = 1.0 / (800.0 * (1 - 300e-6))
+    instants = 4e-4 + period * np.arange(stamps.shape[0])
+    err = stamps - instants - 2e-3
+    assert float(np.max(np.abs(err))) <= 50e-6 and float(np.std(err)) == pytest.approx(50e-6 / np.sqrt(3), rel=0.05)
+    assert stamps.shape[0] == int(np.count_nonzero(instants < 8.0))
+    assert rec.frame_specific_force.shape[0] == 8000 and rec.head_specific_force.shape[0] == stamps.shape[0]
+
+
+def test_own_clocks_block_by_block_equal_one_block() -> None:
+    """Noise, jitter and the interpolation across blocks: the live path's blocks give the batch recording."""
+    config = _clocked(SensorClock(clock_ppm=150.0, jitter_s=3e-5), SensorClock(rate_hz=700.0, offset_s=1e-3),
+                      noise=0.02, duration_s=4.0, rate_hz=500.0)
+    ex = Release(0.02, 1.0)
+    n_int = 4 * 500 * config.oversample + 200
+    cmd = ex.commands(np.arange(n_int) / (500.0 * config.oversample), config.coupling, HEALTHY.params.k_p)
+    whole = RigSimulator(HEALTHY, config, ex.initial_state())
+    w = whole.advance(cmd.mode, cmd.inputs())
+    stamps_whole = whole.last_clocked
+    rig = RigSimulator(HEALTHY, config, ex.initial_state())
+    parts, stamps = [], []
+    i = 0
+    for size in [1, 3, 250, 1, 7, 97] * 100:
+        if i >= n_int:
+            break
+        parts.append(rig.advance(cmd.mode[i:i + size], cmd.inputs()[i:i + size]))
+        stamps.append(rig.last_clocked)
+        i += size
+    assert stamps_whole is not None and all(s is not None for s in stamps)
+    np.testing.assert_allclose(np.concatenate([p[2] for p in parts]), w[2], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.concatenate([p[3] for p in parts]), w[3], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(np.concatenate([s.head_t_s for s in stamps if s is not None]), stamps_whole.head_t_s)
+
+
+def test_the_same_noise_in_the_band_whatever_the_sensors_rate() -> None:
+    """The same seed at 1 kHz and at 800 Hz: white at each rate, of the same density, and the same realisation
+    below 20 Hz (what the analysis sees of it): two recordings of the same test."""
+    from pantomon_core.signals import zero_phase_lowpass
+
+    a = simulate_test(HEALTHY, Release(0.02, 1.0), _clocked(SensorClock(), SensorClock(), noise=0.02, duration_s=20))
+    b = simulate_test(HEALTHY, Release(0.02, 1.0), _clocked(SensorClock(rate_hz=800.0), SensorClock(), noise=0.02,
+                                                            duration_s=20))
+    xa, xb = a.frame_specific_force[:, 0], b.frame_specific_force[:, 0]  # the x axis: noise alone
+    assert float(np.std(xa)) == pytest.approx(0.02, rel=0.03)
+    assert float(np.std(xb)) == pytest.approx(0.02 * np.sqrt(0.8), rel=0.03)
+    assert abs(float(np.corrcoef(xb[1:], xb[:-1])[0, 1])) < 0.03
+    la = zero_phase_lowpass(xa, 1000.0, 20.0)[::5]  # both at 200 Hz: every 5th and every 4th sample
+    lb = zero_phase_lowpass(xb, 800.0, 20.0)[::4]
+    n = min(la.shape[0], lb.shape[0]) - 10
+    assert float(np.corrcoef(la[10:n], lb[10:n])[0, 1]) > 0.99

@@ -124,8 +124,9 @@ def fit_clock(stamps_s: FloatArray, name: str) -> StreamClock:
     backwards beyond the jitter or its rate changes during the test.
 
     The samples' counts come from the stamps' steps (a step of about ``m`` periods: ``m - 1`` samples dropped);
-    where the stamps scatter too much for that (a driver stamping bursts on receipt), the samples are taken as
-    consecutive; of the two, the one whose line leaves the smaller residuals is kept.
+    where the stamps then scatter by a quarter of a period or more about their line (a driver stamping bursts on
+    receipt, jitter as large as the period), they cannot show dropped samples, and the samples are taken as
+    consecutive.
     """
     t = np.asarray(stamps_s, dtype=np.float64)
     n = t.shape[0]
@@ -153,20 +154,17 @@ def fit_clock(stamps_s: FloatArray, name: str) -> StreamClock:
     typical = float(median(dt[dt > 0])) if np.any(dt > 0) else span / (n - 1)
     nominal = typical if typical > 0.5 * span / (n - 1) else span / (n - 1)
     steps = np.where(dt > 1.5 * nominal, np.maximum(1, np.rint(dt / nominal)), 1).astype(np.int64)
-    candidates = []
-    for consecutive, st in ((False, steps), (True, np.ones(n - 1, np.int64))):
-        index = np.concatenate([[0], np.cumsum(st)]).astype(np.int64)
+    index = np.concatenate([[0], np.cumsum(steps)]).astype(np.int64)
+    start, period, res = _line(index, t)
+    again = np.rint((t - start) / period).astype(np.int64)  # the counts again from the fitted line, if in order
+    again -= again[0]
+    if np.all(np.diff(again) >= 1) and not np.array_equal(again, index):
+        index = again
         start, period, res = _line(index, t)
-        if not consecutive:  # the counts again from the fitted line, if that keeps them in order
-            again = np.rint((t - start) / period).astype(np.int64)
-            again -= again[0]
-            if np.all(np.diff(again) >= 1) and not np.array_equal(again, index):
-                index = again
-                start, period, res = _line(index, t)
-        candidates.append((float(np.sqrt(np.mean(res * res))), consecutive, index, start, period, res))
-        if not consecutive and float(np.max(np.abs(res))) < 0.25 * period:
-            break  # the stamps are clean enough to find the dropped samples: no need to try without
-    _, consecutive, index, start, period, res = min(candidates, key=lambda c: c[0])
+    consecutive = not float(np.max(np.abs(res))) < 0.25 * period
+    if consecutive:  # the stamps scatter too much to show dropped samples: taken as consecutive
+        index = np.arange(n, dtype=np.int64)
+        start, period, res = _line(index, t)
     wander = _wander(res)
     if wander > MAX_CLOCK_WANDER_S:
         half = n // 2
@@ -206,9 +204,11 @@ def kernel_half_length_s(rate_hz: float) -> float:
 
 
 PHASE_STEPS = 1 << 20
-"""The kernel is tabulated for ``PHASE_STEPS / taps`` (at most 4096) phases between two input samples; an
-output takes the nearest phase's weights: its instant off by at most half a phase step (at 1 kHz 0.12 us, a
-relative error of 2e-5 at 25 Hz, below the kernel's ripple)."""
+MAX_PHASES = 16384
+"""The kernel is tabulated for ``PHASE_STEPS / taps`` phases between two input samples (at most
+:data:`MAX_PHASES`); an output takes the nearest phase's weights: its instant off by at most half a phase step, a
+relative error of at most 5e-5 at 25 Hz for any input rate from 100 Hz (``2 pi f`` times the step), below the
+kernel's ripple."""
 
 
 @functools.lru_cache(maxsize=1)
@@ -237,7 +237,7 @@ def _kernel_bank(cutoff_hz: float, half_s: float, period_s: float, taps: int) ->
     For an output at ``g``, ``u = (g - half - start) / period`` places the kernel's left end among the input
     samples: its first tap is sample ``floor(u) + 1`` and its phase ``u - floor(u)``; tap ``l`` is then
     ``half - period (1 - phase + l)`` before the output (row ``q``: phase ``q / phases``)."""
-    phases = max(64, min(4096, PHASE_STEPS // taps))
+    phases = max(64, min(MAX_PHASES, PHASE_STEPS // taps))
     frac = np.arange(phases + 1) / phases
     offsets = half_s - period_s * (1.0 - frac[:, None] + np.arange(taps)[None, :])
     inside = np.abs(offsets) < half_s

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -141,5 +142,19 @@ def resolve_sensors(params_file: str | None = None, frame_mount: str | None = No
     return base.with_options(frame_mount, head_mount, frame_delay_s, head_delay_s)
 
 
-__all__ = ["MAX_DELAY_S", "SENSOR_SECTION", "SensorSpec", "Sensors", "load_sensors", "resolve_sensors",
+def node_sensors(values: Mapping[str, Any], params_file: str = "") -> Sensors:
+    """The sensors a node's parameters say (``vertical_axis``, ``frame_sensor.mount``, ``frame_sensor.delay_s``,
+    ``head_sensor.*``: empty or 0 leave each to the one before it, :func:`resolve_sensors`)."""
+    def text(name: str) -> str | None:
+        return str(values.get(name) or "").strip() or None
+
+    def delay(name: str) -> float | None:
+        value = values.get(name)
+        return float(value) if isinstance(value, (int, float)) and value else None
+
+    return resolve_sensors(params_file or None, text("frame_sensor.mount"), text("head_sensor.mount"),
+                           delay("frame_sensor.delay_s"), delay("head_sensor.delay_s"), text("vertical_axis"))
+
+
+__all__ = ["MAX_DELAY_S", "SENSOR_SECTION", "SensorSpec", "Sensors", "load_sensors", "node_sensors", "resolve_sensors",
            "sensors_from_mapping"]

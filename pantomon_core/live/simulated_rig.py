@@ -30,6 +30,7 @@ from pantomon_core.errors import ParameterError
 from pantomon_core.live.watchdog import Notice
 from pantomon_core.model.faults import Fault, PlantModel, apply_faults
 from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.accelerometer import SensorClock
 from pantomon_core.rig.commands import CommandSchedule, parse_command
 from pantomon_core.rig.plant import LinearPlant
 from pantomon_core.rig.shaker import RIG_HEAD_OFFSET, ShakerLimits, head_hold_gain
@@ -69,11 +70,26 @@ class Pacing:
 
 @dataclass(frozen=True)
 class SampleBlock:
-    """Accelerometer samples completed in one block: stamps (ns, the rig's clock) and readings (k, 3) of each."""
+    """Accelerometer samples completed in one block: stamps (ns, the rig's clock) and readings (k, 3) of each;
+    ``head_stamps_ns``: the head's own stamps when each accelerometer has its own clock (``stamps_ns`` then the
+    frame's), else None (both on ``stamps_ns``)."""
 
     stamps_ns: npt.NDArray[np.int64]
     frame: FloatArray
     head: FloatArray
+    head_stamps_ns: npt.NDArray[np.int64] | None = None
+
+    def stamps_of(self, channel: str) -> npt.NDArray[np.int64]:
+        """The stamps of ``frame`` or ``head``."""
+        return self.head_stamps_ns if channel == "head" and self.head_stamps_ns is not None else self.stamps_ns
+
+
+def own_clocks(frame: SensorClock, head: SensorClock) -> tuple[SensorClock | None, SensorClock | None]:
+    """The accelerometers' clocks for :class:`~pantomon_core.rig.simulation.SimulationConfig`: both None (the two
+    sample together at the rig's rate) when neither says anything else than that."""
+    if frame == SensorClock() and head == SensorClock():
+        return None, None
+    return frame, head
 
 
 def plant_with_faults(params: PantographParams, faults: Sequence[str]) -> PlantModel:
@@ -250,9 +266,15 @@ class SimulatedRig:
         self.blocks_done += 1
         k = frame.shape[0]
         origin = self.origin_ns or 0
+        clocked = self.sim.last_clocked
+        if clocked is not None:  # each accelerometer on its own clock: its own stamps (s from the rig's start)
+            self.samples_out += k
+            return SampleBlock(origin + np.round(clocked.frame_t_s * 1e9).astype(np.int64), frame, head,
+                               origin + np.round(clocked.head_t_s * 1e9).astype(np.int64)), inputs.timed_out
         stamps = origin + np.round((self.samples_out + np.arange(k)) * (1e9 / self.config.rate_hz)).astype(np.int64)
         self.samples_out += k
         return SampleBlock(stamps, frame, head), inputs.timed_out
 
 
-__all__ = ["IDLE_AFTER_S", "IDLE_TIME_SCALE", "Pacing", "SampleBlock", "SimulatedRig", "plant_with_faults"]
+__all__ = ["IDLE_AFTER_S", "IDLE_TIME_SCALE", "Pacing", "SampleBlock", "SimulatedRig", "own_clocks",
+           "plant_with_faults"]

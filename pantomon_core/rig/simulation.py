@@ -202,6 +202,8 @@ class ClockedSensor:
             v_mps = np.concatenate([[self._point[1]], v_mps])
             a_mps2 = np.concatenate([[self._point[2]], a_mps2])
         self._point = (float(t_s[-1]), float(v_mps[-1]), float(a_mps2[-1]))
+        if t_s.shape[0] < 2:  # one instant only: the interval after it comes with the next block
+            return np.zeros(0), np.zeros((0, 3))
         start = self.clock.offset_s
         last = math.floor((float(t_s[-1]) - start) / self.step_s + 1e-9)
         first = max(self._next, math.ceil((float(t_s[0]) - start) / self.step_s - 1e-9))

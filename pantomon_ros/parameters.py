@@ -279,9 +279,10 @@ PLANT_SIM = (
               "leaves in them)", "s", 0.0, 1.0),
         Param(f"{role}_sensor.mount", "+z", f"how the {role} accelerometer is mounted (its axis up, +x, -z, ..., or "
               "rpy:ROLL,PITCH,YAW radians, quat:QX,QY,QZ,QW: the rotation from its frame to the pantograph's)"),
-        Param(f"{role}_sensor.best_effort", False, f"publish the {role} accelerometer best effort, as a driver's "
-              "sensor-data QoS does (a subscriber then must not request reliable delivery: sensor_reliable false); "
-              "false: reliable (nothing lost on a busy host)"))),
+        Param(f"{role}_sensor.best_effort", False, f"publish the {role} accelerometer's sensor_msgs/Imu best effort, "
+              "as a driver's sensor-data QoS does (a subscriber then must not request reliable delivery: "
+              "sensor_reliable false); false: reliable (nothing lost on a busy host); the batched stream stays "
+              "reliable"))),
     Param("test_variation", 0.0, "test-to-test variation of the unit (relative 1-sigma): c_p, k_p, k_s and m_s each "
           "multiplied by 1 + test_variation * N(0, 1), drawn from variation_seed (settable while the node runs: a new "
           "seed per test draws the unit's next test); 0: none", "", 0.0, 0.2, read_only=False),

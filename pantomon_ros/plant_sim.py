@@ -108,12 +108,14 @@ class PlantSim(Node):
         stream = p.text("accel_stream")
         self.imu_pubs: dict[str, Any] = {}
         self.batch_pubs: dict[str, Any] = {}
+        depth = p.integer("sensor_qos_depth")
         for channel, topic in (("frame", FRAME_ACCEL_TOPIC), ("head", HEAD_ACCEL_TOPIC)):
-            sensor_qos = qos.sensor(p.integer("sensor_qos_depth"), reliable=not p.flag(f"{channel}_sensor.best_effort"))
-            if stream in ("imu", "both"):
-                self.imu_pubs[channel] = self.create_publisher(Imu, topic, sensor_qos)
+            if stream in ("imu", "both"):  # best effort as a driver's, if asked; the batched stream always reliable
+                self.imu_pubs[channel] = self.create_publisher(
+                    Imu, topic, qos.sensor(depth, reliable=not p.flag(f"{channel}_sensor.best_effort")))
             if stream in ("batch", "both"):
-                self.batch_pubs[channel] = self.create_publisher(Float64MultiArray, batch_topic(topic), sensor_qos)
+                self.batch_pubs[channel] = self.create_publisher(Float64MultiArray, batch_topic(topic),
+                                                                 qos.sensor(depth, reliable=True))
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", 10) if pacing.publish_clock else None
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self._helper = raw.polled_helper(self, "commands")

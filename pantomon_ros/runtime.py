@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
+import re
 import signal
 import sys
 import threading
@@ -60,6 +61,21 @@ def one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split())
 
 
+_C_SOURCE = re.compile(r"[.,]*\s*,?\s*at \S+\.(c|cpp):\d+$")
+_SECURITY_VARIABLES = ("ROS_SECURITY_ENABLE", "ROS_SECURITY_STRATEGY", "ROS_SECURITY_KEYSTORE")
+
+
+def rcl_failure(exc: BaseException) -> str:
+    """An error of ROS 2's C layer (rcl, rmw) in one line for a person: without the C source's place, and for
+    SROS2 (a missing keystore or enclave, keys that do not fit) with the security settings and what to do."""
+    text = _C_SOURCE.sub("", one_line(exc)).removeprefix("failed to initialize rcl: ").rstrip(". ")
+    if "SECURITY" in text.upper() or "enclave" in text.lower():
+        settings = ", ".join(f"{k}={os.environ.get(k, '')}" for k in _SECURITY_VARIABLES)
+        text += (f" ({settings}): create the keystore and the node's enclave (ros2 security create_enclave "
+                 "KEYSTORE /pantomon/<node>) as docs/live-graph.md says, or run without ROS_SECURITY_ENABLE")
+    return f"cannot start ROS 2: {text}"
+
+
 def run_node(factory: Callable[[], Node], argv: Sequence[str] | None, prog: str, description: str,
              on_exit: Callable[[Any], None] | None = None) -> int:
     """A node's ``main``: command line, ``rclpy.init``, the node, spin until SIGINT/SIGTERM, a clean exit.
@@ -82,7 +98,13 @@ def run_node(factory: Callable[[], Node], argv: Sequence[str] | None, prog: str,
         stop.set()
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
+    except RuntimeError as exc:  # rclpy's RCLError: e.g. SROS2 enabled and the node's enclave missing
+        print(f"{prog}: error: {rcl_failure(exc)}", file=sys.stderr)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        return EXIT_ERROR
     node: Node | None = None
     executor: Any = None
     code = EXIT_OK
@@ -94,6 +116,9 @@ def run_node(factory: Callable[[], Node], argv: Sequence[str] | None, prog: str,
             executor.spin_once(timeout_sec=0.1)
     except (PantomonError, ValueError, ParameterException) as exc:
         print(f"{prog}: error: {one_line(exc)}", file=sys.stderr)
+        code = EXIT_ERROR
+    except RuntimeError as exc:  # rclpy's RCLError while making the node (its middleware, its security)
+        print(f"{prog}: error: {rcl_failure(exc)}", file=sys.stderr)
         code = EXIT_ERROR
     finally:
         if node is not None and on_exit is not None:

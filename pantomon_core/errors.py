@@ -44,6 +44,15 @@ class StoreError(PantomonError):
     or its server cannot be reached (the file is left unchanged)."""
 
 
+class DamagedRecordError(StoreError):
+    """A test stored in a fleet store cannot be read back (a damaged row): named with its unit and test."""
+
+    def __init__(self, message: str, unit_id: str | None, test_id: str) -> None:
+        super().__init__(message)
+        self.unit_id = unit_id
+        self.test_id = test_id
+
+
 EXIT_OK = 0
 """Exit code: the command did what was asked (a bag judged UNKNOWN was still judged)."""
 EXIT_FAILED = 1
@@ -53,3 +62,6 @@ EXIT_ERROR = 2
 """Exit code: bad input, a refusal or a failure, with a one-line message on stderr (never a traceback)."""
 EXIT_INTERRUPTED = 130
 """Exit code: interrupted (Ctrl-C), as a shell reports SIGINT."""
+EXIT_BROKEN_PIPE = 141
+"""Exit code: the reader of the output went away (``pantomon history X | head -1``), as a shell reports SIGPIPE;
+nothing is printed."""

@@ -5,9 +5,13 @@ One row per judged test (:class:`TestRecord`): the unit (the pantograph's serial
 the verdict and its reason, the fault's kind, severity and uncertainty, the identified parameters (c_p N s/m, k_p
 N/m, k_s N/m, m_s kg) with their relative 1-sigma uncertainties, the z of each and the threshold, the baseline it
 was judged against (kind, digest, description), where it came from (a bag's path, or the live judge) with the
-digest of that source, and the software version. Opening a store creates it (an empty or missing file) or migrates
-it to the current schema; :meth:`FleetStore.history` gives a unit's tests in time order,
-:meth:`FleetStore.healthy_history` only those judged HEALTHY (DEGRADED, FAULTY and UNKNOWN tests never join it).
+digest of that source, and the software version. Opening a store to write creates it (an empty or missing file)
+or migrates it to the current schema; opening it to read (``open_store(..., read_only=True)``: ``pantomon history``,
+``pantomon report --db``) creates, migrates, locks and writes nothing, and reads a store of an older schema as it
+is. :meth:`FleetStore.history` gives a unit's tests in time order, :meth:`FleetStore.healthy_history` only those
+judged HEALTHY (DEGRADED, FAULTY and UNKNOWN tests never join it); a stored test that cannot be read back (a
+damaged row) is named with its unit and test (:class:`DamagedRecordError`) and refuses its unit's history only.
+:meth:`FleetStore.check` is the full check (``pantomon store check``).
 
 Schema versions (table ``schema_version``, one row; :data:`MIGRATIONS`, all pending ones in one transaction):
 
@@ -27,9 +31,11 @@ Concurrency: each write is one transaction. SQLite: WAL journal, ``BEGIN IMMEDIA
 others wait up to :data:`BUSY_TIMEOUT_S`), readers never blocked; PostgreSQL: transactions and the unique
 constraints (a concurrent duplicate waits for the first and is then skipped), an advisory lock around migrations.
 
-A file that is not an SQLite database (corrupt, or another kind of file), an SQLite database that fails its
-integrity check, or one that holds other tables than a pantomon store's is refused (:class:`StoreError`) before
-anything is written: the file is left as it was. So is a store of a newer schema than this software's.
+A file that is not an SQLite database (corrupt, or another kind of file), an SQLite database that fails its full
+integrity check (``PRAGMA integrity_check``, on every opening: about 60 ms for 20 000 tests), or one that holds
+other tables than a pantomon store's is refused (:class:`StoreError`) before anything is written: the file is left
+as it was. So is a store of a newer schema than this software's. A PostgreSQL address is printed without its
+password (:mod:`pantomon_core.io.store_address`).
 """
 
 from __future__ import annotations
@@ -38,17 +44,18 @@ import datetime as _dt
 import hashlib
 import json
 import math
+import re
 import sqlite3
 import time
-import urllib.parse
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
 
-from pantomon_core.errors import MessageError, StoreError
+from pantomon_core.errors import DamagedRecordError, MessageError, StoreError
 from pantomon_core.io.events import TestIdentity, check_unit_id, test_identity
+from pantomon_core.io.store_address import is_postgres, redact, scrub
 from pantomon_core.model.params import FITTED
 
 SCHEMA_VERSION = 2
@@ -287,7 +294,15 @@ MIGRATIONS = {1: _v1, 2: _v2}
 _COLUMNS = ("unit_id", "test_id", "started_s", "started", "verdict", "reason", "fault_type", "fault_severity",
             "fault_uncertainty", "params", "z", "threshold", "baseline_kind", "baseline_digest", "baseline", "source",
             "digest", "software_version", "recorded", "sigmas", "covariance")
-_SELECT = f"SELECT {', '.join(_COLUMNS)} FROM tests"
+_ADDED_IN = {"sigmas": 2, "covariance": 2}
+"""The columns a later schema version added: NULL when a store of an earlier version is read as it is."""
+_NOT_DUPLICATE = {1: f"NOT (unit_id IS NOT NULL AND id > ({_SAME_IDENTITY}))", 2: "duplicate_of IS NULL"}
+"""Per schema version: the rows that are no repeat of an earlier one's identity (version 1 marks none)."""
+
+
+def _select(version: int) -> str:
+    columns = [c if version >= _ADDED_IN.get(c, 1) else f"NULL AS {c}" for c in _COLUMNS]
+    return f"SELECT id, {', '.join(columns)} FROM tests"
 
 
 def _json(values: Mapping[str, float]) -> str:
@@ -303,50 +318,114 @@ def _row(rec: TestRecord, recorded: str) -> tuple[Any, ...]:
             else None)
 
 
-def _mapping(text: Any, where: str) -> dict[str, float]:
+def _mapping(text: Any, column: str) -> dict[str, float]:
     if text is None:
         return {}
     try:
         data = json.loads(text)
         return {str(k): float(v) for k, v in data.items()}
     except (ValueError, TypeError, AttributeError) as exc:
-        raise StoreError(f"fleet store is corrupt: {where}: {exc}") from None
+        raise ValueError(f"its {column} are not a JSON object of numbers ({exc})") from None
 
 
-def _matrix(text: Any, where: str) -> tuple[tuple[float, ...], ...]:
+def _matrix(text: Any, column: str) -> tuple[tuple[float, ...], ...]:
     if text is None:
         return ()
     try:
         return tuple(tuple(float(x) for x in row) for row in json.loads(text))
     except (ValueError, TypeError) as exc:
-        raise StoreError(f"fleet store is corrupt: {where}: {exc}") from None
+        raise ValueError(f"its {column} is not a JSON matrix of numbers ({exc})") from None
 
 
-def _record(row: Sequence[Any]) -> TestRecord:
-    v = dict(zip(_COLUMNS, row, strict=True))
-    where = f"test {v['test_id']}"
-    return TestRecord(
-        unit_id=v["unit_id"], test_id=v["test_id"], started_s=float(v["started_s"]), verdict=v["verdict"],
-        reason=v["reason"], fault_type=v["fault_type"],
-        fault_severity=None if v["fault_severity"] is None else float(v["fault_severity"]),
-        fault_uncertainty=None if v["fault_uncertainty"] is None else float(v["fault_uncertainty"]),
-        params=_mapping(v["params"], where), sigmas=_mapping(v["sigmas"], where),
-        covariance=_matrix(v["covariance"], where), z=_mapping(v["z"], where),
-        threshold=None if v["threshold"] is None else float(v["threshold"]), baseline_kind=v["baseline_kind"],
-        baseline_digest=v["baseline_digest"], baseline=v["baseline"], source=v["source"], digest=v["digest"],
-        software_version=v["software_version"], recorded=v["recorded"])
+def _optional(x: Any, column: str) -> float | None:
+    if x is None:
+        return None
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        raise ValueError(f"its {column} {x!r} is not a number") from None
+
+
+@dataclass(frozen=True)
+class DamagedRow:
+    """A stored test that cannot be read back: its row, unit and test as far as they can be read, and what is
+    wrong with it."""
+
+    row_id: int
+    unit_id: str | None
+    test_id: str
+    started: str
+    what: str
+
+    def describe(self) -> str:
+        unit = f"unit {self.unit_id}" if self.unit_id is not None else "no unit"
+        return f"test {self.test_id} of {unit} (row {self.row_id}, started {self.started or '?'}): {self.what}"
+
+
+def _decode(row: Sequence[Any]) -> TestRecord | DamagedRow:
+    """A stored row (its id, then :data:`_COLUMNS`) as a record, or what is damaged in it."""
+    row_id, v = int(row[0]), dict(zip(_COLUMNS, row[1:], strict=True))
+    try:
+        for column in ("unit_id", "test_id", "verdict", "reason", "baseline_kind", "baseline_digest", "baseline",
+                       "source", "digest", "software_version", "recorded", "fault_type"):
+            if v[column] is not None and not isinstance(v[column], str):
+                raise ValueError(f"its {column} {v[column]!r} is not text")
+        return TestRecord(
+            unit_id=v["unit_id"], test_id=v["test_id"], started_s=float(v["started_s"]), verdict=v["verdict"],
+            reason=v["reason"], fault_type=v["fault_type"],
+            fault_severity=_optional(v["fault_severity"], "fault_severity"),
+            fault_uncertainty=_optional(v["fault_uncertainty"], "fault_uncertainty"),
+            params=_mapping(v["params"], "params"), sigmas=_mapping(v["sigmas"], "sigmas"),
+            covariance=_matrix(v["covariance"], "covariance"), z=_mapping(v["z"], "z"),
+            threshold=_optional(v["threshold"], "threshold"), baseline_kind=v["baseline_kind"],
+            baseline_digest=v["baseline_digest"], baseline=v["baseline"], source=v["source"], digest=v["digest"],
+            software_version=v["software_version"], recorded=v["recorded"])
+    except (ValueError, TypeError, StoreError) as exc:
+        what = " ".join(str(exc).split()).removeprefix(f"test record {v['test_id']}: ")
+        return DamagedRow(row_id, v["unit_id"] if isinstance(v["unit_id"], str) else None, str(v["test_id"]),
+                          v["started"] if isinstance(v["started"], str) else "", what)
+
+
+@dataclass(frozen=True)
+class StoreCheck:
+    """What :meth:`FleetStore.check` found: the store's schema version, how many tests of how many units it
+    holds, and each problem in words (none: intact)."""
+
+    location: str
+    schema_version: int
+    tests: int
+    units: int
+    problems: tuple[str, ...]
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+
+CHECK_MAX_PROBLEMS = 100
+"""At most this many problems are listed by a check (SQLite's integrity check stops there too)."""
 
 
 # --- the store -------------------------------------------------------------------------------------------------
 class FleetStore:
     """A fleet store (see the module docstring); use :func:`open_store`. A context manager (closes on exit); one
-    store object per thread."""
+    store object per thread.
+
+    Attributes:
+        location: where it is, in words (a PostgreSQL address without its password).
+        schema_version: the schema it is at (a store read as it is may be at an older one).
+        read_only: opened only to read: nothing is created, migrated or written, and :meth:`record` refuses.
+        migrated_from: the schema version it was migrated from when it was opened (None: it was not).
+    """
 
     dialect: _Dialect
     location: str
+    _secret_source: str = ""
 
-    def __init__(self) -> None:
+    def __init__(self, read_only: bool = False) -> None:
         self.schema_version = 0
+        self.read_only = read_only
+        self.migrated_from: int | None = None
 
     # --- the driver -----------------------------------------------------------------------------------------
     def _execute(self, query: str, args: Sequence[Any] = ()) -> Any:
@@ -369,6 +448,11 @@ class FleetStore:
     def _fetch(self, query: str, args: Sequence[Any] = ()) -> list[tuple[Any, ...]]:
         return [tuple(r) for r in self._execute(self.dialect.sql(query), args).fetchall()]
 
+    def _words(self, exc: BaseException) -> str:
+        """A driver's error in one line, with no secret of the store's address in it."""
+        text = " ".join(str(exc).split()) or type(exc).__name__
+        return scrub(text, self._secret_source) if self._secret_source else text
+
     # --- schema ---------------------------------------------------------------------------------------------
     def _migrate(self, found: int) -> None:
         """Bring the store (inside the caller's transaction) from version ``found`` to :data:`SCHEMA_VERSION`."""
@@ -377,6 +461,8 @@ class FleetStore:
                 self._execute(statement)
             self._execute(self.dialect.sql("UPDATE schema_version SET version = ?, migrated = ?"),
                           (version, _now_iso()))
+        if found > 0:
+            self.migrated_from = found
         self.schema_version = SCHEMA_VERSION
 
     def _refuse_newer(self, version: int) -> None:
@@ -384,10 +470,18 @@ class FleetStore:
             raise StoreError(f"fleet store {self.location} has schema version {version}, newer than this pantomon's "
                              f"({SCHEMA_VERSION}): use a newer pantomon (the store is left unchanged)")
 
+    def _refuse_none(self, found: int, what: str) -> None:
+        """Reading: a database without a store's tables is no store (nothing is created)."""
+        if found == 0:
+            raise StoreError(f"no fleet store in {self.location} ({what}); a store is made by `pantomon analyse "
+                             "--db` or the health judge's fleet_db (left unchanged)")
+
     # --- writing --------------------------------------------------------------------------------------------
     def record(self, rec: TestRecord) -> bool:
         """Keep one judged test, in one transaction. Returns True when it is new, False when the store holds it
         already (the same digest, or the same unit, test id and start): nothing is then written."""
+        if self.read_only:
+            raise StoreError(f"fleet store {self.location} was opened only to read: test {rec.test_id} not recorded")
         query = (f"INSERT INTO tests ({', '.join(_COLUMNS)}) VALUES ({', '.join('?' * len(_COLUMNS))}) "
                  "ON CONFLICT DO NOTHING")
         try:
@@ -398,7 +492,7 @@ class FleetStore:
             raise
         except Exception as exc:
             raise StoreError(f"fleet store {self.location}: cannot record test {rec.test_id}: "
-                             f"{type(exc).__name__}: {exc}") from None
+                             f"{type(exc).__name__}: {self._words(exc)}") from None
 
     # --- reading --------------------------------------------------------------------------------------------
     def _read(self, query: str, args: Sequence[Any] = ()) -> list[tuple[Any, ...]]:
@@ -407,19 +501,41 @@ class FleetStore:
         except StoreError:
             raise
         except Exception as exc:
-            raise StoreError(f"fleet store {self.location}: cannot read it: {type(exc).__name__}: {exc}") from None
+            raise StoreError(f"fleet store {self.location}: cannot read it: {type(exc).__name__}: "
+                             f"{self._words(exc)}") from None
+
+    def _rows(self, where: str, args: Sequence[Any]) -> list[TestRecord | DamagedRow]:
+        live = _NOT_DUPLICATE[min(self.schema_version, SCHEMA_VERSION)]
+        rows = self._read(f"{_select(self.schema_version)} WHERE {live} AND {where} ORDER BY started_s, id", args)
+        return [_decode(r) for r in rows]
 
     def _records(self, where: str, args: Sequence[Any]) -> list[TestRecord]:
-        rows = self._read(f"{_SELECT} WHERE duplicate_of IS NULL AND {where} ORDER BY started_s, id", args)
-        return [_record(r) for r in rows]
+        out = []
+        for r in self._rows(where, args):
+            if isinstance(r, DamagedRow):
+                raise DamagedRecordError(
+                    f"fleet store {self.location}: {r.describe()}; the history of "
+                    f"{'unit ' + r.unit_id if r.unit_id is not None else 'its tests'} cannot be read until it is "
+                    f"repaired (`pantomon store check --db {self.location}` lists every damaged row; the other "
+                    "units are read)", r.unit_id, r.test_id)
+            out.append(r)
+        return out
 
     def history(self, unit_id: str) -> list[TestRecord]:
-        """Every test of the unit, in the order of their start times."""
+        """Every test of the unit, in the order of their start times.
+
+        Raises:
+            DamagedRecordError: one of them cannot be read back (named with its unit and test).
+        """
         return self._records("unit_id = ?", (unit_id,))
 
     def healthy_history(self, unit_id: str, before_s: float | None = None) -> list[TestRecord]:
         """The unit's tests judged HEALTHY (started before ``before_s``, s since the epoch, when given), in time
-        order: what its own history baseline is made of."""
+        order: what its own history baseline is made of.
+
+        Raises:
+            DamagedRecordError: one of them cannot be read back (named with its unit and test).
+        """
         if before_s is None:
             return self._records("unit_id = ? AND verdict = ?", (unit_id, HEALTHY))
         return self._records("unit_id = ? AND verdict = ? AND started_s < ?", (unit_id, HEALTHY, float(before_s)))
@@ -437,7 +553,27 @@ class FleetStore:
 
     def count(self) -> int:
         """How many tests the store holds."""
-        return int(self._read("SELECT COUNT(*) FROM tests WHERE duplicate_of IS NULL")[0][0])
+        live = _NOT_DUPLICATE[min(self.schema_version, SCHEMA_VERSION)]
+        return int(self._read(f"SELECT COUNT(*) FROM tests WHERE {live}")[0][0])
+
+    # --- checking -------------------------------------------------------------------------------------------
+    def _storage_problems(self) -> list[str]:
+        """What the database's own check finds wrong with its pages and indexes (none by default)."""
+        return []
+
+    def check(self) -> StoreCheck:
+        """The full check: the database's own (SQLite: ``PRAGMA integrity_check``), every stored test read back
+        (each damaged one named with its unit and test), and each test kept once (no two with one identity)."""
+        problems = self._storage_problems()
+        damaged = [r for r in self._rows("1 = 1", ()) if isinstance(r, DamagedRow)]
+        problems += [f"damaged: {r.describe()}" for r in damaged]
+        live = _NOT_DUPLICATE[min(self.schema_version, SCHEMA_VERSION)]
+        for unit, test, started, n in self._read(
+                f"SELECT unit_id, test_id, started, COUNT(*) FROM tests WHERE unit_id IS NOT NULL AND {live} "
+                "GROUP BY unit_id, test_id, started HAVING COUNT(*) > 1 ORDER BY unit_id, test_id"):
+            problems.append(f"kept {n} times: test {test} of unit {unit} started {started}")
+        return StoreCheck(self.location, self.schema_version, self.count(), len(self.units()),
+                          tuple(problems[:CHECK_MAX_PROBLEMS]))
 
 
 T = TypeVar("T")
@@ -459,22 +595,35 @@ def _when_free(step: Callable[[], T], timeout_s: float = BUSY_TIMEOUT_S) -> T:
         delay = min(0.1, 2 * delay)
 
 
+_ROW_IN_CHECK = re.compile(r"\brow (\d+)\b")
+
+
 class SqliteStore(FleetStore):
-    """A store in one SQLite file (see the module docstring)."""
+    """A store in one SQLite file (see the module docstring).
+
+    Opened to write, it is created when missing or empty, switched to the WAL journal and migrated; opened to
+    read (``read_only``), it is opened with ``mode=ro`` (a file in a directory this process cannot write, of a
+    store whose last writer closed it, as ``immutable``: SQLite cannot keep its shared-memory index there) and
+    nothing is changed. Either way its full integrity check runs first (``verify``), and a store that fails it is
+    refused with the damage named.
+    """
 
     dialect = SQLITE
 
-    def __init__(self, path: str | Path, create: bool = True) -> None:
-        super().__init__()
+    def __init__(self, path: str | Path, create: bool = True, read_only: bool = False, verify: bool = True) -> None:
+        super().__init__(read_only)
         self.path = Path(path)
-        self.location = str(self.path)
-        self._check_file(create)
+        self.location = redact(str(self.path))
+        self._secret_source = str(self.path)
+        self.immutable = False
+        self._check_file(create and not read_only)
         try:
-            self.conn = sqlite3.connect(self.path, timeout=BUSY_TIMEOUT_S, isolation_level=None)
+            self.conn = self._connect_read() if read_only else sqlite3.connect(
+                self.path, timeout=BUSY_TIMEOUT_S, isolation_level=None)
         except sqlite3.Error as exc:
-            raise StoreError(f"cannot open fleet store {self.path}: {exc}") from None
+            raise StoreError(f"cannot open fleet store {self.location}: {self._words(exc)}") from None
         try:
-            self._open()
+            self._open(verify)
         except BaseException:
             self.conn.close()
             raise
@@ -483,39 +632,89 @@ class SqliteStore(FleetStore):
         p = self.path
         if not p.exists():
             if not create:
-                raise StoreError(f"no fleet store at {p}")
+                raise StoreError(f"no fleet store at {self.location}")
             if not p.parent.is_dir():
-                raise StoreError(f"cannot create fleet store {p}: no directory {p.parent}")
+                raise StoreError(f"cannot create fleet store {self.location}: no directory {p.parent}")
             return
         if not p.is_file():
-            raise StoreError(f"fleet store {p} is not a file")
+            raise StoreError(f"fleet store {self.location} is not a file")
         try:
             with p.open("rb") as f:
                 head = f.read(len(SQLITE_MAGIC))
         except OSError as exc:
-            raise StoreError(f"cannot read fleet store {p}: {exc.strerror or exc}") from None
+            raise StoreError(f"cannot read fleet store {self.location}: {exc.strerror or exc}") from None
+        if not head and self.read_only:
+            raise StoreError(f"no fleet store in {self.location}: an empty file (left unchanged); a store is made by "
+                             "`pantomon analyse --db` or the health judge's fleet_db")
         if head and head != SQLITE_MAGIC:
-            raise StoreError(f"{p} is not a pantomon fleet store: not an SQLite database (corrupt, or another kind of "
-                             "file); refused, the file is left unchanged")
+            raise StoreError(f"{self.location} is not a pantomon fleet store: not an SQLite database (corrupt, or "
+                             "another kind of file); refused, the file is left unchanged")
 
-    def _open(self) -> None:
-        p = self.path
+    def _connect_read(self) -> sqlite3.Connection:
+        """A read-only connection (see the class docstring)."""
+        uri = self.path.absolute().as_uri()
+        conn = sqlite3.connect(f"{uri}?mode=ro", uri=True, timeout=BUSY_TIMEOUT_S, isolation_level=None)
+        try:
+            _when_free(lambda: conn.execute("SELECT COUNT(*) FROM sqlite_master").fetchone())
+            return conn
+        except sqlite3.OperationalError as exc:
+            conn.close()
+            text = str(exc).lower()
+            if "readonly" not in text and "unable to open" not in text:
+                raise
+            wal = self.path.with_name(self.path.name + "-wal")
+            if wal.exists() and wal.stat().st_size > 0:
+                raise StoreError(f"fleet store {self.location} cannot be read from here: its write-ahead log "
+                                 f"{wal.name} holds changes not yet in the file, and SQLite needs to write beside it "
+                                 "to read them (the directory is read-only to this process)") from None
+        self.immutable = True
+        return sqlite3.connect(f"{uri}?immutable=1", uri=True, isolation_level=None)
+
+    def _integrity(self, limit: int = CHECK_MAX_PROBLEMS) -> list[str]:
+        """SQLite's full integrity check, each problem with the unit and test of the row it names."""
+        found = _when_free(lambda: [str(r[0]) for r in
+                                    self.conn.execute(f"PRAGMA integrity_check({int(limit)})").fetchall()])
+        if found == ["ok"]:
+            return []
+        out = []
+        for line in found:
+            m = _ROW_IN_CHECK.search(line)
+            if m is not None:
+                try:
+                    row = self.conn.execute("SELECT unit_id, test_id FROM tests NOT INDEXED WHERE rowid = ?",
+                                            (int(m.group(1)),)).fetchone()
+                except sqlite3.Error:
+                    row = None
+                if row is not None:
+                    line += f" (test {row[1]} of {'unit ' + str(row[0]) if row[0] is not None else 'no unit'})"
+            out.append(line)
+        return out
+
+    def _storage_problems(self) -> list[str]:
+        return [f"integrity check: {p}" for p in self._integrity()]
+
+    def _open(self, verify: bool) -> None:
+        where = self.location
         try:  # reads only: a corrupt or foreign file is refused before anything is written
-            check = _when_free(lambda: [str(r[0]) for r in self.conn.execute("PRAGMA quick_check").fetchall()])
-            if check != ["ok"]:
-                raise StoreError(f"fleet store {p} is corrupt (integrity check: {'; '.join(check[:3])}); refused, the "
-                                 "file is left unchanged")
+            problems = self._integrity(3) if verify else []
+            if problems:
+                raise StoreError(f"fleet store {where} is damaged (integrity check: {'; '.join(problems)}); refused, "
+                                 f"the file is left unchanged (`pantomon store check --db {where}` lists the damage)")
             app = int(_when_free(lambda: self.conn.execute("PRAGMA application_id").fetchone()[0]))
             found = _when_free(self._found_version)
         except sqlite3.OperationalError as exc:
-            raise StoreError(f"fleet store {p} cannot be read: {exc}") from None
+            raise StoreError(f"fleet store {where} cannot be read: {self._words(exc)}") from None
         except sqlite3.DatabaseError as exc:
-            raise StoreError(f"fleet store {p} is corrupt ({exc}); refused, the file is left unchanged") from None
+            raise StoreError(f"fleet store {where} is corrupt ({self._words(exc)}); refused, the file is left "
+                             "unchanged") from None
         if app not in (0, SQLITE_APPLICATION_ID):
-            raise StoreError(f"{p} is not a pantomon fleet store (an SQLite database of another application, id "
+            raise StoreError(f"{where} is not a pantomon fleet store (an SQLite database of another application, id "
                              f"{app:#x}); refused, the file is left unchanged")
         self._refuse_newer(found)
         self.schema_version = found
+        if self.read_only:
+            self._refuse_none(found, "an SQLite database without its tables")
+            return
         try:
             if str(self.conn.execute("PRAGMA journal_mode").fetchone()[0]).lower() != "wal":
                 # switching needs the file to itself: another process opening it at the same moment is waited for
@@ -529,7 +728,11 @@ class SqliteStore(FleetStore):
                         self._migrate(again)
                     self.schema_version = SCHEMA_VERSION
         except sqlite3.Error as exc:
-            raise StoreError(f"fleet store {p}: cannot set it up: {exc}") from None
+            text = self._words(exc)
+            if "readonly" in text.lower():
+                raise StoreError(f"fleet store {where} is read-only to this process ({text}): it can be read "
+                                 "(`pantomon history`, `pantomon report --db`), not written") from None
+            raise StoreError(f"fleet store {where}: cannot set it up: {text}") from None
 
     def _found_version(self) -> int:
         tables = {str(r[0]) for r in self.conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
@@ -571,33 +774,28 @@ def _version_of(store: FleetStore, tables: set[str]) -> int:
     return int(rows[0][0])
 
 
-def redact(url: str) -> str:
-    """A URL with its password replaced by ``***`` (for messages)."""
-    parts = urllib.parse.urlsplit(url)
-    if parts.password is None:
-        return url
-    netloc = parts.netloc.replace(f":{parts.password}@", ":***@", 1)
-    return urllib.parse.urlunsplit(parts._replace(netloc=netloc))
-
-
 class PostgresStore(FleetStore):
     """A store in a PostgreSQL database (its tables in the schema :data:`PG_SCHEMA`), through psycopg 3 (the
-    ``fleet`` extra), imported only here."""
+    ``fleet`` extra), imported only here. ``address``: a libpq URI or keyword/value string
+    (:mod:`pantomon_core.io.store_address`). Opened to read (``read_only``), its session's transactions are read
+    only (``SET SESSION CHARACTERISTICS AS TRANSACTION READ ONLY``): nothing is created, migrated or locked."""
 
     dialect = POSTGRES
 
-    def __init__(self, url: str) -> None:
-        super().__init__()
-        self.location = redact(url)
+    def __init__(self, address: str, read_only: bool = False) -> None:
+        super().__init__(read_only)
+        self.location = redact(address)
+        self._secret_source = address
         try:
             import psycopg
         except ImportError:
-            raise StoreError("a postgresql:// fleet store needs psycopg 3: pip install 'pantomon[fleet]'") from None
+            raise StoreError("a PostgreSQL fleet store needs psycopg 3: pip install 'pantomon[fleet]'") from None
         self._errors = psycopg.Error
         try:
-            self.conn = psycopg.connect(url, autocommit=True, connect_timeout=PG_CONNECT_TIMEOUT_S)
+            self.conn = psycopg.connect(address, autocommit=True, connect_timeout=PG_CONNECT_TIMEOUT_S)
         except psycopg.Error as exc:
-            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            lines = str(exc).strip().splitlines()
+            first = scrub(" ".join(lines[0].split()), address) if lines else type(exc).__name__
             raise StoreError(f"cannot reach the fleet store {self.location}: {first}") from None
         try:
             self._open()
@@ -607,10 +805,15 @@ class PostgresStore(FleetStore):
 
     def _open(self) -> None:
         try:
+            if self.read_only:
+                self.conn.execute("SET SESSION CHARACTERISTICS AS TRANSACTION READ ONLY")
             self.conn.execute(f"SET search_path TO {PG_SCHEMA}")
             found = self._found_version()
             self._refuse_newer(found)
             self.schema_version = found
+            if self.read_only:
+                self._refuse_none(found, f"the database has no {PG_SCHEMA} schema with a store's tables")
+                return
             if found < SCHEMA_VERSION:
                 with self._transaction():
                     self.conn.execute("SELECT pg_advisory_xact_lock(%s)", (PG_MIGRATION_LOCK,))
@@ -621,7 +824,7 @@ class PostgresStore(FleetStore):
                         self._migrate(again)
                     self.schema_version = SCHEMA_VERSION
         except self._errors as exc:
-            raise StoreError(f"fleet store {self.location}: cannot set it up: {exc}") from None
+            raise StoreError(f"fleet store {self.location}: cannot set it up: {self._words(exc)}") from None
 
     def _found_version(self) -> int:
         rows = self.conn.execute("SELECT table_name FROM information_schema.tables WHERE table_schema = %s",
@@ -641,22 +844,48 @@ class PostgresStore(FleetStore):
 
 
 def is_url(location: str | Path) -> bool:
-    """A PostgreSQL URL (``postgresql://`` or ``postgres://``), not a file path."""
-    return isinstance(location, str) and location.startswith(("postgresql://", "postgres://"))
+    """A PostgreSQL database's address (a ``postgresql://`` URI or a libpq keyword/value string), not a file
+    path (:func:`pantomon_core.io.store_address.is_postgres`)."""
+    return is_postgres(location)
 
 
-def open_store(location: str | Path, create: bool = True) -> FleetStore:
-    """The fleet store at ``location``: an SQLite file's path (created when missing or empty, unless ``create`` is
-    False) or a ``postgresql://`` URL; migrated to the current schema.
+def open_store(location: str | Path, create: bool = True, read_only: bool = False, verify: bool = True
+               ) -> FleetStore:
+    """The fleet store at ``location``: an SQLite file's path or a PostgreSQL address (a ``postgresql://`` URI or
+    a libpq keyword/value string).
+
+    To write (the default): an SQLite file is created when missing or empty (unless ``create`` is False), and
+    the store is migrated to the current schema (:attr:`FleetStore.migrated_from` says from which). To read
+    (``read_only``): nothing is created, migrated, locked or written; a store of an older schema is read as it
+    is. ``verify``: SQLite's full integrity check first (off only for :meth:`FleetStore.check`, which lists
+    what it finds).
 
     Raises:
-        StoreError: corrupt, not a pantomon store, of a newer schema, missing (``create=False``), or unreachable;
-            with the reason (nothing is written then).
+        StoreError: an empty address; corrupt, damaged, not a pantomon store, of a newer schema, missing (to read,
+            or ``create=False``), read-only (to write), or unreachable; with the reason (nothing is written then).
     """
-    if is_url(location):
-        return PostgresStore(str(location))
-    return SqliteStore(location, create)
+    if not str(location).strip():
+        raise StoreError("no fleet store given: an empty address (an SQLite file's path, or a postgresql:// URL)")
+    if is_postgres(location):
+        return PostgresStore(str(location), read_only)
+    return SqliteStore(location, create, read_only, verify)
 
 
-__all__ = ["APPLICATION", "MIGRATIONS", "SCHEMA_VERSION", "FleetStore", "PostgresStore", "SqliteStore", "TestRecord",
-           "bag_digest", "bag_identity", "is_url", "open_store", "redact"]
+def migrate_store(location: str | Path) -> tuple[int, int]:
+    """Bring the store at ``location`` to the current schema, in one transaction. Returns (the version it was
+    at, the version it is at now).
+
+    Raises:
+        StoreError: as :func:`open_store` (a missing store is not created).
+    """
+    with open_store(location, read_only=True) as store:
+        before = store.schema_version
+    if before == SCHEMA_VERSION:
+        return before, before
+    with open_store(location, create=False) as store:
+        return before, store.schema_version
+
+
+__all__ = ["APPLICATION", "MIGRATIONS", "SCHEMA_VERSION", "DamagedRow", "FleetStore", "PostgresStore", "SqliteStore",
+           "StoreCheck", "TestRecord", "bag_digest", "bag_identity", "is_url", "migrate_store", "open_store",
+           "redact"]

@@ -21,6 +21,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from pantomon_core.errors import DamagedRecordError
 from pantomon_core.io.fleet import FleetStore, TestRecord
 from pantomon_core.method.baseline import Baseline, PooledScatter, software_version
 from pantomon_core.method.history import MIN_HISTORY_TESTS, TrendResult, fleet_scatter, trend, unit_history_baseline
@@ -81,20 +82,24 @@ def unit_baseline(store: FleetStore, unit_id: str | None, before_s: float, prior
     history = [r for r in store.healthy_history(unit_id, before_s) if r.digest != exclude_digest and usable(r)]
     if len(history) < max(1, min_history):
         return UnitBaseline(prior, prior_description)
-    pooled = others_scatter(store, unit_id, before_s, exclude_digest)
+    left_out: list[str] = []
+    pooled = others_scatter(store, unit_id, before_s, exclude_digest, left_out)
     baseline = history_baseline(history, prior, unit_id, pooled)
     n = len(history)
     measured = ("" if pooled is None else
                 f"; test-to-test variation also measured on {pooled.tests} tests of {pooled.units} other units")
+    if left_out:
+        measured += f"; left out, damaged in the store: {', '.join(left_out)}"
     description = (f"{UNIT_HISTORY} baseline: {n} healthy tests of unit {unit_id} ({history[0].started} to "
                    f"{history[-1].started}{measured}; prior: {prior_description})")
     return UnitBaseline(baseline, description[:1000], n)
 
 
-def others_scatter(store: FleetStore, unit_id: str, before_s: float, exclude_digest: str | None = None
-                   ) -> PooledScatter | None:
+def others_scatter(store: FleetStore, unit_id: str, before_s: float, exclude_digest: str | None = None,
+                   left_out: list[str] | None = None) -> PooledScatter | None:
     """The test-to-test variation measured on the store's other units: the usable healthy tests of each, started
-    before ``before_s`` (:func:`pantomon_core.method.history.fleet_scatter`); None when no other unit has two.
+    before ``before_s`` (:func:`pantomon_core.method.history.fleet_scatter`); None when no other unit has two. A
+    unit whose healthy tests hold a damaged one is left out, named in ``left_out`` (unit and test).
 
     Raises:
         StoreError: the store cannot be read.
@@ -103,7 +108,13 @@ def others_scatter(store: FleetStore, unit_id: str, before_s: float, exclude_dig
     for other in store.units():
         if other == unit_id:
             continue
-        records = [r for r in store.healthy_history(other, before_s) if r.digest != exclude_digest and usable(r)]
+        try:
+            healthy = store.healthy_history(other, before_s)
+        except DamagedRecordError as exc:
+            if left_out is not None:
+                left_out.append(f"unit {other} (its test {exc.test_id})")
+            continue
+        records = [r for r in healthy if r.digest != exclude_digest and usable(r)]
         if len(records) >= 2:
             params, sigmas, _, covs = _series(records)
             groups.append((params, sigmas, covs))

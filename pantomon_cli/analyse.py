@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
 from pantomon_cli import options
-from pantomon_cli.bags import Progress, expand_bags, failure, run_parallel
+from pantomon_cli.bags import ANALYSE_S_PER_BAG, Progress, expand_bags, failure, run_parallel
 from pantomon_core.errors import EXIT_ERROR, EXIT_OK
 from pantomon_core.method.defaults import PAIR_COUNT
 from pantomon_core.model.params import PantographParams
@@ -52,7 +51,8 @@ def analyse_one(job: Job) -> dict[str, Any]:
         if job.plot:
             from pantomon_core.report.plots import plot_analysis
 
-            plot_analysis(result, job.plot, title=job.bag)
+            plot = job.plot
+            options.written("--plot", plot, lambda: plot_analysis(result, plot, title=job.bag))
         d = json.loads(json.dumps(result.as_dict(), allow_nan=False, default=float))
         if test is not None:
             from pantomon_cli.store import tagged
@@ -118,20 +118,15 @@ def _print_details(d: dict[str, Any], out: TextIO) -> None:
               f"zeta {m['damping_ratio']:.4f}", file=out)
 
 
+def plot_name(plot: str | None, index: int, many: bool) -> str | None:
+    """``--plot``'s file for the bag at ``index``: as given for one bag, ``NAME_<index>.png`` for several."""
+    if not plot:
+        return None
+    out = Path(plot)
+    return str(out.with_name(f"{out.stem}_{index}{out.suffix}") if many else out)
+
+
 def cmd_analyse(args: argparse.Namespace) -> int:
-    try:
-        return _analyse(args)
-    except BrokenPipeError:  # the reader went away (`| head`): stop quietly
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        return EXIT_ERROR
-
-
-def _analyse(args: argparse.Namespace) -> int:
-    if args.unit_id is not None:
-        from pantomon_core.io.events import check_unit_id
-
-        check_unit_id(args.unit_id)
     params = options.params(args.params)
     baseline = options.baseline(args.baseline)
     bags, arg_errors = expand_bags(args.bags)
@@ -141,40 +136,36 @@ def _analyse(args: argparse.Namespace) -> int:
         from pantomon_cli.store import analyse_into_store
 
         return analyse_into_store(args, params, bags, arg_errors)
-    jobs = []
-    for i, bag in enumerate(bags):
-        plot = None
-        if args.plot:
-            out = Path(args.plot)
-            if len(bags) > 1:
-                out = out.with_name(f"{out.stem}_{i}{out.suffix or '.png'}")
-            plot = str(out)
-        jobs.append(Job(i, str(bag), params, baseline, args.frame_topic, args.head_topic, plot, args.unit_id,
-                        args.unit_id is not None))
-    progress = Progress(len(jobs), sys.stderr)
+    jobs = [Job(i, str(bag), params, baseline, args.frame_topic, args.head_topic,
+                plot_name(args.plot, i, len(bags) > 1), args.unit_id, args.unit_id is not None)
+            for i, bag in enumerate(bags)]
+    progress = Progress(len(jobs), sys.stderr, "pantomon analyse", "judged", workers=min(args.jobs, len(jobs)),
+                        seconds_per_bag=ANALYSE_S_PER_BAG)
     progress.draw()
     done: dict[int, dict[str, Any]] = {}
     next_out = 0
     failed = len(arg_errors)
-    for outcome in run_parallel(analyse_one, jobs, args.jobs, on_error=_worker_failure,
-                                preload=("pantomon_core.method.pipeline",
-                                         "pantomon_core.io.bagio:prepare_reading")):
-        done[outcome["index"]] = outcome
-        progress.advance()
-        while next_out in done:  # print in the order given, as soon as possible
-            o = done[next_out]
-            progress.clear()
-            if "error" in o:
-                failed += 1
-                print(f"pantomon analyse: error: {o['error']}", file=sys.stderr)
-            elif args.json:
-                print(json.dumps(o["result"], allow_nan=False), flush=True)
-            else:
-                _print_details(o["result"], sys.stdout)
-                sys.stdout.flush()
-            progress.draw()
-            next_out += 1
-    progress.clear()
+    try:
+        for outcome in run_parallel(analyse_one, jobs, args.jobs, on_error=_worker_failure,
+                                    preload=("pantomon_core.method.pipeline",
+                                             "pantomon_core.io.bagio:prepare_reading")):
+            done[outcome["index"]] = outcome
+            progress.advance()
+            while next_out in done:  # print in the order given, as soon as possible
+                o = done[next_out]
+                progress.clear()
+                if "error" in o:
+                    failed += 1
+                    print(f"pantomon analyse: error: {o['error']}", file=sys.stderr)
+                elif args.json:
+                    print(json.dumps(o["result"], allow_nan=False), flush=True)
+                else:
+                    _print_details(o["result"], sys.stdout)
+                    sys.stdout.flush()
+                progress.draw()
+                next_out += 1
+    finally:
+        progress.close()
     if not args.json and jobs:
         print()
         print(format_table(summary_rows([done[i] for i in range(len(jobs))])))
@@ -195,15 +186,15 @@ def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ign
                     "stands for the bags under it; bags are judged in parallel, one process per core. The output "
                     "ends with a summary table (bag, verdict, fault, severity, decided_after_s). Exit code 0 "
                     "when every bag was judged, 2 when a bag could not be read.")
-    p.add_argument("bags", nargs="+", metavar="DIR_OR_BAG",
+    p.add_argument("bags", nargs="+", metavar="DIR_OR_BAG", type=options.bag_argument,
                    help="rosbag2 bags (directories with metadata.yaml, mcap or sqlite3), or directories holding "
                         "bags")
     options.add_params(p, healthy=True)
     options.add_baseline(p)
     options.add_topics(p)
     p.add_argument("--json", action="store_true", help="one JSON object per bag per line (no table)")
-    p.add_argument("--plot", metavar="PNG", help="draw time histories and phase plots (one PNG per bag: "
-                                                  "NAME_0.png, NAME_1.png, ... for several)")
+    options.add_plot(p, "draw time histories and phase plots into a .png file (one per bag: NAME_0.png, "
+                        "NAME_1.png, ... for several)")
     options.add_jobs(p)
     options.add_unit_id(p, "for bags whose test events name none (a bag whose events name another unit is refused)")
     options.add_db(p, "judge the tests in the order of their times, each unit against its own history once the "

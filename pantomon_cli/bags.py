@@ -3,7 +3,10 @@ under them, one bag judged per worker process (one per core), a progress bar on 
 
 from __future__ import annotations
 
+import contextlib
+import math
 import os
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
@@ -55,18 +58,64 @@ def expand_bags(args: Sequence[str]) -> tuple[list[Path], list[str]]:
     return bags, errors
 
 
-class Progress:
-    """A progress bar on a terminal's stderr; nothing otherwise (the result lines are the progress)."""
+ANALYSE_S_PER_BAG = 0.4
+"""What judging one bag takes one worker (``pantomon analyse``), s: the sample bags' 0.1-0.3 s in a warm process
+and a new worker's imports, on the 2-core development machine; only the first estimate of a run's duration, which
+its own pace then replaces."""
+REPORT_S_PER_BAG = 1.5
+"""The same for ``pantomon report`` (a bag judged and its figure drawn), s."""
+BASELINE_S_PER_BAG = 0.4
+"""The same for ``pantomon baseline`` (a bag judged, one after another), s."""
+LINE_EVERY_S = 5.0
+"""Without a terminal: a progress line this often (s) while the work goes on."""
+STATE_FROM_S = 3.0
+"""Without a terminal: work expected to take longer than this (s) is announced with its expected duration."""
 
-    def __init__(self, total: int, stream: TextIO) -> None:
+
+class Progress:
+    """Progress of work over many bags, on stderr: on a terminal a bar with the time elapsed and the time left;
+    otherwise, for work expected to take over :data:`STATE_FROM_S`, a first line with its expected duration and a
+    line every :data:`LINE_EVERY_S` while it goes on (a background timer: also while one long bag is judged).
+
+    The expected duration comes first from ``seconds_per_bag`` and the number of workers, then from the pace the
+    run has measured (its elapsed time per bag done)."""
+
+    def __init__(self, total: int, stream: TextIO, what: str = "pantomon", done_word: str = "judged",
+                 workers: int = 1, seconds_per_bag: float = ANALYSE_S_PER_BAG) -> None:
         self.total = total
         self.stream = stream
-        self.enabled = total > 0 and stream.isatty()
+        self.what = what
+        self.done_word = done_word
+        self.workers = max(1, min(workers, total))
+        self.seconds_per_bag = seconds_per_bag
+        try:
+            tty = stream.isatty()
+        except (AttributeError, ValueError):
+            tty = False
+        self.enabled = total > 0 and tty
         self.done = 0
         self.t0 = time.monotonic()
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._timer: threading.Thread | None = None
+        if total > 0 and not tty and self.expected_s() > STATE_FROM_S:
+            self._line(f"{what}: {total} bags to be {done_word}, {self.workers} at a time; expected to take about "
+                       f"{_duration(self.expected_s())}")
+            self._timer = threading.Thread(target=self._tick, name="progress", daemon=True)
+            self._timer.start()
+
+    def expected_s(self) -> float:
+        """The whole work's expected duration, s: from the pace measured so far, else from ``seconds_per_bag``."""
+        if self.done:
+            return (time.monotonic() - self.t0) / self.done * self.total
+        return self.seconds_per_bag * math.ceil(self.total / self.workers)
+
+    def left_s(self) -> float:
+        return max(0.0, self.expected_s() - (time.monotonic() - self.t0))
 
     def advance(self) -> None:
-        self.done += 1
+        with self._lock:
+            self.done += 1
         self.draw()
 
     def draw(self) -> None:
@@ -75,15 +124,40 @@ class Progress:
         width = 30
         filled = round(width * self.done / self.total)
         elapsed = time.monotonic() - self.t0
-        eta = elapsed / self.done * (self.total - self.done) if self.done else 0.0
         self.stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} bags, "
-                          f"{elapsed:.0f} s elapsed, ~{eta:.0f} s left ")
+                          f"{elapsed:.0f} s elapsed, ~{self.left_s():.0f} s left ")
         self.stream.flush()
 
     def clear(self) -> None:
         if self.enabled:
             self.stream.write("\r\033[K")
             self.stream.flush()
+
+    def close(self) -> None:
+        """The work is over: no more lines."""
+        self._stop.set()
+        if self._timer is not None:
+            self._timer.join()
+        self.clear()
+
+    def _tick(self) -> None:
+        while not self._stop.wait(LINE_EVERY_S):
+            with self._lock:
+                done = self.done
+            if done >= self.total:
+                return
+            self._line(f"{self.what}: {done}/{self.total} bags {self.done_word}, "
+                       f"{time.monotonic() - self.t0:.0f} s elapsed, about {_duration(self.left_s())} left")
+
+    def _line(self, text: str) -> None:
+        with contextlib.suppress(OSError, ValueError):  # stderr gone: the work goes on without its progress
+            print(text, file=self.stream, flush=True)
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 90:
+        return f"{max(1, round(seconds))} s"
+    return f"{seconds / 60:.0f} min"
 
 
 def run_parallel(work: Callable[[J], dict[str, Any]], jobs: Sequence[J], workers: int,

@@ -28,8 +28,25 @@ from pantomon_core.model.faults import Fault
 from pantomon_core.report.text import fault_text
 
 DEFAULT_FAULT = "dashpot_leak=0.9"
+MAX_TIMEOUT_S = 86400.0
+"""The longest wait the demo takes for one step (a day)."""
+MAX_DOMAIN_ID = 232
+"""The highest ROS 2 domain id (ports computed from it stay within the UDP range)."""
 HEALTH_ENTRIES = ("plant_sim:", "exciter: shaker tests", "phase_space: phase", "health_judge: inputs")
 """The diagnostics entries whose counts the demo checks at its end (samples lost, the plant's safety releases)."""
+
+
+def _in_range(node: str, name: str) -> Any:
+    """The node's parameter's own range (``pantomon_ros.parameters``), as an argument type."""
+
+    def parse(text: str) -> float:
+        from pantomon_ros.parameters import table
+
+        p = table(node)[name]
+        return options.number(p.low, p.high)(text)
+
+    parse.__name__ = "number"
+    return parse
 
 
 def plot_test(result: Any, verdict: dict[str, Any], out: Path, title: str) -> Path:
@@ -68,6 +85,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from pantomon_ros.graph.dds import default_domain_id
     from pantomon_ros.graph.processes import Rig, RigConfig
 
+    options.baseline(args.baseline)  # a file the judge would refuse is refused before the graph starts
     faults = args.fault or [DEFAULT_FAULT]
     for spec in faults:
         fault = Fault.parse(spec)
@@ -229,27 +247,30 @@ def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ign
                     "figure (OUT/healthy.png, OUT/faulty.png). The simulated clock runs faster than real time. "
                     "Exit code 0 when both tests were judged right, live as from their bags, with no sample lost; 1 "
                     "when a test was aborted, judged UNKNOWN or wrongly, or otherwise than from its bag, or a node "
-                    "lost samples; 2 when the graph failed (logs in OUT/logs).")
-    p.add_argument("--fault", action="append", metavar="KIND=SEVERITY",
+                    "lost samples; 2 when the graph failed (logs in OUT/logs) or an option was refused; 130 when "
+                    "interrupted (Ctrl-C).")
+    p.add_argument("--fault", action="append", metavar="KIND=SEVERITY", type=options.fault_spec,
                    help=f"the fault of the second test (repeatable; default {DEFAULT_FAULT}): dashpot_leak, "
                         "principal_spring_loss, head_spring_loss (fractions), head_mass_change (signed fraction)")
-    p.add_argument("--out", default="out/demo", metavar="DIR",
+    p.add_argument("--out", default="out/demo", metavar="DIR", type=options.output_dir(create_parents=True),
                    help="where bags, figures and logs go (default out/demo)")
-    p.add_argument("--time-scale", type=float, default=10.0, metavar="X",
+    p.add_argument("--time-scale", type=_in_range("plant_sim", "time_scale"), default=10.0, metavar="X",
                    help="simulated seconds per real second, at most (default 10)")
-    p.add_argument("--rate", type=float, default=500.0, metavar="HZ", help="accelerometer sample rate (default 500)")
+    p.add_argument("--rate", type=_in_range("plant_sim", "rate_hz"), default=500.0, metavar="HZ",
+                   help="accelerometer sample rate (default 500)")
     p.add_argument("--stream", choices=("imu", "batch"), default="batch",
                    help="what the nodes take: the batched accelerometer stream (default: blocks of samples per "
                         "message, for a rig at 10x real time) or sensor_msgs/Imu per sample (what a real driver "
                         "publishes; at 10x real time that is 5000 messages a second per topic); the bags hold "
                         "sensor_msgs/Imu either way")
-    p.add_argument("--duration", type=float, default=75.0, metavar="S",
+    p.add_argument("--duration", type=_in_range("exciter", "duration_s"), default=75.0, metavar="S",
                    help="recorded response after each release, s (default 75, the paper's: even the damaged "
                         "response dies out, so the reconstruction of the phase plots holds)")
-    p.add_argument("--baseline", metavar="FILE", help="baseline file for the judge (default: the model's)")
-    p.add_argument("--domain-id", type=int, default=None, metavar="N",
+    p.add_argument("--baseline", metavar="FILE", type=options.input_file,
+                   help="baseline file for the judge (default: the model's)")
+    p.add_argument("--domain-id", type=options.number(0, MAX_DOMAIN_ID, integer=True), default=None, metavar="N",
                    help="ROS domain id of the demo's graph (default: PANTOMON_DOMAIN_ID, else derived from the "
                         "process id)")
-    p.add_argument("--timeout", type=float, default=180.0, metavar="S",
+    p.add_argument("--timeout", type=options.number(0, MAX_TIMEOUT_S, above=True), default=180.0, metavar="S",
                    help="longest wait for any step (discovery, a test, a verdict), s (default 180)")
     p.set_defaults(func=cmd_demo)

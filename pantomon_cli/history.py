@@ -8,7 +8,7 @@ import math
 import sys
 
 from pantomon_cli import options
-from pantomon_core.errors import EXIT_OK, PantomonError
+from pantomon_core.errors import EXIT_OK
 
 
 def _table(rows: list[list[str]], header: list[str]) -> str:
@@ -20,23 +20,20 @@ def _table(rows: list[list[str]], header: list[str]) -> str:
 
 def cmd_history(args: argparse.Namespace) -> int:
     from pantomon_cli.store import fleet_baseline
-    from pantomon_core.io.events import check_unit_id
-    from pantomon_core.io.fleet import open_store
     from pantomon_core.method.fleet_judgement import unit_baseline, unit_trend
     from pantomon_core.report.history import TABLE_HEADER, plot_history, table_rows, trend_line
 
-    unit = check_unit_id(args.unit_id)
-    if args.min_history < 1:
-        raise PantomonError(f"--min-history must be at least 1, got {args.min_history}")
-    with open_store(args.db, create=False) as store:
+    unit = args.unit_id
+    prior, prior_words = fleet_baseline(args.baseline, options.params(args.params))
+    with options.open_db(args.db, read_only=True) as store:  # only read: never created, migrated or locked
         records = store.history(unit)
         healthy = store.healthy_history(unit)
         location = store.location
-        prior, prior_words = fleet_baseline(args.baseline, options.params(args.params))
         nxt = unit_baseline(store, unit, math.inf, prior, prior_words, args.min_history)
     trend = unit_trend(healthy)
     if args.plot:
-        plot_history(records, nxt, args.plot, title=f"unit {unit}: {len(records)} tests ({location})")
+        options.written("--plot", args.plot, lambda: plot_history(
+            records, nxt, args.plot, title=f"unit {unit}: {len(records)} tests ({location})"))
     if args.json:
         print(json.dumps([r.as_dict() for r in records], allow_nan=False))
     elif not records:
@@ -58,15 +55,16 @@ def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ign
                     "judge's fleet_db), in the order of their start times: verdict, fault, the identified parameters "
                     "and the baseline each was judged against; the drift of its healthy tests over time (a trend "
                     "test per parameter), and what its next test is judged against. Exit code 0, also for a unit "
-                    "with no tests; 2 when the store is missing, corrupt or not a pantomon store.")
-    p.add_argument("unit_id", metavar="ID", help="the unit (the pantograph's serial)")
-    options.add_db(p, "the store to read (a missing one is refused)", required=True)
+                    "with no tests; 2 when the store is missing, corrupt or not a pantomon store, or the unit's "
+                    "tests hold a damaged one. The store is only read (one of an older schema as it is).")
+    p.add_argument("unit_id", metavar="ID", type=options.unit_id, help="the unit (the pantograph's serial)")
+    options.add_db(p, "the store to read (only read: a missing one is refused, nothing is created, migrated or "
+                      "locked)", required=True)
     p.add_argument("--json", action="store_true",
                    help="print a JSON list of the tests (test_id, unit_id, time, verdict, fault, params, sigmas, z, "
                         "baseline, source, digest, ...)")
-    p.add_argument("--plot", metavar="PNG",
-                   help="draw each identified parameter over time with its healthy band (mean ± 2 sigma of the "
-                        "baseline its next test is judged against, a test's noise included)")
+    options.add_plot(p, "draw each identified parameter over time with its healthy band (mean ± 2 sigma of the "
+                        "baseline its next test is judged against, a test's noise included), a .png file")
     options.add_min_history(p)
     options.add_params(p, healthy=True)
     options.add_baseline(p)

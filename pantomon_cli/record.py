@@ -146,7 +146,7 @@ def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ign
                     "written as received (raw subscriptions, no deserialisation), stamped with the receive "
                     "time. Ctrl-C or SIGTERM closes the bag properly. The ROS domain is the environment's "
                     "(ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE).")
-    p.add_argument("--out", metavar="DIR",
+    p.add_argument("--out", metavar="DIR", type=options.output_dir(create_parents=True),
                    help="the bag directory to create (default pantomon_YYYYmmdd-HHMMSS); with --split-per-test "
                         "the directory receiving one bag per test")
     p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="bag storage (default mcap)")
@@ -154,10 +154,10 @@ def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ign
                    help="one bag per test, named after its test id, cut by the test events (start .. end or "
                         "abort, then until the final verdict or --linger s); messages outside tests are not "
                         "recorded")
-    p.add_argument("--linger", type=float, default=DEFAULT_LINGER_S, metavar="S",
+    p.add_argument("--linger", type=options.number(0), default=DEFAULT_LINGER_S, metavar="S",
                    help=f"with --split-per-test: how long after a test's end its bag waits for the final verdict "
                         f"(default {DEFAULT_LINGER_S:g} s)")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
+    p.add_argument("--duration", type=options.number(0, above=True), default=None, metavar="S",
                    help="stop by itself after S seconds (wall clock); default: until Ctrl-C or SIGTERM")
     p.add_argument("--reliability", choices=("auto", "reliable", "best-effort"), default="auto",
                    help="the accelerometer subscriptions: reliable (nothing the middleware dropped is lost, e.g. "

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from pantomon_cli import options
-from pantomon_cli.bags import Progress, expand_bags, failure, run_parallel
+from pantomon_cli.bags import REPORT_S_PER_BAG, Progress, expand_bags, failure, run_parallel
 from pantomon_core.errors import EXIT_ERROR, EXIT_OK, PantomonError
 from pantomon_core.method.verdict import Verdict
 
@@ -47,13 +47,13 @@ def unit_baselines(bags: list[Path], args: argparse.Namespace, fallback: Baselin
     """``--db``: each bag's baseline as ``pantomon analyse --db`` judges it (its unit's history before it, when the
     store holds enough of it), and the units the bags' test events name (the store is only read)."""
     from pantomon_cli.store import fleet_baseline
-    from pantomon_core.io.fleet import bag_digest, bag_identity, open_store
+    from pantomon_core.io.fleet import bag_digest, bag_identity
     from pantomon_core.method.fleet_judgement import unit_baseline
 
     prior, words = fleet_baseline(args.baseline, options.params(args.params))
     out: list[Baseline | None] = []
     units: list[str] = []
-    with open_store(args.db, create=False) as store:
+    with options.open_db(args.db, read_only=True) as store:  # only read: never created, migrated or locked
         for bag in bags:
             try:
                 test = bag_identity(bag)
@@ -73,13 +73,12 @@ def unit_sections(units: list[str], args: argparse.Namespace) -> list[str]:
     import math
 
     from pantomon_cli.store import fleet_baseline
-    from pantomon_core.io.fleet import open_store
     from pantomon_core.method.fleet_judgement import unit_baseline, unit_trend
     from pantomon_core.report.history import history_png, history_section
 
     sections = []
     prior, words = fleet_baseline(args.baseline, options.params(args.params))
-    with open_store(args.db, create=False) as store:
+    with options.open_db(args.db, read_only=True) as store:
         for unit in units:
             records = store.history(unit)
             nxt = unit_baseline(store, unit, math.inf, prior, words, args.min_history)
@@ -97,19 +96,22 @@ def cmd_report(args: argparse.Namespace) -> int:
     params = options.params(args.params)
     baseline = options.baseline(args.baseline)
     bags, arg_errors = expand_bags(args.bags)
+    if not bags:
+        raise PantomonError(f"no bags to report on: {'; '.join(arg_errors)}" if arg_errors else "no bags to report on")
     for line in arg_errors:
         print(f"pantomon report: error: {line}", file=sys.stderr)
-    if not bags:
-        raise PantomonError("no bags to report on")
     baselines, units = unit_baselines(bags, args, baseline) if args.db else ([baseline] * len(bags), [])
     jobs = [ReportJob(i, str(b), params, baselines[i], args.frame_topic, args.head_topic) for i, b in enumerate(bags)]
-    progress = Progress(len(jobs), sys.stderr)
+    progress = Progress(len(jobs), sys.stderr, "pantomon report", "judged and drawn",
+                        workers=min(args.jobs, len(jobs)), seconds_per_bag=REPORT_S_PER_BAG)
     progress.draw()
     outcomes: dict[int, dict[str, Any]] = {}
-    for o in run_parallel(report_one, jobs, args.jobs):
-        outcomes[o["index"]] = o
-        progress.advance()
-    progress.clear()
+    try:
+        for o in run_parallel(report_one, jobs, args.jobs):
+            outcomes[o["index"]] = o
+            progress.advance()
+    finally:
+        progress.close()
     entries = []
     failed = len(arg_errors)
     for i in range(len(jobs)):
@@ -121,7 +123,8 @@ def cmd_report(args: argparse.Namespace) -> int:
         else:
             entries.append(ReportEntry(o["bag"], o["result"], o["png"]))
     sections = unit_sections(units, args) if units else []
-    write_report(entries, out, args.title, baseline.features if baseline is not None else None, sections)
+    options.written("--out", out, lambda: write_report(entries, out, args.title,
+                                                      baseline.features if baseline is not None else None, sections))
     verdicts = ", ".join(f"{sum(1 for e in entries if (e.result or {}).get('verdict') == v)} {v}" for v in Verdict)
     print(f"wrote {out}: {len(entries)} test(s) ({verdicts}{f', {failed} not judged' if failed else ''}), "
           f"{out.stat().st_size / 1e6:.1f} MB")
@@ -137,10 +140,12 @@ def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ign
                     "frequency-shift comparison, the identified parameters and the baseline's provenance. "
                     "Exit code 0 when every bag was judged, 2 when a bag could not be read (it is listed in the "
                     "report with the reason).")
-    p.add_argument("bags", nargs="+", metavar="DIR_OR_BAG", help="rosbag2 bags, or directories holding bags")
-    p.add_argument("--out", required=True, metavar="HTML", help="the report file to write")
+    p.add_argument("bags", nargs="+", metavar="DIR_OR_BAG", type=options.bag_argument,
+                   help="rosbag2 bags, or directories holding bags")
+    p.add_argument("--out", required=True, metavar="HTML", type=options.output_file(".html", ".htm"),
+                   help="the report file to write (.html)")
     p.add_argument("--force", action="store_true", help="replace an existing report")
-    p.add_argument("--title", default="pantomon test report", help="the report's title")
+    p.add_argument("--title", default="pantomon test report", type=options.non_empty, help="the report's title")
     options.add_params(p, healthy=True)
     options.add_baseline(p)
     options.add_topics(p)

@@ -15,7 +15,8 @@ import sys
 from typing import TYPE_CHECKING, Any
 
 from pantomon_cli import analyse as verb
-from pantomon_cli.bags import Progress
+from pantomon_cli import options
+from pantomon_cli.bags import ANALYSE_S_PER_BAG, Progress
 from pantomon_core.errors import EXIT_ERROR, EXIT_OK, PantomonError
 
 if TYPE_CHECKING:
@@ -75,6 +76,9 @@ def _judge(store: FleetStore, index: int, bag: Path, test: TestIdentity, digest:
     if not d["recorded"]:
         same = store.existing(rec)
         d["recorded_as"] = same.source if same is not None else None
+        if same is not None:
+            d["recorded_as_unit_id"] = same.unit_id
+            d["recorded_as_test_id"] = same.test_id
     if test.unit_id is not None:
         trend = unit_trend(store.healthy_history(test.unit_id))
         if trend is not None:
@@ -86,6 +90,12 @@ def _store_line(d: dict[str, Any]) -> str:
     unit = d.get("unit_id") or "no unit"
     what = "recorded" if d.get("recorded") else \
         f"already in the store (from {d.get('recorded_as')}), not recorded again"
+    kept_unit, kept_test = d.get("recorded_as_unit_id"), d.get("recorded_as_test_id")
+    if not d.get("recorded") and kept_test is not None:
+        kept = f"unit {kept_unit}" if kept_unit is not None else "no unit"
+        what = f"already in the store as test {kept_test} of {kept} (from {d.get('recorded_as')}), not recorded again"
+        if kept_unit != d.get("unit_id"):
+            what += f"; the store keeps it as {kept}'s test, not as {'unit ' + unit if d.get('unit_id') else unit}'s"
     base = d.get("baseline") or {}
     against = (f"judged against its own history ({base.get('n_tests')} healthy tests)"
                if base.get("kind") == "unit_history" else f"judged against the {base.get('kind', 'model')} baseline")
@@ -98,12 +108,8 @@ def _store_line(d: dict[str, Any]) -> str:
 def analyse_into_store(args: argparse.Namespace, params: PantographParams, bags: list[Path],
                        arg_errors: list[str]) -> int:
     """``pantomon analyse ... --db PATH`` (see the module docstring)."""
-    from pathlib import Path
+    from pantomon_core.io.fleet import bag_digest, bag_identity
 
-    from pantomon_core.io.fleet import bag_digest, bag_identity, open_store
-
-    if args.min_history < 1:
-        raise PantomonError(f"--min-history must be at least 1, got {args.min_history}")
     prior, prior_words = fleet_baseline(args.baseline, params)
     failed = len(arg_errors)
     tests: list[tuple[float, int, Path, TestIdentity, str]] = []
@@ -116,32 +122,45 @@ def analyse_into_store(args: argparse.Namespace, params: PantographParams, bags:
             print(f"pantomon analyse: error: {' '.join(str(exc).split())}", file=sys.stderr)
     tests.sort(key=lambda t: (t[0], t[1]))
     outcomes: list[dict[str, Any]] = []
-    with open_store(args.db) as store:
-        progress = Progress(len(tests), sys.stderr)
+    with options.open_db(args.db) as store:
+        if store.migrated_from is not None:
+            print(f"note: fleet store {store.location} migrated from schema version {store.migrated_from} to "
+                  f"{store.schema_version} (a pantomon older than this one now refuses it as newer)", file=sys.stderr)
+        progress = Progress(len(tests), sys.stderr, "pantomon analyse", "judged and recorded",
+                            seconds_per_bag=ANALYSE_S_PER_BAG)
         progress.draw()
-        for k, (_, i, bag, test, digest) in enumerate(tests):
-            plot = None
-            if args.plot:
-                out = Path(args.plot)
-                plot = str(out.with_name(f"{out.stem}_{i}{out.suffix or '.png'}") if len(bags) > 1 else out)
-            o = _judge(store, k, bag, test, digest, args, params, prior, prior_words, plot)
-            progress.advance()
-            progress.clear()
-            if "error" in o:
-                failed += 1
-                print(f"pantomon analyse: error: {o['error']}", file=sys.stderr)
-            elif args.json:
-                print(json.dumps(o["result"], allow_nan=False), flush=True)
-            else:
-                verb._print_details(o["result"], sys.stdout)
-                print(_store_line(o["result"]), flush=True)
-            progress.draw()
-            outcomes.append(o)
-        progress.clear()
+        try:
+            _judge_all(store, tests, bags, args, params, prior, prior_words, progress, outcomes)
+        finally:
+            progress.close()
+    failed += sum(1 for o in outcomes if "error" in o)
     if not args.json and outcomes:
         print()
         print(verb.format_table(verb.summary_rows(outcomes)))
     return EXIT_ERROR if failed else EXIT_OK
+
+
+def _judge_all(store: FleetStore, tests: list[tuple[float, int, Path, TestIdentity, str]], bags: list[Path],
+               args: argparse.Namespace, params: PantographParams, prior: Baseline, prior_words: str,
+               progress: Progress, outcomes: list[dict[str, Any]]) -> None:
+    """Judge and record the tests one after another, each printed as soon as it is done."""
+    for k, (_, i, bag, test, digest) in enumerate(tests):
+        plot = verb.plot_name(args.plot, i, len(bags) > 1)
+        try:
+            o = _judge(store, k, bag, test, digest, args, params, prior, prior_words, plot)
+        except PantomonError as exc:  # this test's history cannot be read (a damaged row): the others go on
+            o = {"index": k, "bag": str(bag), "error": " ".join(str(exc).split())}
+        progress.advance()
+        progress.clear()
+        if "error" in o:
+            print(f"pantomon analyse: error: {o['error']}", file=sys.stderr)
+        elif args.json:
+            print(json.dumps(o["result"], allow_nan=False), flush=True)
+        else:
+            verb._print_details(o["result"], sys.stdout)
+            print(_store_line(o["result"]), flush=True)
+        progress.draw()
+        outcomes.append(o)
 
 
 __all__ = ["analyse_into_store", "fleet_baseline", "tagged"]

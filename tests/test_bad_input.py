@@ -547,7 +547,7 @@ def _baseline_file(path: Path, **changes: Any) -> Path:
 
 
 def test_baseline_missing(tmp_path: Path, small_bag: Path) -> None:
-    _fails(small_bag, "cannot read baseline", extra=("--baseline", str(tmp_path / "none.json")))
+    _fails(small_bag, "argument --baseline: no such file", extra=("--baseline", str(tmp_path / "none.json")))
 
 
 @pytest.mark.parametrize("text", ["", "{not json", "[]", '{"schema": "pantomon/baseline/1"}'])
@@ -595,7 +595,7 @@ def test_bad_parameter_file(tmp_path: Path, small_bag: Path, text: str, words: s
 
 
 def test_missing_parameter_file(tmp_path: Path, small_bag: Path) -> None:
-    _fails(small_bag, "cannot read parameter file", extra=("--params", str(tmp_path / "none.yaml")))
+    _fails(small_bag, "argument --params: no such file", extra=("--params", str(tmp_path / "none.yaml")))
 
 
 def test_parameter_file_with_an_impossible_date(tmp_path: Path, small_bag: Path) -> None:

@@ -48,7 +48,7 @@ def test_refusal_in_a_real_process_has_no_traceback(tmp_path) -> None:
     assert proc.returncode == 2
     assert proc.stdout == ""
     assert proc.stderr.strip().splitlines() == [
-        "pantomon modal: error: fault dashpot_leak: severity must be a fraction in [0, 1], got 2.0"]
+        "pantomon modal: error: argument --fault: fault dashpot_leak: severity must be a fraction in [0, 1], got 2.0"]
 
 
 def _modes(capsys, *args: str) -> list[dict[str, float]]:
@@ -95,7 +95,7 @@ def test_modal_text_output(capsys) -> None:
         (["modal", "--fault", "dashpot_leak"], "expected KIND=SEVERITY"),
         (["modal", "--fault", "head_mass_change=-1"], "severity must be > -1"),
         (["modal", "--fault", "principal_spring_loss=1"], "parameter k_p"),
-        (["modal", "--params", "/nonexistent/params.yaml"], "cannot read parameter file"),
+        (["modal", "--params", "/nonexistent/params.yaml"], "argument --params: no such file"),
         (["simulate", "--out", "{tmp}/b", "--excitation", "step", "--set", "force_n=150"],
          "step: predicted frame stroke"),
         (["simulate", "--out", "{tmp}/b", "--excitation", "impulse", "--set", "peak_force_n=500"],
@@ -105,10 +105,10 @@ def test_modal_text_output(capsys) -> None:
         (["simulate", "--out", "{tmp}/b", "--excitation", "impulse", "--set", "peak_force_n=nan"],
          "impulse: force must be a number"),
         (["simulate", "--out", "{tmp}/b", "--amplitude", "0.08"], "release: preload 0.08 m is beyond the stroke"),
-        (["simulate", "--out", "{tmp}/b", "--hold", "80"], "the shaker stays engaged until 80 s"),
+        (["simulate", "--out", "{tmp}/b", "--hold", "80"], "--duration 75: .* leave no response to record"),
         (["simulate", "--out", "{tmp}/b", "--set", "bogus=1"], "excitation release: .*bogus"),
         (["simulate", "--out", "{tmp}/b", "--set", "hold_s"], "expected NAME=VALUE"),
-        (["simulate", "--out", "{tmp}/b", "--rate", "0"], "sample rate must be positive"),
+        (["simulate", "--out", "{tmp}/b", "--rate", "0"], "argument --rate: sample rate must be between"),
         (["simulate", "--out", "{tmp}/b", "--rate", "5"], "sample rate must be between 10 Hz and 100 kHz"),
         (["simulate", "--out", "{tmp}/b", "--duration", "-1"], "duration must be between"),
         (["simulate", "--out", "{tmp}/b", "--seed", "-1"], "seed must be a non-negative integer"),
@@ -134,15 +134,13 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys, args: list[str], mess
 
 @pytest.mark.parametrize("verb", [[], ["modal"], ["simulate"]])
 def test_help_on_every_verb(capsys, verb: list[str]) -> None:
-    with pytest.raises(SystemExit) as info:
-        main([*verb, "--help"])
-    assert info.value.code == 0
+    assert main([*verb, "--help"]) == 0
     assert "usage: pantomon" in capsys.readouterr().out
 
 
-def test_usage_errors_exit_2(capsys) -> None:
+def test_usage_errors_exit_2_with_one_line(capsys) -> None:
     for argv in (["modal", "--bogus"], ["simulate"], ["simulate", "--out", "x", "--rate", "fast"], []):
-        with pytest.raises(SystemExit) as info:
-            main(argv)
-        assert info.value.code == 2
-        assert "Traceback" not in capsys.readouterr().err
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+        assert err.startswith("pantomon") and ": error: " in err

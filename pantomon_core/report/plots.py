@@ -100,8 +100,8 @@ def phase_figure(phase: PhaseAnalysis | None, title: str = "", headline: str = "
         ax.legend(loc="lower right", fontsize=8)
     fig.suptitle(wrapped_title(text), fontsize=TITLE_POINTS)
     fig.canvas.draw()  # the layout and the axes' scales are final: the labels are placed in display space
-    for ax, pts in points:
-        label_points(ax, pts)
+    for ax, shown in points:
+        label_points(ax, shown)
     return fig
 
 

@@ -12,6 +12,7 @@ they accept is a documented success there.
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import stat
 import subprocess
@@ -21,6 +22,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from pantomon_cli.main import VERBS, build_parser, main
 
@@ -107,6 +110,7 @@ def base_command(verb: str, p: Places) -> list[str]:
     }[verb]
 
 
+@functools.cache
 def verb_parsers() -> list[tuple[str, argparse.ArgumentParser]]:
     """Every verb's parser (the store's two steps each), as the command line builds them."""
     out = []
@@ -261,3 +265,42 @@ def test_every_verb_and_option_is_covered() -> None:
     assert ("simulate", "--rate") in covered and ("history", "--db") in covered and ("analyse", "bags") in covered
     assert len(covered) > 60
     assert {k for (_, _, k) in DOCUMENTED_SUCCESS} <= {c[2] for c in cases()}
+
+
+def _number_options() -> list[tuple[str, str, argparse.Action]]:
+    return [(verb, a.option_strings[0], a) for verb, parser in verb_parsers() for a in parser._actions
+            if a.option_strings and getattr(a.type, "__name__", "") in ("number", "integer")]
+
+
+numbers_as_typed = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.floats().map(lambda x: f"{x:.3e}"),
+    st.integers(min_value=-10**20, max_value=10**20).map(str),
+    st.text(st.characters(codec="ascii"), max_size=12),
+    st.sampled_from(["nan", "-nan", "+inf", "Infinity", "1_000", "0x10", " 5 ", "1e-400", "-0", "٣"]))
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(text=numbers_as_typed, which=st.integers(min_value=0))
+def test_any_text_for_a_number_is_a_finite_number_or_refused_with_the_rule(text: str, which: int) -> None:
+    """Each number option of every verb, with any text: its type gives a finite number (an integer for an integer
+    option) or refuses it with ``argparse.ArgumentTypeError`` (argparse's one line naming the option), never
+    anything else."""
+    options = _number_options()
+    verb, name, action = options[which % len(options)]
+    assert action.type is not None
+    try:
+        value = action.type(text)
+    except argparse.ArgumentTypeError as exc:
+        assert str(exc) and "\n" not in str(exc), (verb, name, text)
+        return
+    assert isinstance(value, (int, float)) and value == value, (verb, name, text, value)
+    assert abs(value) != float("inf") or (verb, name) == ("baseline", "--prior-strength"), (verb, name, text)
+    if getattr(action.type, "__name__", "") == "integer":
+        assert isinstance(value, int), (verb, name, text, value)
+
+
+def test_the_number_options_are_found() -> None:
+    names = {(v, n) for v, n, _ in _number_options()}
+    assert {("simulate", "--rate"), ("simulate", "--seed"), ("analyse", "--jobs"), ("demo", "--domain-id"),
+            ("baseline", "--false-alarm-rate"), ("record", "--linger")} <= names

@@ -128,8 +128,8 @@ def test_a_read_only_store_in_a_read_only_directory_is_read(tmp_path: Path) -> N
         with open_store(db, read_only=True) as store:
             assert [r.test_id for r in store.history("PX-1")] == ["t0", "t1", "t2"]
             assert store.check().ok
-        with pytest.raises(StoreError), open_store(db) as store:  # to write: refused with the reason
-            store.record(rec("t9", day=9))
+        with pytest.raises(StoreError, match="is read-only to this process .*: it can be read"):  # to write
+            open_store(db)
     assert digest(db) == before and side_files(db) == []
 
 

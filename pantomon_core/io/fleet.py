@@ -44,6 +44,7 @@ import datetime as _dt
 import hashlib
 import json
 import math
+import os
 import re
 import sqlite3
 import time
@@ -703,6 +704,7 @@ class SqliteStore(FleetStore):
             app = int(_when_free(lambda: self.conn.execute("PRAGMA application_id").fetchone()[0]))
             found = _when_free(self._found_version)
         except sqlite3.OperationalError as exc:
+            self._refuse_read_only(exc)
             raise StoreError(f"fleet store {where} cannot be read: {self._words(exc)}") from None
         except sqlite3.DatabaseError as exc:
             raise StoreError(f"fleet store {where} is corrupt ({self._words(exc)}); refused, the file is left "
@@ -728,11 +730,16 @@ class SqliteStore(FleetStore):
                         self._migrate(again)
                     self.schema_version = SCHEMA_VERSION
         except sqlite3.Error as exc:
-            text = self._words(exc)
-            if "readonly" in text.lower():
-                raise StoreError(f"fleet store {where} is read-only to this process ({text}): it can be read "
-                                 "(`pantomon history`, `pantomon report --db`), not written") from None
-            raise StoreError(f"fleet store {where}: cannot set it up: {text}") from None
+            self._refuse_read_only(exc)
+            raise StoreError(f"fleet store {where}: cannot set it up: {self._words(exc)}") from None
+
+    def _refuse_read_only(self, exc: sqlite3.Error) -> None:
+        """Opening to write a store this process may only read (a read-only file or directory): say so."""
+        text = self._words(exc)
+        writable = os.access(self.path, os.W_OK) and os.access(self.path.absolute().parent, os.W_OK | os.X_OK)
+        if not self.read_only and ("readonly" in text.lower() or "unable to open" in text.lower()) and not writable:
+            raise StoreError(f"fleet store {self.location} is read-only to this process ({text}): it can be read "
+                             "(`pantomon history`, `pantomon report --db`), not written") from None
 
     def _found_version(self) -> int:
         tables = {str(r[0]) for r in self.conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}

@@ -305,3 +305,25 @@ def test_postgresql_keyword_value_address_and_a_damaged_row(pg_url: str) -> None
             store.history("PX-2")
         problems = store.check().problems
     assert len(problems) == 1 and problems[0].startswith("damaged: test t2 of unit PX-2 (row 2, started ")
+
+
+def test_the_check_of_a_corrupt_file_lists_what_it_cannot_read(tmp_path: Path) -> None:
+    from test_fleet import _full_store
+
+    data = bytearray(_full_store(tmp_path / "whole.db"))
+    middle = len(data) // 2 // 4096 * 4096
+    garbled, truncated = tmp_path / "garbled.db", tmp_path / "truncated.db"
+    garbled.write_bytes(bytes(data[:middle]) + b"\xff" * 4096 + bytes(data[middle + 4096:]))
+    truncated.write_bytes(bytes(data[:middle]))
+    for db in (garbled, truncated):
+        before = digest(db)
+        for read in (True, False):
+            with pytest.raises(StoreError, match="is (corrupt|damaged)"):
+                open_store(db, read_only=read)
+        assert digest(db) == before
+    with open_store(garbled, read_only=True, verify=False) as store:
+        found = store.check()
+    assert found.problems[0] == "integrity check: the file is corrupt (database disk image is malformed)"
+    assert found.problems[1].startswith("the stored tests cannot be read (")
+    with pytest.raises(StoreError, match="is corrupt .database disk image is malformed"):
+        open_store(truncated, read_only=True, verify=False)

@@ -566,15 +566,19 @@ class FleetStore:
         """The full check: the database's own (SQLite: ``PRAGMA integrity_check``), every stored test read back
         (each damaged one named with its unit and test), and each test kept once (no two with one identity)."""
         problems = self._storage_problems()
-        damaged = [r for r in self._rows("1 = 1", ()) if isinstance(r, DamagedRow)]
-        problems += [f"damaged: {r.describe()}" for r in damaged]
-        live = _NOT_DUPLICATE[min(self.schema_version, SCHEMA_VERSION)]
-        for unit, test, started, n in self._read(
-                f"SELECT unit_id, test_id, started, COUNT(*) FROM tests WHERE unit_id IS NOT NULL AND {live} "
-                "GROUP BY unit_id, test_id, started HAVING COUNT(*) > 1 ORDER BY unit_id, test_id"):
-            problems.append(f"kept {n} times: test {test} of unit {unit} started {started}")
-        return StoreCheck(self.location, self.schema_version, self.count(), len(self.units()),
-                          tuple(problems[:CHECK_MAX_PROBLEMS]))
+        tests = units = 0
+        try:
+            damaged = [r for r in self._rows("1 = 1", ()) if isinstance(r, DamagedRow)]
+            problems += [f"damaged: {r.describe()}" for r in damaged]
+            live = _NOT_DUPLICATE[min(self.schema_version, SCHEMA_VERSION)]
+            for unit, test, started, n in self._read(
+                    f"SELECT unit_id, test_id, started, COUNT(*) FROM tests WHERE unit_id IS NOT NULL AND {live} "
+                    "GROUP BY unit_id, test_id, started HAVING COUNT(*) > 1 ORDER BY unit_id, test_id"):
+                problems.append(f"kept {n} times: test {test} of unit {unit} started {started}")
+            tests, units = self.count(), len(self.units())
+        except StoreError as exc:  # the table itself cannot be read through: what the database's check said
+            problems.append(f"the stored tests cannot be read ({exc})")
+        return StoreCheck(self.location, self.schema_version, tests, units, tuple(problems[:CHECK_MAX_PROBLEMS]))
 
 
 T = TypeVar("T")
@@ -621,8 +625,11 @@ class SqliteStore(FleetStore):
         try:
             self.conn = self._connect_read() if read_only else sqlite3.connect(
                 self.path, timeout=BUSY_TIMEOUT_S, isolation_level=None)
-        except sqlite3.Error as exc:
+        except sqlite3.OperationalError as exc:
             raise StoreError(f"cannot open fleet store {self.location}: {self._words(exc)}") from None
+        except sqlite3.DatabaseError as exc:
+            raise StoreError(f"fleet store {self.location} is corrupt ({self._words(exc)}); refused, the file is left "
+                             "unchanged") from None
         try:
             self._open(verify)
         except BaseException:
@@ -692,7 +699,10 @@ class SqliteStore(FleetStore):
         return out
 
     def _storage_problems(self) -> list[str]:
-        return [f"integrity check: {p}" for p in self._integrity()]
+        try:
+            return [f"integrity check: {p}" for p in self._integrity()]
+        except sqlite3.DatabaseError as exc:
+            return [f"integrity check: the file is corrupt ({self._words(exc)})"]
 
     def _open(self, verify: bool) -> None:
         where = self.location

@@ -151,5 +151,6 @@ def test_simulate_writes_the_papers_test(tmp_path: Path, capsys: pytest.CaptureF
     assert d["verdict"] == "HEALTHY"
     np.testing.assert_allclose(d["test"]["initial_displacement_m"], (X0, 0.0), atol=1e-4 * X0)
     assert d["test"]["hold_s"] == 0.0
-    with pytest.raises(SystemExit):
-        main(["simulate", "--out", str(tmp_path / "x"), "--head-offset", "halfway"])
+    assert main(["simulate", "--out", str(tmp_path / "x"), "--head-offset", "halfway"]) == 2
+    assert capsys.readouterr().err == ("pantomon simulate: error: argument --head-offset: expected rig, paper or a "
+                                       "fraction of the preload, got 'halfway'\n")

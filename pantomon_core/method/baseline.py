@@ -308,6 +308,8 @@ def tolerance_covariance(unit_spread: float, mass_spread: float | None = None) -
     mass = unit_spread if mass_spread is None else mass_spread
     if not (math.isfinite(unit_spread) and unit_spread >= 0 and math.isfinite(mass) and mass >= 0):
         raise BaselineError(f"unit and mass spreads must be >= 0, got {unit_spread!r}, {mass!r}")
+    if not math.isfinite(unit_spread * unit_spread + mass * mass):
+        raise BaselineError(f"unit and mass spreads too large to square, got {unit_spread!r}, {mass!r}")
     return np.asarray(unit_spread ** 2 * np.eye(_P) + mass ** 2 * np.ones((_P, _P)), float)
 
 

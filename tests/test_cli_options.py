@@ -280,7 +280,7 @@ numbers_as_typed = st.one_of(
     st.sampled_from(["nan", "-nan", "+inf", "Infinity", "1_000", "0x10", " 5 ", "1e-400", "-0", "٣"]))
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=300, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(text=numbers_as_typed, which=st.integers(min_value=0))
 def test_any_text_for_a_number_is_a_finite_number_or_refused_with_the_rule(text: str, which: int) -> None:
     """Each number option of every verb, with any text: its type gives a finite number (an integer for an integer

@@ -78,7 +78,7 @@ passwords = st.text(st.characters(min_codepoint=33, max_codepoint=0x2FF, exclude
                     max_size=24)
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=150, deadline=None, derandomize=True)
 @given(pw=passwords)
 def test_no_password_is_ever_shown(pw: str) -> None:
     for form, address in forms(pw).items():

@@ -173,6 +173,18 @@ def unit_id(text: str) -> str:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+def mount(text: str) -> str:
+    """An accelerometer's mount as :meth:`pantomon_core.rig.accelerometer.Mount.parse` reads it."""
+    from pantomon_core.errors import PantomonError
+    from pantomon_core.rig.accelerometer import Mount
+
+    try:
+        Mount.parse(non_empty(text))
+    except PantomonError as exc:
+        raise argparse.ArgumentTypeError(" ".join(str(exc).split())) from None
+    return text
+
+
 def fault_spec(text: str) -> str:
     """``KIND=SEVERITY``, checked as :meth:`pantomon_core.model.faults.Fault.parse` checks it."""
     from pantomon_core.errors import PantomonError
@@ -238,6 +250,12 @@ def add_plot(p: argparse.ArgumentParser, help: str) -> None:
     p.add_argument("--plot", metavar="PNG", type=output_file(".png"), help=help)
 
 
+def _sensor_delay(delay_s: float) -> None:
+    from pantomon_core.io.sensors import SensorSpec
+
+    SensorSpec(delay_s=delay_s)
+
+
 def add_sensors(p: argparse.ArgumentParser) -> None:
     """Each accelerometer's mount and delay (over the ``--params`` file's ``sensors`` section)."""
     g = p.add_argument_group(
@@ -247,8 +265,8 @@ def add_sensors(p: argparse.ArgumentParser) -> None:
         "transform gives it: rpy:ROLL,PITCH,YAW (radians) or quat:QX,QY,QZ,QW. A tilt of up to 15 deg from the "
         "mount's up is measured from gravity at rest and projected out")
     for role in ("frame", "head"):
-        g.add_argument(f"--{role}-mount", metavar="MOUNT", help=f"the {role} accelerometer's mount")
-        g.add_argument(f"--{role}-delay", type=float, metavar="S",
+        g.add_argument(f"--{role}-mount", metavar="MOUNT", type=mount, help=f"the {role} accelerometer's mount")
+        g.add_argument(f"--{role}-delay", type=checked(number(), _sensor_delay), metavar="S",
                        help=f"the {role} accelerometer's stamps are this late (a latency its driver leaves in them), "
                             "s")
 

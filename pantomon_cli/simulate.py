@@ -169,6 +169,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _sensor_option(pair: str) -> None:
+    """One ``--frame-sensor``/``--head-sensor`` ``KEY=VALUE``, checked by the sensor's own rule."""
+    from pantomon_core.rig.accelerometer import SensorClock
+
+    SensorClock.options([pair])
+
+
 def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
         "simulate", help=help,
@@ -218,6 +225,7 @@ def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ign
                    help="sensor resolution (LSB), m/s^2 (default 0: none)")
     for role in ("frame", "head"):
         p.add_argument(f"--{role}-sensor", action="append", metavar="KEY=VALUE",
+                       type=options.checked(str, _sensor_option),
                        help=f"the {role} accelerometer as a driver of its own gives it (repeatable): rate_hz (its "
                             "rate; default --rate), clock_ppm (its clock's rate error), offset_s (its first sample "
                             "after the recording's start), jitter_s (its stamps off by up to this, uniformly), "

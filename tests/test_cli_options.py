@@ -157,6 +157,8 @@ def malformed(action: argparse.Action, p: Places) -> list[tuple[str, str]]:
         "bag_argument": [("empty", ""), ("missing", p.missing), ("directory without bags", p.directory),
                          ("not a bag", p.text_file)],
         "non_empty": [("empty", ""), ("blank", "   ")],
+        "mount": [("empty", ""), ("blank", "   "), ("not an axis", "+w"), ("nan angle", "rpy:nan,0,0"),
+                  ("zero quaternion", "quat:0,0,0,0"), ("too few angles", "rpy:0.1")],
         "str": [("empty", ""), ("blank", "   "), ("two words", "two words"), ("nan", "a=nan"), ("long", "x" * 300)],
         "head_offset": [("nan", "nan"), ("empty", ""), ("not a number", "abc"), ("out of range", "5")],
     }[kind]

@@ -9,6 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 CORE = Path(__file__).resolve().parent.parent / "pantomon_core"
 ROS_PACKAGES = {
     "rclpy", "rcl_interfaces", "rclpy_message_converter", "rosidl_runtime_py", "rosidl_parser", "rosgraph_msgs",
@@ -117,3 +119,18 @@ def test_judging_a_recording_imports_no_masked_arrays() -> None:
              for path in sorted((CORE.parent / package).rglob("*.py"))
              for n, line in enumerate(path.read_text().splitlines(), 1) if "np.median(" in line]
     assert calls == ["pantomon_core/signals.py:26"]  # the fallback for no values
+
+
+@pytest.mark.parametrize("verb", ["", "modal", "analyse", "report", "history", "demo", "store"])
+def test_a_verbs_help_imports_no_numpy(verb: str) -> None:
+    """Building a verb's parser imports only what its options need: ``pantomon VERB --help`` starts without numpy
+    (bench/startup.py measures the time), so the options' checks import the core's rules when a value is given.
+    (``simulate``, ``baseline`` and ``record`` import it with their modules.)"""
+    argv = ["pantomon", *([verb] if verb else []), "--help"]
+    loaded = _loaded_after("import contextlib, io, sys\n"
+                           "from pantomon_cli.main import main\n"
+                           f"sys.argv = {argv!r}\n"
+                           "with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):\n"
+                           "    main()\n")
+    assert "pantomon_cli" in loaded
+    assert "numpy" not in loaded

@@ -5,7 +5,7 @@ Writes the paper's test (20 mm preload, 2 s hold, 90 % dashpot leak) as a 75 s, 
 and times, in this process, best of ``--repeat`` runs (the machine's other load only ever adds time):
 
 - ``analyse_bag`` as ``pantomon analyse`` runs it: ``read_bag`` decodes the fixed-layout Imu records
-  straight into numpy arrays (``pantomon_core.io.bagio``), then the analysis;
+  straight into numpy arrays (``pantomon_core.io.bag``), then the analysis;
 - the same analysis on the bag read through rosbags' reader and ``typestore.deserialize_cdr`` per message
   (``read_bag(..., generic=True)``), the generic-deserialiser path;
 - reading alone, both ways, so the analysis' own share shows;
@@ -45,7 +45,7 @@ from pantomon_core.live.heap import reuse_freed_memory, single_threaded_blas
 single_threaded_blas()  # as `pantomon analyse` runs the analysis (before numpy is first imported)
 reuse_freed_memory()  # and keeps freed memory for its next blocks
 
-from pantomon_core.io.bagio import read_bag  # noqa: E402
+from pantomon_core.io.bag import read_bag  # noqa: E402
 from pantomon_core.io.recording_bag import write_recording  # noqa: E402
 from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC  # noqa: E402
 from pantomon_core.method import early  # noqa: E402

@@ -50,7 +50,7 @@ def main() -> int:
     ap.add_argument("--load", type=int, default=0, help="competing CPU-bound processes")
     args = ap.parse_args()
 
-    from pantomon_core.io.bagio import read_bag
+    from pantomon_core.io.bag import read_bag
     from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
     from pantomon_ros.graph.client import RigClient
     from pantomon_ros.graph.processes import Rig, RigConfig

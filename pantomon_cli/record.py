@@ -48,8 +48,9 @@ def cmd_record(args: argparse.Namespace) -> int:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
+    from pantomon_core.io.cdr import IMU_TYPE
     from pantomon_core.io.recorder import Recorder
-    from pantomon_ros.recorder import IMU_TYPE, RecorderNode
+    from pantomon_ros.recorder import RecorderNode
 
     out = Path(args.out or _default_out())
     stop: dict[str, int | None] = {"signal": None}

@@ -33,7 +33,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64MultiArray
 
-from pantomon_core.io.imu_codec import Decoded, batch_topic, decode_batch, decode_imu
+from pantomon_core.io.imu_codec import Decoded, ImuSample, batch_topic, decode_batch, decode_imu
 from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
 from pantomon_core.signals import median
 from pantomon_ros import qos as qos_profiles
@@ -44,10 +44,11 @@ FloatArray = npt.NDArray[np.float64]
 Handler = Callable[[str, FloatArray, FloatArray, npt.NDArray[np.int64]], None]
 
 
-def _imu_fallback(raw: bytes) -> tuple[int, int, float, float, float]:
+def _imu_fallback(raw: bytes) -> ImuSample:
     m: Any = deserialize_message(raw, Imu)
     la = m.linear_acceleration
-    return int(m.header.stamp.sec), int(m.header.stamp.nanosec), float(la.x), float(la.y), float(la.z)
+    return ImuSample(str(m.header.frame_id), int(m.header.stamp.sec), int(m.header.stamp.nanosec), float(la.x),
+                     float(la.y), float(la.z))
 
 
 @dataclass

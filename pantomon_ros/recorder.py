@@ -20,12 +20,12 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 
+from pantomon_core.io.cdr import IMU_TYPE
 from pantomon_core.io.imu_codec import ImuEncoder, batch_topic, decode_batch, decode_float64_multi_array
 from pantomon_core.io.recorder import RECORDED_TOPICS, Recorder
 from pantomon_core.io.topics import FRAME_ACCEL_FRAME_ID, FRAME_ACCEL_TOPIC, HEAD_ACCEL_FRAME_ID, HEAD_ACCEL_TOPIC
 from pantomon_ros import qos, raw
 
-IMU_TYPE = "sensor_msgs/msg/Imu"
 ACCEL_FRAME_IDS = {FRAME_ACCEL_TOPIC: FRAME_ACCEL_FRAME_ID, HEAD_ACCEL_TOPIC: HEAD_ACCEL_FRAME_ID}
 MIN_DEPTH = 100_000
 """Queue depth of each subscription at least (messages): a recorder starved of CPU catches up without losing one

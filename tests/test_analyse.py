@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from pantomon_cli.main import main
-from pantomon_core.io.bagio import BagWriter
+from pantomon_core.io.bag import BagWriter
 from pantomon_core.method.analysis import analyse_signals
 from pantomon_core.model.faults import Fault, apply_faults
 from pantomon_core.model.lumped import modal_analysis

@@ -24,7 +24,9 @@ import yaml
 from pantomon_cli.main import main
 from pantomon_core.errors import MessageError
 from pantomon_core.io import messages
-from pantomon_core.io.bagio import IMU_TYPE, BagWriter, ImuLayout, encode_imu_batch
+from pantomon_core.io.bag import BagWriter
+from pantomon_core.io.cdr import IMU_TYPE
+from pantomon_core.io.imu_codec import ImuEncoder
 from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC, TEST_EVENTS_TOPIC
 from pantomon_core.method.analysis import analyse_signals
 from pantomon_core.method.pipeline import analyse_bag
@@ -93,12 +95,11 @@ def _ns(t: np.ndarray) -> np.ndarray:
 
 def _write_imu(w: BagWriter, topic: str, t: np.ndarray, xyz: np.ndarray) -> None:
     """Header stamps as given, in the given order; receive (log) times increasing, as a recorder writes them."""
-    layout = ImuLayout.for_frame_id("imu")
     stamps = _ns(t)
-    records = encode_imu_batch(layout, stamps, np.asarray(xyz, float))
+    records = ImuEncoder("imu").encode(stamps, np.asarray(xyz, float))
     log = np.sort(stamps)
     for k in range(stamps.shape[0]):
-        w.write_raw(topic, IMU_TYPE, int(log[k]), records[k].tobytes())
+        w.write_raw(topic, IMU_TYPE, int(log[k]), records[k])
 
 
 def _write(path: Path, rec: Rec, events: Sequence[dict[str, Any] | str] = (), storage: str = "mcap",

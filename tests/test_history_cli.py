@@ -13,7 +13,7 @@ from typing import Any
 import pytest
 
 from pantomon_cli.main import main
-from pantomon_core.io.bagio import read_bag
+from pantomon_core.io.bag import read_bag
 from pantomon_core.io.fleet import open_store
 from pantomon_core.model.params import PantographParams
 

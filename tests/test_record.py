@@ -11,7 +11,9 @@ from rosbags.rosbag2 import Reader
 
 from pantomon_core.errors import BagError
 from pantomon_core.io import messages
-from pantomon_core.io.bagio import IMU_TYPE, ImuLayout, encode_imu_batch, read_bag, typestore
+from pantomon_core.io.bag import read_bag, typestore
+from pantomon_core.io.cdr import IMU_TYPE
+from pantomon_core.io.imu_codec import ImuEncoder
 from pantomon_core.io.recorder import RECORDED_TOPICS, Recorder, bag_name
 from pantomon_core.io.topics import (
     DIAGNOSTICS_TOPIC,
@@ -51,10 +53,9 @@ def _verdict(test_id: str, status: str = "final") -> bytes:
 
 
 def _imu_records(n: int, frame_id: str, start_ns: int = T0, rate_hz: float = 100.0) -> list[tuple[int, bytes]]:
-    layout = ImuLayout.for_frame_id(frame_id)
     stamps = start_ns + np.round(np.arange(n) * 1e9 / rate_hz).astype(np.int64)
     acc = np.column_stack([np.zeros(n), np.zeros(n), 9.80665 + 0.01 * np.arange(n)])
-    return [(int(s), r.tobytes()) for s, r in zip(stamps, encode_imu_batch(layout, stamps, acc), strict=True)]
+    return [(int(s), r) for s, r in zip(stamps, ImuEncoder(frame_id).encode(stamps, acc), strict=True)]
 
 
 def _counts(path) -> dict[str, int]:
@@ -194,8 +195,8 @@ def test_a_recording_of_a_simulated_test_is_judged_like_the_simulation(tmp_path)
     plant = apply_faults(PantographParams(), [Fault.parse("dashpot_leak=0.9")])
     r = simulate_test(plant, Release(0.02, 1.0), SimulationConfig(rate_hz=100.0, duration_s=60.0))
     stamps = T0 + np.round(r.t_s * 1e9).astype(np.int64)
-    frame = encode_imu_batch(ImuLayout.for_frame_id(FRAME_ACCEL_FRAME_ID), stamps, r.frame_specific_force)
-    head = encode_imu_batch(ImuLayout.for_frame_id(HEAD_ACCEL_FRAME_ID), stamps, r.head_specific_force)
+    frame = ImuEncoder(FRAME_ACCEL_FRAME_ID).encode(stamps, r.frame_specific_force)
+    head = ImuEncoder(HEAD_ACCEL_FRAME_ID).encode(stamps, r.head_specific_force)
     release_ns = T0 + round(r.release_s * 1e9)
     out = tmp_path / "rec"
     with Recorder(out, "mcap", split_per_test=True) as rec:
@@ -205,8 +206,8 @@ def test_a_recording_of_a_simulated_test_is_judged_like_the_simulation(tmp_path)
             if not released and stamps[i] >= release_ns:
                 rec.write(TEST_EVENTS_TOPIC, STRING, release_ns, _event("sim-7", "release", release_ns))
                 released = True
-            rec.write(HEAD_ACCEL_TOPIC, IMU_TYPE, int(stamps[i]) + 200_000, head[i].tobytes())
-            rec.write(FRAME_ACCEL_TOPIC, IMU_TYPE, int(stamps[i]) + 100_000, frame[i].tobytes())
+            rec.write(HEAD_ACCEL_TOPIC, IMU_TYPE, int(stamps[i]) + 200_000, head[i])
+            rec.write(FRAME_ACCEL_TOPIC, IMU_TYPE, int(stamps[i]) + 100_000, frame[i])
         rec.write(TEST_EVENTS_TOPIC, STRING, int(stamps[-1]), _event("sim-7", "end", int(stamps[-1])))
     bag = out / "sim-7"
     result = analyse_bag(bag, early=False)
@@ -220,13 +221,13 @@ def _record_test(out, test_id: str, r, before: int, after: np.ndarray, extras: b
     the test from its start to its end event, then ``after`` (the frame's specific force; the head at rest) until
     the final verdict closes the bag; with ``extras=False`` only the samples from the start to the end."""
     period_ns = round(1e9 / r.rate_hz)
-    lf = ImuLayout.for_frame_id(FRAME_ACCEL_FRAME_ID)
-    lh = ImuLayout.for_frame_id(HEAD_ACCEL_FRAME_ID)
+    lf = ImuEncoder(FRAME_ACCEL_FRAME_ID)
+    lh = ImuEncoder(HEAD_ACCEL_FRAME_ID)
     g = [0.0, 0.0, 9.80665]
     frame = np.vstack([np.tile(g, (before, 1)), r.frame_specific_force, after])
     head = np.vstack([np.tile(g, (before, 1)), r.head_specific_force, np.tile(g, (after.shape[0], 1))])
     stamps = T0 + np.arange(frame.shape[0], dtype=np.int64) * period_ns
-    f, h = encode_imu_batch(lf, stamps, frame), encode_imu_batch(lh, stamps, head)
+    f, h = lf.encode(stamps, frame), lh.encode(stamps, head)
     first, last = before, before + r.t_s.shape[0] - 1
     start_ns, end_ns = int(stamps[first]), int(stamps[last])
     release_ns = start_ns + round(r.release_s * 1e9)
@@ -236,8 +237,8 @@ def _record_test(out, test_id: str, r, before: int, after: np.ndarray, extras: b
             if int(stamps[i]) == release_ns:
                 rec.write(TEST_EVENTS_TOPIC, STRING, release_ns, _event(test_id, "release", release_ns))
             if extras or first <= i <= last:
-                rec.write(FRAME_ACCEL_TOPIC, IMU_TYPE, int(stamps[i]) + 100_000, f[i].tobytes())
-                rec.write(HEAD_ACCEL_TOPIC, IMU_TYPE, int(stamps[i]) + 200_000, h[i].tobytes())
+                rec.write(FRAME_ACCEL_TOPIC, IMU_TYPE, int(stamps[i]) + 100_000, f[i])
+                rec.write(HEAD_ACCEL_TOPIC, IMU_TYPE, int(stamps[i]) + 200_000, h[i])
             if i == last:
                 rec.write(TEST_EVENTS_TOPIC, STRING, end_ns + 300_000, _event(test_id, "end", end_ns))
         rec.write(VERDICT_TOPIC, STRING, int(stamps[-1]) + 10**9, _verdict(test_id))
@@ -276,11 +277,11 @@ def test_a_bag_without_samples_in_its_test_is_unknown(tmp_path) -> None:
         late = T0 + 10**12  # the events' clock is 1000 s ahead of the accelerometers'
         rec.write(TEST_EVENTS_TOPIC, STRING, T0, _event("t-2", "start", late))
         rec.write(TEST_EVENTS_TOPIC, STRING, T0, _event("t-2", "end", late + 30 * 10**9))
-        for k, (layout, topic, xyz) in enumerate((
-                (ImuLayout.for_frame_id(FRAME_ACCEL_FRAME_ID), FRAME_ACCEL_TOPIC, r.frame_specific_force),
-                (ImuLayout.for_frame_id(HEAD_ACCEL_FRAME_ID), HEAD_ACCEL_TOPIC, r.head_specific_force))):
-            for s, raw in zip(stamps, encode_imu_batch(layout, stamps, xyz), strict=True):
-                rec.write(topic, IMU_TYPE, int(s) + k, raw.tobytes())
+        for k, (encoder, topic, xyz) in enumerate((
+                (ImuEncoder(FRAME_ACCEL_FRAME_ID), FRAME_ACCEL_TOPIC, r.frame_specific_force),
+                (ImuEncoder(HEAD_ACCEL_FRAME_ID), HEAD_ACCEL_TOPIC, r.head_specific_force))):
+            for s, raw in zip(stamps, encoder.encode(stamps, xyz), strict=True):
+                rec.write(topic, IMU_TYPE, int(s) + k, raw)
     result = analyse_bag(bag)
     assert result.verdict == "UNKNOWN"
     assert f"no messages on {FRAME_ACCEL_TOPIC} between the start and the end of the test t-2" in result.reason

@@ -28,7 +28,7 @@ pytest.importorskip("rclpy")
 
 from rosbags.rosbag2 import Reader
 
-from pantomon_core.io.bagio import read_bag, typestore
+from pantomon_core.io.bag import read_bag, typestore
 from pantomon_core.io.topics import (
     DIAGNOSTICS_TOPIC,
     FRAME_ACCEL_TOPIC,

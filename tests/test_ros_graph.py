@@ -69,7 +69,7 @@ def run_test(client: RigClient) -> tuple[str, dict[str, Any]]:
 def _bag_verdicts(bag: Path) -> list[dict[str, Any]]:
     from rosbags.rosbag2 import Reader
 
-    from pantomon_core.io.bagio import typestore
+    from pantomon_core.io.bag import typestore
     from pantomon_core.io.topics import VERDICT_TOPIC
 
     store = typestore()
@@ -126,7 +126,7 @@ def test_healthy_test_is_healthy_on_verdict_and_diagnostics(rig: tuple[Rig, RigC
 def test_dashpot_leak_is_faulty_and_matches_pantomon_analyse(rig: tuple[Rig, RigClient, Any]) -> None:
     from diagnostic_msgs.msg import DiagnosticStatus
 
-    from pantomon_core.io.bagio import read_bag
+    from pantomon_core.io.bag import read_bag
     from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
 
     _, client, recorder = rig

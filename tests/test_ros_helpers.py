@@ -1,5 +1,5 @@
-"""The ROS-free helpers of the nodes: Imu records and the batched stream, shaker commands and their schedule,
-the per-test segmenter and the judge's core call (no rclpy needed)."""
+"""The ROS-free helpers of the nodes: shaker commands and their schedule, the per-test segmenter and the judge's
+core call (no rclpy needed; the Imu records and the batched stream: tests/core/io/test_imu_codec.py)."""
 
 from __future__ import annotations
 
@@ -8,130 +8,11 @@ import pytest
 
 from pantomon_core.errors import ParameterError
 from pantomon_core.io import messages
-from pantomon_core.io.bagio import encode_imu_batch
-from pantomon_core.io.imu_codec import (
-    ImuEncoder,
-    batch_topic,
-    decode_batch,
-    decode_float64_multi_array,
-    decode_imu,
-    encode_batch,
-)
 from pantomon_core.live.segmenter import Segmenter
 from pantomon_core.model.params import PantographParams
 from pantomon_core.rig.commands import CommandSchedule, command_dims, parse_command
 from pantomon_core.rig.plan import approach_command, smoothstep
 from pantomon_core.rig.shaker import SAFE_COMMAND, ShakerCommand, ShakerLimits, ShakerMode
-
-T0 = 1_765_000_000 * 1_000_000_000
-
-
-def _stamps(n: int, rate_hz: float = 500.0, start_ns: int = T0) -> np.ndarray:
-    return start_ns + np.round(np.arange(n) * 1e9 / rate_hz).astype(np.int64)
-
-
-def test_imu_records_round_trip_and_match_rclpy_serialisation() -> None:
-    stamps = _stamps(7)
-    acc = np.column_stack([np.arange(7.0), -np.arange(7.0), 9.80665 + 0.01 * np.arange(7)])
-    records = ImuEncoder("pantograph_frame_accel", 1e-4).encode(stamps, acc)
-    d = decode_imu(records)
-    assert d.invalid == 0 and d.frame_id == "pantograph_frame_accel"
-    assert np.array_equal(d.stamps_ns, stamps)
-    assert np.array_equal(d.xyz, acc)
-    assert np.array_equal(d.stamps_s, (stamps // 10**9) + (stamps % 10**9) * 1e-9)
-    rclpy_ser = pytest.importorskip("rclpy.serialization")
-    from sensor_msgs.msg import Imu
-
-    m = rclpy_ser.deserialize_message(records[3], Imu)
-    assert m.header.frame_id == "pantograph_frame_accel" and m.linear_acceleration.z == acc[3, 2]
-    assert m.orientation_covariance[0] == -1.0 and m.angular_velocity_covariance[0] == -1.0
-    assert decode_imu([rclpy_ser.serialize_message(m)]).stamps_ns[0] == stamps[3]  # (padding bytes may differ)
-
-
-def test_imu_decoding_mixed_frame_ids_and_garbage() -> None:
-    a = ImuEncoder("a").encode(_stamps(2), np.ones((2, 3)))
-    b = ImuEncoder("a_much_longer_frame_id").encode(_stamps(2, start_ns=T0 + 10**9), 2 * np.ones((2, 3)))
-    d = decode_imu([a[0], b[0], b"\x00\x01\x00\x00garbage", a[1], b[1]])
-    assert d.invalid == 1 and d.stamps_ns.shape == (4,)
-    assert list(d.xyz[:, 0]) == [1.0, 2.0, 1.0, 2.0]
-    fallback = decode_imu([b"\x00\x00\x00\x00big endian?"], fallback=lambda raw: (1, 2, 3.0, 4.0, 5.0))
-    assert fallback.invalid == 0 and fallback.stamps_ns[0] == 1_000_000_002
-
-
-def test_batched_stream_round_trip_and_refusals() -> None:
-    stamps = _stamps(5)
-    acc = np.random.default_rng(0).normal(size=(5, 3))
-    dims, data = encode_batch(stamps, acc)
-    d = decode_batch(dims, data)
-    assert d.invalid == 0 and np.array_equal(d.stamps_ns, stamps) and np.array_equal(d.xyz, acc)
-    assert batch_topic("/pantograph/accel/frame") == "/pantograph/accel/frame/batch"
-    assert decode_batch(dims[:1], data).invalid == 1                      # another layout
-    assert decode_batch(dims, data[:-1]).invalid == 1                     # truncated
-    bad = list(data)
-    bad[3] = float("nan")
-    assert decode_batch(dims, bad).invalid == 1                           # non-finite
-    bad = list(data)
-    bad[1] = 0.5                                                          # a fractional nanosecond
-    assert decode_batch(dims, bad).invalid == 1
-
-
-def test_imu_encoder_reuses_its_rows_and_gives_the_records_of_encode_imu_batch() -> None:
-    enc = ImuEncoder("pantograph_head_accel", 2.5e-5)
-    rng = np.random.default_rng(1)
-    earlier: list[tuple[list[bytes], list[bytes]]] = []
-    for i, n in enumerate([10, 10, 3, 10, 1, 10]):
-        stamps = _stamps(n, 1000.0, T0 + i * 10**9 - 1)  # nanoseconds carry into the next second
-        acc = rng.normal(size=(n, 3))
-        got = enc.encode(stamps, acc)
-        want = [r.tobytes() for r in encode_imu_batch(enc.layout, stamps, acc)]
-        assert got == want
-        earlier.append((got, list(want)))
-    assert all(got == want for got, want in earlier)  # records handed out are never changed by later calls
-    assert enc.encode(np.zeros(0, np.int64), np.zeros((0, 3))) == []
-
-
-def _cdr_multi_array(dims: list[tuple[str, int, int]], data: list[float]) -> bytes:
-    """Little-endian CDR of a Float64MultiArray, written out by hand (as rclpy's serialiser lays it out)."""
-    import struct
-
-    out = bytearray(b"\x00\x01\x00\x00") + struct.pack("<I", len(dims))
-    for label, size, stride in dims:
-        raw = label.encode() + b"\x00"
-        out += struct.pack("<I", len(raw)) + raw
-        out += bytes(-(len(out) - 4) % 4) + struct.pack("<II", size, stride)
-    out += struct.pack("<II", 0, len(data))  # data_offset, then the length of data
-    out += bytes(-(len(out) - 4) % 8) + struct.pack(f"<{len(data)}d", *data)
-    return bytes(out)
-
-
-def test_float64_multi_array_decoded_without_message_objects() -> None:
-    dims = command_dims(1_765_000_000_123_456_789)
-    raw = _cdr_multi_array(dims, [1.0, 0.01, -0.02, 0.0])
-    assert decode_float64_multi_array(raw) == (dims, [1.0, 0.01, -0.02, 0.0])
-    assert decode_float64_multi_array(_cdr_multi_array([], [])) == ([], [])
-    b_dims, b_data = encode_batch(_stamps(3), np.ones((3, 3)))
-    assert decode_float64_multi_array(_cdr_multi_array(b_dims, b_data)) == (b_dims, b_data)
-    # anything else is left to rclpy's deserialiser
-    assert decode_float64_multi_array(b"\x00\x00\x00\x00" + raw[4:]) is None   # big-endian
-    assert decode_float64_multi_array(raw[:-8]) is None                        # truncated
-    assert decode_float64_multi_array(raw + bytes(8)) is None                  # trailing bytes
-    assert decode_float64_multi_array(raw[:8] + b"\xff\xff\xff\xff" + raw[12:]) is None  # a label too long
-    assert decode_float64_multi_array(_cdr_multi_array([("ab", 1, 1)], []).replace(b"ab", b"\xff\xfe")) is None
-    assert decode_float64_multi_array(b"\x00\x01\x00\x00") is None
-    rclpy_ser = pytest.importorskip("rclpy.serialization")
-    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-
-    for m_dims, m_data in ((dims, [1.0, 0.01, -0.02, 0.0]), (command_dims(None), [0.0] * 4), ([], []),
-                           (b_dims, b_data), ([("", 0, 0), ("x" * 7, 1, 2)], [float("nan"), -1e300])):
-        msg = Float64MultiArray()
-        msg.layout.dim = [MultiArrayDimension(label=lb, size=sz, stride=st) for lb, sz, st in m_dims]
-        msg.data = m_data
-        ser = rclpy_ser.serialize_message(msg)
-        got = decode_float64_multi_array(ser)
-        assert got is not None and got[0] == m_dims
-        np.testing.assert_array_equal(got[1], m_data)
-        back = rclpy_ser.deserialize_message(ser, Float64MultiArray)
-        assert got[0] == [(d.label, d.size, d.stride) for d in back.layout.dim]
 
 
 def test_smoothstep_approach_is_smooth_and_reaches_the_target() -> None:

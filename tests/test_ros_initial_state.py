@@ -46,7 +46,7 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Rig, RigClie
 
 
 def test_the_papers_test_live_from_the_head_holder(rig: tuple[Rig, RigClient, Any]) -> None:
-    from pantomon_core.io.bagio import read_bag
+    from pantomon_core.io.bag import read_bag
     from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
 
     _, client, recorder = rig

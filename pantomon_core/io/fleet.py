@@ -221,7 +221,7 @@ def bag_identity(path: str | Path, unit_id: str | None = None) -> TestIdentity:
     from rosbags.rosbag2 import Reader
 
     from pantomon_core.errors import BagError
-    from pantomon_core.io.bagio import read_bag
+    from pantomon_core.io.bag import read_bag
     from pantomon_core.io.topics import TEST_EVENTS_TOPIC
 
     bag = Path(path)

@@ -1,12 +1,13 @@
-"""Accelerometer samples on the wire, ROS-free (unit-tested without rclpy): ``sensor_msgs/Imu`` records
-encoded and decoded with numpy, and the optional batched stream.
+"""Accelerometer samples on the wire, ROS-free: the one ``sensor_msgs/Imu`` codec of the bags and the nodes, and the
+optional batched stream.
 
-Per-sample ``sensor_msgs/Imu`` messages are the default and what any accelerometer driver publishes. Building
-and parsing them as Python message objects costs tens of microseconds each, which is most of a node's CPU at
-1 kHz; so the plant publishes serialised records patched into a template
-(:class:`pantomon_core.io.cdr.ImuLayout`, the same CDR as rclpy's) and the nodes take raw records and view
-stamps and accelerations out of them at their fixed offsets. A record of another layout (big-endian, a
-different message) falls back to a generic decoder.
+Per-sample ``sensor_msgs/Imu`` messages are the default and what any accelerometer driver publishes. Building and
+parsing them as Python message objects costs tens of microseconds each, which is most of a node's CPU at 1 kHz and
+most of the time of reading a bag; so :class:`ImuEncoder` patches stamps and accelerations into a template record
+(:class:`pantomon_core.io.cdr.ImuLayout`, the same CDR as rclpy's and rosbags'), and :func:`decode_imu` views stamps
+and accelerations out of records of that fixed layout with numpy. A record of another layout (big-endian, another
+writer's padding, a damaged one) goes to the caller's ``fallback`` deserialiser (rclpy's in the nodes, rosbags' for
+a bag), or is counted as invalid.
 
 The batched stream (``accel_stream: batch``) carries a block of samples per message on ``<imu topic>/batch`` as
 ``std_msgs/Float64MultiArray``: ``layout.dim = [("samples", n, 5 n), ("sec,nanosec,x,y,z", 5, 5)]`` and one row
@@ -23,18 +24,30 @@ from __future__ import annotations
 import struct
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 
-from pantomon_core.io.cdr import ACCEL_AFTER_STRING, CDR_LE, SIZE_AFTER_STRING, ImuLayout, aligned_after_string
+from pantomon_core.io.cdr import (
+    ACCEL,
+    ACCEL_FROM_END,
+    CDR_LE,
+    CDR_LE_REPRESENTATION,
+    IMU_HEAD,
+    IMU_HEAD_DTYPE,
+    ImuLayout,
+    imu_frame_id,
+    imu_record_size,
+)
+from pantomon_core.io.records import RawRecords
+from pantomon_core.typing import FloatArray, IntArray
 
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
 
 BATCH_SUFFIX = "/batch"
 BATCH_COLUMNS = "sec,nanosec,x,y,z"
-_STAMP = np.dtype([("sec", "<i4"), ("nanosec", "<u4")])  # builtin_interfaces/Time in the record
+NS_PER_S = 1_000_000_000
 
 
 def batch_topic(imu_topic: str) -> str:
@@ -42,17 +55,35 @@ def batch_topic(imu_topic: str) -> str:
     return imu_topic.rstrip("/") + BATCH_SUFFIX
 
 
+class ImuSample(NamedTuple):
+    """One Imu message as a ``fallback`` deserialiser gives it: frame id, stamp (sec, nanosec), linear acceleration
+    (m/s^2)."""
+
+    frame_id: str
+    sec: int
+    nanosec: int
+    x: float
+    y: float
+    z: float
+
+
+Fallback = Callable[[bytes], ImuSample]
+"""A generic deserialiser of one Imu record (rclpy's, rosbags'); it raises for a record it cannot read."""
+
+
 class ImuEncoder:
     """Serialised ``sensor_msgs/Imu`` records for one frame id (unknown orientation and angular velocity,
-    ``covariance[0] = -1``; linear acceleration variance on the diagonal)."""
+    ``covariance[0] = -1``; linear acceleration variance on the diagonal, m^2/s^4)."""
 
     def __init__(self, frame_id: str, accel_variance: float = 0.0) -> None:
         self.layout = ImuLayout.for_frame_id(frame_id, accel_variance)
+        self._frame_id_length = len(frame_id.encode("utf-8")) + 1
         self._rows = np.zeros((0, self.layout.size), np.uint8)
 
     def encode(self, stamps_ns: IntArray, accel: FloatArray) -> list[bytes]:
-        """The records of ``n`` samples: the bytes of :func:`pantomon_core.io.bagio.encode_imu_batch`, patched into
-        template rows kept from the last call (a live node encodes a block of the same length each time)."""
+        """The records of ``n`` samples: stamps (ns since the epoch, shape (n,)) and accelerations (m/s^2, (n, 3)),
+        patched into template rows kept from the last call (a live node encodes a block of the same length each
+        time); the records handed out are never changed by a later call."""
         stamps_ns = np.asarray(stamps_ns, np.int64)
         n = stamps_ns.shape[0]
         if n == 0:
@@ -61,106 +92,161 @@ class ImuEncoder:
         if self._rows.shape[0] != n:
             self._rows = np.tile(np.frombuffer(self.layout.template, np.uint8), (n, 1))
         rows = self._rows
+        head = np.empty(n, IMU_HEAD_DTYPE)
+        head["representation"], head["options"], head["frame_id_length"] = CDR_LE_REPRESENTATION, 0, \
+            self._frame_id_length
+        head["sec"], head["nanosec"] = np.divmod(stamps_ns, NS_PER_S)
+        rows[:, :IMU_HEAD.size] = head.view(np.uint8).reshape(n, IMU_HEAD.size)
         off = self.layout.accel_offset
-        stamp = np.empty(n, _STAMP)
-        stamp["sec"], stamp["nanosec"] = np.divmod(stamps_ns, 1_000_000_000)
-        rows[:, 4:12] = stamp.view(np.uint8).reshape(n, 8)
-        rows[:, off:off + 24] = np.ascontiguousarray(accel, "<f8").view(np.uint8).reshape(n, 24)
+        rows[:, off:off + ACCEL.size] = np.ascontiguousarray(accel, "<f8").view(np.uint8).reshape(n, ACCEL.size)
         blob = rows.tobytes()
         return [blob[i:i + size] for i in range(0, n * size, size)]
 
 
-@dataclass
+@dataclass(frozen=True)
 class Decoded:
-    """Samples decoded from raw records: stamps (s, float, as ``sec + nanosec * 1e-9``), stamps (ns) and
-    linear acceleration (n, 3); ``invalid`` records could not be decoded."""
+    """Samples decoded from raw records.
+
+    Attributes
+    ----------
+    stamps_s : FloatArray, shape (m,)
+        Header stamps, s, as ``sec + nanosec * 1e-9`` (the same floats live and offline).
+    stamps_ns : IntArray, shape (m,)
+        Header stamps, ns.
+    xyz : FloatArray, shape (m, 3)
+        Linear acceleration, m/s^2.
+    invalid : int
+        Records (or batched messages) that could not be decoded and are left out.
+    frame_id : str
+        The first decoded record's frame id ("" for the batched stream).
+    valid : BoolArray of shape (n,), or None
+        Which of the ``n`` records were decoded, in their order; None when all were.
+    problem : str
+        Why the first invalid record was refused ("" when none was; ``valid`` says which it was).
+    """
 
     stamps_s: FloatArray
     stamps_ns: IntArray
     xyz: FloatArray
     invalid: int = 0
     frame_id: str = ""
+    valid: BoolArray | None = None
+    problem: str = ""
+
+    @classmethod
+    def empty(cls, invalid: int = 0, problem: str = "") -> Decoded:
+        """No samples (``invalid`` records or messages refused)."""
+        return cls(np.zeros(0), np.zeros(0, np.int64), np.zeros((0, 3)), invalid, "", None, problem)
 
 
-def _empty(invalid: int = 0) -> Decoded:
-    return Decoded(np.zeros(0), np.zeros(0, np.int64), np.zeros((0, 3)), invalid)
+def decode_imu(records: RawRecords | Sequence[bytes], fallback: Fallback | None = None, *,
+               fixed_layout: bool = True) -> Decoded:
+    """Decode serialised ``sensor_msgs/Imu`` records (CDR), in their order.
 
+    Parameters
+    ----------
+    records : RawRecords or sequence of bytes
+        The records (a bag topic's, or a block a node took).
+    fallback : Fallback, optional
+        Deserialiser of a record not of the fixed little-endian layout; without one such a record is invalid.
+    fixed_layout : bool
+        False sends every record to ``fallback`` (the reference the benchmark compares with).
 
-def decode_imu(raws: Sequence[bytes], fallback: Callable[[bytes], tuple[int, int, float, float, float]] | None = None
-               ) -> Decoded:
-    """Decode raw Imu records (CDR). Records of the fixed little-endian layout are viewed with numpy (a block of
-    records of one size, the usual case, without any Python work per record); others go through ``fallback``
-    (``raw -> (sec, nanosec, x, y, z)``, e.g. rclpy's deserialiser) or count as invalid."""
-    if not raws:
-        return _empty()
-    sizes = set(map(len, raws))
-    if len(sizes) == 1:
-        (size,) = sizes
-        block = np.frombuffer(b"".join(raws), np.uint8).reshape(len(raws), size)
-        if size >= 16:
-            n_id = int.from_bytes(bytes(block[0, 12:16]), "little")
-            ids = block[:, 12:16].copy().view("<u4").reshape(-1)
-            if (size == aligned_after_string(n_id) + SIZE_AFTER_STRING and np.all(ids == n_id)
-                    and np.all(block[:, 0] == CDR_LE[0]) and np.all(block[:, 1] == CDR_LE[1])):
-                return _view_fixed(block, n_id, bytes(block[0, 16:16 + n_id - 1]))
-    return _decode_mixed(raws, fallback)
+    Returns
+    -------
+    Decoded
+        The samples of the records that could be decoded; ``invalid`` counts the others.
 
-
-def _view_fixed(block: npt.NDArray[np.uint8], n_id: int, frame_id: bytes) -> Decoded:
-    """Stamps and accelerations of records of one fixed layout, ``block`` (n, size)."""
-    off = aligned_after_string(n_id) + ACCEL_AFTER_STRING
-    sec = block[:, 4:8].copy().view("<i4").reshape(-1).astype(np.int64)
-    nsec = block[:, 8:12].copy().view("<u4").reshape(-1).astype(np.int64)
-    xyz = block[:, off:off + 24].copy().view("<f8").reshape(-1, 3)
-    stamps_s = sec + nsec * 1e-9  # as pantomon_core.io.bagio reads a bag's records: the same floats live and offline
-    return Decoded(stamps_s, sec * 1_000_000_000 + nsec, xyz, 0, frame_id.decode("utf-8", "replace"))
-
-
-def _decode_mixed(raws: Sequence[bytes], fallback: Callable[[bytes], tuple[int, int, float, float, float]] | None
-                  ) -> Decoded:
-    """Records of several sizes or encodings: grouped by layout, the others through ``fallback``."""
-    groups: dict[int, list[int]] = {}
-    other: list[int] = []
-    for i, raw in enumerate(raws):
-        ok = len(raw) >= 16 and raw[:2] == CDR_LE[:2]
-        if ok:
-            n_id = int.from_bytes(raw[12:16], "little")
-            ok = len(raw) == aligned_after_string(n_id) + SIZE_AFTER_STRING
-        if ok:
-            groups.setdefault(n_id, []).append(i)
-        else:
-            other.append(i)
-    n = len(raws)
+    Notes
+    -----
+    Records of the fixed little-endian layout (:class:`pantomon_core.io.cdr.ImuLayout`; any frame id: records are
+    grouped by size) are viewed with numpy, without Python work per record: a bag topic's 75 000 records take about
+    a millisecond.
+    """
+    recs = records if isinstance(records, RawRecords) else RawRecords.from_blobs(range(len(records)), records)
+    n = len(recs)
+    if n == 0:
+        return Decoded.empty()
+    uniform = _view_uniform(recs) if fixed_layout else None
+    if uniform is not None:
+        return _decoded(*uniform, _frame_id(recs, 0))
     sec = np.zeros(n, np.int64)
     nsec = np.zeros(n, np.int64)
     xyz = np.zeros((n, 3))
-    good = np.zeros(n, bool)
-    frame_id = ""
-    for n_id, idx in groups.items():
-        size = aligned_after_string(n_id) + SIZE_AFTER_STRING
-        block = np.frombuffer(b"".join(raws[i] for i in idx), np.uint8).reshape(len(idx), size)
-        part = _view_fixed(block, n_id, raws[idx[0]][16:16 + n_id - 1])
-        sec[idx] = part.stamps_ns // 1_000_000_000
-        nsec[idx] = part.stamps_ns % 1_000_000_000
-        xyz[idx] = part.xyz
-        good[idx] = True
-        frame_id = frame_id or part.frame_id
-    invalid = 0
-    for i in other:
+    fixed = _view_fixed(recs, sec, nsec, xyz) if fixed_layout else np.zeros(n, bool)
+    if fixed.all():
+        return _decoded(sec, nsec, xyz, _frame_id(recs, 0))
+    good = fixed.copy()
+    frame_ids: dict[int, str] = {}
+    problem = ""
+    for i in np.flatnonzero(~fixed).tolist():
         if fallback is None:
-            invalid += 1
+            problem = problem or f"not a little-endian CDR sensor_msgs/Imu of {int(recs.sizes[i])} bytes"
             continue
         try:
-            s, ns, x, y, z = fallback(raws[i])
-        except Exception:
-            invalid += 1
+            sample = fallback(recs.blob(i))
+        except Exception as exc:  # a deserialiser of any kind: the record is counted, its reason kept
+            problem = problem or f"{type(exc).__name__}: {exc}"
             continue
-        sec[i], nsec[i], xyz[i] = s, ns, (x, y, z)
+        frame_ids[i] = sample.frame_id
+        sec[i], nsec[i], xyz[i] = sample.sec, sample.nanosec, (sample.x, sample.y, sample.z)
         good[i] = True
-    if not good.all():
+    invalid = int(n - np.count_nonzero(good))
+    decoded_first = int(np.argmax(good))
+    frame_id = "" if not good.any() else frame_ids.get(decoded_first) or _frame_id(recs, decoded_first)
+    if invalid:
         sec, nsec, xyz = sec[good], nsec[good], xyz[good]
-    stamps_s = sec + nsec * 1e-9
-    return Decoded(stamps_s, sec * 1_000_000_000 + nsec, xyz, invalid, frame_id)
+    return _decoded(sec, nsec, xyz, frame_id, invalid, good if invalid else None, problem)
+
+
+def _decoded(sec: IntArray, nsec: IntArray, xyz: FloatArray, frame_id: str, invalid: int = 0,
+             valid: BoolArray | None = None, problem: str = "") -> Decoded:
+    return Decoded(sec + nsec * 1e-9, sec * NS_PER_S + nsec, xyz, invalid, frame_id, valid, problem)
+
+
+def _view_uniform(recs: RawRecords) -> tuple[IntArray, IntArray, FloatArray] | None:
+    """``(sec, nanosec, xyz)`` of records all of one fixed little-endian layout (one frame id's length: the usual
+    case, a topic's records), or None when they are not."""
+    size = int(recs.sizes[0])
+    if size < IMU_HEAD.size or not np.all(recs.sizes == size):
+        return None
+    head = recs.columns(0, IMU_HEAD.size).view(IMU_HEAD_DTYPE).reshape(-1)
+    length = head["frame_id_length"]
+    first = int(length[0])
+    if (first == 0 or imu_record_size(first) != size or not np.all(length == first)
+            or not np.all(head["representation"] == CDR_LE_REPRESENTATION)):
+        return None
+    xyz = recs.columns(size - ACCEL_FROM_END, ACCEL.size).view("<f8").reshape(-1, 3)
+    return head["sec"].astype(np.int64), head["nanosec"].astype(np.int64), xyz
+
+
+def _view_fixed(recs: RawRecords, sec: IntArray, nsec: IntArray, xyz: FloatArray) -> BoolArray:
+    """Fill ``sec``, ``nsec`` and ``xyz`` for the records of the fixed little-endian layout, viewed with numpy;
+    which records those are."""
+    n = len(recs)
+    rows = np.flatnonzero(recs.sizes >= IMU_HEAD.size)
+    part = recs if rows.shape[0] == n else recs.select(rows)
+    head = part.columns(0, IMU_HEAD.size).view(IMU_HEAD_DTYPE).reshape(-1)
+    length = head["frame_id_length"].astype(np.int64)
+    ok = (head["representation"] == CDR_LE_REPRESENTATION) & (length > 0) & (part.sizes == imu_record_size(length))
+    fixed = np.zeros(n, bool)
+    fixed[rows[ok]] = True
+    sec[rows[ok]], nsec[rows[ok]] = head["sec"][ok], head["nanosec"][ok]
+    for size in np.unique(recs.sizes[fixed]).tolist():
+        # records of one size have one layout (their frame ids differ at most within the alignment padding)
+        at = np.flatnonzero(fixed & (recs.sizes == size))
+        xyz[at] = recs.select(at).columns(size - ACCEL_FROM_END, ACCEL.size).view("<f8").reshape(-1, 3)
+    return fixed
+
+
+def _frame_id(recs: RawRecords, i: int) -> str:
+    """Record ``i``'s frame id, read from the fixed layout."""
+    raw = recs.blob(i)
+    found = imu_frame_id(raw)
+    if found is not None:
+        return found
+    (_, _, _, length) = IMU_HEAD.unpack_from(raw)
+    return raw[IMU_HEAD.size:IMU_HEAD.size + max(length - 1, 0)].decode("utf-8", "replace")
 
 
 def encode_batch(stamps_ns: IntArray, accel: FloatArray) -> tuple[list[tuple[str, int, int]], list[float]]:
@@ -168,38 +254,49 @@ def encode_batch(stamps_ns: IntArray, accel: FloatArray) -> tuple[list[tuple[str
     stamps_ns = np.asarray(stamps_ns, np.int64)
     n = int(stamps_ns.shape[0])
     rows = np.empty((n, 5))
-    rows[:, 0] = stamps_ns // 1_000_000_000
-    rows[:, 1] = stamps_ns % 1_000_000_000
+    rows[:, 0] = stamps_ns // NS_PER_S
+    rows[:, 1] = stamps_ns % NS_PER_S
     rows[:, 2:] = accel
     return [("samples", n, 5 * n), (BATCH_COLUMNS, 5, 5)], rows.reshape(-1).tolist()
+
+
+_U32 = struct.Struct("<I")
+_DIM_SIZES = struct.Struct("<II")
+"""``MultiArrayDimension.size`` and ``stride``."""
+_MULTI_ARRAY_MAX_DIMS = 64
 
 
 def decode_float64_multi_array(raw: bytes) -> tuple[list[tuple[str, int, int]], list[float]] | None:
     """``(layout dims (label, size, stride), data)`` of a serialised ``std_msgs/Float64MultiArray`` in the plain
     little-endian CDR of rclpy's serialiser, or None for anything else (another encoding, trailing bytes, a
     label not UTF-8, implausible sizes): the caller then uses rclpy's deserialiser, which decides."""
-    if len(raw) < 16 or raw[:4] != b"\x00\x01\x00\x00":
+    start = len(CDR_LE)
+    if len(raw) < start + 3 * _U32.size or raw[:start] != CDR_LE:
         return None
+
+    def aligned(pos: int, to: int) -> int:  # CDR aligns relative to the data after the encapsulation
+        return pos + (-(pos - start) % to)
+
     try:
-        (n_dims,) = struct.unpack_from("<I", raw, 4)
-        if n_dims > 64:
+        (n_dims,) = _U32.unpack_from(raw, start)
+        if n_dims > _MULTI_ARRAY_MAX_DIMS:
             return None
-        pos = 8
+        pos = start + _U32.size
         dims = []
         for _ in range(n_dims):
-            (n_chars,) = struct.unpack_from("<I", raw, pos)
-            pos += 4
+            (n_chars,) = _U32.unpack_from(raw, pos)
+            pos += _U32.size
             end = pos + n_chars
             if n_chars == 0 or end > len(raw) or raw[end - 1] != 0:
                 return None
             label = raw[pos:end - 1].decode("utf-8")
-            pos = end + (-(end - 4) % 4)
-            size, stride = struct.unpack_from("<II", raw, pos)
-            pos += 8
+            pos = aligned(end, _U32.size)
+            size, stride = _DIM_SIZES.unpack_from(raw, pos)
+            pos += _DIM_SIZES.size
             dims.append((label, size, stride))
-        (n,) = struct.unpack_from("<I", raw, pos + 4)  # after layout.data_offset
-        pos += 8
-        pos += -(pos - 4) % 8
+        pos += _U32.size  # layout.data_offset
+        (n,) = _U32.unpack_from(raw, pos)
+        pos = aligned(pos + _U32.size, 8)
         if pos + 8 * n != len(raw):
             return None
         data = list(struct.unpack_from(f"<{n}d", raw, pos))
@@ -212,14 +309,18 @@ def decode_batch(dims: Sequence[tuple[str, int, int]], data: Sequence[float] | F
     """Samples from a batched message; a message of another layout, or non-finite values, is invalid
     (``Decoded.invalid == 1``, no samples)."""
     if len(dims) != 2 or dims[1][0] != BATCH_COLUMNS or dims[1][1] != 5:
-        return _empty(1)
+        return Decoded.empty(1, "not the batched stream's layout")
     n = int(dims[0][1])
     arr = np.asarray(data, float)
     if arr.shape != (5 * n,) or not np.all(np.isfinite(arr)):
-        return _empty(1)
+        return Decoded.empty(1, "data of another length, or not finite")
     rows = arr.reshape(n, 5)
     sec = rows[:, 0].astype(np.int64)
     nsec = rows[:, 1].astype(np.int64)
-    if np.any(rows[:, 0] != sec) or np.any(rows[:, 1] != nsec) or np.any((nsec < 0) | (nsec >= 1_000_000_000)):
-        return _empty(1)
-    return Decoded(sec + nsec * 1e-9, sec * 1_000_000_000 + nsec, rows[:, 2:].copy(), 0)
+    if np.any(rows[:, 0] != sec) or np.any(rows[:, 1] != nsec) or np.any((nsec < 0) | (nsec >= NS_PER_S)):
+        return Decoded.empty(1, "stamps not whole seconds and nanoseconds")
+    return _decoded(sec, nsec, rows[:, 2:].copy(), "")
+
+
+__all__ = ["BATCH_COLUMNS", "BATCH_SUFFIX", "Decoded", "Fallback", "ImuEncoder", "ImuSample",
+           "batch_topic", "decode_batch", "decode_float64_multi_array", "decode_imu", "encode_batch"]

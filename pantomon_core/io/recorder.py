@@ -29,7 +29,8 @@ from typing import Any
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
 from pantomon_core.errors import BagError
-from pantomon_core.io.bagio import BagWriter, typestore
+from pantomon_core.io.bag import BagWriter, typestore
+from pantomon_core.io.cdr import STRING_TYPE
 from pantomon_core.io.topics import (
     DIAGNOSTICS_TOPIC,
     FRAME_ACCEL_TOPIC,
@@ -39,8 +40,6 @@ from pantomon_core.io.topics import (
     TEST_EVENTS_TOPIC,
     VERDICT_TOPIC,
 )
-
-STRING_TYPE = "std_msgs/msg/String"
 
 
 @dataclass(frozen=True)

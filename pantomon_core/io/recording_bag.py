@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 
 from pantomon_core.io import messages
-from pantomon_core.io.bagio import FLOAT64_ARRAY_TYPE, BagWriter
+from pantomon_core.io.bag import BagWriter
+from pantomon_core.io.cdr import FLOAT64_ARRAY_TYPE
 from pantomon_core.io.topics import (
     FRAME_ACCEL_FRAME_ID,
     FRAME_ACCEL_TOPIC,

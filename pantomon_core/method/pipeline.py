@@ -17,7 +17,7 @@ import numpy as np
 import numpy.typing as npt
 
 from pantomon_core.errors import AnalysisError, BagError
-from pantomon_core.io.bagio import read_bag
+from pantomon_core.io.bag import read_bag
 from pantomon_core.io.events import check_events, release_from_events, samples_within, test_window
 from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC, TEST_EVENTS_TOPIC
 from pantomon_core.io.validation import validate_recording
@@ -50,7 +50,7 @@ def judge_recording(frame_t: FloatArray, frame_xyz: FloatArray, head_t: FloatArr
                     events: Sequence[Any], params: PantographParams | None = None, baseline: Baseline | None = None,
                     vertical_axis: str = "+z", early: bool = True, source: str = "",
                     frame_name: str = "frame accelerometer", head_name: str = "head accelerometer",
-                    topics: tuple[str, str] | None = None) -> AnalysisResult:
+                    topics: tuple[str, str] | None = None, read_notes: Sequence[str] = ()) -> AnalysisResult:
     """Judge one test from its two accelerometers as received and its test events: what ``pantomon analyse``
     does with a bag and the health judge with a live test.
 
@@ -58,16 +58,17 @@ def judge_recording(frame_t: FloatArray, frame_xyz: FloatArray, head_t: FloatArr
         frame_t, head_t: stamps, s, shapes (n,), (m,); frame_xyz, head_xyz: specific force, m/s^2, (n, 3), (m, 3).
         events: the test events as received (invalid ones are left out with a note).
         topics: the accelerometer topics, checked against the baseline's (a recording baseline names them).
+        read_notes: what was left out while the recording was read (records that could not be decoded).
 
     Bad data gives UNKNOWN with the reason. Raises BaselineError for a baseline of another rate or parameter set.
     """
     try:
-        checked, notes = check_events(events)
+        checked, event_notes = check_events(events)
         clean = validate_recording(frame_t, frame_xyz, head_t, head_xyz, params, vertical_axis,
                                    frame_name=frame_name, head_name=head_name)
     except AnalysisError as exc:
-        return AnalysisResult.unknown(str(exc), source)
-    notes += clean.warnings
+        return AnalysisResult.unknown(str(exc), source).with_notes(read_notes)
+    notes = [*read_notes, *event_notes, *clean.warnings]
     if baseline is not None and topics is not None:
         baseline.check_fits(topics=topics)
     t = clean.t_s
@@ -94,11 +95,12 @@ def analyse_bag(path: str | Path, params: PantographParams | None = None,
     for series, topic in ((frame, frame_topic), (head, head_topic)):
         if series.stamps_s.shape[0] == 0:
             present = ", ".join(sorted(bag.topics)) or "none"
-            return AnalysisResult.unknown(f"no messages on {topic} (topics in the bag: {present})", src)
+            return AnalysisResult.unknown(f"no messages on {topic} (topics in the bag: {present})",
+                                          src).with_notes(bag.notes)
     try:
         events, _ = check_events(bag.events)  # (their notes come with the judgement)
     except AnalysisError as exc:
-        return AnalysisResult.unknown(str(exc), src)
+        return AnalysisResult.unknown(str(exc), src).with_notes(bag.notes)
     (ft, fa), (ht, ha) = ((frame.stamps_s, frame.linear_acceleration), (head.stamps_s, head.linear_acceleration))
     window = test_window(events)
     if window is not None:  # the test's span, as the health judge cuts it
@@ -107,10 +109,11 @@ def analyse_bag(path: str | Path, params: PantographParams | None = None,
         for stamps, topic in ((ft, frame_topic), (ht, head_topic)):
             if stamps.shape[0] == 0:
                 return AnalysisResult.unknown(f"no messages on {topic} between the start and the end of the test "
-                                              f"{window.test_id} (its test events)", src)
+                                              f"{window.test_id} (its test events)", src).with_notes(bag.notes)
     return judge_recording(ft, fa, ht, ha, bag.events, params, baseline, early=early, source=src,
                            frame_name=f"frame accelerometer ({frame_topic})",
-                           head_name=f"head accelerometer ({head_topic})", topics=(frame_topic, head_topic))
+                           head_name=f"head accelerometer ({head_topic})", topics=(frame_topic, head_topic),
+                           read_notes=bag.notes)
 
 
 __all__ = ["BagError", "analyse_bag", "check_result", "judge_recording"]

@@ -1,4 +1,5 @@
-"""Bags: a simulated test written and read back (mcap and sqlite3), checked with rosbags' own reader."""
+"""Bags (pantomon_core.io.bag): a simulated test written and read back (mcap and sqlite3), checked with rosbags'
+own reader."""
 
 from __future__ import annotations
 
@@ -12,17 +13,9 @@ from rosbags.rosbag2 import Reader
 
 from pantomon_cli.main import main
 from pantomon_core.errors import BagError, MessageError
-from pantomon_core.io import bagio, messages
-from pantomon_core.io.bagio import (
-    IMU_TYPE,
-    BagWriter,
-    ImuLayout,
-    decode_imu_records,
-    encode_imu_batch,
-    imu_message,
-    read_bag,
-    typestore,
-)
+from pantomon_core.io import messages
+from pantomon_core.io.bag import BagWriter, read_bag, storage_mcap, typestore
+from pantomon_core.io.cdr import IMU_TYPE
 from pantomon_core.io.recording_bag import DEFAULT_START_NS, write_recording
 from pantomon_core.io.topics import (
     FRAME_ACCEL_FRAME_ID,
@@ -39,7 +32,7 @@ from pantomon_core.rig.shaker import Release
 from pantomon_core.rig.simulation import SimulationConfig, simulate_test
 
 IMU_TOPICS = (FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC)
-SAMPLES = Path(__file__).resolve().parents[1] / "bags"
+SAMPLES = Path(__file__).resolve().parents[4] / "bags"
 RATE, DURATION, HOLD, NOISE = 200.0, 6.0, 1.0, 0.02
 
 
@@ -154,31 +147,6 @@ def test_bad_test_id_refused_before_any_bag_exists(tmp_path, recording) -> None:
     assert not (tmp_path / "bag").exists()
 
 
-def test_encoded_records_decode_with_rosbags() -> None:
-    store = typestore()
-    layout = ImuLayout.for_frame_id("some_frame", accel_variance=0.25)
-    stamps = np.array([0, 999_999_999, 1_765_000_000_123_456_789], np.int64)
-    accel = np.array([[0.1, -0.2, 9.8], [1e-300, -0.0, 123.456], [np.pi, np.e, -1.0]])
-    records = encode_imu_batch(layout, stamps, accel)
-    for rec, stamp, a in zip(records, stamps, accel, strict=True):
-        m = store.deserialize_cdr(rec.tobytes(), IMU_TYPE)
-        assert m.header.frame_id == "some_frame"
-        assert m.header.stamp.sec == stamp // 1_000_000_000 and m.header.stamp.nanosec == stamp % 1_000_000_000
-        assert (m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z) == tuple(a)
-        assert m.orientation_covariance[0] == -1.0 and m.linear_acceleration_covariance[4] == 0.25
-    # the fast decoder and the generic one (records of different sizes) agree
-    fast = decode_imu_records([r.tobytes() for r in records], "/t", store)
-    np.testing.assert_array_equal(fast.linear_acceleration, accel)
-    np.testing.assert_allclose(fast.stamps_s, stamps * 1e-9, rtol=1e-15)
-    other = bytes(store.serialize_cdr(imu_message(store, 5, 6, "a_much_longer_frame_id", (1.0, 2.0, 3.0)),
-                                      IMU_TYPE))
-    mixed = decode_imu_records([records[0].tobytes(), other], "/t", store)
-    np.testing.assert_array_equal(mixed.linear_acceleration, [accel[0], [1.0, 2.0, 3.0]])
-    assert mixed.stamps_s[1] == pytest.approx(5.000000006)
-    empty = decode_imu_records([], "/t", store)
-    assert empty.linear_acceleration.shape == (0, 3)
-
-
 def test_bag_errors(tmp_path, recording) -> None:
     with pytest.raises(BagError, match="no such bag"):
         read_bag(tmp_path / "missing", IMU_TOPICS)
@@ -211,11 +179,11 @@ def test_events_are_json_on_std_msgs_string(tmp_path, recording) -> None:
 
 def test_threaded_chunk_decompression_reads_what_one_thread_reads(monkeypatch: pytest.MonkeyPatch) -> None:
     topics = [FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC]
-    monkeypatch.setattr(bagio, "DECOMPRESS_THREADS", 1)
-    one = bagio.read_bag(SAMPLES / "dashpot_leak_90", topics)
-    monkeypatch.setattr(bagio, "DECOMPRESS_THREADS", 2)
-    monkeypatch.setattr(bagio, "DECOMPRESS_THREADED_CHUNKS", 1)
-    threaded = bagio.read_bag(SAMPLES / "dashpot_leak_90", topics)
+    monkeypatch.setattr(storage_mcap, "DECOMPRESS_THREADS", 1)
+    one = read_bag(SAMPLES / "dashpot_leak_90", topics)
+    monkeypatch.setattr(storage_mcap, "DECOMPRESS_THREADS", 2)
+    monkeypatch.setattr(storage_mcap, "DECOMPRESS_THREADED_CHUNKS", 1)
+    threaded = read_bag(SAMPLES / "dashpot_leak_90", topics)
     assert threaded.events == one.events
     for topic in topics:
         assert one.imu[topic].stamps_s.shape[0] > 1000

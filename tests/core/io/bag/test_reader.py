@@ -1,5 +1,5 @@
-"""Reading recorded bags fast (pantomon_core.io.bagio): the numpy paths against rosbags' generic reader, and
-bags of other writers (other layouts, byte order, compression, no index) through the generic path."""
+"""Reading recorded bags (pantomon_core.io.bag.reader): the fast sources (pantomon's mcap reader, sqlite3) against
+rosbags' generic reader, on bags of other writers (other layouts, byte order, compression, no index)."""
 
 from __future__ import annotations
 
@@ -11,10 +11,14 @@ from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlu
 from rosbags.typesys.store import Typestore
 
 from pantomon_core.errors import BagError
-from pantomon_core.io import bagio
-from pantomon_core.io.bagio import IMU_TYPE, RawRecords, imu_message, read_bag, typestore
+from pantomon_core.io.bag import BagWriter, ImuSeries, imu_message, read_bag, typestore
+from pantomon_core.io.bag.storage_mcap import McapFile
+from pantomon_core.io.bag.typesys import imu_sample
+from pantomon_core.io.cdr import IMU_TYPE, ImuLayout
+from pantomon_core.io.imu_codec import ImuEncoder, decode_imu
 from pantomon_core.io.recording_bag import write_recording
-from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
+from pantomon_core.io.records import RawRecords
+from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC, TEST_EVENTS_TOPIC
 from pantomon_core.method.pipeline import analyse_bag
 from pantomon_core.model.faults import Fault, apply_faults
 from pantomon_core.model.params import PantographParams
@@ -169,24 +173,27 @@ def test_imu_decoded_chunk_by_chunk_is_the_imu_of_all_the_records(tmp_path) -> N
 
     parts = [records("imu_b", [4, 5, 6, 7], [40, 50, 60, 70]), records("imu_a", [0, 1, 2, 3], [0, 10, 20, 30]),
              records("imu_a", [8, 9, 10, 11], [80, 90, 100, 35])]  # one late message: received before 40
-    decoded = bagio.ImuSeries.concatenate("/t", [bagio.decode_imu(p, "/t") for p in parts])
-    whole = bagio.decode_imu(RawRecords.concatenate(parts), "/t")
+    decoded = ImuSeries.concatenate("/t", [ImuSeries.of("/t", p, decode_imu(p, imu_sample)) for p in parts])
+    whole_records = RawRecords.concatenate(parts)
+    whole = ImuSeries.of("/t", whole_records, decode_imu(whole_records, imu_sample))
     assert decoded.frame_id == whole.frame_id == "imu_a"
     np.testing.assert_array_equal(decoded.receive_stamps_ns, whole.receive_stamps_ns)
     np.testing.assert_array_equal(decoded.stamps_s, whole.stamps_s)
     np.testing.assert_array_equal(decoded.linear_acceleration, whole.linear_acceleration)
     assert decoded.receive_stamps_ns.tolist() == [0, 10, 20, 30, 35, 40, 50, 60, 70, 80, 90, 100]
-    assert len(decoded) == 12 and len(bagio.ImuSeries.concatenate("/t", [])) == 0
+    assert len(decoded) == 12 and len(ImuSeries.concatenate("/t", [])) == 0
 
 
-DIRECT = {"mcap", "late_message", "big_endian", "frame_id_changes"}
-"""The bags of other writers read without rosbags (a bag directory of indexed mcap files); the others through
-rosbags' reader (sqlite3, per-message compression, an mcap file without a summary)."""
+SOURCE = {"mcap": "mcap", "late_message": "mcap", "big_endian": "mcap", "frame_id_changes": "mcap",
+          "unindexed_mcap": "mcap", "sqlite3": "sqlite3", "message_compression": "rosbags"}
+"""Which source reads the bags of other writers: pantomon's mcap reader every mcap bag without file or message
+compression (an mcap file without a summary is scanned), the standard library's sqlite3 the sqlite3 bag, rosbags'
+reader the bag of compressed messages."""
 
 
 @pytest.mark.parametrize("case", ["mcap", "late_message", "sqlite3", "message_compression", "unindexed_mcap",
                                   "big_endian", "frame_id_changes"])
-def test_which_bags_are_read_without_rosbags(tmp_path, leak, case: str) -> None:
+def test_which_source_reads_which_bag(tmp_path, leak, case: str) -> None:
     path = tmp_path / case
     kwargs: dict = {"little_endian": case != "big_endian", "shuffle_receive": case == "late_message",
                     "compression": CompressionMode.MESSAGE if case == "message_compression" else None}
@@ -198,12 +205,10 @@ def test_which_bags_are_read_without_rosbags(tmp_path, leak, case: str) -> None:
         data = bytearray(mcap.read_bytes())
         data[-37 + 9:-37 + 17] = bytes(8)
         mcap.write_bytes(bytes(data))
-    direct = bagio._direct_records(path, OTHER, None)
-    assert (direct is not None) == (case in DIRECT)
-    if direct is not None:
-        topics, records = direct
-        assert topics == read_bag(path, OTHER, generic=True).topics
-        assert {t: len(r) for t, r in records.items()} == {t: leak.t_s.shape[0] for t in OTHER}
+    fast, generic = read_bag(path, OTHER, None), read_bag(path, OTHER, None, generic=True)
+    assert fast.source == SOURCE[case] and generic.source == "rosbags"
+    assert fast.topics == generic.topics
+    assert {t: len(s) for t, s in fast.imu.items()} == {t: leak.t_s.shape[0] for t in OTHER}
     _same_as_generic(read_bag(path, OTHER), read_bag(path, OTHER, generic=True))
 
 
@@ -236,8 +241,8 @@ def test_a_bag_split_into_several_files_reads_as_rosbags_reads_it(tmp_path, leak
     info["message_count"] += meta_b["message_count"]
     (bag / "metadata.yaml").write_text(yaml.safe_dump(meta_a))
     wanted = [*TOPICS, *OTHER]
-    assert bagio._direct_records(bag, wanted, "/pantomon/test_events") is not None
     fast, generic = read_bag(bag, wanted), read_bag(bag, wanted, generic=True)
+    assert fast.source == "mcap"
     assert fast.topics == generic.topics and fast.events == generic.events and len(fast.events) == 3
     for topic in wanted:
         x, y = fast.imu[topic], generic.imu[topic]
@@ -251,11 +256,43 @@ def test_a_damaged_chunk_is_a_bag_error(tmp_path, leak) -> None:
     bag = write_recording(leak, tmp_path / "bag")
     mcap = next(bag.glob("*.mcap"))
     data = bytearray(mcap.read_bytes())
-    summary = bagio.mcap_summary(mcap)
-    assert summary is not None and summary.chunks
-    chunk = summary.chunks[0]
-    middle = chunk.chunk_start_offset + 9 + 40 + len(chunk.compression) + chunk.compressed_size // 2
+    file = McapFile(mcap)
+    assert file.summary is not None and file.summary.chunk_indexes
+    head = file.chunk_head(file.summary.chunk_indexes[0].chunk_start_offset)
+    middle = head.records_start + head.records_length // 2
     data[middle] ^= 0xFF
     mcap.write_bytes(bytes(data))
     with pytest.raises(BagError, match=r"cannot read bag \(\w+: .*"):
         read_bag(bag, TOPICS)
+
+
+def test_records_that_cannot_be_decoded_are_counted_left_out_and_noted(tmp_path, leak) -> None:
+    """Two damaged Imu records and an event that is not JSON: the bag is read without them, the reading's notes
+    say how many and the first one's receive time and reason, and the judgement carries the notes."""
+    bag = tmp_path / "bag"
+    stamps = 1_765_000_000_000_000_000 + np.round(leak.t_s * 1e9).astype(np.int64)
+    damaged = {1000: b"\x00\x01\x00\x00" + bytes(12), 2000: ImuLayout.for_frame_id("imu").template[:-40]}
+    with BagWriter(bag) as w:
+        for topic, sf in zip(TOPICS, (leak.frame_specific_force, leak.head_specific_force), strict=True):
+            for i, (s, raw) in enumerate(zip(stamps.tolist(), ImuEncoder("imu").encode(stamps, sf), strict=True)):
+                w.write_raw(topic, IMU_TYPE, s, damaged.get(i, raw) if topic == FRAME_ACCEL_TOPIC else raw)
+        w.write_string(TEST_EVENTS_TOPIC, int(stamps[0]), "{not json")
+    contents = read_bag(bag, TOPICS)
+    n = leak.t_s.shape[0]
+    frame = contents.imu[FRAME_ACCEL_TOPIC]
+    assert len(frame) == n - 2 and len(contents.imu[HEAD_ACCEL_TOPIC]) == n
+    np.testing.assert_array_equal(frame.receive_stamps_ns, np.delete(stamps, [1000, 2000]))
+    np.testing.assert_array_equal(frame.linear_acceleration, np.delete(leak.frame_specific_force, [1000, 2000], 0))
+    first = f"{stamps[1000] * 1e-9:.3f}"
+    assert contents.notes[0].startswith(f"2 record(s) on {FRAME_ACCEL_TOPIC} could not be decoded as {IMU_TYPE} and "
+                                        f"were left out (the first, received at {first} s: ")
+    assert contents.notes[1].startswith(f"1 record(s) on {TEST_EVENTS_TOPIC} are not JSON text and were left out "
+                                        f"(the first, received at {stamps[0] * 1e-9:.3f} s: JSONDecodeError")
+    assert contents.events == []
+    generic = read_bag(bag, TOPICS, generic=True)
+    assert generic.notes[0].split(" (")[0] == contents.notes[0].split(" (")[0]
+    np.testing.assert_array_equal(generic.imu[FRAME_ACCEL_TOPIC].stamps_s, frame.stamps_s)
+    result = analyse_bag(bag, early=False)
+    assert result.verdict == "FAULTY"  # two samples missing: filled as a short gap, judged as the whole test
+    assert f"note: 2 record(s) on {FRAME_ACCEL_TOPIC} could not be decoded" in result.reason
+    assert f"1 record(s) on {TEST_EVENTS_TOPIC} are not JSON text" in result.reason

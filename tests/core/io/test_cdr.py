@@ -6,8 +6,8 @@ import struct
 
 import pytest
 
-from pantomon_core.io.bagio import IMU_TYPE, STRING_TYPE, imu_message, typestore
-from pantomon_core.io.cdr import ImuLayout, decode_string, encode_string, imu_frame_id
+from pantomon_core.io.bag import imu_message, typestore
+from pantomon_core.io.cdr import IMU_TYPE, STRING_TYPE, ImuLayout, decode_string, encode_string, imu_frame_id
 
 STORE = typestore()
 FRAME_IDS = ("", "a", "imu", "xxxxxxx", "xxxxxxxx", "pantograph_frame_accel", "caf\u00e9")

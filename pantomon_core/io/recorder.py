@@ -29,7 +29,8 @@ from typing import Any
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
 from pantomon_core.errors import BagError
-from pantomon_core.io.bag import BagWriter, typestore
+from pantomon_core.io.bag import BagWriter
+from pantomon_core.io.bag.typesys import string_text
 from pantomon_core.io.cdr import STRING_TYPE
 from pantomon_core.io.topics import (
     DIAGNOSTICS_TOPIC,
@@ -143,7 +144,6 @@ class Recorder:
         self.received: dict[str, int] = {}
         self.dropped = 0
         self.bags: list[BagSummary] = []
-        self._store = typestore()
         self._segment: _Segment | None = None
         self._writer: BagWriter | None = None
         self._summary: BagSummary | None = None
@@ -182,9 +182,8 @@ class Recorder:
         if msgtype != STRING_TYPE:
             return None
         try:
-            message: Any = self._store.deserialize_cdr(data, STRING_TYPE)
-            event = json.loads(message.data)
-        except Exception:  # not an event we understand: recorded, but it cuts nothing
+            event = json.loads(string_text(data))
+        except Exception:  # not an event we understand (rosbags' deserialiser raises many kinds): it cuts nothing
             return None
         if not isinstance(event, dict) or not isinstance(event.get("test_id"), str) or not event["test_id"]:
             return None
@@ -225,9 +224,8 @@ class Recorder:
 
     def _is_final_verdict(self, data: bytes, test_id: str) -> bool:
         try:
-            message: Any = self._store.deserialize_cdr(data, STRING_TYPE)
-            v = json.loads(message.data)
-        except Exception:
+            v = json.loads(string_text(data))
+        except Exception:  # (as in _event)
             return False
         return isinstance(v, dict) and v.get("test_id") == test_id and v.get("status") == "final"
 

@@ -22,7 +22,7 @@ import numpy as np
 from pantomon_core.errors import BagError
 from pantomon_core.io.bag.sources import SOURCES, choose_source
 from pantomon_core.io.bag.typesys import imu_sample, string_text
-from pantomon_core.io.cdr import IMU_TYPE, STRING_TYPE, decode_string
+from pantomon_core.io.cdr import IMU_TYPE, STRING_TYPE
 from pantomon_core.io.imu_codec import Decoded, decode_imu
 from pantomon_core.io.records import RawRecords
 from pantomon_core.io.topics import TEST_EVENTS_TOPIC
@@ -202,10 +202,8 @@ def _events(records: RawRecords) -> tuple[list[dict[str, Any]], tuple[int, str] 
     refused = 0
     problem = ""
     for i in range(len(records)):
-        raw = records.blob(i)
         try:
-            text = decode_string(raw)
-            events.append(json.loads(string_text(raw) if text is None else text))
+            events.append(json.loads(string_text(records.blob(i))))
         except Exception as exc:  # json's ValueError, or whatever rosbags' deserialiser raises for a broken record
             refused += 1
             problem = problem or (f"the first, received at {int(records.log_ns[i]) * 1e-9:.3f} s: "

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from pantomon_core.io.cdr import IMU_TYPE, STRING_TYPE
+from pantomon_core.io.cdr import IMU_TYPE, STRING_TYPE, decode_string
 from pantomon_core.io.imu_codec import ImuSample
 
 if TYPE_CHECKING:
@@ -56,8 +56,12 @@ def imu_sample(raw: bytes) -> ImuSample:
 
 
 def string_text(raw: bytes) -> str:
-    """The text of a ``std_msgs/String`` record of any CDR encoding, deserialised by rosbags; raises what rosbags
-    raises for a record it cannot read."""
+    """The text of a ``std_msgs/String`` record of any CDR encoding: little-endian records read directly
+    (:func:`pantomon_core.io.cdr.decode_string`), others deserialised by rosbags; raises what rosbags raises for a
+    record it cannot read."""
+    text = decode_string(raw)
+    if text is not None:
+        return text
     m: Any = typestore().deserialize_cdr(raw, STRING_TYPE)
     return str(m.data)
 

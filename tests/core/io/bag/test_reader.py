@@ -12,7 +12,7 @@ from rosbags.typesys.store import Typestore
 
 from pantomon_core.errors import BagError
 from pantomon_core.io.bag import BagWriter, ImuSeries, imu_message, read_bag, typestore
-from pantomon_core.io.bag.storage_mcap import McapFile
+from pantomon_core.io.bag.storage_mcap import FOOTER, MAGIC, RECORD, U64, McapFile
 from pantomon_core.io.bag.typesys import imu_sample
 from pantomon_core.io.cdr import IMU_TYPE, ImuLayout
 from pantomon_core.io.imu_codec import ImuEncoder, decode_imu
@@ -38,9 +38,9 @@ def leak():
                                                                      frame_sensor=sensor, head_sensor=sensor))
 
 
-def _same(a, b) -> None:
+def _same(a, b, topics=TOPICS) -> None:
     assert a.topics == b.topics and a.events == b.events
-    for topic in TOPICS:
+    for topic in topics:
         x, y = a.imu[topic], b.imu[topic]
         assert x.frame_id == y.frame_id
         np.testing.assert_array_equal(x.stamps_s, y.stamps_s)
@@ -96,6 +96,14 @@ def _live_like_bag(path, r, store: Typestore, storage: StoragePlugin, *, little_
 OTHER = ["/rig2/imu_frame", "/rig2/imu_head"]
 
 
+def _drop_summary(mcap) -> None:
+    """The file's footer says it has no summary (``summary_start = 0``), as a writer that writes none."""
+    data = bytearray(mcap.read_bytes())
+    footer = len(data) - len(MAGIC) - RECORD.size - FOOTER.size
+    data[footer + RECORD.size:footer + RECORD.size + U64.size] = U64.pack(0)
+    mcap.write_bytes(bytes(data))
+
+
 @pytest.mark.parametrize("case", ["mcap", "sqlite3", "big_endian", "frame_id_changes", "message_compression",
                                   "late_message", "unindexed_mcap"])
 def test_bags_of_other_writers(tmp_path, leak, case: str) -> None:
@@ -112,10 +120,7 @@ def test_bags_of_other_writers(tmp_path, leak, case: str) -> None:
         kwargs["shuffle_receive"] = True
     _live_like_bag(path, leak, STORE, storage, **kwargs)
     if case == "unindexed_mcap":  # no summary: readers must scan the file
-        mcap = next(path.glob("*.mcap"))
-        data = bytearray(mcap.read_bytes())
-        data[-37 + 9:-37 + 17] = bytes(8)  # footer: summary_start = 0
-        mcap.write_bytes(bytes(data))
+        _drop_summary(next(path.glob("*.mcap")))
     fast = read_bag(path, OTHER)
     generic = read_bag(path, OTHER, generic=True)
     order = np.arange(leak.t_s.shape[0])
@@ -201,25 +206,12 @@ def test_which_source_reads_which_bag(tmp_path, leak, case: str) -> None:
         kwargs["frame_ids"] = ("imu_a", lambda i: "imu_b" if i < 3000 else "imu_b_replaced")
     _live_like_bag(path, leak, STORE, StoragePlugin.SQLITE3 if case == "sqlite3" else StoragePlugin.MCAP, **kwargs)
     if case == "unindexed_mcap":
-        mcap = next(path.glob("*.mcap"))
-        data = bytearray(mcap.read_bytes())
-        data[-37 + 9:-37 + 17] = bytes(8)
-        mcap.write_bytes(bytes(data))
+        _drop_summary(next(path.glob("*.mcap")))
     fast, generic = read_bag(path, OTHER, None), read_bag(path, OTHER, None, generic=True)
     assert fast.source == SOURCE[case] and generic.source == "rosbags"
     assert fast.topics == generic.topics
     assert {t: len(s) for t, s in fast.imu.items()} == {t: leak.t_s.shape[0] for t in OTHER}
-    _same_as_generic(read_bag(path, OTHER), read_bag(path, OTHER, generic=True))
-
-
-def _same_as_generic(fast, generic) -> None:
-    assert fast.topics == generic.topics and fast.events == generic.events
-    for topic in OTHER:
-        x, y = fast.imu[topic], generic.imu[topic]
-        assert x.frame_id == y.frame_id
-        np.testing.assert_array_equal(x.stamps_s, y.stamps_s)
-        np.testing.assert_array_equal(x.linear_acceleration, y.linear_acceleration)
-        np.testing.assert_array_equal(x.receive_stamps_ns, y.receive_stamps_ns)
+    _same(read_bag(path, OTHER), read_bag(path, OTHER, generic=True), OTHER)
 
 
 def test_a_bag_split_into_several_files_reads_as_rosbags_reads_it(tmp_path, leak) -> None:

@@ -188,12 +188,12 @@ def test_indexes_that_disagree_with_the_records_are_not_trusted(tmp_path: Path) 
     data[counts:counts + U16_U64.size] = U16_U64.pack(cid, n - 1)  # one message fewer on a channel
     wrong_statistics = tmp_path / "wrong_statistics.mcap"
     wrong_statistics.write_bytes(bytes(data))
-    stats = McapFile(wrong_statistics).summary.statistics  # type: ignore[union-attr]
+    stats = McapFile(wrong_statistics).summary.statistics
     assert stats is not None and stats.channel_message_counts[cid] == n - 1
     assert _by_pantomon(wrong_statistics) == reference
 
 
-def _damaged(tmp_path: Path, change) -> Path:  # type: ignore[no-untyped-def]
+def _damaged(tmp_path: Path, change) -> Path:
     path = tmp_path / "rig3.mcap"
     if not path.exists():
         _write(path, compression=CompressionType.NONE)

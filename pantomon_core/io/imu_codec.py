@@ -160,8 +160,8 @@ def decode_imu(records: RawRecords | Sequence[bytes], fallback: Fallback | None 
     Notes
     -----
     Records of the fixed little-endian layout (:class:`pantomon_core.io.cdr.ImuLayout`; any frame id: records are
-    grouped by size) are viewed with numpy, without Python work per record: a bag topic's 75 000 records take about
-    a millisecond.
+    grouped by size) are viewed with numpy, without Python work per record; only the others cost a call of
+    ``fallback`` each.
     """
     recs = records if isinstance(records, RawRecords) else RawRecords.from_blobs(range(len(records)), records)
     n = len(recs)
@@ -193,7 +193,10 @@ def decode_imu(records: RawRecords | Sequence[bytes], fallback: Fallback | None 
         good[i] = True
     invalid = int(n - np.count_nonzero(good))
     decoded_first = int(np.argmax(good))
-    frame_id = "" if not good.any() else frame_ids.get(decoded_first) or _frame_id(recs, decoded_first)
+    if not good.any():
+        frame_id = ""
+    else:
+        frame_id = frame_ids[decoded_first] if decoded_first in frame_ids else _frame_id(recs, decoded_first)
     if invalid:
         sec, nsec, xyz = sec[good], nsec[good], xyz[good]
     return _decoded(sec, nsec, xyz, frame_id, invalid, good if invalid else None, problem)

@@ -59,6 +59,8 @@ def test_imu_decoding_mixed_frame_ids_and_garbage() -> None:
                           fallback=lambda raw: ImuSample("imu_be", 1, 2, 3.0, 4.0, 5.0))
     assert fallback.invalid == 0 and fallback.stamps_ns[0] == 1_000_000_002 and fallback.frame_id == "imu_be"
     assert fallback.valid is None and fallback.xyz.tolist() == [[3.0, 4.0, 5.0]]
+    no_frame = decode_imu([b"\x00\x00be"], fallback=lambda raw: ImuSample("", 1, 2, 3.0, 4.0, 5.0))
+    assert no_frame.frame_id == "" and no_frame.invalid == 0  # (a short record: its frame id is the fallback's)
 
     def refuses(raw: bytes) -> ImuSample:
         raise ValueError("not an Imu")

@@ -190,18 +190,20 @@ def test_imu_decoded_chunk_by_chunk_is_the_imu_of_all_the_records(tmp_path) -> N
 
 
 SOURCE = {"mcap": "mcap", "late_message": "mcap", "big_endian": "mcap", "frame_id_changes": "mcap",
-          "unindexed_mcap": "mcap", "sqlite3": "sqlite3", "message_compression": "rosbags"}
+          "unindexed_mcap": "mcap", "sqlite3": "sqlite3", "message_compression": "rosbags",
+          "file_compression": "rosbags"}
 """Which source reads the bags of other writers: pantomon's mcap reader every mcap bag without file or message
 compression (an mcap file without a summary is scanned), the standard library's sqlite3 the sqlite3 bag, rosbags'
-reader the bag of compressed messages."""
+reader the bags of compressed messages or files."""
 
 
-@pytest.mark.parametrize("case", ["mcap", "late_message", "sqlite3", "message_compression", "unindexed_mcap",
-                                  "big_endian", "frame_id_changes"])
+@pytest.mark.parametrize("case", ["mcap", "late_message", "sqlite3", "message_compression", "file_compression",
+                                  "unindexed_mcap", "big_endian", "frame_id_changes"])
 def test_which_source_reads_which_bag(tmp_path, leak, case: str) -> None:
     path = tmp_path / case
     kwargs: dict = {"little_endian": case != "big_endian", "shuffle_receive": case == "late_message",
-                    "compression": CompressionMode.MESSAGE if case == "message_compression" else None}
+                    "compression": {"message_compression": CompressionMode.MESSAGE,
+                                    "file_compression": CompressionMode.FILE}.get(case)}
     if case == "frame_id_changes":
         kwargs["frame_ids"] = ("imu_a", lambda i: "imu_b" if i < 3000 else "imu_b_replaced")
     _live_like_bag(path, leak, STORE, StoragePlugin.SQLITE3 if case == "sqlite3" else StoragePlugin.MCAP, **kwargs)
@@ -288,3 +290,27 @@ def test_records_that_cannot_be_decoded_are_counted_left_out_and_noted(tmp_path,
     assert result.verdict == "FAULTY"  # two samples missing: filled as a short gap, judged as the whole test
     assert f"note: 2 record(s) on {FRAME_ACCEL_TOPIC} could not be decoded" in result.reason
     assert f"1 record(s) on {TEST_EVENTS_TOPIC} are not JSON text" in result.reason
+
+
+def test_a_bag_directory_that_cannot_be_read_says_why(tmp_path, leak) -> None:
+    bag = write_recording(leak, tmp_path / "bag")
+    meta = bag / "metadata.yaml"
+    info = yaml.safe_load(meta.read_text())
+    missing = dict(info)
+    (name,) = info["rosbag2_bagfile_information"]["relative_file_paths"]
+    missing["rosbag2_bagfile_information"] = {**info["rosbag2_bagfile_information"],
+                                              "relative_file_paths": [name, "bag_1.mcap"]}
+    meta.write_text(yaml.safe_dump(missing))
+    with pytest.raises(BagError, match=r"bag: cannot read bag \(mcap: its storage file bag_1.mcap is missing\)"):
+        read_bag(bag, TOPICS)
+    del missing["rosbag2_bagfile_information"]["storage_identifier"]
+    meta.write_text(yaml.safe_dump(missing))
+    with pytest.raises(BagError, match=r"cannot read bag \(metadata.yaml lacks storage_identifier\)"):
+        read_bag(bag, TOPICS)
+    meta.unlink()
+    with pytest.raises(BagError, match=r"cannot read bag \(no metadata.yaml: not a rosbag2 bag directory\)"):
+        read_bag(bag, TOPICS)
+    other = tmp_path / "notes.txt"
+    other.write_text("not a bag")
+    with pytest.raises(BagError, match=r"notes.txt is not a rosbag2 storage file \(.mcap or .db3\)"):
+        read_bag(other, TOPICS)

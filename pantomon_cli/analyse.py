@@ -151,7 +151,7 @@ def cmd_analyse(args: argparse.Namespace) -> int:
     try:
         for outcome in run_parallel(analyse_one, jobs, args.jobs, on_error=_worker_failure,
                                     preload=("pantomon_core.method.pipeline",
-                                             "pantomon_core.io.bagio:prepare_reading")):
+                                             "pantomon_core.io.bag:prepare_reading")):
             done[outcome["index"]] = outcome
             progress.advance()
             while next_out in done:  # print in the order given, as soon as possible

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from pantomon_cli.main import main
-from pantomon_core.io.bagio import read_bag
+from pantomon_core.io.bag import read_bag
 from pantomon_core.io.recording_bag import DEFAULT_START_NS
 from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
 

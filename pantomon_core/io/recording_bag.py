@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 
 from pantomon_core.io import messages
-from pantomon_core.io.bagio import FLOAT64_ARRAY_TYPE, IMU_TYPE, BagWriter, encode_imu_batch
-from pantomon_core.io.cdr import ImuLayout
+from pantomon_core.io.bag import BagWriter
+from pantomon_core.io.cdr import FLOAT64_ARRAY_TYPE
 from pantomon_core.io.topics import (
     FRAME_ACCEL_FRAME_ID,
     FRAME_ACCEL_TOPIC,
@@ -66,9 +66,7 @@ def write_recording(recording: Recording, path: str | Path, storage: str = "mcap
                     ("head", HEAD_ACCEL_TOPIC, HEAD_ACCEL_FRAME_ID, recording.head_specific_force, var_h)):
                 own = start_ns + np.round(recording.stamps(role) * 1e9).astype(np.int64)
                 received = np.maximum.accumulate(own)  # in the order taken, none before its stamp
-                records = encode_imu_batch(ImuLayout.for_frame_id(frame_id, var), own, values)
-                for log_ns, rec in zip(received.tolist(), records, strict=True):
-                    bag.write_raw(topic, IMU_TYPE, log_ns, rec.tobytes())
+                bag.write_imu_batch(topic, frame_id, own, values, var, received_ns=received)
         if with_commands:
             t = store.types
             layout = t["std_msgs/msg/MultiArrayLayout"](

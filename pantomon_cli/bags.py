@@ -81,8 +81,10 @@ class Progress:
     run has measured (its elapsed time per bag done)."""
 
     def __init__(self, total: int, stream: TextIO, what: str = "pantomon", done_word: str = "judged",
-                 workers: int = 1, seconds_per_bag: float = ANALYSE_S_PER_BAG) -> None:
+                 workers: int = 1, seconds_per_bag: float = ANALYSE_S_PER_BAG,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self.total = total
+        self._clock = clock
         self.stream = stream
         self.what = what
         self.done_word = done_word
@@ -94,7 +96,7 @@ class Progress:
             tty = False
         self.enabled = total > 0 and tty
         self.done = 0
-        self.t0 = time.monotonic()
+        self.t0 = clock()
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._timer: threading.Thread | None = None
@@ -107,11 +109,11 @@ class Progress:
     def expected_s(self) -> float:
         """The whole work's expected duration, s: from the pace measured so far, else from ``seconds_per_bag``."""
         if self.done:
-            return (time.monotonic() - self.t0) / self.done * self.total
+            return (self._clock() - self.t0) / self.done * self.total
         return self.seconds_per_bag * math.ceil(self.total / self.workers)
 
     def left_s(self) -> float:
-        return max(0.0, self.expected_s() - (time.monotonic() - self.t0))
+        return max(0.0, self.expected_s() - (self._clock() - self.t0))
 
     def advance(self) -> None:
         with self._lock:
@@ -123,7 +125,7 @@ class Progress:
             return
         width = 30
         filled = round(width * self.done / self.total)
-        elapsed = time.monotonic() - self.t0
+        elapsed = self._clock() - self.t0
         self.stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} bags, "
                           f"{elapsed:.0f} s elapsed, ~{self.left_s():.0f} s left ")
         self.stream.flush()
@@ -147,7 +149,7 @@ class Progress:
             if done >= self.total:
                 return
             self._line(f"{self.what}: {done}/{self.total} bags {self.done_word}, "
-                       f"{time.monotonic() - self.t0:.0f} s elapsed, about {_duration(self.left_s())} left")
+                       f"{self._clock() - self.t0:.0f} s elapsed, about {_duration(self.left_s())} left")
 
     def _line(self, text: str) -> None:
         with contextlib.suppress(OSError, ValueError):  # stderr gone: the work goes on without its progress

@@ -86,9 +86,12 @@ def test_the_progress_bar_on_a_terminal_states_the_time_left() -> None:
 def test_without_a_terminal_a_line_every_few_seconds(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(bags_module, "LINE_EVERY_S", 0.1)
     stream = io.StringIO()
-    p = Progress(3, stream, "pantomon report", "judged and drawn", workers=1, seconds_per_bag=1.5)
-    time.sleep(0.25)
-    p.advance()
+    now = [100.0]  # the work's own clock, s: its figures do not depend on how busy the machine is
+    p = Progress(3, stream, "pantomon report", "judged and drawn", workers=1, seconds_per_bag=1.5,
+                 clock=lambda: now[0])
+    time.sleep(0.25)  # lines at 0 s elapsed
+    now[0] += 0.25
+    p.advance()  # one bag in 0.25 s: three in 0.75 s, 0.5 s left
     time.sleep(0.25)
     p.close()
     lines = stream.getvalue().splitlines()

@@ -44,6 +44,11 @@ class StoreError(PantomonError):
     or its server cannot be reached (the file is left unchanged)."""
 
 
+class ConsoleError(PantomonError):
+    """The operator's console cannot serve its page (a bad address, port or token file), or a request to it is
+    refused (malformed, or not allowed from where it came)."""
+
+
 EXIT_OK = 0
 """Exit code: the command did what was asked (a bag judged UNKNOWN was still judged)."""
 EXIT_FAILED = 1

@@ -295,8 +295,38 @@ HEALTH_JUDGE = (
           "own history", "tests", 1, 10_000),
 )
 
+CONSOLE = (
+    Param("address", "127.0.0.1", "address the page is served on: a loopback address (this computer only) unless "
+          "allow_remote"),
+    Param("port", 8080, "TCP port of the page; 0: any free port (the log and /diagnostics name it)", "", 0, 65535),
+    Param("allow_remote", False, "serve the page to other computers too (address 0.0.0.0 or this computer's own), "
+          "each request from another host with the token of token_file"),
+    Param("token_file", "", "with allow_remote: a file whose first line is the access token (at least 16 "
+          "characters); empty: a new token each start, printed in the log"),
+    Param("frame_rate_hz", 12.5, "frames pushed to each page per second (more at once for events, verdicts, "
+          "answers)", "Hz", 1.0, 60.0),
+    Param("exciter", "exciter", "the exciter's node name (its services, parameters and lifecycle)"),
+    Param("nodes", ["exciter", "phase_space", "health_judge"], "the nodes whose /diagnostics the page expects"),
+    *ACCEL_INPUT,
+    Param("input_poll_s", 0.08, "take the waiting accelerometer messages this often (steady clock)", "s", 0.01, 1.0),
+    Param("sensor_qos_depth", 5000, "accelerometer subscription queue depth", "messages", 1, 100_000),
+    Param("vertical_axis", "+z", "the accelerometers' up axis and sign (REP 103: +z)", choices=tuple(AXES)),
+    Param("params_file", "", "healthy model parameters (YAML/JSON) for the model's curves and the history's "
+          "baseline; empty: the paper's"),
+    Param("baseline_file", "", "the fleet's baseline (from `pantomon baseline`) a unit's history is judged "
+          "against before it has its own; empty: the model's"),
+    Param("fleet_db", "", "the fleet store (an SQLite file or a postgresql:// URL) the unit's earlier tests are "
+          "read from (never written); empty: none"),
+    Param("fleet_min_history", 5, "healthy tests of a unit from which it is judged against its own history (as the "
+          "health judge's)", "tests", 1, 10_000),
+    Param("trace_points", 1200, "most buckets (min/max) drawn per accelerometer trace", "", 100, 20_000),
+    Param("idle_window_s", 10.0, "between tests the traces show this long a window", "s", 1.0, 600.0),
+    Param("stale_after_s", 3.0, "a node whose /diagnostics are older than this shows STALE (steady clock)", "s",
+          0.5, 600.0),
+)
+
 TABLES: dict[str, tuple[Param, ...]] = {"exciter": EXCITER, "plant_sim": PLANT_SIM, "phase_space": PHASE_SPACE,
-                                        "health_judge": HEALTH_JUDGE}
+                                        "health_judge": HEALTH_JUDGE, "console": CONSOLE}
 """Each node's table, by executable name."""
 
 

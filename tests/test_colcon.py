@@ -19,7 +19,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 PACKAGE = "pantomon_ros"
-NODES = ("exciter", "plant_sim", "phase_space", "health_judge")
+NODES = ("exciter", "plant_sim", "phase_space", "health_judge", "console")
 INSTALLED = [
     f"share/ament_index/resource_index/packages/{PACKAGE}",
     f"share/{PACKAGE}/package.xml",

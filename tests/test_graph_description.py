@@ -58,7 +58,7 @@ def test_rig_yaml_sets_only_declared_parameters_and_only_other_values_than_their
 def test_what_the_arguments_set_is_declared(args: description.GraphArgs) -> None:
     launched = description.describe(args)
     assert [n.spec.name for n in launched] == (["plant_sim"] if args.simulated else []) + \
-        ["exciter", "phase_space", "health_judge"]
+        ["exciter", "phase_space", "health_judge"] + (["console"] if args.simulated else [])
     for n in launched:
         assert n.params_file == description.config_file()
         assert set(n.parameters) <= set(parameters.table(n.spec.name)) | ROS_OWN
@@ -86,6 +86,38 @@ def test_launch_arguments_parse_and_bad_ones_are_refused() -> None:
     assert {"fleet_db", "unit_id"} <= set(description.LAUNCH_ARGUMENTS)
     with pytest.raises(ValueError, match="expected true or false"):
         description.graph_args({"simulated": "yes"})
+
+
+def test_the_console_is_on_with_the_simulated_rig_and_acts_in_the_operators_enclave() -> None:
+    def names(values: dict[str, str]) -> list[str]:
+        return [n.spec.name for n in description.describe(description.graph_args(values))]
+
+    assert "console" in names({}) and "console" not in names({"simulated": "false"})
+    assert "console" in names({"simulated": "false", "console": "true"})
+    assert "console" not in names({"console": "false"})
+    with pytest.raises(ValueError, match="console: expected true or false"):
+        description.graph_args({"console": "on"})
+    assert description.CONSOLE.enclave == "/pantomon/operator"
+    assert {n.name: n.enclave for n in description.NODES}["exciter"] == "/pantomon/exciter"
+    console = next(n for n in description.describe(description.GraphArgs(fleet_db="fleet.db"))
+                   if n.spec.name == "console")
+    # it reads the judge's store, expects every node of the simulated rig, and is on the plant's clock
+    assert console.parameters["fleet_db"] == "fleet.db" and console.parameters["use_sim_time"] is True
+    assert console.parameters["nodes"] == ["plant_sim", "exciter", "phase_space", "health_judge"]
+    # the operator's enclave may call what the page does, the exciter's reply to it (the package's policy)
+    import xml.etree.ElementTree as ET
+
+    policy = ET.parse(REPO / "pantomon_ros" / "config" / "sros2_policy.xml").getroot()
+    enclaves = {e.get("path"): e for e in policy.iter("enclave")}
+
+    def services(enclave: str, how: str) -> set[str]:
+        return {s.text or "" for group in enclaves[enclave].iter("services") if group.get(how) == "ALLOW"
+                for s in group.iter("service")}
+
+    asked = {"exciter/start", "exciter/abort", "exciter/change_state", "exciter/get_state", "exciter/get_parameters",
+             "exciter/set_parameters"}
+    assert asked <= services("/pantomon/operator", "request")
+    assert asked <= services("/pantomon/exciter", "reply")
 
 
 def test_a_run_of_the_simulated_rig_starts_the_described_graph_with_its_overrides() -> None:

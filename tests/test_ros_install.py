@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-NODES = ("exciter", "plant_sim", "phase_space", "health_judge")
+NODES = ("exciter", "plant_sim", "phase_space", "health_judge", "console")
 EXPECTED = [
     "share/ament_index/resource_index/packages/pantomon_ros",
     "share/pantomon_ros/package.xml",
@@ -60,6 +60,9 @@ def test_installed_layout(prefix: Path) -> None:
     assert (prefix / EXPECTED[0]).stat().st_size == 0
     for n in NODES:
         assert os.access(prefix / "lib/pantomon_ros" / n, os.X_OK), f"lib/pantomon_ros/{n} is not executable"
+    # the console's page: every file it loads is in the package (nothing fetched from elsewhere)
+    page = {p.name for p in prefix.rglob("pantomon_core/console/static/*")}
+    assert {"index.html", "console.js", "console.css", "favicon.svg"} <= page, page
     py_compile.compile(str(prefix / "share/pantomon_ros/launch/rig.launch.py"), doraise=True,
                        cfile=str(prefix.parent / "rig.launch.pyc"))
 

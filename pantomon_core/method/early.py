@@ -47,6 +47,18 @@ class RestLevels:
     noise_std_mps2: tuple[float, float]
 
 
+def release_and_hold(t_s: FloatArray, release_time_s: float, rate_hz: float) -> tuple[int, slice | None]:
+    """The index of the first sample of the response (stamps ``t_s``, s, shape (n,), at ``rate_hz``), and the
+    samples of the hold before it that give the gravity level and the noise: at most :data:`HOLD_USED_S` just
+    before the release, less the anti-alias filter's smear of the release step; None when there is less than
+    ``MIN_HOLD_S`` of them."""
+    idx = int(np.searchsorted(t_s, release_time_s - 0.5 / rate_hz))
+    margin = max(2, int(0.01 * rate_hz))  # the anti-alias filter's smear of the release step starts early
+    hold_end = idx - margin
+    hold = slice(max(0, hold_end - int(HOLD_USED_S * rate_hz)), max(0, hold_end))
+    return idx, hold if hold_end - hold.start >= MIN_HOLD_S * rate_hz else None
+
+
 def early_fit_data(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
                    release_time_s: float, window_s: float | None = None, rest: RestLevels | None = None,
                    rate_hz: float | None = None) -> FitData:
@@ -66,12 +78,8 @@ def early_fit_data(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: F
     rate = sample_rate(t) if rate_hz is None else rate_hz
     if not (t[0] <= release_time_s <= t[-1]):
         raise AnalysisError("the release instant lies outside the samples received")
-    idx = int(np.searchsorted(t, release_time_s - 0.5 / rate))
-    margin = max(2, int(0.01 * rate))  # the anti-alias filter's smear of the release step starts early
-    hold_end = idx - margin
-    hold = slice(max(0, hold_end - int(HOLD_USED_S * rate)), max(0, hold_end))
-    has_hold = hold_end - hold.start >= MIN_HOLD_S * rate
-    if not has_hold and rest is None:
+    idx, hold = release_and_hold(t, release_time_s, rate)
+    if hold is None and rest is None:
         raise AnalysisError(f"less than {MIN_HOLD_S:g} s of rest before the release to measure gravity and noise")
     stop = t.shape[0] if window_s is None else int(np.searchsorted(t, release_time_s + window_s + FILTER_EDGE_S,
                                                                    side="right"))
@@ -79,7 +87,7 @@ def early_fit_data(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: F
         raise AnalysisError(f"the samples end before the look's window of {window_s:g} s")
     noise, acc = [], []
     for k, a in enumerate((np.asarray(frame_vertical, float), np.asarray(head_vertical, float))):
-        if has_hold:
+        if hold is not None:
             level, sigma = float(np.mean(a[hold])), robust_noise_std(a[hold])
         else:
             assert rest is not None

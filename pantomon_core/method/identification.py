@@ -196,6 +196,13 @@ def free_response_accel(params: PantographParams, x0: tuple[float, float], t_s: 
     return modes.accel(np.asarray(t_s, float), np.array([x0[0], x0[1], 0.0, 0.0]))
 
 
+def free_response_states(params: PantographParams, z0: FloatArray, t_s: FloatArray) -> FloatArray:
+    """States (n, 4) ``(x_p, x_s, v_p, v_s)`` (m, m/s) of the free response from the state ``z0`` (shape (4,)) at
+    times ``t_s`` (s, shape (n,)): the healthy model's phase curve beside a measured one."""
+    modes = _Modes(state_matrix(params))
+    return modes.states(np.asarray(t_s, float), np.asarray(z0, float))
+
+
 class _Modes:
     """The free response ``z(t) = V diag(exp(lambda t)) V^-1 z0`` of ``z' = A z`` and its acceleration rows."""
 
@@ -210,6 +217,12 @@ class _Modes:
         coef = self.vec_inv @ z0
         e = np.exp(np.outer(t_s, self.lam)) * coef
         return np.asarray(np.real(e @ self.out.T), float)
+
+    def states(self, t_s: FloatArray, z0: FloatArray) -> FloatArray:
+        """(n, 4) states from the state ``z0`` at t = 0."""
+        coef = self.vec_inv @ z0
+        e = np.exp(np.outer(t_s, self.lam)) * coef
+        return np.asarray(np.real(e @ self.vec.T), float)
 
 
 _UPPER = np.triu_indices(4)

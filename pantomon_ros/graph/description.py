@@ -41,15 +41,19 @@ class NodeSpec:
     name: str
     executable: str
     simulated_only: bool = False
+    enclave_name: str = ""
 
     @property
     def enclave(self) -> str:
-        """Its SROS2 enclave (used when security is enabled)."""
-        return f"/pantomon/{self.name}"
+        """Its SROS2 enclave (used when security is enabled): ``/pantomon/<enclave_name or name>``."""
+        return f"/pantomon/{self.enclave_name or self.name}"
 
 
 NODES = (NodeSpec("plant_sim", "plant_sim", simulated_only=True), NodeSpec("exciter", "exciter"),
          NodeSpec("phase_space", "phase_space"), NodeSpec("health_judge", "health_judge"))
+CONSOLE = NodeSpec("console", "console", enclave_name="operator")
+"""The operator's console (its live page): it acts as the operator, so it runs in the operator's enclave. Started
+by the launch file with the ``console`` argument; ``Rig`` starts it only when asked."""
 
 
 @dataclass(frozen=True)
@@ -68,6 +72,7 @@ class GraphArgs:
         fleet_db: the health judge's fleet store (an SQLite file or a ``postgresql://`` URL): each final verdict
             recorded, a unit with enough healthy tests judged against its own history; empty: none.
         unit_id: the exciter's unit under test (the pantograph's serial), named in every test event; empty: none.
+        console: the operator's console (its page on http://127.0.0.1:8080/); None: on with the simulated rig.
     """
 
     simulated: bool = True
@@ -77,10 +82,15 @@ class GraphArgs:
     arm_exciter: bool = True
     fleet_db: str = ""
     unit_id: str = ""
+    console: bool | None = None
 
     @property
     def sim_time(self) -> bool:
         return self.simulated and self.sim_clock
+
+    @property
+    def with_console(self) -> bool:
+        return self.simulated if self.console is None else self.console
 
 
 LAUNCH_ARGUMENTS: dict[str, tuple[str, str]] = {
@@ -95,6 +105,8 @@ LAUNCH_ARGUMENTS: dict[str, tuple[str, str]] = {
                      "recorded, a unit with enough healthy tests judged against its own history; empty: none"),
     "unit_id": ("", "the pantograph under test (its serial: letters, digits, _ . -), named in every test event; "
                     "empty: none"),
+    "console": ("", "true: the operator's console, a live page on http://127.0.0.1:8080/ (ros2 run pantomon_ros "
+                    "console for another address or port); empty: on with the simulated rig"),
 }
 """The launch file's arguments: name -> (default, description)."""
 
@@ -108,14 +120,15 @@ def graph_args(values: dict[str, str]) -> GraphArgs:
         return text == "true"
 
     fault = values.get("fault", "").strip()
+    console = flag("console") if values.get("console", "").strip() else None
     return GraphArgs(flag("simulated"), flag("sim_clock"), float(values.get("time_scale", "1.0")),
                      (fault,) if fault else (), flag("arm_exciter"), values.get("fleet_db", "").strip(),
-                     values.get("unit_id", "").strip())
+                     values.get("unit_id", "").strip(), console)
 
 
 def nodes(args: GraphArgs) -> list[NodeSpec]:
     """The nodes the graph runs with these arguments."""
-    return [n for n in NODES if args.simulated or not n.simulated_only]
+    return [n for n in NODES if args.simulated or not n.simulated_only] + ([CONSOLE] if args.with_console else [])
 
 
 def argument_parameters(node: str, args: GraphArgs) -> dict[str, Any]:
@@ -133,8 +146,10 @@ def argument_parameters(node: str, args: GraphArgs) -> dict[str, Any]:
         out["autostart"] = args.arm_exciter
         if args.unit_id:
             out["unit_id"] = args.unit_id
-    if node == "health_judge" and args.fleet_db:
+    if node in ("health_judge", "console") and args.fleet_db:
         out["fleet_db"] = args.fleet_db
+    if node == "console" and args.simulated:
+        out["nodes"] = ["plant_sim", "exciter", "phase_space", "health_judge"]
     if node == "exciter" and args.simulated:
         out |= {"command_lead_s": SIM_COMMAND_LEAD_S, "start_margin_s": SIM_START_MARGIN_S}
     return out
@@ -170,5 +185,5 @@ def describe(args: GraphArgs, overrides: dict[str, dict[str, Any]] | None = None
     return [NodeLaunch(n, path, {**argument_parameters(n.name, args), **extra.get(n.name, {})}) for n in nodes(args)]
 
 
-__all__ = ["LAUNCH_ARGUMENTS", "NODES", "GraphArgs", "NodeLaunch", "NodeSpec", "argument_parameters", "block_hz",
-           "config_file", "describe", "graph_args", "nodes"]
+__all__ = ["CONSOLE", "LAUNCH_ARGUMENTS", "NODES", "GraphArgs", "NodeLaunch", "NodeSpec", "argument_parameters",
+           "block_hz", "config_file", "describe", "graph_args", "nodes"]

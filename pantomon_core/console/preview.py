@@ -1,0 +1,149 @@
+"""What the console draws while a release test's response comes in, and the healthy model's curves beside it.
+
+**The live phase curve** of a DOF is a preview: its vertical specific force less the gravity level measured in
+the hold (the samples the judge's looks take, :func:`pantomon_core.method.early.release_and_hold`), integrated
+(trapezoids, as :func:`pantomon_core.method.reconstruction.reconstruct` integrates) from the release, where the
+DOF is at rest at its preload (the test event's excitation: :meth:`pantomon_core.rig.shaker.Release.initial_state`).
+Integration walks away with a real sensor's noise and bias (``method/reconstruction.py`` says how far), so at the
+test's end the phase-space node's trajectories (the Kalman/RTS smoother on the identified model) replace it: the
+preview is for the operator's eye, never for a decision.
+
+**The healthy model's curves**: the free response of the model (``params``, the paper's by default) from the same
+initial state (:func:`pantomon_core.method.identification.free_response_states`), as a phase curve and as the
+acceleration each accelerometer would read (the hold's gravity level added).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from pantomon_core.errors import PantomonError
+from pantomon_core.method.early import release_and_hold
+from pantomon_core.method.identification import free_response_accel, free_response_states
+from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.shaker import make_excitation
+from pantomon_core.signals import median, robust_noise_std
+
+FloatArray = npt.NDArray[np.float64]
+
+DOFS = ("frame", "head")
+RECENT_S = 6.0
+"""Samples kept before the release is resolved (the hold the level is measured in lies within them), s."""
+MODEL_RATE_HZ = 50.0
+MODEL_HORIZON_S = 60.0
+MODEL_DIED_OUT = 2e-3
+"""The model's curve is drawn until its displacement stays below this fraction of the preload (at most
+``MODEL_HORIZON_S``)."""
+
+
+def release_state(excitation: dict[str, Any] | None) -> FloatArray | None:
+    """The initial state ``(x_p, x_s, v_p, v_s)`` (m, m/s) of a release test from its start event's excitation;
+    None for another profile or an excitation that is not a valid release."""
+    if not excitation or excitation.get("kind") != "release":
+        return None
+    options = {k: float(v) for k, v in excitation.items()
+               if k in ("amplitude_m", "hold_s", "head_offset") and isinstance(v, (int, float))}
+    try:
+        return np.asarray(make_excitation("release", **options).initial_state(), float)
+    except (PantomonError, TypeError, ValueError):
+        return None
+
+
+@dataclass(frozen=True)
+class ModelCurves:
+    """The healthy model's free response from the release: times from it (s), states (n, 4)."""
+
+    t_s: FloatArray
+    states: FloatArray
+
+
+def model_curves(params: PantographParams, z0: FloatArray) -> ModelCurves:
+    """The healthy model's free response from ``z0`` at :data:`MODEL_RATE_HZ`, until it has died out."""
+    t = np.arange(0.0, MODEL_HORIZON_S, 1.0 / MODEL_RATE_HZ)
+    states = free_response_states(params, z0, t)
+    scale = max(float(np.max(np.abs(z0[:2]))), 1e-12)
+    moving = np.flatnonzero(np.max(np.abs(states[:, :2]), axis=1) > MODEL_DIED_OUT * scale)
+    stop = min(t.size, int(moving[-1]) + 2) if moving.size else 2
+    return ModelCurves(t[:stop], states[:stop])
+
+
+def model_accel(params: PantographParams, z0: FloatArray, t_s: FloatArray) -> FloatArray:
+    """The healthy model's accelerations (n, 2) of the free response from ``z0`` (at rest) at ``t_s`` (s)."""
+    return free_response_accel(params, (float(z0[0]), float(z0[1])), t_s)
+
+
+class LivePhase:
+    """One DOF's live phase curve (see the module docstring): feed it the DOF's samples as they come."""
+
+    def __init__(self, x0_m: float) -> None:
+        self.x0_m = x0_m
+        self.release_s: float | None = None
+        self.level_mps2: float | None = None
+        self.noise_mps2: float | None = None
+        self.failed: str | None = None
+        self._t: list[FloatArray] = []
+        self._a: list[FloatArray] = []
+        self._last: tuple[float, float, float, float] | None = None  # t, a, v, x of the last sample integrated
+
+    def released(self, release_s: float) -> None:
+        self.release_s = release_s
+
+    def add(self, t_s: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The new points of the curve: times from the release (s), displacements (m), velocities (m/s)."""
+        empty = np.zeros(0)
+        if self.failed is not None or t_s.size == 0:
+            return empty, empty, empty
+        if self._last is not None:
+            return self._integrate(t_s, y)
+        self._t.append(np.asarray(t_s, float))
+        self._a.append(np.asarray(y, float))
+        t, a = np.concatenate(self._t), np.concatenate(self._a)
+        if self.release_s is None or t[-1] < self.release_s + 0.05:
+            keep = t >= t[-1] - RECENT_S
+            self._t, self._a = [t[keep]], [a[keep]]
+            return empty, empty, empty
+        self._t, self._a = [], []
+        steps = np.diff(t)
+        rate = 1.0 / float(median(steps[steps > 0])) if np.any(steps > 0) else 0.0
+        if rate <= 0:
+            self.failed = "no sample rate in the stamps"
+            return empty, empty, empty
+        idx, hold = release_and_hold(t, self.release_s, rate)
+        if hold is None:
+            self.failed = "no rest before the release to measure gravity"
+            return empty, empty, empty
+        self.level_mps2 = float(np.mean(a[hold]))
+        self.noise_mps2 = robust_noise_std(a[hold])
+        first = idx
+        a0 = float(a[first]) - self.level_mps2
+        self._last = (float(t[first]), a0, 0.0, self.x0_m)
+        rel, x, v = self._integrate(t[first + 1:], a[first + 1:])
+        return (np.concatenate([[self._last_start(t[first])], rel]), np.concatenate([[self.x0_m], x]),
+                np.concatenate([[0.0], v]))
+
+    def _last_start(self, t_first: float) -> float:
+        assert self.release_s is not None
+        return float(t_first) - self.release_s
+
+    def _integrate(self, t_s: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        assert self._last is not None and self.level_mps2 is not None and self.release_s is not None
+        t_prev, a_prev, v_prev, x_prev = self._last
+        later = t_s > t_prev
+        t, acc = np.asarray(t_s, float)[later], np.asarray(y, float)[later] - self.level_mps2
+        if t.size == 0:
+            return np.zeros(0), np.zeros(0), np.zeros(0)
+        tt = np.concatenate([[t_prev], t])
+        aa = np.concatenate([[a_prev], acc])
+        dt = np.diff(tt)
+        v = v_prev + np.cumsum(0.5 * (aa[1:] + aa[:-1]) * dt)
+        vv = np.concatenate([[v_prev], v])
+        x = x_prev + np.cumsum(0.5 * (vv[1:] + vv[:-1]) * dt)
+        self._last = (float(t[-1]), float(acc[-1]), float(v[-1]), float(x[-1]))
+        return t - self.release_s, x, v
+
+
+__all__ = ["DOFS", "LivePhase", "ModelCurves", "model_accel", "model_curves", "release_state"]

@@ -93,7 +93,8 @@ class LivePhase:
         self.release_s = release_s
 
     def add(self, t_s: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """The new points of the curve: times from the release (s), displacements (m), velocities (m/s)."""
+        """The new points of the curve: times from the release (s; the first a few ms before it, at rest),
+        displacements (m), velocities (m/s)."""
         empty = np.zeros(0)
         if self.failed is not None or t_s.size == 0:
             return empty, empty, empty
@@ -112,22 +113,19 @@ class LivePhase:
         if rate <= 0:
             self.failed = "no sample rate in the stamps"
             return empty, empty, empty
-        idx, hold = release_and_hold(t, self.release_s, rate)
+        _, hold = release_and_hold(t, self.release_s, rate)
         if hold is None:
             self.failed = "no rest before the release to measure gravity"
             return empty, empty, empty
         self.level_mps2 = float(np.mean(a[hold]))
         self.noise_mps2 = robust_noise_std(a[hold])
-        first = idx
-        a0 = float(a[first]) - self.level_mps2
-        self._last = (float(t[first]), a0, 0.0, self.x0_m)
+        # from the hold's end, still at rest: the anti-alias filter spreads the release's step over both sides of
+        # it, and what it puts before the release makes up for what it delays after
+        first = hold.stop
+        self._last = (float(t[first]), float(a[first]) - self.level_mps2, 0.0, self.x0_m)
         rel, x, v = self._integrate(t[first + 1:], a[first + 1:])
-        return (np.concatenate([[self._last_start(t[first])], rel]), np.concatenate([[self.x0_m], x]),
+        return (np.concatenate([[float(t[first]) - self.release_s], rel]), np.concatenate([[self.x0_m], x]),
                 np.concatenate([[0.0], v]))
-
-    def _last_start(self, t_first: float) -> float:
-        assert self.release_s is not None
-        return float(t_first) - self.release_s
 
     def _integrate(self, t_s: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         assert self._last is not None and self.level_mps2 is not None and self.release_s is not None

@@ -51,6 +51,9 @@ COOKIE = "pantomon_console_token"
 MIN_TOKEN_CHARS = 16
 QUEUE_FRAMES = 8
 """Frames waiting per stream, at most (at 12.5 frames/s: 0.64 s of a browser's lag)."""
+SEND_BUFFER_BYTES = 256 * 1024
+"""The socket's send buffer of a stream: frames waiting in the kernel are stale too, so they are bounded as well
+(a page that falls behind sees its queue emptied, and a full frame, sooner)."""
 KEEPALIVE_S = 10.0
 SOCKET_TIMEOUT_S = 10.0
 URGENT_GAP_S = 0.02
@@ -180,10 +183,12 @@ class ConsoleServer:
         with self.streams_lock:
             for s in self.streams:
                 s.close()
-        self.httpd.shutdown()
+        if self._threads[0].is_alive():
+            self.httpd.shutdown()
         self.httpd.server_close()
         for t in self._threads:
-            t.join(timeout=5.0)
+            if t.is_alive():
+                t.join(timeout=5.0)
 
     def stats(self) -> dict[str, Any]:
         with self.streams_lock:
@@ -373,6 +378,7 @@ def _handler(server: ConsoleServer) -> type[BaseHTTPRequestHandler]:
         def _stream(self) -> None:
             stream = server._register(self.client_address[0])
             try:
+                self.connection.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SEND_BUFFER_BYTES)
                 self._headers(200, "text/event-stream", extra={"X-Accel-Buffering": "no"})
                 self.wfile.write(b"retry: 1000\n\n")
                 while not server.stopping.is_set():

@@ -151,7 +151,7 @@ class ConsoleState:
         for dof in DOFS:
             self.curves[f"trace_{dof}"] = MinMaxCurve(c.trace_bucket_s, c.trace_points, c.idle_window_s)
             self.curves[f"model_trace_{dof}"] = Curve(("t_s", "a_mps2"), (3, 4))
-            self.curves[f"phase_{dof}"] = PointCurve(("x_m", "v_mps"), (6, 5), fine, c.phase_points)
+            self.curves[f"phase_{dof}"] = PointCurve(("x_m", "v_mps", "t_s"), (6, 5, 3), fine, c.phase_points)
             self.curves[f"model_phase_{dof}"] = Curve(("x_m", "v_mps"), (6, 5))
             self.curves[f"final_phase_{dof}"] = Curve(("x_m", "v_mps"), (6, 5))
             self.curves[f"refs_{dof}"] = Curve(("x_m", "v_mps"), (6, 5))
@@ -242,7 +242,7 @@ class ConsoleState:
             if rel.size:
                 phase = self.curves[f"phase_{channel}"]
                 assert isinstance(phase, PointCurve)
-                phase.add(x, v)
+                phase.add(x, v, rel)
             if preview.level_mps2 is not None and channel not in t.model_traced and t.z0 is not None \
                     and t.release_s is not None:
                 t.model_traced.add(channel)

@@ -10,6 +10,7 @@ const STATE_STYLE = { active: "ok", inactive: "warn", unconfigured: "unknown", f
 const PARAMS = ["c_p", "k_p", "k_s", "m_s"];
 const GREEK = { alpha: "α", beta: "β", gamma: "γ", delta: "δ", epsilon: "ε", zeta: "ζ", eta: "η", theta: "θ",
   iota: "ι", kappa: "κ", lambda: "λ", mu: "μ" };
+const LABELLED = 8; // reference points named on a phase plot (the first pairs; the rest are dots)
 const CLIP = 160; // a diagnostics message's characters shown (all of it in its tooltip)
 
 const page = {
@@ -375,7 +376,7 @@ function drawPlot(canvas, series, opts) {
       for (let i = 0; i < n; i++) {
         const X = sx(s.x[i]), Y = sy(s.ys[0][i]);
         g.beginPath(); g.arc(X, Y, 3.2, 0, 2 * Math.PI); g.fill();
-        if (s.labels && s.labels[i]) g.fillText(s.labels[i], X + 4, Y - 2);
+        if (s.labels && s.labels[i] && i < LABELLED) g.fillText(s.labels[i], X + 4, Y - 2);
       }
     } else {
       g.beginPath();
@@ -427,9 +428,8 @@ function phaseSeries(dof) {
   const final = curve(`final_phase_${dof}`);
   const live = curve(`phase_${dof}`);
   const hasFinal = final && final.cols[0].length;
-  if (live && live.cols[0].length) {
-    out.push({ name: "live", kind: "line", color: hasFinal ? "#90caf9" : "#1e88e5", width: 1.3, x: mm(live.cols[0]),
-      ys: [mm(live.cols[1])] });
+  if (live && live.cols[0].length && !hasFinal) { // the preview, until the reconstruction replaces it
+    out.push({ name: "live", kind: "line", color: "#1e88e5", width: 1.3, x: mm(live.cols[0]), ys: [mm(live.cols[1])] });
   }
   if (hasFinal) {
     out.push({ name: "final", kind: "line", color: "#0d47a1", width: 1.8, x: mm(final.cols[0]), ys: [mm(final.cols[1])] });

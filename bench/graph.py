@@ -16,6 +16,11 @@ here: the plant follows the system clock).
 Targets: at 1 kHz, no sample lost; at most 12 % of a core per node and 45 % for the four together; at most
 120 MB resident per node process (the judge's analysis worker counted on its own); the verdict within 0.5 s of
 the test's end; and the highest rate sustained with no sample lost, printed.
+
+The operator's console runs beside them with a page connected (a reader of its stream, as a browser reads it):
+its CPU share (target: at most 5 % of a core at 1 kHz), the frames the page got per second during the test
+(at least 10), frames dropped, and how soon the final verdict reached the page after its publication (at most
+0.3 s; both stamps wall-clock time here).
 """
 
 from __future__ import annotations
@@ -78,6 +83,7 @@ def values_of(client: Any, prefix: str) -> dict[str, str]:
 
 
 def run_rate(rate_hz: float, stream: str, duration_s: float, domain: int | None, log_dir: Path) -> dict[str, Any]:
+    from pantomon_core.console.reader import PageReader
     from pantomon_ros.graph.client import RigClient
     from pantomon_ros.graph.processes import Rig, RigConfig
 
@@ -88,8 +94,10 @@ def run_rate(rate_hz: float, stream: str, duration_s: float, domain: int | None,
     client = None
     try:
         rig.start_all()
+        rig.start("console", port=0)
         client = RigClient(domain, use_sim_time=False, keep_commands=False)
         client.wait_ready(NODES, timeout_s=60.0)
+        page = PageReader(client.wait_for(lambda: values_of(client, "console: page").get("url"), 30.0, "the page"))
         client.spin_for(1.0)
         base = {n: values_of(client, prefix) for n, prefix in (("exciter", "exciter:"),
                                                                ("phase_space", "phase_space:"),
@@ -106,6 +114,10 @@ def run_rate(rate_hz: float, stream: str, duration_s: float, domain: int | None,
         end_stamps = [e["stamp_s"] for e in client.events if e["test_id"] == test_id and e["event"] == "end"]
         verdict_after = float(verdict["stamp_s"]) - end_stamps[0] if end_stamps else math.nan
         client.spin_for(1.2)  # the next diagnostics: counts up to the end
+        on_page = page.verdict_seen.get((test_id, "final"), math.nan) - float(verdict["stamp_s"])
+        console = {"frames_per_s": page.frames_between(t0, t1) / (t1 - t0), "on_page_s": on_page,
+                   "dropped": int(values_of(client, "console: page").get("frames_dropped", "-1"))}
+        page.close()
         published1 = int(values_of(client, "plant_sim:").get("samples_published", "0"))
         nodes: dict[str, dict[str, Any]] = {}
         for n, prefix in (("exciter", "exciter:"), ("phase_space", "phase_space:"),
@@ -120,7 +132,7 @@ def run_rate(rate_hz: float, stream: str, duration_s: float, domain: int | None,
                                                                         for st in client.statuses(prefix, t0))]
             nodes[n] = {"received": received, "lost": lost,
                         "latency_mean_ms": _nanmean(lat), "latency_max_ms": _nanmax(lat_max)}
-        for n in NODES:
+        for n in (*NODES, "console"):
             leader = rig.procs[n].pid
             spent = {pid: cpu1[n][pid] - cpu0[n].get(pid, 0.0) for pid in cpu1[n]}
             nodes.setdefault(n, {})["cpu_percent"] = 100.0 * spent.get(leader, 0.0) / (t1 - t0)
@@ -129,7 +141,8 @@ def run_rate(rate_hz: float, stream: str, duration_s: float, domain: int | None,
             nodes[n]["children_rss_mb"] = [v for pid, v in sorted(rss[n].items()) if pid != leader]
         return {"rate_hz": rate_hz, "stream": stream, "test_s": t1 - t0, "published": 2 * (published1 - published0),
                 "verdict": verdict["verdict"], "verdict_after_s": verdict_after,
-                "analysis_s": verdict.get("analysis_s"), "nodes": nodes, "dead": rig.dead()}
+                "analysis_s": verdict.get("analysis_s"), "nodes": nodes, "dead": rig.dead(),
+                "console": {**console, **nodes.pop("console")}}
     finally:
         if client is not None:
             client.close()
@@ -154,6 +167,9 @@ CPU_PER_NODE_PERCENT = 12.0
 CPU_TOTAL_PERCENT = 45.0
 RSS_PER_PROCESS_MB = 120.0
 VERDICT_AFTER_END_S = 0.5
+CONSOLE_CPU_PERCENT = 5.0
+PAGE_FRAMES_PER_S = 10.0
+ON_PAGE_S = 0.3
 
 
 def report(r: dict[str, Any]) -> None:
@@ -181,6 +197,13 @@ def report(r: dict[str, Any]) -> None:
           f"{RSS_PER_PROCESS_MB:g} MB per process (largest {max(rss):.0f} MB): {_met(max(rss) <= RSS_PER_PROCESS_MB)}; "
           f"verdict <= {VERDICT_AFTER_END_S:g} s after the end: {_met(r['verdict_after_s'] <= VERDICT_AFTER_END_S)}; "
           f"no sample lost: {_met(sustained(r))}")
+    c = r["console"]
+    print(f"  console: CPU {c['cpu_percent']:.1f} % of a core, RSS {c['rss_mb']:.0f} MB; its page got "
+          f"{c['frames_per_s']:.1f} frames/s during the test, {c['dropped']} dropped; the final verdict on the page "
+          f"{c['on_page_s']:.3f} s after its publication; targets: CPU <= {CONSOLE_CPU_PERCENT:g} %: "
+          f"{_met(c['cpu_percent'] <= CONSOLE_CPU_PERCENT)}; >= {PAGE_FRAMES_PER_S:g} frames/s: "
+          f"{_met(c['frames_per_s'] >= PAGE_FRAMES_PER_S)}; verdict on the page <= {ON_PAGE_S:g} s: "
+          f"{_met(c['on_page_s'] <= ON_PAGE_S)}")
 
 
 def _met(ok: bool) -> str:

@@ -102,8 +102,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
     expected = Fault.parse(faults[0]).kind.value if len(faults) == 1 else None
     try:
         rig.start_all()
+        if args.console:  # the operator's console beside the graph, its page up while the demo runs
+            rig.start("console", port=args.console_port)
         client = RigClient(domain, use_sim_time=True, recorder=recorder, stream="batch", keep_commands=False)
         client.wait_ready(timeout_s=args.timeout)
+        if args.console:
+            print(f"the operator's console: {_console_url(client, rig, args.timeout)} (open it in a browser on "
+                  "this computer; it is up while the demo runs)", flush=True)
         for label, plant_faults in (("healthy", []), ("faulty", faults)):
             if plant_faults:
                 client.set_faults(plant_faults)
@@ -156,6 +161,18 @@ def cmd_demo(args: argparse.Namespace) -> int:
     for why in failures:
         print(f"pantomon demo: {why}", file=sys.stderr, flush=True)
     return EXIT_FAILED if failures else EXIT_OK
+
+
+def _console_url(client: Any, rig: Any, timeout_s: float) -> str:
+    """The console's page, from its /diagnostics; RigError with its last words if it did not start."""
+    from pantomon_ros.errors import RigError
+
+    found = client.wait_for(lambda: client.newest_values("console: page").get("url") or "console" in rig.dead(),
+                            timeout_s, "the console's page")
+    if found is True:
+        said = [line for line in rig.procs["console"].output().splitlines() if line.strip()]
+        raise RigError(f"the console did not start: {said[-1] if said else 'no output'}")
+    return str(found)
 
 
 @dataclass(frozen=True)
@@ -250,6 +267,11 @@ def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ign
     p.add_argument("--domain-id", type=int, default=None, metavar="N",
                    help="ROS domain id of the demo's graph (default: PANTOMON_DOMAIN_ID, else derived from the "
                         "process id)")
+    p.add_argument("--console", action="store_true",
+                   help="also run the operator's console: its live page's address is printed (a browser on this "
+                        "computer shows the tests, the verdicts and the phase plots as they happen)")
+    p.add_argument("--console-port", type=int, default=8080, metavar="PORT",
+                   help="the console's port (default 8080; 0: any free port)")
     p.add_argument("--timeout", type=float, default=180.0, metavar="S",
                    help="longest wait for any step (discovery, a test, a verdict), s (default 180)")
     p.set_defaults(func=cmd_demo)

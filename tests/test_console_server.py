@@ -8,7 +8,6 @@ import http.client
 import itertools
 import json
 import socket
-import threading
 import time
 from collections.abc import Iterator
 from concurrent.futures import Future
@@ -20,6 +19,7 @@ import pytest
 
 from pantomon_core.console import server as server_module
 from pantomon_core.console.protocol import Action, ActionResult
+from pantomon_core.console.reader import PageReader
 from pantomon_core.console.server import ConsoleServer, load_token
 from pantomon_core.console.state import ConsoleState
 from pantomon_core.errors import ConsoleError
@@ -73,35 +73,15 @@ def _post(srv: ConsoleServer, body: Any, headers: dict[str, str] | None = None) 
     return r.status, json.loads(raw) if raw.startswith(b"{") else {"text": raw.decode()}
 
 
-class Stream:
-    """A page's stream, read in a thread: the frames as they come."""
+def _stream(srv: ConsoleServer) -> PageReader:
+    return PageReader(srv.url, keep=True)
 
-    def __init__(self, srv: ConsoleServer) -> None:
-        self.conn = http.client.HTTPConnection("127.0.0.1", srv.port, timeout=10)
-        self.conn.request("GET", "/api/stream")
-        self.response = self.conn.getresponse()
-        assert self.response.status == 200
-        assert self.response.getheader("Content-Type") == "text/event-stream"
-        self.frames: list[dict[str, Any]] = []
-        self.thread = threading.Thread(target=self._read, daemon=True)
-        self.thread.start()
 
-    def _read(self) -> None:
-        try:
-            for line in self.response:
-                if line.startswith(b"data: "):
-                    self.frames.append(json.loads(line[6:]))
-        except (OSError, ValueError):
-            return
-
-    def wait(self, count: int, timeout_s: float = 20.0) -> None:
-        deadline = time.monotonic() + timeout_s
-        while len(self.frames) < count:
-            assert time.monotonic() < deadline, f"{len(self.frames)} frames of {count}"
-            time.sleep(0.01)
-
-    def close(self) -> None:
-        self.conn.close()
+def _wait(reader: PageReader, count: int, timeout_s: float = 20.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while len(reader.frames) < count:
+        assert time.monotonic() < deadline, f"{len(reader.frames)} frames of {count}"
+        time.sleep(0.01)
 
 
 def test_the_page_and_its_files_come_from_the_package_with_a_strict_policy(served: tuple[ConsoleServer, Rig]
@@ -165,13 +145,13 @@ def test_an_action_the_rig_does_not_answer_times_out_with_the_reason() -> None:
 
 def test_two_pages_get_the_same_frames_each_after_a_full_one(served: tuple[ConsoleServer, Rig]) -> None:
     srv, _ = served
-    a = Stream(srv)
-    a.wait(3)
-    b = Stream(srv)
+    a = _stream(srv)
+    _wait(a, 3)
+    b = _stream(srv)
     t = 100.0 + np.arange(200) / 1000.0
     srv.state.on_samples("frame", t, np.full(t.size, 9.81))
-    b.wait(4)
-    a.wait(len(a.frames) + 2)
+    _wait(b, 4)
+    _wait(a, len(a.frames) + 2)
     for frames in (a.frames, b.frames):
         assert frames[0]["base"] is None and frames[0]["protocol"] == "pantomon/console/1"
         for before, after in itertools.pairwise(frames):
@@ -193,7 +173,7 @@ def test_a_page_that_stops_reading_loses_frames_and_no_other_page_waits_for_it(
     slow.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
     slow.connect(("127.0.0.1", srv.port))
     slow.sendall(f"GET /api/stream HTTP/1.1\r\nHost: 127.0.0.1:{srv.port}\r\n\r\n".encode())  # and never reads
-    fast = Stream(srv)
+    fast = _stream(srv)
     rng = np.random.default_rng(0)
     t0 = 100.0
     srv.state.on_event({"schema": "pantomon/test_event/1", "test_id": "t", "event": "start", "stamp_s": t0})
@@ -206,10 +186,11 @@ def test_a_page_that_stops_reading_loses_frames_and_no_other_page_waits_for_it(
         t0 += 2.0
         time.sleep(0.02)
     count = len(fast.frames)
-    fast.wait(count + 10)  # the broadcaster goes on
+    _wait(fast, count + 10)  # the broadcaster goes on
     for before, after in itertools.pairwise(fast.frames):
         assert after["base"] == before["seq"], "the reading page missed a frame"
     assert srv.stats()["clients"] == 2 and srv.state.status()["console"]["frames_dropped"] >= 10
+    assert fast.missed() == 0 and len(fast.arrivals) == len(fast.frames)
     slow.close()
     fast.close()
 

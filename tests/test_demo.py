@@ -3,10 +3,14 @@ test, their verdicts (firm during the test, final at its end), bags, figures and
 
 from __future__ import annotations
 
+import json
 import re
 import subprocess
 import sys
+import threading
+import urllib.request
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -17,13 +21,41 @@ pytestmark = pytest.mark.ros
 REPO = Path(__file__).resolve().parent.parent
 
 
+def _get(url: str) -> dict[str, Any]:
+    with urllib.request.urlopen(url, timeout=10) as r:
+        return json.loads(r.read())  # type: ignore[no-any-return]
+
+
 def test_demo_judges_a_healthy_and_a_leaking_pantograph_live_and_offline(tmp_path: Path) -> None:
     out = tmp_path / "demo"
     # every process the demo starts is its own and ended by it; the timeout is the test's bound
-    run = subprocess.run([sys.executable, "-m", "pantomon_cli.main", "demo", "--out", str(out), "--duration", "40"],
-                         capture_output=True, text=True, timeout=420, cwd=REPO)
+    proc = subprocess.Popen([sys.executable, "-m", "pantomon_cli.main", "demo", "--out", str(out), "--duration", "40",
+                             "--console", "--console-port", "0"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, cwd=REPO)
+    bound = threading.Timer(420.0, proc.kill)  # the test's bound, as the timeout of a run
+    bound.start()
+    lines: list[str] = []
+    seen: dict[str, Any] = {}
+    assert proc.stdout is not None
+    for line in proc.stdout:  # the console's page is up while the demo runs: asked for while it runs
+        lines.append(line)
+        url = re.search(r"^the operator's console: (http://127\.0\.0\.1:\d+/) ", line)
+        if url:
+            seen["url"] = url.group(1)
+            seen["health"] = _get(url.group(1) + "api/health")
+        if "faulty test" in line and "running" in line and "url" in seen:
+            seen["snapshot"] = _get(seen["url"] + "api/snapshot")
+    proc.wait(timeout=60)
+    bound.cancel()
+    run = subprocess.CompletedProcess(proc.args, proc.returncode, "".join(lines), "")
     text = run.stdout + run.stderr
     assert run.returncode == 0, text
+    assert seen["health"]["ok"] is True and seen["health"]["url"] == seen["url"], seen
+    status = seen["snapshot"]["status"]
+    assert status["rig"]["state"] == "active" and status["test"]["stage"] in ("starting", "approach", "hold",
+                                                                              "response", "ended"), status
+    with pytest.raises(OSError):  # and down once the demo is over
+        _get(seen["url"] + "api/health")
     assert re.search(r"^ healthy: HEALTHY +no fault", run.stdout, re.M), text
     faulty = re.search(r"^  faulty: FAULTY +dashpot_leak (\d+\.\d) %", run.stdout, re.M)
     assert faulty and abs(float(faulty.group(1)) - 90.0) < 5.0, text

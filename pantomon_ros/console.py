@@ -61,8 +61,7 @@ class Console(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         self.log = self.get_logger()  # type: ignore[no-untyped-call]
-        p = declare(self, CONSOLE)
-        self.p = p
+        p = self.p = declare(self, CONSOLE)
         ex = self.exciter = p.text("exciter")
         self.nodes = p.texts("nodes")
         self.judge = load_judge_baseline(p.text("baseline_file"), p.text("params_file"))
@@ -84,12 +83,9 @@ class Console(Node):
         self.create_subscription(TransitionEvent, f"/{ex}/transition_event", self._on_transition, 10)
         self.create_subscription(ParameterEvent, "/parameter_events", self._on_parameter_event, 100)
         self.create_subscription(Log, "/rosout", self._on_rosout, 100)
-        self.to_exciter = {"start": self.create_client(Trigger, f"/{ex}/start"),
-                        "abort": self.create_client(Trigger, f"/{ex}/abort"),
-                        "change_state": self.create_client(ChangeState, f"/{ex}/change_state"),
-                        "get_state": self.create_client(GetState, f"/{ex}/get_state"),
-                        "get_parameters": self.create_client(GetParameters, f"/{ex}/get_parameters"),
-                        "set_parameters": self.create_client(SetParameters, f"/{ex}/set_parameters")}
+        self.to_exciter = {name: self.create_client(srv, f"/{ex}/{name}") for name, srv in (
+            ("start", Trigger), ("abort", Trigger), ("change_state", ChangeState), ("get_state", GetState),
+            ("get_parameters", GetParameters), ("set_parameters", SetParameters))}
         self.calls = Calls(self)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         allow_remote = p.flag("allow_remote")

@@ -11,12 +11,13 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from pantomon_core.console.preview import LivePhase, model_curves, release_state
+from pantomon_core.console.preview import LivePhase, held_head_rad_s, model_curves, release_state, rest_level
 from pantomon_core.console.protocol import PROTOCOL, Action, ActionResult
 from pantomon_core.console.state import ConsoleConfig, ConsoleState, plan_text
 from pantomon_core.model.faults import apply_faults
 from pantomon_core.model.lumped import state_matrix
 from pantomon_core.model.params import PantographParams
+from pantomon_core.rig.plan import TestPlan
 from pantomon_core.rig.shaker import Release
 from pantomon_core.rig.simulation import SimulationConfig, simulate_test
 
@@ -101,6 +102,31 @@ def test_the_live_phase_curve_follows_the_true_motion_and_the_model_curve_is_the
     status = state.status()
     assert status["test"]["preview"] == {"frame": "integrating", "head": "integrating"}
     assert status["test"]["stage"] == "response" and status["test"]["elapsed_s"] == pytest.approx(12.0, abs=0.01)
+
+
+def test_the_rigs_test_after_an_approach_the_head_swinging_in_the_hold() -> None:
+    """The approach leaves the pan head swinging on its spring while the frame is held: the level fitted with that
+    swing keeps the head's live curve on the true motion, where the hold's mean would walk millimetres away."""
+    plan = TestPlan(Release(amplitude_m=0.02, hold_s=2.0), 3.0, 20.0, PantographParams())
+    rec = simulate_test(apply_faults(PantographParams(), []), plan, SimulationConfig(rate_hz=500.0, duration_s=25.0))
+    clock = Clock()
+    state = ConsoleState(clock=clock)
+    state.on_event(_event("start", T0, excitation=plan.describe()))
+    t = T0 + rec.t_s
+    for i in range(0, t.size, 40):
+        if i == 2520:  # the release event, heard a little after its instant (5 s)
+            state.on_event(_event("release", T0 + 5.0))
+        state.on_samples("frame", t[i:i + 40], rec.frame_specific_force[i:i + 40, 2])
+        state.on_samples("head", t[i:i + 40], rec.head_specific_force[i:i + 40, 2])
+    for k, dof in enumerate(("frame", "head")):
+        live = state.curves[f"phase_{dof}"]
+        truth = rec.true_states[np.searchsorted(rec.t_s, 5.0 + live.column("t_s") - 1e-6)]
+        assert np.max(np.abs(live.column("x_m") - truth[:, k])) < 1e-2 * 0.02  # 2e-3 of it measured (head)
+    hold = (rec.t_s > 4.0) & (rec.t_s < 4.98)
+    a, tail = rec.head_specific_force[:, 2], rec.head_specific_force[rec.t_s > 24.0, 2].mean()
+    level, v_end = rest_level(rec.t_s[hold], a[hold], held_head_rad_s(PantographParams()))
+    assert abs(level - tail) < 1e-6 < 1e-5 < abs(float(np.mean(a[hold])) - tail)
+    assert v_end == pytest.approx(rec.true_states[np.flatnonzero(hold)[-1], 3], abs=2e-6)
 
 
 def test_the_model_curve_ends_once_the_response_has_died_out() -> None:

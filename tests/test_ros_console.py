@@ -3,8 +3,8 @@ on the simulated graph with the console node, every node in its own process.
 
 The exciter starts unconfigured, so the page arms it: everything is clicked as an operator clicks it. Short
 release tests (3 s approach, 2 s hold, 20 s of response; 35 s for the leaking dashpot's) at 500 Hz on the
-batched stream, at up to 6x real time. Screenshots are written to the test's output directory (printed). Under
-CI=true a missing browser fails.
+batched stream, at up to 6x real time. Screenshots are written to the test's output directory (printed;
+``PANTOMON_CONSOLE_SCREENS`` names another). Under CI=true a missing browser fails.
 """
 
 from __future__ import annotations
@@ -66,7 +66,10 @@ def browser() -> Iterator[Any]:
 
 @pytest.fixture(scope="module")
 def screens(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("console_screens")
+    """Where the screenshots go: the test's output, or ``PANTOMON_CONSOLE_SCREENS`` (e.g. to renew the docs')."""
+    chosen = os.environ.get("PANTOMON_CONSOLE_SCREENS")
+    out = Path(chosen) if chosen else tmp_path_factory.mktemp("console_screens")
+    out.mkdir(parents=True, exist_ok=True)
     print(f"console screenshots in {out}")
     return out
 
@@ -192,13 +195,13 @@ def test_an_operator_arms_the_exciter_and_runs_a_healthy_test_by_clicking(rig: t
     _until(client, page, "() => document.getElementById('test-stage').textContent === 'response'", "the release")
     _until(client, page, "() => JSON.parse(document.getElementById('phase-frame').dataset.series || '[]')"
            ".some(([n, k]) => n === 'live' && k > 20)", "the live phase plot")
-    before = _points(page, "#phase-head")
-    page.screenshot(path=str(screens / "during_test.png"), full_page=True)
-    client.spin_for(1.0)
-    after = _points(page, "#phase-head")
-    assert after["live"] > before["live"] > 0, (before, after)
-    assert after["model"] > 50 and _points(page, "#trace-frame")["measured"] > 50
+    grown = "() => window.pantomonConsole.curves.phase_head.cols[0].length"
+    before = page.evaluate(grown)
+    client.spin_for(0.3)
+    assert page.evaluate(grown) > before > 0
+    assert _points(page, "#phase-head")["model"] > 50 and _points(page, "#trace-frame")["measured"] > 50
     assert _points(page, "#trace-head")["model"] > 50
+    page.screenshot(path=str(screens / "during_test.png"), full_page=True)
     # the verdict: early, then firm during the test, then final
     _until(client, page, "() => { const v = document.getElementById('verdict'); "
            "return v.dataset.stage === 'final' && v.dataset.verdict; }", "the final verdict")

@@ -2,8 +2,13 @@
 
 **The live phase curve** of a DOF is a preview: its vertical specific force less the gravity level measured in
 the hold (the samples the judge's looks take, :func:`pantomon_core.method.early.release_and_hold`), integrated
-(trapezoids, as :func:`pantomon_core.method.reconstruction.reconstruct` integrates) from the release, where the
-DOF is at rest at its preload (the test event's excitation: :meth:`pantomon_core.rig.shaker.Release.initial_state`).
+(trapezoids, as :func:`pantomon_core.method.reconstruction.reconstruct` integrates) from the hold's end, where the
+DOF is at its preload (the test event's excitation: :meth:`pantomon_core.rig.shaker.Release.initial_state`). While
+the shaker holds the frame, the pan head can still swing on its spring, at ``sqrt(k_s / m_s)`` (the frame held
+still), left over from the approach: a plain mean over the hold then misses the level by a part of that swing,
+which integrated twice is millimetres after a few seconds (3e-5 m/s^2, 7 mm after 15 s on the simulated rig). So
+the level is fitted together with a swing at that frequency (:func:`rest_level`), and the swing's velocity at the
+hold's end starts the integration.
 Integration walks away with a real sensor's noise and bias (``method/reconstruction.py`` says how far), so at the
 test's end the phase-space node's trajectories (the Kalman/RTS smoother on the identified model) replace it: the
 preview is for the operator's eye, never for a decision.
@@ -76,11 +81,30 @@ def model_accel(params: PantographParams, z0: FloatArray, t_s: FloatArray) -> Fl
     return free_response_accel(params, (float(z0[0]), float(z0[1])), t_s)
 
 
-class LivePhase:
-    """One DOF's live phase curve (see the module docstring): feed it the DOF's samples as they come."""
+def held_head_rad_s(params: PantographParams) -> float:
+    """The pan head's angular frequency on its spring while the frame is held still, rad/s."""
+    return float(np.sqrt(params.k_s / params.m_s))
 
-    def __init__(self, x0_m: float) -> None:
+
+def rest_level(t_s: FloatArray, a_mps2: FloatArray, omega_rad_s: float | None) -> tuple[float, float]:
+    """The level of ``a_mps2`` (m/s^2) at rest with a swing at ``omega_rad_s`` on it (least squares: a constant and
+    the swing's cosine and sine), and the swing's velocity at the last sample (m/s); without a frequency (or with
+    too few samples for it) the mean and 0."""
+    if omega_rad_s is None or t_s.size < 16:
+        return float(np.mean(a_mps2)), 0.0
+    tau = t_s - t_s[-1]
+    design = np.column_stack([np.ones_like(tau), np.cos(omega_rad_s * tau), np.sin(omega_rad_s * tau)])
+    (level, _cos, sin), *_ = np.linalg.lstsq(design, a_mps2, rcond=None)
+    return float(level), float(-sin / omega_rad_s)  # v = (C sin(w tau) - S cos(w tau)) / w at tau = 0
+
+
+class LivePhase:
+    """One DOF's live phase curve (see the module docstring): feed it the DOF's samples as they come.
+    ``swing_rad_s``: the frequency of the swing the hold may carry (:func:`held_head_rad_s`); None: none."""
+
+    def __init__(self, x0_m: float, swing_rad_s: float | None = None) -> None:
         self.x0_m = x0_m
+        self.swing_rad_s = swing_rad_s
         self.release_s: float | None = None
         self.level_mps2: float | None = None
         self.noise_mps2: float | None = None
@@ -117,15 +141,15 @@ class LivePhase:
         if hold is None:
             self.failed = "no rest before the release to measure gravity"
             return empty, empty, empty
-        self.level_mps2 = float(np.mean(a[hold]))
-        self.noise_mps2 = robust_noise_std(a[hold])
-        # from the hold's end, still at rest: the anti-alias filter spreads the release's step over both sides of
-        # it, and what it puts before the release makes up for what it delays after
+        # from the hold's end, before the release: the anti-alias filter spreads the release's step over both
+        # sides of it, and what it puts before the release makes up for what it delays after
         first = hold.stop
-        self._last = (float(t[first]), float(a[first]) - self.level_mps2, 0.0, self.x0_m)
+        self.level_mps2, v0 = rest_level(t[hold.start:first + 1], a[hold.start:first + 1], self.swing_rad_s)
+        self.noise_mps2 = robust_noise_std(a[hold])
+        self._last = (float(t[first]), float(a[first]) - self.level_mps2, v0, self.x0_m)
         rel, x, v = self._integrate(t[first + 1:], a[first + 1:])
         return (np.concatenate([[float(t[first]) - self.release_s], rel]), np.concatenate([[self.x0_m], x]),
-                np.concatenate([[0.0], v]))
+                np.concatenate([[v0], v]))
 
     def _integrate(self, t_s: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         assert self._last is not None and self.level_mps2 is not None and self.release_s is not None
@@ -144,4 +168,5 @@ class LivePhase:
         return t - self.release_s, x, v
 
 
-__all__ = ["DOFS", "LivePhase", "ModelCurves", "model_accel", "model_curves", "release_state"]
+__all__ = ["DOFS", "LivePhase", "ModelCurves", "held_head_rad_s", "model_accel", "model_curves", "release_state",
+           "rest_level"]

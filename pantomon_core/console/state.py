@@ -19,7 +19,14 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from pantomon_core.console.preview import DOFS, LivePhase, model_accel, model_curves, release_state
+from pantomon_core.console.preview import (
+    DOFS,
+    LivePhase,
+    held_head_rad_s,
+    model_accel,
+    model_curves,
+    release_state,
+)
 from pantomon_core.console.protocol import PROTOCOL, TRANSITIONS, Action, ActionResult, level_name
 from pantomon_core.console.series import Curve, MinMaxCurve, PointCurve
 from pantomon_core.model.params import PantographParams
@@ -190,7 +197,8 @@ class ConsoleState:
         z0 = release_state(excitation)
         self.test = _Test(test_id, start_s, str(unit_id) if unit_id else None, excitation, z0=z0)
         if z0 is not None:
-            self.test.preview = {dof: LivePhase(float(z0[k])) for k, dof in enumerate(DOFS)}
+            swing = held_head_rad_s(self.config.params)
+            self.test.preview = {dof: LivePhase(float(z0[k]), swing) for k, dof in enumerate(DOFS)}
         for dof in DOFS:
             trace = self.curves[f"trace_{dof}"]
             assert isinstance(trace, MinMaxCurve)

@@ -80,6 +80,20 @@ def test_the_envelope_keeps_each_buckets_extremes_and_doubles_past_its_points() 
     assert highs.max() == y.max() and lows.min() == y.min()  # no peak lost to the screen's decimation
 
 
+def test_samples_out_of_order_within_a_block_land_in_their_buckets() -> None:
+    curve = MinMaxCurve(bucket_s=0.01, max_points=1000)
+    curve.start(0.0)
+    t = np.arange(200) / 1000.0
+    y = np.cos(40 * t)
+    order = np.arange(200)
+    order[[37, 58]] = order[[58, 37]]  # two samples of different buckets swapped
+    curve.add(t[order], y[order])
+    brute = _brute_envelope(t, y, 0.0, 0.01)
+    assert [round(s / 0.01) for s in curve.column("t_s")] == sorted(brute)
+    assert curve.column("low").tolist() == [brute[k][0] for k in sorted(brute)]
+    assert curve.column("high").tolist() == [brute[k][1] for k in sorted(brute)]
+
+
 def test_a_rolling_envelope_keeps_only_its_window() -> None:
     curve = MinMaxCurve(bucket_s=0.02, max_points=100, window_s=2.0)
     t = np.arange(10_000) / 1000.0

@@ -104,6 +104,7 @@ def test_the_console_is_on_with_the_simulated_rig_and_acts_in_the_operators_encl
     # it reads the judge's store, expects every node of the simulated rig, and is on the plant's clock
     assert console.parameters["fleet_db"] == "fleet.db" and console.parameters["use_sim_time"] is True
     assert console.parameters["nodes"] == ["plant_sim", "exciter", "phase_space", "health_judge"]
+    assert console.parameters["sensor_reliable"] is False  # best effort: the screen needs no sample sent again
     # the operator's enclave may call what the page does, the exciter's reply to it (the package's policy)
     import xml.etree.ElementTree as ET
 

@@ -154,16 +154,24 @@ class LivePhase:
     def _integrate(self, t_s: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         assert self._last is not None and self.level_mps2 is not None and self.release_s is not None
         t_prev, a_prev, v_prev, x_prev = self._last
-        later = t_s > t_prev
-        t, acc = np.asarray(t_s, float)[later], np.asarray(y, float)[later] - self.level_mps2
-        if t.size == 0:
-            return np.zeros(0), np.zeros(0), np.zeros(0)
-        tt = np.concatenate([[t_prev], t])
-        aa = np.concatenate([[a_prev], acc])
-        dt = np.diff(tt)
-        v = v_prev + np.cumsum(0.5 * (aa[1:] + aa[:-1]) * dt)
-        vv = np.concatenate([[v_prev], v])
-        x = x_prev + np.cumsum(0.5 * (vv[1:] + vv[:-1]) * dt)
+        t = np.asarray(t_s, float)
+        if t[0] <= t_prev:  # (repeats or disorder: only the samples after the last one integrated)
+            later = t > t_prev
+            t, y = t[later], np.asarray(y)[later]
+            if t.size == 0:
+                return np.zeros(0), np.zeros(0), np.zeros(0)
+        acc = np.asarray(y, float) - self.level_mps2
+        dt = np.empty_like(t)
+        dt[0] = t[0] - t_prev
+        np.subtract(t[1:], t[:-1], out=dt[1:])
+        mean_a = np.empty_like(acc)  # trapezoids: the mean of each step's two ends
+        mean_a[0] = a_prev + acc[0]
+        np.add(acc[1:], acc[:-1], out=mean_a[1:])
+        v = v_prev + np.cumsum(0.5 * mean_a * dt)
+        mean_v = np.empty_like(v)
+        mean_v[0] = v_prev + v[0]
+        np.add(v[1:], v[:-1], out=mean_v[1:])
+        x = x_prev + np.cumsum(0.5 * mean_v * dt)
         self._last = (float(t[-1]), float(acc[-1]), float(v[-1]), float(x[-1]))
         return t - self.release_s, x, v
 

@@ -54,6 +54,8 @@ class Curve:
         self.rev = 0
         self.offset = 0
         self.meta: dict[str, Any] = {}
+        self.version = 0
+        """Counts every change (a sender skips a curve whose version it has sent)."""
         self._stable_from_end = 0  # how many of the last points may still change
 
     def __len__(self) -> int:
@@ -72,6 +74,7 @@ class Curve:
         self._n = 0
         self.offset = 0
         self.rev += 1
+        self.version += 1
         self.meta = dict(meta)
         self._stable_from_end = 0
 
@@ -89,6 +92,17 @@ class Curve:
             grown[:, :self._n] = self._cols[:, :self._n]
             self._cols = grown
         self._cols[:, self._n:self._n + k] = block
+        self._n += k
+
+    def _append_rows(self, *columns: FloatArray) -> None:
+        """Append columns of equal length (no stacking: written into the buffer)."""
+        k = int(columns[0].shape[0])
+        if self._n + k > self._cols.shape[1]:
+            grown = np.empty((self._cols.shape[0], max(2 * self._cols.shape[1], self._n + k)))
+            grown[:, :self._n] = self._cols[:, :self._n]
+            self._cols = grown
+        for i, c in enumerate(columns):
+            self._cols[i, self._n:self._n + k] = c
         self._n += k
 
     def _drop_front(self, k: int) -> None:
@@ -142,30 +156,33 @@ class MinMaxCurve(Curve):
         if self.t0 is None:
             self.start(float(t[0]))
         assert self.t0 is not None
-        idx = np.floor((t - self.t0) / self.bucket_s).astype(np.int64)
-        keep = idx >= (self._last_index if self._last_index is not None else -(2**62))
-        if not keep.all():
-            t, idx, y = t[keep], idx[keep], np.asarray(y, float)[keep]
-            if t.size == 0:
-                return
         values = np.asarray(y, float)
-        order_ok = bool(np.all(np.diff(idx) >= 0))
-        if not order_ok:
+        idx = np.floor((t - self.t0) / self.bucket_s).astype(np.int64)
+        if self._last_index is not None and idx[0] < self._last_index:
+            first = int(np.searchsorted(idx, self._last_index)) if idx[-1] >= idx[0] else 0
+            keep = slice(first, None) if first else idx >= self._last_index
+            idx, values = idx[keep], values[keep]
+            if idx.size == 0:
+                return
+        changes = idx[1:] != idx[:-1]
+        if np.any(idx[1:][changes] < idx[:-1][changes]):  # stamps out of order (rare): sorted first
             sort = np.argsort(idx, kind="stable")
             idx, values = idx[sort], values[sort]
-        starts = np.concatenate([[0], np.flatnonzero(np.diff(idx)) + 1])
+            changes = idx[1:] != idx[:-1]
+        starts = np.flatnonzero(np.concatenate(([True], changes)))
         low = np.minimum.reduceat(values, starts)
         high = np.maximum.reduceat(values, starts)
         index = idx[starts]
         if self._last_index is not None and self._n and index[0] == self._last_index:
-            lo_col, hi_col = self.names.index("low"), self.names.index("high")
-            self._cols[lo_col, self._n - 1] = min(self._cols[lo_col, self._n - 1], low[0])
-            self._cols[hi_col, self._n - 1] = max(self._cols[hi_col, self._n - 1], high[0])
+            last = self._n - 1
+            self._cols[1, last] = min(self._cols[1, last], low[0])
+            self._cols[2, last] = max(self._cols[2, last], high[0])
             index, low, high = index[1:], low[1:], high[1:]
         if index.size:
-            self._append(np.vstack([index * self.bucket_s, low, high]))
+            self._append_rows(index * self.bucket_s, low, high)
             self._last_index = int(index[-1])
         self._stable_from_end = 1
+        self.version += 1
         if self.window_s is not None:
             t_col = self._cols[0, :self._n]
             self._drop_front(int(np.searchsorted(t_col, t_col[-1] - self.window_s, side="left")))
@@ -209,11 +226,11 @@ class PointCurve(Curve):
         n = int(np.asarray(columns[0]).shape[0])
         if n == 0:
             return
-        counter = self._seen + np.arange(n)
-        pick = counter % self.stride == 0
+        first = (-self._seen) % self.stride  # the first of these points whose count is a multiple of the stride
         self._seen += n
-        if pick.any():
-            self._append(np.vstack([np.asarray(c, float)[pick] for c in columns]))
+        if first < n:
+            self._append_rows(*(np.asarray(c, float)[first::self.stride] for c in columns))
+            self.version += 1
         if self._n > self.max_points:
             kept = self._cols[:, :self._n][:, ::2].copy()
             self.stride *= 2

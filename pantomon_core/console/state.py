@@ -162,7 +162,7 @@ class ConsoleState:
             self.curves[f"model_phase_{dof}"] = Curve(("x_m", "v_mps"), (6, 5))
             self.curves[f"final_phase_{dof}"] = Curve(("x_m", "v_mps"), (6, 5))
             self.curves[f"refs_{dof}"] = Curve(("x_m", "v_mps"), (6, 5))
-        self._sent: dict[str, tuple[int, int]] = {}
+        self._sent: dict[str, tuple[int, int, int]] = {}
         self._history_sent = -1
         self.seq = 0
 
@@ -235,12 +235,12 @@ class ConsoleState:
                     trace.start(float(t_s[0]), mode="idle")
                 trace.add(t_s, vertical_mps2)
                 return
-            inside = t_s >= t.start_s
-            if t.end_s is not None:
-                inside &= t_s <= t.end_s + AFTER_END_S
-            if not inside.any():
+            lo = int(np.searchsorted(t_s, t.start_s)) if t_s[0] < t.start_s else 0
+            hi = t_s.size if t.end_s is None or t_s[-1] <= t.end_s + AFTER_END_S else \
+                int(np.searchsorted(t_s, t.end_s + AFTER_END_S, side="right"))
+            if hi <= lo:
                 return
-            ts, y = t_s[inside], vertical_mps2[inside]
+            ts, y = t_s[lo:hi], vertical_mps2[lo:hi]
             t.samples[channel] += int(ts.size)
             trace.add(ts, y)
             preview = t.preview.get(channel)
@@ -388,10 +388,10 @@ class ConsoleState:
             full = self.full_frame(status) if full_too else None
             curves = {}
             for n, c in self.curves.items():
-                rev, end = self._sent.get(n, (-1, 0))
-                if rev != c.rev or end != c.stable_end or c.stable_end != c.offset + len(c):
+                rev, end, version = self._sent.get(n, (-1, 0, -1))
+                if version != c.version:
                     curves[n] = c.delta(rev, end)
-                self._sent[n] = (c.rev, c.stable_end)
+                self._sent[n] = (c.rev, c.stable_end, c.version)
             delta: dict[str, Any] = {"protocol": PROTOCOL, "seq": self.seq, "base": self.seq - 1, "status": status,
                                      "curves": curves}
             if self._history_sent != self.history_rev:

@@ -150,6 +150,7 @@ def argument_parameters(node: str, args: GraphArgs) -> dict[str, Any]:
         out["fleet_db"] = args.fleet_db
     if node == "console" and args.simulated:
         out["nodes"] = ["plant_sim", "exciter", "phase_space", "health_judge"]
+        out["sensor_reliable"] = False  # a sample lost on the screen costs nothing; none of its acknowledgements
     if node == "exciter" and args.simulated:
         out |= {"command_lead_s": SIM_COMMAND_LEAD_S, "start_margin_s": SIM_START_MARGIN_S}
     return out

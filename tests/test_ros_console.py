@@ -194,14 +194,14 @@ def test_an_operator_arms_the_exciter_and_runs_a_healthy_test_by_clicking(rig: t
     # during the test: the traces and the live phase plots grow, the healthy model's curve beside them
     _until(client, page, "() => document.getElementById('test-stage').textContent === 'response'", "the release")
     _until(client, page, "() => JSON.parse(document.getElementById('phase-frame').dataset.series || '[]')"
-           ".some(([n, k]) => n === 'live' && k > 20)", "the live phase plot")
+           ".some(([n, k]) => n === 'live' && k > 60)", "the live phase plot")
+    page.screenshot(path=str(screens / "during_test.png"), full_page=True)
     grown = "() => window.pantomonConsole.curves.phase_head.cols[0].length"
     before = page.evaluate(grown)
     client.spin_for(0.3)
     assert page.evaluate(grown) > before > 0
     assert _points(page, "#phase-head")["model"] > 50 and _points(page, "#trace-frame")["measured"] > 50
     assert _points(page, "#trace-head")["model"] > 50
-    page.screenshot(path=str(screens / "during_test.png"), full_page=True)
     # the verdict: early, then firm during the test, then final
     _until(client, page, "() => { const v = document.getElementById('verdict'); "
            "return v.dataset.stage === 'final' && v.dataset.verdict; }", "the final verdict")

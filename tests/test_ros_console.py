@@ -13,6 +13,9 @@ import json
 import os
 import re
 import shutil
+import socket
+import subprocess
+import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -26,6 +29,7 @@ from live_rig import running_rig
 
 from pantomon_core.rig.shaker import SAFE_COMMAND
 from pantomon_ros.graph.client import RigClient
+from pantomon_ros.graph.dds import graph_env
 from pantomon_ros.graph.processes import Rig, RigConfig
 
 pytestmark = pytest.mark.ros
@@ -168,6 +172,26 @@ def test_the_page_with_no_graph_says_what_is_missing(browser: Any, screens: Path
         if client is not None:
             client.close()
         r.close()
+
+
+def test_the_node_refuses_an_address_or_port_it_must_not_or_cannot_serve(tmp_path: Path) -> None:
+    """One line on stderr and exit code 2, never a traceback: a port in use, another computer's address without
+    allow_remote, remote access with a bad token file."""
+    env = graph_env(1 + (os.getpid() * 11) % 200)
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        (tmp_path / "token").write_text("short\n")
+        for args, said in ((["-p", f"port:={port}"], f"cannot serve the page on 127.0.0.1:{port}"),
+                           (["-p", "address:=0.0.0.0"], "not a loopback address"),
+                           (["-p", "address:=0.0.0.0", "-p", "allow_remote:=true", "-p",
+                             f"token_file:={tmp_path / 'token'}"], "at least 16 characters")):
+            run = subprocess.run([sys.executable, "-m", "pantomon_ros.console", "--ros-args", *args], env=env,
+                                 capture_output=True, text=True, timeout=60)
+            assert run.returncode == 2, run.stdout + run.stderr
+            lines = [line for line in run.stderr.splitlines() if line.strip()]
+            assert len(lines) == 1 and lines[0].startswith("console: error: ") and said in lines[0], run.stderr
 
 
 def test_an_operator_arms_the_exciter_and_runs_a_healthy_test_by_clicking(rig: tuple[Rig, RigClient, str],

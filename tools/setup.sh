@@ -46,9 +46,9 @@ for dest, patterns in data_files.items():
 .venv/bin/python -m compileall -q pantomon_core pantomon_cli pantomon_ros
 # PostgreSQL 15 (Debian's package) for the fleet store's tests against a real server, when it is missing.
 bash tools/postgres.sh
-# Headless Chromium (Debian's package) for the report test, when it is missing and apt-get exists (CI
-# containers run as root; elsewhere the report test skips without a browser).
+# Headless Chromium (Debian's package) for the report's and the console's browser tests, when it is missing and
+# apt-get exists (CI containers run as root; elsewhere they skip without a browser; the console's fail under CI=true).
 if ! command -v chromium >/dev/null 2>&1 && command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = "0" ]; then
     (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) \
-        || echo "setup: could not install chromium; the report's browser test will skip" >&2
+        || echo "setup: could not install chromium; the browser tests will skip (the console's fail under CI=true)" >&2
 fi

@@ -143,23 +143,38 @@ def test_an_action_the_rig_does_not_answer_times_out_with_the_reason() -> None:
         srv.close()
 
 
-def test_two_pages_get_the_same_frames_each_after_a_full_one(served: tuple[ConsoleServer, Rig]) -> None:
+def _applied(frames: list[dict[str, Any]], name: str) -> list[list[Any]]:
+    """A curve as a page has it after applying ``frames`` (console.js's rule)."""
+    rev, offset, cols = None, 0, []
+    for f in frames:
+        d = f["curves"].get(name)
+        if d is None:
+            continue
+        if d["rev"] != rev:
+            rev, offset, cols = d["rev"], d["offset"], [[] for _ in d["cols"]]
+        if d["offset"] > offset:
+            cols, offset = [c[d["offset"] - offset:] for c in cols], d["offset"]
+        cols = [c[:max(0, d["from"] - offset)] + add for c, add in zip(cols, d["cols"], strict=True)]
+    return cols
+
+
+def test_two_pages_each_start_from_a_full_frame_and_end_with_the_same_curves(served: tuple[ConsoleServer, Rig]
+                                                                             ) -> None:
     srv, _ = served
     a = _stream(srv)
     _wait(a, 3)
     b = _stream(srv)
     t = 100.0 + np.arange(200) / 1000.0
-    srv.state.on_samples("frame", t, np.full(t.size, 9.81))
+    srv.state.on_samples("frame", t, 9.81 + np.sin(t))
     _wait(b, 4)
     _wait(a, len(a.frames) + 2)
     for frames in (a.frames, b.frames):
         assert frames[0]["base"] is None and frames[0]["protocol"] == "pantomon/console/1"
         for before, after in itertools.pairwise(frames):
             assert after["base"] == before["seq"]  # each frame follows the last: none missed
-    shared = {f["seq"] for f in a.frames[1:]} & {f["seq"] for f in b.frames[1:]}
-    assert shared
-    seq = max(shared)
-    assert next(f for f in a.frames if f["seq"] == seq) == next(f for f in b.frames if f["seq"] == seq)
+    trace = srv.state.curves["trace_frame"]
+    expected = [np.round(trace.column(n), d).tolist() for n, d in zip(trace.names, trace.decimals, strict=True)]
+    assert _applied(a.frames, "trace_frame") == _applied(b.frames, "trace_frame") == expected
     assert srv.stats()["clients"] == 2
     a.close()
     b.close()
@@ -178,7 +193,7 @@ def test_a_page_that_stops_reading_loses_frames_and_no_other_page_waits_for_it(
     t0 = 100.0
     srv.state.on_event({"schema": "pantomon/test_event/1", "test_id": "t", "event": "start", "stamp_s": t0})
     deadline = time.monotonic() + 30.0
-    while srv.stats()["frames_dropped"] < 10:  # full frames of a growing trace fill the slow page's socket
+    while srv.stats()["frames_dropped"] < 10:  # a growing trace fills the slow page's socket; then it misses ticks
         assert time.monotonic() < deadline, srv.stats()
         t = t0 + np.arange(2000) / 1000.0
         srv.state.on_samples("frame", t, 9.81 + rng.standard_normal(t.size))
@@ -186,10 +201,11 @@ def test_a_page_that_stops_reading_loses_frames_and_no_other_page_waits_for_it(
         t0 += 2.0
         time.sleep(0.02)
     count = len(fast.frames)
-    _wait(fast, count + 10)  # the broadcaster goes on
+    _wait(fast, count + 10)  # the reading page goes on at its rate
     for before, after in itertools.pairwise(fast.frames):
         assert after["base"] == before["seq"], "the reading page missed a frame"
-    assert srv.stats()["clients"] == 2 and srv.state.status()["console"]["frames_dropped"] >= 10
+    stats = srv.stats()
+    assert stats["clients"] == 2 and srv.state.status()["console"]["frames_dropped"] >= 10
     assert fast.missed() == 0 and len(fast.arrivals) == len(fast.frames)
     slow.close()
     fast.close()

@@ -13,7 +13,7 @@ from scipy.linalg import expm
 
 from pantomon_core.console.preview import LivePhase, held_head_rad_s, model_curves, release_state, rest_level
 from pantomon_core.console.protocol import PROTOCOL, Action, ActionResult
-from pantomon_core.console.state import ConsoleConfig, ConsoleState, plan_text
+from pantomon_core.console.state import ConsoleConfig, ConsoleState, FrameCursor, plan_text
 from pantomon_core.model.faults import apply_faults
 from pantomon_core.model.lumped import state_matrix
 from pantomon_core.model.params import PantographParams
@@ -166,10 +166,10 @@ def test_the_verdict_goes_early_then_firm_then_final_and_unknown_says_why(record
     state = _started(clock, recording)
     assert state.status()["verdict"]["stage"] == "early"
     assert "no firm verdict yet" in state.status()["verdict"]["reason"]
-    state.changed.clear()
+    seen = state.changed.generation
     fault = {"type": "dashpot_leak", "severity": 0.9, "uncertainty": 0.04}
     state.on_verdict(_verdict("firm", "FAULTY", fault))
-    assert state.changed.is_set()  # a frame goes at once
+    assert state.changed.wait(seen, 0.0) == seen + 1  # every page's next frame goes at once
     firm = state.status()["verdict"]
     assert firm["stage"] == "firm" and firm["verdict"] == "FAULTY" and firm["severity_text"] == "90.0 % ± 4.0 %"
     state.on_event(_event("end", T0 + 14.0))
@@ -218,17 +218,22 @@ def test_frames_follow_each_other_and_a_full_one_holds_everything(recording: Any
     clock = Clock()
     state = _started(clock, recording)
     _feed(state, recording, clock, 1.0)
-    delta, full = state.frames(full_too=True)
-    assert full is not None and full["base"] is None and full["protocol"] == PROTOCOL
-    assert delta["base"] == delta["seq"] - 1 == full["seq"] - 1
+    page, other = FrameCursor(), FrameCursor()
+    full = state.frame(page)
+    assert full["base"] is None and full["seq"] == 1 and full["protocol"] == PROTOCOL
     assert set(full["curves"]) == set(state.curves) and "history" in full
+    assert state.full_frame()["curves"] == full["curves"]  # (the snapshot: the same, for no page)
     _feed(state, recording, clock, 1.5, start=1000)
-    nxt, none = state.frames(full_too=False)
-    assert none is None and nxt["base"] == delta["seq"]
+    nxt = state.frame(page)
+    assert nxt["base"] == 1 and nxt["seq"] == 2
     assert nxt["curves"]["trace_frame"]["from"] > 0 and "model_phase_frame" not in nxt["curves"]
     assert "history" not in nxt  # unchanged since the last frame
+    # another page, opened later, starts from a full frame of everything so far
+    late = state.frame(other)
+    assert late["base"] is None and late["curves"]["trace_frame"]["from"] == 0
     state.set_history({"unit_id": "PX-7", "tests": []})
-    assert state.frames(full_too=False)[0]["history"] == {"unit_id": "PX-7", "tests": []}
+    assert state.frame(page)["history"] == {"unit_id": "PX-7", "tests": []}
+    assert state.frame(page).get("history", "none") == "none"
     # an answer to an action is in every page's status, a refusal with the exciter's words
     state.action_asked(Action("start"))
     assert state.status()["pending"] == ["start"]

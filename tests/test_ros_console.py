@@ -95,8 +95,22 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Rig, RigClie
         yield r, client, _page_url(client)
 
 
+OPEN: list[Any] = []
+
+
+@pytest.fixture(autouse=True)
+def _close_pages() -> Iterator[None]:
+    """Every page a test opened is closed after it, whatever happened (a page left open is one more client)."""
+    yield
+    while OPEN:
+        page = OPEN.pop()
+        if not page.is_closed():
+            page.close()
+
+
 def _open(browser: Any, url: str) -> Any:
     page = browser.new_page(viewport={"width": 1400, "height": 1050})
+    OPEN.append(page)
     page.errors = []  # type: ignore[attr-defined]
     page.on("pageerror", lambda exc: page.errors.append(str(exc)))
     page.goto(url)
@@ -304,6 +318,10 @@ def test_abort_stops_a_test_even_while_the_page_waits_for_another_answer(rig: tu
     _, client, url = rig
     page = _open(browser, url)
     _until(client, page, "() => document.getElementById('armed').textContent === 'ARMED'", "armed")
+    # a long test, so that it surely runs when the abort comes, however slow the machine
+    assert client.lifecycle("deactivate") and client.lifecycle("cleanup")
+    client.set_parameter("exciter", "duration_s", 600.0)
+    assert client.lifecycle("configure") and client.lifecycle("activate")
     test_id = _test_id(_click(page, "#start", client))
     _until(client, page, "() => ['hold', 'response'].includes(document.getElementById('test-stage').textContent)",
            "the test under way")
@@ -331,6 +349,9 @@ def test_abort_stops_a_test_even_while_the_page_waits_for_another_answer(rig: tu
     _until(client, page, "() => !document.getElementById('start').disabled", "the page free again", 30.0)
     verdict = client.wait_verdict(test_id, 60.0)
     assert verdict["verdict"] == "UNKNOWN" and "aborted" in verdict["reason"]
+    assert client.lifecycle("deactivate") and client.lifecycle("cleanup")  # the next test: the short one again
+    client.set_parameter("exciter", "duration_s", 20.0)
+    assert client.lifecycle("configure") and client.lifecycle("activate")
     _until(client, page, "() => document.getElementById('verdict').dataset.verdict === 'UNKNOWN'",
            "UNKNOWN in the page")
     assert "why: " in _text(page, "#reason") and "aborted" in _text(page, "#reason")

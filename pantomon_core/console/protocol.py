@@ -11,8 +11,9 @@
 A curve's delta (:meth:`pantomon_core.console.series.Curve.delta`) is applied by the page as: a new ``rev`` drops
 the curve; drop the points before ``offset``; keep the points before ``from``; append ``cols``. A frame whose
 ``base`` is not the last frame the page applied means it missed one: it reconnects and is sent a full frame
-(``base`` null). The server never lets that happen on its side: a browser too slow for its queue has the queue
-emptied and gets a full frame next (the frames dropped are counted).
+(``base`` null). The server never lets that happen on its side: each page's frames are built for it when it can
+take them (a slow page gets fewer, each carrying everything since its last; the ticks it missed are counted as
+dropped frames).
 
 **Actions** (``POST /api/action``, JSON ``{"action": NAME}``, ``{"action": "set_unit_id", "unit_id": ID}``; the
 header ``X-Pantomon-Console: 1`` required): each goes to the node that owns the rule, through its own service or

@@ -3,11 +3,13 @@ and the operator's actions; ROS-free (the node hands it a :class:`~pantomon_core
 function that takes an action to the rig).
 
 Threads, none of them the node's executor: ``serve_forever`` accepts connections and each request runs in a
-thread of its own (``ThreadingHTTPServer``); a broadcaster thread builds a frame at ``frame_rate_hz``, or at once
-when the state says something changed that the page shows at once (an event, a verdict, an answer), and offers it
-to every stream. Each stream has a bounded queue: a browser that reads too slowly has its queue emptied (the frames
-dropped are counted) and gets a full frame next; its thread alone waits on its socket (a write that does not
-progress for ``SOCKET_TIMEOUT_S`` ends the stream). So a slow or vanished browser costs the graph nothing.
+thread of its own (``ThreadingHTTPServer``). A page's stream builds its frames in its own thread, on a grid of
+``frame_rate_hz`` and at once when the state says something changed that the page shows at once (an event, a
+verdict, an answer): each frame carries what that page has not had yet, so no frame ever waits in a queue. A page
+that reads too slowly has its thread blocked on its own socket (at most ``SEND_BUFFER_BYTES`` waiting in the
+kernel); the ticks it missed meanwhile are counted as dropped frames, and its next frame carries everything since
+its last; a write that does not progress for ``SOCKET_TIMEOUT_S`` ends the stream. So a slow or vanished browser
+costs the graph nothing, and no other page waits for it.
 
 Who may use it: the server binds to a loopback address unless ``allow_remote``; requests from another host then
 need the token (``?token=...`` once, kept in a cookie, or ``Authorization: Bearer ...``). Requests whose ``Host``
@@ -27,7 +29,6 @@ import socket
 import threading
 import time
 import urllib.parse
-from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future
 from concurrent.futures import TimeoutError as FutureTimeout
@@ -36,7 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from pantomon_core.console.protocol import ACTION_HEADER, Action, ActionResult, parse_action
-from pantomon_core.console.state import ConsoleState
+from pantomon_core.console.state import ConsoleState, FrameCursor
 from pantomon_core.errors import ConsoleError
 
 STATIC_DIR = Path(__file__).resolve().parent / "static"
@@ -49,12 +50,8 @@ SECURITY_HEADERS = {
     "X-Content-Type-Options": "nosniff", "Referrer-Policy": "no-referrer", "Cache-Control": "no-store"}
 COOKIE = "pantomon_console_token"
 MIN_TOKEN_CHARS = 16
-QUEUE_FRAMES = 8
-"""Frames waiting per stream, at most (at 12.5 frames/s: 0.64 s of a browser's lag)."""
 SEND_BUFFER_BYTES = 256 * 1024
-"""The socket's send buffer of a stream: frames waiting in the kernel are stale too, so they are bounded as well
-(a page that falls behind sees its queue emptied, and a full frame, sooner)."""
-KEEPALIVE_S = 10.0
+"""The socket's send buffer of a stream: what waits in the kernel for a slow page is stale, so it is bounded too."""
 SOCKET_TIMEOUT_S = 10.0
 URGENT_GAP_S = 0.02
 """Frames sent at once for an urgent change are at least this far apart, s."""
@@ -88,44 +85,18 @@ def is_loopback(address: str) -> bool:
 
 
 class _Stream:
-    """One browser's stream: its bounded queue of encoded frames."""
+    """One page's stream: frames sent, ticks it could not take (dropped), and since when it is writing."""
 
-    def __init__(self, peer: str, maxsize: int) -> None:
+    def __init__(self, peer: str) -> None:
         self.peer = peer
-        self.maxsize = maxsize
-        self.frames: deque[str] = deque()
-        self.cond = threading.Condition()
-        self.needs_full = True
-        self.dropped = 0
         self.sent = 0
-        self.closed = False
+        self.dropped = 0
+        self.writing_since: float | None = None
 
-    def offer(self, delta: str, full: str | None) -> None:
-        with self.cond:
-            if self.needs_full:
-                if full is None:
-                    return
-                text, self.needs_full = full, False
-            else:
-                text = delta
-            if len(self.frames) >= self.maxsize:
-                self.dropped += len(self.frames) + 1  # too slow: what waits is stale; a full frame next
-                self.frames.clear()
-                self.needs_full = True
-                return
-            self.frames.append(text)
-            self.cond.notify()
-
-    def take(self, timeout_s: float) -> str | None:
-        with self.cond:
-            if not self.frames and not self.closed:
-                self.cond.wait(timeout_s)
-            return self.frames.popleft() if self.frames else None
-
-    def close(self) -> None:
-        with self.cond:
-            self.closed = True
-            self.cond.notify_all()
+    def dropped_now(self, period_s: float) -> int:
+        """Dropped so far, the ticks of a write still blocked counted."""
+        since = self.writing_since
+        return self.dropped + (int((time.monotonic() - since) / period_s) if since is not None else 0)
 
 
 class ConsoleServer:
@@ -134,8 +105,7 @@ class ConsoleServer:
 
     def __init__(self, state: ConsoleState, act: Callable[[Action], Future[ActionResult]],
                  address: str = "127.0.0.1", port: int = 8080, allow_remote: bool = False, token: str = "",
-                 frame_rate_hz: float = 12.5, queue_frames: int = QUEUE_FRAMES,
-                 action_timeout_s: float = ACTION_TIMEOUT_S) -> None:
+                 frame_rate_hz: float = 12.5, action_timeout_s: float = ACTION_TIMEOUT_S) -> None:
         if not is_loopback(address) and not allow_remote:
             raise ConsoleError(f"address {address} is not a loopback address: the page is served to this computer "
                                "only, unless allow_remote is set (with a token)")
@@ -147,12 +117,11 @@ class ConsoleServer:
         self.allow_remote = allow_remote
         self.token = token
         self.period_s = 1.0 / frame_rate_hz
-        self.queue_frames = queue_frames
         self.action_timeout_s = action_timeout_s
         self.streams: list[_Stream] = []
         self.streams_lock = threading.Lock()
-        self.frames_sent = 0
-        self.frames_dropped_closed = 0
+        self.closed_sent = 0
+        self.closed_dropped = 0
         self.stopping = threading.Event()
         self.files = {p.name: p for p in STATIC_DIR.iterdir() if p.suffix in CONTENT_TYPES}
         handler = _handler(self)
@@ -163,8 +132,7 @@ class ConsoleServer:
             raise ConsoleError(f"cannot serve the page on {address}:{port}: {exc.strerror or exc}") from exc
         self.httpd.daemon_threads = True
         self.port = int(self.httpd.server_address[1])
-        self._threads = [threading.Thread(target=self.httpd.serve_forever, name="console_http", daemon=True),
-                         threading.Thread(target=self._broadcast, name="console_frames", daemon=True)]
+        self._threads = [threading.Thread(target=self.httpd.serve_forever, name="console_http", daemon=True)]
 
     @property
     def url(self) -> str:
@@ -179,10 +147,7 @@ class ConsoleServer:
 
     def close(self) -> None:
         self.stopping.set()
-        self.state.changed.set()
-        with self.streams_lock:
-            for s in self.streams:
-                s.close()
+        self.state.changed.set()  # every stream wakes, and ends
         if self._threads[0].is_alive():
             self.httpd.shutdown()
         self.httpd.server_close()
@@ -191,49 +156,52 @@ class ConsoleServer:
                 t.join(timeout=5.0)
 
     def stats(self) -> dict[str, Any]:
+        """Pages connected, frames sent and dropped (closed streams' too); kept in the state for the page."""
         with self.streams_lock:
             streams = list(self.streams)
-        return {"clients": len(streams), "frames_sent": self.frames_sent,
-                "frames_dropped": self.frames_dropped_closed + sum(s.dropped for s in streams),
-                "url": self.url, "frame_rate_hz": round(1.0 / self.period_s, 2)}
+            sent = self.closed_sent + sum(s.sent for s in streams)
+            dropped = self.closed_dropped + sum(s.dropped_now(self.period_s) for s in streams)
+        out = {"clients": len(streams), "frames_sent": sent, "frames_dropped": dropped, "url": self.url,
+               "frame_rate_hz": round(1.0 / self.period_s, 2)}
+        self.state.set_server(**out)
+        return out
 
-    # --- the broadcaster -------------------------------------------------------------------------------
-    def _broadcast(self) -> None:
-        last = 0.0
-        while not self.stopping.is_set():
-            urgent = self.state.changed.wait(max(0.0, last + self.period_s - time.monotonic()))
-            if self.stopping.is_set():
-                return
-            if urgent:
-                wait = last + URGENT_GAP_S - time.monotonic()
-                if wait > 0:
-                    time.sleep(wait)
-            self.state.changed.clear()
-            last = time.monotonic()
-            with self.streams_lock:
-                streams = list(self.streams)
-            self.state.set_server(**self.stats())
-            if not streams:
-                continue
-            delta, full = self.state.frames(any(s.needs_full for s in streams))
-            delta_text = json.dumps(delta, separators=(",", ":"), allow_nan=False)
-            full_text = None if full is None else json.dumps(full, separators=(",", ":"), allow_nan=False)
-            for s in streams:
-                s.offer(delta_text, full_text)
-            self.frames_sent += 1
-
-    def _register(self, peer: str) -> _Stream:
-        stream = _Stream(peer, self.queue_frames)
+    # --- a page's stream -------------------------------------------------------------------------------
+    def stream_frames(self, write: Any, peer: str) -> None:
+        """Write frames with ``write(bytes)`` until the server stops or the write fails (see the module
+        docstring)."""
+        stream = _Stream(peer)
         with self.streams_lock:
             self.streams.append(stream)
-        self.state.changed.set()  # its first (full) frame now, not a period later
-        return stream
-
-    def _unregister(self, stream: _Stream) -> None:
-        with self.streams_lock:
-            if stream in self.streams:
+        cursor = FrameCursor()
+        seen = self.state.changed.generation
+        start = last = time.monotonic()
+        tick = 0
+        try:
+            while not self.stopping.is_set():
+                wait = start + tick * self.period_s - time.monotonic()
+                if wait > 0:
+                    now_seen = self.state.changed.wait(seen, wait)
+                    if now_seen != seen:  # urgent: now, though not sooner than URGENT_GAP_S after the last
+                        seen = now_seen
+                        time.sleep(max(0.0, last + URGENT_GAP_S - time.monotonic()))
+                    elif self.stopping.is_set():
+                        return
+                text = json.dumps(self.state.frame(cursor), separators=(",", ":"), allow_nan=False)
+                stream.writing_since = time.monotonic()
+                write(b"data: " + text.encode() + b"\n\n")
+                stream.writing_since = None
+                stream.sent += 1
+                last = time.monotonic()
+                due = int((last - start) / self.period_s) + 1  # the next tick still ahead
+                stream.dropped += max(0, due - tick - 1)
+                tick = max(tick + 1, due)
+        finally:
+            stream.writing_since = None
+            with self.streams_lock:
                 self.streams.remove(stream)
-                self.frames_dropped_closed += stream.dropped
+                self.closed_sent += stream.sent
+                self.closed_dropped += stream.dropped
 
     # --- who may ---------------------------------------------------------------------------------------
     def allowed_hosts(self) -> set[str]:
@@ -376,21 +344,16 @@ def _handler(server: ConsoleServer) -> type[BaseHTTPRequestHandler]:
             self._json(200, server.do_action(action).as_dict())
 
         def _stream(self) -> None:
-            stream = server._register(self.client_address[0])
+            def write(data: bytes) -> None:
+                self.wfile.write(data)
+
             try:
                 self.connection.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SEND_BUFFER_BYTES)
                 self._headers(200, "text/event-stream", extra={"X-Accel-Buffering": "no"})
                 self.wfile.write(b"retry: 1000\n\n")
-                while not server.stopping.is_set():
-                    text = stream.take(KEEPALIVE_S)
-                    self.wfile.write(b": keep-alive\n\n" if text is None else b"data: " + text.encode() + b"\n\n")
-                    self.wfile.flush()
-                    if text is not None:
-                        stream.sent += 1
+                server.stream_frames(write, self.client_address[0])
             except OSError:  # the browser went away, or stopped reading for SOCKET_TIMEOUT_S
                 pass
-            finally:
-                server._unregister(stream)
 
     return Handler
 

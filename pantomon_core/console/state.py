@@ -2,9 +2,9 @@
 is missing, the unit's history; and the frames the page is sent (:mod:`pantomon_core.console.protocol`).
 
 The console node hands everything it receives to :class:`ConsoleState` (decoded messages, accelerometer blocks,
-the exciter's state and parameters, the answers to the operator's actions); the server's broadcaster thread asks
-it for frames. Each call takes the state's lock for as long as the call runs, which is short (no I/O inside); a
-clock (monotonic seconds) is passed in, so the rules are tested without waiting.
+the exciter's state and parameters, the answers to the operator's actions); each page's stream (a thread of the
+server's) asks it for that page's next frame. Each call takes the state's lock for as long as the call runs, which
+is short (no I/O inside); a clock (monotonic seconds) is passed in, so the rules are tested without waiting.
 """
 
 from __future__ import annotations
@@ -72,6 +72,37 @@ class ConsoleConfig:
     silent_after_s: float = 2.0
 
 
+class Changes:
+    """Something the page shows at once arrived (an event, a verdict, an answer): a count every page's stream
+    waits on, so that each sends its next frame now rather than at its next tick."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self.generation = 0
+
+    def set(self) -> None:
+        with self._cond:
+            self.generation += 1
+            self._cond.notify_all()
+
+    def wait(self, seen: int, timeout_s: float) -> int:
+        """The count once it differs from ``seen``, or after ``timeout_s`` (s) whatever it is."""
+        with self._cond:
+            if self.generation == seen and timeout_s > 0:
+                self._cond.wait(timeout_s)
+            return self.generation
+
+
+@dataclass
+class FrameCursor:
+    """What one page has been sent: its last frame's number, and of each curve the revision, the end and the
+    version sent (a page that has nothing gets a full frame)."""
+
+    seq: int = 0
+    sent: dict[str, tuple[int, int, int]] = field(default_factory=dict)
+    history_sent: int = -1
+
+
 @dataclass
 class _Test:
     test_id: str
@@ -136,8 +167,7 @@ class ConsoleState:
         self.config = c = config or ConsoleConfig()
         self.clock = clock
         self.lock = threading.RLock()
-        self.changed = threading.Event()
-        """Set when something the page shows at once arrived (an event, a verdict, an answer): a frame goes now."""
+        self.changed = Changes()
         self.started_at = clock()
         self.exciter_state: str | None = None
         self.exciter_state_at: float | None = None
@@ -162,9 +192,6 @@ class ConsoleState:
             self.curves[f"model_phase_{dof}"] = Curve(("x_m", "v_mps"), (6, 5))
             self.curves[f"final_phase_{dof}"] = Curve(("x_m", "v_mps"), (6, 5))
             self.curves[f"refs_{dof}"] = Curve(("x_m", "v_mps"), (6, 5))
-        self._sent: dict[str, tuple[int, int, int]] = {}
-        self._history_sent = -1
-        self.seq = 0
 
     # --- what arrives ---------------------------------------------------------------------------------
     def on_event(self, event: Mapping[str, Any]) -> None:
@@ -380,30 +407,26 @@ class ConsoleState:
         self.log.append({"at": time.time(), "level": level, "source": source, "text": text})
 
     # --- what the page is sent -----------------------------------------------------------------------
-    def frames(self, full_too: bool) -> tuple[dict[str, Any], dict[str, Any] | None]:
-        """The next frame for the pages in step (a delta on the last), and a full one if ``full_too``."""
+    def frame(self, cursor: FrameCursor) -> dict[str, Any]:
+        """The next frame for the page ``cursor`` follows: a delta on its last, or a full one for a new page."""
         with self.lock:
-            self.seq += 1
-            status = self.status()
-            full = self.full_frame(status) if full_too else None
-            curves = {}
+            full = cursor.seq == 0
+            frame: dict[str, Any] = {"protocol": PROTOCOL, "seq": cursor.seq + 1,
+                                     "base": None if full else cursor.seq, "status": self.status(), "curves": {}}
             for n, c in self.curves.items():
-                rev, end, version = self._sent.get(n, (-1, 0, -1))
+                rev, end, version = (-1, 0, -1) if full else cursor.sent.get(n, (-1, 0, -1))
                 if version != c.version:
-                    curves[n] = c.delta(rev, end)
-                self._sent[n] = (c.rev, c.stable_end, c.version)
-            delta: dict[str, Any] = {"protocol": PROTOCOL, "seq": self.seq, "base": self.seq - 1, "status": status,
-                                     "curves": curves}
-            if self._history_sent != self.history_rev:
-                delta["history"] = self.history
-                self._history_sent = self.history_rev
-            return delta, full
+                    frame["curves"][n] = c.delta(rev, end)
+                cursor.sent[n] = (c.rev, c.stable_end, c.version)
+            if full or cursor.history_sent != self.history_rev:
+                frame["history"] = self.history
+                cursor.history_sent = self.history_rev
+            cursor.seq += 1
+            return frame
 
-    def full_frame(self, status: dict[str, Any] | None = None) -> dict[str, Any]:
-        """Everything the page shows, as the frame a page starts from (``GET /api/snapshot`` too)."""
-        with self.lock:
-            return {"protocol": PROTOCOL, "seq": self.seq, "base": None, "status": status or self.status(),
-                    "history": self.history, "curves": {n: c.delta(None, 0) for n, c in self.curves.items()}}
+    def full_frame(self) -> dict[str, Any]:
+        """Everything the page shows, as the frame a page starts from (``GET /api/snapshot``)."""
+        return self.frame(FrameCursor())
 
     def status(self) -> dict[str, Any]:
         """The page's status part: complete in every frame."""
@@ -516,4 +539,4 @@ class ConsoleState:
 
 _LEVEL_RANK = {"OK": 0, "WARN": 1, "ERROR": 2, "STALE": 3}
 
-__all__ = ["AFTER_END_S", "PLAN_PARAMETERS", "ConsoleConfig", "ConsoleState", "plan_text"]
+__all__ = ["AFTER_END_S", "PLAN_PARAMETERS", "Changes", "ConsoleConfig", "ConsoleState", "FrameCursor", "plan_text"]

@@ -53,6 +53,11 @@ class DamagedRecordError(StoreError):
         self.test_id = test_id
 
 
+class ConsoleError(PantomonError):
+    """The operator's console cannot serve its page (a bad address, port or token file), or a request to it is
+    refused (malformed, or not allowed from where it came)."""
+
+
 EXIT_OK = 0
 """Exit code: the command did what was asked (a bag judged UNKNOWN was still judged)."""
 EXIT_FAILED = 1

@@ -64,7 +64,8 @@ def run_node(factory: Callable[[], Node], argv: Sequence[str] | None, prog: str,
              on_exit: Callable[[Any], None] | None = None) -> int:
     """A node's ``main``: command line, ``rclpy.init``, the node, spin until SIGINT/SIGTERM, a clean exit.
 
-    The signals only set a flag (rclpy's own handlers would invalidate the context in the middle of a callback):
+    The signals only set a flag (rclpy's own handlers would invalidate the context in the middle of a callback), and
+    a SIGINT during the shutdown is ignored:
     the spin loop ends, ``on_exit(node)`` runs (e.g. the shaker's safe command), the node is destroyed.
     The process keeps a fixed mmap threshold (:func:`pantomon_core.live.heap.fix_mmap_threshold`), so that its
     memory stays flat test after test.
@@ -81,7 +82,8 @@ def run_node(factory: Callable[[], Node], argv: Sequence[str] | None, prog: str,
     def on_signal(_signum: int, _frame: Any) -> None:
         stop.set()
 
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
     rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
     node: Node | None = None
     executor: Any = None
@@ -96,6 +98,10 @@ def run_node(factory: Callable[[], Node], argv: Sequence[str] | None, prog: str,
         print(f"{prog}: error: {one_line(exc)}", file=sys.stderr)
         code = EXIT_ERROR
     finally:
+        # a SIGINT from now on is ignored, to the end of the process (Python's exit would reset a handler of its own):
+        # `ros2 launch` relays to each node the Ctrl-C that the terminal already sent to the whole process group, and
+        # that second SIGINT must not interrupt the shutdown (a KeyboardInterrupt, or death by the signal)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         if node is not None and on_exit is not None:
             with contextlib.suppress(Exception):
                 on_exit(node)
@@ -106,8 +112,6 @@ def run_node(factory: Callable[[], Node], argv: Sequence[str] | None, prog: str,
             with contextlib.suppress(Exception):
                 node.destroy_node()  # type: ignore[no-untyped-call]
         rclpy.try_shutdown()  # type: ignore[attr-defined]
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
     return code
 
 

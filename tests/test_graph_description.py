@@ -54,7 +54,8 @@ def test_rig_yaml_sets_only_declared_parameters_and_only_other_values_than_their
 @pytest.mark.parametrize("args", [description.GraphArgs(), description.GraphArgs(simulated=False),
                                   description.GraphArgs(sim_clock=False, time_scale=1.0),
                                   description.GraphArgs(time_scale=10.0, faults=("dashpot_leak=0.9",)),
-                                  description.GraphArgs(fleet_db="/var/lib/pantomon/fleet.db", unit_id="PX-7")])
+                                  description.GraphArgs(fleet_db="/var/lib/pantomon/fleet.db", unit_id="PX-7"),
+                                  description.GraphArgs(simulated=False, arm_exciter=False)])
 def test_what_the_arguments_set_is_declared(args: description.GraphArgs) -> None:
     launched = description.describe(args)
     assert [n.spec.name for n in launched] == (["plant_sim"] if args.simulated else []) + \
@@ -75,6 +76,11 @@ def test_what_the_arguments_set_is_declared(args: description.GraphArgs) -> None
     assert exciter.parameters.get("unit_id", "") == args.unit_id
     assert judge.parameters.get("fleet_db", "") == args.fleet_db
     assert ("unit_id" in exciter.parameters) == bool(args.unit_id)
+    # armed by whatever starts the graph, through its lifecycle, never by itself (its autostart stays false)
+    assert "autostart" not in exciter.parameters and parameters.table("exciter")["autostart"].default is False
+    assert exciter.transitions == (("configure", "activate") if args.arm_exciter else ())
+    assert [n.spec.name for n in launched if n.spec.managed] == ["exciter"]
+    assert all(n.transitions == () for n in launched if n.spec.name != "exciter")
 
 
 def test_launch_arguments_parse_and_bad_ones_are_refused() -> None:
@@ -99,6 +105,8 @@ def test_a_run_of_the_simulated_rig_starts_the_described_graph_with_its_override
                 assert params[name] == value
         assert set(params) <= set(parameters.table(node.name)) | ROS_OWN
     assert config.node_params("plant_sim")["seed"] == 3 and config.node_params("plant_sim")["rate_hz"] == 500.0
+    assert description.arming("exciter", config.args) == description.ARMING
+    assert description.arming("exciter", RigConfig(arm_exciter=False).args) == ()
 
 
 def test_the_launch_file_is_built_from_the_description() -> None:

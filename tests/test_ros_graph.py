@@ -20,6 +20,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
+from pantomon_ros.errors import RigError
 from pantomon_ros.graph.client import RigClient
 from pantomon_ros.graph.processes import Rig, RigConfig
 
@@ -45,7 +46,8 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Rig, RigClie
     client: RigClient | None = None
     try:
         r.start_all()
-        r.start("exciter_big", module="exciter")
+        with pytest.raises(RigError, match=r"exciter_big was not armed .*beyond the shaker's stroke 0.05 m"):
+            r.start("exciter_big", module="exciter")  # its test is beyond the stroke: configure refused
         client = RigClient(r.domain_id, recorder=recorder, stream="batch")
         client.wait_ready(("plant_sim", "exciter", "phase_space", "health_judge"), timeout_s=60.0)
         yield r, client, recorder

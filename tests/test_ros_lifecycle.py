@@ -1,8 +1,9 @@
 """The exciter as a managed (lifecycle) node, driven through its lifecycle services as ``ros2 lifecycle`` does:
 only an active exciter moves the shaker; every way out of the active state commands the safe state first.
 
-The simulated plant and an exciter left unconfigured (``autostart`` false, what ``arm_exciter:=false`` launches);
-short tests at 200 Hz on the batched stream.
+The simulated plant and an exciter left unconfigured (``arm_exciter`` false, as ``arm_exciter:=false`` launches
+it); short tests at 200 Hz on the batched stream. How the rig arms the exciter otherwise (through the same
+services) is tested last.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ SAFE_MODE = SAFE_COMMAND.as_array()[0]
 def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Rig, RigClient]]:
     tmp = tmp_path_factory.mktemp("lifecycle")
     config = RigConfig(rate_hz=200.0, time_scale=2.0, stream="batch", approach_s=3.0, hold_s=1.0, duration_s=8.0,
-                       extra={"exciter": {"autostart": False}})
+                       arm_exciter=False)
     with running_rig(config, tmp, nodes=("plant_sim", "exciter")) as rig_and_client:
         yield rig_and_client
 
@@ -111,3 +112,21 @@ def test_cleanup_and_shutdown_command_the_safe_state(rig: tuple[Rig, RigClient])
     resp = client.call("/exciter/start")
     assert not resp.success and "finalized" in resp.message
     assert "shut down: shaker in its safe state" in r.procs["exciter"].output()
+
+
+def test_the_rig_arms_a_started_exciter_through_its_lifecycle_services(rig: tuple[Rig, RigClient]) -> None:
+    r, client = rig
+    r.config.arm_exciter = True
+    since = time.monotonic()
+    new = r.start("exciter_armed", module="exciter")  # returns once it is active
+    assert client.lifecycle_state("exciter_armed") == "active"
+    client.wait_for(lambda: "active: the shaker is armed" in new.output(), 10.0, "the exciter's log")
+    out = new.output()
+    assert "ready (unconfigured)" in out and out.index("configured:") < out.index("active: the shaker is armed")
+    assert not any(at >= since and data[0] != SAFE_MODE for at, data, _ in client.commands)
+    # a plan beyond the stroke: the rig says the exciter refused, with the transition
+    with pytest.raises(RigError, match=r"exciter_refused was not armed \(configure, activate\): exciter_refused "
+                                       r"refused the lifecycle transition configure .*its log: .*configure refused: "
+                                       r"release: preload 0.08 m is beyond the shaker's stroke 0.05 m"):
+        r.start("exciter_refused", module="exciter", **{"excitation.amplitude_m": 0.08})
+    assert client.lifecycle_state("exciter_refused") == "unconfigured"

@@ -36,11 +36,13 @@ def block_hz(time_scale: float) -> float:
 @dataclass(frozen=True)
 class NodeSpec:
     """One node of the graph: its name, its executable (``lib/pantomon_ros/<executable>``, module
-    ``pantomon_ros.<executable>``), and whether it runs only on the simulated rig."""
+    ``pantomon_ros.<executable>``), whether it runs only on the simulated rig, and whether it is a managed
+    (lifecycle) node, which starts unconfigured and which whatever starts the graph arms (:data:`ARMING`)."""
 
     name: str
     executable: str
     simulated_only: bool = False
+    managed: bool = False
 
     @property
     def enclave(self) -> str:
@@ -48,8 +50,15 @@ class NodeSpec:
         return f"/pantomon/{self.name}"
 
 
-NODES = (NodeSpec("plant_sim", "plant_sim", simulated_only=True), NodeSpec("exciter", "exciter"),
+NODES = (NodeSpec("plant_sim", "plant_sim", simulated_only=True), NodeSpec("exciter", "exciter", managed=True),
          NodeSpec("phase_space", "phase_space"), NodeSpec("health_judge", "health_judge"))
+
+ARMING = ("configure", "activate")
+"""The lifecycle transitions that arm a managed node, in order, each requested once the one before it has
+succeeded: what an operator does with ``ros2 lifecycle set /exciter configure``, then ``activate``. With
+``arm_exciter`` the launch file requests them through launch_ros's lifecycle events, and
+:class:`pantomon_ros.graph.processes.Rig` through the node's lifecycle services
+(:mod:`pantomon_ros.graph.lifecycle`); the node itself never arms itself in the graph."""
 
 
 @dataclass(frozen=True)
@@ -63,8 +72,9 @@ class GraphArgs:
             running up to ``time_scale`` times real time; false: everything on the system clock, in real time.
         time_scale: simulated seconds per real second, at most.
         faults: the simulated plant's faults, ``KIND=SEVERITY``.
-        arm_exciter: the exciter (a managed node) configures and activates itself at start-up; false: it stays
-            unconfigured until an operator arms it (``ros2 lifecycle set /exciter configure``, then ``activate``).
+        arm_exciter: the exciter (a managed node) is armed as it starts (:data:`ARMING`: configured, then
+            activated, by whatever starts the graph); false: it stays unconfigured until an operator arms it
+            (``ros2 lifecycle set /exciter configure``, then ``activate``).
         fleet_db: the health judge's fleet store (an SQLite file or a ``postgresql://`` URL): each final verdict
             recorded, a unit with enough healthy tests judged against its own history; empty: none.
         unit_id: the exciter's unit under test (the pantograph's serial), named in every test event; empty: none.
@@ -89,8 +99,9 @@ LAUNCH_ARGUMENTS: dict[str, tuple[str, str]] = {
                           "false: real time on the system clock"),
     "time_scale": ("1.0", "simulated seconds per real second, at most"),
     "fault": ("", "the simulated plant's fault, KIND=SEVERITY (e.g. dashpot_leak=0.9)"),
-    "arm_exciter": ("true", "the exciter (a lifecycle node) configures and activates itself; false: it waits "
-                            "unconfigured for an operator (ros2 lifecycle set /exciter configure, then activate)"),
+    "arm_exciter": ("true", "the exciter (a lifecycle node) is configured, then activated, as it starts; false: it "
+                            "waits unconfigured for an operator (ros2 lifecycle set /exciter configure, then "
+                            "activate)"),
     "fleet_db": ("", "the health judge's fleet store, an SQLite file or a postgresql:// URL: each final verdict "
                      "recorded, a unit with enough healthy tests judged against its own history; empty: none"),
     "unit_id": ("", "the pantograph under test (its serial: letters, digits, _ . -), named in every test event; "
@@ -129,15 +140,20 @@ def argument_parameters(node: str, args: GraphArgs) -> dict[str, Any]:
     out: dict[str, Any] = {"use_sim_time": args.sim_time}
     if args.simulated:
         out["sensor_reliable"] = True  # the simulated plant offers reliable delivery: no sample lost on a busy host
-    if node == "exciter":
-        out["autostart"] = args.arm_exciter
-        if args.unit_id:
-            out["unit_id"] = args.unit_id
+    if node == "exciter" and args.unit_id:
+        out["unit_id"] = args.unit_id
     if node == "health_judge" and args.fleet_db:
         out["fleet_db"] = args.fleet_db
     if node == "exciter" and args.simulated:
         out |= {"command_lead_s": SIM_COMMAND_LEAD_S, "start_margin_s": SIM_START_MARGIN_S}
     return out
+
+
+def arming(node: str, args: GraphArgs) -> tuple[str, ...]:
+    """The lifecycle transitions to request of the node ``node`` (a kind) once it is up: :data:`ARMING` for the
+    exciter with ``arm_exciter``, else none."""
+    spec = next((n for n in NODES if n.name == node), None)
+    return ARMING if spec is not None and spec.managed and args.arm_exciter else ()
 
 
 def config_file(name: str = CONFIG_FILE) -> Path:
@@ -156,19 +172,23 @@ def config_file(name: str = CONFIG_FILE) -> Path:
 
 @dataclass(frozen=True)
 class NodeLaunch:
-    """How one node of the graph starts: its spec, the parameter file and the parameters set on top of it."""
+    """How one node of the graph starts: its spec, the parameter file, the parameters set on top of it, and the
+    lifecycle transitions requested once it is up (:func:`arming`)."""
 
     spec: NodeSpec
     params_file: Path
     parameters: dict[str, Any] = field(default_factory=dict)
+    transitions: tuple[str, ...] = ()
 
 
 def describe(args: GraphArgs, overrides: dict[str, dict[str, Any]] | None = None) -> list[NodeLaunch]:
-    """The graph: each node with ``rig.yaml``, what the arguments set, and ``overrides`` (by node name) last."""
+    """The graph: each node with ``rig.yaml``, what the arguments set, ``overrides`` (by node name) last, and the
+    transitions that arm it."""
     extra = overrides or {}
     path = config_file()
-    return [NodeLaunch(n, path, {**argument_parameters(n.name, args), **extra.get(n.name, {})}) for n in nodes(args)]
+    return [NodeLaunch(n, path, {**argument_parameters(n.name, args), **extra.get(n.name, {})}, arming(n.name, args))
+            for n in nodes(args)]
 
 
-__all__ = ["LAUNCH_ARGUMENTS", "NODES", "GraphArgs", "NodeLaunch", "NodeSpec", "argument_parameters", "block_hz",
-           "config_file", "describe", "graph_args", "nodes"]
+__all__ = ["ARMING", "LAUNCH_ARGUMENTS", "NODES", "GraphArgs", "NodeLaunch", "NodeSpec", "argument_parameters",
+           "arming", "block_hz", "config_file", "describe", "graph_args", "nodes"]

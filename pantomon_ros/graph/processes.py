@@ -10,13 +10,15 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from pantomon_ros.errors import RigError
 from pantomon_ros.graph.dds import DomainLock, clean_shared_memory, graph_env
-from pantomon_ros.graph.description import NODES, GraphArgs, argument_parameters, config_file
+from pantomon_ros.graph.description import NODES, GraphArgs, argument_parameters, arming, config_file
 
 NODE_NAMES = tuple(n.name for n in NODES)
 
@@ -54,7 +56,8 @@ class RigConfig:
         early_decision: the judge finds when each final verdict was decided.
         realtime: the plant follows the system clock (no /clock, no lockstep), stamps are wall-clock time.
         also_batch: with ``stream = "imu"``: the plant publishes the batched stream as well (for a recorder).
-        fleet_db, unit_id: the graph's arguments of the same names (the judge's fleet store, the exciter's unit).
+        fleet_db, unit_id, arm_exciter: the graph's arguments of the same names (the judge's fleet store, the
+            exciter's unit; the exciter armed as it starts, else left unconfigured for the test to arm).
         extra: more parameters by node name (a renamed node's too).
     """
 
@@ -71,6 +74,7 @@ class RigConfig:
     also_batch: bool = False
     fleet_db: str = ""
     unit_id: str = ""
+    arm_exciter: bool = True
     extra: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -80,7 +84,8 @@ class RigConfig:
     @property
     def args(self) -> GraphArgs:
         return GraphArgs(simulated=True, sim_clock=not self.realtime, time_scale=self.time_scale,
-                         faults=tuple(self.faults), fleet_db=self.fleet_db, unit_id=self.unit_id)
+                         faults=tuple(self.faults), fleet_db=self.fleet_db, unit_id=self.unit_id,
+                         arm_exciter=self.arm_exciter)
 
     def overrides(self, node: str) -> dict[str, Any]:
         """What this run sets on a node (by kind) beyond the description."""
@@ -167,7 +172,10 @@ class NodeProcess:
 
 
 class Rig:
-    """The simulated rig's processes (see the module docstring)."""
+    """The simulated rig's processes (see the module docstring). A managed node is armed as the launch file arms it
+    (:func:`pantomon_ros.graph.description.arming`: with ``arm_exciter``, the exciter configured, then activated),
+    here through its lifecycle services from a short-lived process (:mod:`pantomon_ros.graph.lifecycle`) once it is
+    up: :meth:`start` and :meth:`start_all` return with it active."""
 
     def __init__(self, config: RigConfig, domain_id: int | None = None, log_dir: Path | None = None) -> None:
         self.config = config
@@ -180,19 +188,51 @@ class Rig:
             log_dir.mkdir(parents=True, exist_ok=True)
         self.procs: dict[str, NodeProcess] = {}
 
-    def start(self, name: str, module: str | None = None, **params: Any) -> NodeProcess:
-        """Start node ``name`` (``module``: the node kind when ``name`` is a renamed instance)."""
+    def start(self, name: str, module: str | None = None, *, arm: bool = True, **params: Any) -> NodeProcess:
+        """Start node ``name`` (``module``: the node kind when ``name`` is a renamed instance); a managed node is
+        armed before this returns, unless ``arm`` is false."""
         kind = module or name
         merged = {**self.config.node_params(kind), **(self.config.extra.get(name, {}) if name != kind else {}),
                   **params}
         log = self.log_dir / f"{name}.log" if self.log_dir is not None else None
         proc = NodeProcess(name, kind, merged, self.env, log, remap_name=name if name != kind else None)
         self.procs[name] = proc
+        if arm:
+            self.arm(name, kind)
         return proc
 
     def start_all(self, nodes: Sequence[str] = NODE_NAMES) -> None:
+        """Start ``nodes``, all at once, then arm the managed ones."""
         for n in nodes:
-            self.start(n)
+            self.start(n, arm=False)
+        for n in nodes:
+            self.arm(n)
+
+    def arm(self, name: str, kind: str | None = None, timeout_s: float = 60.0) -> None:
+        """Request the transitions that arm the running node ``name`` (of kind ``kind``, default its name), if
+        any, and wait for them; raises :class:`RigError` when the node refuses one, dies or does not answer."""
+        transitions = arming(kind or name, self.config.args)
+        if not transitions:
+            return
+        node = self.procs[name]
+        armer = subprocess.Popen([sys.executable, "-m", "pantomon_ros.graph.lifecycle", "--timeout", f"{timeout_s:g}",
+                                  name, *transitions], env=self.env, stdout=subprocess.DEVNULL,
+                                 stderr=subprocess.PIPE, text=True)
+        while armer.poll() is None:
+            if not node.alive():
+                armer.kill()
+                armer.wait()
+                raise RigError(f"{name} stopped (exit code {node.proc.returncode}) before it was armed: "
+                               f"{node.output()[-500:].strip()}")
+            time.sleep(0.02)
+        error = armer.stderr.read() if armer.stderr is not None else ""
+        if armer.stderr is not None:
+            armer.stderr.close()
+        if armer.returncode != 0:
+            reason = error.strip().removeprefix("pantomon_ros.graph.lifecycle: ")
+            said = node.output().strip().splitlines()[-1:]
+            raise RigError(f"{name} was not armed ({', '.join(transitions)}): {reason}"
+                           + (f"; its log: {said[0]}" if said else ""))
 
     def stop(self, name: str) -> int | None:
         proc = self.procs.pop(name)

@@ -1,9 +1,10 @@
 """The exciter node: runs shaker tests. A managed (lifecycle) node, since it moves hardware
 (:mod:`pantomon_core.rig.arming`): it starts unconfigured; ``configure`` loads and checks the shaker's limits and
 the planned test, ``activate`` arms the shaker, and only an active exciter accepts ``~/start``; ``deactivate``,
-``cleanup``, ``shutdown`` and every error command the safe state first. With ``autostart`` (the launch file's
-``arm_exciter``, default true) it configures and activates itself at start-up; else an operator arms it
-(``ros2 lifecycle set /exciter configure``, then ``activate``). The test's and the limits' parameters may be
+``cleanup``, ``shutdown`` and every error command the safe state first. The launch file (its ``arm_exciter``,
+default true) and the rig's process starter request ``configure`` and ``activate`` once it is up; else an operator
+arms it (``ros2 lifecycle set /exciter configure``, then ``activate``). With ``autostart`` (default false; for a
+lone ``ros2 run``) it configures and activates itself at start-up. The test's and the limits' parameters may be
 changed while it is not active; they are loaded at the next configure.
 
 - ``~/start`` (std_srvs/Trigger): the configured test's plan (:class:`pantomon_core.rig.plan.TestPlan`: a release

@@ -199,8 +199,8 @@ SEGMENTER = (
 
 # --- per node -------------------------------------------------------------------------------------------------
 EXCITER = (
-    Param("autostart", False, "configure and activate (arm) at start-up; false: an operator arms it with "
-          "ros2 lifecycle set"),
+    Param("autostart", False, "configure and activate (arm) itself at start-up; false: it waits for its lifecycle "
+          "transitions (ros2 lifecycle set, or the launch file's arm_exciter)"),
     Param("excitation.kind", "release", "excitation profile", choices=tuple(EXCITATIONS), read_only=False),
     Param("excitation.amplitude_m", 0.02, "release test: preload of the frame", "m", -1.0, 1.0, read_only=False),
     Param("excitation.hold_s", 3.0, "release test: hold at the preload before the release", "s", 0.0, 600.0,

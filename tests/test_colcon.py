@@ -162,3 +162,23 @@ def test_nodes_start_from_the_package_prefix(workspace: Path) -> None:
                        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(201 + os.getpid() % 30))
     assert refused.returncode == 2, refused.stdout + refused.stderr
     assert "rate_hz" in refused.stderr and "out of range" in refused.stderr
+
+
+@pytest.mark.ros
+def test_ros2_pkg_and_ros2_run_find_the_workspaces_package(workspace: Path) -> None:
+    # the real command line in the sourced workspace; this environment's own links of the package (tools/setup.sh)
+    # off the ament prefix path, so that only the workspace's install can be found
+    from ros2_tools import ros2_script
+
+    ros2 = " ".join(shlex.quote(part) for part in (sys.executable, str(ros2_script())))
+    prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p and p != sys.prefix]
+    found = _sourced(workspace, f"{ros2} pkg prefix {PACKAGE} && {ros2} pkg executables {PACKAGE} && "
+                     f"{ros2} run {PACKAGE} exciter --version", AMENT_PREFIX_PATH=os.pathsep.join(prefixes))
+    assert found.returncode == 0, found.stdout + found.stderr
+    assert found.stdout.splitlines() == [str(workspace / "install" / PACKAGE),
+                                         *[f"{PACKAGE} {n}" for n in sorted(NODES)], "exciter 0.1.0"]
+    refused = _sourced(workspace, f"{ros2} run {PACKAGE} plant_sim --ros-args -p rate_hz:=5.0",
+                       AMENT_PREFIX_PATH=os.pathsep.join(prefixes), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                       ROS_DOMAIN_ID=str(201 + os.getpid() % 30))
+    assert refused.returncode == 2, refused.stdout + refused.stderr
+    assert "rate_hz" in refused.stderr and "out of range" in refused.stderr

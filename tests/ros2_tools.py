@@ -35,12 +35,13 @@ SYSTEM_ROS = os.environ.get("PANTOMON_SYSTEM_ROS", "0") == "1"
 NODES = ("/plant_sim", "/exciter", "/phase_space", "/health_judge")
 
 
-def unavailable(why: str) -> NoReturn:
-    """Skip with the reason; under CI, where ``.ci/run`` installs the tools, fail."""
+def unavailable(why: str, module: bool = False) -> NoReturn:
+    """Skip (the whole module, when called at its import) with the reason; under CI, where ``.ci/run`` installs
+    the tools, fail."""
     message = f"the ROS 2 command line cannot be run: {why}"
     if os.environ.get("CI"):
         pytest.fail(message)
-    pytest.skip(message)
+    pytest.skip(message, allow_module_level=module)
 
 
 def ros2_script() -> Path:

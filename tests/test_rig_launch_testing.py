@@ -33,7 +33,7 @@ try:
     from launch.launch_description_sources import PythonLaunchDescriptionSource
     from launch_ros.events.lifecycle import StateTransition
 except ImportError as exc:
-    unavailable(f"{exc.name} is not installed (Jazzy's launch, launch_ros and launch_testing)")
+    unavailable(f"{exc.name} is not installed (Jazzy's launch, launch_ros and launch_testing)", module=True)
 
 from pantomon_ros.graph.dds import DomainLock
 

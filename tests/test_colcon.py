@@ -177,6 +177,8 @@ def test_ros2_pkg_and_ros2_run_find_the_workspaces_package(workspace: Path) -> N
     assert found.returncode == 0, found.stdout + found.stderr
     assert found.stdout.splitlines() == [str(workspace / "install" / PACKAGE),
                                          *[f"{PACKAGE} {n}" for n in sorted(NODES)], "exciter 0.1.0"]
+    if _symlinked(workspace):  # the same nodes, through links: their start is the other build's test
+        return
     refused = _sourced(workspace, f"{ros2} run {PACKAGE} plant_sim --ros-args -p rate_hz:=5.0",
                        AMENT_PREFIX_PATH=os.pathsep.join(prefixes), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                        ROS_DOMAIN_ID=str(201 + os.getpid() % 30))

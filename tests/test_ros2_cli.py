@@ -34,12 +34,12 @@ DURATION_S = 30.0
 
 
 @contextmanager
-def launched(tmp: Path, args: Sequence[str], nodes: Sequence[str] = NODES, shell_domain: int | None = None
-             ) -> Iterator[tuple[Ros2, Background]]:
+def launched(tmp: Path, args: Sequence[str], nodes: Sequence[str] = NODES, shell_domain: int | None = None,
+             absent: Sequence[str] = ()) -> Iterator[tuple[Ros2, Background]]:
     """``ros2 launch pantomon_ros rig.launch.py ARGS`` from a shell of its own domain (``shell_domain``, default a
     free one, which is then the graph's), stopped with Ctrl-C at the end; the tools in the graph's domain (from
     ``domain_id:=N`` in ``args`` if given), with a daemon of it started with the launch, once each node said it is
-    ready and ``ros2 node list`` lists them."""
+    ready and ``ros2 node list`` lists them (and not the nodes ``absent``)."""
     locks = [DomainLock()] if shell_domain is None else []
     domain = locks[0].domain_id if locks else shell_domain
     assert domain is not None
@@ -50,7 +50,8 @@ def launched(tmp: Path, args: Sequence[str], nodes: Sequence[str] = NODES, shell
         with ros2.daemon():
             for node in nodes:
                 launch.wait_output(rf"\[{node.lstrip('/')}\]: ready", 60.0)
-            ros2.wait_for_nodes(nodes)
+            listed = ros2.wait_for_nodes(nodes)
+            assert not set(absent) & set(listed), listed
             yield ros2, launch
     finally:
         launch.stop()
@@ -112,12 +113,11 @@ def test_the_default_launch_arms_the_exciter_through_its_lifecycle_and_stops_on_
 
 
 def test_a_real_rigs_graph_waits_unconfigured_for_the_operator(tmp_path: Path) -> None:
-    nodes = ("/exciter", "/phase_space", "/health_judge")
-    with launched(tmp_path, ("simulated:=false", "arm_exciter:=false"), nodes) as (ros2, launch):
-        listed, managed, state, sim_time = ros2.all([
-            ("node", "list"), ("lifecycle", "nodes"), ("lifecycle", "get", "/exciter"),
-            ("param", "get", "/exciter", "use_sim_time")])
-        assert "/plant_sim" not in listed.split() and managed.split() == ["/exciter"]
+    nodes, args = ("/exciter", "/phase_space", "/health_judge"), ("simulated:=false", "arm_exciter:=false")
+    with launched(tmp_path, args, nodes, absent=("/plant_sim",)) as (ros2, launch):
+        managed, state, sim_time = ros2.all([("lifecycle", "nodes"), ("lifecycle", "get", "/exciter"),
+                                             ("param", "get", "/exciter", "use_sim_time")])
+        assert managed.split() == ["/exciter"]
         assert state.strip() == "unconfigured [1]"
         assert sim_time.strip() == "Boolean value is: False"
         assert ros2("lifecycle", "set", "/exciter", "configure").strip() == "Transitioning successful"

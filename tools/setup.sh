@@ -25,13 +25,13 @@ if [ "${PANTOMON_SYSTEM_ROS:-0}" = "1" ]; then
     extras="test,fleet"
 fi
 
-step 1 "the environment .venv/ ($("$PY" --version 2>&1))" "3 s; nothing when it exists"
+step 1 "the environment .venv/ ($("$PY" --version 2>&1))" "a few seconds; nothing when it exists"
 if [ ! -x .venv/bin/python ]; then
     "$PY" -m venv .venv
 fi
 took
 
-step 2 "uv $UV_VERSION, the installer" "5 s; nothing when it is there"
+step 2 "uv $UV_VERSION, the installer" "5-15 s; nothing when it is there"
 if [ "$(.venv/bin/uv --version 2>/dev/null | cut -d' ' -f2)" != "$UV_VERSION" ]; then
     .venv/bin/python -m pip install --quiet --disable-pip-version-check "uv==$UV_VERSION" 2>/dev/null \
         || echo "setup:       could not install uv: installing with pip instead (about 3 min instead of 30 s)" >&2
@@ -39,7 +39,7 @@ fi
 took
 
 step 3 "the packages $lock pins, and pantomon editable with the extras $extras" \
-    "30 s on a fresh clone, 3 min with pip; 2 s when up to date"
+    "up to 2 min on a fresh clone, longer with pip; seconds when up to date"
 if ! .venv/bin/python tools/lock.py check; then
     echo "setup:       installing the lock anyway, with what pyproject.toml adds resolved on top" >&2
 fi
@@ -77,7 +77,7 @@ step 5 "pantomon's bytecode" "2 s"
 .venv/bin/python -m compileall -q pantomon_core pantomon_cli pantomon_ros
 took
 
-step 6 "PostgreSQL 15 and Chromium (Debian packages), when missing" "nothing when installed; 1-2 min when apt installs them"
+step 6 "PostgreSQL 15 and Chromium (Debian packages), when missing" "nothing when they are installed; else as long as apt-get takes"
 # PostgreSQL for the fleet store's tests against a real server
 bash tools/postgres.sh
 # Headless Chromium for the report test, when it is missing and apt-get exists (CI containers run as root;

@@ -31,6 +31,8 @@ from typing import IO, NoReturn
 
 import pytest
 
+from pantomon_ros.graph.dds import DomainLock
+
 SYSTEM_ROS = os.environ.get("PANTOMON_SYSTEM_ROS", "0") == "1"
 NODES = ("/plant_sim", "/exciter", "/phase_space", "/health_judge")
 
@@ -77,6 +79,24 @@ def tools_env(domain_id: int) -> dict[str, str]:
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env["PYTHONUNBUFFERED"] = "1"
     return env
+
+
+def free_domain(tries: int = 5) -> tuple[DomainLock, list[DomainLock]]:
+    """A domain id of this host's own (:class:`pantomon_ros.graph.dds.DomainLock`) in which ``ros2 node list -a``
+    finds nothing: a machine shared with other ROS users may have processes in a domain without its lock (a
+    leftover ``ros2 service call``, a graph started with an id of its own). The lock, and those of the domains
+    passed over (held too, so that no other test takes them; release them all at the end)."""
+    passed: list[DomainLock] = []
+    for _ in range(tries):
+        lock = DomainLock()
+        listed = Ros2(lock.domain_id)("node", "list", "-a", "--no-daemon", "--spin-time", "1").split()
+        tools = [n for n in listed if n.startswith("/_ros2cli_")]  # the first: the one that listed them
+        found = [n for n in listed if not n.startswith("/_ros2cli_")] + tools[1:]
+        if not found:
+            return lock, passed
+        print(f"domain {lock.domain_id} is in use without its lock ({' '.join(found)}): another one")
+        passed.append(lock)
+    pytest.fail(f"no empty ROS domain found in {tries} tries")
 
 
 class Ros2:

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from ros2_tools import unavailable
+from ros2_tools import free_domain, unavailable
 
 try:
     import launch_testing
@@ -45,7 +45,8 @@ ARMED = [("unconfigured", "configuring"), ("configuring", "inactive"), ("inactiv
 @pytest.mark.launch_test
 @pytest.mark.ros
 def generate_test_description() -> tuple[Any, dict[str, Any]]:
-    domain = DomainLock()
+    domain, passed = free_domain()
+    print(f"the graph's domain: {domain.domain_id}")
     transitions: list[tuple[str, str]] = []
 
     def record(context: LaunchContext) -> None:
@@ -61,7 +62,7 @@ def generate_test_description() -> tuple[Any, dict[str, Any]]:
         # scoped: the launch's environment (the domain, the ament prefix) is this process's only while it runs
         GroupAction([SetEnvironmentVariable("AMENT_PREFIX_PATH", sys.prefix), rig], scoped=True),
         launch_testing.actions.ReadyToTest(),
-    ]), {"transitions": transitions, "domain": domain}
+    ]), {"transitions": transitions, "domains": [domain, *passed]}
 
 
 class TestTheLaunchedRealRig(unittest.TestCase):
@@ -82,8 +83,9 @@ class TestTheLaunchedRealRig(unittest.TestCase):
 
 @launch_testing.post_shutdown_test()
 class TestTheShutdown(unittest.TestCase):
-    def test_every_node_exits_cleanly(self, proc_info: Any, proc_output: Any, domain: DomainLock) -> None:
-        domain.release()
+    def test_every_node_exits_cleanly(self, proc_info: Any, proc_output: Any, domains: list[DomainLock]) -> None:
+        for lock in domains:
+            lock.release()
         launch_testing.asserts.assertExitCodes(proc_info)
         for process in proc_output.processes():
             text = "".join(line.text.decode(errors="replace") for line in proc_output[process])

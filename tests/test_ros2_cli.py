@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-from ros2_tools import NODES, Background, Ros2
+from ros2_tools import NODES, Background, Ros2, free_domain
 
 from pantomon_ros.graph.dds import DomainLock
 
@@ -40,11 +40,15 @@ def launched(tmp: Path, args: Sequence[str], nodes: Sequence[str] = NODES, shell
     free one, which is then the graph's), stopped with Ctrl-C at the end; the tools in the graph's domain (from
     ``domain_id:=N`` in ``args`` if given), with a daemon of it started with the launch, once each node said it is
     ready and ``ros2 node list`` lists them (and not the nodes ``absent``)."""
-    locks = [DomainLock()] if shell_domain is None else []
+    locks: list[DomainLock] = []
+    if shell_domain is None:
+        lock, passed = free_domain()
+        locks = [lock, *passed]
     domain = locks[0].domain_id if locks else shell_domain
     assert domain is not None
     graph_domain = next((int(a.split(":=")[1]) for a in args if a.startswith("domain_id:=")), domain)
     ros2 = Ros2(graph_domain)
+    print(f"the graph's domain {graph_domain}, the launching shell's {domain}")
     launch = Ros2(domain).popen(*LAUNCH, *args, log=tmp / "launch.log")
     try:
         with ros2.daemon():
@@ -145,7 +149,7 @@ def operator(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Session]:
     """The graph launched with ``domain_id:=N`` from a shell of domain M, and the echoes (started at once: each
     topic keeps its messages for late subscribers too)."""
     tmp = tmp_path_factory.mktemp("operator")
-    shell, graph = DomainLock(), DomainLock()
+    (shell, passed), (graph, passed_too) = free_domain(), free_domain()
     try:
         args = ("arm_exciter:=false", "time_scale:=5.0", "fault:=dashpot_leak=0.9", f"domain_id:={graph.domain_id}")
         with launched(tmp, args, shell_domain=shell.domain_id) as (ros2, launch):
@@ -157,8 +161,8 @@ def operator(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Session]:
                 events.stop()
                 verdicts.stop()
     finally:
-        shell.release()
-        graph.release()
+        for lock in (shell, graph, *passed, *passed_too):
+            lock.release()
 
 
 def test_the_launch_arguments_reach_the_nodes_in_the_domain_named(operator: Session) -> None:

@@ -89,7 +89,7 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Rig, RigClie
     tmp = tmp_path_factory.mktemp("console")
     fleet = tmp / "fleet.db"
     config = RigConfig(rate_hz=500.0, time_scale=6.0, stream="batch", approach_s=3.0, hold_s=2.0, duration_s=20.0,
-                       fleet_db=str(fleet), extra={"exciter": {"autostart": False}})
+                       fleet_db=str(fleet), arm_exciter=False)
     with running_rig(config, tmp) as (r, client):
         r.start("console", port=0, nodes=list(NODES))
         yield r, client, _page_url(client)

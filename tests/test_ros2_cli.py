@@ -23,6 +23,7 @@ import pytest
 from ros2_tools import NODES, Background, Ros2, free_domain
 
 from pantomon_ros.graph.dds import DomainLock
+from pantomon_ros.graph.description import describe, graph_args
 
 pytestmark = pytest.mark.ros
 
@@ -112,7 +113,9 @@ def test_the_default_launch_arms_the_exciter_through_its_lifecycle_and_stops_on_
     # the launch file's transition events, in order: configure once the process started, activate once inactive
     configured, armed = log.find("[exciter]: configured:"), log.find("[exciter]: active: the shaker is armed")
     assert 0 <= configured < armed, log[-3000:]
-    assert len(re.findall(r"\]: process has finished cleanly", log)) == 4, log[-3000:]
+    graph_nodes = [n.spec.name for n in describe(graph_args({}))]  # the simulated rig's nodes, its console among them
+    assert "console" in graph_nodes
+    assert len(re.findall(r"\]: process has finished cleanly", log)) == len(graph_nodes), log[-3000:]
     assert "Traceback" not in log and "process has died" not in log, log[-3000:]
 
 

@@ -9,6 +9,12 @@ from pantomon_cli import options
 from pantomon_core.errors import EXIT_OK, PantomonError
 from pantomon_core.rig.shaker import EXCITATIONS
 
+DEFAULT_APPROACH_S = 5.0
+"""The approach of each release of a test of several releases when --approach is not given, s (the exciter's)."""
+DEFAULT_SETTLE_S = 15.0
+"""--settle's default, s (:data:`pantomon_core.rig.plan.DEFAULT_SETTLE_S`; written here too, so that --help imports
+no numerical library: a test compares them)."""
+
 
 def _excitation_options(args: argparse.Namespace) -> dict[str, float]:
     from pantomon_core.rig.plan import parse_options
@@ -63,6 +69,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from pantomon_core.rig.accelerometer import AccelerometerModel
     from pantomon_core.rig.plan import TestPlan
     from pantomon_core.rig.shaker import make_excitation
+
+    if args.releases > 1 and args.excitation != "release":
+        raise PantomonError(f"--releases {args.releases}: only a release test has several releases")
     from pantomon_core.rig.simulation import SimulationConfig, simulate_test
     from pantomon_core.rig.variation import vary_params
 
@@ -80,13 +89,17 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise PantomonError(f"{args.out} exists already; choose another --out")
     unit_id = check_unit_id(args.unit_id) if args.unit_id is not None else None
     first_ns = start_ns(args.start)
-    plan = TestPlan(excitation, args.approach, max(0.0, args.duration - args.approach - (excitation.release_s or 0.0)),
-                    plant.params, config.coupling, config.limits)
+    releases = args.releases
+    approach = args.approach if args.approach is not None else (DEFAULT_APPROACH_S if releases > 1 else 0.0)
+    before = (releases - 1) * (approach + (excitation.release_s or 0.0) + args.settle) if releases > 1 else 0.0
+    plan = TestPlan(excitation, approach, max(0.0, args.duration - before - approach - (excitation.release_s or 0.0)),
+                    plant.params, config.coupling, config.limits, releases, args.settle)
     recording = simulate_test(plant, plan, config)
     write_recording(recording, args.out, storage=args.storage, test_id=args.test_id, with_events=not args.no_events,
                     unit_id=unit_id, start_ns=DEFAULT_START_NS if first_ns is None else first_ns)
+    several = f" ({releases} releases)" if releases > 1 else ""
     print(f"wrote {args.out}: {recording.t_s.shape[0]} samples per accelerometer at {args.rate:g} Hz, "
-          f"{args.duration:g} s, excitation {args.excitation}, faults: "
+          f"{args.duration:g} s, excitation {args.excitation}{several}, faults: "
           f"{', '.join(str(f) for f in plant.faults) or 'none'}")
     return EXIT_OK
 
@@ -114,14 +127,24 @@ def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ign
                         "rig (1, the default: the head follows the frame, as the rig's shaker leaves it), paper (0: "
                         "the head at its equilibrium, the paper's test) or any fraction between; a simulated head "
                         "holder does it (the rig's shaker holds the frame alone)")
-    p.add_argument("--approach", type=float, default=0.0, metavar="S",
+    p.add_argument("--approach", type=float, default=None, metavar="S",
                    help="release test: the smooth approach from rest to the preload first, s (default 0: the "
-                        "recording starts during the hold)")
+                        f"recording starts during the hold; {DEFAULT_APPROACH_S:g} with several releases, each "
+                        "brought back to the preload so)")
+    p.add_argument("--releases", type=int, default=1, metavar="K",
+                   help="release test: releases in the test (default 1); each is approached, held and released, "
+                        "and all but the last followed by --settle; the test is judged on all of them together")
+    p.add_argument("--settle", type=float, default=DEFAULT_SETTLE_S, metavar="S",
+                   help=f"release test of several releases: the frame left free after each release but the last, s "
+                        f"(default {DEFAULT_SETTLE_S:g}; at least as long as the model's response takes to die out, "
+                        "and 2 s of rest)")
     p.add_argument("--set", dest="excitation_option", action="append", metavar="NAME=VALUE",
                    help="other excitation options, e.g. --set peak_force_n=40 --set width_s=0.02 (impulse); "
                         "force_n, at_s, on_s (step); force_amplitude_n, f0_hz, f1_hz, sweep_s (chirp); "
                         "force_amplitude_n, frequency_hz, dwell_s (sine)")
-    p.add_argument("--duration", type=float, default=75.0, metavar="S", help="recording length, s (default 75)")
+    p.add_argument("--duration", type=float, default=75.0, metavar="S",
+                   help="recording length, s (default 75; with several releases the whole test's, the last release "
+                        "followed by what is left of it)")
     p.add_argument("--rate", type=float, default=1000.0, metavar="HZ", help="sample rate, Hz (default 1000)")
     p.add_argument("--noise", type=float, default=0.0, metavar="MPS2",
                    help="white noise per sample and axis, m/s^2 standard deviation (default 0)")

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field, fields, replace
 from typing import TYPE_CHECKING, Any
 
 from pantomon_core.io.validation import AXES
+from pantomon_core.rig.plan import DEFAULT_SETTLE_S, MAX_RELEASES
 from pantomon_core.rig.shaker import EXCITATIONS, ShakerLimits
 
 if TYPE_CHECKING:
@@ -207,10 +208,15 @@ EXCITER = (
           read_only=False),
     Param("excitation.approach_s", 5.0, "release test: smooth approach from rest to the preload", "s", 0.1, 600.0,
           read_only=False),
+    Param("excitation.releases", 1, "release test: releases in one test, each approached, held and released "
+          "(judged together)", "", 1, MAX_RELEASES, read_only=False),
+    Param("excitation.settle_s", DEFAULT_SETTLE_S, "release test of several releases: the frame left free after "
+          "each release but the last (at least as long as the model's response takes to die out, and 2 s of rest)",
+          "s", 0.1, 600.0, read_only=False),
     Param("excitation.options", [], "other profile options NAME=VALUE, e.g. peak_force_n=40 (impulse)",
           read_only=False),
-    Param("duration_s", 75.0, "test length from the release (release) or the start (others)", "s", 0.5, 3600.0,
-          read_only=False),
+    Param("duration_s", 75.0, "test length from the (last) release (release) or the start (others)", "s", 0.5,
+          3600.0, read_only=False),
     *(replace(limit, read_only=False) for limit in SHAKER_LIMITS),
     Param("command_rate_hz", 200.0, "rate of the shaker commands during a test", "Hz", 1.0, 5000.0),
     Param("command_lead_s", 0.0, "send each command this long before it applies (its stamp): 0 for a controller "

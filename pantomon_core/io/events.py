@@ -1,7 +1,8 @@
 """Test events (``start``, ``release``, ``end``, ``abort``: JSON on ``std_msgs/String``, schema
 ``msgs_json/test_event.schema.json``) as a recording or a live stream carries them, and what they say about the
-test: which events to trust, where the release is, the test's window, and which test of which pantograph it is
-(``test_id``, the optional ``unit_id``: the pantograph's serial).
+test: which events to trust, where the release is (where each release is, and the stretch of samples each one's
+response holds, in a test of several releases: :func:`release_instants`, :func:`release_spans`), the test's
+window, and which test of which pantograph it is (``test_id``, the optional ``unit_id``: the pantograph's serial).
 
 The window is one rule, live and offline: a test holds the samples stamped from its ``start`` event to its
 ``end`` event, both included (:func:`samples_within`). The health judge cuts the live stream so
@@ -11,6 +12,7 @@ a test gives the same verdict live and from its recording.
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 from collections.abc import Iterable
@@ -87,6 +89,118 @@ def release_from_events(events: Iterable[dict[str, Any]]) -> float | None:
     return float(releases[0]["stamp_s"]) if len(releases) == 1 else None
 
 
+def _planned(events: Iterable[Any]) -> dict[str, Any]:
+    """The excitation the (one) start event describes, else empty."""
+    starts = [e for e in events if isinstance(e, dict) and e.get("event") == "start"]
+    exc = starts[0].get("excitation") if len(starts) == 1 else None
+    return exc if isinstance(exc, dict) else {}
+
+
+def planned_releases(events: Iterable[Any]) -> int:
+    """How many releases the test's start event plans (1 when it does not say)."""
+    n = _planned(events).get("releases", 1)
+    return int(n) if isinstance(n, (int, float)) and not isinstance(n, bool) and n >= 1 and n == int(n) else 1
+
+
+def planned_settle_s(events: Iterable[Any]) -> float | None:
+    """How long the test's start event plans each release but the last to be left free (s; None when it does not
+    say): where that release's part of the test ends, before the next one's approach."""
+    settle = _planned(events).get("settle_s")
+    if isinstance(settle, (int, float)) and not isinstance(settle, bool) and math.isfinite(settle) and settle > 0:
+        return float(settle)
+    return None
+
+
+def release_instants(events: Iterable[Any]) -> tuple[float, ...]:
+    """Every release instant the (checked) events hold, in the order of their numbers (s, the stamps' clock): a
+    release event's ``release`` number, or, for a recording whose events number none (one release, as every
+    recording before tests of several releases), their stamps' order. An event heard twice (transient-local) counts
+    once.
+
+    Raises:
+        AnalysisError: the numbers contradict one another (one number at two instants, some numbered and some not,
+            a number missing), or a complete test (its end event) holds fewer releases than its start event
+            planned: an event was lost, and no release can be told from the next.
+    """
+    listed = [e for e in events if isinstance(e, dict)]
+    found: dict[tuple[int | None, float], None] = {}
+    for e in listed:
+        if e.get("event") == "release" and isinstance(e.get("stamp_s"), (int, float)):
+            number = e.get("release")
+            found[(int(number) if isinstance(number, int) else None, float(e["stamp_s"]))] = None
+    if not found:
+        return ()
+    keys = list(found)
+    numbers = [n for n, _ in keys]
+    if all(n is None for n in numbers):
+        instants = tuple(sorted(t for _, t in keys))
+    else:
+        if any(n is None for n in numbers):
+            raise AnalysisError("the test events number some releases and not others: the releases cannot be told "
+                                "apart")
+        by_number = sorted((n, t) for n, t in keys if n is not None)
+        if len({n for n, _ in by_number}) != len(by_number):
+            raise AnalysisError("the test events name one release at two instants")
+        if [n for n, _ in by_number] != list(range(1, len(by_number) + 1)):
+            missing = sorted(set(range(1, max(n for n, _ in by_number) + 1)) - {n for n, _ in by_number})
+            raise AnalysisError(f"the test events lack release {', '.join(map(str, missing))}: the releases cannot "
+                                "be told apart")
+        instants = tuple(t for _, t in by_number)
+        if any(b <= a for a, b in itertools.pairwise(instants)):
+            raise AnalysisError("the test events' releases are not in time order")
+    planned = planned_releases(listed)
+    ended = any(e.get("event") == "end" for e in listed)
+    if ended and len(instants) != planned and planned > 1:
+        raise AnalysisError(f"the test planned {planned} releases, its events hold {len(instants)}: an event was "
+                            "lost")
+    return instants
+
+
+@dataclass(frozen=True)
+class ReleaseSpan:
+    """One release of a test of several: its number (from 1), its instant, and the stretch of samples its part of
+    the test holds (s, the stamps' clock): from the start of its approach (the first: the test's start) to the start
+    of the next one's (the last: the test's end), so that it holds its hold before the release, its response and the
+    rest after it, and nothing of the next release."""
+
+    number: int
+    release_s: float
+    start_s: float
+    end_s: float
+
+
+def release_spans(events: Iterable[Any], start_s: float, end_s: float) -> tuple[ReleaseSpan, ...]:
+    """The releases of the test the (checked) events describe, each with its stretch of samples, from ``start_s`` to
+    ``end_s`` (the recording's first and last stamps): the next release's approach starts its hold and approach
+    before it, as the start event's excitation states them (``hold_s``, ``approach_s``). A test of one release: its
+    span is the whole recording. Empty when the events hold no release.
+
+    Raises:
+        AnalysisError: as :func:`release_instants`; or several releases whose start event does not state the hold
+            and the approach, or a release whose part holds none of the samples.
+    """
+    listed = list(events)
+    instants = release_instants(listed)
+    if len(instants) <= 1:
+        return tuple(ReleaseSpan(1, t, start_s, end_s) for t in instants)
+    plan = _planned(listed)
+    hold, approach = plan.get("hold_s"), plan.get("approach_s")
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0
+               for v in (hold, approach)):
+        raise AnalysisError(f"the test holds {len(instants)} releases, but its start event does not state the hold "
+                            "and the approach before each: the releases cannot be told apart")
+    assert isinstance(hold, (int, float)) and isinstance(approach, (int, float))
+    bounds = [start_s, *(t - float(hold) - float(approach) for t in instants[1:]), end_s]
+    spans = []
+    for j, t in enumerate(instants):
+        lo, hi = bounds[j], bounds[j + 1]
+        if not lo < t < hi:
+            raise AnalysisError(f"release {j + 1} of the test lies outside its part of the recording ({lo:.3f} to "
+                                f"{hi:.3f} s)")
+        spans.append(ReleaseSpan(j + 1, t, lo, hi))
+    return tuple(spans)
+
+
 @dataclass(frozen=True)
 class TestWindow:
     """A test's span on the stamps' clock: from its start event to its end event, s."""
@@ -157,8 +271,11 @@ def test_unit(events: Iterable[Any], unit_id: str | None = None, where: str = "t
 def run_event(run: TestRun, name: str, stamp_ns: int, excitation: dict[str, Any] | None = None,
               reason: str | None = None) -> dict[str, Any]:
     """The test event ``name`` (``start``, ``release``, ``end``, ``abort``) of a running test at ``stamp_ns`` (ROS
-    time, ns), naming the run's unit when it has one: what the exciter publishes."""
-    return messages.test_event(run.test_id, name, stamp_ns * 1e-9, excitation, reason, unit_id=run.unit_id)
+    time, ns), naming the run's unit when it has one, and, in a test of several releases, a release its number: what
+    the exciter publishes (a test of one release is described as it always was, for the software that reads it)."""
+    release = run.release_number(stamp_ns) if name == "release" and run.plan.releases > 1 else None
+    return messages.test_event(run.test_id, name, stamp_ns * 1e-9, excitation, reason, unit_id=run.unit_id,
+                               release=release)
 
 
 @dataclass(frozen=True)
@@ -198,5 +315,6 @@ test_unit.__test__ = False  # type: ignore[attr-defined]
 test_identity.__test__ = False  # type: ignore[attr-defined]
 TestIdentity.__test__ = False  # type: ignore[attr-defined]
 
-__all__ = ["TestIdentity", "TestWindow", "check_events", "check_unit_id", "release_from_events", "run_event",
+__all__ = ["ReleaseSpan", "TestIdentity", "TestWindow", "check_events", "check_unit_id", "planned_releases",
+           "planned_settle_s", "release_from_events", "release_instants", "release_spans", "run_event",
            "samples_within", "test_identity", "test_unit", "test_window", "units_named"]

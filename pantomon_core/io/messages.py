@@ -280,10 +280,12 @@ def decode(name: str, text: str) -> dict[str, Any]:
 
 
 def test_event(test_id: str, event: str, stamp_s: float, excitation: dict[str, Any] | None = None,
-               reason: str | None = None, unit_id: str | None = None) -> dict[str, Any]:
+               reason: str | None = None, unit_id: str | None = None, release: int | None = None) -> dict[str, Any]:
     """A test event: ``start``, ``release``, ``end`` or ``abort`` of test ``test_id`` at ``stamp_s``, of the
-    pantograph ``unit_id`` (its serial; None: not named)."""
+    pantograph ``unit_id`` (its serial; None: not named); a release event names its number ``release`` (from 1)."""
     msg: dict[str, Any] = {"event": event, "test_id": test_id}  # what happened first (``ros2 topic echo``)
+    if release is not None:
+        msg["release"] = int(release)
     if unit_id is not None:
         msg["unit_id"] = unit_id
     msg["stamp_s"] = float(stamp_s)

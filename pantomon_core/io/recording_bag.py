@@ -38,15 +38,16 @@ def write_recording(recording: Recording, path: str | Path, storage: str = "mcap
     # the events first: a bad test id is refused before any bag exists
     events: list[tuple[int, str]] = []
     if with_events:
-        exc = recording.excitation.describe()
+        exc = recording.plan.describe() if recording.plan is not None else recording.excitation.describe()
         t0 = start_ns * 1e-9
-        instants = [("start", 0.0)]
-        if recording.release_s is not None:
-            instants.append(("release", recording.release_s))
-        instants.append(("end", float(recording.t_s[-1])))
-        for name, when in instants:
+        releases = recording.release_times_s or (() if recording.release_s is None else (recording.release_s,))
+        numbered = len(releases) > 1  # one release is described as it always was (older readers refuse a number)
+        instants = [("start", 0.0, None), *(("release", when, j if numbered else None)
+                                            for j, when in enumerate(releases, 1)),
+                    ("end", float(recording.t_s[-1]), None)]
+        for name, when, number in instants:
             msg = messages.test_event(test_id, name, t0 + when, exc if name == "start" else None,
-                                      unit_id=unit_id)
+                                      unit_id=unit_id, release=number)
             events.append((start_ns + round(when * 1e9), messages.encode("test_event", msg)))
     with BagWriter(out, storage) as bag:
         store = bag.store

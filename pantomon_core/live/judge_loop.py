@@ -7,7 +7,10 @@ verdicts out, in test order.
 - While a test runs (and no final judgement is pending), looks at its response go to the worker one at a time,
   each at the newest window of the look grid whose samples have arrived: a judge that falls behind skips
   windows instead of queueing stale work. The decision rule (:class:`~pantomon_core.method.early.FirmVerdict`)
-  says when the verdict is firm; a firm verdict is published at once, and the looks stop.
+  says when the verdict is firm; a firm verdict is published at once, and the looks stop. A test of several
+  releases is looked at across its releases as they come: each look from the newest release's window, judging the
+  releases before it whole; a look still under way when the next release comes is not counted (the next look holds
+  its release whole).
 - With a fleet store (``fleet``), the baseline of the test's unit is read from the store by the worker before the
   first look (its own history when it has enough healthy tests, else the judge's); the looks and the final
   judgement use it, and the worker records each final verdict in the store (those the loop makes itself, UNKNOWN
@@ -23,6 +26,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
+from pantomon_core.io.events import planned_releases, planned_settle_s
 from pantomon_core.live.judging import FleetConfig, JudgeBaseline, Judged, events_unit
 from pantomon_core.live.segmenter import Segment, Segmenter
 from pantomon_core.live.watchdog import PhaseCover
@@ -98,6 +102,7 @@ class JudgeLoop:
         self._look: concurrent.futures.Future[Look | NoLook] | None = None
         self._look_test: str | None = None
         self._look_window = 0.0
+        self._look_release = 1
         self._look_baseline = ""
         self.fleet = fleet
         self._unit: concurrent.futures.Future[UnitBaseline] | None = None
@@ -214,6 +219,8 @@ class JudgeLoop:
             seen = NoLook(f"look failed: {type(exc).__name__}: {exc}")
         if test_id is None or test_id != s.test_id or s.end_s is not None:
             return None
+        if self._look_release != _releases_heard(s):
+            return None  # of a release before the newest: the next look holds that release whole
         firm = self.rule.add(seen, window)
         if firm is None:
             return None
@@ -225,18 +232,26 @@ class JudgeLoop:
             return
         if not (s.recording and s.from_events and s.release_s is not None and s.end_s is None):
             return
-        window = self.rule.next_window(s.latest() - s.release_s)
+        heard = _releases_heard(s)
+        self.rule.releases = planned_releases(s.events)
+        self.rule.new_release(heard)
+        available = s.latest() - s.release_s
+        settle = planned_settle_s(s.events)
+        if heard < self.rule.releases and settle is not None:  # its part ends where the next approach starts
+            available = min(available, settle)
+        window = self.rule.next_window(available)
         if window is None:
             return
         looks_baseline = self._looks_baseline(s)
         if looks_baseline is None:
             return
-        seg = s.snapshot(since_s=s.release_s - SNAPSHOT_BEFORE_RELEASE_S)
+        seg = s.snapshot(since_s=_first_release(s) - SNAPSHOT_BEFORE_RELEASE_S)
         if seg is None:
             return
         j = self.judge
         self._look = self.worker.look(seg, looks_baseline[0], j.params, self.vertical_axis, self.rule.start, window)
         self._look_test, self._look_window, self._look_baseline = s.test_id, window, looks_baseline[1]
+        self._look_release = heard
 
     def _restart_worker(self) -> None:
         self.worker_restarts += 1
@@ -246,6 +261,22 @@ class JudgeLoop:
 
     def shutdown(self) -> None:
         self.worker.shutdown()
+
+
+def _release_stamps(s: Segmenter) -> list[float]:
+    return [float(e["stamp_s"]) for e in s.events if e.get("event") == "release"]
+
+
+def _releases_heard(s: Segmenter) -> int:
+    """How many releases of the test under way have been heard (at least 1 once one has)."""
+    return max(1, len(set(_release_stamps(s))))
+
+
+def _first_release(s: Segmenter) -> float:
+    """The test's first release instant (the newest when the events hold none, which the callers exclude)."""
+    stamps = _release_stamps(s)
+    assert s.release_s is not None
+    return min(stamps) if stamps else s.release_s
 
 
 __all__ = ["FinalOut", "FirmOut", "JudgeLoop"]

@@ -215,9 +215,14 @@ def look_at_segment(seg: Segment, baseline: Baseline, params: PantographParams, 
     Never raises.
 
     Its time runs from the test's first sample (``seg.origin_s``), as the final judgement's does: the final
-    judgement's replay of the looks then has the same inputs, bit for bit, and finds this look already taken."""
+    judgement's replay of the looks then has the same inputs, bit for bit, and finds this look already taken.
+
+    A test of several releases is looked at across the releases its events hold so far
+    (:func:`~pantomon_core.method.early.look_releases`): the earlier ones whole, the newest (``seg.release_s``) up
+    to ``window_s``."""
+    from pantomon_core.io.events import ReleaseSpan, release_spans
     from pantomon_core.io.validation import validate_recording
-    from pantomon_core.method.early import look
+    from pantomon_core.method.early import look, look_releases
 
     if seg.release_s is None:
         return NoLook("no release event")
@@ -225,6 +230,12 @@ def look_at_segment(seg: Segment, baseline: Baseline, params: PantographParams, 
         clean = validate_recording(seg.frame_t, seg.frame_xyz, seg.head_t, seg.head_xyz, params, vertical_axis,
                                    frame_name="frame accelerometer", head_name="head accelerometer")
         origin = float(clean.t_s[0]) if seg.origin_s is None else seg.origin_s
+        spans = release_spans(seg.events, seg.start_s, max(seg.end_s, float(clean.t_s[-1])))
+        if len(spans) > 1:
+            shifted = [ReleaseSpan(s.number, s.release_s - origin, s.start_s - origin, s.end_s - origin)
+                       for s in spans]
+            return look_releases(clean.t_s - origin, clean.frame_vertical, clean.head_vertical, shifted, params,
+                                 baseline, start, window_s)
         return look(clean.t_s - origin, clean.frame_vertical, clean.head_vertical, seg.release_s - origin, params,
                     baseline, start, window_s)
     except PantomonError as exc:

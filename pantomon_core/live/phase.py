@@ -8,10 +8,12 @@ import math
 from typing import Any
 
 from pantomon_core.errors import AnalysisError
+from pantomon_core.io.events import release_spans
 from pantomon_core.io.validation import validate_recording
 from pantomon_core.live.segmenter import Segment
 from pantomon_core.method.analysis import phase_analysis
 from pantomon_core.method.reconstruction import InitialStatePrior
+from pantomon_core.method.releases import cut
 from pantomon_core.model.params import PantographParams
 
 MIN_SAMPLES = 10
@@ -19,7 +21,8 @@ MIN_SAMPLES = 10
 
 def reconstruct_segment(seg: Segment, params: PantographParams, vertical_axis: str = "+z", max_points: int = 2000
                         ) -> dict[str, Any]:
-    """The body of a ``final`` phase message for one test: both DOFs' trajectories decimated to at most
+    """The body of a ``final`` phase message for one test (of a test of several releases: its first release's):
+    both DOFs' trajectories decimated to at most
     ``max_points`` points (s from the release, m, m/s), their reference points and pair distances (full
     precision), the release instant (ROS time, s) and the sample rate.
 
@@ -30,9 +33,13 @@ def reconstruct_segment(seg: Segment, params: PantographParams, vertical_axis: s
         raise AnalysisError(f"only {seg.samples} samples in the test")
     clean = validate_recording(seg.frame_t, seg.frame_xyz, seg.head_t, seg.head_xyz, params, vertical_axis)
     t0 = float(clean.t_s[0])
+    t, frame, head = clean.t_s, clean.frame_vertical, clean.head_vertical
     release = None if seg.release_s is None else seg.release_s - t0
-    phase = phase_analysis(clean.t_s - t0, clean.frame_vertical, clean.head_vertical, params, release,
-                           prior=InitialStatePrior.from_events(seg.events))
+    spans = release_spans(seg.events, float(t[0]), float(t[-1]))
+    if len(spans) > 1:  # a test of several releases: the first release's, as its verdict's analysis shows it
+        t, frame, head = cut(t, spans[0], frame, head)
+        release = spans[0].release_s - t0
+    phase = phase_analysis(t - t0, frame, head, params, release, prior=InitialStatePrior.from_events(seg.events))
     rec = phase.reconstruction
     step = max(1, math.ceil(rec.frame.t_s.shape[0] / max_points))
     dofs: dict[str, Any] = {}

@@ -45,6 +45,40 @@ from pantomon_core.rig.plant import LinearPlant
 FloatArray = npt.NDArray[np.float64]
 
 
+@dataclass(frozen=True)
+class ReleaseSummary:
+    """What one release of a test of several gave (:mod:`.releases`).
+
+    Attributes:
+        number: from 1; release_s: its instant, s from the recording's first sample.
+        used: whether it entered the joint identification; note: why not (empty when used).
+        hold_s, settle_s: its quiet hold before the release and when its response had died out, s (0: not found).
+        initial_displacement_m: its initial displacements (the joint fit's; its own fit's when not used), m.
+        fit_ratio: its samples' residual over their noise under the joint parameters (its own fit's when not used).
+        params: its own identification alone (c_p, k_p, k_s, m_s), for comparison; relative_std: their 1-sigma.
+        initial_state_prior: what became of the plan's initial state in its own fit.
+    """
+
+    number: int
+    release_s: float
+    used: bool
+    note: str = ""
+    hold_s: float = 0.0
+    settle_s: float = 0.0
+    initial_displacement_m: tuple[float, float] | None = None
+    fit_ratio: float | None = None
+    params: dict[str, float] = field(default_factory=dict)
+    relative_std: dict[str, float] = field(default_factory=dict)
+    initial_state_prior: str = ""
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"release": self.number, "release_s": self.release_s, "used": self.used, "note": self.note,
+                "hold_s": self.hold_s, "settle_s": self.settle_s,
+                "initial_displacement_m": None if self.initial_displacement_m is None else
+                list(self.initial_displacement_m), "fit_ratio": self.fit_ratio, "params": dict(self.params),
+                "relative_std": dict(self.relative_std), "initial_state_prior": self.initial_state_prior}
+
+
 @dataclass(frozen=True, kw_only=True)
 class AnalysisResult:
     """Everything ``pantomon analyse`` reports for one recording; consistent by construction: an UNKNOWN result
@@ -62,6 +96,9 @@ class AnalysisResult:
         phase_plot_verdict: the paper's detector (the index test at the baseline's false-alarm rate), for
             comparison; index_test: its details.
         baseline: what healthy looks like for this judgement.
+        releases: a test of several releases (:mod:`.releases`): what each release gave (the features above are its
+            first release's, the identification and the decision all releases'); empty for one release.
+        decided_release: a test of several releases: the release whose response ``decided_after_s`` counts from.
     """
 
     verdict: Verdict
@@ -78,6 +115,8 @@ class AnalysisResult:
     phase_plot_verdict: str | None = None
     index_test: IndexTest | None = None
     baseline: Baseline | None = None
+    releases: tuple[ReleaseSummary, ...] = ()
+    decided_release: int | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "verdict", Verdict(self.verdict))
@@ -96,7 +135,8 @@ class AnalysisResult:
     def refused(self, reason: str) -> AnalysisResult:
         """This result turned into UNKNOWN with ``reason`` (the evidence kept; the fault, the judgement and the
         decided time dropped)."""
-        return replace(self, verdict=Verdict.UNKNOWN, reason=reason, fault=None, decision=None, decided_after_s=None)
+        return replace(self, verdict=Verdict.UNKNOWN, reason=reason, fault=None, decision=None, decided_after_s=None,
+                       decided_release=None)
 
     def with_notes(self, notes: Sequence[str]) -> AnalysisResult:
         """The reason with ``note: ...`` appended (what was cleaned in the data)."""
@@ -124,6 +164,11 @@ class AnalysisResult:
                 "joint_t2_threshold": self.decision.statistic_threshold if self.decision else None,
                 "fit_ratio": i.fit_ratio, "window_s": i.window_s,
             }
+            if i.releases:
+                out["identification"]["releases"] = len(i.releases)
+        if self.releases:
+            out["decided_release"] = self.decided_release
+            out["releases"] = [r.as_dict() for r in self.releases]
         if self.baseline is not None:
             out["baseline"] = self.baseline.summary()
         if self.reconstruction is not None:
@@ -245,6 +290,15 @@ def phase_analysis(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: F
         rec = smoothed_reconstruction(rec, ident, data)
     except (AnalysisError, np.linalg.LinAlgError, ValueError) as exc:
         error = str(exc)
+    return phase_features(rec, params, baseline, modes, ident, error)
+
+
+def phase_features(rec: Reconstruction, params: PantographParams, baseline: Baseline,
+                   modes: list[tuple[float, float]] | None, ident: Identification | None, error: str | None
+                   ) -> PhaseAnalysis:
+    """The paper's features of a reconstructed release (smoothed on ``ident``'s model when it was identified):
+    the healthy model's response from its initial state, the pair features, their healthy spread (the baseline's
+    variation and ``ident``'s uncertainty) and the index test; the frequency shift of ``modes``."""
     healthy = healthy_params(baseline)
     x0 = rec.initial_displacement_m
     ref = reference_response(healthy, x0, rec.frame.t_s)
@@ -322,5 +376,5 @@ def decided_after(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: Fl
     return float(final_ident.window_s)
 
 
-__all__ = ["AnalysisResult", "PhaseAnalysis", "analyse_signals", "decided_after", "healthy_params",
-           "pair_sensitivities", "phase_analysis", "reference_response"]
+__all__ = ["AnalysisResult", "PhaseAnalysis", "ReleaseSummary", "analyse_signals", "decided_after", "healthy_params",
+           "pair_sensitivities", "phase_analysis", "phase_features", "reference_response"]

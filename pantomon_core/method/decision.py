@@ -5,7 +5,11 @@ windows form one grid, ``w = FIRST_LOOK_S + k LOOK_STEP_S`` up to ``LAST_LOOK_S`
 samples up to ``w + FILTER_EDGE_S``. A verdict is *firm* (:class:`FirmVerdict`) when ``CONFIRMING_LOOKS`` looks in a
 row agree (verdict and fault type) and, for HEALTHY, once the response has died out into the noise: a fault is
 evidence as soon as it is significant; a short response without one is not yet evidence of health. The window that
-makes it firm is the verdict's ``decided_after_s``. The health judge applies the rule to the looks it takes live,
+makes it firm is the verdict's ``decided_after_s``. A test of several releases is looked at release by release as
+they come, each look judging the releases so far (the earlier ones whole): the grid starts again at each release,
+the run of agreeing looks goes on across them, and HEALTHY needs the last planned release's response to have died
+out (no more information is coming; a fault is evidence in any release). The health judge applies the rule to the
+looks it takes live,
 each at the newest window whose samples have arrived (it skips windows rather than queue stale work);
 :func:`pantomon_core.method.early.replay` applies it to every window of a recording, so ``pantomon analyse``
 reports the figure a judge that keeps up decides.
@@ -41,6 +45,8 @@ class Look:
         verdict, reason, fault: the judgement of that much response.
         died_out: the response had died out into the noise by then.
         solution: the fit's solution vector (warm start of the next look).
+        release: the release whose response the window counts from (a test of several releases: the look judged
+            the releases before it whole, and this one up to the window).
     """
 
     after_release_s: float
@@ -49,6 +55,7 @@ class Look:
     fault: FaultEstimate | None
     died_out: bool
     solution: tuple[float, ...] = ()
+    release: int = 1
 
     @property
     def key(self) -> VerdictKey:
@@ -69,10 +76,12 @@ def look_grid(last_s: float = LAST_LOOK_S) -> FloatArray:
 
 class FirmVerdict:
     """The decision rule (see the module docstring): tracks the looks at one test and says when its verdict
-    becomes firm."""
+    becomes firm. ``releases``: how many releases the test plans (HEALTHY is firm in the last one only)."""
 
     def __init__(self, confirming: int = CONFIRMING_LOOKS, step_s: float = LOOK_STEP_S,
-                 first_s: float = FIRST_LOOK_S, last_s: float = LAST_LOOK_S) -> None:
+                 first_s: float = FIRST_LOOK_S, last_s: float = LAST_LOOK_S, releases: int = 1) -> None:
+        self.releases = releases
+        self.release = 1
         self.confirming = confirming
         self.step_s = step_s
         self.first_s = first_s
@@ -101,6 +110,13 @@ class FirmVerdict:
             window = self.first_s
         return window
 
+    def new_release(self, number: int) -> None:
+        """The test's release ``number`` has come: the grid of windows starts again from its release (the run of
+        agreeing looks goes on)."""
+        if number != self.release:
+            self.release = number
+            self._last_window = None
+
     def due(self, available_s: float) -> bool:
         """Whether a look is worth taking with ``available_s`` of response received (s)."""
         return self.next_window(available_s) is not None
@@ -115,7 +131,7 @@ class FirmVerdict:
         verdict firm, else None."""
         if self.firm is not None:
             return None
-        if isinstance(new, Look):
+        if isinstance(new, Look) and new.release == self.release:
             self._last_window = new.after_release_s
         elif window_s is not None:
             self._last_window = window_s
@@ -126,7 +142,8 @@ class FirmVerdict:
             return None
         self._run = self._run + 1 if self.looks and self._run and self.looks[-1].key == new.key else 1
         self.looks.append(new)
-        if self._run >= self.confirming and (new.verdict != Verdict.HEALTHY or new.died_out):
+        healthy_firm = new.died_out and new.release >= self.releases
+        if self._run >= self.confirming and (new.verdict != Verdict.HEALTHY or healthy_firm):
             self.firm = new
             return new
         return None

@@ -6,6 +6,12 @@ the full analysis (:func:`pantomon_core.method.identification.identify`, warm-st
 judged against the same baseline (:func:`pantomon_core.method.judgement.decide`). The decision rule, the grid of
 windows and a look's result are :mod:`pantomon_core.method.decision`'s; :func:`replay` applies the rule to every
 window of a recorded test.
+
+A test of several releases is looked at across its releases as they come (:func:`look_releases`,
+:func:`replay_releases`): a look at release ``j``'s window judges the releases before it whole (each from its
+release to the start of the next one's approach, :class:`~pantomon_core.io.events.ReleaseSpan`) and release ``j`` up
+to the window, all of them fitted jointly (:func:`~pantomon_core.method.identification.identify_joint`), the shared
+parameters warm-started from the previous look.
 """
 
 from __future__ import annotations
@@ -20,12 +26,21 @@ import numpy as np
 import numpy.typing as npt
 
 from pantomon_core.errors import AnalysisError
+from pantomon_core.io.events import ReleaseSpan
 from pantomon_core.method.baseline import Baseline
 from pantomon_core.method.decision import FILTER_EDGE_S, FirmVerdict, Look, NoLook
-from pantomon_core.method.identification import FitData, fit_samples, free_response_accel, identify
+from pantomon_core.method.identification import (
+    RELEASE_UNKNOWNS,
+    FitData,
+    Identification,
+    fit_samples,
+    free_response_accel,
+    identify,
+    identify_joint,
+)
 from pantomon_core.method.judgement import decide
 from pantomon_core.method.reconstruction import MIN_HOLD_S
-from pantomon_core.model.params import PantographParams
+from pantomon_core.model.params import FITTED, PantographParams
 from pantomon_core.signals import median, robust_noise_std, sample_rate
 
 FloatArray = npt.NDArray[np.float64]
@@ -160,16 +175,17 @@ def forget_looks() -> None:
     _LOOKS.clear()
 
 
-def _look_key(data: FitData, params: PantographParams, baseline: Baseline, start: Sequence[float] | None,
-              after_s: float) -> bytes:
-    """A digest of what a look computes its result from: its fit data, parameters, baseline, warm start and
-    window."""
+def _look_key(data: FitData | Sequence[FitData], params: PantographParams, baseline: Baseline,
+              start: Sequence[float] | None, after_s: float) -> bytes:
+    """A digest of what a look computes its result from: its fit data (each release's, for a look across
+    releases), parameters, baseline, warm start and window."""
     h = hashlib.blake2b(digest_size=24)
-    for a in (data.t_s, data.accel_mps2, data.noise_std_mps2, data.weight, data.sample_index, data.filtered,
-              data.taps):
-        arr = np.ascontiguousarray(a)
-        h.update(f"{arr.dtype.str}{arr.shape}".encode())
-        h.update(arr.data)
+    for part in (data,) if isinstance(data, FitData) else data:
+        for a in (part.t_s, part.accel_mps2, part.noise_std_mps2, part.weight, part.sample_index, part.filtered,
+                  part.taps):
+            arr = np.ascontiguousarray(a)
+            h.update(f"{arr.dtype.str}{arr.shape}".encode())
+            h.update(arr.data)
     h.update(repr((params, None if start is None else tuple(float(x) for x in start), after_s)).encode())
     h.update(pickle.dumps(baseline, protocol=pickle.HIGHEST_PROTOCOL))
     return h.digest()
@@ -196,4 +212,84 @@ def replay(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArra
     return rule
 
 
-__all__ = ["RestLevels", "died_out", "early_fit_data", "initial_displacement_guess", "look", "replay"]
+def look_releases(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
+                  spans: Sequence[ReleaseSpan], params: PantographParams, baseline: Baseline,
+                  start: Sequence[float] | None = None, window_s: float | None = None,
+                  rate_hz: float | None = None) -> Look:
+    """A look at a test of several releases under way: ``spans`` its releases so far (times on ``t_s``'s clock; each
+    but the last whole, from its release to the end of its span), the last one judged up to ``window_s`` after its
+    release (default: all received). One release: :func:`look` (shapes, units, ``start`` and the errors as there).
+    """
+    if len(spans) <= 1:
+        only = spans[0].release_s if spans else None
+        if only is None:
+            raise AnalysisError("no release to look at")
+        return look(t_s, frame_vertical, head_vertical, only, params, baseline, start, window_s, None, rate_hz)
+    t = np.asarray(t_s, float)
+    rate = sample_rate(t) if rate_hz is None else rate_hz
+    datas = [early_fit_data(t, frame_vertical, head_vertical, span.release_s,
+                            span.end_s - span.release_s - FILTER_EDGE_S, None, rate) for span in spans[:-1]]
+    datas.append(early_fit_data(t, frame_vertical, head_vertical, spans[-1].release_s, window_s, None, rate))
+    baseline.check_fits(rate_hz=rate)
+    current = datas[-1]
+    after = float(current.t_s[-1]) if window_s is None else float(window_s)
+    start = start or None
+    key = _look_key(datas, params, baseline, start, after)
+    seen = _LOOKS.get(key)
+    if seen is not None:
+        _LOOKS.move_to_end(key)
+        return seen
+    x0 = [initial_displacement_guess(d, params) for d in datas]
+    unknowns = len(start) if start is not None else 0
+    if unknowns not in (_joint_size(len(datas)), _joint_size(len(datas) - 1)):
+        start = None  # no fit of these releases, or of all but the last, to start from
+    try:
+        if start is None:  # each release alone first
+            singles: list[Identification] | None = [identify(d, params, g) for d, g in zip(datas, x0, strict=True)]
+        else:
+            singles = None
+        ident = identify_joint(datas, params, x0, singles, start=start)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise AnalysisError(f"cannot identify the model from this response: {exc}") from exc
+    decision = decide(ident, baseline)
+    taken = Look(after, decision.verdict, decision.reason, decision.fault, died_out(current), ident.solution,
+                 spans[-1].number)
+    _LOOKS[key] = taken
+    while len(_LOOKS) > LOOKS_KEPT:
+        _LOOKS.popitem(last=False)
+    return taken
+
+
+def _joint_size(releases: int) -> int:
+    """The unknowns of a joint fit of ``releases`` releases."""
+    return len(FITTED) + RELEASE_UNKNOWNS * releases
+
+
+def replay_releases(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
+                    spans: Sequence[ReleaseSpan], params: PantographParams, baseline: Baseline) -> FirmVerdict:
+    """Every look of the grid on a recorded test of several releases, release after release, until the verdict is
+    firm: what a live judge that keeps up decides (shapes and units as :func:`early_fit_data`; ``spans`` the
+    releases on ``t_s``'s clock, :func:`pantomon_core.io.events.release_spans`)."""
+    rule = FirmVerdict(releases=len(spans))
+    t = np.asarray(t_s, float)
+    try:
+        rate: float | None = sample_rate(t)  # the same for every look
+    except AnalysisError:
+        rate = None
+    for j, span in enumerate(spans):
+        rule.new_release(span.number)
+        available = span.end_s - span.release_s
+        while (window := rule.next_window(available, newest=False)) is not None:
+            try:
+                seen: Look | NoLook = look_releases(t, frame_vertical, head_vertical, spans[:j + 1], params, baseline,
+                                                    rule.start, window, rate)
+            except AnalysisError as exc:
+                seen = NoLook(str(exc))
+            rule.add(seen, window)
+        if rule.firm is not None:
+            break
+    return rule
+
+
+__all__ = ["RestLevels", "died_out", "early_fit_data", "initial_displacement_guess", "look", "look_releases",
+           "replay", "replay_releases"]

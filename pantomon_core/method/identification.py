@@ -40,6 +40,10 @@ SKIP_AFTER_RELEASE_SAMPLES = 4.5
 out."""
 NOISE_FLOOR_RELATIVE = 3e-4
 """Noise floor relative to the peak acceleration (a noise-free simulation still has round-off)."""
+_P = len(FITTED)
+RELEASE_UNKNOWNS = 5
+"""A release's own unknowns in a fit: its initial displacements, a residual bias per DOF and its release shift (the
+fit's solution vector: the four log-parameters, then these of each release in turn)."""
 
 
 @dataclass(frozen=True)
@@ -84,6 +88,8 @@ class Identification:
             warm start of a later fit of the same test (``identify(..., start=solution)``).
         initial_prior: what became of the test plan's initial state (``identify(..., prior=...)``): ``""`` none
             given, ``"fused"``, or why it was not (the data disagree with it).
+        releases: a test of several releases identified jointly (:func:`identify_joint`): each release's own part
+            (the first's displacements, window and samples are also those above); empty for one release.
     """
 
     params: PantographParams
@@ -94,6 +100,32 @@ class Identification:
     window_s: float
     samples: int
     solution: tuple[float, ...] = ()
+    initial_prior: str = ""
+    releases: tuple[ReleaseFit, ...] = ()
+
+    def release(self, number: int) -> Identification:
+        """One release of a joint identification as an identification of its own (the shared parameters and their
+        joint covariance; that release's displacements, fit ratio, window, samples and solution: what the smoother
+        of that release needs); itself for one release."""
+        if not self.releases:
+            return self
+        part = self.releases[number - 1]
+        own = self.solution[:_P] + self.solution[_P + RELEASE_UNKNOWNS * (number - 1):
+                                                 _P + RELEASE_UNKNOWNS * number]
+        return Identification(self.params, self.relative_std, self.relative_cov, part.initial_displacement_m,
+                              part.fit_ratio, part.window_s, part.samples, own, part.initial_prior)
+
+
+@dataclass(frozen=True)
+class ReleaseFit:
+    """One release's own part of a joint identification (:func:`identify_joint`): its initial displacements (m), its
+    samples' fit ratio under the shared parameters, the response fitted (s from its release), its samples per DOF,
+    and what became of the plan's initial state for it."""
+
+    initial_displacement_m: tuple[float, float]
+    fit_ratio: float
+    window_s: float
+    samples: int
     initial_prior: str = ""
 
 
@@ -546,6 +578,160 @@ def _fuse_prior(fit: LsqResult, ratio: float, prior: InitialStatePrior, x_scale:
     fused = refit()
     n = fused.fun.size - 2
     return fused, float(np.sqrt(np.sum(fused.fun[:n] ** 2) / max(1, n - fused.x.size))), "fused"
+
+
+def identify_joint(datas: Sequence[FitData], guess: PantographParams, x0_guesses: Sequence[tuple[float, float]],
+                   singles: Sequence[Identification] | None = None,
+                   priors: Sequence[InitialStatePrior | None] | None = None, start: Sequence[float] | None = None
+                   ) -> Identification:
+    """Fit the releases of one test together: c_p, k_p, k_s, m_s shared (the unit is the same through the test), each
+    release its own initial displacements, residual biases (each release's gravity level is measured from its own
+    hold) and release shift; the covariance from all of them (:func:`joint_covariance`).
+
+    Args:
+        datas: each release's fit samples (:func:`fit_data`), in order.
+        guess: the healthy model; m_p and c_s are kept.
+        x0_guesses: each release's initial displacements to scale its unknowns with, m.
+        singles: each release identified alone (:func:`identify`, the same ``guess``): where the joint fit starts
+            (the shared parameters their precision-weighted mean, each release's own unknowns its own fit's), and
+            whose plan's initial state is fused (where its own fit fused it).
+        priors: each release's plan's initial state (None: none), fused where its own fit fused it (all of them
+            without ``singles``).
+        start: a previous joint fit's ``solution`` of these releases to start from (warm start; a shorter one, of
+            the releases before the last, is extended with ``x0_guesses``' last).
+    """
+    k = len(datas)
+    if k < 1 or len(x0_guesses) != k or (singles is not None and len(singles) != k):
+        raise AnalysisError("a joint identification needs each release's data and initial displacements")
+    if priors is None:
+        fused: list[InitialStatePrior | None] = [None] * k
+    elif singles is None:
+        fused = list(priors)
+    else:
+        fused = [prior if prior is not None and single.initial_prior == "fused" else None
+                 for prior, single in zip(priors, singles, strict=True)]
+    x_scales = [max(abs(x0[0]), abs(x0[1]), 1e-4) for x0 in x0_guesses]
+    responses = [_FreeResponseFit(guess, d.t_s, x_scale, d.noise_std_mps2) for d, x_scale in zip(datas, x_scales,
+                                                                                                  strict=True)]
+    p = _P + RELEASE_UNKNOWNS * k
+    theta0 = np.empty(p)
+    if start is not None and len(start) in (p, p - RELEASE_UNKNOWNS) and len(start) >= _P + RELEASE_UNKNOWNS:
+        theta0[:len(start)] = np.asarray(start, float)
+        if len(start) < p:  # a new release: from its guessed displacements, no bias, no shift
+            theta0[len(start):] = [x0_guesses[-1][0] / x_scales[-1], x0_guesses[-1][1] / x_scales[-1], 0.0, 0.0, 0.0]
+    elif singles is not None:
+        theta0[:_P] = _pooled_log_parameters(singles)
+        for j, (single, x_scale) in enumerate(zip(singles, x_scales, strict=True)):
+            own = np.asarray(single.solution, float)[_P:].copy()  # biases (noise units) and shift (ms) as they are
+            own[:2] = np.asarray(single.initial_displacement_m, float) / x_scale  # displacements in this fit's scale
+            theta0[_P + RELEASE_UNKNOWNS * j: _P + RELEASE_UNKNOWNS * (j + 1)] = own
+    else:
+        raise AnalysisError("a joint identification starts from the releases' own fits or a previous solution")
+    rows = [2 * d.t_s.shape[0] for d in datas]
+    offsets = np.concatenate([[0], np.cumsum(rows)]).astype(int)
+    n_prior = 2 * sum(f is not None for f in fused)
+
+    def evaluate(theta: FloatArray) -> tuple[FloatArray, FloatArray]:
+        r = np.empty(offsets[-1] + n_prior)
+        j_all = np.zeros((offsets[-1] + n_prior, p))
+        extra = offsets[-1]
+        for j, (data, response) in enumerate(zip(datas, responses, strict=True)):
+            own = slice(_P + RELEASE_UNKNOWNS * j, _P + RELEASE_UNKNOWNS * (j + 1))
+            theta_j = np.concatenate([theta[:_P], theta[own]])
+            n = data.t_s.shape[0]
+            with np.errstate(over="ignore", invalid="ignore"):
+                model, jac = response.evaluate(theta_j, n, jacobian=True)
+            assert jac is not None
+            w = data.weight
+            rj = ((model - data.accel_mps2) * w).ravel()
+            jj = (jac * w[:, :, None]).reshape(2 * n, theta_j.size)
+            if not (np.isfinite(rj).all() and np.isfinite(jj).all()):  # overflow: those samples left out
+                bad = ~np.isfinite(rj) | ~np.all(np.isfinite(jj), axis=1)
+                rj, jj = np.where(bad, 1e6, rj), np.where(bad[:, None], 0.0, jj)
+            block = slice(offsets[j], offsets[j + 1])
+            r[block] = rj
+            j_all[block, :_P] = jj[:, :_P]
+            j_all[block, own] = jj[:, _P:]
+            planned = fused[j]
+            if planned is not None:  # the plan's displacements as two more measurements
+                std = np.asarray(planned.std_m, float)
+                x_scale = responses[j].x_scale
+                r[extra:extra + 2] = (theta[own][:2] * x_scale - np.asarray(planned.displacement_m, float)) / std
+                j_all[[extra, extra + 1], [own.start, own.start + 1]] = x_scale / std
+                extra += 2
+        return r, j_all
+
+    fit = levenberg_marquardt(evaluate, theta0, max_nfev=200)
+    cov = joint_covariance(fit.jac, datas)
+    rel_cov = np.asarray(cov[:_P, :_P], float)
+    rel_std = np.sqrt(np.clip(np.diag(rel_cov), 0.0, None))
+    values = responses[0].values(fit.x)
+    params = guess.replace(**{name: values[name] for name in FITTED})
+    parts = []
+    words = [s.initial_prior for s in singles] if singles is not None else ["" if f is None else "fused" for f in fused]
+    for j, (data, response, said) in enumerate(zip(datas, responses, words, strict=True)):
+        own = fit.x[_P + RELEASE_UNKNOWNS * j: _P + RELEASE_UNKNOWNS * (j + 1)]
+        residual = fit.fun[offsets[j]:offsets[j + 1]]
+        dof = max(1, residual.size - RELEASE_UNKNOWNS - _P)
+        parts.append(ReleaseFit((float(own[0] * response.x_scale), float(own[1] * response.x_scale)),
+                                float(np.sqrt(np.sum(residual ** 2) / dof)), float(data.t_s[-1]),
+                                int(data.t_s.shape[0]), said))
+    residuals = fit.fun[:offsets[-1]]
+    ratio = float(np.sqrt(np.sum(residuals ** 2) / max(1, residuals.size - p)))
+    prior_words = _joint_prior_words([part.initial_prior for part in parts])
+    first = parts[0]
+    return Identification(params, rel_std, rel_cov, first.initial_displacement_m, ratio, first.window_s,
+                          sum(part.samples for part in parts), tuple(float(v) for v in fit.x), prior_words,
+                          tuple(parts))
+
+
+def _pooled_log_parameters(singles: Sequence[Identification]) -> FloatArray:
+    """The precision-weighted mean of the releases' own log-parameter estimates (each release's fit's relative
+    covariance), where the joint fit starts; their plain mean if a covariance cannot be inverted."""
+    logs = [np.asarray(s.solution[:_P], float) for s in singles]
+    try:
+        weights = [np.linalg.inv(np.asarray(s.relative_cov, float)) for s in singles]
+        total = np.sum(weights, axis=0)
+        pooled = np.linalg.solve(total, np.sum([w @ x for w, x in zip(weights, logs, strict=True)], axis=0))
+        if np.all(np.isfinite(pooled)):
+            return np.asarray(pooled, float)
+    except np.linalg.LinAlgError:
+        pass
+    return np.asarray(np.mean(logs, axis=0), float)
+
+
+def _joint_prior_words(words: Sequence[str]) -> str:
+    """What became of the plan's initial state over the releases: as one release's when all agree, else release by
+    release."""
+    if all(w == words[0] for w in words):
+        return words[0]
+    return "; ".join(f"release {j}: {w or 'none given'}" for j, w in enumerate(words, 1))
+
+
+def joint_covariance(jac: FloatArray, datas: Sequence[FitData]) -> FloatArray:
+    """The covariance of a joint fit's unknowns (:func:`identify_joint`) from its weighted Jacobian ``jac`` (each
+    release's ``2 n`` sample rows in turn, then the prior's rows): :func:`parameter_covariance`'s sandwich ``H^-1 (sum
+    over the releases of Jw' R Jw + Je' Je) H^-1``, the releases' noise independent of one another (each its own
+    stretch of samples), each correlated within itself through the low-pass."""
+    p = jac.shape[1]
+    try:
+        h_inv = np.linalg.inv(jac.T @ jac)
+    except np.linalg.LinAlgError:
+        return np.full((p, p), np.inf)
+    if not np.all(np.isfinite(h_inv)):
+        return np.asarray(h_inv, float)
+    info = np.zeros((p, p))
+    row = 0
+    for j, data in enumerate(datas):
+        n = data.t_s.shape[0]
+        cols = np.r_[0:_P, _P + RELEASE_UNKNOWNS * j: _P + RELEASE_UNKNOWNS * (j + 1)]
+        block = jac[row:row + 2 * n][:, cols].reshape(n, 2, cols.size)
+        info[np.ix_(cols, cols)] += residual_correlation_information(block, data, np.ones(n, bool))
+        row += 2 * n
+    extra = jac[row:]
+    info += extra.T @ extra
+    cov = h_inv @ info @ h_inv
+    return np.asarray(0.5 * (cov + cov.T), float)
 
 
 def residual_correlation_information(jw: FloatArray, data: FitData, use: npt.NDArray[np.bool_]) -> FloatArray:

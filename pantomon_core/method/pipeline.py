@@ -18,7 +18,14 @@ import numpy.typing as npt
 
 from pantomon_core.errors import AnalysisError, BagError
 from pantomon_core.io.bagio import read_bag
-from pantomon_core.io.events import check_events, release_from_events, samples_within, test_window
+from pantomon_core.io.events import (
+    ReleaseSpan,
+    check_events,
+    release_from_events,
+    release_spans,
+    samples_within,
+    test_window,
+)
 from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC, TEST_EVENTS_TOPIC
 from pantomon_core.io.validation import validate_recording
 from pantomon_core.method.analysis import AnalysisResult, analyse_signals
@@ -71,8 +78,19 @@ def judge_recording(frame_t: FloatArray, frame_xyz: FloatArray, head_t: FloatArr
     if baseline is not None and topics is not None:
         baseline.check_fits(topics=topics)
     t = clean.t_s
-    release = release_from_events(checked)
     t0 = float(t[0])
+    try:
+        spans = release_spans(checked, t0, float(t[-1]))
+    except AnalysisError as exc:
+        return check_result(AnalysisResult.unknown(str(exc), source, baseline), notes)
+    if len(spans) > 1:  # a test of several releases, judged as one
+        from pantomon_core.method.releases import analyse_releases
+
+        shifted = [ReleaseSpan(s.number, s.release_s - t0, s.start_s - t0, s.end_s - t0) for s in spans]
+        result = analyse_releases(t - t0, clean.frame_vertical, clean.head_vertical, shifted, params, source,
+                                  baseline, early, InitialStatePrior.from_events(checked))
+        return check_result(result, notes)
+    release = release_from_events(checked)
     result = analyse_signals(t - t0, clean.frame_vertical, clean.head_vertical, params,
                              None if release is None else release - t0, source=source, baseline=baseline,
                              early=early, prior=InitialStatePrior.from_events(checked))

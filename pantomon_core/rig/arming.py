@@ -21,7 +21,7 @@ from typing import Any
 
 from pantomon_core.errors import PantomonError
 from pantomon_core.model.params import PantographParams, load_params
-from pantomon_core.rig.plan import TestPlan, parse_options
+from pantomon_core.rig.plan import DEFAULT_SETTLE_S, TestPlan, parse_options
 from pantomon_core.rig.shaker import ShakerLimits, make_excitation
 
 UNCONFIGURED, INACTIVE, ACTIVE, FINALIZED = "unconfigured", "inactive", "active", "finalized"
@@ -44,7 +44,9 @@ def is_plan_setting(name: str) -> bool:
 
 def plan_from_settings(settings: Mapping[str, Any]) -> TestPlan:
     """The configured test from the exciter's settings by their parameter names (``excitation.*``, ``limits.*``,
-    ``duration_s``, ``params_file``), checked against the limits, and what a start runs loaded now.
+    ``duration_s``, ``params_file``; ``excitation.releases`` and ``excitation.settle_s`` for a test of several
+    releases), checked against the limits (a settle too short for the response to die out included), and what a
+    start runs loaded now.
 
     Raises:
         ShakerLimitError: beyond the shaker's limits.
@@ -59,8 +61,12 @@ def plan_from_settings(settings: Mapping[str, Any]) -> TestPlan:
         options.setdefault("amplitude_m", float(settings["excitation.amplitude_m"]))
         options.setdefault("hold_s", float(settings["excitation.hold_s"]))
     approach_s = float(settings["excitation.approach_s"]) if kind == "release" else 0.0
+    releases = int(settings.get("excitation.releases", 1))
+    if releases > 1 and kind != "release":
+        raise PantomonError(f"excitation.releases {releases}: only a release test has several releases")
+    settle_s = float(settings.get("excitation.settle_s", DEFAULT_SETTLE_S))
     plan = TestPlan(make_excitation(kind, **options), approach_s, float(settings["duration_s"]), params,
-                    limits=limits)
+                    limits=limits, releases=releases if kind == "release" else 1, settle_s=settle_s)
     plan.check()
     for tau_s in (0.0, 0.5 * plan.approach_s, plan.approach_s + 0.1):
         plan.command_at(tau_s)

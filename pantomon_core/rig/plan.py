@@ -8,6 +8,12 @@ ends (order 11), so that the pan head, undamped on its springs while the shaker 
 (oscillating by less than 1e-5 of the preload after 5 s: its natural frequency is 2.3 Hz); then it holds the
 frame for the profile's ``hold_s`` and releases it. With ``approach_s = 0`` the test starts at the preload, held
 (a recording started after the approach).
+
+A release test of several releases (``releases``: k) repeats that cycle: after each release but the last the frame
+is left free for ``settle_s``, long enough for the response to die out (to :data:`AT_REST_RELATIVE` of the
+preload, by the plan's model) and for the rest level to be measured (:data:`REST_MEASURED_S`), so that the next
+approach starts from rest; the last release is followed by ``response_s``. Each release is announced by its own
+test event, numbered from 1 (:meth:`TestRun.events_due`).
 """
 
 from __future__ import annotations
@@ -39,6 +45,18 @@ SMOOTHSTEP_ORDER = 5
 """Derivatives of the approach that are zero at both of its ends."""
 CHECK_RATE_FLOOR_HZ = 200.0
 """The engaged motion is predicted at 20 times the shaker's bandwidth, and at least at this rate (Hz)."""
+DEFAULT_SETTLE_S = 15.0
+"""A test of several releases: the frame left free after each release but the last this long by default, s (the
+paper's pantograph needs :func:`settle_needed_s` = 10.6 s after the rig's release)."""
+AT_REST_RELATIVE = 1e-4
+"""A release's response has died out when the model's free response stays below this fraction of the preload (both
+DOFs): the next approach then starts from rest (the pan head, undamped while the frame is held, keeps what is left
+of its motion through the hold: 2 um at a 20 mm preload, far below what the identification can see)."""
+REST_MEASURED_S = 2.0
+"""After a release's response has died out, this much rest before the next approach: its rest level and noise are
+measured there, s (the reconstruction needs at least 1 s)."""
+MAX_RELEASES = 20
+"""The most releases one test holds."""
 
 
 def parse_options(items: Sequence[str]) -> dict[str, float]:
@@ -88,6 +106,43 @@ def approach_command(target_m: float, tau_s: float, approach_s: float) -> Shaker
     return ShakerCommand(ShakerMode.POSITION, target_m * value, target_m * slope / approach_s, 0.0)
 
 
+def die_out_s(params: PantographParams, initial_state: FloatArray, relative: float = AT_REST_RELATIVE) -> float:
+    """How long the model's free response from rest at ``initial_state`` ``(x_p, x_s, v_p, v_s)`` takes to stay
+    below ``relative`` times the largest initial displacement, on both DOFs, s: the modal envelope
+    ``sum_i |c_i v_i| exp(Re(lambda_i) t)``, which bounds the displacement from above, reaches it then."""
+    from pantomon_core.model.lumped import state_matrix
+
+    z0 = np.asarray(initial_state, float)
+    scale = float(np.max(np.abs(z0[:2])))
+    if scale == 0.0:
+        return 0.0
+    lam, vec = np.linalg.eig(state_matrix(params))
+    weights = np.abs(vec[:2] * np.linalg.solve(vec, z0.astype(complex)))  # (DOF, mode)
+    rates = lam.real
+    if np.any(rates >= 0):
+        return float("inf")
+
+    def envelope(t: float) -> float:
+        return float(np.max(weights @ np.exp(rates * t)))
+
+    target = relative * scale
+    lo, hi = 0.0, 1.0
+    while envelope(hi) > target:
+        lo, hi = hi, 2.0 * hi
+        if hi > 1e6:
+            return float("inf")
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if envelope(mid) > target else (lo, mid)
+    return hi
+
+
+def settle_needed_s(params: PantographParams, excitation: Release) -> float:
+    """The shortest settle after a release of a test of several releases, s: its response dies out
+    (:func:`die_out_s`) and :data:`REST_MEASURED_S` of rest follow."""
+    return die_out_s(params, excitation.initial_state()) + REST_MEASURED_S
+
+
 @dataclass(frozen=True)
 class TestPlan:
     """A shaker test (see the module docstring). Times are s from the test's start.
@@ -98,6 +153,8 @@ class TestPlan:
         response_s: how long the test lasts after the release (release tests) or after the profile's start.
         params: the model the engaged motion is predicted with; coupling: the shaker's position-mode coupling.
         limits: what the shaker can do: a plan beyond them is refused (:meth:`check`), never clipped.
+        releases: release tests: how many releases the test holds (each: approach, hold, release; see the module
+            docstring); settle_s: the frame left free after each release but the last, s.
     """
 
     excitation: Excitation
@@ -106,8 +163,22 @@ class TestPlan:
     params: PantographParams = field(default_factory=PantographParams)
     coupling: ShakerCoupling = field(default_factory=ShakerCoupling)
     limits: ShakerLimits = field(default_factory=ShakerLimits)
+    releases: int = 1
+    settle_s: float = DEFAULT_SETTLE_S
 
     def __post_init__(self) -> None:
+        if isinstance(self.releases, bool) or not isinstance(self.releases, int) or not \
+                1 <= self.releases <= MAX_RELEASES:
+            raise ShakerLimitError(f"a test holds 1 to {MAX_RELEASES} releases, got {self.releases!r}")
+        if self.releases > 1:
+            if not isinstance(self.excitation, Release):
+                raise ShakerLimitError(f"{self.excitation.kind}: only a release test has several releases")
+            if not self.approach_s > 0:
+                raise ShakerLimitError(f"a test of {self.releases} releases brings the frame back to the preload "
+                                       "along the approach before each release: the approach must last more than 0 s")
+            if not (np.isfinite(self.settle_s) and self.settle_s > 0):
+                raise ShakerLimitError(f"the settle after each release must last a finite, positive time, got "
+                                       f"{self.settle_s!r} s")
         if not (np.isfinite(self.approach_s) and self.approach_s >= 0):
             raise ShakerLimitError(f"the approach must last a finite, non-negative time, got {self.approach_s!r} s")
         if self.approach_s > 0 and not isinstance(self.excitation, Release):
@@ -116,20 +187,44 @@ class TestPlan:
             raise ShakerLimitError(f"the response must last a finite, non-negative time, got {self.response_s!r} s")
 
     @property
+    def cycle_s(self) -> float:
+        """A test of several releases: from one approach's start to the next, s (approach, hold, settle)."""
+        return self.approach_s + (self.excitation.release_s or 0.0) + self.settle_s
+
+    @property
     def duration_s(self) -> float:
         """From the start to the end of the test."""
+        if self.releases > 1:
+            return (self.releases - 1) * self.cycle_s + self.approach_s + (self.excitation.release_s or 0.0) + \
+                self.response_s
         return self.approach_s + (self.excitation.release_s or 0.0) + self.response_s
 
     @property
     def release_s(self) -> float | None:
-        """The release instant (release tests), from the start."""
+        """The (first) release instant (release tests), from the start."""
         r = self.excitation.release_s
         return None if r is None else self.approach_s + r
 
     @property
+    def release_times_s(self) -> tuple[float, ...]:
+        """Every release instant in order (release tests; empty for other profiles), from the start."""
+        first = self.release_s
+        if first is None:
+            return ()
+        return tuple(first + j * self.cycle_s if j else first for j in range(self.releases))
+
+    @property
     def engaged_until_s(self) -> float:
         """When the shaker lets go of the frame for good, from the start."""
+        if self.releases > 1:
+            return self.release_times_s[-1]
         return self.approach_s + self.excitation.active_s
+
+    def release_number_at(self, tau_s: float) -> int:
+        """The number (from 1) of the release whose cycle ``tau_s`` (from the start) falls in."""
+        if self.releases == 1:
+            return 1
+        return 1 + int(min(self.releases - 1, max(0.0, np.floor(tau_s / self.cycle_s))))
 
     @property
     def hold_command_m(self) -> float:
@@ -159,8 +254,15 @@ class TestPlan:
             return ShakerCommand(ShakerMode.POSITION, 0.0, 0.0, 0.0)
         return ShakerCommand(ShakerMode.FORCE, 0.0, 0.0, 0.0)
 
+    def _cycle_time(self, t_s: FloatArray) -> FloatArray:
+        """The times from the start of each one's release cycle (a test of several releases)."""
+        cycle = np.clip(np.floor(t_s / self.cycle_s), 0, self.releases - 1)
+        return np.asarray(t_s - cycle * self.cycle_s, float)
+
     def command_at(self, tau_s: float) -> ShakerCommand:
         """The command ``tau_s`` after the start."""
+        if self.releases > 1:
+            tau_s = float(self._cycle_time(np.array([tau_s]))[0])
         if tau_s < self.approach_s:
             return approach_command(self.hold_command_m, tau_s, self.approach_s)
         return self.excitation.commands(np.array([tau_s - self.approach_s]), self.coupling, self.params.k_p,
@@ -169,6 +271,8 @@ class TestPlan:
     def commands(self, t_s: FloatArray) -> CommandSeries:
         """The commands at times ``t_s`` from the start (shape (n,)); zero-order hold between them."""
         t = np.asarray(t_s, float)
+        if self.releases > 1:
+            t = self._cycle_time(t)
         series = self.excitation.commands(t - self.approach_s, self.coupling, self.params.k_p, self.params.k_s)
         if self.approach_s > 0:
             for i in np.flatnonzero(t < self.approach_s):
@@ -191,6 +295,13 @@ class TestPlan:
         limits = self.limits
         exc = self.excitation
         exc.check_commands(limits)
+        if self.releases > 1 and isinstance(exc, Release):
+            needed = settle_needed_s(self.params, exc)
+            if self.settle_s < needed:
+                raise ShakerLimitError(f"release: a settle of {self.settle_s:g} s after each release is too short: the "
+                                       f"model's response takes {needed - REST_MEASURED_S:.1f} s to die out and "
+                                       f"{REST_MEASURED_S:g} s of rest must follow before the next approach; settle "
+                                       f"for at least {np.ceil(needed):g} s")
         if isinstance(exc, Release):
             target = self.hold_command_m
             if abs(target) > limits.stroke_m:
@@ -226,10 +337,14 @@ class TestPlan:
                                    f"velocity limit {limits.velocity_mps:.4g} m/s")
 
     def describe(self) -> dict[str, float | str]:
-        """The plan as a test event's ``excitation``: the profile's kind and options, and the approach."""
+        """The plan as a test event's ``excitation``: the profile's kind and options, the approach, and for a test of
+        several releases their number and the settle after each."""
         out = self.excitation.describe()
         if self.approach_s > 0:
             out["approach_s"] = self.approach_s
+        if self.releases > 1:
+            out["releases"] = self.releases
+            out["settle_s"] = self.settle_s
         return out
 
 
@@ -240,7 +355,7 @@ RELEASED_COMMAND_RATE_HZ = 10.0
 @dataclass
 class TestRun:
     """A plan running on the live rig from ``t0_ns`` (ROS time, ns): which commands to send up to a horizon (on a
-    grid of ``command_rate_hz``, and the release at its exact instant) and which events are due.
+    grid of ``command_rate_hz``, and each release at its exact instant) and which events are due.
 
     Each command is stamped with the instant it applies; the exciter sends them ahead of it by its lead. While the
     shaker is released (after a release: nothing to hold, the plant's command timeout does not act) only every
@@ -252,8 +367,8 @@ class TestRun:
     t0_ns: int
     command_rate_hz: float = 200.0
     next_k: int = 0
-    release_sent: bool = False
-    release_announced: bool = False
+    releases_sent: int = 0
+    releases_announced: int = 0
     ended: bool = False
     last_mode: ShakerMode | None = None
     unit_id: str | None = None
@@ -262,8 +377,19 @@ class TestRun:
 
     @property
     def release_ns(self) -> int | None:
+        """The first release instant (ns), None for a profile without one."""
         r = self.plan.release_s
         return None if r is None else self.t0_ns + round(r * 1e9)
+
+    @property
+    def release_times_ns(self) -> tuple[int, ...]:
+        """Every release instant in order, ns."""
+        return tuple(self.t0_ns + round(r * 1e9) for r in self.plan.release_times_s)
+
+    def release_number(self, stamp_ns: int) -> int | None:
+        """The number (from 1) of the release at ``stamp_ns``, None when no release is there."""
+        releases = self.release_times_ns
+        return releases.index(stamp_ns) + 1 if stamp_ns in releases else None
 
     @property
     def end_ns(self) -> int:
@@ -275,19 +401,21 @@ class TestRun:
         out: list[tuple[int, ShakerCommand]] = []
         horizon = min(max(horizon_ns, self.t0_ns), self.end_ns)
         period_ns = 1e9 / self.command_rate_hz
-        release = self.release_ns
+        releases = self.release_times_ns
         while True:
             stamp = self.t0_ns + round(self.next_k * period_ns)
-            if release is not None and not self.release_sent and release <= min(stamp, horizon):
-                self.release_sent = True
-                cmd = self._at(release)
+            due = releases[self.releases_sent] if self.releases_sent < len(releases) else None
+            if due is not None and due <= min(stamp, horizon):
+                assert self.plan.release_s is not None
+                cmd = self.plan.command_at(self.plan.release_s)  # every release lets go alike: the first's command
+                self.releases_sent += 1
                 self.last_mode = cmd.mode
-                out.append((release, cmd))
+                out.append((due, cmd))
                 continue
             if stamp > horizon:
                 return out
             self.next_k += 1
-            if stamp == release:
+            if stamp in releases:
                 continue
             cmd = self._at(stamp)
             thin = max(1, round(self.command_rate_hz / RELEASED_COMMAND_RATE_HZ))
@@ -300,20 +428,22 @@ class TestRun:
         return self.plan.command_at((stamp_ns - self.t0_ns) * 1e-9)
 
     def events_due(self, now_ns: int) -> list[tuple[str, int]]:
-        """The test events due at ``now_ns`` (``release`` once its instant has passed, ``end`` at the end), each
-        with its stamp (ns); after ``end`` the run is over (:attr:`ended`)."""
+        """The test events due at ``now_ns`` (each ``release`` once its instant has passed, ``end`` at the end),
+        each with its stamp (ns); after ``end`` the run is over (:attr:`ended`). A release's number is
+        :meth:`release_number` of its stamp."""
         out: list[tuple[str, int]] = []
-        release = self.release_ns
-        if release is not None and not self.release_announced and now_ns >= release:
-            self.release_announced = True
-            out.append(("release", release))
+        releases = self.release_times_ns
+        while self.releases_announced < len(releases) and now_ns >= releases[self.releases_announced]:
+            out.append(("release", releases[self.releases_announced]))
+            self.releases_announced += 1
         if not self.ended and now_ns >= self.end_ns:
             self.ended = True
             out.append(("end", self.end_ns))
         return out
 
 
-__all__ = ["TestPlan", "TestRun", "approach_command", "parse_options", "smoothstep", "smoothstep_peak_slope"]
+__all__ = ["AT_REST_RELATIVE", "DEFAULT_SETTLE_S", "MAX_RELEASES", "REST_MEASURED_S", "TestPlan", "TestRun",
+           "approach_command", "die_out_s", "parse_options", "settle_needed_s", "smoothstep", "smoothstep_peak_slope"]
 
 TestPlan.__test__ = False  # type: ignore[attr-defined]
 TestRun.__test__ = False  # type: ignore[attr-defined]

@@ -70,8 +70,9 @@ class Recording:
         true_states: ``(x_p, x_s, v_p, v_s)`` at the sample times, m and m/s, (n, 4).
         true_accelerations: kinematic ``(a_p, a_s)`` at the sample times, m/s^2, (n, 2).
         commands: the shaker commands at the sample times.
-        release_s: the release instant (release test) or None.
+        release_s: the (first) release instant (release test) or None.
         active_end_s: when the shaker disengaged for good.
+        release_times_s: every release instant of the test, in order (empty: none).
     """
 
     t_s: FloatArray
@@ -87,6 +88,7 @@ class Recording:
     release_s: float | None
     active_end_s: float
     plan: TestPlan | None = None
+    release_times_s: tuple[float, ...] = ()
 
 
 class RigSimulator:
@@ -194,4 +196,5 @@ def simulate_test(plant: PlantModel, test: Excitation | TestPlan, config: Simula
         release_s=plan.release_s,
         active_end_s=plan.engaged_until_s,
         plan=plan,
+        release_times_s=plan.release_times_s,
     )

@@ -30,9 +30,9 @@ from pantomon_core.method.identification import Identification
 from pantomon_core.method.judgement import (
     CHECKS,
     decide,
-    detection_threshold,
     has_joint_check,
     joint_test,
+    signature_thresholds,
     t2_threshold,
 )
 from pantomon_core.model.faults import Fault, apply_faults
@@ -277,7 +277,9 @@ def test_version_1_file_still_loads_with_its_meaning(tmp_path: Path) -> None:
     np.testing.assert_allclose(b.mean_covariance_matrix, 0.02 ** 2 * np.eye(4) / 5)
     assert b.dof == pytest.approx(4.0)
     # no correlations were estimated: no joint statistic, the five signatures share the rate
-    assert not has_joint_check(b) and detection_threshold(b) == pytest.approx(stats.norm.isf(0.01 / 5))
+    assert not has_joint_check(b)
+    assert signature_thresholds(b).signature == pytest.approx({k: stats.norm.isf(0.01 / 5) for k in FITTED})
+    assert signature_thresholds(b).joint_tail is None
     assert decide(ident(REF.copy()), b).verdict == "HEALTHY"
     assert decide(ident(REF.copy()), b).statistic_threshold is None
     y = REF.copy()

@@ -17,9 +17,10 @@ from pantomon_core.method.baseline import Baseline, load_baseline, model_baselin
 from pantomon_core.method.identification import Identification
 from pantomon_core.method.judgement import (
     FAULTY_SEVERITY,
+    JOINT,
     decide,
-    detection_threshold,
     signature_correlation,
+    signature_thresholds,
     t2_threshold,
 )
 from pantomon_core.model.faults import Fault, apply_faults
@@ -107,10 +108,13 @@ def test_cramer_rao_level_uncertainty_on_c_p() -> None:
 
 
 def test_threshold_from_spread_and_rate() -> None:
+    """Without a test's covariance every check has the equal split's threshold."""
     b1 = model_baseline(false_alarm_rate=0.01)
     b2 = model_baseline(false_alarm_rate=0.05)
-    assert detection_threshold(b1) == pytest.approx(2.9352, abs=1e-3)  # Phi^-1(1 - 0.01 / 6)
-    assert detection_threshold(b2) < detection_threshold(b1)
+    one = signature_thresholds(b1)
+    assert one.signature == pytest.approx({k: 2.9352 for k in FITTED}, abs=1e-3)  # Phi^-1(1 - 0.01 / 6)
+    assert one.joint_tail == pytest.approx(0.01 / 6) and one.detectable_log_change is None
+    assert max(signature_thresholds(b2).signature.values()) < min(one.signature.values())
 
 
 # a 1 kHz, 40 s, 20 mm, 0.02 m/s^2 test's relative identification covariance
@@ -128,56 +132,108 @@ def _version_1(alpha: float) -> Baseline:
                     param_spread={k: 0.004 for k in FITTED}, n_recordings=400, false_alarm_rate=alpha)
 
 
-def _family_failures(v: np.ndarray, c: float, joint: bool, n: int, seed: int) -> float:
-    """The fraction of healthy deviations ``d ~ N(0, V)`` (scipy's sampler) failing any check at the common
-    threshold ``c``: a one-sided signature beyond it, or ``T^2`` beyond the chi-square quantile of its tail."""
-    d = stats.multivariate_normal(np.zeros(4), v, seed=seed).rvs(n)
+_SIDES = ((0, -1), (1, -1), (2, -1), (3, -1), (3, +1))  # the five signatures: parameter, direction of its fault
+
+
+def _failures(v: np.ndarray, c: dict[str, float], joint_tail: float | None, d: np.ndarray) -> np.ndarray:
+    """Which deviations ``d`` (n, 4) fail any check at the thresholds ``c`` (by parameter) and, when given, the
+    joint check at the tail ``joint_tail`` (``T^2`` beyond scipy's chi-square quantile)."""
     w = np.linalg.inv(v)
     z = (d @ w) / np.sqrt(np.diag(w))
-    fail = (z[:, 0] < -c) | (z[:, 1] < -c) | (z[:, 2] < -c) | (np.abs(z[:, 3]) > c)
-    if joint:
-        fail |= np.einsum("ij,jk,ik->i", d, w, d) > stats.chi2.isf(stats.norm.sf(c), 4)
-    return float(np.mean(fail))
+    fail = np.zeros(d.shape[0], bool)
+    for k, sign in _SIDES:
+        fail |= sign * z[:, k] > c[FITTED[k]]
+    if joint_tail is not None:
+        fail |= np.einsum("ij,jk,ik->i", d, w, d) > stats.chi2.isf(joint_tail, 4)
+    return fail
 
 
-def test_calibrated_threshold_against_the_multivariate_normal_rectangle() -> None:
-    """Five signatures alone (a version-1 baseline): at the calibrated threshold the healthy test's signatures,
-    normal with the correlation of ``V^-1``, all pass with probability ``1 - alpha``, by scipy's multivariate normal
-    CDF over the rectangle; the equal split's threshold is above it, the single check's below."""
+def _healthy(v: np.ndarray, n: int, seed: int) -> np.ndarray:
+    return np.asarray(stats.multivariate_normal(np.zeros(4), v, seed=seed).rvs(n))
+
+
+def test_signature_thresholds_against_the_multivariate_normal_rectangle() -> None:
+    """Five signatures alone (a version-1 baseline): at their thresholds the healthy test's signatures, normal with
+    the correlation of ``V^-1``, all pass with probability ``1 - alpha``, by scipy's multivariate normal CDF over
+    the rectangle; every threshold at least the single check's."""
     alpha = 0.01
     b = _version_1(alpha)
     v = b.predictive_covariance + _S
-    c = detection_threshold(b, v)
+    t = signature_thresholds(b, v)
+    c = t.signature
     w = np.linalg.inv(v)
     r = w / np.sqrt(np.outer(np.diag(w), np.diag(w)))
     np.testing.assert_allclose(signature_correlation(v), r, rtol=1e-12)
-    inside = stats.multivariate_normal(np.zeros(4), r).cdf(np.array([np.inf, np.inf, np.inf, c]),
-                                                         lower_limit=np.array([-c, -c, -c, -c]))
+    inside = stats.multivariate_normal(np.zeros(4), r).cdf(
+        np.array([np.inf, np.inf, np.inf, c["m_s"]]), lower_limit=np.array([-c["c_p"], -c["k_p"], -c["k_s"],
+                                                                           -c["m_s"]]))
     assert 1.0 - inside == pytest.approx(alpha, rel=0.08)
-    assert stats.norm.isf(alpha) < c < stats.norm.isf(alpha / 5)
-    assert detection_threshold(b, v) == c  # deterministic
+    assert all(x >= stats.norm.isf(alpha) for x in c.values()) and t.joint_tail is None
+    assert signature_thresholds(b, v) == t  # deterministic
 
 
 @pytest.mark.parametrize("alpha", [0.01, 0.05])
-def test_calibrated_threshold_keeps_the_family_rate_with_the_joint_check(alpha: float) -> None:
+def test_signature_thresholds_keep_the_family_rate_with_the_joint_check(alpha: float) -> None:
     """The model baseline (known spread, six checks): healthy deviations drawn by scipy fail any check at the
-    calibrated threshold with the stated rate, where the equal split's ``alpha / 6`` fails fewer."""
+    signatures' thresholds and the joint check's ``alpha / 6`` with the stated rate."""
     b = model_baseline(false_alarm_rate=alpha)
     v = b.predictive_covariance + _S
-    c = detection_threshold(b, v)
+    t = signature_thresholds(b, v)
     n = 200_000
-    rate = _family_failures(v, c, True, n, seed=3)
+    rate = float(np.mean(_failures(v, t.signature, t.joint_tail, _healthy(v, n, 3))))
     se = math.sqrt(alpha * (1 - alpha) / n)
     assert abs(rate - alpha) < 0.04 * alpha + 3 * se, rate
-    assert _family_failures(v, float(stats.norm.isf(alpha / 6)), True, n, seed=3) < rate
-    # decide uses the same threshold, and the joint check at the same tail probability
+    assert t.joint_tail == pytest.approx(alpha / 6)
+    # decide uses the same thresholds, and the joint check at its tail
     y = _REF.copy()
-    y[0] -= 0.5 * c * math.sqrt(v[0, 0])
+    y[0] -= 0.5 * t.signature["c_p"] * math.sqrt(v[0, 0])
     ident = Identification(PantographParams().replace(**{k: float(np.exp(x)) for k, x in zip(FITTED, y, strict=True)}),
                            _STD, _S, (0.02, 0.02), 1.0, 40.0, 2000)
     decision = decide(ident, b)
-    assert decision.verdict == "HEALTHY" and decision.threshold == c
-    assert decision.statistic_threshold == pytest.approx(t2_threshold(float(stats.norm.sf(c)), math.inf))
+    assert decision.verdict == "HEALTHY" and decision.thresholds == t.as_dict()
+    assert decision.thresholds[JOINT] == pytest.approx(stats.norm.isf(alpha / 6))
+    assert decision.threshold == t.signature[decision.threshold_of]
+    assert decision.statistic_threshold == pytest.approx(t2_threshold(alpha / 6, math.inf))
+
+
+def _history_like_covariance() -> np.ndarray:
+    """A unit's own history (8 tests, 0.3 % variation, the history mean known to a third of it) plus one test:
+    the signatures' standard deviations differ by a factor of two (k_s the best known)."""
+    variation = 0.003 ** 2 * np.eye(4)
+    return variation * (1 + 1 / 8) + _S * (1 + 1 / 8)
+
+
+def test_every_fault_kind_is_found_at_the_same_change_and_no_smaller_one_keeps_the_rate() -> None:
+    """The thresholds' rule, checked by an independent Monte Carlo (scipy's sampler, another seed than the
+    calibration's): (1) each fault kind's change of ``detectable_log_change`` (in the log of its parameter, in its
+    direction) is found by its signature in 95 % of tests; (2) the family's rate is the stated one; (3) a change 4 %
+    smaller cannot be found so by every kind at the same rate: thresholds made for it fail healthy tests more often
+    (the rule is the smallest change the rate allows); (4) the leak, harder to see than the head springs, gets the
+    lower threshold."""
+    alpha = 0.01
+    b = model_baseline(false_alarm_rate=alpha, unit_spread=1e-6)
+    v = b.predictive_covariance + _history_like_covariance()
+    t = signature_thresholds(b, v)
+    change = t.detectable_log_change
+    assert change is not None
+    w = np.linalg.inv(v)
+    sigma = 1.0 / np.sqrt(np.diag(w))
+    n = 200_000
+    noise = _healthy(v, n, 17)
+    for k, sign in _SIDES:
+        shifted = noise.copy()
+        shifted[:, k] += sign * change
+        z = (shifted @ w) / np.sqrt(np.diag(w))
+        found = float(np.mean(sign * z[:, k] > t.signature[FITTED[k]]))
+        assert found == pytest.approx(0.95, abs=0.006), (FITTED[k], sign, found)
+        # the same in closed form: the signature's z moves by change / sigma_k
+        assert stats.norm.sf(t.signature[FITTED[k]] - change / sigma[k]) == pytest.approx(0.95, abs=0.003)
+    rate = float(np.mean(_failures(v, t.signature, t.joint_tail, noise)))
+    assert abs(rate - alpha) < 0.04 * alpha + 3 * math.sqrt(alpha * (1 - alpha) / n), rate
+    smaller = {name: max(stats.norm.isf(alpha), 0.96 * change / sigma[i] - stats.norm.isf(0.05))
+               for i, name in enumerate(FITTED)}
+    assert float(np.mean(_failures(v, smaller, t.joint_tail, noise))) > 1.15 * alpha
+    assert t.signature["c_p"] < t.signature["k_s"] and sigma[0] > sigma[2]
 
 
 def test_family_rate_kept_against_a_baseline_known_to_few_degrees_of_freedom() -> None:
@@ -275,3 +331,32 @@ def test_verdict_json_fields() -> None:
     assert isinstance(d["decided_after_s"], float)
     assert d["baseline"]["kind"] == "model" and d["baseline"]["false_alarm_rate"] == 0.01
     assert set(d["identification"]["params"]) == set(FITTED)
+
+
+def test_the_verdict_message_the_store_and_the_report_show_the_threshold_that_decided() -> None:
+    """A 10 % leak: decided by the leak's own threshold, which the analysis JSON, the final and firm verdict messages
+    (schema-checked), the fleet store's record and the HTML report all carry."""
+    from pantomon_core.io import messages
+    from pantomon_core.live.judging import Judged
+    from pantomon_core.live.messages import final_verdict, firm_verdict
+    from pantomon_core.method.decision import Look
+    from pantomon_core.method.fleet_judgement import UnitBaseline, test_record
+    from pantomon_core.report.html import render_report, report_entry
+
+    t, f, h = _signals(PantographParams(), [Fault.parse("dashpot_leak=0.1")], seed=4, duration=20.0)
+    result = analyse_signals(t, f, h, early=False)
+    assert result.decision is not None and result.fault is not None and result.fault.type == "dashpot_leak"
+    d = result.as_dict()["identification"]
+    assert d["threshold_of"] == "c_p" and d["threshold"] == d["thresholds"]["c_p"] == result.decision.threshold
+    assert set(d["thresholds"]) == {*FITTED, JOINT}
+    msg = final_verdict("t-1", 1.0, "model", Judged.of(result), 100, 0.1)
+    assert messages.decode("verdict", messages.encode("verdict", msg))["threshold"] == {
+        "check": "c_p", "z": round(d["threshold"], 4)}
+    look = Look(3.0, result.verdict, result.reason, result.fault, False, (), 1, d["threshold"], "c_p")
+    firm = firm_verdict("t-1", 1.0, "model", look)
+    assert messages.decode("verdict", messages.encode("verdict", firm))["threshold"]["check"] == "c_p"
+    record = test_record(result.as_dict(), unit_id="U1", test_id="t-1", started_s=0.0,
+                         baseline=UnitBaseline(model_baseline(), "model"), source="test", digest="sha256:0")
+    assert record.threshold == d["threshold"]
+    html_text = render_report([report_entry(result, "leak")])
+    assert f"the threshold that decided: |z| &gt; {d['threshold']:.2f} on c_p" in html_text

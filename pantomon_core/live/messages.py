@@ -31,15 +31,22 @@ def _fault(fault: FaultEstimate | None) -> dict[str, Any] | None:
 def verdict_message(*, test_id: str, stamp_s: float, status: str, verdict: Verdict, reason: str,
                     fault: FaultEstimate | None, decided_after_s: float | None, baseline: str,
                     samples: int | None = None, analysis_s: float | None = None,
-                    analysis: dict[str, Any] | None = None, unit_id: str | None = None) -> dict[str, Any]:
+                    analysis: dict[str, Any] | None = None, unit_id: str | None = None,
+                    threshold: float | None = None, threshold_of: str = "",
+                    decided_release: int | None = None) -> dict[str, Any]:
     """A verdict message (``msgs_json/verdict.schema.json``): ``status`` is ``firm`` (during the test) or
     ``final`` (at its end, the record); ``stamp_s`` ROS time, s; ``unit_id`` the pantograph judged (None: not
-    named)."""
+    named); ``threshold`` the threshold that decided, on the check ``threshold_of`` (a parameter's fault signature,
+    or ``joint``); ``decided_release`` the release ``decided_after_s`` counts from (a test of several releases)."""
     msg: dict[str, Any] = {"verdict": str(verdict), "unit_id": unit_id, "test_id": test_id, "fault": _fault(fault),
                            "status": status,
                            "decided_after_s": decided_after_s,
                            "reason": reason[:2000], "stamp_s": max(0.0, stamp_s), "baseline": baseline,
                            "schema": VERDICT_SCHEMA_ID}
+    if threshold is not None and threshold_of:
+        msg["threshold"] = {"check": threshold_of, "z": round(float(threshold), 4)}
+    if decided_release is not None:
+        msg["decided_release"] = int(decided_release)
     if samples is not None:
         msg["samples"] = int(samples)
     if analysis_s is not None:
@@ -53,20 +60,27 @@ def final_verdict(test_id: str, stamp_s: float, baseline: str, judged: Judged, s
                   analysis_s: float) -> dict[str, Any]:
     """The end-of-test verdict of a judged test (of its unit; against its unit's history when it was judged so,
     else against ``baseline``)."""
+    ident = (judged.analysis or {}).get("identification") or {}
+    threshold = ident.get("threshold") if isinstance(ident.get("threshold"), (int, float)) else None
+    release = (judged.analysis or {}).get("decided_release")
     return verdict_message(test_id=test_id, stamp_s=stamp_s, status="final", verdict=judged.verdict,
                            reason=judged.reason, fault=judged.fault, decided_after_s=judged.decided_after_s,
                            baseline=(judged.baseline or baseline)[:1000], samples=samples, analysis_s=analysis_s,
-                           analysis=judged.analysis, unit_id=judged.unit_id)
+                           analysis=judged.analysis, unit_id=judged.unit_id, threshold=threshold,
+                           threshold_of=str(ident.get("threshold_of") or ""),
+                           decided_release=release if isinstance(release, int) else None)
 
 
 def firm_verdict(test_id: str, stamp_s: float, baseline: str, firm: Look, unit_id: str | None = None
                  ) -> dict[str, Any]:
     """The verdict published during a test as soon as it is firm (the look that made it firm)."""
+    of_release = f" of release {firm.release}" if firm.release > 1 else ""
     return verdict_message(test_id=test_id, stamp_s=stamp_s, status="firm", verdict=firm.verdict,
-                           reason=f"{firm.reason} (firm after {firm.after_release_s:.1f} s of response; the test goes "
-                                  "on)",
+                           reason=f"{firm.reason} (firm after {firm.after_release_s:.1f} s of response{of_release}; "
+                                  "the test goes on)",
                            fault=firm.fault, decided_after_s=firm.after_release_s, baseline=baseline[:1000],
-                           unit_id=unit_id)
+                           unit_id=unit_id, threshold=firm.threshold, threshold_of=firm.threshold_of,
+                           decided_release=firm.release if firm.release > 1 else None)
 
 
 def phase_message(*, test_id: str, stamp_s: float, status: str, samples: int, session: str,

@@ -160,6 +160,8 @@ class AnalysisResult:
                 if np.all(np.isfinite(i.relative_cov)) else None,
                 "z": dict(self.decision.z) if self.decision else {},
                 "threshold": self.decision.threshold if self.decision else None,
+                "threshold_of": self.decision.threshold_of if self.decision else "",
+                "thresholds": dict(self.decision.thresholds) if self.decision else {},
                 "joint_t2": self.decision.statistic if self.decision else None,
                 "joint_t2_threshold": self.decision.statistic_threshold if self.decision else None,
                 "fit_ratio": i.fit_ratio, "window_s": i.window_s,

@@ -47,6 +47,7 @@ class Look:
         solution: the fit's solution vector (warm start of the next look).
         release: the release whose response the window counts from (a test of several releases: the look judged
             the releases before it whole, and this one up to the window).
+        threshold, threshold_of: the threshold that decided and its check (:class:`~.judgement.Decision`'s).
     """
 
     after_release_s: float
@@ -56,6 +57,8 @@ class Look:
     died_out: bool
     solution: tuple[float, ...] = ()
     release: int = 1
+    threshold: float | None = None
+    threshold_of: str = ""
 
     @property
     def key(self) -> VerdictKey:

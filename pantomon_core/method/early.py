@@ -155,7 +155,8 @@ def look(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise AnalysisError(f"cannot identify the model from this response: {exc}") from exc
     decision = decide(ident, baseline)
-    taken = Look(after, decision.verdict, decision.reason, decision.fault, died_out(data), ident.solution)
+    taken = Look(after, decision.verdict, decision.reason, decision.fault, died_out(data), ident.solution,
+                 threshold=decision.threshold, threshold_of=decision.threshold_of)
     _LOOKS[key] = taken
     while len(_LOOKS) > LOOKS_KEPT:
         _LOOKS.popitem(last=False)
@@ -253,7 +254,7 @@ def look_releases(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: Fl
         raise AnalysisError(f"cannot identify the model from this response: {exc}") from exc
     decision = decide(ident, baseline)
     taken = Look(after, decision.verdict, decision.reason, decision.fault, died_out(current), ident.solution,
-                 spans[-1].number)
+                 spans[-1].number, decision.threshold, decision.threshold_of)
     _LOOKS[key] = taken
     while len(_LOOKS) > LOOKS_KEPT:
         _LOOKS.popitem(last=False)

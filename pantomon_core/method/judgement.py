@@ -9,9 +9,9 @@ identification covariance``; the baseline's part is known only to its degrees of
 test's part is known (Welch-Satterthwaite degrees of freedom ``nu_a = (a' V a / a' Omega a)**2`` in direction
 ``a``; Student-t with ``nu_a - 3``, the multivariate-t predictive of a normal-inverse-Wishart posterior).
 
-Checks, each at one common tail probability ``alpha*``, calibrated so that a healthy pantograph fails any of them
-with the stated false-alarm rate ``alpha`` (against a version-1 baseline, independent spreads without correlations,
-the joint check is left out and the five signatures share ``alpha``):
+Checks, each with its own threshold, chosen together so that a healthy pantograph fails any of them with the stated
+false-alarm rate ``alpha`` (against a version-1 baseline, independent spreads without correlations, the joint check
+is left out and the five signatures share ``alpha``):
 
 - five **fault signatures**, one-sided: ``c_p`` falls (dashpot leak), ``k_p`` falls (principal spring loss),
   ``k_s`` falls (head spring loss), ``m_s`` rises or falls (head mass change). Each is the generalised likelihood
@@ -19,17 +19,24 @@ the joint check is left out and the five signatures share ``alpha``):
   ``(V^-1 d)_k / (V^-1)_kk``, takes out what the other three explain (such as a common m_p offset);
 - the **joint** Hotelling statistic ``T^2 = d' V^-1 d`` (F distribution), for any other change.
 
-The ``z`` reported are normal-equivalent (the normal quantile of each signature's t tail probability), so one
-threshold ``c = Phi^-1(1 - alpha*)`` applies to all, and the joint check fails where its tail probability is below
-``alpha*``. The checks are strongly correlated (the five signatures are the scaled components of ``V^-1 d``, whose
-correlation under the null is that of ``V^-1``, and ``T^2`` is their Mahalanobis length), so splitting ``alpha``
-equally (``alpha / 6``: 2.94 at 1 %) would make the family's rate well below the stated one. ``c`` is the
-``1 - alpha`` quantile of the largest of the six normal-equivalent statistics under the null, from a fixed seeded
-sample of standard normal vectors (:data:`NULL_DRAWS`, antithetic) mapped through that correlation (cached on it,
-rounded to :data:`CORRELATION_STEP`): deterministic, a few milliseconds. It is calibrated in the normal limit; with a
-baseline known to few degrees of freedom the statistics share one uncertain spread, which makes their failures more
-alike and the family's rate, if anything, lower. ``c`` never exceeds the equal split's nor falls below the single
-check's; for ``alpha`` below :data:`MIN_CALIBRATED_RATE` (too few null draws beyond it) it is the equal split's.
+The ``z`` reported are normal-equivalent (the normal quantile of each signature's t tail probability). **The
+thresholds** (:func:`signature_thresholds`; the rule's one home): the joint check keeps the equal split's share of
+the rate, its tail probability ``alpha / 6``; the signatures share the rest so that every fault kind's 95 %
+detectable change is the same, and as small as the family's rate allows. A change ``L`` (in the log of the
+parameter) of the fault its signature looks for moves that signature's ``z`` by ``L / sigma_k``, ``sigma_k = 1 /
+sqrt((V^-1)_kk)`` the signature's standard deviation of the change (this test's noise, the baseline's variation
+and the uncertainty of its mean, all in ``V``), so the signature finds it in 95 % of tests when ``L = sigma_k (c_k +
+z_95)``. With every ``c_k = L / sigma_k - z_95`` (at least the single check's ``Phi^-1(1 - alpha)``), the family's
+rate falls as ``L`` grows: ``L`` is the smallest at which the signatures (correlated as ``V^-1``, and with the joint
+check beside them) fail a healthy test with probability ``alpha`` in the normal limit, found on a fixed seeded sample
+of standard normal vectors (:data:`NULL_DRAWS`, antithetic) mapped through that correlation (cached on the
+correlation and the ratios of the ``sigma_k``, rounded to :data:`CORRELATION_STEP`): deterministic, a few
+milliseconds. A well identified signature (``k_s``, known three times better than ``c_p``) gets a high threshold:
+the rate is spent where a fault is hardest to see. With a baseline known to few degrees of freedom the statistics
+share one uncertain spread, which makes their failures more alike and the family's rate, if anything, lower. For
+``alpha`` below :data:`MIN_CALIBRATED_RATE` (too few null draws beyond it), or where the test's covariance is not
+known, every check gets the equal split's ``Phi^-1(1 - alpha / 6)``, which bounds the family's rate for any
+correlation.
 
 Verdicts:
 - ``HEALTHY``: no check fails.
@@ -39,16 +46,19 @@ Verdicts:
   (fit residual over ``NONLINEAR_FIT_RATIO`` times the noise: friction, free play): pull the pantograph.
 - ``UNKNOWN``: the data cannot support a judgement (never ``HEALTHY`` on bad data).
 
-The fault named is the failed signature with the largest ``|z|`` (when only the joint check fails: the parameter
-with the largest ``|z|``, a rise then being reported as a negative loss); its severity is the signature's estimate
-of the change, with a 95 % half-width.
+When a signature fails, the fault named is the signature with the largest statistic in its fault's direction (the
+likeliest single change: with a threshold each, it may be another than the one that failed); when only the joint
+check fails, the parameter with the largest ``|z|``, a rise then being reported as a negative loss. Its severity is
+the signature's estimate of the change, with a 95 % half-width. The threshold that decided (``Decision.threshold``,
+``threshold_of``) is the failed signature's (the named one's when it failed; the joint check's when it decided
+alone); for HEALTHY, that of the signature nearest its threshold.
 """
 
 from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
@@ -104,8 +114,10 @@ _P = len(FITTED)
 @dataclass(frozen=True)
 class Decision:
     """The judgement of one identification: the verdict, why, the fault (None for HEALTHY and UNKNOWN), the
-    normal-equivalent z of each parameter's signature, the threshold on them, and the joint statistic ``T^2``
-    with its threshold (None when no statistic was computed)."""
+    normal-equivalent z of each parameter's signature, the threshold that decided (``threshold``, on the check
+    ``threshold_of``: a parameter's signature, or ``joint`` as a normal-equivalent z), every signature's threshold
+    by parameter (``thresholds``, with the joint check's), and the joint statistic ``T^2`` with its threshold (None
+    when no statistic was computed)."""
 
     verdict: Verdict
     reason: str
@@ -114,6 +126,8 @@ class Decision:
     threshold: float
     statistic: float | None = None
     statistic_threshold: float | None = None
+    thresholds: dict[str, float] = field(default_factory=dict)
+    threshold_of: str = ""
 
     def __post_init__(self) -> None:
         if (self.fault is None) != (self.verdict in (Verdict.HEALTHY, Verdict.UNKNOWN)):
@@ -164,26 +178,127 @@ def _null_tail(alpha: float) -> tuple[FloatArray, FloatArray]:
     return np.ascontiguousarray(np.hstack([kept, -kept])), np.concatenate([joint_z, joint_z])
 
 
+DETECTION_PROBABILITY = 0.95
+"""The thresholds make every fault kind's change found in this fraction of tests the same
+(:func:`signature_thresholds`)."""
+_Z_DETECT = 1.6448536269514722  # Phi^-1(DETECTION_PROBABILITY)
+JOINT = "joint"
+"""The joint check's name among the thresholds."""
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """The checks' thresholds against one test's ``V`` (:func:`signature_thresholds`).
+
+    Attributes:
+        signature: each parameter's signature threshold on its normal-equivalent ``|z|`` (both of ``m_s``'s
+            directions share one), by name.
+        joint_tail: the joint check fails where its tail probability is below this (None: no joint check).
+        detectable_log_change: the change (log of the parameter) every signature finds in
+            :data:`DETECTION_PROBABILITY` of healthy-but-changed tests, in the normal limit (None: not calibrated, the
+            equal split).
+    """
+
+    signature: dict[str, float]
+    joint_tail: float | None
+    detectable_log_change: float | None = None
+
+    @property
+    def joint(self) -> float | None:
+        """The joint check's threshold as a normal-equivalent z (None: no joint check)."""
+        return None if self.joint_tail is None else float(normal_isf(self.joint_tail))
+
+    def as_dict(self) -> dict[str, float]:
+        out = dict(self.signature)
+        if self.joint_tail is not None:
+            out[JOINT] = float(normal_isf(self.joint_tail))
+        return out
+
+
+def _uniform(c: float, alpha: float, joint: bool) -> Thresholds:
+    return Thresholds({k: c for k in FITTED}, alpha / CHECKS if joint else None)
+
+
+_T_GRID = np.geomspace(0.25, 1e7, 900)
+"""Raw t values on which a signature's normal-equivalent z is tabulated (:func:`_t_table`)."""
+
+
+def _dof_key(nu: float) -> float:
+    """Degrees of freedom as the thresholds' cache keys them: 2 % steps (``inf``: the normal)."""
+    if not math.isfinite(nu) or nu >= NORMAL_DOF:
+        return math.inf
+    return float(round(math.exp(round(math.log(max(nu, 1.0)) / 0.02) * 0.02), 6))
+
+
+@functools.lru_cache(maxsize=512)
+def _t_table(nu: float) -> tuple[FloatArray, float]:
+    """The normal-equivalent z of each raw t value of :data:`_T_GRID` with ``nu`` degrees of freedom (increasing),
+    and the t's :data:`DETECTION_PROBABILITY` quantile: a signature whose noise is ``t_nu`` and whose fault shifts it
+    by ``delta`` is found beyond the t value ``tau`` in 95 % of tests when ``delta = tau + quantile``."""
+    if math.isinf(nu):
+        return _T_GRID, _Z_DETECT
+    z = np.array([normal_isf(tail) if (tail := student_t_sf(float(t), nu)) > 0 else float(t) for t in _T_GRID])
+    return np.maximum.accumulate(z), float(student_t_ppf(DETECTION_PROBABILITY, nu))
+
+
+def _raw_of(z: FloatArray, nu: float) -> FloatArray:
+    """The raw t values whose normal-equivalent is ``z`` (``nu`` degrees of freedom)."""
+    if math.isinf(nu):
+        return z
+    table, _ = _t_table(nu)
+    return np.interp(z, table, _T_GRID)
+
+
+def _threshold_of(change: float, scale: float, nu: float, c_min: float) -> float:
+    """The normal-equivalent threshold at which a signature of standard deviation ``scale`` (of the log change) and
+    ``nu`` degrees of freedom finds the change ``change`` in 95 % of tests (at least ``c_min``)."""
+    _, quantile = _t_table(nu)
+    raw = change / scale - quantile
+    if math.isinf(nu):
+        return max(c_min, raw)
+    return max(c_min, _normal_equivalent(raw, nu))
+
+
 @functools.lru_cache(maxsize=1 << 16)
-def _calibrated_threshold(corr: tuple[float, ...], alpha: float, joint: bool) -> float:
-    """The ``1 - alpha`` quantile of the largest normal-equivalent check statistic of healthy tests whose signatures
-    have the null correlation ``corr`` (flattened 4 x 4)."""
+def _calibrated_change(corr: tuple[float, ...], log_scale: tuple[float, ...], dofs: tuple[float, ...],
+                       alpha: float, joint: bool) -> float | None:
+    """The smallest change ``L`` (in units of the first signature's scale) at which the signatures with the null
+    correlation ``corr`` (flattened 4 x 4), the scales ``exp(log_scale)`` (relative to the first's) and degrees of
+    freedom ``dofs``, each at the threshold that finds ``L`` in 95 % of tests (:func:`_threshold_of`), with the
+    joint check at ``alpha / 6`` beside them (``joint``), fail a healthy test with probability ``alpha``; None when
+    the null sample cannot tell."""
     r = np.array(corr, float).reshape(_P, _P)
+    scale = np.exp(np.array(log_scale, float))
     evals, evecs = np.linalg.eigh(r)
     factor = evecs * np.sqrt(np.clip(evals, 0.0, None))  # factor @ factor.T = r, also where rounding left it singular
     u, joint_z = _null_tail(alpha)
-    beyond = round(alpha * NULL_DRAWS)  # draws whose largest statistic exceeds the threshold
-    if beyond + 1 >= u.shape[1]:
-        return float(normal_isf(alpha))
-    largest = joint_z.copy() if joint else np.full(u.shape[1], -np.inf)
+    beyond = round(alpha * NULL_DRAWS)  # draws some check must fail
+    c_min = float(normal_isf(alpha))
+    # each draw's largest L at which a signature still fails it: scale_k (raw(s) + quantile_k) over its signatures
+    # beyond the single check's threshold (no threshold is below it)
+    largest = np.full(u.shape[1], -np.inf)
     rows: dict[int, FloatArray] = {}
     for name, sign in SIGNATURES:
         k = FITTED.index(name)
         if k not in rows:  # a row of factor @ u, as sums of rows (a (4, n) matrix product is slower on few cores)
             rows[k] = sum((float(factor[k, j]) * u[j] for j in range(_P)), np.zeros(u.shape[1]))
-        np.maximum(largest, sign * rows[k], out=largest)
-    k = largest.shape[0] - beyond - 1  # ``beyond`` draws lie above it
-    return float(np.partition(largest, k)[k])
+        s = sign * rows[k]
+        over = s > c_min
+        quantile = _t_table(dofs[k])[1]
+        candidate = np.full(s.shape[0], -np.inf)
+        candidate[over] = scale[k] * (_raw_of(s[over], dofs[k]) + quantile)
+        np.maximum(largest, candidate, out=largest)
+    if joint:
+        joint_fails = joint_z > float(normal_isf(alpha / CHECKS))
+        left = beyond - int(np.count_nonzero(joint_fails))
+        largest = largest[~joint_fails]
+    else:
+        left = beyond
+    if left < 1 or left >= largest.shape[0]:
+        return None
+    k = largest.shape[0] - left - 1  # ``left`` draws lie above it
+    value = float(np.partition(largest, k)[k])
+    return value if math.isfinite(value) else None
 
 
 def signature_correlation(covariance: FloatArray) -> FloatArray:
@@ -194,28 +309,43 @@ def signature_correlation(covariance: FloatArray) -> FloatArray:
     return np.asarray(w / np.outer(s, s), float)
 
 
-def detection_threshold(baseline: Baseline, covariance: FloatArray | None = None) -> float:
-    """The normal-equivalent |z| beyond which a fault signature fails (and, at its tail probability, the joint
-    statistic): calibrated so that a healthy test whose deviation has the covariance ``covariance`` (``V``, (4, 4))
-    fails any of the checks with the baseline's false-alarm rate (see the module docstring). Without ``V`` (nothing
-    to judge, or not known), or for a rate below :data:`MIN_CALIBRATED_RATE`: the equal split's
-    ``Phi^-1(1 - alpha / checks)``, which bounds the family's rate for any correlation."""
+def signature_thresholds(baseline: Baseline, covariance: FloatArray | None = None,
+                         change_std: FloatArray | None = None, dof: FloatArray | None = None) -> Thresholds:
+    """The checks' thresholds against a healthy test whose deviation has the covariance ``covariance`` (``V``, (4,
+    4)): the one rule of the module docstring, each fault kind's 95 % detectable change made the same and as small
+    as the baseline's false-alarm rate allows. ``change_std``, ``dof``: each signature's standard deviation of its
+    change (of the t statistic's unit) and degrees of freedom, (4,) (:class:`JointTest`'s; default: ``1 /
+    sqrt((V^-1)_kk)`` and normal). Without ``V`` (nothing to judge, or not known), or for a rate below
+    :data:`MIN_CALIBRATED_RATE`: the equal split's ``Phi^-1(1 - alpha / checks)`` for every check, which bounds the
+    family's rate for any correlation."""
     alpha = baseline.false_alarm_rate
+    joint = has_joint_check(baseline)
     split = float(normal_isf(alpha / checks(baseline)))
     if covariance is None or alpha < MIN_CALIBRATED_RATE:
-        return split
+        return _uniform(split, alpha, joint)
     v = np.asarray(covariance, float)
     if v.shape != (_P, _P) or not np.all(np.isfinite(v)):
-        return split
+        return _uniform(split, alpha, joint)
     try:
         corr = signature_correlation(v)
+        w = np.linalg.inv(0.5 * (v + v.T))
     except np.linalg.LinAlgError:
-        return split
-    if not np.all(np.isfinite(corr)):
-        return split
-    key = tuple(float(x) for x in (np.round(corr / CORRELATION_STEP) * CORRELATION_STEP).ravel())
-    calibrated = _calibrated_threshold(key, float(alpha), has_joint_check(baseline))
-    return min(split, max(float(normal_isf(alpha)), calibrated))
+        return _uniform(split, alpha, joint)
+    scale = 1.0 / np.sqrt(np.diag(w)) if change_std is None else np.asarray(change_std, float)
+    nus = np.full(_P, math.inf) if dof is None else np.asarray(dof, float)
+    if not (np.all(np.isfinite(corr)) and np.all(np.isfinite(scale)) and np.all(scale > 0)):
+        return _uniform(split, alpha, joint)
+    step = CORRELATION_STEP
+    key = tuple(float(x) for x in (np.round(corr / step) * step).ravel())
+    log_ratio = tuple(float(x) for x in np.round(np.log(scale / scale[0]) / step) * step)
+    dof_keys = tuple(_dof_key(float(x)) for x in nus)
+    change = _calibrated_change(key, log_ratio, dof_keys, float(alpha), joint)
+    if change is None:
+        return _uniform(split, alpha, joint)
+    ratio = np.exp(np.array(log_ratio))
+    c_min = float(normal_isf(alpha))
+    signature = {k: _threshold_of(change, float(ratio[i]), dof_keys[i], c_min) for i, k in enumerate(FITTED)}
+    return Thresholds(signature, alpha / CHECKS if joint else None, change * float(scale[0]))
 
 
 def _dof(v_aa: float, omega_aa: float, coupled: bool) -> float:
@@ -315,16 +445,22 @@ def t2_threshold(alpha: float, nu: float) -> float:
     return float(f_ppf(1.0 - alpha, _P, nu - _P + 1) * _P * nu / (nu - _P + 1))
 
 
+def _side(name: str, z: float) -> float:
+    """A parameter's signature statistic in the direction its fault moves it (``m_s``: either)."""
+    return abs(z) if name == "m_s" else -z
+
+
 def decide(ident: Identification, baseline: Baseline) -> Decision:
     """The verdict for one identification against a baseline."""
-    threshold = detection_threshold(baseline)  # until the test's covariance is known
+    uniform = signature_thresholds(baseline)  # until the test's covariance is known: the equal split
+    threshold = min(uniform.signature.values())
     alpha = baseline.false_alarm_rate
     if ident.fit_ratio > NONLINEAR_FIT_RATIO:
         return Decision(
             Verdict.FAULTY,
             f"the linear model cannot explain the response (residual {ident.fit_ratio:.1f} x the noise): a "
             "nonlinear fault such as dry friction in the hinges or free play in the pan-head guide",
-            FaultEstimate("nonlinear", None, None), {}, threshold)
+            FaultEstimate("nonlinear", None, None), {}, threshold, thresholds=uniform.as_dict())
     stat = ident.relative_std
     cov = np.asarray(ident.relative_cov, float)
     if (not np.all(np.isfinite(stat)) or float(np.max(stat)) > MAX_STATISTICAL_STD
@@ -333,30 +469,32 @@ def decide(ident: Identification, baseline: Baseline) -> Decision:
         known = np.where(np.isfinite(stat), stat, np.nan)
         shown = f"{100 * float(np.nanmax(known)):.0f} %" if np.any(np.isfinite(known)) else "not at all"
         return Decision(Verdict.UNKNOWN, f"too little information in the response to judge ({worst} known only to "
-                        f"{shown})", None, {}, threshold)
+                        f"{shown})", None, {}, threshold, thresholds=uniform.as_dict())
     log_params = np.log(np.array([getattr(ident.params, k) for k in FITTED]))
     jt = joint_test(log_params, cov, baseline)
     z = {k: float(jt.z[i]) for i, k in enumerate(FITTED)}
-    threshold = detection_threshold(baseline, jt.covariance)
-    share = normal_sf(threshold)  # each check's tail probability
-    joint = has_joint_check(baseline)
-    t2_limit = t2_threshold(share, jt.t2_dof) if joint else None
+    limits = signature_thresholds(baseline, jt.covariance, jt.change_std, jt.dof)
+    c = limits.signature
+    every = limits.as_dict()
+    joint = limits.joint_tail is not None
+    t2_limit = t2_threshold(limits.joint_tail, jt.t2_dof) if limits.joint_tail is not None else None
     joint_text = (f"joint T2 {jt.t2:.1f}, threshold {t2_limit:.1f}" if t2_limit is not None else
                   "no joint statistic: the baseline has no correlations")
-    fired = [(k, sign) for k, sign in SIGNATURES if sign * z[k] > threshold]
-    joint_fired = joint and jt.t2_p < share
+    fired = [(k, sign) for k, sign in SIGNATURES if sign * z[k] > c[k]]
+    joint_fired = limits.joint_tail is not None and jt.t2_p < limits.joint_tail
     rate = f"{100 * alpha:g} % false alarms"
     weakest = float(np.min(jt.dof))
     if weakest < WEAK_BASELINE_DOF:
         rate += (f"; note: the baseline knows its spread to only {weakest:.1f} degrees of freedom (few recordings, "
                  "no prior): only gross faults show")
     if not fired and not joint_fired:
-        worst = max(FITTED, key=lambda k: abs(z[k]))
-        return Decision(Verdict.HEALTHY, f"every identified parameter inside the healthy spread (largest |z| "
-                        f"{abs(z[worst]):.2f} on {worst}, threshold {threshold:.2f}; {joint_text}; for {rate})", None,
-                        z, threshold, jt.t2, t2_limit)
-    candidates = [k for k, _ in fired] or list(FITTED)
-    worst = max(candidates, key=lambda k: abs(z[k]))
+        nearest = min(FITTED, key=lambda k: c[k] - _side(k, z[k]))
+        return Decision(Verdict.HEALTHY, f"every identified parameter inside the healthy spread (nearest its "
+                        f"threshold: |z| {abs(z[nearest]):.2f} on {nearest}, threshold {c[nearest]:.2f}; {joint_text}; "
+                        f"for {rate})", None, z, c[nearest], jt.t2, t2_limit, every, nearest)
+    # the likeliest single change names the fault (the largest statistic in its fault's direction, fired or not:
+    # each signature has its own threshold); only the joint check failed: the parameter with the largest |z|
+    worst = max(FITTED, key=lambda k: _side(k, z[k])) if fired else max(FITTED, key=lambda k: abs(z[k]))
     i = FITTED.index(worst)
     kind = FAULT_OF_PARAMETER[worst]
     relative = math.expm1(float(jt.change[i]))
@@ -368,11 +506,17 @@ def decide(ident: Identification, baseline: Baseline) -> Decision:
     change = "loss" if kind != "head_mass_change" else "change"
     if severity < 0 and kind != "head_mass_change":
         change = "increase (negative loss)"
-    evidence = (f"|z| {abs(z[worst]):.1f} > {threshold:.2f}" if fired else
-                f"joint T2 {jt.t2:.1f} > {t2_limit:.1f}, largest |z| {abs(z[worst]):.1f} on {worst}")
+    if fired:
+        by = worst if any(k == worst for k, _ in fired) else max((k for k, _ in fired), key=lambda k: abs(z[k]))
+        evidence = f"|z| {abs(z[by]):.1f} > {c[by]:.2f}" + ("" if by == worst else f" on {by}")
+        decided_by, decided = by, c[by]
+    else:
+        assert joint and t2_limit is not None and limits.joint is not None
+        evidence = f"joint T2 {jt.t2:.1f} > {t2_limit:.1f}, largest |z| {abs(z[worst]):.1f} on {worst}"
+        decided_by, decided = JOINT, limits.joint
     text = (f"{COMPONENT[kind]}: {worst} {change} of {100 * abs(severity):.1f} % +- {100 * uncertainty:.1f} % "
             f"({evidence} for {rate})")
     if abs(severity) >= FAULTY_SEVERITY:
-        return Decision(Verdict.FAULTY, text, fault, z, threshold, jt.t2, t2_limit)
+        return Decision(Verdict.FAULTY, text, fault, z, decided, jt.t2, t2_limit, every, decided_by)
     return Decision(Verdict.DEGRADED, text + f"; below the {100 * FAULTY_SEVERITY:g} % repair limit", fault, z,
-                    threshold, jt.t2, t2_limit)
+                    decided, jt.t2, t2_limit, every, decided_by)

@@ -146,13 +146,23 @@ def _identification_table(d: dict[str, Any]) -> str:
     z = ident.get("z") or {}
     base = (d.get("baseline") or {})
     spread = base.get("param_spread") or {}
+    limits = ident.get("thresholds") or {}
     rows: list[list[Cell]] = [[_e(k), _num(v, ".5g"), _e(_PARAM_UNITS.get(k, "")), _num(rel.get(k), ".2f", 100),
-             _num(spread.get(k), ".2f", 100), _num(z.get(k), "+.2f")] for k, v in params.items()]
+             _num(spread.get(k), ".2f", 100), _num(z.get(k), "+.2f"), _num(limits.get(k), ".2f")]
+                              for k, v in params.items()]
     thr = ident.get("threshold")
-    caption = (f"<p class='small'>Verdict threshold |z| &gt; {_num(thr, '.2f')}; fit window "
-               f"{_num(ident.get('window_s'), '.1f')} s after the release.</p>")
-    return _table(["parameter", "identified", "unit", "± (this test, %)", "healthy spread (%)", "z"], rows,
-                  "num") + caption
+    check = ident.get("threshold_of") or ""
+    decided = (f"the threshold that decided: |z| &gt; {_num(thr, '.2f')} on {_e(check)}" if check else
+               f"threshold |z| &gt; {_num(thr, '.2f')}")
+    if limits.get("joint") is not None:
+        decided += f"; the joint check at the normal-equivalent |z| {_num(limits.get('joint'), '.2f')}"
+    releases = ident.get("releases")
+    window = (f"{_e(releases)} releases fitted together; the first's window {_num(ident.get('window_s'), '.1f')} s"
+              if releases else f"fit window {_num(ident.get('window_s'), '.1f')} s")
+    caption = (f"<p class='small'>Each fault signature has its own threshold (the same 95 % detectable change for "
+               f"every fault kind at the stated false-alarm rate); {decided}; {window} after the release.</p>")
+    return _table(["parameter", "identified", "unit", "± (this test, %)", "healthy spread (%)", "z",
+                   "threshold |z|"], rows, "num") + caption
 
 
 def _provenance(d: dict[str, Any]) -> str:
@@ -182,6 +192,13 @@ def _test_facts(d: dict[str, Any]) -> str:
             ["settled after", f"{_num(t.get('settle_s'), '.1f')} s"],
             ["initial displacement (frame, head)", ", ".join(f"{_num(x, '.2f', 1e3)} mm" for x in x0)],
             ["accelerometer noise (frame, head)", ", ".join(f"{_num(x, '.2g')} m/s²" for x in noise)]]
+    releases = d.get("releases") or []
+    if releases:  # a test of several releases: the facts above are its first release's
+        used = [r for r in releases if isinstance(r, dict) and r.get("used")]
+        rows.insert(0, ["releases", f"{len(used)} of {len(releases)} judged together (the rows below: the first)"])
+        for r in releases:
+            if isinstance(r, dict) and not r.get("used"):
+                rows.append([f"release {_e(r.get('release'))}", f"left out: {_e(r.get('note'))}"])
     return _table(["", ""], rows, "kv")
 
 

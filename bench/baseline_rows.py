@@ -14,22 +14,35 @@ Run through ``bench/detection.py --baselines`` (``--quick`` for a rough table).
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from pantomon_core.errors import PantomonError
+from pantomon_core.io.events import release_spans
 from pantomon_core.method.baseline import Baseline, PooledScatter, baseline_from_identifications, model_baseline
 from pantomon_core.method.history import fleet_scatter, trend, unit_history_baseline
 from pantomon_core.method.identification import Identification, fit_data, identify
-from pantomon_core.method.judgement import CHECKS, FAULT_OF_PARAMETER, SIGNATURES, decide, joint_test
+from pantomon_core.method.judgement import (
+    CHECKS,
+    FAULT_OF_PARAMETER,
+    SIGNATURES,
+    decide,
+    joint_test,
+    signature_thresholds,
+)
 from pantomon_core.method.reconstruction import InitialStatePrior, reconstruct
+from pantomon_core.method.releases import fit_release, identify_releases
 from pantomon_core.model.faults import Fault, apply_faults
 from pantomon_core.model.params import FITTED, PantographParams
 from pantomon_core.rig.accelerometer import AccelerometerModel
+from pantomon_core.rig.plan import TestPlan
 from pantomon_core.rig.shaker import Release
 from pantomon_core.rig.simulation import SimulationConfig, simulate_test
 from pantomon_core.rig.variation import vary_params
@@ -47,6 +60,7 @@ FLEET_FAULTS = (("dashpot_leak", 0.2), ("principal_spring_loss", 0.2), ("head_sp
                 ("head_mass_change", 0.2), ("head_mass_change", -0.2))
 LEAKS = (0.01, 0.02, 0.03, 0.04, 0.05)
 DAY_S = 86400.0
+FloatArray = npt.NDArray[np.float64]
 WHITE_FACTOR = 1.0 / 1.2
 """The covariance the fits reported while they took the decimated low-passed noise as independent (``H^-1`` alone,
 without the sandwich of :func:`pantomon_core.method.identification.parameter_covariance`): about this much of the
@@ -418,10 +432,400 @@ def trend_rows(pool: ProcessPoolExecutor, healthy_cases: Sequence[tuple[list[Ide
           f"{_rate([ok for ok, _, _ in quiet])} of {len(quiet)} ({time.perf_counter() - t0:.0f} s)")
 
 
+# --- tests of several releases (issue 27): additions; the rows above are unchanged -------------------------------
+
+RELEASE_COUNTS = (1, 2, 3, 5)
+RELEASE_APPROACH_S = 5.0
+RELEASE_SETTLE_S = 15.0
+RELEASE_RESPONSE_S = 15.0
+RELEASE_HOLD_S = 1.0
+KINDS = (("dashpot_leak", "c_p", -1), ("principal_spring_loss", "k_p", -1), ("head_spring_loss", "k_s", -1),
+         ("head_mass_change", "m_s", +1))
+"""The four linear faults: the parameter each changes and the sign of its log change (the mass: an increase)."""
+HEADLINE_LEAKS = (0.01, 0.015, 0.02, 0.025, 0.03)
+"""The dashpot leaks of 3-release tests judged against 8 own tests (the issue's target: 2 % in 95 %)."""
+
+
+@dataclass(frozen=True)
+class ReleaseJob:
+    """One simulated test of ``releases`` releases: the unit (its seed), the test (its seed: noise and the
+    test-to-test variation, shared by the test's releases), faults."""
+
+    unit_seed: int
+    test_seed: int
+    releases: int
+    variation: float = 0.0
+    faults: tuple[str, ...] = ()
+
+
+def release_plan(releases: int) -> TestPlan:
+    """The test of ``releases`` releases: one release is today's bench test (a 1 s hold, 40 s recorded, no
+    approach); several: each approached in 5 s from rest, held 1 s, released, left 15 s (the last too)."""
+    if releases == 1:
+        return TestPlan(Release(amplitude_m=PRELOAD, hold_s=RELEASE_HOLD_S), 0.0, DURATION - RELEASE_HOLD_S, NOMINAL)
+    return TestPlan(Release(amplitude_m=PRELOAD, hold_s=RELEASE_HOLD_S), RELEASE_APPROACH_S, RELEASE_RESPONSE_S,
+                    NOMINAL, releases=releases, settle_s=RELEASE_SETTLE_S)
+
+
+ReleaseOutcome = tuple[Identification | None, FloatArray]
+"""A test identified jointly over its releases with the plan's initial state fused (None: failed), and the unit's
+true log-parameters as the identification sees them (ratios to m_p: relative to the nominal set)."""
+
+
+def run_releases(job: ReleaseJob) -> ReleaseOutcome:
+    """Simulate one test of several releases and identify it as ``pantomon analyse`` does: each release on its
+    span (the events' plan), alone, then jointly (:mod:`pantomon_core.method.releases`)."""
+    params = vary_params(unit_params(job.unit_seed), job.variation, job.test_seed)
+    plant = apply_faults(params, [Fault.parse(f) for f in job.faults])
+    truth = np.log(np.array([getattr(plant.params, k) / getattr(NOMINAL, k) for k in FITTED]))
+    truth += math.log(NOMINAL.m_p / plant.params.m_p)  # a free response fixes the parameters' ratios to m_p
+    plan = release_plan(job.releases)
+    sensor = AccelerometerModel.with_noise_std(NOISE, RATE)
+    r = simulate_test(plant, plan, SimulationConfig(rate_hz=RATE, duration_s=plan.duration_s, seed=job.test_seed,
+                                                    frame_sensor=sensor, head_sensor=sensor))
+    events = [{"event": "start", "test_id": "b", "stamp_s": 0.0, "excitation": plan.describe()},
+              *({"event": "release", "test_id": "b", "stamp_s": t, "release": j}
+                for j, t in enumerate(r.release_times_s, 1)),
+              {"event": "end", "test_id": "b", "stamp_s": float(r.t_s[-1])}]
+    prior = InitialStatePrior.from_events(events)
+    try:
+        spans = release_spans(events, float(r.t_s[0]), float(r.t_s[-1]))
+        fitted = [fit_release(r.t_s, r.frame_specific_force[:, 2], r.head_specific_force[:, 2], span, NOMINAL,
+                              prior) for span in spans]
+        return identify_releases(fitted, NOMINAL, prior), truth
+    except (PantomonError, np.linalg.LinAlgError, ValueError):
+        return None, truth
+
+
+def simulate_releases(pool: ProcessPoolExecutor, jobs: Sequence[ReleaseJob], label: str) -> list[ReleaseOutcome]:
+    """The jobs on the pool's processes, in order, with a line of progress about every 10 % (and the time left)."""
+    t0 = time.perf_counter()
+    out: list[ReleaseOutcome] = []
+    step = max(16, len(jobs) // 10)
+    for start in range(0, len(jobs), step):
+        out += pool.map(run_releases, jobs[start:start + step], chunksize=4)
+        done = len(out)
+        spent = time.perf_counter() - t0
+        print(f"  {label}: {done}/{len(jobs)} tests simulated and identified ({spent:.0f} s, about "
+              f"{spent / done * (len(jobs) - done):.0f} s left)", flush=True)
+    return out
+
+
+@dataclass(frozen=True)
+class ReleaseSizes:
+    """How many units and tests the rows of several releases simulate."""
+
+    units: dict[int, int]
+    healthy: int
+    per_severity: int
+    headline_per_leak: int
+    draws: int
+    fleet_healthy: int
+    fleet_faulty: int
+    counts: tuple[int, ...] = RELEASE_COUNTS
+
+
+FULL_SIZES = ReleaseSizes({1: 30, 2: 30, 3: 60, 5: 30}, 12, 2, 3, 10, 120, 30)
+QUICK_SIZES = ReleaseSizes({1: 2, 3: 2}, 9, 1, 1, 2, 6, 2, (1, 3))
+SECONDS_PER_TEST = {1: 0.15, 2: 0.35, 3: 0.55, 5: 0.9}
+"""Measured on the project's machine (quiet) per test on one core: what the expected duration is made of."""
+
+
+def _history(tests: Sequence[Identification], fleet: Baseline, pooled: PooledScatter | None) -> Baseline:
+    return unit_history_baseline(
+        [{k: getattr(h.params, k) for k in FITTED} for h in tests],
+        [{k: float(s) for k, s in zip(FITTED, h.relative_std, strict=True)} for h in tests],
+        [DAY_S * i for i in range(len(tests))], fleet, covariances=[h.relative_cov.tolist() for h in tests],
+        test_variation=0.003, prior_tests=5.0, fleet_scatter=pooled)
+
+
+def _releases_unit(args: tuple[list[Identification | None], dict[tuple[str, float], list[Identification | None]],
+                               int, int, PooledScatter | None]) -> dict[str, list[bool]]:
+    """One unit: ``draws`` histories of 8 of its healthy tests, each judged on its other healthy tests (false
+    alarms) and on its faulty tests (found: flagged with the right fault), against the stated variation and, with
+    ``pooled``, the variation also measured on the other units."""
+    healthy, faulty, seed, draws, pooled = args
+    rng = np.random.default_rng([seed, 27])
+    fleet = model_baseline(NOMINAL, UNIT_SPREAD)
+    ok = [i for i, x in enumerate(healthy) if x is not None]
+    out: dict[str, list[bool]] = {}
+    if len(ok) <= 8:
+        return out
+    for _ in range(draws):
+        chosen = sorted(rng.choice(ok, size=8, replace=False).tolist())
+        tests = [x for x in (healthy[i] for i in chosen) if x is not None]
+        for which, b in (("stated", _history(tests, fleet, None)), ("others", _history(tests, fleet, pooled))):
+            if which == "others" and pooled is None:
+                continue
+            out.setdefault(f"fa {which}", []).extend(_flag(x, b)[0] for i, x in enumerate(healthy) if i not in chosen)
+            for (kind, sev), idents in faulty.items():
+                out.setdefault(f"{kind} {sev} {which}", []).extend(
+                    (lambda r: r[0] and r[1] == kind)(_flag(x, b)) for x in idents)
+    return out
+
+
+def _merge(results: Sequence[dict[str, list[bool]]]) -> dict[str, list[list[bool]]]:
+    """Per key, each unit's list (so that the statistical uncertainty is taken over units)."""
+    out: dict[str, list[list[bool]]] = {}
+    for r in results:
+        for k, v in r.items():
+            out.setdefault(k, []).append(v)
+    return out
+
+
+def _pct(per_unit: Sequence[Sequence[bool]]) -> str:
+    hits = [h for u in per_unit for h in u]
+    if not hits:
+        return "  -  "
+    return f"{100 * float(np.mean(hits)):5.1f} %"
+
+
+def _interval(per_unit: Sequence[Sequence[bool]], rng: np.random.Generator) -> tuple[float, float]:
+    """A 95 % interval of the rate, by bootstrap over the units (their tests and histories are not independent)."""
+    rates = np.array([np.mean(u) if u else np.nan for u in per_unit], float)
+    counts = np.array([len(u) for u in per_unit], float)
+    ok = np.isfinite(rates)
+    rates, counts = rates[ok], counts[ok]
+    if rates.size == 0:
+        return math.nan, math.nan
+    boot = []
+    for _ in range(400):
+        pick = rng.integers(0, rates.size, rates.size)
+        boot.append(float(np.sum(rates[pick] * counts[pick]) / np.sum(counts[pick])))
+    lo, hi = np.quantile(boot, [0.025, 0.975])
+    return float(lo), float(hi)
+
+
+def _s95(severities: Sequence[float], per_sev: Sequence[Sequence[Sequence[bool]]]) -> float:
+    """The severity found in 95 %: the found rate's probit, linear in the severity through the two simulated ones
+    (nan: no slope, or the 95 % point more than half the bracket beyond it)."""
+    rates = [float(np.mean([h for u in p for h in u])) if any(p) else math.nan for p in per_sev]
+    if len(rates) != 2 or not all(math.isfinite(r) for r in rates):
+        return math.nan
+    (s1, s2), (q1, q2) = severities, [float(normal_isf(1.0 - min(max(r, 1e-3), 1 - 1e-3))) for r in rates]
+    if q2 <= q1:
+        return math.nan
+    found = s1 + (float(normal_isf(0.05)) - q1) * (s2 - s1) / (q2 - q1)
+    return found if s1 - 0.5 * (s2 - s1) <= found <= s2 + 0.5 * (s2 - s1) else math.nan
+
+
+def _s95_interval(severities: Sequence[float], per_sev: Sequence[Sequence[Sequence[bool]]], rng: np.random.Generator
+                  ) -> tuple[float, float]:
+    """A 95 % interval of :func:`_s95` by bootstrap over the units."""
+    n = min(len(p) for p in per_sev)
+    if n == 0:
+        return math.nan, math.nan
+    boot = []
+    for _ in range(400):
+        pick = rng.integers(0, n, n)
+        boot.append(_s95(severities, [[p[i] for i in pick] for p in per_sev]))
+    finite = [b for b in boot if math.isfinite(b)]
+    if len(finite) < 0.9 * len(boot):
+        return math.nan, math.nan
+    lo, hi = np.quantile(finite, [0.025, 0.975])
+    return float(lo), float(hi)
+
+
+def _severity(kind: str, log_change: float) -> float:
+    """The fault's severity of a log change of its parameter (a loss; the mass: its rise)."""
+    return math.expm1(log_change) if kind == "head_mass_change" else -math.expm1(-log_change)
+
+
+def _limits(healthy: Sequence[Identification], others: Sequence[Identification], fleet: Baseline
+            ) -> tuple[FloatArray, float, float, FloatArray]:
+    """The detectable changes the statistics set, computed: the mean of a unit's test covariance (its Cramer-Rao
+    bound, which the fit reaches), the history baseline of 8 of its tests: (the CRB's 1-sigma per parameter, the
+    95 % detectable log change of every fault kind at 1 % with this test noise and this baseline, the same were the
+    test noise-free (the variation's floor), the baseline's predictive 1-sigma per parameter)."""
+    mean_cov = np.mean([x.relative_cov for x in healthy], axis=0)
+    b = _history(list(others), fleet, None)
+    predictive = b.predictive_covariance
+    limit = signature_thresholds(b, predictive + mean_cov).detectable_log_change
+    floor = signature_thresholds(b, predictive + 1e-12 * np.eye(len(FITTED))).detectable_log_change
+    return (np.sqrt(np.diag(mean_cov)), math.nan if limit is None else limit, math.nan if floor is None else floor,
+            np.sqrt(np.diag(predictive)))
+
+
+def releases_rows(pool: ProcessPoolExecutor, sizes: ReleaseSizes) -> None:
+    """The rows of tests of several releases: against 8 own tests, each fault kind's severity found in 95 % at 1 %
+    false alarms for each number of releases, beside the limit the Cramer-Rao bound and the test-to-test variation
+    set (computed) and the test's duration; the 3-release leaks; against a fleet baseline of 3 and 5 healthy
+    recordings with the prior, 10 % faults."""
+    t0 = time.perf_counter()
+    total = sum(sizes.units[k] * (sizes.healthy + 2 * len(KINDS) * sizes.per_severity +
+                                  (len(HEADLINE_LEAKS) * sizes.headline_per_leak if k == 3 else 0))
+                * SECONDS_PER_TEST[k] for k in sizes.counts)
+    total += sum((sizes.fleet_healthy + (10 if k == 1 else 5) * sizes.fleet_faulty) * SECONDS_PER_TEST[k]
+                 for k in (1, 3) if k in sizes.counts)
+    print(f"\ntests of several releases (1 kHz, {NOISE} m/s^2, 20 mm, 1 s hold; one release: 40 s recorded; several: "
+          f"each approached in {RELEASE_APPROACH_S:g} s, held, released and left {RELEASE_SETTLE_S:g} s; test-to-test "
+          f"variation 0.3 % per test, shared by its releases; units 2 % apart; the plan's initial state fused; 1 % "
+          f"false alarms stated): expected about {total / WORKERS / 60:.0f} min on {WORKERS} quiet cores", flush=True)
+    fleet = model_baseline(NOMINAL, UNIT_SPREAD)
+    rng = np.random.default_rng(2027)
+    summary = []
+    for k in sizes.counts:
+        units = range(40_000 + 1000 * k, 40_000 + 1000 * k + sizes.units[k])
+        healthy_jobs = [ReleaseJob(u, 500_000 + 100 * u + t, k, 0.003) for u in units for t in range(sizes.healthy)]
+        healthy_out = simulate_releases(pool, healthy_jobs, f"{k} release(s), healthy")
+        per_unit = [[x for x, _ in healthy_out[i * sizes.healthy:(i + 1) * sizes.healthy]] for i in range(len(units))]
+        good = [(x, truth) for x, truth in healthy_out if x is not None]
+        errors = np.array([np.log([getattr(x.params, n) / getattr(NOMINAL, n) for n in FITTED]) - truth
+                           for x, truth in good])
+        crb, limit, floor, predictive = _limits([x for x, _ in good], [x for x, _ in good][:8], fleet)
+        severities: dict[str, tuple[float, ...]] = {}
+        faulty_jobs: list[ReleaseJob] = []
+        for kind, _, _ in KINDS:
+            predicted = _severity(kind, limit)
+            severities[kind] = (round(0.85 * predicted, 4), round(1.2 * predicted, 4))
+        for u in units:
+            for f, (kind, _, _) in enumerate(KINDS):
+                for high, sev in enumerate(severities[kind]):
+                    faulty_jobs += [ReleaseJob(u, 600_000 + 100 * u + 10 * f + 5 * high + j, k, 0.003,
+                                               (f"{kind}={sev}",)) for j in range(sizes.per_severity)]
+            if k == 3:
+                faulty_jobs += [ReleaseJob(u, 700_000 + 100 * u + 10 * i + j, k, 0.003, (f"dashpot_leak={sev}",))
+                                for i, sev in enumerate(HEADLINE_LEAKS) for j in range(sizes.headline_per_leak)]
+        faulty_out = simulate_releases(pool, faulty_jobs, f"{k} release(s), faulty")
+        per_unit_faulty = len(faulty_jobs) // len(units)
+        cases = []
+        for i, _ in enumerate(units):
+            block = faulty_jobs[i * per_unit_faulty:(i + 1) * per_unit_faulty]
+            outs = faulty_out[i * per_unit_faulty:(i + 1) * per_unit_faulty]
+            faulty: dict[tuple[str, float], list[Identification | None]] = {}
+            for job, (x, _) in zip(block, outs, strict=True):
+                kind, _, value = job.faults[0].partition("=")
+                faulty.setdefault((kind, float(value)), []).append(x)
+            cases.append((per_unit[i], faulty))
+        series = [([{n: getattr(x.params, n) for n in FITTED} for x in h if x is not None][:8],
+                   [{n: float(v) for n, v in zip(FITTED, x.relative_std, strict=True)} for x in h if x is not None][:8],
+                   [x.relative_cov.tolist() for x in h if x is not None][:8]) for h, _ in cases]
+        pooled = [fleet_scatter([s for j, s in enumerate(series) if j != i]) for i in range(len(cases))]
+        results = _merge(list(pool.map(_releases_unit, [(h, f, 31 * i + k, sizes.draws, pooled[i])
+                                                       for i, (h, f) in enumerate(cases)])))
+        plan = release_plan(k)
+        summary.append((k, plan.duration_s, crb, errors, limit, floor, predictive, severities, results))
+        failed = sum(x is None for x, _ in healthy_out) + sum(x is None for x, _ in faulty_out)
+        print(f"  {k} release(s): {len(units)} units, {failed} failed identifications (counted as alarms) "
+              f"({time.perf_counter() - t0:.0f} s)", flush=True)
+    _print_release_tables(summary, rng)
+    fleet_release_rows(pool, sizes)
+    print(f"(tests of several releases: {time.perf_counter() - t0:.0f} s)")
+
+
+def _print_release_tables(summary: Sequence[Any], rng: np.random.Generator) -> None:
+    print("\na unit against its own 8 tests (0.3 % variation, stated 0.3 % as 5 tests; 'others': also measured on the "
+          "other units' first 8 tests): each fault kind's severity found (flagged, the fault named right) in 95 % of "
+          "judgements at 1 % stated false alarms, probit-interpolated between two simulated severities (95 % interval: "
+          "bootstrap over units); the limit its statistics set (computed: the tests' mean covariance, their Cramer-Rao "
+          "bound, and a history of 8 of them; 'floor': the same with the test noise-free, the variation alone)")
+    print(f"{'releases':>8} {'test (s)':>8} {'CRB 1-sigma c_p k_p k_s m_s (%)':>32} {'scatter (%)':>24} "
+          f"{'history 1-sigma (%)':>24} {'limit':>6} {'floor':>6}")
+    for k, duration, crb, errors, limit, floor, predictive, _, _ in summary:
+        scatter = np.std(errors, axis=0, ddof=1) if len(errors) > 1 else np.full(len(FITTED), math.nan)
+        cells = [" ".join(f"{100 * x:5.2f}" for x in v) for v in (crb, scatter, predictive)]
+        print(f"{k:>8} {duration:>8.0f} {cells[0]:>32} {cells[1]:>24} {cells[2]:>24}"
+              f" {100 * _severity('dashpot_leak', limit):5.2f}% {100 * _severity('dashpot_leak', floor):5.2f}%")
+    print("\nthe severity found in 95 % at 1 % false alarms (95 % interval), each fault kind; below it the found rates "
+          "at the two severities simulated")
+    head = " ".join(f"{kind.replace('_', ' '):>22}" for kind, _, _ in KINDS)
+    print(f"{'releases':>8} {'test':>6} {'baseline':>8} {'false alarms':>22} | {head} | {'limit':>6} {'floor':>6}")
+    for k, duration, _, _, limit, floor, _, severities, results in summary:
+        for which in ("stated", "others"):
+            fa = results.get(f"fa {which}", [])
+            if not fa:
+                continue
+            lo, hi = _interval(fa, rng)
+            found_cells, rate_cells = [], []
+            for kind, _, _ in KINDS:
+                sevs = severities[kind]
+                per_sev = [results.get(f"{kind} {s} {which}", []) for s in sevs]
+                found = _s95(sevs, per_sev)
+                a, b = _s95_interval(sevs, per_sev, rng)
+                found_cells.append(f"{100 * found:5.2f} % ({100 * a:.2f}-{100 * b:.2f})")
+                rate_cells.append(", ".join(f"{100 * sv:.2f}: {_pct(p).strip()}" for sv, p in zip(sevs, per_sev,
+                                                                                               strict=True)))
+            print(f"{k:>8} {duration:>4.0f} s {which:>8} {_pct(fa):>8} ({100 * lo:.2f}-{100 * hi:.2f}) | "
+                  + " ".join(f"{c:>22}" for c in found_cells)
+                  + f" | {100 * _severity('dashpot_leak', limit):5.2f}% {100 * _severity('dashpot_leak', floor):5.2f}%")
+            print(f"{'':>36}   " + " ".join(f"{c:>22}" for c in rate_cells))
+    for k, _, _, _, _, _, _, _, results in summary:
+        if k != 3:
+            continue
+        print("\n3-release tests against 8 own tests: the dashpot leak found (flagged as a leak) at "
+              + ", ".join(f"{100 * s:g} %" for s in HEADLINE_LEAKS))
+        for which in ("stated", "others"):
+            fa = results.get(f"fa {which}", [])
+            if not fa:
+                continue
+            lo, hi = _interval(fa, rng)
+            cells = []
+            for sev in HEADLINE_LEAKS:
+                per = results.get(f"dashpot_leak {sev} {which}", [])
+                a, b = _interval(per, rng)
+                cells.append(f"{_pct(per)} ({100 * a:.1f}-{100 * b:.1f})")
+            n_tests = sum(len(u) for u in results.get(f"dashpot_leak {HEADLINE_LEAKS[0]} {which}", []))
+            print(f"  {which:>8}: false alarms {_pct(fa)} ({100 * lo:.2f}-{100 * hi:.2f}) | " + " ".join(cells)
+                  + f"  ({n_tests} judgements per leak)")
+
+
+def fleet_release_rows(pool: ProcessPoolExecutor, sizes: ReleaseSizes) -> None:
+    """Against fleet baselines of 5 and 3 healthy recordings with the model's prior (10 pseudo-recordings): each
+    fault of 10 % (and, for one release, of 20 %) found (and named), and the false alarms, for tests of one and of
+    three releases."""
+    for k in (1, 3):
+        if k not in sizes.counts:
+            continue
+        faults = tuple((kind, sign * sev) for sev in ((0.1, 0.2) if k == 1 else (0.1,))
+                       for kind, sign in (*((kind, 1.0) for kind, _, _ in KINDS), ("head_mass_change", -1.0)))
+        jobs = [ReleaseJob(80_000 + 1000 * k + i, 80_000 + 1000 * k + i, k) for i in range(sizes.fleet_healthy)]
+        for f, (kind, sev) in enumerate(faults):
+            jobs += [ReleaseJob(90_000 + 1000 * k + 100 * f + i, 90_000 + 1000 * k + 100 * f + i, k, 0.0,
+                                (f"{kind}={sev}",)) for i in range(sizes.fleet_faulty)]
+        out = [x for x, _ in simulate_releases(pool, jobs, f"fleet, {k} release(s)")]
+        healthy = out[:sizes.fleet_healthy]
+        faulty = [out[sizes.fleet_healthy + f * sizes.fleet_faulty: sizes.fleet_healthy + (f + 1) * sizes.fleet_faulty]
+                  for f in range(len(faults))]
+        print(f"\nfleet baselines ({k} release(s)): {sizes.fleet_healthy} healthy units, {sizes.fleet_faulty} per "
+              f"fault; {sizes.draws * 5} baselines drawn per row, each judged on the healthy units it was not made "
+              "of; prior: the model's 2 % tolerance as 10 recordings")
+        head = " ".join(f"{kind.replace('_', ' ')[:14]:>14} {100 * s:+.0f}%" for kind, s in faults)
+        print(f"{'recordings':>10} {'false alarms':>14} | found (type right): {head}")
+        for size in (5, 3):
+            draws = list(pool.map(_fleet_draw_faults, [(healthy, faulty, size, d, 10.0, faults)
+                                                       for d in range(sizes.draws * 5)]))
+            alarms = [a for dr in draws for a in dr[0]]
+            cells = []
+            for f in range(len(faults)):
+                hits = [h for dr in draws for h in dr[1][f]]
+                cells.append(f"{_rate([h[0] for h in hits])} ({_rate([h[0] and h[1] for h in hits]).strip()})")
+            print(f"{size:>10} {100 * np.mean(alarms):8.2f} % {int(np.sum(alarms)):>4}/{len(alarms)} | "
+                  + " ".join(f"{c:>19}" for c in cells))
+
+
+def _fleet_draw_faults(args: tuple[list[Identification | None], list[list[Identification | None]], int, int, float,
+                                   Sequence[tuple[str, float]]]) -> tuple[list[bool], list[list[tuple[bool, bool]]]]:
+    """:func:`_fleet_draw` for the given faults (a baseline of ``size`` of the healthy tests with the prior)."""
+    healthy, faulty, size, seed, strength, faults = args
+    rng = np.random.default_rng([seed, size, 10])
+    ok = [i for i, x in enumerate(healthy) if x is not None]
+    chosen = set(rng.choice(ok, size=size, replace=False).tolist())
+    idents = [x for x in (healthy[i] for i in sorted(chosen)) if x is not None]
+    b = baseline_from_identifications(idents, NOMINAL, ["sim"] * size, RATE, ("/frame", "/head"),
+                                      false_alarm_rate=ALPHA, prior=model_baseline(NOMINAL, UNIT_SPREAD),
+                                      prior_strength=strength)
+    alarms = [_flag(x, b)[0] for i, x in enumerate(healthy) if i not in chosen]
+    per_fault = [[(flag, t == kind) for flag, t in (_flag(x, b) for x in tests)]
+                 for (kind, _), tests in zip(faults, faulty, strict=True)]
+    return alarms, per_fault
+
+
 def main(quick: bool, workers: int = WORKERS, parts: Sequence[str] = ("fleet", "history"),
          log: Callable[[str], None] = print) -> None:
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=workers) as pool:
+        if "releases" in parts:
+            releases_rows(pool, QUICK_SIZES if quick else FULL_SIZES)
         if "fleet" in parts:
             if quick:
                 fleet_rows(pool, n_healthy=60, n_fault=10, n_draws=20)
@@ -438,4 +842,5 @@ def main(quick: bool, workers: int = WORKERS, parts: Sequence[str] = ("fleet", "
 if __name__ == "__main__":
     import sys
 
-    main("--quick" in sys.argv, parts=[p for p in ("fleet", "history") if p in sys.argv] or ("fleet", "history"))
+    main("--quick" in sys.argv, parts=[p for p in ("fleet", "history", "releases") if p in sys.argv]
+         or ("fleet", "history"))

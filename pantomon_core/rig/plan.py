@@ -95,6 +95,22 @@ def smoothstep(s: float, n: int = SMOOTHSTEP_ORDER) -> tuple[float, float]:
     return value, slope
 
 
+def smoothstep_array(s: FloatArray, n: int = SMOOTHSTEP_ORDER) -> tuple[FloatArray, FloatArray]:
+    """:func:`smoothstep` of each element of ``s`` (the same arithmetic, element by element, in numpy)."""
+    s = np.asarray(s, float)
+    mirrored = s > 0.5
+    x = np.where(mirrored, 1.0 - s, s)
+    value = np.zeros_like(x)
+    slope = np.zeros_like(x)
+    for c, p in _smoothstep_coefficients(n):
+        value = value + c * x ** p
+        slope = slope + c * p * x ** (p - 1)
+    value = np.where(mirrored, 1.0 - value, value)
+    value = np.where(s <= 0.0, 0.0, np.where(s >= 1.0, 1.0, value))
+    slope = np.where((s <= 0.0) | (s >= 1.0), 0.0, slope)
+    return value, slope
+
+
 def smoothstep_peak_slope(n: int = SMOOTHSTEP_ORDER) -> float:
     """max d/ds of the smoothstep (at s = 1/2)."""
     return smoothstep(0.5, n)[1]
@@ -275,12 +291,12 @@ class TestPlan:
             t = self._cycle_time(t)
         series = self.excitation.commands(t - self.approach_s, self.coupling, self.params.k_p, self.params.k_s)
         if self.approach_s > 0:
-            for i in np.flatnonzero(t < self.approach_s):
-                cmd = approach_command(self.hold_command_m, float(t[i]), self.approach_s)
-                series.mode[i] = cmd.mode
-                series.position_m[i] = cmd.position_m
-                series.velocity_mps[i] = cmd.velocity_mps
-                series.force_n[i] = 0.0
+            moving = np.flatnonzero(t < self.approach_s)
+            value, slope = smoothstep_array(t[moving] / self.approach_s)
+            series.mode[moving] = ShakerMode.POSITION
+            series.position_m[moving] = self.hold_command_m * value
+            series.velocity_mps[moving] = self.hold_command_m * slope / self.approach_s
+            series.force_n[moving] = 0.0
         return series
 
     def check(self) -> None:

@@ -632,18 +632,20 @@ def _severity(kind: str, log_change: float) -> float:
 
 
 def _limits(healthy: Sequence[Identification], others: Sequence[Identification], fleet: Baseline
-            ) -> tuple[FloatArray, float, float, FloatArray]:
+            ) -> tuple[FloatArray, float, float, FloatArray, dict[str, float]]:
     """The detectable changes the statistics set, computed: the mean of a unit's test covariance (its Cramer-Rao
     bound, which the fit reaches), the history baseline of 8 of its tests: (the CRB's 1-sigma per parameter, the
     95 % detectable log change of every fault kind at 1 % with this test noise and this baseline, the same were the
-    test noise-free (the variation's floor), the baseline's predictive 1-sigma per parameter)."""
+    test noise-free (the variation's floor), the baseline's predictive 1-sigma per parameter, the signatures'
+    thresholds there)."""
     mean_cov = np.mean([x.relative_cov for x in healthy], axis=0)
     b = _history(list(others), fleet, None)
     predictive = b.predictive_covariance
-    limit = signature_thresholds(b, predictive + mean_cov).detectable_log_change
+    at = signature_thresholds(b, predictive + mean_cov)
+    limit = at.detectable_log_change
     floor = signature_thresholds(b, predictive + 1e-12 * np.eye(len(FITTED))).detectable_log_change
     return (np.sqrt(np.diag(mean_cov)), math.nan if limit is None else limit, math.nan if floor is None else floor,
-            np.sqrt(np.diag(predictive)))
+            np.sqrt(np.diag(predictive)), at.signature)
 
 
 def releases_rows(pool: ProcessPoolExecutor, sizes: ReleaseSizes) -> None:
@@ -672,7 +674,7 @@ def releases_rows(pool: ProcessPoolExecutor, sizes: ReleaseSizes) -> None:
         good = [(x, truth) for x, truth in healthy_out if x is not None]
         errors = np.array([np.log([getattr(x.params, n) / getattr(NOMINAL, n) for n in FITTED]) - truth
                            for x, truth in good])
-        crb, limit, floor, predictive = _limits([x for x, _ in good], [x for x, _ in good][:8], fleet)
+        crb, limit, floor, predictive, thresholds = _limits([x for x, _ in good], [x for x, _ in good][:8], fleet)
         severities: dict[str, tuple[float, ...]] = {}
         faulty_jobs: list[ReleaseJob] = []
         for kind, _, _ in KINDS:
@@ -704,7 +706,7 @@ def releases_rows(pool: ProcessPoolExecutor, sizes: ReleaseSizes) -> None:
         results = _merge(list(pool.map(_releases_unit, [(h, f, 31 * i + k, sizes.draws, pooled[i])
                                                        for i, (h, f) in enumerate(cases)])))
         plan = release_plan(k)
-        summary.append((k, plan.duration_s, crb, errors, limit, floor, predictive, severities, results))
+        summary.append((k, plan.duration_s, crb, errors, limit, floor, predictive, severities, results, thresholds))
         failed = sum(x is None for x, _ in healthy_out) + sum(x is None for x, _ in faulty_out)
         print(f"  {k} release(s): {len(units)} units, {failed} failed identifications (counted as alarms) "
               f"({time.perf_counter() - t0:.0f} s)", flush=True)
@@ -720,17 +722,18 @@ def _print_release_tables(summary: Sequence[Any], rng: np.random.Generator) -> N
           "bootstrap over units); the limit its statistics set (computed: the tests' mean covariance, their Cramer-Rao "
           "bound, and a history of 8 of them; 'floor': the same with the test noise-free, the variation alone)")
     print(f"{'releases':>8} {'test (s)':>8} {'CRB 1-sigma c_p k_p k_s m_s (%)':>32} {'scatter (%)':>24} "
-          f"{'history 1-sigma (%)':>24} {'limit':>6} {'floor':>6}")
-    for k, duration, crb, errors, limit, floor, predictive, _, _ in summary:
+          f"{'history 1-sigma (%)':>24} {'limit':>6} {'floor':>6}  thresholds c_p k_p k_s m_s")
+    for k, duration, crb, errors, limit, floor, predictive, _, _, thresholds in summary:
         scatter = np.std(errors, axis=0, ddof=1) if len(errors) > 1 else np.full(len(FITTED), math.nan)
         cells = [" ".join(f"{100 * x:5.2f}" for x in v) for v in (crb, scatter, predictive)]
         print(f"{k:>8} {duration:>8.0f} {cells[0]:>32} {cells[1]:>24} {cells[2]:>24}"
-              f" {100 * _severity('dashpot_leak', limit):5.2f}% {100 * _severity('dashpot_leak', floor):5.2f}%")
+              f" {100 * _severity('dashpot_leak', limit):5.2f}% {100 * _severity('dashpot_leak', floor):5.2f}%  "
+              + " ".join(f"{thresholds[n]:.2f}" for n in FITTED))
     print("\nthe severity found in 95 % at 1 % false alarms (95 % interval), each fault kind; below it the found rates "
           "at the two severities simulated")
     head = " ".join(f"{kind.replace('_', ' '):>22}" for kind, _, _ in KINDS)
     print(f"{'releases':>8} {'test':>6} {'baseline':>8} {'false alarms':>22} | {head} | {'limit':>6} {'floor':>6}")
-    for k, duration, _, _, limit, floor, _, severities, results in summary:
+    for k, duration, _, _, limit, floor, _, severities, results, _ in summary:
         for which in ("stated", "others"):
             fa = results.get(f"fa {which}", [])
             if not fa:
@@ -749,7 +752,7 @@ def _print_release_tables(summary: Sequence[Any], rng: np.random.Generator) -> N
                   + " ".join(f"{c:>22}" for c in found_cells)
                   + f" | {100 * _severity('dashpot_leak', limit):5.2f}% {100 * _severity('dashpot_leak', floor):5.2f}%")
             print(f"{'':>36}   " + " ".join(f"{c:>22}" for c in rate_cells))
-    for k, _, _, _, _, _, _, _, results in summary:
+    for k, _, _, _, _, _, _, _, results, _ in summary:
         if k != 3:
             continue
         print("\n3-release tests against 8 own tests: the dashpot leak found (flagged as a leak) at "

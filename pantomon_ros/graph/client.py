@@ -98,7 +98,8 @@ class RigClient:
             event = messages.decode("test_event", msg.data)
         except MessageError:
             return
-        key = (event["test_id"], event["event"])
+        number = event.get("release")  # each release of a test of several is an event of its own: "release 2"
+        key = (event["test_id"], event["event"] if number in (None, 1) else f"{event['event']} {number}")
         if key not in self.event_seen:
             self.event_seen[key] = time.monotonic()
             self.events.append(event)

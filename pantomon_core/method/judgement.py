@@ -20,25 +20,24 @@ is left out and the five signatures share ``alpha``):
 - the **joint** Hotelling statistic ``T^2 = d' V^-1 d`` (F distribution), for any other change.
 
 The ``z`` reported are normal-equivalent (the normal quantile of each signature's t tail probability). **The
-thresholds** (:func:`signature_thresholds`; the rule's one home): the joint check keeps the equal split's share of
-the rate, its tail probability ``alpha / 6``; the signatures share the rest so that every fault kind's 95 %
-detectable change is the same, and as small as the family's rate allows. A change ``L`` (in the log of the
-parameter) of the fault its signature looks for moves that signature's ``z`` by ``L / sigma_k``, ``sigma_k = 1 /
-sqrt((V^-1)_kk)`` the signature's standard deviation of the change (this test's noise, the baseline's variation and
-the uncertainty of its mean, all in ``V``), so the signature finds it in 95 % of tests when ``L = sigma_k (c_k +
-z_95)`` (against a spread known to ``nu_k`` degrees of freedom: ``L / s_k = tau_k + t_95``, with ``s_k`` the t
-statistic's unit, ``tau_k`` the raw t whose tail is ``Phi(-c_k)`` and ``t_95`` the t's 95 % quantile,
-:func:`_threshold_of`). With every ``c_k`` the threshold that finds ``L`` so (at least the single check's
-``Phi^-1(1 - alpha)``), the family's rate falls as ``L`` grows: ``L`` is the smallest at which the signatures (correlated as
-``V^-1``, and with the joint check beside them) fail a healthy test with probability ``alpha`` in the normal limit,
-found on a fixed seeded sample of standard normal vectors (:data:`NULL_DRAWS`, antithetic) mapped through that
-correlation (cached on the correlation, the ratios of the ``sigma_k`` and the degrees of freedom, rounded):
-deterministic, a few milliseconds. A well identified signature (``k_s``, known about twice as well as ``c_p``) gets
-a high threshold: the rate is spent where a fault is hardest to see. With a baseline known to few degrees of freedom
-the statistics share one uncertain spread, which makes their failures more alike and the family's rate, if anything,
-lower. For ``alpha`` below :data:`MIN_CALIBRATED_RATE` (too few null draws beyond it), or where the test's
-covariance is not known, every check gets the equal split's ``Phi^-1(1 - alpha / 6)``, which bounds the family's
-rate for any correlation.
+thresholds** (:func:`signature_thresholds`; the rule's one home): the joint check keeps the equal split's share of the
+rate, its tail probability ``alpha / 6``; the signatures share the rest so that every fault kind's 95 % detectable
+change is the same, and as small as the family's rate allows. A change ``L`` (in the log of the parameter) of the
+fault its signature looks for moves that signature's ``z`` by ``L / sigma_k``, ``sigma_k = 1 / sqrt((V^-1)_kk)`` the
+signature's standard deviation of the change (this test's noise, the baseline's variation and the uncertainty of its
+mean, all in ``V``), so the signature finds it in 95 % of tests when ``L = sigma_k (c_k + z_95)`` (against a spread
+known to ``nu_k`` degrees of freedom: ``L / s_k = tau_k + t_95``, with ``s_k`` the t statistic's unit, ``tau_k`` the
+raw t whose tail is ``Phi(-c_k)`` and ``t_95`` the t's 95 % quantile, :func:`_threshold_of`). With every ``c_k`` the
+threshold that finds ``L`` so (at least the single check's ``Phi^-1(1 - alpha)``), the family's rate falls as ``L``
+grows: ``L`` is the smallest at which the signatures (correlated as ``V^-1``, and with the joint check beside them)
+fail a healthy test with probability ``alpha`` in the normal limit, found on a fixed seeded sample of standard normal
+vectors (:data:`NULL_DRAWS`, antithetic) mapped through that correlation (cached on the correlation, the ratios of the
+``sigma_k`` and the degrees of freedom, rounded): deterministic, a few milliseconds. A well identified signature
+(``k_s``, known about twice as well as ``c_p``) gets a high threshold: the rate is spent where a fault is hardest to
+see. With a baseline known to few degrees of freedom the statistics share one uncertain spread, which makes their
+failures more alike and the family's rate, if anything, lower. For ``alpha`` below :data:`MIN_CALIBRATED_RATE` (too
+few null draws beyond it), or where the test's covariance is not known, every check gets the equal split's
+``Phi^-1(1 - alpha / 6)``, which bounds the family's rate for any correlation.
 
 Verdicts:
 - ``HEALTHY``: no check fails.

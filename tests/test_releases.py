@@ -410,3 +410,10 @@ def test_a_leak_is_firm_in_the_first_release_of_several() -> None:
     rule = early.replay_releases(t - t[0], r.frame_specific_force[:, 2], r.head_specific_force[:, 2], shifted,
                                  judge.params, judge.baseline)
     assert rule.firm is not None and rule.firm.key == ("FAULTY", "dashpot_leak") and rule.firm.release == 1
+
+
+def test_the_command_lines_settle_default_is_the_plans() -> None:
+    from pantomon_cli import simulate
+    from pantomon_core.rig import plan
+
+    assert simulate.DEFAULT_SETTLE_S == plan.DEFAULT_SETTLE_S

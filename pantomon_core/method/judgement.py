@@ -220,13 +220,17 @@ def _uniform(c: float, alpha: float, joint: bool) -> Thresholds:
     return Thresholds({k: c for k in FITTED}, alpha / CHECKS if joint else None)
 
 
-_T_GRID = np.geomspace(0.25, 1e7, 900)
-"""Raw t values on which a signature's normal-equivalent z is tabulated (:func:`_t_table`)."""
+_T_GRID = np.geomspace(0.25, 1e7, 240)
+"""Raw t values on which a signature's normal-equivalent z is tabulated (:func:`_t_table`), log-spaced."""
+_LOG_T_GRID = np.log(_T_GRID)
+T_AS_NORMAL_DOF = 5000.0
+"""Beyond this many degrees of freedom a signature's t is taken as normal for its threshold (its 95 % quantile then
+differs by 0.03 % from the normal's)."""
 
 
 def _dof_key(nu: float) -> float:
     """Degrees of freedom as the thresholds' cache keys them: 2 % steps (``inf``: the normal)."""
-    if not math.isfinite(nu) or nu >= NORMAL_DOF:
+    if not math.isfinite(nu) or nu >= T_AS_NORMAL_DOF:
         return math.inf
     return float(round(math.exp(round(math.log(max(nu, 1.0)) / 0.02) * 0.02), 6))
 
@@ -243,11 +247,12 @@ def _t_table(nu: float) -> tuple[FloatArray, float]:
 
 
 def _raw_of(z: FloatArray, nu: float) -> FloatArray:
-    """The raw t values whose normal-equivalent is ``z`` (``nu`` degrees of freedom)."""
+    """The raw t values whose normal-equivalent is ``z`` (``nu`` degrees of freedom; log-linear between the
+    table's points)."""
     if math.isinf(nu):
         return z
     table, _ = _t_table(nu)
-    return np.interp(z, table, _T_GRID)
+    return np.exp(np.interp(z, table, _LOG_T_GRID))
 
 
 def _threshold_of(change: float, scale: float, nu: float, c_min: float) -> float:
@@ -260,6 +265,30 @@ def _threshold_of(change: float, scale: float, nu: float, c_min: float) -> float
     return max(c_min, _normal_equivalent(raw, nu))
 
 
+@functools.lru_cache(maxsize=32)
+def _null_signatures(corr: tuple[float, ...], alpha: float, joint: bool
+                     ) -> tuple[tuple[tuple[npt.NDArray[np.int64], FloatArray], ...], npt.NDArray[np.bool_], int]:
+    """The draws of the null sample (:func:`_null_tail`) that a healthy test's signatures with the null correlation
+    ``corr`` (flattened 4 x 4) take beyond the floor ``Phi^-1(1 - alpha)`` (no threshold is below it): for each of
+    :data:`SIGNATURES` the draws' indices and its statistic there; which of the draws fail the joint check at
+    ``alpha / 6`` (``joint``; else none); and how many draws there are. Few: about ``alpha`` of the sample each."""
+    r = np.array(corr, float).reshape(_P, _P)
+    evals, evecs = np.linalg.eigh(r)
+    factor = evecs * np.sqrt(np.clip(evals, 0.0, None))  # factor @ factor.T = r, also where rounding left it singular
+    u, joint_z = _null_tail(alpha)
+    c_min = float(normal_isf(alpha))
+    rows: dict[int, FloatArray] = {}
+    out = []
+    for name, sign in SIGNATURES:
+        k = FITTED.index(name)
+        if k not in rows:  # a row of factor @ u, as sums of rows (a (4, n) matrix product is slower on few cores)
+            rows[k] = sum((float(factor[k, j]) * u[j] for j in range(_P)), np.zeros(u.shape[1]))
+        over = np.flatnonzero(sign * rows[k] > c_min)
+        out.append((over, sign * rows[k][over]))
+    joint_fails = joint_z > float(normal_isf(alpha / CHECKS)) if joint else np.zeros(u.shape[1], bool)
+    return tuple(out), joint_fails, int(u.shape[1])
+
+
 @functools.lru_cache(maxsize=1 << 16)
 def _calibrated_change(corr: tuple[float, ...], log_scale: tuple[float, ...], dofs: tuple[float, ...],
                        alpha: float, joint: bool) -> float | None:
@@ -268,38 +297,27 @@ def _calibrated_change(corr: tuple[float, ...], log_scale: tuple[float, ...], do
     freedom ``dofs``, each at the threshold that finds ``L`` in 95 % of tests (:func:`_threshold_of`), with the
     joint check at ``alpha / 6`` beside them (``joint``), fail a healthy test with probability ``alpha``; None when
     the null sample cannot tell."""
-    r = np.array(corr, float).reshape(_P, _P)
     scale = np.exp(np.array(log_scale, float))
-    evals, evecs = np.linalg.eigh(r)
-    factor = evecs * np.sqrt(np.clip(evals, 0.0, None))  # factor @ factor.T = r, also where rounding left it singular
-    u, joint_z = _null_tail(alpha)
     beyond = round(alpha * NULL_DRAWS)  # draws some check must fail
-    c_min = float(normal_isf(alpha))
+    signatures, joint_fails, n = _null_signatures(corr, alpha, joint)
     # each draw's largest L at which a signature still fails it: scale_k (raw(s) + quantile_k) over its signatures
-    # beyond the single check's threshold (no threshold is below it)
-    largest = np.full(u.shape[1], -np.inf)
-    rows: dict[int, FloatArray] = {}
-    for name, sign in SIGNATURES:
-        k = FITTED.index(name)
-        if k not in rows:  # a row of factor @ u, as sums of rows (a (4, n) matrix product is slower on few cores)
-            rows[k] = sum((float(factor[k, j]) * u[j] for j in range(_P)), np.zeros(u.shape[1]))
-        s = sign * rows[k]
-        over = s > c_min
-        quantile = _t_table(dofs[k])[1]
-        candidate = np.full(s.shape[0], -np.inf)
-        candidate[over] = scale[k] * (_raw_of(s[over], dofs[k]) + quantile)
-        np.maximum(largest, candidate, out=largest)
-    if joint:
-        joint_fails = joint_z > float(normal_isf(alpha / CHECKS))
-        left = beyond - int(np.count_nonzero(joint_fails))
-        largest = largest[~joint_fails]
-    else:
-        left = beyond
-    if left < 1 or left >= largest.shape[0]:
+    # beyond the floor (a draw whose signatures are all below it fails at no L)
+    index = np.concatenate([over for over, _ in signatures])
+    value = np.concatenate([scale[FITTED.index(name)] * (_raw_of(s, dofs[FITTED.index(name)])
+                                                         + _t_table(dofs[FITTED.index(name)])[1])
+                            for (name, _), (_, s) in zip(SIGNATURES, signatures, strict=True)])
+    largest = np.full(n, -np.inf)
+    np.maximum.at(largest, index, value)
+    left = beyond - int(np.count_nonzero(joint_fails))
+    largest = largest[np.unique(index)]
+    largest = largest[~joint_fails[np.unique(index)]] if joint else largest
+    if left < 1 or left > largest.shape[0]:
         return None
-    k = largest.shape[0] - left - 1  # ``left`` draws lie above it
-    value = float(np.partition(largest, k)[k])
-    return value if math.isfinite(value) else None
+    k = largest.shape[0] - left  # ``left`` draws lie above the value just below them
+    if k == 0:
+        return None
+    kth = float(np.partition(largest, k - 1)[k - 1])
+    return kth if math.isfinite(kth) else None
 
 
 def signature_correlation(covariance: FloatArray) -> FloatArray:

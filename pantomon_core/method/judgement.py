@@ -309,8 +309,9 @@ def _calibrated_change(corr: tuple[float, ...], log_scale: tuple[float, ...], do
     largest = np.full(n, -np.inf)
     np.maximum.at(largest, index, value)
     left = beyond - int(np.count_nonzero(joint_fails))
-    largest = largest[np.unique(index)]
-    largest = largest[~joint_fails[np.unique(index)]] if joint else largest
+    counted = np.zeros(n, bool)
+    counted[index] = True  # (not np.unique: it imports numpy.ma, a seventieth of a second of a new process)
+    largest = largest[counted & ~joint_fails]
     if left < 1 or left > largest.shape[0]:
         return None
     k = largest.shape[0] - left  # ``left`` draws lie above the value just below them

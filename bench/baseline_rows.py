@@ -443,7 +443,8 @@ KINDS = (("dashpot_leak", "c_p", -1), ("principal_spring_loss", "k_p", -1), ("he
          ("head_mass_change", "m_s", +1))
 """The four linear faults: the parameter each changes and the sign of its log change (the mass: an increase)."""
 HEADLINE_LEAKS = (0.01, 0.015, 0.02, 0.025, 0.03)
-"""The dashpot leaks of 3-release tests judged against 8 own tests (the issue's target: 2 % in 95 %)."""
+"""The dashpot leaks of the headline tests (3 releases) judged against 8 own tests (the issue's target: 2 % in
+95 %)."""
 
 
 @dataclass(frozen=True)
@@ -523,10 +524,12 @@ class ReleaseSizes:
     fleet_healthy: int
     fleet_faulty: int
     counts: tuple[int, ...] = RELEASE_COUNTS
+    headline: int = 3
+    """The number of releases of the headline rows (the leaks against 8 own tests, the fleet beside one release)."""
 
 
 FULL_SIZES = ReleaseSizes({1: 30, 2: 30, 3: 60, 5: 30}, 12, 2, 3, 10, 120, 30)
-QUICK_SIZES = ReleaseSizes({1: 2, 3: 2}, 9, 1, 1, 2, 6, 2, (1, 3))
+QUICK_SIZES = ReleaseSizes({1: 2, 2: 2}, 9, 1, 1, 2, 6, 2, (1, 2), 2)
 SECONDS_PER_TEST = {1: 0.15, 2: 0.35, 3: 0.55, 5: 0.9}
 """Measured on the project's machine (quiet) per test on one core: what the expected duration is made of."""
 
@@ -655,10 +658,10 @@ def releases_rows(pool: ProcessPoolExecutor, sizes: ReleaseSizes) -> None:
     recordings with the prior, 10 % faults."""
     t0 = time.perf_counter()
     total = sum(sizes.units[k] * (sizes.healthy + 2 * len(KINDS) * sizes.per_severity +
-                                  (len(HEADLINE_LEAKS) * sizes.headline_per_leak if k == 3 else 0))
+                                  (len(HEADLINE_LEAKS) * sizes.headline_per_leak if k == sizes.headline else 0))
                 * SECONDS_PER_TEST[k] for k in sizes.counts)
     total += sum((sizes.fleet_healthy + (10 if k == 1 else 5) * sizes.fleet_faulty) * SECONDS_PER_TEST[k]
-                 for k in (1, 3) if k in sizes.counts)
+                 for k in (1, sizes.headline) if k in sizes.counts)
     print(f"\ntests of several releases (1 kHz, {NOISE} m/s^2, 20 mm, 1 s hold; one release: 40 s recorded; several: "
           f"each approached in {RELEASE_APPROACH_S:g} s, held, released and left {RELEASE_SETTLE_S:g} s; test-to-test "
           f"variation 0.3 % per test, shared by its releases; units 2 % apart; the plan's initial state fused; 1 % "
@@ -685,7 +688,7 @@ def releases_rows(pool: ProcessPoolExecutor, sizes: ReleaseSizes) -> None:
                 for high, sev in enumerate(severities[kind]):
                     faulty_jobs += [ReleaseJob(u, 600_000 + 100 * u + 10 * f + 5 * high + j, k, 0.003,
                                                (f"{kind}={sev}",)) for j in range(sizes.per_severity)]
-            if k == 3:
+            if k == sizes.headline:
                 faulty_jobs += [ReleaseJob(u, 700_000 + 100 * u + 10 * i + j, k, 0.003, (f"dashpot_leak={sev}",))
                                 for i, sev in enumerate(HEADLINE_LEAKS) for j in range(sizes.headline_per_leak)]
         faulty_out = simulate_releases(pool, faulty_jobs, f"{k} release(s), faulty")
@@ -710,12 +713,12 @@ def releases_rows(pool: ProcessPoolExecutor, sizes: ReleaseSizes) -> None:
         failed = sum(x is None for x, _ in healthy_out) + sum(x is None for x, _ in faulty_out)
         print(f"  {k} release(s): {len(units)} units, {failed} failed identifications (counted as alarms) "
               f"({time.perf_counter() - t0:.0f} s)", flush=True)
-    _print_release_tables(summary, rng)
+    _print_release_tables(summary, rng, sizes.headline)
     fleet_release_rows(pool, sizes)
     print(f"(tests of several releases: {time.perf_counter() - t0:.0f} s)")
 
 
-def _print_release_tables(summary: Sequence[Any], rng: np.random.Generator) -> None:
+def _print_release_tables(summary: Sequence[Any], rng: np.random.Generator, headline: int) -> None:
     print("\na unit against its own 8 tests (0.3 % variation, stated 0.3 % as 5 tests; 'others': also measured on the "
           "other units' first 8 tests): each fault kind's severity found (flagged, the fault named right) in 95 % of "
           "judgements at 1 % stated false alarms, probit-interpolated between two simulated severities (95 % interval: "
@@ -753,9 +756,9 @@ def _print_release_tables(summary: Sequence[Any], rng: np.random.Generator) -> N
                   + f" | {100 * _severity('dashpot_leak', limit):5.2f}% {100 * _severity('dashpot_leak', floor):5.2f}%")
             print(f"{'':>36}   " + " ".join(f"{c:>22}" for c in rate_cells))
     for k, _, _, _, _, _, _, _, results, _ in summary:
-        if k != 3:
+        if k != headline:
             continue
-        print("\n3-release tests against 8 own tests: the dashpot leak found (flagged as a leak) at "
+        print(f"\n{k}-release tests against 8 own tests: the dashpot leak found (flagged as a leak) at "
               + ", ".join(f"{100 * s:g} %" for s in HEADLINE_LEAKS))
         for which in ("stated", "others"):
             fa = results.get(f"fa {which}", [])
@@ -776,7 +779,7 @@ def fleet_release_rows(pool: ProcessPoolExecutor, sizes: ReleaseSizes) -> None:
     """Against fleet baselines of 5 and 3 healthy recordings with the model's prior (10 pseudo-recordings): each
     fault of 10 % (and, for one release, of 20 %) found (and named), and the false alarms, for tests of one and of
     three releases."""
-    for k in (1, 3):
+    for k in (1, sizes.headline):
         if k not in sizes.counts:
             continue
         faults = tuple((kind, sign * sev) for sev in ((0.1, 0.2) if k == 1 else (0.1,))

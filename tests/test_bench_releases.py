@@ -47,6 +47,6 @@ def test_the_quick_table_runs(tmp_path: Path) -> None:
                          capture_output=True, text=True, check=False, timeout=900)
     assert out.returncode == 0, out.stderr
     text = out.stdout
-    for needed in ("CRB 1-sigma", "the severity found in 95 %", "3-release tests against 8 own tests",
-                   "fleet baselines (3 release(s))", "expected about"):
+    for needed in ("CRB 1-sigma", "the severity found in 95 %", "2-release tests against 8 own tests",
+                   "fleet baselines (2 release(s))", "fleet baselines (1 release(s))", "expected about"):
         assert needed in text, needed

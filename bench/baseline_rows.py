@@ -805,12 +805,29 @@ def fleet_release_rows(pool: ProcessPoolExecutor, sizes: ReleaseSizes) -> None:
             for f in range(len(faults)):
                 hits = [h for dr in draws for h in dr[1][f]]
                 cells.append(f"{_rate([h[0] for h in hits])} ({_rate([h[0] and h[1] for h in hits]).strip()})")
+            limits = [c for dr in draws for c in dr[2]]
+            loss = [100 * _severity("dashpot_leak", float(np.quantile(limits, q))) for q in (0.5, 0.1, 0.9)] \
+                if limits else []
+            limit = (f"; the limit the thresholds set (median; 10-90 %): loss {loss[0]:.1f} % ({loss[1]:.1f}-"
+                     f"{loss[2]:.1f})") if loss else ""
             print(f"{size:>10} {100 * np.mean(alarms):8.2f} % {int(np.sum(alarms)):>4}/{len(alarms)} | "
-                  + " ".join(f"{c:>19}" for c in cells))
+                  + " ".join(f"{c:>19}" for c in cells) + limit)
+        model = model_baseline(NOMINAL, UNIT_SPREAD, ALPHA)
+        changes = []
+        for x in healthy:
+            if x is not None:
+                jt = joint_test(np.log(np.array([getattr(x.params, n) for n in FITTED])), x.relative_cov, model)
+                change = signature_thresholds(model, jt.covariance, jt.change_std, jt.dof).detectable_log_change
+                if change is not None:
+                    changes.append(change)
+        if changes:
+            print(f"{'model':>10} (its 2 % spread known: the limit the thresholds set, loss "
+                  f"{100 * _severity('dashpot_leak', float(np.median(changes))):.1f} %)")
 
 
 def _fleet_draw_faults(args: tuple[list[Identification | None], list[list[Identification | None]], int, int, float,
-                                   Sequence[tuple[str, float]]]) -> tuple[list[bool], list[list[tuple[bool, bool]]]]:
+                                   Sequence[tuple[str, float]]]
+                       ) -> tuple[list[bool], list[list[tuple[bool, bool]]], list[float]]:
     """:func:`_fleet_draw` for the given faults (a baseline of ``size`` of the healthy tests with the prior)."""
     healthy, faulty, size, seed, strength, faults = args
     rng = np.random.default_rng([seed, size, 10])
@@ -823,7 +840,14 @@ def _fleet_draw_faults(args: tuple[list[Identification | None], list[list[Identi
     alarms = [_flag(x, b)[0] for i, x in enumerate(healthy) if i not in chosen]
     per_fault = [[(flag, t == kind) for flag, t in (_flag(x, b) for x in tests)]
                  for (kind, _), tests in zip(faults, faulty, strict=True)]
-    return alarms, per_fault
+    limits = []  # the 95 % detectable change the thresholds set for each healthy test judged (computed)
+    for i, x in enumerate(healthy):
+        if x is not None and i not in chosen:
+            jt = joint_test(np.log(np.array([getattr(x.params, k) for k in FITTED])), x.relative_cov, b)
+            change = signature_thresholds(b, jt.covariance, jt.change_std, jt.dof).detectable_log_change
+            if change is not None:
+                limits.append(change)
+    return alarms, per_fault, limits
 
 
 def main(quick: bool, workers: int = WORKERS, parts: Sequence[str] = ("fleet", "history"),
@@ -832,6 +856,8 @@ def main(quick: bool, workers: int = WORKERS, parts: Sequence[str] = ("fleet", "
     with ProcessPoolExecutor(max_workers=workers) as pool:
         if "releases" in parts:
             releases_rows(pool, QUICK_SIZES if quick else FULL_SIZES)
+        elif "releases-fleet" in parts:  # the fleet rows of several releases alone
+            fleet_release_rows(pool, QUICK_SIZES if quick else FULL_SIZES)
         if "fleet" in parts:
             if quick:
                 fleet_rows(pool, n_healthy=60, n_fault=10, n_draws=20)
@@ -848,5 +874,5 @@ def main(quick: bool, workers: int = WORKERS, parts: Sequence[str] = ("fleet", "
 if __name__ == "__main__":
     import sys
 
-    main("--quick" in sys.argv, parts=[p for p in ("fleet", "history", "releases") if p in sys.argv]
+    main("--quick" in sys.argv, parts=[p for p in ("fleet", "history", "releases", "releases-fleet") if p in sys.argv]
          or ("fleet", "history"))

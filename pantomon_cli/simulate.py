@@ -10,6 +10,14 @@ from pantomon_cli import options
 from pantomon_core.errors import EXIT_OK, PantomonError
 from pantomon_core.rig.shaker import EXCITATIONS
 
+DEFAULT_APPROACH_S = 5.0
+"""The approach of each release of a test of several releases when --approach is not given, s (the exciter's)."""
+DEFAULT_SETTLE_S = 15.0
+"""--settle's default, s (:data:`pantomon_core.rig.plan.DEFAULT_SETTLE_S`; written here too, so that --help imports
+no numerical library: a test compares them)."""
+MAX_SETTLE_S = 600.0
+"""--settle's largest value, s (as the exciter's ``excitation.settle_s``)."""
+
 
 def _excitation_options(args: argparse.Namespace) -> dict[str, float]:
     from pantomon_core.rig.plan import parse_options
@@ -30,6 +38,13 @@ def _release(name: str) -> Callable[[float], object]:
         make_excitation("release", **{name: value}).check_commands(ShakerLimits())
 
     return check
+
+
+def _releases(value: float) -> object:
+    from pantomon_core.rig.plan import TestPlan
+    from pantomon_core.rig.shaker import make_excitation
+
+    return TestPlan(make_excitation("release"), approach_s=1.0, releases=int(value))
 
 
 def _approach(value: float) -> object:
@@ -120,6 +135,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from pantomon_core.rig.accelerometer import AccelerometerModel, SensorClock
     from pantomon_core.rig.plan import TestPlan
     from pantomon_core.rig.shaker import make_excitation
+
+    if args.releases > 1 and args.excitation != "release":
+        raise PantomonError(f"--releases {args.releases}: only a release test has several releases")
     from pantomon_core.rig.simulation import SimulationConfig, simulate_test
     from pantomon_core.rig.variation import vary_params
 
@@ -147,14 +165,18 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                               frame_clock=clocks["frame"], head_clock=clocks["head"])
     if Path(args.out).exists():
         raise PantomonError(f"{args.out} exists already; choose another --out")
-    if args.approach + (excitation.release_s or 0.0) >= args.duration:
-        raise PantomonError(f"--duration {args.duration:g}: the approach ({args.approach:g} s) and the hold "
-                            f"({excitation.release_s or 0.0:g} s) leave no response to record; record longer, or "
-                            "shorten --approach and --hold")
     unit_id = args.unit_id
     first_ns = start_ns(args.start)
-    plan = TestPlan(excitation, args.approach, max(0.0, args.duration - args.approach - (excitation.release_s or 0.0)),
-                    plant.params, config.coupling, config.limits)
+    releases = args.releases
+    approach = args.approach if args.approach is not None else (DEFAULT_APPROACH_S if releases > 1 else 0.0)
+    before = (releases - 1) * (approach + (excitation.release_s or 0.0) + args.settle) if releases > 1 else 0.0
+    if before + approach + (excitation.release_s or 0.0) >= args.duration:
+        raise PantomonError(f"--duration {args.duration:g}: the approach ({approach:g} s) and the hold "
+                            f"({excitation.release_s or 0.0:g} s){' of each release and the settles' if before else ''}"
+                            " leave no response to record; record longer, or shorten --approach and --hold"
+                            f"{' (or fewer --releases, a shorter --settle)' if before else ''}")
+    plan = TestPlan(excitation, approach, max(0.0, args.duration - before - approach - (excitation.release_s or 0.0)),
+                    plant.params, config.coupling, config.limits, releases, args.settle)
     recording = simulate_test(plant, plan, config)
     options.written("--out", args.out, lambda: write_recording(
         recording, args.out, storage=args.storage, test_id=args.test_id, with_events=not args.no_events,
@@ -164,7 +186,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                   "head samples, each accelerometer on its own clock")
     else:
         counts = f"{recording.t_s.shape[0]} samples per accelerometer at {args.rate:g} Hz"
-    print(f"wrote {args.out}: {counts}, {args.duration:g} s, excitation {args.excitation}, faults: "
+    several = f" ({releases} releases)" if releases > 1 else ""
+    print(f"wrote {args.out}: {counts}, {args.duration:g} s, excitation {args.excitation}{several}, faults: "
           f"{', '.join(str(f) for f in plant.faults) or 'none'}")
     return EXIT_OK
 
@@ -202,16 +225,27 @@ def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ign
                         "rig (1, the default: the head follows the frame, as the rig's shaker leaves it), paper (0: "
                         "the head at its equilibrium, the paper's test) or any fraction between; a simulated head "
                         "holder does it (the rig's shaker holds the frame alone)")
-    p.add_argument("--approach", type=options.checked(options.number(), _approach), default=0.0, metavar="S",
+    p.add_argument("--approach", type=options.checked(options.number(), _approach), default=None, metavar="S",
                    help="release test: the smooth approach from rest to the preload first, s (default 0: the "
-                        "recording starts during the hold)")
+                        f"recording starts during the hold; {DEFAULT_APPROACH_S:g} with several releases, each "
+                        "brought back to the preload so)")
+    p.add_argument("--releases", type=options.checked(options.number(1, integer=True), _releases), default=1,
+                   metavar="K",
+                   help="release test: releases in the test (default 1); each is approached, held and released, "
+                        "and all but the last followed by --settle; the test is judged on all of them together")
+    p.add_argument("--settle", type=options.number(0.0, MAX_SETTLE_S, above=True), default=DEFAULT_SETTLE_S,
+                   metavar="S",
+                   help=f"release test of several releases: the frame left free after each release but the last, s "
+                        f"(default {DEFAULT_SETTLE_S:g}; at least as long as the model's response takes to die out, "
+                        "and 2 s of rest)")
     p.add_argument("--set", dest="excitation_option", action="append", metavar="NAME=VALUE",
                    type=options.checked(str, _excitation_option),
                    help="other excitation options, e.g. --set peak_force_n=40 --set width_s=0.02 (impulse); "
                         "force_n, at_s, on_s (step); force_amplitude_n, f0_hz, f1_hz, sweep_s (chirp); "
                         "force_amplitude_n, frequency_hz, dwell_s (sine)")
     p.add_argument("--duration", type=options.checked(options.number(), _config("duration_s")), default=75.0,
-                   metavar="S", help="recording length, s (default 75)")
+                   metavar="S", help="recording length, s (default 75; with several releases the whole test's, the "
+                                     "last release followed by what is left of it)")
     p.add_argument("--rate", type=options.checked(options.number(), _config("rate_hz")), default=1000.0,
                    metavar="HZ", help="sample rate, Hz (default 1000)")
     p.add_argument("--noise", type=options.checked(options.number(), _sensor("noise")), default=0.0, metavar="MPS2",

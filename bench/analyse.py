@@ -1,6 +1,7 @@
 """Benchmark: judging a recorded release test end to end, fast bag reading against rosbags' generic path.
 
-Writes the paper's test (20 mm preload, 2 s hold, 90 % dashpot leak) as a 75 s, 1 kHz two-topic bag
+Writes a release test (the rig's: 20 mm preload, the head at the frame's offset, 2 s hold; the paper's 90 % dashpot
+leak) as a 75 s, 1 kHz two-topic bag
 (150 000 ``sensor_msgs/Imu`` messages, plus shaker commands and test events) in mcap (zstd) and sqlite3,
 and times, in this process, best of ``--repeat`` runs (the machine's other load only ever adds time):
 
@@ -22,7 +23,8 @@ The analysis runs here as in ``pantomon analyse``: numpy's BLAS single-threaded 
 Targets: the analysis itself (judged - read) <= 0.25 s; ``pantomon analyse BAG`` <= 0.8 s as a new process; each
 more bag of a batch <= 0.25 s.
 
-Usage: ``.venv/bin/python bench/analyse.py [--repeat 3] [--storage mcap sqlite3] [--cli]``
+Usage: ``.venv/bin/python bench/analyse.py [--repeat 3] [--storage mcap sqlite3] [--cli] [--quick]`` (``--quick``: a
+40 s bag, mcap, once: that it runs, not its figures)
 """
 
 from __future__ import annotations
@@ -36,9 +38,12 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 from unittest import mock
+
+from progress import expect
 
 from pantomon_core.live.heap import reuse_freed_memory, single_threaded_blas
 
@@ -64,6 +69,11 @@ RATE_HZ = 1000.0
 IMU_TOPICS = (FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC)
 
 
+SECONDS_PER_RUN = {"mcap": 17.0, "sqlite3": 17.0, "cli": 5.0}
+"""About the wall time of one repeat of each storage's timings, and of the ``--cli`` ones, for a 75 s bag, s (the
+expected run time)."""
+T = TypeVar("T")
+
 CPU = {"value": 0.0}
 """The CPU time (s) of the best run of the last :func:`_best`: this process' and its children's."""
 
@@ -74,11 +84,10 @@ def _cpu_s() -> float:
     return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
-def _best(fn: Callable[[], Any], repeat: int) -> tuple[float, Any]:
+def _best(fn: Callable[[], T], repeat: int) -> tuple[float, T]:
     """The best wall-clock time of ``repeat`` runs and the last result (:data:`CPU`: the least CPU time)."""
     best = float("inf")
     CPU["value"] = float("inf")
-    out: Any = None
     for _ in range(repeat):
         c0 = _cpu_s()
         t0 = time.perf_counter()
@@ -128,13 +137,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeat", type=int, default=3, help="runs per measurement; the best counts (default 3)")
     parser.add_argument("--storage", nargs="+", choices=("mcap", "sqlite3"), default=["mcap", "sqlite3"])
     parser.add_argument("--cli", action="store_true", help="also time `pantomon analyse BAG` as a new process")
+    parser.add_argument("--quick", action="store_true", help="a 40 s bag, mcap, once: that it runs, not its figures")
     args = parser.parse_args(argv)
+    duration_s = 40.0 if args.quick else DURATION_S
+    if args.quick:
+        args.repeat, args.storage = 1, ["mcap"]
+    expect("bench/analyse.py", duration_s / DURATION_S * args.repeat * (
+        sum(SECONDS_PER_RUN[s] for s in args.storage) + args.cli * SECONDS_PER_RUN["cli"]),
+        f"a {duration_s:g} s bag in {' and '.join(args.storage)}, each timing best of {args.repeat}")
 
     plant = apply_faults(PantographParams(), [Fault.parse("dashpot_leak=0.9")])
-    recording = simulate_test(plant, Release(0.02, 2.0), SimulationConfig(rate_hz=RATE_HZ, duration_s=DURATION_S))
+    recording = simulate_test(plant, Release(0.02, 2.0), SimulationConfig(rate_hz=RATE_HZ, duration_s=duration_s))
     n_msgs = 2 * recording.t_s.shape[0]
-    print(f"bag: {DURATION_S:g} s at {RATE_HZ:g} Hz, 2 Imu topics ({n_msgs} messages), paper's 90 % dashpot leak; "
-          f"best of {args.repeat}")
+    print(f"bag: {duration_s:g} s at {RATE_HZ:g} Hz, 2 Imu topics ({n_msgs} messages), the rig's test of the paper's "
+          f"90 % dashpot leak; best of {args.repeat}")
     print(f"{'storage':>8} {'size MB':>8} {'read fast s':>11} {'read generic s':>14} {'read ratio':>10} "
           f"{'judged fast s':>13} {'judged generic s':>16} {'ratio':>6} {'us/msg generic':>14} {'analysis s':>10}  "
           "verdict")
@@ -145,20 +161,20 @@ def main(argv: list[str] | None = None) -> int:
         for storage in args.storage:
             bag = write_recording(recording, Path(tmp) / f"bag_{storage}", storage=storage)
             size = sum(p.stat().st_size for p in bag.iterdir()) / 1e6
-            read_fast, _ = _best(lambda b=bag: read_bag(b, IMU_TOPICS), args.repeat)
+            read_fast, _ = _best(partial(read_bag, bag, IMU_TOPICS), args.repeat)
             read_cpu = CPU["value"]
-            read_generic, _ = _best(lambda b=bag: read_bag(b, IMU_TOPICS, generic=True), args.repeat)
-            fast, result = _best(lambda b=bag: _analysed(b), args.repeat)
+            read_generic, _ = _best(partial(read_bag, bag, IMU_TOPICS, generic=True), args.repeat)
+            fast, result = _best(partial(_analysed, bag), args.repeat)
             fast_cpu = CPU["value"]
             with mock.patch.object(bag_analysis, "read_bag", _generic_read):
-                generic, result_g = _best(lambda b=bag: _analysed(b), args.repeat)
+                generic, result_g = _best(partial(_analysed, bag), args.repeat)
             assert result_g.verdict == result.verdict and result_g.reason == result.reason
             analysis = fast - read_fast
             if storage == "mcap":
                 ok = analysis <= ANALYSIS_TARGET_S
             print(f"{storage:>8} {size:8.1f} {read_fast:11.3f} {read_generic:14.3f} {read_generic / read_fast:10.1f} "
                   f"{fast:13.3f} {generic:16.3f} {generic / fast:6.1f} {1e6 * read_generic / n_msgs:14.1f} "
-                  f"{analysis:10.3f}  {result.verdict}")
+                  f"{analysis:10.3f}  {result.verdict}", flush=True)
             if storage == "mcap":
                 cpu_lines.append(f"CPU time (mcap): read {read_cpu:.3f} s, judged {fast_cpu:.3f} s, the analysis "
                                  f"{fast_cpu - read_cpu:.3f} s")
@@ -168,9 +184,9 @@ def main(argv: list[str] | None = None) -> int:
                     copy = Path(tmp) / f"copy{k}_{storage}"
                     shutil.copytree(bag, copy)
                     copies.append(copy)
-                one, _ = _best(lambda b=bag: _cli([b]), args.repeat)
+                one, _ = _best(partial(_cli, [bag]), args.repeat)
                 one_cpu = CPU["value"]
-                many, _ = _best(lambda c=copies: _cli(c), args.repeat)
+                many, _ = _best(partial(_cli, copies), args.repeat)
                 many_cpu = CPU["value"]
                 per_bag = (many - one) / (BATCH - 1)
                 met = "met" if one <= CLI_TARGET_S else "NOT met"

@@ -9,17 +9,21 @@ judgement is ``decide`` against each baseline. Healthy units differ from the nom
 parameter, m_p included (which moves all four identified ones together). The simulations are the cost, so they are
 reused: baselines are drawn many times from one pool of healthy tests, and judged on the tests they were not made of.
 
-Run through ``bench/detection.py --baselines`` (``--quick`` for a rough table).
+Run through ``bench/detection.py`` (``--only-baselines``), or alone: ``.venv/bin/python bench/baseline_rows.py
+[fleet] [history] [--quick]`` (the parts named, both by default; ``--quick``: a few short tests of each kind, in
+seconds: that it runs, not its figures).
 """
 
 from __future__ import annotations
 
+import argparse
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 
 import numpy as np
+from progress import Progress, expect
 
 from pantomon_core.errors import PantomonError
 from pantomon_core.method.baseline import Baseline, PooledScatter, baseline_from_identifications, model_baseline
@@ -47,6 +51,9 @@ FLEET_FAULTS = (("dashpot_leak", 0.2), ("principal_spring_loss", 0.2), ("head_sp
                 ("head_mass_change", 0.2), ("head_mass_change", -0.2))
 LEAKS = (0.01, 0.02, 0.03, 0.04, 0.05)
 DAY_S = 86400.0
+SECONDS_PER_TEST = 0.5
+"""About the CPU time one simulated and identified 40 s test takes on this project's machine, s (the expected run
+time; the baselines drawn from them add about a fifth)."""
 WHITE_FACTOR = 1.0 / 1.2
 """The covariance the fits reported while they took the decimated low-passed noise as independent (``H^-1`` alone,
 without the sandwich of :func:`pantomon_core.method.identification.parameter_covariance`): about this much of the
@@ -62,6 +69,7 @@ class Job:
     variation: float = 0.0
     faults: tuple[str, ...] = ()
     c_p_factor: float = 1.0
+    duration_s: float = DURATION
 
 
 def unit_params(seed: int) -> PantographParams:
@@ -84,7 +92,7 @@ def run(job: Job) -> Pair:
     plant = apply_faults(params, [Fault.parse(f) for f in job.faults])
     sensor = AccelerometerModel.with_noise_std(NOISE, RATE)
     release = Release(amplitude_m=PRELOAD, hold_s=1.0)
-    r = simulate_test(plant, release, SimulationConfig(rate_hz=RATE, duration_s=DURATION, seed=job.test_seed,
+    r = simulate_test(plant, release, SimulationConfig(rate_hz=RATE, duration_s=job.duration_s, seed=job.test_seed,
                                                        frame_sensor=sensor, head_sensor=sensor))
     # the start event's excitation, as the rig records it and ``pantomon analyse`` reads it
     plan = InitialStatePrior.from_events([{"event": "start", "excitation": release.describe()}])
@@ -108,7 +116,43 @@ def simulate(pool: ProcessPoolExecutor, jobs: Sequence[Job], planned: bool = Tru
 
 
 def simulate_pairs(pool: ProcessPoolExecutor, jobs: Sequence[Job]) -> list[Pair]:
-    return list(pool.map(run, jobs, chunksize=8))
+    jobs = [replace(j, duration_s=SIZES.duration_s) for j in jobs]
+    return list(Progress("tests simulated and identified", len(jobs)).iterate(pool.map(run, jobs, chunksize=8)))
+
+
+@dataclass(frozen=True)
+class Sizes:
+    """How much each part simulates: the fleet rows' healthy and faulty units (per fault) and baselines drawn per
+    row; the history rows' units, healthy and leaky (per severity) tests per unit, units per tolerated variation,
+    histories drawn per unit, units of the drift test; and each test's length, s."""
+
+    fleet_healthy: int
+    fleet_faulty: int
+    fleet_draws: int
+    units: int
+    unit_healthy: int
+    per_leak: int
+    sweep_units: int
+    draws: int
+    drift_units: int
+    duration_s: float = DURATION
+
+    def tests(self, parts: Sequence[str]) -> int:
+        fleet = self.fleet_healthy + len(FLEET_FAULTS) * self.fleet_faulty
+        history = (self.units * (self.unit_healthy + len(LEAKS) * self.per_leak)
+                   + len(SWEPT_VARIATIONS) * self.sweep_units * (self.unit_healthy + self.per_leak)
+                   + DRIFT_TESTS * self.drift_units)
+        return ("fleet" in parts) * fleet + ("history" in parts) * history
+
+
+FULL = Sizes(fleet_healthy=400, fleet_faulty=60, fleet_draws=100, units=120, unit_healthy=12, per_leak=3,
+             sweep_units=30, draws=10, drift_units=60)
+QUICK = Sizes(fleet_healthy=12, fleet_faulty=3, fleet_draws=3, units=2, unit_healthy=10, per_leak=1, sweep_units=1,
+              draws=2, drift_units=1, duration_s=20.0)
+SIZES = FULL
+"""The sizes of this run (:func:`main` sets them)."""
+SWEPT_VARIATIONS = (0.001, 0.004, 0.005, 0.01)
+DRIFT_TESTS = 20
 
 
 def _flag(ident: Identification | None, baseline: Baseline) -> tuple[bool, str | None]:
@@ -340,7 +384,7 @@ def _history_table(pool: ProcessPoolExecutor, cases: Sequence[Case], size: int, 
 
 
 def history_rows(pool: ProcessPoolExecutor, n_units: int, n_healthy: int, per_leak: int, sweep_units: int,
-                 draws: int) -> None:
+                 draws: int, drift_units: int) -> None:
     t0 = time.perf_counter()
     cases, unplanned = _history_sims(pool, range(n_units), 0.003, n_healthy, LEAKS, per_leak)
     print(f"\na unit against its own history ({n_units} units x ({n_healthy} healthy + {len(LEAKS)} x {per_leak} "
@@ -366,7 +410,7 @@ def history_rows(pool: ProcessPoolExecutor, n_units: int, n_healthy: int, per_le
     _history_table(pool, cases, 8, 0.003, 5.0, draws, f"{'  fits cov / 1.2, (5)':<26}", False, WHITE_FACTOR)
     # the tolerated variation: the truth swept, the stated prior kept; and the prior stated right
     print(f"(tolerated test-to-test variation: {sweep_units} units each, 3 % leaks)")
-    for variation in (0.001, 0.004, 0.005, 0.01):
+    for variation in SWEPT_VARIATIONS:
         sweep = _history_sims(pool, range(10_000, 10_000 + sweep_units), variation, n_healthy, (0.03,), per_leak)[0]
         _history_table(pool, sweep, 8, 0.003, 5.0, draws, f"{f'{100 * variation:g} %, 0.3 % (5)':<26}", False)
         if variation > 0.003:
@@ -375,7 +419,7 @@ def history_rows(pool: ProcessPoolExecutor, n_units: int, n_healthy: int, per_le
         _history_table(pool, sweep, 8, 0.003, 5.0, draws, f"{f'{100 * variation:g} %, 0.3 % + others':<26}", False,
                        pooled=True)
     print(f"({time.perf_counter() - t0:.0f} s)")
-    trend_rows(pool, cases, n_units)
+    trend_rows(pool, cases, drift_units)
 
 
 # --- drift ------------------------------------------------------------------------------------------------------
@@ -392,13 +436,13 @@ def _trend_of(tests: Sequence[Identification | None], interval_days: float) -> t
 
 
 def trend_rows(pool: ProcessPoolExecutor, healthy_cases: Sequence[tuple[list[Identification | None], object]],
-               n_units: int) -> None:
+               n_units: int) -> None:  # n_units: the drifting units
     """A c_p drift of -0.25 % per weekly test (each test alone inside its history) over 12 and 20 tests, and the drift
     test's false alarms on the units without drift (their healthy tests in random orders)."""
     t0 = time.perf_counter()
     per_test, interval = -0.0025, 7.0
-    units = range(20_000, 20_000 + max(10, n_units // 2))
-    longest = 20
+    units = range(20_000, 20_000 + n_units)
+    longest = DRIFT_TESTS
     jobs = [Job(u, 300_000 + 100 * u + t, 0.003, (), 1.0 + per_test * t) for u in units for t in range(longest)]
     out = simulate(pool, jobs)
     drifting = [out[i * longest:(i + 1) * longest] for i in range(len(units))]
@@ -420,22 +464,28 @@ def trend_rows(pool: ProcessPoolExecutor, healthy_cases: Sequence[tuple[list[Ide
 
 def main(quick: bool, workers: int = WORKERS, parts: Sequence[str] = ("fleet", "history"),
          log: Callable[[str], None] = print) -> None:
+    global SIZES
+    SIZES = size = QUICK if quick else FULL
+    n = size.tests(parts)
+    expect("bench/baseline_rows.py", 1.2 * SECONDS_PER_TEST * size.duration_s / DURATION * n / workers,
+           f"the {' and '.join(parts)} rows: {n} simulated {size.duration_s:g} s tests on {workers} processes")
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=workers) as pool:
         if "fleet" in parts:
-            if quick:
-                fleet_rows(pool, n_healthy=60, n_fault=10, n_draws=20)
-            else:
-                fleet_rows(pool, n_healthy=400, n_fault=60, n_draws=100)
+            fleet_rows(pool, n_healthy=size.fleet_healthy, n_fault=size.fleet_faulty, n_draws=size.fleet_draws)
         if "history" in parts:
-            if quick:
-                history_rows(pool, n_units=12, n_healthy=11, per_leak=2, sweep_units=6, draws=4)
-            else:
-                history_rows(pool, n_units=120, n_healthy=12, per_leak=3, sweep_units=30, draws=10)
+            history_rows(pool, n_units=size.units, n_healthy=size.unit_healthy, per_leak=size.per_leak,
+                         sweep_units=size.sweep_units, draws=size.draws, drift_units=size.drift_units)
     log(f"\nbaseline rows: {time.perf_counter() - t0:.0f} s on {workers} processes")
 
 
 if __name__ == "__main__":
-    import sys
-
-    main("--quick" in sys.argv, parts=[p for p in ("fleet", "history") if p in sys.argv] or ("fleet", "history"))
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("parts", nargs="*", metavar="PART", help="fleet, history or both (default: both)")
+    ap.add_argument("--quick", action="store_true",
+                    help="a few short tests of each kind, in seconds: that it runs, not its figures")
+    args = ap.parse_args()
+    unknown = set(args.parts) - {"fleet", "history"}
+    if unknown:
+        ap.error(f"unknown part(s): {', '.join(sorted(unknown))} (fleet, history)")
+    main(args.quick, parts=args.parts or ("fleet", "history"))

@@ -18,18 +18,21 @@ Then the baseline rows (``bench/baseline_rows.py``): baselines from 5 and 3 heal
 prior, each fault of 20 % against them, their measured false-alarm rates; a unit judged against 8 (and 5) of its own
 healthy tests, 1-5 % dashpot leaks; the test-to-test variation it tolerates; the drift test.
 
-Run: ``.venv/bin/python bench/detection.py [--quick] [--skip-baselines | --only-baselines]``
+Run: ``.venv/bin/python bench/detection.py [--quick] [--skip-baselines | --only-baselines]`` (``--quick``: a few
+tests of each kind, in seconds: that it runs, not its figures)
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import sys
+import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
 
 import numpy as np
+from progress import Progress, expect
 
 from pantomon_core.method.analysis import analyse_signals
 from pantomon_core.method.baseline import Baseline, model_baseline
@@ -45,6 +48,43 @@ RATE = 1000.0
 DURATION = 40.0
 NOMINAL = PantographParams()
 CRB_C_P = 0.0054  # the issue's figure for this test (noise alone)
+SECONDS_PER_TEST = 0.55
+"""About the CPU time one simulated test takes on this project's machine, s (the expected run time)."""
+
+
+@dataclass(frozen=True)
+class Job:
+    """One simulated test: the fault (``healthy`` for none), the noise, the units' spread, the seed, whether its
+    early decision is found, and where the pan head is held at the release."""
+
+    kind: str
+    severity: float
+    noise: float
+    spread: float
+    seed: int
+    early: bool = False
+    head_offset: float = RIG_HEAD_OFFSET
+
+
+@dataclass(frozen=True)
+class Trial:
+    """What one test gave: the verdicts, the fault type and severity found, each detector's statistic, the c_p
+    estimate relative to the nominal and the decided time."""
+
+    kind: str
+    severity: float
+    noise: float
+    spread: float
+    head_offset: float
+    verdict: str
+    phase_verdict: str | None
+    type: str | None
+    est: float
+    phase: float
+    shift: float
+    model: float
+    c_p: float
+    decided: float | None
 
 
 def shift_spread_percent(baseline: Baseline, params: PantographParams = NOMINAL) -> np.ndarray:
@@ -59,10 +99,9 @@ def shift_spread_percent(baseline: Baseline, params: PantographParams = NOMINAL)
     return np.asarray(100 * np.sqrt(np.einsum("ij,jk,ik->i", sens, baseline.predictive_covariance, sens)))
 
 
-def run_one(job: tuple[str, float, float, float, int, bool] | tuple[str, float, float, float, int, bool, float]
-            ) -> dict[str, object]:
-    kind, severity, noise, spread, seed, early = job[:6]
-    head_offset = float(job[6]) if len(job) > 6 else RIG_HEAD_OFFSET  # type: ignore[misc]
+def run_one(job: Job) -> Trial:
+    kind, severity, noise, spread, seed, early, head_offset = (job.kind, job.severity, job.noise, job.spread, job.seed,
+                                                               job.early, job.head_offset)
     rng = np.random.default_rng(10_000 + seed)
     unit = NOMINAL.replace(**{k: getattr(NOMINAL, k) * (1 + spread * rng.standard_normal()) for k in FITTED})
     faults = [Fault.parse(f"{kind}={severity}")] if kind != "healthy" and severity != 0 else []
@@ -82,12 +121,12 @@ def run_one(job: tuple[str, float, float, float, int, bool] | tuple[str, float, 
     if res.identification is not None and res.identification.fit_ratio > 1.5:
         model = np.inf  # the model fit's nonlinear finding
     c_p = res.identification.params.c_p / NOMINAL.c_p if res.identification else np.nan
-    return {"kind": kind, "severity": severity, "noise": noise, "spread": spread, "verdict": res.verdict,
-            "head_offset": head_offset, "phase_verdict": res.phase_plot_verdict,
-            "type": res.fault.type if res.fault else None,
-            "est": res.fault.severity if res.fault and res.fault.severity is not None else 0.0,
-            "phase": float(phase), "shift": float(shift), "model": float(model), "c_p": float(c_p),
-            "decided": res.decided_after_s}
+    return Trial(kind=kind, severity=severity, noise=noise, spread=spread, head_offset=head_offset,
+                 verdict=res.verdict, phase_verdict=res.phase_plot_verdict,
+                 type=res.fault.type if res.fault else None,
+                 est=res.fault.severity if res.fault and res.fault.severity is not None else 0.0,
+                 phase=float(phase), shift=float(shift), model=float(model), c_p=float(c_p),
+                 decided=res.decided_after_s)
 
 
 def roc_area(healthy: list[float], faulty: list[float]) -> float:
@@ -102,61 +141,67 @@ def roc_area(healthy: list[float], faulty: list[float]) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="fewer trials (a rough table in about a minute)")
+    ap.add_argument("--quick", action="store_true",
+                    help="a few trials of each kind, in seconds: that it runs, not its figures")
     ap.add_argument("--skip-baselines", action="store_true",
                     help="leave out the baseline rows (bench/baseline_rows.py)")
     ap.add_argument("--only-baselines", action="store_true", help="only the baseline rows")
+    ap.add_argument("--figure", metavar="PNG", help="where the figure goes (default bench/detection.png; with "
+                    "--quick, the temporary directory)")
     args = ap.parse_args()
     if args.only_baselines:
         import baseline_rows
 
         baseline_rows.main(args.quick)
         return
-    n_healthy, n_fault = (40, 10) if args.quick else (150, 30)
+    n_healthy, n_fault = (4, 2) if args.quick else (150, 30)
     noises = (0.005, 0.02, 0.05)
     severities = (0.05, 0.1, 0.2, 0.5, 0.9)
     spread = 0.02
-    jobs: list[tuple[str, float, float, float, int, bool]] = []
+    jobs: list[Job] = []
     seed = 0
     for noise in noises:
         for _ in range(n_healthy):
-            jobs.append(("healthy", 0.0, noise, spread, seed, False))
+            jobs.append(Job("healthy", 0.0, noise, spread, seed))
             seed += 1
         for sev in severities:
             for _ in range(n_fault):
-                jobs.append(("dashpot_leak", sev, noise, spread, seed, sev == 0.5 and noise == 0.02))
+                jobs.append(Job("dashpot_leak", sev, noise, spread, seed, sev == 0.5 and noise == 0.02))
                 seed += 1
     type_cases = [("dashpot_leak", s) for s in (0.2, 0.5, 0.9)] + [("principal_spring_loss", s) for s in (0.2, 0.5)] \
         + [("head_spring_loss", s) for s in (0.2, 0.5)] + [("head_mass_change", s) for s in (-0.2, 0.3)]
     for kind, sev in type_cases:
         for _ in range(n_fault // 2):
-            jobs.append((kind, sev, 0.02, spread, seed, False))
+            jobs.append(Job(kind, sev, 0.02, spread, seed))
             seed += 1
     for sev in (0.05, 0.1, 0.2, 0.5):  # severity error without unit spread
         for _ in range(n_fault // 2):
-            jobs.append(("dashpot_leak", sev, 0.02, 0.0, seed, False))
+            jobs.append(Job("dashpot_leak", sev, 0.02, 0.0, seed))
             seed += 1
     for _ in range(n_fault):
-        jobs.append(("healthy", 0.0, 0.02, 0.0, seed, False))
+        jobs.append(Job("healthy", 0.0, 0.02, 0.0, seed))
         seed += 1
-    paper_jobs: list[tuple[str, float, float, float, int, bool, float]] = []  # the paper's test, at 0.02 m/s^2
-    for _ in range(n_healthy):
-        paper_jobs.append(("healthy", 0.0, 0.02, spread, seed, False, PAPER_HEAD_OFFSET))
+    for _ in range(n_healthy):  # the paper's test, at 0.02 m/s^2
+        jobs.append(Job("healthy", 0.0, 0.02, spread, seed, head_offset=PAPER_HEAD_OFFSET))
         seed += 1
     for sev in severities:
         for _ in range(n_fault):
-            paper_jobs.append(("dashpot_leak", sev, 0.02, spread, seed, False, PAPER_HEAD_OFFSET))
+            jobs.append(Job("dashpot_leak", sev, 0.02, spread, seed, head_offset=PAPER_HEAD_OFFSET))
             seed += 1
+    workers = os.cpu_count() or 2
+    expect("bench/detection.py", SECONDS_PER_TEST * len(jobs) / workers,
+           f"{len(jobs)} simulated tests on {workers} processes"
+           + ("" if args.skip_baselines else ", then the baseline rows (bench/baseline_rows.py, which states its own)"))
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=os.cpu_count() or 2) as pool:
-        rows = list(pool.map(run_one, [*jobs, *paper_jobs], chunksize=4))
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        rows = list(Progress("simulated tests", len(jobs)).iterate(pool.map(run_one, jobs, chunksize=4)))
     elapsed = time.perf_counter() - t0
     print(f"{len(rows)} simulated tests (40 s at 1 kHz, 20 mm) in {elapsed:.0f} s; unit spread {100 * spread:g} %, "
           f"alpha {100 * ALPHA:g} %")
 
-    def sel(**kw: object) -> list[dict[str, object]]:
+    def sel(**kw: object) -> list[Trial]:
         kw.setdefault("head_offset", RIG_HEAD_OFFSET)
-        return [r for r in rows if all(r[k] == v for k, v in kw.items())]
+        return [r for r in rows if all(getattr(r, k) == v for k, v in kw.items())]
 
     detectors = (("phase", "phase-plot index"), ("shift", "frequency shift"), ("model", "model fit"))
     settings = [(noise, RIG_HEAD_OFFSET) for noise in noises] + [(0.02, PAPER_HEAD_OFFSET)]
@@ -168,43 +213,43 @@ def main() -> None:
     for noise, offset in settings:
         state = "paper's" if offset == PAPER_HEAD_OFFSET else "rig's"
         healthy = sel(kind="healthy", noise=noise, spread=spread, head_offset=offset)
-        limits = {key: float(np.quantile([float(r[key]) for r in healthy], 1 - ALPHA)) for key, _ in detectors}
+        limits = {key: float(np.quantile([getattr(r, key) for r in healthy], 1 - ALPHA)) for key, _ in detectors}
         table[(noise, offset)] = {f"{key}_{what}": [] for key, _ in detectors for what in ("pd", "auc")}
         for sev in severities:
             f = sel(kind="dashpot_leak", severity=sev, noise=noise, spread=spread, head_offset=offset)
             cells_pd, cells_auc = [], []
             for key, _ in detectors:
-                pd = float(np.mean([float(r[key]) > limits[key] for r in f]))
-                auc = roc_area([float(r[key]) for r in healthy], [float(r[key]) for r in f])
+                pd = float(np.mean([getattr(r, key) > limits[key] for r in f]))
+                auc = roc_area([getattr(r, key) for r in healthy], [getattr(r, key) for r in f])
                 table[(noise, offset)][f"{key}_pd"].append(pd)
                 table[(noise, offset)][f"{key}_auc"].append(auc)
                 cells_pd.append(f"{pd:16.2f}")
                 cells_auc.append(f"{auc:16.3f}")
             print(f"{state:>11} {noise:6.3f} {100 * sev:7.0f}% | " + " ".join(cells_pd) + " | " + " ".join(cells_auc))
-        fa_model = np.mean([r["verdict"] != "HEALTHY" for r in healthy])
-        fa_phase = np.mean([r["phase_verdict"] == "FAULTY" for r in healthy])
-        unknown_phase = np.mean([r["phase_verdict"] == "UNKNOWN" for r in healthy])
+        fa_model = np.mean([r.verdict != "HEALTHY" for r in healthy])
+        fa_phase = np.mean([r.phase_verdict == "FAULTY" for r in healthy])
+        unknown_phase = np.mean([r.phase_verdict == "UNKNOWN" for r in healthy])
         print(f"{state:>11} {noise:6.3f} healthy  | stated 1 % rules' false alarms: index test {100 * fa_phase:.1f} % "
               f"(UNKNOWN {100 * unknown_phase:.1f} %), model fit {100 * fa_model:.1f} % ({len(healthy)} units); "
               f"99 % quantiles: index |z| {limits['phase']:.2f}, shift/spread {limits['shift']:.2f}, "
               f"model |z| {limits['model']:.2f}")
 
-    typed = [r for r in rows if r["kind"] not in ("healthy",) and r["spread"] == spread and r["noise"] == 0.02
-             and abs(float(r["severity"])) >= 0.2 and r["head_offset"] == RIG_HEAD_OFFSET]
-    acc = np.mean([r["type"] == r["kind"] for r in typed])
+    typed = [r for r in rows if r.kind != "healthy" and r.spread == spread and r.noise == 0.02
+             and abs(r.severity) >= 0.2 and r.head_offset == RIG_HEAD_OFFSET]
+    acc = np.mean([r.type == r.kind for r in typed])
     print(f"\nfault type right for severities >= 20 % (4 kinds, noise 0.02): {100 * acc:.1f} % of {len(typed)}")
     for label, spr in (("with 2 % unit spread", spread), ("without unit spread", 0.0)):
-        f = [r for r in rows if r["kind"] == "dashpot_leak" and r["noise"] == 0.02 and r["spread"] == spr
-             and r["head_offset"] == RIG_HEAD_OFFSET]
-        err = [float(r["est"]) - float(r["severity"]) for r in f if r["type"] == "dashpot_leak"]
+        f = [r for r in rows if r.kind == "dashpot_leak" and r.noise == 0.02 and r.spread == spr
+             and r.head_offset == RIG_HEAD_OFFSET]
+        err = [r.est - r.severity for r in f if r.type == "dashpot_leak"]
         if err:
             print(f"severity error of dashpot leaks ({label}): RMS {100 * np.sqrt(np.mean(np.square(err))):.2f} "
                   f"percentage points over {len(err)}")
-    c_p = [float(r["c_p"]) for r in sel(kind="healthy", noise=0.02, spread=0.0)]
+    c_p = [r.c_p for r in sel(kind="healthy", noise=0.02, spread=0.0)]
     print(f"spread of the c_p estimate (noise only, 0.02 m/s^2): {100 * np.std(c_p, ddof=1):.3f} % "
           f"(Cramer-Rao bound about {100 * CRB_C_P:.2f} %)")
-    dec = [float(r["decided"]) for r in rows if r["decided"] is not None and r["severity"] == 0.5
-           and r["kind"] == "dashpot_leak" and r["noise"] == 0.02 and r["spread"] == spread]
+    dec = [r.decided for r in rows if r.decided is not None and r.severity == 0.5
+           and r.kind == "dashpot_leak" and r.noise == 0.02 and r.spread == spread]
     if dec:
         print(f"decided_after_s, 50 % leak: median {np.median(dec):.1f} s, max {np.max(dec):.1f} s over {len(dec)}")
 
@@ -231,7 +276,8 @@ def main() -> None:
     fig.suptitle("pantomon detection: phase-plot index, frequency shift and model fit; 40 s release tests at 1 kHz, "
                  "2 % unit spread")
     fig.tight_layout()
-    out = os.path.join(os.path.dirname(os.path.abspath(__file__)), "detection.png")
+    out = args.figure or os.path.join(tempfile.gettempdir() if args.quick else os.path.dirname(os.path.abspath(
+        __file__)), "detection.png")
     fig.savefig(out, dpi=90)
     print(f"\nwrote {out}")
     if not args.skip_baselines:
@@ -241,4 +287,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()

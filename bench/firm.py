@@ -6,7 +6,8 @@ firm, how often the firm verdict equals the end-of-test verdict (``analyse_signa
 and the time per look. ``unit-spread``: healthy units whose parameters are 2 % (1 sigma) off the nominal
 ones (the model baseline's assumed spread): the false alarms of the firm verdict. 1 kHz, 20 mm release,
 2 s hold, 45 s recorded. Run:
-``.venv/bin/python bench/firm.py [--seeds N]``
+``.venv/bin/python bench/firm.py [--seeds N] [--quick]`` (``--quick``: one seed of a healthy unit and a 50 % leak at
+0.02 m/s^2: that it runs, not its figures)
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import argparse
 import time
 
 import numpy as np
+from progress import Progress, expect
 
 from pantomon_core.errors import AnalysisError
 from pantomon_core.method.analysis import analyse_signals
@@ -30,6 +32,10 @@ from pantomon_core.rig.simulation import SimulationConfig, simulate_test
 CASES = ("", "unit-spread", "dashpot_leak=0.1", "dashpot_leak=0.5", "dashpot_leak=0.9", "principal_spring_loss=0.3",
          "head_spring_loss=0.3")
 NOISES = (0.005, 0.02)
+QUICK_CASES = ("", "dashpot_leak=0.5")
+SECONDS_PER_TEST = 0.8
+"""About the wall time of one test (simulated, its looks and its end-of-test judgement) on this project's machine, s
+(the expected run time)."""
 
 
 def run(fault: str, noise: float, seed: int) -> tuple[Look | None, tuple[str, str | None], float]:
@@ -68,21 +74,28 @@ def run(fault: str, noise: float, seed: int) -> tuple[Look | None, tuple[str, st
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=5, help="tests per case (default 5)")
+    ap.add_argument("--quick", action="store_true", help="one seed of two cases: that it runs, not its figures")
     args = ap.parse_args()
+    cases, noises = (QUICK_CASES, (0.02,)) if args.quick else (CASES, NOISES)
+    seeds = 1 if args.quick else args.seeds
+    total = len(cases) * len(noises) * seeds
+    expect("bench/firm.py", SECONDS_PER_TEST * total, f"{total} simulated tests, one process")
+    progress = Progress("tests", total)
     print(f"{'case':<28}{'noise':>7}  {'firm after (median / max), s':<30}{'= final':>8}  {'ms / look':>9}  "
           "firm verdicts")
-    for noise in NOISES:
-        for fault in CASES:
+    for noise in noises:
+        for fault in cases:
             times, same, costs, keys = [], 0, [], set()
-            for seed in range(1, args.seeds + 1):
+            for seed in range(1, seeds + 1):
                 firm, final, cost = run(fault, noise, seed)
+                progress.advance()
                 costs.append(cost)
                 if firm is not None:
                     times.append(firm.after_release_s)
                     same += firm.key == final
                     keys.add(f"{firm.verdict}{'/' + firm.key[1] if firm.key[1] else ''}")
             when = f"{np.median(times):.1f} / {max(times):.1f}" if times else "never"
-            print(f"{fault or 'healthy':<28}{noise:>7g}  {when:<30}{same:>4}/{args.seeds:<3}  "
+            print(f"{fault or 'healthy':<28}{noise:>7g}  {when:<30}{same:>4}/{seeds:<3}  "
                   f"{1000 * np.mean(costs):>9.0f}  {', '.join(sorted(keys))}  ({len(times)} firm)", flush=True)
 
 

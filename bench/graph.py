@@ -8,6 +8,7 @@ node's process group (the judge's analysis worker included) comes from ``/proc``
 
     .venv/bin/python bench/graph.py                       # 1 kHz and 5 kHz, then the sweep for the highest rate
     .venv/bin/python bench/graph.py --rates 1000 --no-sweep --stream batch
+    .venv/bin/python bench/graph.py --quick               # one 3 s test at 1 kHz: that it runs, not its figures
 
 ``--load N`` runs N CPU-bound processes beside the graph (a busy loop each): the rig computer shared with other
 work. The verdict's latency is the time from the end event's stamp to the verdict's stamp (both wall-clock time
@@ -30,13 +31,18 @@ import time
 from pathlib import Path
 from typing import Any
 
+from progress import Ticker, expect
+
 NODES = ("plant_sim", "exciter", "phase_space", "health_judge")
 CLK = os.sysconf("SC_CLK_TCK")
+START_S = 20.0
+"""About the time a rate's graph takes to start, to give its verdict and to stop, s, beyond its test (the expected run
+time)."""
 
 
 def group_cpu_s(pgid: int) -> dict[int, float]:
     """CPU time (user + system, s) of each process in a process group, by pid (the group leader is the node)."""
-    out = {}
+    out: dict[int, float] = {}
     for entry in os.listdir("/proc"):
         if not entry.isdigit():
             continue
@@ -51,7 +57,7 @@ def group_cpu_s(pgid: int) -> dict[int, float]:
 
 def group_rss_mb(pgid: int) -> dict[int, float]:
     """Resident memory (MB) of each process in a process group, by pid (the group leader is the node)."""
-    out = {}
+    out: dict[int, float] = {}
     for entry in os.listdir("/proc"):
         if not entry.isdigit():
             continue
@@ -98,7 +104,9 @@ def run_rate(rate_hz: float, stream: str, duration_s: float, domain: int | None,
         cpu0 = {n: group_cpu_s(p.pid) for n, p in rig.procs.items()}
         t0 = time.monotonic()
         test_id = client.start_test()
-        client.wait_for(lambda: {"end", "abort"} & set(client.events_of(test_id)), duration_s + 60.0, "the end")
+        ticker = Ticker(f"{rate_hz:g} Hz test", 3.0 + duration_s)
+        client.wait_for(ticker.watching(lambda: {"end", "abort"} & set(client.events_of(test_id))), duration_s + 60.0,
+                        "the end")
         t1 = time.monotonic()
         cpu1 = {n: group_cpu_s(p.pid) for n, p in rig.procs.items()}
         rss = {n: group_rss_mb(p.pid) for n, p in rig.procs.items()}
@@ -201,7 +209,14 @@ def main(argv: list[str] | None = None) -> int:
                    help="further rates tried for the highest sustained one (ascending); stops at the first loss")
     p.add_argument("--no-sweep", action="store_true")
     p.add_argument("--load", type=int, default=0, help="competing CPU-bound processes beside the graph")
+    p.add_argument("--quick", action="store_true", help="one 3 s test at 1 kHz: that it runs, not its figures")
     args = p.parse_args(argv)
+    if args.quick:
+        args.rates, args.no_sweep, args.duration = [1000.0], True, 3.0
+    runs = len(args.rates) + (0 if args.no_sweep else len(set(args.sweep) - set(args.rates)))
+    most = "" if args.no_sweep else " at most"
+    expect("bench/graph.py", runs * (START_S + 3.0 + args.duration),
+           f"{runs} live graph(s){most} in real time, a {args.duration:g} s test each")
     busy = [multiprocessing.Process(target=_busy, daemon=True) for _ in range(args.load)]
     for proc in busy:
         proc.start()

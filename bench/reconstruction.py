@@ -24,7 +24,8 @@ unknown: from the two accelerometers alone, with the hold's known static state a
 displacements as well): of the initial displacement and of the first four pair distances. Also the trajectory
 errors of a nonlinear fault (hinge friction), where only the smoother follows the data.
 
-Run: ``.venv/bin/python bench/reconstruction.py [--seeds 5] [--jobs 2]``
+Run: ``.venv/bin/python bench/reconstruction.py [--seeds 5] [--jobs 2] [--quick]`` (``--quick``: one seed, 40 s
+tests, in seconds: that it runs, not its figures)
 """
 
 from __future__ import annotations
@@ -33,12 +34,16 @@ import argparse
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
+from typing import Any
+from unittest import mock
 
 import numpy as np
+from progress import Progress, expect
 
 from pantomon_core.errors import AnalysisError
 from pantomon_core.method.analysis import _turning_displacements, phase_analysis, reference_response
+from pantomon_core.method.lsq import LsqResult, levenberg_marquardt
 from pantomon_core.method.phase_plot import pair_distances, reference_points
 from pantomon_core.method.reconstruction import DofTrajectory, InitialStatePrior, Reconstruction, reconstruct
 from pantomon_core.method.smoother import (
@@ -52,7 +57,7 @@ from pantomon_core.model.faults import Fault, apply_faults
 from pantomon_core.model.params import PantographParams
 from pantomon_core.rig.accelerometer import AccelerometerModel
 from pantomon_core.rig.shaker import PAPER_HEAD_OFFSET, RIG_HEAD_OFFSET, Release
-from pantomon_core.rig.simulation import SimulationConfig, simulate_test
+from pantomon_core.rig.simulation import Recording, SimulationConfig, simulate_test
 
 PRELOAD_M = 0.02
 WINDOW_S = 10.0
@@ -68,10 +73,38 @@ CASES = [(fault, offset) for fault in ("healthy", "dashpot_leak=0.9")
          for offset in (PAPER_HEAD_OFFSET, RIG_HEAD_OFFSET)]
 TARGETS = {"1 kHz": (1.0, 2.0, 1.0), "100 Hz": (3.0, 3.0, 3.0)}
 """x and v (% of amplitude), pair distances (%), initial displacement (% of the preload)."""
+DURATION_S = 75.0
+SECONDS_PER_CASE = {"1 kHz": 6.0, "100 Hz": 1.5}
+"""About the CPU time one case takes on this project's machine, s (its expected run time)."""
+CRAMER_RAO_S = 4.0
+"""About the CPU time of one case's Cramer-Rao bounds, s."""
+
+Errors = tuple[float, float, float, float]
+"""x, v, pairs, x0 (%)."""
+
+
+@dataclass
+class CaseResult:
+    """One case and seed: each method's errors, whether the plan's initial state was fused, the analysis' time."""
+
+    setting: str
+    fault: str
+    offset: float
+    seed: int
+    errors: dict[str, Errors] = field(default_factory=dict)
+    prior: str = ""
+    seconds: float | None = None
+    error: str | None = None
+
+
+@dataclass
+class FrictionResult:
+    errors: dict[str, Errors] = field(default_factory=dict)
+    fit_ratio: float | None = None
 
 
 def _simulate(fault: str, offset: float, rate: float, noise: float, resolution: float, seed: int,
-              duration_s: float = 75.0):  # type: ignore[no-untyped-def]
+              duration_s: float = DURATION_S) -> Recording:
     sensor = AccelerometerModel.with_noise_std(noise, rate, bias_mps2=(0.0, 0.0, BIAS_MPS2),
                                                resolution_mps2=resolution)
     faults = [] if fault == "healthy" else [Fault.parse(fault)]
@@ -80,7 +113,7 @@ def _simulate(fault: str, offset: float, rate: float, noise: float, resolution: 
                                           head_sensor=sensor))
 
 
-def _errors(rec: Reconstruction, truth: np.ndarray, x0_true: np.ndarray) -> tuple[float, float, float, float]:
+def _errors(rec: Reconstruction, truth: np.ndarray, x0_true: np.ndarray) -> Errors:
     i = rec.release_index
     m = rec.frame.t_s.shape[0]
     w = rec.frame.t_s <= WINDOW_S
@@ -104,20 +137,20 @@ def _with(rec: Reconstruction, states: np.ndarray, x0: tuple[float, float], meth
     return replace(rec, frame=frame, head=head, method=method, initial_state_m=x0)
 
 
-def run_case(job: tuple[str, str, float, int]) -> dict[str, object]:
-    setting, fault, offset, seed = job
+def run_case(job: tuple[str, str, float, int, float]) -> CaseResult:
+    setting, fault, offset, seed, duration_s = job
     rate, noise, resolution = SETTINGS[setting]
-    r = _simulate(fault, offset, rate, noise, resolution, seed)
+    r = _simulate(fault, offset, rate, noise, resolution, seed, duration_s)
     t, f, h = r.t_s, r.frame_specific_force[:, 2], r.head_specific_force[:, 2]
-    out: dict[str, object] = {"setting": setting, "fault": fault, "offset": offset, "seed": seed}
+    out = CaseResult(setting, fault, offset, seed)
     try:
         integrated = reconstruct(t, f, h)
         t0 = time.perf_counter()
         phase = phase_analysis(t, f, h, PantographParams())
-        out["seconds"] = time.perf_counter() - t0
+        out.seconds = time.perf_counter() - t0
         planned = phase_analysis(t, f, h, PantographParams(), prior=InitialStatePrior.from_plan(PRELOAD_M, offset))
     except AnalysisError as exc:
-        out["error"] = str(exc)
+        out.error = str(exc)
         return out
     rec = phase.reconstruction
     ident = phase.identification
@@ -125,7 +158,7 @@ def run_case(job: tuple[str, str, float, int]) -> dict[str, object]:
     x0_true = r.true_states[i - 1, :2]
     results = {"integration": integrated, "smoother, identified model": rec,
                "smoother + the plan's x0": planned.reconstruction}
-    out["prior"] = planned.identification.initial_prior if planned.identification else "not identified"
+    out.prior = planned.identification.initial_prior if planned.identification else "not identified"
     if ident is not None:
         shift = float(ident.solution[8]) * 1e-3
         fit = reference_response(ident.params, ident.initial_displacement_m, rec.frame.t_s - shift)
@@ -140,28 +173,29 @@ def run_case(job: tuple[str, str, float, int]) -> dict[str, object]:
         results["smoother, healthy model"] = _with(rec, sm.states, (float(sm.initial_state[0]),
                                                                     float(sm.initial_state[1])), "smoother")
     for name, result in results.items():
-        out[name] = _errors(result, r.true_states, x0_true)
+        out.errors[name] = _errors(result, r.true_states, x0_true)
     return out
 
 
-def run_friction(job: tuple[int]) -> dict[str, object]:
-    (seed,) = job
-    r = _simulate("hinge_friction=0.1", RIG_HEAD_OFFSET, 1000.0, 0.02, 0.0, seed, duration_s=30.0)
+def run_friction(job: tuple[int, float]) -> FrictionResult:
+    seed, duration_s = job
+    r = _simulate("hinge_friction=0.1", RIG_HEAD_OFFSET, 1000.0, 0.02, 0.0, seed, duration_s=duration_s)
     phase = phase_analysis(r.t_s, r.frame_specific_force[:, 2], r.head_specific_force[:, 2], PantographParams())
     rec, ident = phase.reconstruction, phase.identification
-    out: dict[str, object] = {"smoother, identified model": _errors(rec, r.true_states, r.true_states[
-        rec.release_index - 1, :2])}
+    out = FrictionResult({"smoother, identified model": _errors(rec, r.true_states, r.true_states[
+        rec.release_index - 1, :2])})
     if ident is not None:
         shift = float(ident.solution[8]) * 1e-3
         fit = reference_response(ident.params, ident.initial_displacement_m, rec.frame.t_s - shift)
         states = np.column_stack([fit[0].x_m, fit[1].x_m, fit[0].v_mps, fit[1].v_mps])
-        out["model fit"] = _errors(_with(rec, states, ident.initial_displacement_m, "model fit"), r.true_states,
-                                   r.true_states[rec.release_index - 1, :2])
-        out["fit_ratio"] = ident.fit_ratio
+        out.errors["model fit"] = _errors(_with(rec, states, ident.initial_displacement_m, "model fit"),
+                                          r.true_states, r.true_states[rec.release_index - 1, :2])
+        out.fit_ratio = ident.fit_ratio
     return out
 
 
-def cramer_rao(fault: str, offset: float, seed: int = 0) -> dict[str, tuple[float, float]]:
+def cramer_rao(fault: str, offset: float, seed: int = 0, duration_s: float = DURATION_S
+               ) -> dict[str, tuple[float, float]]:
     """The Cramer-Rao bounds at 1 kHz, 0.02 m/s^2, the model's parameters unknown, 1-sigma in %: of the initial
     displacement (the worse DOF, of the preload) and of the first four pair distances of each DOF (the worst,
     relative), from the identification's information ``J' J`` (its unknowns: four log-parameters, the initial
@@ -170,23 +204,18 @@ def cramer_rao(fault: str, offset: float, seed: int = 0) -> dict[str, tuple[floa
     displacements too (:class:`InitialStatePrior`). Returned as ``{information: (x0, pairs)}``."""
     import pantomon_core.method.identification as idm
 
-    captured: dict[str, object] = {}
-    original = idm.levenberg_marquardt
+    fits: list[LsqResult] = []
 
-    def keep(*args, **kwargs):  # type: ignore[no-untyped-def]
-        result = original(*args, **kwargs)
-        captured["fit"] = result
-        return result
+    def keep(*args: Any, **kwargs: Any) -> LsqResult:  # the identification's fit, kept for its Jacobian
+        fits.append(levenberg_marquardt(*args, **kwargs))
+        return fits[-1]
 
-    idm.levenberg_marquardt = keep  # type: ignore[assignment]
-    try:
-        r = _simulate(fault, offset, 1000.0, 0.02, 0.0, seed)
+    with mock.patch.object(idm, "levenberg_marquardt", keep):
+        r = _simulate(fault, offset, 1000.0, 0.02, 0.0, seed, duration_s)
         rec = reconstruct(r.t_s, r.frame_specific_force[:, 2], r.head_specific_force[:, 2])
         data = idm.fit_data(rec)
         ident = idm.identify(data, PantographParams(), rec.initial_displacement_m)
-    finally:
-        idm.levenberg_marquardt = original  # type: ignore[assignment]
-    jac = captured["fit"].jac  # type: ignore[attr-defined]
+    jac = fits[-1].jac
     info = jac.T @ jac
     x_scale = max(abs(x) for x in (*rec.initial_displacement_m, 1e-4))
     # the pair distances' derivatives in the fit's unknowns (log-parameters and scaled displacements)
@@ -197,7 +226,7 @@ def cramer_rao(fault: str, offset: float, seed: int = 0) -> dict[str, tuple[floa
                            rec.frame.a_mps2) for dof in (0, 1)]
 
     def pairs(p: PantographParams, z0: tuple[float, float]) -> np.ndarray:
-        out = []
+        out: list[float] = []
         for dof, name in enumerate(("frame", "head")):
             points = reference_points(truth[dof], name)[:2 * PAIRS]
             times = np.array([q.t_s for q in points[:2 * (len(points) // 2)]])
@@ -237,16 +266,25 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=5, help="noise seeds per case (default 5)")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 2)
+    ap.add_argument("--quick", action="store_true", help="one seed, 40 s tests: that it runs, not its figures")
     args = ap.parse_args()
-    jobs = [(setting, fault, offset, seed) for setting in SETTINGS for fault, offset in CASES
-            for seed in range(args.seeds)]
+    seeds, duration_s = (1, 40.0) if args.quick else (args.seeds, DURATION_S)
+    jobs = [(setting, fault, offset, seed, duration_s) for setting in SETTINGS for fault, offset in CASES
+            for seed in range(seeds)]
+    friction_jobs = [(s, min(30.0, duration_s)) for s in range(min(seeds, 3))]
+    scale = duration_s / DURATION_S
+    expected = scale * (sum(SECONDS_PER_CASE[job[0]] for job in jobs) + 3 * len(friction_jobs)) / args.jobs \
+        + scale * CRAMER_RAO_S * len(CASES)
+    expect("bench/reconstruction.py", expected, f"{len(jobs)} simulated {duration_s:g} s tests and "
+           f"{len(friction_jobs)} with hinge friction on {args.jobs} processes, then the Cramer-Rao bounds")
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        rows = list(pool.map(run_case, jobs))
-        friction = list(pool.map(run_friction, [(s,) for s in range(min(args.seeds, 3))]))
+        progress = Progress("tests reconstructed", len(jobs) + len(friction_jobs))
+        rows = list(progress.iterate(pool.map(run_case, jobs)))
+        friction = list(progress.iterate(pool.map(run_friction, friction_jobs)))
     elapsed = time.perf_counter() - t0
-    print(f"{len(rows)} simulated 75 s tests ({args.seeds} seeds per case; 1 kHz: 0.02 m/s^2, 100 Hz: 0.005 m/s^2 "
-          f"quantised to 0.0048; bias {BIAS_MPS2} m/s^2) in {elapsed:.0f} s")
+    print(f"{len(rows)} simulated {duration_s:g} s tests ({seeds} seeds per case; 1 kHz: 0.02 m/s^2, 100 Hz: "
+          f"0.005 m/s^2 quantised to 0.0048; bias {BIAS_MPS2} m/s^2) in {elapsed:.0f} s")
     print("errors in %: worst over the seeds [median]; x, v over the first 10 s relative to the amplitude (worse DOF); "
           "pairs: first four of each DOF (>= 1 % of the preload); x0: relative to the preload\n")
     header = f"{'rate':>6} {'case':<22} {'method':<27} {'x':>13} {'v':>13} {'pairs':>13} {'x0':>13}"
@@ -255,17 +293,17 @@ def main() -> None:
     for setting in SETTINGS:
         for fault, offset in CASES:
             case = f"{'healthy' if fault == 'healthy' else '90 % leak'}, {'paper' if offset == 0 else 'rig'}"
-            sel = [r for r in rows if r["setting"] == setting and r["fault"] == fault and r["offset"] == offset]
-            failed = [r for r in sel if "error" in r]
+            sel = [r for r in rows if r.setting == setting and r.fault == fault and r.offset == offset]
+            failed = [r for r in sel if r.error is not None]
             for method in METHODS:
-                vals = np.array([r[method] for r in sel if method in r], float)
+                vals = np.array([r.errors[method] for r in sel if method in r.errors], float)
                 if vals.size == 0:
                     print(f"{setting:>6} {case:<22} {method:<27} {'-':>13}")
                     continue
                 cells = " ".join(f"{np.max(vals[:, k]):6.2f} [{np.median(vals[:, k]):4.2f}]" for k in range(4))
                 print(f"{setting:>6} {case:<22} {method:<27} {cells}")
             if failed:
-                print(f"{'':>6} {case:<22} UNKNOWN in {len(failed)} seed(s): {failed[0]['error']}")
+                print(f"{'':>6} {case:<22} UNKNOWN in {len(failed)} seed(s): {failed[0].error}")
         print()
     print("the targets, per case: the worst over the seeds (x, v <= 1 %, pairs <= 2 %, x0 <= 1 % at 1 kHz; all <= 3 % "
           "at 100 Hz); ok: met in every seed")
@@ -276,8 +314,8 @@ def main() -> None:
             every = []
             for fault, offset in CASES:
                 case = f"{'healthy' if fault == 'healthy' else '90 % leak'}, {'paper' if offset == 0 else 'rig'}"
-                vals = np.array([r[method] for r in rows if r["setting"] == setting and r["fault"] == fault
-                                 and r["offset"] == offset and method in r], float)
+                vals = np.array([r.errors[method] for r in rows if r.setting == setting and r.fault == fault
+                                 and r.offset == offset and method in r.errors], float)
                 if vals.size == 0:
                     print(f"    {setting:>6} {case:<20} no result")
                     continue
@@ -288,24 +326,24 @@ def main() -> None:
                 print(f"    {setting:>6} {case:<20} {cells}")
             met = np.concatenate(every) if every else np.zeros(0, bool)
             print(f"    {setting:>6} all four targets met in {100 * np.mean(met):.0f} % of the {met.size} tests")
-    priors = [str(r.get("prior", "")) for r in rows if "prior" in r]
+    priors = [r.prior for r in rows if r.prior]
     print(f"  the plan's x0 fused in {sum(p == 'fused' for p in priors)} of {len(priors)} tests"
           + ("" if all(p == "fused" for p in priors) else f" (else: {next(p for p in priors if p != 'fused')})"))
-    times = [float(r["seconds"]) for r in rows if "seconds" in r and r["setting"] == "1 kHz"]
-    print(f"phase_analysis of a 75 s 1 kHz test: median {np.median(times):.2f} s (identification and smoother "
-          "included, under the benchmark's own load)")
+    times = [r.seconds for r in rows if r.seconds is not None and r.setting == "1 kHz"]
+    print(f"phase_analysis of a {duration_s:g} s 1 kHz test: median {np.median(times):.2f} s (identification and "
+          "smoother included, under the benchmark's own load)")
     print("\nCramer-Rao bounds (1 kHz, 0.02 m/s^2, the model's parameters unknown), 1-sigma in %: initial displacement "
           "(of the preload) / the worst of the first four pair distances")
     print(f"  {'case':<20} {'accelerometers':>16} {'+ the hold':>16} {'+ the plan x0':>16}")
     for fault, offset in CASES:
-        bounds = cramer_rao(fault, offset)
+        bounds = cramer_rao(fault, offset, duration_s=duration_s)
         case = f"{'healthy' if fault == 'healthy' else '90 % leak'}, {'paper' if offset == 0 else 'rig'}"
         print(f"  {case:<20} " + " ".join(f"{a:7.3f} / {b:6.3f}" for a, b in bounds.values()))
     print("\nnonlinear fault (hinge friction 10 %, rig's state, 1 kHz, 0.02 m/s^2), errors in % (x, v, pairs, x0):")
     for method in ("model fit", "smoother, identified model"):
-        vals = np.array([r[method] for r in friction if method in r], float)
+        vals = np.array([r.errors[method] for r in friction if method in r.errors], float)
         print(f"  {method:<27} " + " ".join(f"{np.max(vals[:, k]):6.2f}" for k in range(4)))
-    print(f"  (fit ratio {np.median([float(r['fit_ratio']) for r in friction if 'fit_ratio' in r]):.2f}: the "
+    print(f"  (fit ratio {np.median([r.fit_ratio for r in friction if r.fit_ratio is not None]):.2f}: the "
           "smoother allows the unexplained acceleration the fit's residual shows; the frame's rest position under "
           "dry friction is not observable from accelerations)")
 

@@ -9,6 +9,7 @@ The plant's own count of samples published while the tests ran (its /diagnostics
 
     .venv/bin/python bench/record.py                 # ten tests at 1 kHz
     .venv/bin/python bench/record.py --tests 3 --load 1
+    .venv/bin/python bench/record.py --quick         # one 3 s test: that it runs, not its figures
 
 Target: no sample missing in any test.
 """
@@ -24,12 +25,22 @@ import sys
 import tempfile
 import threading
 import time
+from functools import partial
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+from progress import Ticker, expect
 
 REPO = Path(__file__).resolve().parent.parent
 NODES = ("plant_sim", "exciter", "phase_space", "health_judge")
+if TYPE_CHECKING:
+    from pantomon_ros.graph.client import RigClient
+
+START_S = 25.0
+"""About the time the graph and the recorder take to start, and the recorder to close its bags, s."""
+TEST_MARGIN_S = 3.0
+"""About the time a test takes beyond its approach, hold and response (its start, the verdict), s."""
 
 
 def _busy() -> None:  # pragma: no cover - runs in the competing processes
@@ -37,8 +48,8 @@ def _busy() -> None:  # pragma: no cover - runs in the competing processes
         pass
 
 
-def _published(client: object) -> int:
-    sts = client.statuses("plant_sim:")  # type: ignore[attr-defined]
+def _published(client: RigClient) -> int:
+    sts = client.statuses("plant_sim:")
     return int({kv.key: kv.value for kv in sts[-1].values}.get("samples_published", "0")) if sts else 0
 
 
@@ -48,7 +59,14 @@ def main() -> int:
     ap.add_argument("--rate", type=float, default=1000.0, help="accelerometer rate, Hz (default 1000)")
     ap.add_argument("--duration", type=float, default=8.0, help="response recorded after each release, s")
     ap.add_argument("--load", type=int, default=0, help="competing CPU-bound processes")
+    ap.add_argument("--quick", action="store_true", help="one 3 s test: that it runs, not its figures")
     args = ap.parse_args()
+    if args.quick:
+        args.tests, args.duration = 1, 3.0
+    per_test = 2.0 + 1.0 + args.duration + TEST_MARGIN_S
+    expected = START_S + args.tests * per_test
+    expect("bench/record.py", expected, f"{args.tests} test(s) of {args.duration:g} s at {args.rate:g} Hz recorded "
+           "in real time")
 
     from pantomon_core.io.bagio import read_bag
     from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
@@ -73,19 +91,22 @@ def main() -> int:
                                     env=rig.env, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                     text=True)
         lines: list[str] = []
-        reader = threading.Thread(target=lambda: lines.extend(iter(recorder.stdout.readline, "")),  # type: ignore
-                                  daemon=True)
+        output = recorder.stdout
+        assert output is not None
+        reader = threading.Thread(target=lambda: lines.extend(iter(output.readline, "")), daemon=True)
         reader.start()
         started = time.monotonic()
         client.wait_for(lambda: sum(1 for line in lines if line.startswith("connected to /pantograph/accel")) >= 2,
                         60.0, "the recorder to connect to both accelerometers")
         print(f"recorder connected to both accelerometers {time.monotonic() - started:.1f} s after its start")
         published0 = _published(client)
-        tests = []
+        tests: list[str] = []
+        ticker = Ticker("tests recorded", args.tests * per_test)
         for _ in range(args.tests):
             test_id = client.start_test()
-            client.wait_for(lambda t=test_id: {"end", "abort"} & set(client.events_of(t)),  # type: ignore[misc]
-                            args.duration + 60.0, f"the end of {test_id}")
+            ended = partial(_ended, client, test_id)
+            client.wait_for(ticker.watching(ended, f"{len(tests)} of {args.tests} done"), args.duration + 60.0,
+                            f"the end of {test_id}")
             client.wait_verdict(test_id, 120.0)
             tests.append(test_id)
         client.spin_for(6.0)
@@ -132,6 +153,10 @@ def main() -> int:
         rig.close()
         for p in busy:
             p.terminate()
+
+
+def _ended(client: RigClient, test_id: str) -> set[str]:
+    return {"end", "abort"} & set(client.events_of(test_id))
 
 
 if __name__ == "__main__":

@@ -12,7 +12,8 @@ response and the reference (relative to the response's amplitude).
 
 Targets: streaming >= 100x real time at 10 kHz; batch >= 10x faster than solve_ivp.
 
-Usage: ``.venv/bin/python bench/simulate.py [--duration 75] [--repeat 3]``
+Usage: ``.venv/bin/python bench/simulate.py [--duration 75] [--repeat 3] [--quick]`` (``--quick``: 5 s, once: that
+it runs, not its figures)
 """
 
 from __future__ import annotations
@@ -20,8 +21,12 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
+from typing import TypeVar
 
 import numpy as np
+from numpy.typing import NDArray
+from progress import expect
 from scipy.integrate import solve_ivp
 
 from pantomon_core.model.lumped import state_matrix
@@ -31,12 +36,16 @@ from pantomon_core.rig.shaker import Release, ShakerCoupling
 
 STREAM_TARGET = 100.0
 BATCH_VS_IVP_TARGET = 10.0
+SECONDS_PER_SIMULATED_S = 0.016
+"""About the wall time each simulated second takes, every timing of both rates together, once, s (the expected run
+time)."""
+
+T = TypeVar("T")
 
 
-def _best(fn, repeat: int) -> tuple[float, object]:
-    """Smallest wall time of ``repeat`` runs (the machine's other load only ever adds time)."""
+def _best(fn: Callable[[], T], repeat: int) -> tuple[float, T]:
+    """Smallest wall time of ``repeat`` runs (the machine's other load only ever adds time), and the last result."""
     best = float("inf")
-    out: object = None
     for _ in range(repeat):
         t0 = time.perf_counter()
         out = fn()
@@ -49,7 +58,7 @@ def run(rate_hz: float, duration_s: float, repeat: int) -> dict[str, float]:
     dt = 1.0 / rate_hz
     n = round(duration_s * rate_hz)
     excitation = Release(amplitude_m=0.02, hold_s=0.0)  # the response from the release on
-    t = np.arange(n) * dt
+    t: NDArray[np.float64] = np.arange(n, dtype=np.float64) * dt
     cmd = excitation.commands(t, ShakerCoupling(), params.k_p)
     modes, inputs = cmd.mode, cmd.inputs()
     z0 = excitation.initial_state()
@@ -81,7 +90,6 @@ def run(rate_hz: float, duration_s: float, repeat: int) -> dict[str, float]:
     t_batch, states = _best(batch, repeat)
     t_stream, _ = _best(stream, max(1, repeat - 1))
     t_ivp, ref = _best(reference, max(1, repeat - 1))
-    assert isinstance(states, np.ndarray) and isinstance(ref, np.ndarray)
     deviation = float(np.max(np.abs(states - ref) / np.max(np.abs(ref), axis=0)))
     return {
         "rate_hz": rate_hz, "samples": float(n),
@@ -95,13 +103,21 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--duration", type=float, default=75.0, help="simulated response, s (default 75)")
     parser.add_argument("--repeat", type=int, default=3, help="runs per timing, best taken (default 3)")
+    parser.add_argument("--quick", action="store_true", help="5 s, once: that it runs, not its figures")
     args = parser.parse_args(argv)
+    if args.quick:
+        args.duration, args.repeat = 5.0, 1
+    expect("bench/simulate.py", SECONDS_PER_SIMULATED_S * args.duration * args.repeat,
+           f"{args.duration:g} s simulated at 1 kHz and 10 kHz three ways, best of {args.repeat}")
 
     print(f"pantomon core simulator: {args.duration:g} s of the release response (0.02 m), healthy model, "
           f"Python {sys.version.split()[0]}, numpy {np.__version__}")
     print(f"{'rate':>7} {'samples':>8} | {'batch RTF':>10} {'stream RTF':>11} {'us/step':>8} | "
           f"{'solve_ivp RTF':>13} | {'batch/solve_ivp':>15} | {'max dev':>8}")
-    results = [run(rate, args.duration, args.repeat) for rate in (1000.0, 10_000.0)]
+    results = []
+    for rate in (1000.0, 10_000.0):
+        results.append(run(rate, args.duration, args.repeat))
+        print(f"  ... {rate / 1000:g} kHz timed", flush=True)
     for r in results:
         print(f"{r['rate_hz'] / 1000:>5g}kHz {int(r['samples']):>8d} | {r['batch_rtf']:>9.0f}x "
               f"{r['stream_rtf']:>10.0f}x {r['stream_us_per_step']:>8.3f} | {r['ivp_rtf']:>12.1f}x | "

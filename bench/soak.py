@@ -5,6 +5,7 @@ node's process group (the judge's analysis worker included) at the start and the
 
     .venv/bin/python bench/soak.py                   # 10 minutes
     .venv/bin/python bench/soak.py --minutes 2 --stream batch
+    .venv/bin/python bench/soak.py --quick           # two short tests in about a minute: that it runs
 
 Targets: no sample lost, every test judged, memory growth under 10 MB per node; the last line says whether they
 were met (exit code 1 if not).
@@ -17,13 +18,30 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from graph import NODES, group_cpu_s, group_rss_mb, values_of
+from progress import Ticker, expect
+
+if TYPE_CHECKING:
+    from pantomon_ros.graph.client import RigClient
 
 GROWTH_TARGET_MB = 10.0
+START_S = 25.0
+"""About how long the graph takes to start and the last verdicts to come, s (beside the soak's own minutes)."""
+
+
+def _group_cpu(pgid: int) -> float:
+    """CPU time (s) of a node's process group: the node and its workers."""
+    return sum(group_cpu_s(pgid).values())
+
+
+def _group_rss(pgid: int) -> float:
+    """Resident memory (MB) of a node's process group: the node and its workers."""
+    return sum(group_rss_mb(pgid).values())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -32,37 +50,45 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--period", type=float, default=30.0, help="a test every this many seconds (default 30)")
     p.add_argument("--rate", type=float, default=1000.0, help="sample rate, Hz (default 1000)")
     p.add_argument("--stream", choices=("imu", "batch"), default="imu")
+    p.add_argument("--quick", action="store_true", help="30 s, a test every 15 s: that it runs, not its figures")
     args = p.parse_args(argv)
+    if args.quick:
+        args.minutes, args.period = 0.5, 15.0
 
     from pantomon_ros.graph.client import RigClient
     from pantomon_ros.graph.processes import Rig, RigConfig
 
     # a test fills most of the period: 3 s approach, 2 s hold, then the response
+    # a test fills most of the period: 3 s approach, 2 s hold, then the response (the exciter's command lead is the
+    # simulated rig's, from the graph's description)
     duration = max(5.0, args.period - 3.0 - 2.0 - 5.0)
     config = RigConfig(rate_hz=args.rate, stream=args.stream, realtime=True, approach_s=3.0, hold_s=2.0,
-                       duration_s=duration, lead_s=0.05)
+                       duration_s=duration)
     log_dir = Path(tempfile.mkdtemp(prefix="pantomon_soak_"))
     rig = Rig(config, log_dir=log_dir)  # the first domain id free on this host
     domain = rig.domain_id
     client = None
-    print(f"bench/soak.py: {args.minutes:g} min at {args.rate:g} Hz ({args.stream}), a test every {args.period:g} s "
-          f"({duration:g} s of response each); logs in {log_dir}", flush=True)
+    expect("bench/soak.py", 60.0 * args.minutes + duration + START_S,
+           f"{args.minutes:g} min at {args.rate:g} Hz ({args.stream}), a test every {args.period:g} s "
+           f"({duration:g} s of response each); logs in {log_dir}")
     try:
         rig.start_all()
         client = RigClient(domain, use_sim_time=False, keep_commands=False)
         client.wait_ready(NODES, timeout_s=60.0)
         client.spin_for(2.0)
-        rss0 = {n: group_rss_mb(proc.pid) for n, proc in rig.procs.items()}
-        cpu0 = {n: group_cpu_s(proc.pid) for n, proc in rig.procs.items()}
+        rss0 = {n: _group_rss(proc.pid) for n, proc in rig.procs.items()}
+        cpu0 = {n: _group_cpu(proc.pid) for n, proc in rig.procs.items()}
         lost0 = {n: _lost(client, n) for n in ("exciter", "phase_space", "health_judge")}
         t_start = time.monotonic()
         end = t_start + 60.0 * args.minutes
         tests: list[str] = []
         next_start = t_start
         rss_warm: dict[str, float] = {}
+        ticker = Ticker("soak", 60.0 * args.minutes)
         while time.monotonic() < end:
+            ticker.tick(f"{len(tests)} tests started, {sum(1 for t in tests if client.verdict_of(t))} judged")
             if not rss_warm and tests and client.verdict_of(tests[0]):
-                rss_warm = {n: group_rss_mb(proc.pid) for n, proc in rig.procs.items()}
+                rss_warm = {n: _group_rss(proc.pid) for n, proc in rig.procs.items()}
             if time.monotonic() >= next_start and (not tests or {"end", "abort"} & set(client.events_of(tests[-1]))):
                 tests.append(client.start_test())
                 next_start += args.period
@@ -77,8 +103,8 @@ def main(argv: list[str] | None = None) -> int:
                             "the verdicts")
         client.spin_for(1.5)
         wall = time.monotonic() - t_start
-        rss1 = {n: group_rss_mb(proc.pid) for n, proc in rig.procs.items()}
-        cpu1 = {n: group_cpu_s(proc.pid) for n, proc in rig.procs.items()}
+        rss1 = {n: _group_rss(proc.pid) for n, proc in rig.procs.items()}
+        cpu1 = {n: _group_cpu(proc.pid) for n, proc in rig.procs.items()}
         lost1 = {n: _lost(client, n) for n in ("exciter", "phase_space", "health_judge")}
         verdicts = [client.verdict_of(t) for t in tests]
         judged = [v for v in verdicts if v is not None]
@@ -114,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
         rig.close()
 
 
-def _lost(client: object, node: str) -> int:
+def _lost(client: RigClient, node: str) -> int:
     prefix = "health_judge: inputs" if node == "health_judge" else f"{node}:"
     v = values_of(client, prefix)
     return int(v.get("frame_lost", 0)) + int(v.get("head_lost", 0))

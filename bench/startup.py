@@ -4,7 +4,7 @@ Times, as new processes (median of ``--runs`` after one warm-up run), `pantomon 
 and a bare `python -c pass` (the interpreter's own floor, the reference the others are compared with), and prints
 what each verb's module imports at start-up that it should not (numpy, scipy, rclpy, jsonschema, matplotlib).
 
-    .venv/bin/python bench/startup.py [--runs 10]
+    .venv/bin/python bench/startup.py [--runs 10] [--quick]      # --quick: one run each, that it runs
 
 Targets: `pantomon --help` <= 0.3 s; `pantomon analyse --help` imports neither numpy nor scipy (a verb imports what
 it needs when it runs, not to build its parser).
@@ -19,8 +19,13 @@ import subprocess
 import sys
 import time
 
+from progress import expect
+
 TARGET_S = 0.3
 HEAVY = ("numpy", "scipy", "rclpy", "jsonschema", "matplotlib", "rosbags")
+COMMANDS = (["--help"], ["analyse", "--help"], ["simulate", "--help"], ["demo", "--help"])
+SECONDS_PER_START = 0.2
+"""About the wall time of one start of a command here, s (the expected run time)."""
 
 
 def _median_wall(cmd: list[str], runs: int) -> float:
@@ -45,13 +50,18 @@ def _imported(argv: list[str]) -> list[str]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", type=int, default=10)
+    ap.add_argument("--quick", action="store_true", help="one run each: that it runs, not its figures")
     args = ap.parse_args()
+    if args.quick:
+        args.runs = 1
+    expect("bench/startup.py", SECONDS_PER_START * ((1 + len(COMMANDS)) * (args.runs + 1) + len(COMMANDS)),
+           f"{1 + len(COMMANDS)} commands started {args.runs + 1} times each")
     floor = _median_wall([sys.executable, "-c", "pass"], args.runs)
     print(f"{'command':32} {'median s':>9} {'/ python -c pass':>17}  heavy modules imported")
     print(f"{'python -c pass':32} {floor:9.3f} {1.0:17.2f}")
     results = {}
     heavy_of: dict[str, list[str]] = {}
-    for argv in (["--help"], ["analyse", "--help"], ["simulate", "--help"], ["demo", "--help"]):
+    for argv in COMMANDS:
         wall = _median_wall([sys.executable, "-m", "pantomon_cli", *argv], args.runs)
         results[" ".join(argv)] = wall
         heavy_of[" ".join(argv)] = _imported(argv)

@@ -103,7 +103,8 @@ def add_parser(sub: argparse._SubParsersAction, help: str) -> None:  # type: ign
     options.add_params(p)
     options.add_fault(p)
     p.add_argument("--excitation", default="release", choices=sorted(EXCITATIONS),
-                   help="excitation profile (default: release, the paper's test)")
+                   help="excitation profile (default: release, the paper's test and the rig's; --head-offset says "
+                        "whose)")
     p.add_argument("--amplitude", type=float, default=0.02, metavar="M",
                    help="release test: preload of the frame, m (default 0.02)")
     p.add_argument("--hold", type=float, default=2.0, metavar="S",

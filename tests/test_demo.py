@@ -1,5 +1,6 @@
 """`pantomon demo`, the README's main command: the live graph (a process per node), a healthy and a faulty
-test, their verdicts (firm during the test, final at its end), bags, figures and the offline check."""
+test, their verdicts (firm during the test, final at its end), bags, figures and the offline check; its output is
+the README's example output (the docs test, tests/test_docs_commands.py, leaves this command to this test)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from doc_commands import VARIES, collect, mismatch
 
 pytest.importorskip("rclpy")
 
@@ -18,12 +20,14 @@ REPO = Path(__file__).resolve().parent.parent
 
 
 def test_demo_judges_a_healthy_and_a_leaking_pantograph_live_and_offline(tmp_path: Path) -> None:
-    out = tmp_path / "demo"
+    out = tmp_path / "out" / "demo"  # its default, under the directory it runs in
     # every process the demo starts is its own and ended by it; the timeout is the test's bound
-    run = subprocess.run([sys.executable, "-m", "pantomon_cli.main", "demo", "--out", str(out), "--duration", "40"],
-                         capture_output=True, text=True, timeout=420, cwd=REPO)
+    run = subprocess.run([sys.executable, "-m", "pantomon_cli.main", "demo"], capture_output=True, text=True,
+                         timeout=420, cwd=tmp_path)
     text = run.stdout + run.stderr
     assert run.returncode == 0, text
+    (shown,) = [c.shown for c in collect(REPO / "README.md") if c.text == "pantomon demo" and c.shown is not None]
+    assert mismatch(shown, run.stdout, VARIES) is None, f"{mismatch(shown, run.stdout, VARIES)}\n{run.stdout}"
     assert re.search(r"^ healthy: HEALTHY +no fault", run.stdout, re.M), text
     faulty = re.search(r"^  faulty: FAULTY +dashpot_leak (\d+\.\d) %", run.stdout, re.M)
     assert faulty and abs(float(faulty.group(1)) - 90.0) < 5.0, text

@@ -11,7 +11,8 @@ checked to name a verb and options that exist.
 
 The commands that need the ROS 2 command line or a live graph (``ros2 ...``, ``pantomon record``, ``pantomon demo``,
 and the other commands of their block, paragraph or table row) run in :func:`test_documented_ros_commands`, which
-needs the real ``ros2`` on PATH (CI installs it); the rest in :func:`test_documented_commands`.
+needs the real ``ros2`` on PATH (CI installs it), against graphs started as a user starts them (``ros2 launch``, one
+function: :func:`launched`); the rest in :func:`test_documented_commands`.
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ from pathlib import Path
 import pytest
 from doc_commands import DOCS, REPO, VARIES, Command, Shown, all_commands, mismatch
 
+from pantomon_cli.main import VERBS
+
 VENV_BIN = Path(__file__).resolve().parent.parent / ".venv" / "bin"
 COMMAND_TIMEOUT_S = 300.0
 READY_TIMEOUT_S = 90.0
@@ -40,17 +43,15 @@ STOP_TIMEOUT_S = 30.0
 @dataclass(frozen=True)
 class Fill:
     """A placeholder of the docs (a regular expression) and what the test puts there; ``{domain}`` is the test's own
-    ROS domain id."""
+    ROS domain id, ``{other_domain}`` a second one."""
 
     pattern: str
     value: str | tuple[str, ...]
     why: str
 
 
-VERB_NAMES = ("modal", "simulate", "analyse", "baseline", "report", "history", "record", "demo")
-
 PLACEHOLDERS = (
-    Fill(r"\bVERB\b", VERB_NAMES, "each verb in turn"),
+    Fill(r"\bVERB\b", tuple(VERBS), "each verb in turn"),
     Fill(r"--params FILE\b", "--params params.yaml", "a parameter file the test writes (PARAMS_FILE)"),
     Fill(r"--out FILE\b", "--out out.json", "a file to write"),
     Fill(r"--out BAG\b", "--out unit.bag", "a bag to write"),
@@ -61,9 +62,9 @@ PLACEHOLDERS = (
     Fill(r"\[(--[\w-]+(?: [A-Z]+)?)\]", r"\1", "a synopsis' optional options, given"),
     Fill(r"--unit-id ID\b", "--unit-id PX-1", "a unit"),
     Fill(r"--min-history N\b", "--min-history 5", "the default"),
-    Fill(r"--domain-id N\b", "--domain-id {domain} --duration 40 --out out/demo_domain",
-         "the test's own free domain; 40 s of response instead of 75, which a 90 % leak needs to settle (the option "
-         "is under test here; the demo with its defaults runs from the README)"),
+    Fill(r"--domain-id N\b", "--domain-id {other_domain} --duration 40 --out out/demo_domain",
+         "a free domain beside the test's (whose graph runs on); 40 s of response instead of 75, which a 90 % leak "
+         "needs to settle (the option is under test here; the demo with its defaults runs in tests/test_demo.py)"),
     Fill(r"variation_seed N\b", "variation_seed 7", "a seed"),
     Fill(r"/<node> <name>", "/exciter duration_s", "a node and one of its parameters"),
     Fill(r"/var/lib/pantomon/fleet\.db", "live_fleet.db", "a store the test can write"),
@@ -73,11 +74,6 @@ PLACEHOLDERS = (
 
 PARAMS_FILE = "m_p: 8.0621\nm_s: 15.0\nk_p: 256.99\nk_s: 3242.0\nc_p: 47.5\n"
 """``params.yaml`` for ``--params FILE``: the paper's operating point with ``c_p`` 10 % lower."""
-
-SHARED_GRAPH = ("time_scale:=10",)
-"""The arguments of ``ros2 launch pantomon_ros rig.launch.py`` that the test starts for the commands that need a
-running graph when their block, paragraph or row starts none (``ros2 service call``, ``ros2 param ...``, ``pantomon
-record``): the README's command, with the simulated clock at 10x so that a recorded test takes 9 s instead of 83 s."""
 
 
 @dataclass(frozen=True)
@@ -119,7 +115,7 @@ EXCLUDED = (
 
 # --- running them --------------------------------------------------------------------------------------------------
 
-def filled(text: str, domain: int | None = None) -> list[str]:
+def filled(text: str, domain: int | None = None, other_domain: int | None = None) -> list[str]:
     """The command with the placeholders filled (several commands where a placeholder stands for each of several
     values)."""
     out = [text]
@@ -128,7 +124,9 @@ def filled(text: str, domain: int | None = None) -> list[str]:
         nxt = []
         for t in out:
             if re.search(fill.pattern, t):
-                nxt += [re.sub(fill.pattern, v.replace("{domain}", str(domain)), t) for v in values]
+                nxt += [re.sub(fill.pattern, v.replace("{domain}", str(domain)).replace("{other_domain}",
+                                                                                         str(other_domain)), t)
+                        for v in values]
             else:
                 nxt.append(t)
         out = nxt
@@ -269,6 +267,7 @@ class Session:
     cwd: Path
     env: dict[str, str]
     domain: int | None = None
+    other_domain: int | None = None
     failures: list[str] = field(default_factory=list)
     ran: list[str] = field(default_factory=list)
     helps: dict[str, subprocess.CompletedProcess[str]] = field(default_factory=dict)
@@ -330,7 +329,7 @@ def _last_lines(text: str, n: int = 3) -> str:
 
 
 def _run_plain(s: Session, c: Command) -> None:
-    for text in filled(c.text, s.domain):
+    for text in filled(c.text, s.domain, s.other_domain):
         t0 = time.monotonic()
         done = s.shell(text, c.exports)
         s.ran.append(f"{time.monotonic() - t0:6.2f} s  {text}")
@@ -392,15 +391,12 @@ def test_documented_commands(path: Path, tmp_path: Path) -> None:
 LONG_RUNNING = re.compile(r"^(ros2 launch |ros2 run (?!.*--(version|help)\b)"
                           r"|pantomon record (?!.*--(duration|help)\b))")
 NEEDS_GRAPH = re.compile(r"^(ros2 (service|param|lifecycle|node|topic|action) |pantomon record )")
-OWN_GRAPH = re.compile(r"^(ros2 run (?!.*--(version|help)\b)|pantomon demo )")
-"""Commands that start nodes of their own: what runs in the test's domain is stopped first."""
+OWN_GRAPH = re.compile(r"^ros2 run (?!.*--(version|help)\b)")
+"""Commands that start nodes of their own in the test's domain: what runs there is stopped first."""
 
 DEFAULT_GRAPH: tuple[str, ...] = ()
 """The graph for the commands that need one where their block, paragraph or row launches none: the README's
 ``ros2 launch pantomon_ros rig.launch.py``."""
-FAST_GRAPH = ("time_scale:=10",)
-"""The graph for ``pantomon record`` when a later command reads what it recorded: the same at 10x real time, so that
-the test it records takes 9 s instead of 83 s."""
 
 
 @dataclass
@@ -459,12 +455,14 @@ class Running:
         if problem:
             s.fail(c, c.text, f"the graph before it: {problem}")
 
-    def ensure(self, s: Session, c: Command, args: Sequence[str] = DEFAULT_GRAPH) -> None:
-        """A graph for a command that needs one: the one its unit launched, else one launched with ``args``."""
+    def ensure(self, s: Session, c: Command) -> None:
+        """A graph for a command that needs one: the one its unit launched, else a running one like the default (the
+        simulated rig, its exciter armed), else :data:`DEFAULT_GRAPH` launched."""
         own = self.unit == (c.path, c.unit) and self.args is not None
-        if self.stack is not None and (own or self.args == tuple(args)):
+        like_default = self.args is not None and not {"simulated:=false", "arm_exciter:=false"} & set(self.args)
+        if self.stack is not None and (own or like_default):
             return
-        self.launch(s, c, args, s.env)
+        self.launch(s, c, DEFAULT_GRAPH, s.env)
 
 
 def _stopped(job: Background) -> None:
@@ -473,13 +471,22 @@ def _stopped(job: Background) -> None:
         raise AssertionError(f"ended with {code} at Ctrl-C:\n{job.output()[-2000:]}")
 
 
+@dataclass(frozen=True)
+class RosEnv:
+    """The docs' ROS commands' environment, the test's ROS domain in it, and a second free one."""
+
+    env: dict[str, str]
+    domain: int
+    other_domain: int
+
+
 @pytest.fixture(scope="module")
-def ros_env(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, str]]:
+def ros_env(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosEnv]:
     """The environment of the docs' ROS commands: the docs' set-up (``.venv`` on PATH and on the ament prefix path)
     in a ROS domain of the test's own, kept on this host; at the end the ``ros2`` daemon of that domain stopped."""
     from pantomon_ros.graph.dds import DomainLock
 
-    lock = DomainLock()
+    lock, other = DomainLock(), DomainLock()
     env = base_env(tmp_path_factory.mktemp("ros_env"))
     prefix = str(VENV_BIN.parent)
     if prefix not in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
@@ -487,11 +494,12 @@ def ros_env(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, str]
     env["ROS_DOMAIN_ID"] = str(lock.domain_id)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     try:
-        yield env
+        yield RosEnv(env, lock.domain_id, other.domain_id)
     finally:
         if shutil.which("ros2", path=env["PATH"]):
             subprocess.run(["ros2", "daemon", "stop"], env=env, capture_output=True, timeout=60)
         lock.release()
+        other.release()
 
 
 @pytest.fixture(scope="module")
@@ -507,7 +515,7 @@ def running() -> Iterator[Running]:
 
 def _ros_unit(s: Session, group: list[Command], running: Running) -> None:
     for k, c in enumerate(group):
-        for text in filled(c.text, s.domain):
+        for text in filled(c.text, s.domain, s.other_domain):
             env = s.env_with(c.exports)
             t0 = time.monotonic()
             if OWN_GRAPH.match(text):
@@ -524,8 +532,7 @@ def _ros_unit(s: Session, group: list[Command], running: Running) -> None:
                     running.launch(s, c, words[4:], env)
                     running.verified.add(text)
             elif NEEDS_GRAPH.match(text):
-                later = group[k + 1:] if text.startswith("pantomon record ") else []
-                running.ensure(s, c, FAST_GRAPH if later else DEFAULT_GRAPH)
+                running.ensure(s, c)
             if not LONG_RUNNING.match(text):
                 done = subprocess.run(["bash", "-c", text], cwd=s.cwd, env=env, capture_output=True, text=True,
                                       timeout=COMMAND_TIMEOUT_S, stdin=subprocess.DEVNULL, preexec_fn=_default_sigint)
@@ -552,8 +559,9 @@ def _used_later(later: Sequence[Command]) -> bool:
 
 
 def _record(s: Session, c: Command, text: str, job: Background, recorded_later: bool) -> None:
-    """`pantomon record` as the docs run it: connected to the graph, one test recorded when a later command of its
-    block reads what it wrote, then Ctrl-C."""
+    """`pantomon record` as the docs run it: connected to the graph; when a later command of its block reads what it
+    wrote, a test started and aborted once recorded (a whole test takes 83 s at the launch's real time; the bag of an
+    aborted one is judged too, UNKNOWN; tests/test_record_ros.py records whole ones); then Ctrl-C."""
     if not job.wait_for(r"connected to /pantomon/test_events") or not job.wait_for(r"receiving /pantograph/accel/head"):
         s.fail(c, text, f"never connected to the graph:\n{job.output()[-2000:]}")
     elif recorded_later:
@@ -561,8 +569,11 @@ def _record(s: Session, c: Command, text: str, job: Background, recorded_later: 
         test = re.search(r"started test (\S+?)'", started.stdout)
         if test is None:
             s.fail(c, text, f"the test to record did not start: {started.stdout[-500:]}")
-        elif not job.wait_for(rf"test {re.escape(test.group(1))}: end", 120.0):
-            s.fail(c, text, f"the recorded test never ended:\n{job.output()[-2000:]}")
+        else:
+            job.wait_for(rf"test {re.escape(test.group(1))}: start", 30.0)
+            s.shell("ros2 service call /exciter/abort std_srvs/srv/Trigger", timeout_s=60.0)
+            if not job.wait_for(rf"test {re.escape(test.group(1))}: abort", 60.0):
+                s.fail(c, text, f"the recorded test's abort never came:\n{job.output()[-2000:]}")
     try:
         _stopped(job)
     except AssertionError as exc:
@@ -573,13 +584,14 @@ def _record(s: Session, c: Command, text: str, job: Background, recorded_later: 
 
 @pytest.mark.ros
 @pytest.mark.parametrize("path", ROS_FILES, ids=[str(p.relative_to(REPO)) for p in ROS_FILES])
-def test_documented_ros_commands(path: Path, tmp_path: Path, ros_env: dict[str, str], running: Running) -> None:
+def test_documented_ros_commands(path: Path, tmp_path: Path, ros_env: RosEnv, running: Running) -> None:
     """The file's commands that need the ROS 2 command line or a live graph, run in order against the graphs they
     launch (or :data:`DEFAULT_GRAPH`), their output compared where the docs show it."""
-    if shutil.which("ros2", path=ros_env["PATH"]) is None:
+    if shutil.which("ros2", path=ros_env.env["PATH"]) is None:
         pytest.skip("the ROS 2 command line (`ros2`) is not on PATH: a ROS 2 Jazzy install, or ros2cli and launch "
                     "installed into .venv")
-    s = Session(tmp_path, workdir(tmp_path), dict(ros_env), domain=int(ros_env["ROS_DOMAIN_ID"]))
+    s = Session(tmp_path, workdir(tmp_path), dict(ros_env.env), domain=ros_env.domain,
+                other_domain=ros_env.other_domain)
     run_units(s, path, lambda s, group: _ros_unit(s, group, running), ros=True)
     print("\n".join(s.ran))
     if s.failures:

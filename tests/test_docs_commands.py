@@ -79,15 +79,17 @@ PARAMS_FILE = "m_p: 8.0621\nm_s: 15.0\nk_p: 256.99\nk_s: 3242.0\nc_p: 47.5\n"
 @dataclass(frozen=True)
 class Excluded:
     """Commands that cannot run on a test machine: in ``path`` (any file when empty), written ``text`` (any, ``*``),
-    after a line of their code block starting with ``after`` when given."""
+    after a line of their code block starting with ``after`` when given, only the one the docs show output of with
+    ``shown``."""
 
     path: str
     text: str
     why: str
     after: str = ""
+    shown: bool = False
 
     def matches(self, c: Command) -> bool:
-        if self.path and c.path != self.path:
+        if (self.path and c.path != self.path) or (self.shown and c.shown is None):
             return False
         if self.text != "*" and c.text != self.text:
             return False
@@ -103,7 +105,7 @@ EXCLUDED = (
                              "tested by tests/test_bagio.py and tests/test_record_reading.py"),
     Excluded("", "ros2 bag play", "as `ros2 bag`"),
     Excluded("README.md", "pantomon demo", "run with its defaults by tests/test_demo.py, which checks its verdicts, "
-                                           "bags and figures and compares its output with the README's"),
+                                           "bags and figures and compares its output with the README's", shown=True),
     Excluded("docs/live-graph.md", "*", "a colcon workspace on ROS 2 Jazzy from the distribution (/opt/ros/jazzy, "
                                         "rosdep), which a test machine does not have; tests/test_colcon.py builds "
                                         "such a workspace with the environment's colcon",

@@ -51,9 +51,21 @@ FLEET_FAULTS = (("dashpot_leak", 0.2), ("principal_spring_loss", 0.2), ("head_sp
                 ("head_mass_change", 0.2), ("head_mass_change", -0.2))
 LEAKS = (0.01, 0.02, 0.03, 0.04, 0.05)
 DAY_S = 86400.0
-SECONDS_PER_TEST = 0.5
+SECONDS_PER_TEST = 0.13
 """About the CPU time one simulated and identified 40 s test takes on this project's machine, s (the expected run
-time; the baselines drawn from them add about a fifth)."""
+time: 700 in 46 s on 2 processes, ``fleet`` at load 5-7)."""
+SECONDS_PER_JUDGEMENT = 0.0013
+"""About the CPU time of judging one test against a drawn baseline, s (the fleet rows' 601 baselines judged on 700
+tests each took 274 s on 2 processes)."""
+STARTUP_S = 5.0
+"""The imports and the worker processes' start, s."""
+FLEET_ROWS = 7
+HISTORY_TABLES = 10
+"""The history tables against the 0.3 % variation (each: every unit's draws judged on its tests)."""
+SWEPT_TABLES = 10
+"""The tables of the tolerated variation (over the four swept variations)."""
+CHECKS_PER_TEST = 4
+"""The judgements of each test against each history (the joint test, the leak signature alone, the equal split, z)."""
 WHITE_FACTOR = 1.0 / 1.2
 """The covariance the fits reported while they took the decimated low-passed noise as independent (``H^-1`` alone,
 without the sandwich of :func:`pantomon_core.method.identification.parameter_covariance`): about this much of the
@@ -136,6 +148,14 @@ class Sizes:
     draws: int
     drift_units: int
     duration_s: float = DURATION
+
+    def judgements(self, parts: Sequence[str]) -> int:
+        """About how many times a test is judged against a drawn baseline."""
+        fleet = (FLEET_ROWS - 1) * self.fleet_draws * (self.fleet_healthy + len(FLEET_FAULTS) * self.fleet_faulty)
+        per_unit = CHECKS_PER_TEST * self.draws
+        history = (HISTORY_TABLES * self.units * per_unit * (self.unit_healthy + len(LEAKS) * self.per_leak)
+                   + SWEPT_TABLES * self.sweep_units * per_unit * (self.unit_healthy + self.per_leak))
+        return ("fleet" in parts) * fleet + ("history" in parts) * history
 
     def tests(self, parts: Sequence[str]) -> int:
         fleet = self.fleet_healthy + len(FLEET_FAULTS) * self.fleet_faulty
@@ -467,8 +487,9 @@ def main(quick: bool, workers: int = WORKERS, parts: Sequence[str] = ("fleet", "
     global SIZES
     SIZES = size = QUICK if quick else FULL
     n = size.tests(parts)
-    expect("bench/baseline_rows.py", 1.2 * SECONDS_PER_TEST * size.duration_s / DURATION * n / workers,
-           f"the {' and '.join(parts)} rows: {n} simulated {size.duration_s:g} s tests on {workers} processes")
+    cpu = SECONDS_PER_TEST * size.duration_s / DURATION * n + SECONDS_PER_JUDGEMENT * size.judgements(parts)
+    expect("bench/baseline_rows.py", STARTUP_S + cpu / workers, f"the {' and '.join(parts)} rows: {n} simulated "
+           f"{size.duration_s:g} s tests and baselines drawn from them, on {workers} processes")
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=workers) as pool:
         if "fleet" in parts:

@@ -5,7 +5,7 @@ node's process group (the judge's analysis worker included) at the start and the
 
     .venv/bin/python bench/soak.py                   # 10 minutes
     .venv/bin/python bench/soak.py --minutes 2 --stream batch
-    .venv/bin/python bench/soak.py --quick           # two short tests in about a minute: that it runs
+    .venv/bin/python bench/soak.py --quick           # one short test, in about 45 s: that it runs
 
 Targets: no sample lost, every test judged, memory growth under 10 MB per node; the last line says whether they
 were met (exit code 1 if not).
@@ -50,10 +50,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--period", type=float, default=30.0, help="a test every this many seconds (default 30)")
     p.add_argument("--rate", type=float, default=1000.0, help="sample rate, Hz (default 1000)")
     p.add_argument("--stream", choices=("imu", "batch"), default="imu")
-    p.add_argument("--quick", action="store_true", help="30 s, a test every 15 s: that it runs, not its figures")
+    p.add_argument("--quick", action="store_true", help="15 s, one test: that it runs, not its figures")
     args = p.parse_args(argv)
     if args.quick:
-        args.minutes, args.period = 0.5, 15.0
+        args.minutes, args.period = 0.25, 15.0
 
     from pantomon_ros.graph.client import RigClient
     from pantomon_ros.graph.processes import Rig, RigConfig

@@ -58,7 +58,6 @@ def main(argv: list[str] | None = None) -> int:
     from pantomon_ros.graph.client import RigClient
     from pantomon_ros.graph.processes import Rig, RigConfig
 
-    # a test fills most of the period: 3 s approach, 2 s hold, then the response
     # a test fills most of the period: 3 s approach, 2 s hold, then the response (the exciter's command lead is the
     # simulated rig's, from the graph's description)
     duration = max(5.0, args.period - 3.0 - 2.0 - 5.0)

@@ -403,8 +403,8 @@ DEFAULT_GRAPH: tuple[str, ...] = ()
 
 @dataclass
 class Running:
-    """What runs in the test's ROS domain, kept from command to command (and file to file) as a user's terminal
-    keeps it: at most one graph (``ros2 launch``) or node (``ros2 run``), replaced when a command needs another."""
+    """What runs in the test's ROS domain, kept from command to command as a user's terminal keeps it: at most one
+    graph (``ros2 launch``) or node (``ros2 run``), replaced when a command needs another."""
 
     stack: contextlib.ExitStack | None = None
     args: tuple[str, ...] | None = None  # a launch's arguments; None for a node
@@ -475,14 +475,15 @@ def _stopped(job: Background) -> None:
 
 @dataclass(frozen=True)
 class RosEnv:
-    """The docs' ROS commands' environment, the test's ROS domain in it, and a second free one."""
+    """The docs' ROS commands' environment, the test's ROS domain in it (held while the test runs), and a second free
+    one."""
 
     env: dict[str, str]
     domain: int
     other_domain: int
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def ros_env(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosEnv]:
     """The environment of the docs' ROS commands: the docs' set-up (``.venv`` on PATH and on the ament prefix path)
     in a ROS domain of the test's own, kept on this host; at the end the ``ros2`` daemon of that domain stopped."""
@@ -504,8 +505,10 @@ def ros_env(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosEnv]:
         other.release()
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def running() -> Iterator[Running]:
+    """What the test runs in its domain, all of it ended at the test's end (other tests, and a demo in a domain of
+    its process id, must not meet it)."""
     r = Running()
     try:
         yield r

@@ -1,6 +1,7 @@
 """`pantomon demo`, the README's main command: the live graph (a process per node), a healthy and a faulty
 test, their verdicts (firm during the test, final at its end), bags, figures and the offline check; its output is
-the README's example output (the docs test, tests/test_docs_commands.py, leaves this command to this test)."""
+the README's example output. It runs as docs/live-graph.md shows it, `pantomon demo --domain-id N` (N a domain free
+on this host), which the docs test (tests/test_docs_commands.py) leaves to this test with the README's demo."""
 
 from __future__ import annotations
 
@@ -20,10 +21,16 @@ REPO = Path(__file__).resolve().parent.parent
 
 
 def test_demo_judges_a_healthy_and_a_leaking_pantograph_live_and_offline(tmp_path: Path) -> None:
+    from pantomon_ros.graph.dds import DomainLock
+
     out = tmp_path / "out" / "demo"  # its default, under the directory it runs in
-    # every process the demo starts is its own and ended by it; the timeout is the test's bound
-    run = subprocess.run([sys.executable, "-m", "pantomon_cli.main", "demo"], capture_output=True, text=True,
-                         timeout=420, cwd=tmp_path)
+    lock = DomainLock()  # a domain no other run on this host holds
+    try:
+        # every process the demo starts is its own and ended by it; the timeout is the test's bound
+        run = subprocess.run([sys.executable, "-m", "pantomon_cli.main", "demo", "--domain-id", str(lock.domain_id)],
+                             capture_output=True, text=True, timeout=420, cwd=tmp_path)
+    finally:
+        lock.release()
     text = run.stdout + run.stderr
     assert run.returncode == 0, text
     (shown,) = [c.shown for c in collect(REPO / "README.md") if c.text == "pantomon demo" and c.shown is not None]

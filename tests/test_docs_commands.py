@@ -43,7 +43,7 @@ STOP_TIMEOUT_S = 30.0
 @dataclass(frozen=True)
 class Fill:
     """A placeholder of the docs (a regular expression) and what the test puts there; ``{domain}`` is the test's own
-    ROS domain id, ``{other_domain}`` a second one."""
+    ROS domain id."""
 
     pattern: str
     value: str | tuple[str, ...]
@@ -62,9 +62,6 @@ PLACEHOLDERS = (
     Fill(r"\[(--[\w-]+(?: [A-Z]+)?)\]", r"\1", "a synopsis' optional options, given"),
     Fill(r"--unit-id ID\b", "--unit-id PX-1", "a unit"),
     Fill(r"--min-history N\b", "--min-history 5", "the default"),
-    Fill(r"--domain-id N\b", "--domain-id {other_domain} --duration 40 --out out/demo_domain",
-         "a free domain beside the test's (whose graph runs on); 40 s of response instead of 75, which a 90 % leak "
-         "needs to settle (the option is under test here; the demo with its defaults runs in tests/test_demo.py)"),
     Fill(r"variation_seed N\b", "variation_seed 7", "a seed"),
     Fill(r"/<node> <name>", "/exciter duration_s", "a node and one of its parameters"),
     Fill(r"/var/lib/pantomon/fleet\.db", "live_fleet.db", "a store the test can write"),
@@ -104,8 +101,11 @@ EXCLUDED = (
     Excluded("", "ros2 bag", "rosbag2 (C++) is not installable without a ROS 2 distribution; the bags' format is "
                              "tested by tests/test_bagio.py and tests/test_record_reading.py"),
     Excluded("", "ros2 bag play", "as `ros2 bag`"),
-    Excluded("README.md", "pantomon demo", "run with its defaults by tests/test_demo.py, which checks its verdicts, "
-                                           "bags and figures and compares its output with the README's", shown=True),
+    Excluded("README.md", "pantomon demo", "run by tests/test_demo.py (with --domain-id, a free domain: the same "
+                                           "demo), which checks its verdicts, bags and figures and compares its "
+                                           "output with the README's", shown=True),
+    Excluded("docs/live-graph.md", "pantomon demo --domain-id N", "as the README's `pantomon demo`: "
+                                                                  "tests/test_demo.py runs it, N a free domain"),
     Excluded("docs/live-graph.md", "*", "a colcon workspace on ROS 2 Jazzy from the distribution (/opt/ros/jazzy, "
                                         "rosdep), which a test machine does not have; tests/test_colcon.py builds "
                                         "such a workspace with the environment's colcon",
@@ -117,7 +117,7 @@ EXCLUDED = (
 
 # --- running them --------------------------------------------------------------------------------------------------
 
-def filled(text: str, domain: int | None = None, other_domain: int | None = None) -> list[str]:
+def filled(text: str, domain: int | None = None) -> list[str]:
     """The command with the placeholders filled (several commands where a placeholder stands for each of several
     values)."""
     out = [text]
@@ -126,9 +126,7 @@ def filled(text: str, domain: int | None = None, other_domain: int | None = None
         nxt = []
         for t in out:
             if re.search(fill.pattern, t):
-                nxt += [re.sub(fill.pattern, v.replace("{domain}", str(domain)).replace("{other_domain}",
-                                                                                         str(other_domain)), t)
-                        for v in values]
+                nxt += [re.sub(fill.pattern, v.replace("{domain}", str(domain)), t) for v in values]
             else:
                 nxt.append(t)
         out = nxt
@@ -269,7 +267,6 @@ class Session:
     cwd: Path
     env: dict[str, str]
     domain: int | None = None
-    other_domain: int | None = None
     failures: list[str] = field(default_factory=list)
     ran: list[str] = field(default_factory=list)
     helps: dict[str, subprocess.CompletedProcess[str]] = field(default_factory=dict)
@@ -331,7 +328,7 @@ def _last_lines(text: str, n: int = 3) -> str:
 
 
 def _run_plain(s: Session, c: Command) -> None:
-    for text in filled(c.text, s.domain, s.other_domain):
+    for text in filled(c.text, s.domain):
         t0 = time.monotonic()
         done = s.shell(text, c.exports)
         s.ran.append(f"{time.monotonic() - t0:6.2f} s  {text}")
@@ -475,12 +472,10 @@ def _stopped(job: Background) -> None:
 
 @dataclass(frozen=True)
 class RosEnv:
-    """The docs' ROS commands' environment, the test's ROS domain in it (held while the test runs), and a second free
-    one."""
+    """The docs' ROS commands' environment and the test's ROS domain in it (held while the test runs)."""
 
     env: dict[str, str]
     domain: int
-    other_domain: int
 
 
 @pytest.fixture
@@ -489,7 +484,7 @@ def ros_env(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosEnv]:
     in a ROS domain of the test's own, kept on this host; at the end the ``ros2`` daemon of that domain stopped."""
     from pantomon_ros.graph.dds import DomainLock
 
-    lock, other = DomainLock(), DomainLock()
+    lock = DomainLock()
     env = base_env(tmp_path_factory.mktemp("ros_env"))
     prefix = str(VENV_BIN.parent)
     if prefix not in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
@@ -497,12 +492,11 @@ def ros_env(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosEnv]:
     env["ROS_DOMAIN_ID"] = str(lock.domain_id)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     try:
-        yield RosEnv(env, lock.domain_id, other.domain_id)
+        yield RosEnv(env, lock.domain_id)
     finally:
         if shutil.which("ros2", path=env["PATH"]):
             subprocess.run(["ros2", "daemon", "stop"], env=env, capture_output=True, timeout=60)
         lock.release()
-        other.release()
 
 
 @pytest.fixture
@@ -520,7 +514,7 @@ def running() -> Iterator[Running]:
 
 def _ros_unit(s: Session, group: list[Command], running: Running) -> None:
     for k, c in enumerate(group):
-        for text in filled(c.text, s.domain, s.other_domain):
+        for text in filled(c.text, s.domain):
             env = s.env_with(c.exports)
             t0 = time.monotonic()
             if OWN_GRAPH.match(text):
@@ -595,8 +589,7 @@ def test_documented_ros_commands(path: Path, tmp_path: Path, ros_env: RosEnv, ru
     if shutil.which("ros2", path=ros_env.env["PATH"]) is None:
         pytest.skip("the ROS 2 command line (`ros2`) is not on PATH: a ROS 2 Jazzy install, or ros2cli and launch "
                     "installed into .venv")
-    s = Session(tmp_path, workdir(tmp_path), dict(ros_env.env), domain=ros_env.domain,
-                other_domain=ros_env.other_domain)
+    s = Session(tmp_path, workdir(tmp_path), dict(ros_env.env), domain=ros_env.domain)
     run_units(s, path, lambda s, group: _ros_unit(s, group, running), ros=True)
     print("\n".join(s.ran))
     if s.failures:

@@ -423,13 +423,13 @@ class Running:
             return f"`{self.command}`: {exc}"
         return None
 
-    def launch(self, s: Session, c: Command, args: Sequence[str], env: dict[str, str]) -> None:
+    def launch(self, s: Session, c: Command, args: Sequence[str], env: dict[str, str]) -> bool:
         """``ros2 launch pantomon_ros rig.launch.py ARGS``; a graph launched with the same arguments and running is
-        kept (the command would start the same graph again)."""
+        kept (the command would start the same graph again). Whether the graph is up."""
         unit = (c.path, c.unit)
         if self.stack is not None and self.args == tuple(args):
             self.unit = unit
-            return
+            return True
         self.replace(s, c)
         stack = contextlib.ExitStack()
         text = " ".join(["ros2 launch pantomon_ros rig.launch.py", *args])
@@ -439,9 +439,10 @@ class Running:
         except AssertionError as exc:
             stack.close()
             s.fail(c, text, str(exc))
-            return
+            return False
         self.launches.append(f"{time.monotonic() - t0:5.1f} s to ready: {text}")
         self.stack, self.args, self.unit, self.command = stack, tuple(args), unit, text
+        return True
 
     def node(self, s: Session, c: Command, text: str, job: Background) -> None:
         self.replace(s, c)
@@ -517,18 +518,17 @@ def _ros_unit(s: Session, group: list[Command], running: Running) -> None:
         for text in filled(c.text, s.domain):
             env = s.env_with(c.exports)
             t0 = time.monotonic()
-            if OWN_GRAPH.match(text):
-                running.replace(s, c)
             if LONG_RUNNING.match(text) and not text.startswith("pantomon record ") and text in running.verified \
                     and not _used_later(group[k + 1:]):
                 s.ran.append(f"{0.0:6.1f} s  {text}  (ran and was ready earlier; nothing after it uses it)")
                 continue
+            if OWN_GRAPH.match(text):
+                running.replace(s, c)
             if text.startswith("ros2 launch "):
                 words = shlex.split(text)
                 if words[2:4] != ["pantomon_ros", "rig.launch.py"]:
                     s.fail(c, text, "a launch file this test does not know")
-                else:
-                    running.launch(s, c, words[4:], env)
+                elif running.launch(s, c, words[4:], env):
                     running.verified.add(text)
             elif NEEDS_GRAPH.match(text):
                 running.ensure(s, c)

@@ -238,9 +238,10 @@ def start(argv: Sequence[str], cwd: Path, env: dict[str, str], log: Path) -> Bac
 @contextlib.contextmanager
 def launched(arguments: Sequence[str], cwd: Path, env: dict[str, str], log: Path) -> Iterator[Background]:
     """``ros2 launch pantomon_ros rig.launch.py ARGUMENTS``, as a user starts it from a shell, until every node it
-    started says it is ready (and the exciter, when it arms itself, is active) and ``ros2 node list`` lists it (a
-    ``ros2 param`` or ``lifecycle`` command discovers the graph as that does: a node it has not yet discovered is "not
-    found"); ended by Ctrl-C. The one place this test launches the graph."""
+    started says it is ready (and the exciter, when it arms itself, is active) and the ``ros2`` daemon lists it: the
+    ``ros2`` commands ask the daemon, and ``ros2 param`` gives a node the daemon has not discovered yet 1 s before it
+    says "Node not found" (a daemon the command itself started has discovered nothing); ended by Ctrl-C. The one place
+    this test launches the graph."""
     graph = start(["ros2", "launch", "pantomon_ros", "rig.launch.py", *arguments], cwd, env, log)
     try:
         if not graph.wait_for(r"process started with pid"):
@@ -252,6 +253,8 @@ def launched(arguments: Sequence[str], cwd: Path, env: dict[str, str], log: Path
                 raise AssertionError(f"{node} never said it was ready:\n{graph.output()[-3000:]}")
         if "exciter" in nodes and "arm_exciter:=false" not in arguments and not graph.wait_for(r"\[exciter\]: active"):
             raise AssertionError(f"the exciter never became active:\n{graph.output()[-3000:]}")
+        subprocess.run(["ros2", "daemon", "start"], cwd=cwd, env=env, capture_output=True, timeout=60,
+                       stdin=subprocess.DEVNULL)
         deadline = time.monotonic() + READY_TIMEOUT_S
         listed: set[str] = set()
         while not {f"/{n}" for n in nodes} <= listed:

@@ -9,11 +9,14 @@ judgement is ``decide`` against each baseline. Healthy units differ from the nom
 parameter, m_p included (which moves all four identified ones together). The simulations are the cost, so they are
 reused: baselines are drawn many times from one pool of healthy tests, and judged on the tests they were not made of.
 
-Run through ``bench/detection.py --baselines`` (``--quick`` for a rough table).
+Run through ``bench/detection.py`` (``--only-baselines``), or alone: ``.venv/bin/python bench/baseline_rows.py
+[fleet] [history] [--quick]`` (the parts named, both by default; ``--quick``: a few short tests of each kind, in
+seconds: that it runs, not its figures).
 """
 
 from __future__ import annotations
 
+import argparse
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -23,6 +26,7 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from progress import Progress, expect
 
 from pantomon_core.errors import PantomonError
 from pantomon_core.io.events import release_spans
@@ -61,6 +65,21 @@ FLEET_FAULTS = (("dashpot_leak", 0.2), ("principal_spring_loss", 0.2), ("head_sp
 LEAKS = (0.01, 0.02, 0.03, 0.04, 0.05)
 DAY_S = 86400.0
 FloatArray = npt.NDArray[np.float64]
+SECONDS_PER_TEST = 0.13
+"""About the CPU time one simulated and identified 40 s test takes on this project's machine, s (the expected run
+time: 700 in 46 s on 2 processes, ``fleet`` at load 5-7)."""
+SECONDS_PER_JUDGEMENT = 0.0013
+"""About the CPU time of judging one test against a drawn baseline, s (the fleet rows' 601 baselines judged on 700
+tests each took 274 s on 2 processes)."""
+STARTUP_S = 5.0
+"""The imports and the worker processes' start, s."""
+FLEET_ROWS = 7
+HISTORY_TABLES = 10
+"""The history tables against the 0.3 % variation (each: every unit's draws judged on its tests)."""
+SWEPT_TABLES = 10
+"""The tables of the tolerated variation (over the four swept variations)."""
+CHECKS_PER_TEST = 4
+"""The judgements of each test against each history (the joint test, the leak signature alone, the equal split, z)."""
 WHITE_FACTOR = 1.0 / 1.2
 """The covariance the fits reported while they took the decimated low-passed noise as independent (``H^-1`` alone,
 without the sandwich of :func:`pantomon_core.method.identification.parameter_covariance`): about this much of the
@@ -76,6 +95,7 @@ class Job:
     variation: float = 0.0
     faults: tuple[str, ...] = ()
     c_p_factor: float = 1.0
+    duration_s: float = DURATION
 
 
 def unit_params(seed: int) -> PantographParams:
@@ -98,7 +118,7 @@ def run(job: Job) -> Pair:
     plant = apply_faults(params, [Fault.parse(f) for f in job.faults])
     sensor = AccelerometerModel.with_noise_std(NOISE, RATE)
     release = Release(amplitude_m=PRELOAD, hold_s=1.0)
-    r = simulate_test(plant, release, SimulationConfig(rate_hz=RATE, duration_s=DURATION, seed=job.test_seed,
+    r = simulate_test(plant, release, SimulationConfig(rate_hz=RATE, duration_s=job.duration_s, seed=job.test_seed,
                                                        frame_sensor=sensor, head_sensor=sensor))
     # the start event's excitation, as the rig records it and ``pantomon analyse`` reads it
     plan = InitialStatePrior.from_events([{"event": "start", "excitation": release.describe()}])
@@ -122,7 +142,51 @@ def simulate(pool: ProcessPoolExecutor, jobs: Sequence[Job], planned: bool = Tru
 
 
 def simulate_pairs(pool: ProcessPoolExecutor, jobs: Sequence[Job]) -> list[Pair]:
-    return list(pool.map(run, jobs, chunksize=8))
+    jobs = [replace(j, duration_s=SIZES.duration_s) for j in jobs]
+    return list(Progress("tests simulated and identified", len(jobs)).iterate(pool.map(run, jobs, chunksize=8)))
+
+
+@dataclass(frozen=True)
+class Sizes:
+    """How much each part simulates: the fleet rows' healthy and faulty units (per fault) and baselines drawn per
+    row; the history rows' units, healthy and leaky (per severity) tests per unit, units per tolerated variation,
+    histories drawn per unit, units of the drift test; and each test's length, s."""
+
+    fleet_healthy: int
+    fleet_faulty: int
+    fleet_draws: int
+    units: int
+    unit_healthy: int
+    per_leak: int
+    sweep_units: int
+    draws: int
+    drift_units: int
+    duration_s: float = DURATION
+
+    def judgements(self, parts: Sequence[str]) -> int:
+        """About how many times a test is judged against a drawn baseline."""
+        fleet = (FLEET_ROWS - 1) * self.fleet_draws * (self.fleet_healthy + len(FLEET_FAULTS) * self.fleet_faulty)
+        per_unit = CHECKS_PER_TEST * self.draws
+        history = (HISTORY_TABLES * self.units * per_unit * (self.unit_healthy + len(LEAKS) * self.per_leak)
+                   + SWEPT_TABLES * self.sweep_units * per_unit * (self.unit_healthy + self.per_leak))
+        return ("fleet" in parts) * fleet + ("history" in parts) * history
+
+    def tests(self, parts: Sequence[str]) -> int:
+        fleet = self.fleet_healthy + len(FLEET_FAULTS) * self.fleet_faulty
+        history = (self.units * (self.unit_healthy + len(LEAKS) * self.per_leak)
+                   + len(SWEPT_VARIATIONS) * self.sweep_units * (self.unit_healthy + self.per_leak)
+                   + DRIFT_TESTS * self.drift_units)
+        return ("fleet" in parts) * fleet + ("history" in parts) * history
+
+
+FULL = Sizes(fleet_healthy=400, fleet_faulty=60, fleet_draws=100, units=120, unit_healthy=12, per_leak=3,
+             sweep_units=30, draws=10, drift_units=60)
+QUICK = Sizes(fleet_healthy=12, fleet_faulty=3, fleet_draws=3, units=2, unit_healthy=10, per_leak=1, sweep_units=1,
+              draws=2, drift_units=1, duration_s=20.0)
+SIZES = FULL
+"""The sizes of this run (:func:`main` sets them)."""
+SWEPT_VARIATIONS = (0.001, 0.004, 0.005, 0.01)
+DRIFT_TESTS = 20
 
 
 def _flag(ident: Identification | None, baseline: Baseline) -> tuple[bool, str | None]:
@@ -354,7 +418,7 @@ def _history_table(pool: ProcessPoolExecutor, cases: Sequence[Case], size: int, 
 
 
 def history_rows(pool: ProcessPoolExecutor, n_units: int, n_healthy: int, per_leak: int, sweep_units: int,
-                 draws: int) -> None:
+                 draws: int, drift_units: int) -> None:
     t0 = time.perf_counter()
     cases, unplanned = _history_sims(pool, range(n_units), 0.003, n_healthy, LEAKS, per_leak)
     print(f"\na unit against its own history ({n_units} units x ({n_healthy} healthy + {len(LEAKS)} x {per_leak} "
@@ -380,7 +444,7 @@ def history_rows(pool: ProcessPoolExecutor, n_units: int, n_healthy: int, per_le
     _history_table(pool, cases, 8, 0.003, 5.0, draws, f"{'  fits cov / 1.2, (5)':<26}", False, WHITE_FACTOR)
     # the tolerated variation: the truth swept, the stated prior kept; and the prior stated right
     print(f"(tolerated test-to-test variation: {sweep_units} units each, 3 % leaks)")
-    for variation in (0.001, 0.004, 0.005, 0.01):
+    for variation in SWEPT_VARIATIONS:
         sweep = _history_sims(pool, range(10_000, 10_000 + sweep_units), variation, n_healthy, (0.03,), per_leak)[0]
         _history_table(pool, sweep, 8, 0.003, 5.0, draws, f"{f'{100 * variation:g} %, 0.3 % (5)':<26}", False)
         if variation > 0.003:
@@ -389,7 +453,7 @@ def history_rows(pool: ProcessPoolExecutor, n_units: int, n_healthy: int, per_le
         _history_table(pool, sweep, 8, 0.003, 5.0, draws, f"{f'{100 * variation:g} %, 0.3 % + others':<26}", False,
                        pooled=True)
     print(f"({time.perf_counter() - t0:.0f} s)")
-    trend_rows(pool, cases, n_units)
+    trend_rows(pool, cases, drift_units)
 
 
 # --- drift ------------------------------------------------------------------------------------------------------
@@ -406,13 +470,13 @@ def _trend_of(tests: Sequence[Identification | None], interval_days: float) -> t
 
 
 def trend_rows(pool: ProcessPoolExecutor, healthy_cases: Sequence[tuple[list[Identification | None], object]],
-               n_units: int) -> None:
+               n_units: int) -> None:  # n_units: the drifting units
     """A c_p drift of -0.25 % per weekly test (each test alone inside its history) over 12 and 20 tests, and the drift
     test's false alarms on the units without drift (their healthy tests in random orders)."""
     t0 = time.perf_counter()
     per_test, interval = -0.0025, 7.0
-    units = range(20_000, 20_000 + max(10, n_units // 2))
-    longest = 20
+    units = range(20_000, 20_000 + n_units)
+    longest = DRIFT_TESTS
     jobs = [Job(u, 300_000 + 100 * u + t, 0.003, (), 1.0 + per_test * t) for u in units for t in range(longest)]
     out = simulate(pool, jobs)
     drifting = [out[i * longest:(i + 1) * longest] for i in range(len(units))]
@@ -530,7 +594,7 @@ class ReleaseSizes:
 
 FULL_SIZES = ReleaseSizes({1: 30, 2: 30, 3: 60, 5: 30}, 12, 2, 3, 10, 120, 30)
 QUICK_SIZES = ReleaseSizes({1: 2, 2: 2}, 9, 1, 1, 2, 6, 2, (1, 2), 2)
-SECONDS_PER_TEST = {1: 0.15, 2: 0.35, 3: 0.55, 5: 0.9}
+SECONDS_PER_RELEASES_TEST = {1: 0.15, 2: 0.35, 3: 0.55, 5: 0.9}
 """Measured on the project's machine (quiet) per test on one core: what the expected duration is made of."""
 
 
@@ -659,8 +723,8 @@ def releases_rows(pool: ProcessPoolExecutor, sizes: ReleaseSizes) -> None:
     t0 = time.perf_counter()
     total = sum(sizes.units[k] * (sizes.healthy + 2 * len(KINDS) * sizes.per_severity +
                                   (len(HEADLINE_LEAKS) * sizes.headline_per_leak if k == sizes.headline else 0))
-                * SECONDS_PER_TEST[k] for k in sizes.counts)
-    total += sum((sizes.fleet_healthy + (10 if k == 1 else 5) * sizes.fleet_faulty) * SECONDS_PER_TEST[k]
+                * SECONDS_PER_RELEASES_TEST[k] for k in sizes.counts)
+    total += sum((sizes.fleet_healthy + (10 if k == 1 else 5) * sizes.fleet_faulty) * SECONDS_PER_RELEASES_TEST[k]
                  for k in (1, sizes.headline) if k in sizes.counts)
     print(f"\ntests of several releases (1 kHz, {NOISE} m/s^2, 20 mm, 1 s hold; one release: 40 s recorded; several: "
           f"each approached in {RELEASE_APPROACH_S:g} s, held, released and left {RELEASE_SETTLE_S:g} s; test-to-test "
@@ -852,6 +916,14 @@ def _fleet_draw_faults(args: tuple[list[Identification | None], list[list[Identi
 
 def main(quick: bool, workers: int = WORKERS, parts: Sequence[str] = ("fleet", "history"),
          log: Callable[[str], None] = print) -> None:
+    global SIZES
+    SIZES = size = QUICK if quick else FULL
+    one_release = [p for p in parts if p in ("fleet", "history")]  # the rows of several releases state their own
+    if one_release:
+        n = size.tests(one_release)
+        cpu = SECONDS_PER_TEST * size.duration_s / DURATION * n + SECONDS_PER_JUDGEMENT * size.judgements(one_release)
+        expect("bench/baseline_rows.py", STARTUP_S + cpu / workers, f"the {' and '.join(one_release)} rows: {n} "
+               f"simulated {size.duration_s:g} s tests and baselines drawn from them, on {workers} processes")
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=workers) as pool:
         if "releases" in parts:
@@ -859,20 +931,21 @@ def main(quick: bool, workers: int = WORKERS, parts: Sequence[str] = ("fleet", "
         elif "releases-fleet" in parts:  # the fleet rows of several releases alone
             fleet_release_rows(pool, QUICK_SIZES if quick else FULL_SIZES)
         if "fleet" in parts:
-            if quick:
-                fleet_rows(pool, n_healthy=60, n_fault=10, n_draws=20)
-            else:
-                fleet_rows(pool, n_healthy=400, n_fault=60, n_draws=100)
+            fleet_rows(pool, n_healthy=size.fleet_healthy, n_fault=size.fleet_faulty, n_draws=size.fleet_draws)
         if "history" in parts:
-            if quick:
-                history_rows(pool, n_units=12, n_healthy=11, per_leak=2, sweep_units=6, draws=4)
-            else:
-                history_rows(pool, n_units=120, n_healthy=12, per_leak=3, sweep_units=30, draws=10)
+            history_rows(pool, n_units=size.units, n_healthy=size.unit_healthy, per_leak=size.per_leak,
+                         sweep_units=size.sweep_units, draws=size.draws, drift_units=size.drift_units)
     log(f"\nbaseline rows: {time.perf_counter() - t0:.0f} s on {workers} processes")
 
 
 if __name__ == "__main__":
-    import sys
-
-    main("--quick" in sys.argv, parts=[p for p in ("fleet", "history", "releases", "releases-fleet") if p in sys.argv]
-         or ("fleet", "history"))
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("parts", nargs="*", metavar="PART",
+                    help="fleet, history, releases or releases-fleet (default: fleet and history)")
+    ap.add_argument("--quick", action="store_true",
+                    help="a few short tests of each kind, in seconds: that it runs, not its figures")
+    args = ap.parse_args()
+    unknown = set(args.parts) - {"fleet", "history", "releases", "releases-fleet"}
+    if unknown:
+        ap.error(f"unknown part(s): {', '.join(sorted(unknown))} (fleet, history, releases, releases-fleet)")
+    main(args.quick, parts=args.parts or ("fleet", "history"))

@@ -35,6 +35,8 @@ from typing import Any
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+from progress import Progress, expect
+
 from pantomon_core.io import messages
 from pantomon_core.method.pipeline import judge_recording
 from pantomon_core.model.faults import Fault, apply_faults
@@ -97,6 +99,10 @@ def judge(job: Job) -> dict[str, Any]:
             "analysis_s": time.perf_counter() - t0 - simulated, "simulation_s": simulated}
 
 
+SECONDS_PER_RECORDING = 1.0
+"""About how long one recording takes to simulate and judge on one quiet core (for the expected run time)."""
+
+
 def reference_clock(frame: SensorClock, head: SensorClock) -> SensorClock:
     """The time base's clock (the lower rate's, the frame's on a tie), without jitter: both sensors on it share
     their stamps."""
@@ -140,9 +146,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                     jobs.append(Job(case, replace(frame, jitter_s=jitter), replace(head, jitter_s=jitter), test,
                                     100 + seed))
     all_jobs = list(references.values()) + jobs
+    expect("bench/clocks.py", len(all_jobs) * SECONDS_PER_RECORDING / max(1, min(args.jobs, 2)),
+           f"{len(all_jobs)} recordings simulated and judged on {args.jobs} worker(s)")
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max(1, args.jobs)) as pool:
-        results = list(pool.map(judge, all_jobs))
+        results = list(Progress("recordings", len(all_jobs)).iterate(pool.map(judge, all_jobs)))
     wall = time.perf_counter() - t0
     by_job = {id(j): r for j, r in zip(all_jobs, results, strict=True)}
     print(f"{len(all_jobs)} recordings ({len(references)} with shared stamps) simulated and judged in {wall:.0f} s "

@@ -35,6 +35,8 @@ QUICK = {
     "baseline_rows.py": (["--quick"], [r"^ +5 +10 +[\d.]+ % +\d+/\d+ \|", r"^0\.3 %, 0\.3 % \(5\) +8 ",
                                        r"^1 %, 1 % \(5\) +8 ", r"^  20 tests .*caught", r"^baseline rows: \d+ s"]),
     "firm.py": (["--quick"], [r"^healthy +0\.02 +[\d.]+ / [\d.]+ +\d/1", r"^dashpot_leak=0\.5 +0\.02 +[\d.]+ /"]),
+    "clocks.py": (["--quick"], [r"^\d+ recordings \(\d+ with shared stamps\) simulated and judged",
+                                r"^1 kHz / 1 kHz \+-200 ppm +\d+ +[\d.]+ Hz +(same|DIFFER)", r"^500 Hz / 2 kHz +\d+ "]),
     "startup.py": (["--quick"], [r"^pantomon --help +[\d.]+", r"^pantomon analyse --help +[\d.]+", r"^target: "]),
 }
 QUICK_ROS = {

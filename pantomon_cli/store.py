@@ -10,13 +10,13 @@ cannot be read, or whose events name another unit than ``--unit-id``, is reporte
 from __future__ import annotations
 
 import argparse
-import json
 import sys
+from collections.abc import Iterator
 from typing import TYPE_CHECKING, Any
 
-from pantomon_cli import analyse as verb
 from pantomon_cli import options
 from pantomon_cli.bags import ANALYSE_S_PER_BAG, Progress
+from pantomon_cli.outcomes import ERROR_PREFIX, Job, analyse_one, plot_name, print_in_order, print_summary, tagged
 from pantomon_core.errors import EXIT_ERROR, EXIT_OK, PantomonError
 
 if TYPE_CHECKING:
@@ -25,7 +25,6 @@ if TYPE_CHECKING:
     from pantomon_core.io.events import TestIdentity
     from pantomon_core.io.fleet import FleetStore
     from pantomon_core.method.baseline import Baseline
-    from pantomon_core.method.fleet_judgement import UnitBaseline
     from pantomon_core.model.params import PantographParams
 
 
@@ -40,33 +39,15 @@ def fleet_baseline(baseline_file: str | None, params: PantographParams) -> tuple
     return model_baseline(params), "model baseline (default unit spread)"
 
 
-def tagged(d: dict[str, Any], test: TestIdentity, used: UnitBaseline | None = None) -> dict[str, Any]:
-    """The JSON of one judged test with its identity: ``unit_id``, ``test_id``, ``time`` (ISO 8601 UTC), and with
-    a unit-history baseline its ``kind`` and number of tests."""
-    import datetime as dt
-
-    out = dict(d)
-    out["unit_id"] = test.unit_id
-    out["test_id"] = test.test_id
-    out["time"] = dt.datetime.fromtimestamp(test.start_s, dt.UTC).isoformat(timespec="milliseconds") \
-        .replace("+00:00", "Z")
-    if used is not None and used.unit_history and isinstance(out.get("baseline"), dict):
-        from pantomon_core.method.fleet_judgement import UNIT_HISTORY
-
-        out["baseline"] = dict(out["baseline"]) | {"kind": UNIT_HISTORY, "n_tests": used.tests,
-                                                   "description": used.description}
-    return out
-
-
 def _judge(store: FleetStore, index: int, bag: Path, test: TestIdentity, digest: str, args: argparse.Namespace,
            params: PantographParams, prior: Baseline, prior_words: str, plot: str | None) -> dict[str, Any]:
-    """Judge one test against its unit's baseline and record it: the outcome as :func:`verb.analyse_one`'s, the
-    result tagged, with ``recorded`` (new in the store?)."""
+    """Judge one test against its unit's baseline and record it: the outcome as :func:`analyse_one`'s, the result
+    tagged, with ``recorded`` (new in the store?)."""
     from pantomon_core.method.fleet_judgement import test_record, unit_baseline, unit_trend
 
     used = unit_baseline(store, test.unit_id, test.start_s, prior, prior_words, args.min_history, digest)
-    outcome = verb.analyse_one(verb.Job(index, str(bag), params, used.baseline, args.frame_topic, args.head_topic,
-                                        plot, sensors=args.sensors))
+    outcome = analyse_one(Job(index, str(bag), params, used.baseline, args.frame_topic, args.head_topic, plot,
+                              sensors=args.sensors))
     if "error" in outcome:
         return outcome
     d = tagged(outcome["result"], test, used)
@@ -120,9 +101,8 @@ def analyse_into_store(args: argparse.Namespace, params: PantographParams, bags:
             tests.append((test.start_s, i, bag, test, bag_digest(bag)))
         except PantomonError as exc:
             failed += 1
-            print(f"pantomon analyse: error: {' '.join(str(exc).split())}", file=sys.stderr)
+            print(f"{ERROR_PREFIX} {' '.join(str(exc).split())}", file=sys.stderr)
     tests.sort(key=lambda t: (t[0], t[1]))
-    outcomes: list[dict[str, Any]] = []
     with options.open_db(args.db) as store:
         if store.migrated_from is not None:
             print(f"note: fleet store {store.location} migrated from schema version {store.migrated_from} to "
@@ -131,37 +111,27 @@ def analyse_into_store(args: argparse.Namespace, params: PantographParams, bags:
                             seconds_per_bag=ANALYSE_S_PER_BAG)
         progress.draw()
         try:
-            _judge_all(store, tests, bags, args, params, prior, prior_words, progress, outcomes)
+            outcomes = print_in_order(_judge_all(store, tests, bags, args, params, prior, prior_words), args.json,
+                                      progress, more=_store_line)
         finally:
             progress.close()
     failed += sum(1 for o in outcomes if "error" in o)
-    if not args.json and outcomes:
-        print()
-        print(verb.format_table(verb.summary_rows(outcomes)))
+    if not args.json:
+        print_summary(outcomes)
     return EXIT_ERROR if failed else EXIT_OK
 
 
 def _judge_all(store: FleetStore, tests: list[tuple[float, int, Path, TestIdentity, str]], bags: list[Path],
-               args: argparse.Namespace, params: PantographParams, prior: Baseline, prior_words: str,
-               progress: Progress, outcomes: list[dict[str, Any]]) -> None:
-    """Judge and record the tests one after another, each printed as soon as it is done."""
+               args: argparse.Namespace, params: PantographParams, prior: Baseline, prior_words: str
+               ) -> Iterator[dict[str, Any]]:
+    """Judge and record the tests one after another, the outcomes as they are done."""
     for k, (_, i, bag, test, digest) in enumerate(tests):
-        plot = verb.plot_name(args.plot, i, len(bags) > 1)
+        plot = plot_name(args.plot, i, len(bags) > 1)
         try:
-            o = _judge(store, k, bag, test, digest, args, params, prior, prior_words, plot)
+            outcome = _judge(store, k, bag, test, digest, args, params, prior, prior_words, plot)
         except PantomonError as exc:  # this test's history cannot be read (a damaged row): the others go on
-            o = {"index": k, "bag": str(bag), "error": " ".join(str(exc).split())}
-        progress.advance()
-        progress.clear()
-        if "error" in o:
-            print(f"pantomon analyse: error: {o['error']}", file=sys.stderr)
-        elif args.json:
-            print(json.dumps(o["result"], allow_nan=False), flush=True)
-        else:
-            verb._print_details(o["result"], sys.stdout)
-            print(_store_line(o["result"]), flush=True)
-        progress.draw()
-        outcomes.append(o)
+            outcome = {"index": k, "bag": str(bag), "error": " ".join(str(exc).split())}
+        yield outcome
 
 
-__all__ = ["analyse_into_store", "fleet_baseline", "tagged"]
+__all__ = ["analyse_into_store", "fleet_baseline"]

@@ -13,8 +13,9 @@ from pathlib import Path
 
 import pytest
 
-from pantomon_cli.analyse import Progress, expand_bags, format_table, summary_rows
+from pantomon_cli.bags import Progress, expand_bags
 from pantomon_cli.main import main
+from pantomon_cli.outcomes import format_table, summary_rows
 from pantomon_core.io.recording_bag import write_recording
 from pantomon_core.model.faults import Fault, apply_faults
 from pantomon_core.model.params import PantographParams

@@ -24,6 +24,10 @@ SHELL_LANGUAGES = ("bash", "sh", "shell", "console")
 FENCE = re.compile(r"^```(\S*)\s*$")
 SPAN = re.compile(r"`([^`]+)`")
 ELLIPSIS = "..."
+SUBVERBS = ("store",)
+"""The verbs whose first argument is a step of their own (``pantomon store check``)."""
+VERB_MESSAGE = re.compile(r"pantomon(?: [A-Za-z]+)*:(?:\s|$)")
+"""A line a verb prints, quoted in prose (``pantomon analyse: 40 bags to be judged ...``): output, not a command."""
 
 
 @dataclass(frozen=True)
@@ -51,6 +55,8 @@ class Command:
     before: tuple[str, ...] = ()
     shown: Shown | None = None
     block_lines: tuple[str, ...] = field(default=(), repr=False)
+    exit_code: int = 0
+    """The exit code the docs give it: a table row's ``exit N`` (the bad-input tables), else 0."""
 
     @property
     def where(self) -> str:
@@ -71,9 +77,11 @@ class Command:
         if not self.inline or self.shown is not None:
             return False
         words = self.words
-        if words[0] == "pantomon":
-            return all(w.startswith("-") for w in words[2:]) and (len(words) < 2 or re.fullmatch(r"-{0,2}[a-z-]+",
-                                                                                                  words[1]) is not None)
+        if words[0] == "pantomon":  # the verb (and its step: ``pantomon store check``), then option names only
+            names = [w for w in words[1:3] if not w.startswith("-")]
+            return (all(w.startswith("-") for w in words[1 + len(names):])
+                    and all(re.fullmatch(r"[a-z][a-z-]*", w) is not None for w in names)
+                    and (len(names) < 2 or words[1] in SUBVERBS))
         # ``ros2 run PKG EXECUTABLE`` and ``ros2 launch PKG FILE`` name what they run: commands
         return words[0] == "ros2" and all(re.fullmatch(r"[a-z_]+", w) for w in words[1:]) and not (
             len(words) > 2 and words[1] in ("run", "launch"))
@@ -113,6 +121,8 @@ def _logical_lines(body: list[str], first: int) -> list[tuple[int, str]]:
 
 
 def _is_command(text: str) -> bool:
+    if VERB_MESSAGE.match(text):
+        return False
     return re.match(r"(pantomon|ros2)(\s|$)", text) is not None or (
         re.match(r"(for|while)\s", text) is not None and re.search(r"\bdo\s+(pantomon|ros2)\s", text) is not None)
 
@@ -135,10 +145,15 @@ def collect(path: Path, root: Path = REPO) -> list[Command]:
         text = "\n".join(line for _, line in paragraph)
         first = paragraph[0][0]
         found = []
+        row = text.lstrip().startswith("|")
+        exit_code = re.search(r"\|\s*exit (\d+)\b", text) if row else None
         for m in SPAN.finditer(text):
             span = " ".join(m.group(1).split())
+            if row:  # a pipe in a table's cell is written \|
+                span = span.replace("\\|", "|")
             if _is_command(span):
-                found.append(Command(rel, first + text.count("\n", 0, m.start()), span, unit, inline=True))
+                found.append(Command(rel, first + text.count("\n", 0, m.start()), span, unit, inline=True,
+                                     exit_code=int(exit_code.group(1)) if exit_code else 0))
         commands.extend(found)
         last_paragraph = found
         last_paragraph_colon = text.rstrip().endswith(":")

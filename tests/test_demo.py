@@ -65,8 +65,11 @@ def test_demo_judges_a_healthy_and_a_leaking_pantograph_live_and_offline(tmp_pat
                                                                               "response", "ended"), status
     with pytest.raises(OSError):  # and down once the demo is over
         _get(seen["url"] + "api/health")
-    # the README's example is what the demo prints (its console's address line aside: the README runs it without)
+    # the README's example is what the demo prints, its console's address line and its node's exit code aside: the
+    # README runs it without
     printed = "".join(line for line in lines if not line.startswith("the operator's console: "))
+    assert ", 'console': 0})" in printed, printed
+    printed = printed.replace(", 'console': 0})", "})")
     (shown,) = [c.shown for c in collect(REPO / "README.md") if c.text == "pantomon demo" and c.shown is not None]
     assert mismatch(shown, printed, VARIES) is None, f"{mismatch(shown, printed, VARIES)}\n{printed}"
     assert re.search(r"^ healthy: HEALTHY +no fault", run.stdout, re.M), text

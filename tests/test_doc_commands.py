@@ -4,6 +4,7 @@ count."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 from doc_commands import REPO, VARIES, Shown, collect, mismatch
@@ -93,8 +94,12 @@ def test_output_that_only_varies_where_runs_differ_matches() -> None:
     shown = _readme_demo()
     printed = "\n".join(shown.lines)
     assert mismatch(shown, printed, VARIES) is None
-    other_run = (printed.replace("test-20261215T172831-0001", "test-20270101T000000-0042")
-                 .replace("ROS domain 71", "ROS domain 13").replace("done in 23.9 s", "done in 31.2 s"))
+    test_id = re.search(r"test-\d{8}T\d{6}-\d{4}", printed)
+    domain = re.search(r"ROS domain \d+", printed)
+    wall = re.search(r"done in [\d.]+ s", printed)
+    assert test_id and domain and wall, printed
+    other_run = (printed.replace(test_id.group(0), "test-20270101T000000-0042")
+                 .replace(domain.group(0), "ROS domain 113").replace(wall.group(0), "done in 131.2 s"))
     assert other_run != printed
     assert mismatch(shown, other_run, VARIES) is None
 

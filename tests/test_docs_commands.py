@@ -24,6 +24,7 @@ import shlex
 import shutil
 import signal
 import subprocess
+import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -69,6 +70,10 @@ PLACEHOLDERS = (
     Fill(r"\bdomain_id:=42\b", "domain_id:={domain}", "the test's own free domain, which the commands after it use"),
 )
 
+RIG_BAG = ("--frame-sensor", "mount=+x", "--frame-sensor", "clock_ppm=150", "--head-sensor", "rate_hz=800",
+           "--head-sensor", "delay_s=0.002")
+"""``rig.bag``'s two accelerometers: the frame's x up on a clock 150 ppm fast, the head's at 800 Hz, 2 ms late."""
+
 PARAMS_FILE = "m_p: 8.0621\nm_s: 15.0\nk_p: 256.99\nk_s: 3242.0\nc_p: 47.5\n"
 """``params.yaml`` for ``--params FILE``: the paper's operating point with ``c_p`` 10 % lower."""
 
@@ -97,7 +102,8 @@ class Excluded:
 
 
 EXCLUDED = (
-    Excluded("docs/usage.md", "pantomon VERB: error: ...", "the form of an error line, not a command"),
+    Excluded("docs/bad-input.md", "pantomon VERB ... | head -1", "the form of any verb's command line, its output "
+             "read by a reader that goes away: tests/test_cli_output.py runs it for every verb"),
     Excluded("", "ros2 bag", "rosbag2 (C++) is not installable without a ROS 2 distribution; the bags' format is "
                              "tested by tests/test_bagio.py and tests/test_record_reading.py"),
     Excluded("", "ros2 bag play", "as `ros2 bag`"),
@@ -182,6 +188,9 @@ def workdir(tmp: Path) -> Path:
     # `pantomon analyse recordings/ ...` comes before `pantomon record --split-per-test --out recordings/`: five
     # recordings of one unit, as the recorder leaves them
     shutil.copytree(REPO / "bags" / "baseline_healthy", cwd / "recordings")
+    # `pantomon analyse rig.bag --frame-mount +x ...`: a rig of two drivers, the frame's mounted x up
+    subprocess.run([sys.executable, "-m", "pantomon_cli.main", "simulate", "--out", str(cwd / "rig.bag"), *RIG_BAG],
+                   check=True, capture_output=True, timeout=120)
     return cwd
 
 
@@ -235,6 +244,15 @@ def start(argv: Sequence[str], cwd: Path, env: dict[str, str], log: Path) -> Bac
     return Background(" ".join(argv), proc, log)
 
 
+DAEMON_LIST_TRIES = 5
+"""``ros2 node list`` calls (each 1-2 s) before the ``ros2`` daemon is started again."""
+
+
+def _ros2_daemon(cwd: Path, env: dict[str, str], verb: str) -> None:
+    subprocess.run(["ros2", "daemon", verb], cwd=cwd, env=env, capture_output=True, timeout=60,
+                   stdin=subprocess.DEVNULL)
+
+
 @contextlib.contextmanager
 def launched(arguments: Sequence[str], cwd: Path, env: dict[str, str], log: Path) -> Iterator[Background]:
     """``ros2 launch pantomon_ros rig.launch.py ARGUMENTS``, as a user starts it from a shell, until every node it
@@ -253,16 +271,21 @@ def launched(arguments: Sequence[str], cwd: Path, env: dict[str, str], log: Path
                 raise AssertionError(f"{node} never said it was ready:\n{graph.output()[-3000:]}")
         if "exciter" in nodes and "arm_exciter:=false" not in arguments and not graph.wait_for(r"\[exciter\]: active"):
             raise AssertionError(f"the exciter never became active:\n{graph.output()[-3000:]}")
-        subprocess.run(["ros2", "daemon", "start"], cwd=cwd, env=env, capture_output=True, timeout=60,
-                       stdin=subprocess.DEVNULL)
         deadline = time.monotonic() + READY_TIMEOUT_S
         listed: set[str] = set()
         while not {f"/{n}" for n in nodes} <= listed:
             if time.monotonic() > deadline or graph.proc.poll() is not None:
                 raise AssertionError(f"`ros2 node list` lists {sorted(listed)}, not all of {nodes}")
-            done = subprocess.run(["ros2", "node", "list"], cwd=cwd, env=env, capture_output=True, text=True,
-                                  timeout=60, stdin=subprocess.DEVNULL)
-            listed = set(done.stdout.split())
+            # a daemon that has run for a while may no longer discover new nodes (Fast DDS): a fresh one for each
+            # graph, started again while it has not listed them all
+            _ros2_daemon(cwd, env, "stop")
+            _ros2_daemon(cwd, env, "start")
+            for _ in range(DAEMON_LIST_TRIES):
+                done = subprocess.run(["ros2", "node", "list"], cwd=cwd, env=env, capture_output=True, text=True,
+                                      timeout=60, stdin=subprocess.DEVNULL)
+                listed = set(done.stdout.split())
+                if {f"/{n}" for n in nodes} <= listed:
+                    break
         yield graph
     finally:
         code = graph.stop()
@@ -318,7 +341,7 @@ class Session:
             if done.returncode != 0:
                 self.fail(c, c.text, f"`{c.text} --help` exits {done.returncode}: {done.stderr.strip()[-300:]}")
             return
-        verb = [w for w in words[1:2] if not w.startswith("-")]
+        verb = [w for w in words[1:3] if not w.startswith("-")]
         done = self.help_of(["pantomon", *verb])
         if done.returncode != 0:
             self.fail(c, c.text, f"no such verb: {done.stderr.strip()[-300:]}")
@@ -344,8 +367,9 @@ def _run_plain(s: Session, c: Command) -> None:
         t0 = time.monotonic()
         done = s.shell(text, c.exports)
         s.ran.append(f"{time.monotonic() - t0:6.2f} s  {text}")
-        if done.returncode != 0:
-            s.fail(c, text, f"exit {done.returncode}: {_last_lines(done.stderr or done.stdout)}")
+        if done.returncode != c.exit_code:
+            s.fail(c, text, f"exit {done.returncode} (the docs: {c.exit_code}): "
+                            f"{_last_lines(done.stderr or done.stdout)}")
         elif c.shown is not None:
             s.compare(c, text, c.shown, done.stdout)
 

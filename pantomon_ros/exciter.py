@@ -16,6 +16,8 @@ changed while it is not active; they are loaded at the next configure.
   ``/pantomon/test_events`` (JSON, ``msgs_json/test_event.schema.json``).
 - ``~/abort`` (std_srvs/Trigger): the shaker in its safe state (released) at once (an unstamped command, which a
   controller applies on receipt and which drops anything queued); an ``abort`` event.
+- at rest first: a start is refused, naming the motion measured, unless both accelerometers have been at rest over
+  the last ``rest.window_s`` (:mod:`pantomon_core.rig.rest`; a plant still ringing from a release or an abort).
 - watchdog: either accelerometer topic silent for ``watchdog_timeout_s`` (steady clock, so a stalled ``/clock`` is
   caught too) during a test: abort, with the reason in the event.
 """
@@ -43,6 +45,7 @@ from pantomon_core.live.watchdog import SilenceWatchdog
 from pantomon_core.rig.arming import ACTIVE, Arming, Transition, is_plan_setting, plan_from_settings
 from pantomon_core.rig.commands import command_dims
 from pantomon_core.rig.plan import TestPlan, TestRun
+from pantomon_core.rig.rest import RestMonitor
 from pantomon_core.rig.shaker import SAFE_COMMAND, ShakerCommand
 from pantomon_ros import diagnostics, qos, runtime
 from pantomon_ros.accel_input import AccelInput
@@ -66,8 +69,7 @@ class Exciter(LifecycleNode):
         self.log = self.get_logger()  # type: ignore[no-untyped-call]
         self.arming = Arming(self.plan)
         self.run: TestRun | None = None
-        p = declare(self, EXCITER, refuse=self._refuse_parameters, apply=self._applied_parameters)
-        self.p = p
+        self.p = p = declare(self, EXCITER, refuse=self._refuse_parameters, apply=self._applied_parameters)
         if p.text("unit_id"):
             check_unit_id(p.text("unit_id"))
         self.lead_ns = round(p.number("command_lead_s") * 1e9)
@@ -75,7 +77,9 @@ class Exciter(LifecycleNode):
         self.cmd_pub = self.create_publisher(Float64MultiArray, SHAKER_COMMAND_TOPIC, qos.COMMANDS)
         self.event_pub = self.create_publisher(String, TEST_EVENTS_TOPIC, qos.EVENTS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
-        self.inputs = AccelInput(self, None, p.text("accel_stream"), depth=5000, poll_s=p.number("input_poll_s"),
+        self.rest = RestMonitor(p.number("rest.window_s"), p.number("rest.motion_mps2"))
+        self.inputs = AccelInput(self, lambda channel, t, xyz, _ns: self.rest.feed(channel, t, xyz),
+                                 p.text("accel_stream"), depth=5000, poll_s=p.number("input_poll_s"),
                                  reliable=p.flag("sensor_reliable"))
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(Trigger, "~/abort", self._on_abort)
@@ -156,6 +160,8 @@ class Exciter(LifecycleNode):
             topic, silence = silent
             return False, (f"refused: no accelerometer data on {topic} "
                            f"({'never received' if math.isinf(silence) else f'silent for {silence:.2f} s'})")
+        if (moving := self.rest.refusal({c: sub.topic_name for c, sub in self.inputs.subs.items()})) is not None:
+            return False, moving
         self.tests_started += 1
         # the motion starts one lead ahead of the plant's time, so that even its first command arrives before it
         # applies (this node's clock may lag the plant's on a busy machine: the newest sample tells)
@@ -180,6 +186,7 @@ class Exciter(LifecycleNode):
     def _abort(self, reason: str) -> None:
         self.cmd_pub.publish(command_message(SAFE_COMMAND))  # unstamped: at once, and drops the queued plan
         if self.run is not None:
+            self.rest.released(self._plant_now_ns() * 1e-9)  # the frame let go: rest is to be shown again after it
             self.aborts += 1
             self._event("abort", max(0, runtime.now_ns(self)), None, reason)
             self.log.error(f"test {self.run.test_id} aborted: {reason}")
@@ -233,13 +240,9 @@ class Exciter(LifecycleNode):
         diagnostics.publish(self, self.diag_pub, st)
 
 
-def _safe_on_exit(node: Exciter) -> None:
-    node.cmd_pub.publish(command_message(SAFE_COMMAND))
-
-
 def main(args: Sequence[str] | None = None) -> int:
     return runtime.run_node(Exciter, args, NODE_NAME, "pantomon exciter node: runs shaker tests (~/start, ~/abort).",
-                            on_exit=_safe_on_exit)
+                            on_exit=lambda node: node.cmd_pub.publish(command_message(SAFE_COMMAND)))
 
 
 if __name__ == "__main__":

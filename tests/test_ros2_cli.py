@@ -78,7 +78,8 @@ def trigger(ros2: Ros2, *call: str) -> tuple[bool, str]:
 
 
 def start_test(ros2: Ros2, timeout_s: float = 30.0) -> str:
-    """``ros2 service call /exciter/start``, again while the exciter has no accelerometer data yet; the test id."""
+    """``ros2 service call /exciter/start``, again while the exciter has no accelerometer data yet or the pantograph
+    is not at rest yet (a test aborted a moment ago leaves it ringing); the test id."""
     deadline = time.monotonic() + timeout_s
     while True:
         ok, message = trigger(ros2, *START)
@@ -86,7 +87,8 @@ def start_test(ros2: Ros2, timeout_s: float = 30.0) -> str:
             found = re.fullmatch(r"started test (\S+)", message)
             assert found, message
             return found.group(1)
-        assert "no accelerometer data" in message and time.monotonic() < deadline, message
+        assert ("no accelerometer data" in message or "not at rest" in message) and time.monotonic() < deadline, \
+            message
         time.sleep(0.5)
 
 

@@ -130,3 +130,31 @@ def test_the_rig_arms_a_started_exciter_through_its_lifecycle_services(rig: tupl
                                        r"release: preload 0.08 m is beyond the shaker's stroke 0.05 m"):
         r.start("exciter_refused", module="exciter", **{"excitation.amplitude_m": 0.08})
     assert client.lifecycle_state("exciter_refused") == "unconfigured"
+
+
+def test_a_start_right_after_an_abort_is_refused_until_the_plant_is_at_rest(rig: tuple[Rig, RigClient]) -> None:
+    # the exciter armed by the rig in the test above; a test aborted at its preload leaves the plant ringing
+    _, client = rig
+    first = client.start_test("exciter_armed")
+    client.wait_for(lambda: any(d[0] != SAFE_MODE and d[1] > 0.019 for _, d, _ in client.commands[-20:]), 30.0,
+                    "the frame held at its 20 mm preload")
+    assert client.call("/exciter_armed/abort").success
+    refusals: list[str] = []
+    deadline = time.monotonic() + 60.0
+    while not (resp := client.call("/exciter_armed/start")).success:
+        refusals.append(resp.message)
+        assert time.monotonic() < deadline, refusals[-1]
+        client.spin_for(0.1)
+    assert refusals, "started at once after the abort"
+    assert refusals[0].startswith("refused: the pantograph is not at rest yet: no accelerometer data yet over the 2 s "
+                                  "(rest.window_s) since the shaker let the frame go"), refusals
+    moving = [r for r in refusals if r.startswith("refused: the pantograph is not at rest: /pantograph/accel/")]
+    assert moving, refusals  # once a whole window after the abort is in: the swing measured and named
+    # a 20 mm release rings by 0.8 m/s^2 over its first 2 s (simulated), more than twice the 0.1 allowed in the
+    # window of the first refusal that holds a whole window after the abort, a few tenths of a second later
+    assert float(moving[0].split(" moved ")[1].split()[0]) > 0.2, moving[0]
+    assert set(refusals) <= {*moving, *(r for r in refusals if "not at rest yet" in r)}, refusals
+    second = resp.message.removeprefix("started test ")
+    assert second != first
+    client.wait_for(lambda: "start" in client.events_of(second), 10.0, "the second test's start event")
+    assert client.call("/exciter_armed/abort").success

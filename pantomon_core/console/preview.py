@@ -1,7 +1,7 @@
 """What the console draws while a release test's response comes in, and the healthy model's curves beside it.
 
 **The live phase curve** of a DOF is a preview: its vertical specific force less the gravity level measured in
-the hold (the samples the judge's looks take, :func:`pantomon_core.method.early.release_and_hold`), integrated
+the hold (the samples the judge's looks take, :func:`pantomon_core.method.reconstruction.release_and_hold`), integrated
 (trapezoids, as :func:`pantomon_core.method.reconstruction.reconstruct` integrates) from the hold's end, where the
 DOF is at its preload (the test event's excitation: :meth:`pantomon_core.rig.shaker.Release.initial_state`). While
 the shaker holds the frame, the pan head can still swing on its spring, at ``sqrt(k_s / m_s)`` (the frame held
@@ -27,8 +27,8 @@ import numpy as np
 import numpy.typing as npt
 
 from pantomon_core.errors import PantomonError
-from pantomon_core.method.early import release_and_hold
 from pantomon_core.method.identification import free_response_accel, free_response_states
+from pantomon_core.method.reconstruction import release_and_hold
 from pantomon_core.model.params import PantographParams
 from pantomon_core.rig.shaker import make_excitation
 from pantomon_core.signals import median, robust_noise_std

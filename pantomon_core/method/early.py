@@ -39,14 +39,13 @@ from pantomon_core.method.identification import (
     identify_joint,
 )
 from pantomon_core.method.judgement import decide
-from pantomon_core.method.reconstruction import MIN_HOLD_S
+from pantomon_core.method.reconstruction import MIN_HOLD_S, release_and_hold
 from pantomon_core.model.params import FITTED, PantographParams
+from pantomon_core.rig.rest import hold_refusal
 from pantomon_core.signals import median, robust_noise_std, sample_rate
 
 FloatArray = npt.NDArray[np.float64]
 
-HOLD_USED_S = 1.0
-"""At most this much of the hold (just before the release) gives the gravity level and the noise, s."""
 DIED_OUT_WINDOW_S = 1.0
 DIED_OUT_SIGMAS = 4.0
 """The response has died out when, over the last ``DIED_OUT_WINDOW_S`` of a look, both DOFs' fitted
@@ -60,18 +59,6 @@ class RestLevels:
 
     level_mps2: tuple[float, float]
     noise_std_mps2: tuple[float, float]
-
-
-def release_and_hold(t_s: FloatArray, release_time_s: float, rate_hz: float) -> tuple[int, slice | None]:
-    """The index of the first sample of the response (stamps ``t_s``, s, shape (n,), at ``rate_hz``), and the
-    samples of the hold before it that give the gravity level and the noise: at most :data:`HOLD_USED_S` just
-    before the release, less the anti-alias filter's smear of the release step; None when there is less than
-    ``MIN_HOLD_S`` of them."""
-    idx = int(np.searchsorted(t_s, release_time_s - 0.5 / rate_hz))
-    margin = max(2, int(0.01 * rate_hz))  # the anti-alias filter's smear of the release step starts early
-    hold_end = idx - margin
-    hold = slice(max(0, hold_end - int(HOLD_USED_S * rate_hz)), max(0, hold_end))
-    return idx, hold if hold_end - hold.start >= MIN_HOLD_S * rate_hz else None
 
 
 def early_fit_data(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
@@ -89,7 +76,8 @@ def early_fit_data(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: F
             (:func:`pantomon_core.method.reconstruction.reconstruct`).
 
     Raises:
-        AnalysisError: no rest before the release (and no ``rest``), or too little response yet.
+        AnalysisError: no rest before the release (and no ``rest``), a hold not at rest
+            (:func:`pantomon_core.rig.rest.hold_refusal`), or too little response yet.
     """
     t = np.asarray(t_s, float)
     rate = sample_rate(t) if rate_hz is None else rate_hz
@@ -98,6 +86,9 @@ def early_fit_data(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: F
     idx, hold = release_and_hold(t, release_time_s, rate)
     if hold is None and rest is None:
         raise AnalysisError(f"less than {MIN_HOLD_S:g} s of rest before the release to measure gravity and noise")
+    if hold is not None and (refusal := hold_refusal(np.asarray(frame_vertical, float)[hold],
+                                                     np.asarray(head_vertical, float)[hold], rate)) is not None:
+        raise AnalysisError(refusal)
     stop = t.shape[0] if window_s is None else int(np.searchsorted(t, release_time_s + window_s + FILTER_EDGE_S,
                                                                    side="right"))
     if window_s is not None and stop >= t.shape[0] and t[-1] < release_time_s + window_s + FILTER_EDGE_S - 0.5 / rate:

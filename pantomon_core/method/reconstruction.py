@@ -36,6 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 from pantomon_core.errors import AnalysisError
+from pantomon_core.rig.rest import hold_refusal
 from pantomon_core.rig.shaker import RIG_HEAD_OFFSET
 from pantomon_core.signals import (
     cumulative_trapezoid,
@@ -54,6 +55,9 @@ MIN_HOLD_S = 0.2
 SETTLE_RELATIVE = 3e-4
 SETTLE_MARGIN_S = 4.0
 NEARLY_AT_REST_RELATIVE = 0.05
+HOLD_USED_S = 1.0
+"""At most this much of the hold (just before the release) gives the gravity level and the noise, and is checked to
+be at rest (:func:`pantomon_core.rig.rest.hold_refusal`), s."""
 
 
 @dataclass(frozen=True)
@@ -271,6 +275,23 @@ def _quiet_start(signals: list[FloatArray], rate_hz: float, noise: list[float]) 
     return first
 
 
+def hold_samples(release_index: int, rate_hz: float) -> slice | None:
+    """The samples of the hold before the release at ``release_index`` that give the gravity level and the noise,
+    and that must be at rest: at most :data:`HOLD_USED_S` just before the release, less the anti-alias filter's
+    smear of the release step; None when there is less than ``MIN_HOLD_S`` of them."""
+    margin = max(2, int(0.01 * rate_hz))  # the anti-alias filter's smear of the release step starts early
+    hold_end = release_index - margin
+    hold = slice(max(0, hold_end - int(HOLD_USED_S * rate_hz)), max(0, hold_end))
+    return hold if hold_end - hold.start >= MIN_HOLD_S * rate_hz else None
+
+
+def release_and_hold(t_s: FloatArray, release_time_s: float, rate_hz: float) -> tuple[int, slice | None]:
+    """The index of the first sample of the response (stamps ``t_s``, s, shape (n,), at ``rate_hz``), and the
+    samples of its hold (:func:`hold_samples`)."""
+    idx = int(np.searchsorted(t_s, release_time_s - 0.5 / rate_hz))
+    return idx, hold_samples(idx, rate_hz)
+
+
 def reconstruct(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
                 release_time_s: float | None = None, noise_scale: tuple[float, float] = (1.0, 1.0)
                 ) -> Reconstruction:
@@ -285,7 +306,8 @@ def reconstruct(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: Floa
             :attr:`pantomon_core.io.validation.CleanRecording.noise_scale`).
 
     Raises:
-        AnalysisError: the data cannot support a reconstruction (the message says why).
+        AnalysisError: the data cannot support a reconstruction (the message says why), among them a hold before
+            the release that is not at rest (:func:`pantomon_core.rig.rest.hold_refusal`).
     """
     t = np.asarray(t_s, float)
     af = np.asarray(frame_vertical, float)
@@ -315,6 +337,9 @@ def reconstruct(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: Floa
     hold_n = idx
     if n - idx < 4 * rate:
         raise AnalysisError(f"recording too short after the release: {(n - idx) / rate:.2f} s")
+    checked = hold_samples(idx, rate)
+    if checked is not None and (refusal := hold_refusal(af[checked], ah[checked], rate)) is not None:
+        raise AnalysisError(refusal)  # judged only from rest: a swing carried into the release is not the model's
 
     settle_rel = _settle_index([af[idx:], ah[idx:]], rate, list(noise))
     settle_idx = idx + settle_rel

@@ -241,13 +241,15 @@ class RigClient:
             raise RigError(f"{exc} ({'; '.join(missing)})") from None
 
     def start_test(self, exciter: str = "exciter", timeout_s: float = DISCOVERY_S) -> str:
-        """Start a test (retrying while the exciter has not heard the accelerometers yet); its test id."""
+        """Start a test (retrying, up to ``timeout_s``, while the exciter has not heard the accelerometers yet or
+        the pantograph is not at rest yet); its test id."""
         deadline = time.monotonic() + timeout_s
         while True:
             resp = self.call(f"/{exciter}/start", timeout_s)
             if resp.success:
                 return str(resp.message.removeprefix("started test ").split()[0])
-            if "no accelerometer data" not in resp.message or time.monotonic() > deadline:
+            waiting = "no accelerometer data" in resp.message or "not at rest" in resp.message
+            if not waiting or time.monotonic() > deadline:
                 raise RigError(f"{exciter} refused the test: {resp.message}")
             self.spin_for(0.2)
 

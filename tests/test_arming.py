@@ -67,3 +67,23 @@ def test_the_plan_from_the_exciters_parameters_and_who_may_change_them() -> None
     assert arming.parameter_refusal(["unit_id"]) is None
     assert "active" in (arming.parameter_refusal(["excitation.hold_s"]) or "")
     assert "t-1 is running" in (arming.parameter_refusal(["unit_id"], "t-1") or "")
+
+
+def test_with_the_lifecycles_state_the_rules_keep_no_state_of_their_own() -> None:
+    # the node's case: the state is rclpy's (read through state_of), the transitions only load the plan and say
+    # what to do; a rule asked in a state answers for that state whatever transitions this object saw
+    lifecycle = ["unconfigured"]
+    arming = Arming(lambda: _plan(0.02), state_of=lambda: lifecycle[0])
+    assert arming.configure().ok and arming.plan is not None
+    assert arming.state == UNCONFIGURED  # rclpy moves to inactive only once the callback returns
+    lifecycle[0] = INACTIVE
+    assert "inactive" in (arming.start_refusal() or "")
+    assert arming.activate().ok and arming.state == INACTIVE
+    lifecycle[0] = ACTIVE
+    assert arming.start_refusal() is None and arming.state == ACTIVE
+    assert arming.start_refusal("/exciter", "t-7") == "refused: test t-7 is running (abort it first)"
+    assert arming.parameter_refusal({"unit_id": "no spaces"}) is not None  # a unit id that is not one
+    assert arming.parameter_refusal({"unit_id": "PX-1"}) is None
+    assert arming.deactivate().safe_state and arming.state == ACTIVE  # until rclpy says otherwise
+    lifecycle[0] = "activating"
+    assert arming.start_refusal() == "refused: the exciter is activating"

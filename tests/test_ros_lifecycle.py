@@ -17,6 +17,7 @@ pytest.importorskip("rclpy")
 
 from live_rig import running_rig
 
+from pantomon_core.io.topics import TEST_EVENTS_TOPIC
 from pantomon_core.rig.shaker import SAFE_COMMAND
 from pantomon_ros.errors import RigError
 from pantomon_ros.graph.client import RigClient
@@ -97,6 +98,27 @@ def test_active_it_runs_a_test_and_deactivate_puts_the_shaker_in_its_safe_state(
     assert not resp.success and "inactive" in resp.message
 
 
+def _event_publishers(client: RigClient, node: str = "exciter") -> int:
+    """How many publishers ``node`` has on the test events."""
+    return sum(1 for info in client.node.get_publishers_info_by_topic(TEST_EVENTS_TOPIC) if info.node_name == node)
+
+
+def test_unconfigured_it_still_answers_publishes_its_events_topic_and_reports_rclpys_state(
+        rig: tuple[Rig, RigClient]) -> None:
+    _, client = rig
+    assert client.lifecycle_state() == "inactive"
+    assert client.lifecycle("cleanup") and client.lifecycle_state() == "unconfigured"
+    since = time.monotonic()
+    client.wait_for(lambda: any(kv.key == "lifecycle_state" and kv.value == "unconfigured"
+                                for st in client.statuses("exciter:", since) for kv in st.values), 10.0,
+                    "the diagnostics' lifecycle state")
+    # its test-event publisher stays, matched by the graph before any test; its services answer with the reason
+    assert _event_publishers(client) == 1
+    resp = client.call("/exciter/start")
+    assert not resp.success and "unconfigured" in resp.message
+    assert client.lifecycle("configure") and client.lifecycle_state() == "inactive"
+
+
 def test_cleanup_and_shutdown_command_the_safe_state(rig: tuple[Rig, RigClient]) -> None:
     r, client = rig
     assert client.lifecycle("activate")
@@ -158,3 +180,42 @@ def test_a_start_right_after_an_abort_is_refused_until_the_plant_is_at_rest(rig:
     assert second != first
     client.wait_for(lambda: "start" in client.events_of(second), 10.0, "the second test's start event")
     assert client.call("/exciter_armed/abort").success
+
+
+def test_the_exciter_creates_its_test_timers_at_configure_and_destroys_them_at_cleanup_and_shutdown() -> None:
+    # in this process, driven as rclpy's lifecycle services drive it: the managed entities as ros2/demos' lifecycle
+    # talker has them, the state read from rclpy, the events publisher enabled only while active
+    import rclpy
+    from rclpy.lifecycle import TransitionCallbackReturn
+    from rclpy.parameter import Parameter
+
+    from pantomon_ros.exciter import Exciter
+    from pantomon_ros.graph.dds import DomainLock
+
+    lock = DomainLock()
+    rclpy.init(args=["exciter"], domain_id=lock.domain_id)
+    node = Exciter()
+    try:
+        unmanaged = len(list(node.timers))  # the diagnostics' and the inputs' poll
+        assert node.lifecycle_state() == node.arming.state == "unconfigured" and node.test_timers == []
+        assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+        assert node.lifecycle_state() == "inactive" and len(list(node.timers)) == unmanaged + 2
+        assert not node.event_pub.is_activated
+        assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS
+        assert node.arming.state == "active" and node.event_pub.is_activated
+        assert node.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
+        assert not node.event_pub.is_activated and len(list(node.timers)) == unmanaged + 2
+        assert node.trigger_cleanup() == TransitionCallbackReturn.SUCCESS
+        assert node.lifecycle_state() == "unconfigured" and len(list(node.timers)) == unmanaged
+        node.set_parameters([Parameter("excitation.amplitude_m", value=0.08)])  # beyond the stroke
+        assert node.trigger_configure() == TransitionCallbackReturn.FAILURE
+        assert node.lifecycle_state() == "unconfigured" and len(list(node.timers)) == unmanaged
+        node.set_parameters([Parameter("excitation.amplitude_m", value=0.02)])
+        assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+        assert node.trigger_shutdown() == TransitionCallbackReturn.SUCCESS
+        assert node.lifecycle_state() == "finalized" and len(list(node.timers)) == unmanaged
+        assert node.test_timers == [] and node.arming.plan is None
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+        lock.release()

@@ -9,8 +9,10 @@ A managed node is brought up in steps (ROS 2's node lifecycle, as for ros2_contr
 - deactivate, cleanup, shutdown and every error: the shaker is commanded to its safe state first (released),
   whatever test was running is aborted, and the node is disarmed.
 
-:class:`Arming` holds that state and says why a start is refused; the node (``pantomon_ros.exciter``) maps the
-lifecycle callbacks onto it and sends the safe command it asks for.
+:class:`Arming` says what each transition does (loads the plan, asks for the safe state) and why a start or a
+change of a parameter is refused in the state the lifecycle is in. In the node (``pantomon_ros.exciter``, which maps
+the lifecycle callbacks onto these rules and sends the safe command they ask for) that state is rclpy's, read when a
+rule is asked, with no copy kept beside it; only without a lifecycle (ROS-free) does :class:`Arming` follow it.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from pantomon_core.errors import PantomonError
+from pantomon_core.io.events import check_unit_id
 from pantomon_core.model.params import PantographParams, load_params
 from pantomon_core.rig.plan import DEFAULT_SETTLE_S, TestPlan, parse_options
 from pantomon_core.rig.shaker import ShakerLimits, make_excitation
@@ -74,14 +77,30 @@ def plan_from_settings(settings: Mapping[str, Any]) -> TestPlan:
 
 
 class Arming:
-    """The exciter's managed state; see the module docstring. ``load_plan`` builds and checks the configured test
-    (raising :class:`PantomonError`, e.g. ``ShakerLimitError``, for one that must be refused)."""
+    """The exciter's rules for its managed states; see the module docstring. ``load_plan`` builds and checks the
+    configured test (raising :class:`PantomonError`, e.g. ``ShakerLimitError``, for one that must be refused).
 
-    def __init__(self, load_plan: Callable[[], TestPlan]) -> None:
+    The state is the lifecycle's, not this object's: ``state_of`` reads it (the node: rclpy's state machine, the one
+    ``~/get_state`` answers from). Without it (ROS-free: the tests, a driver of its own) the state is followed here
+    from the transitions' outcomes. What this object holds is what the lifecycle does not: the loaded plan and why
+    the last configure was refused."""
+
+    def __init__(self, load_plan: Callable[[], TestPlan], state_of: Callable[[], str] | None = None) -> None:
         self.load_plan = load_plan
-        self.state = UNCONFIGURED
+        self.state_of = state_of
+        self._followed = UNCONFIGURED
         self.plan: TestPlan | None = None
         self.refused: str | None = None  # why the last configure failed
+
+    @property
+    def state(self) -> str:
+        """The lifecycle state's label (``unconfigured``, ``inactive``, ``active``, ``finalized``, or a transition's
+        while one runs)."""
+        return self.state_of() if self.state_of is not None else self._followed
+
+    def _reached(self, state: str) -> None:
+        if self.state_of is None:
+            self._followed = state
 
     def configure(self) -> Transition:
         try:
@@ -90,33 +109,38 @@ class Arming:
             self.refused = " ".join(str(exc).split())
             self.plan = None
             return Transition(False, f"configure refused: {self.refused}")
-        self.plan, self.refused, self.state = plan, None, INACTIVE
+        self.plan, self.refused = plan, None
+        self._reached(INACTIVE)
         return Transition(True, f"configured: {plan.describe()}")
 
     def activate(self) -> Transition:
-        self.state = ACTIVE
+        self._reached(ACTIVE)
         return Transition(True, "active: the shaker is armed, ~/start runs the configured test")
 
     def deactivate(self) -> Transition:
-        self.state = INACTIVE
+        self._reached(INACTIVE)
         return Transition(True, "inactive: shaker in its safe state, disarmed", safe_state=True)
 
     def cleanup(self) -> Transition:
-        self.state, self.plan = UNCONFIGURED, None
+        self.plan = None
+        self._reached(UNCONFIGURED)
         return Transition(True, "unconfigured: shaker in its safe state, test plan unloaded", safe_state=True)
 
     def shutdown(self) -> Transition:
-        self.state, self.plan = FINALIZED, None
+        self.plan = None
+        self._reached(FINALIZED)
         return Transition(True, "shut down: shaker in its safe state", safe_state=True)
 
     def error(self, what: str) -> Transition:
-        self.state, self.plan = UNCONFIGURED, None
+        self.plan = None
+        self._reached(UNCONFIGURED)
         return Transition(True, f"error ({what}): shaker in its safe state, back to unconfigured", safe_state=True)
 
-    def start_refusal(self, node: str = "/exciter") -> str | None:
-        """Why a start is refused now (None: it may start); ``node``: the exciter's full name, for the advice."""
+    def start_refusal(self, node: str = "/exciter", running_test: str | None = None) -> str | None:
+        """Why a start is refused now (None: it may start); ``node``: the exciter's full name, for the advice;
+        ``running_test``: the test running, if one is."""
         if self.state == ACTIVE:
-            return None
+            return None if running_test is None else f"refused: test {running_test} is running (abort it first)"
         if self.state == INACTIVE:
             return f"refused: the exciter is inactive (not armed): activate it first (ros2 lifecycle set {node} " \
                    "activate)"
@@ -128,8 +152,14 @@ class Arming:
 
     def parameter_refusal(self, names: Iterable[str] = ("excitation.kind",), running_test: str | None = None
                           ) -> str | None:
-        """Why a change of the settings ``names`` is refused now: none while a test runs; and an armed exciter
-        keeps the test and limits it was configured with (deactivate and configure again to load others)."""
+        """Why a change of the settings ``names`` (or of their values: a mapping of them) is refused now: a unit id
+        that is not one; none while a test runs; and an armed exciter keeps the test and limits it was configured
+        with (deactivate and configure again to load others)."""
+        if isinstance(names, Mapping) and names.get("unit_id"):
+            try:
+                check_unit_id(str(names["unit_id"]))
+            except PantomonError as exc:
+                return str(exc)
         if running_test is not None:
             return f"test {running_test} is running (abort it first)"
         if self.state == ACTIVE and any(is_plan_setting(n) for n in names):

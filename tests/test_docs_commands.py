@@ -244,8 +244,8 @@ def start(argv: Sequence[str], cwd: Path, env: dict[str, str], log: Path) -> Bac
     return Background(" ".join(argv), proc, log)
 
 
-DAEMON_LIST_TRIES = 5
-"""``ros2 node list`` calls (each 1-2 s) before the ``ros2`` daemon is started again."""
+DAEMON_DISCOVERY_S = 30.0
+"""How long a fresh ``ros2`` daemon is given to list a launched graph's nodes before it is started again."""
 
 
 def _ros2_daemon(cwd: Path, env: dict[str, str], verb: str) -> None:
@@ -271,21 +271,25 @@ def launched(arguments: Sequence[str], cwd: Path, env: dict[str, str], log: Path
                 raise AssertionError(f"{node} never said it was ready:\n{graph.output()[-3000:]}")
         if "exciter" in nodes and "arm_exciter:=false" not in arguments and not graph.wait_for(r"\[exciter\]: active"):
             raise AssertionError(f"the exciter never became active:\n{graph.output()[-3000:]}")
-        deadline = time.monotonic() + READY_TIMEOUT_S
+        # a daemon that ran while an earlier graph did may never list this one's nodes (Fast DDS): a fresh one for
+        # each graph, which takes a few seconds to discover them all; started once more if it has not by then
+        listing_since = time.monotonic()
+        restarted = False
         listed: set[str] = set()
+        _ros2_daemon(cwd, env, "stop")
+        _ros2_daemon(cwd, env, "start")
         while not {f"/{n}" for n in nodes} <= listed:
-            if time.monotonic() > deadline or graph.proc.poll() is not None:
+            waited = time.monotonic() - listing_since
+            if waited > READY_TIMEOUT_S or graph.proc.poll() is not None:
                 raise AssertionError(f"`ros2 node list` lists {sorted(listed)}, not all of {nodes}")
-            # a daemon that has run for a while may no longer discover new nodes (Fast DDS): a fresh one for each
-            # graph, started again while it has not listed them all
-            _ros2_daemon(cwd, env, "stop")
-            _ros2_daemon(cwd, env, "start")
-            for _ in range(DAEMON_LIST_TRIES):
-                done = subprocess.run(["ros2", "node", "list"], cwd=cwd, env=env, capture_output=True, text=True,
-                                      timeout=60, stdin=subprocess.DEVNULL)
-                listed = set(done.stdout.split())
-                if {f"/{n}" for n in nodes} <= listed:
-                    break
+            if waited > DAEMON_DISCOVERY_S and not restarted:
+                _ros2_daemon(cwd, env, "stop")
+                _ros2_daemon(cwd, env, "start")
+                restarted = True
+            time.sleep(0.5)
+            done = subprocess.run(["ros2", "node", "list"], cwd=cwd, env=env, capture_output=True, text=True,
+                                  timeout=60, stdin=subprocess.DEVNULL)
+            listed = set(done.stdout.split())
         yield graph
     finally:
         code = graph.stop()

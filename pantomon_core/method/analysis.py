@@ -79,6 +79,21 @@ class ReleaseSummary:
                 "relative_std": dict(self.relative_std), "initial_state_prior": self.initial_state_prior}
 
 
+def json_finite(value: Any) -> Any:
+    """``value`` (nested dicts, lists, tuples of numbers and strings) with every NaN or infinite number as None
+    (JSON null): a figure that could not be computed, say a fit's uncertainty or a discrepancy against a healthy value
+    of 0, must not make the whole result unwritable (JSON has no NaN nor infinity)."""
+    if isinstance(value, dict):
+        return {k: json_finite(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [json_finite(v) for v in value]
+    if isinstance(value, tuple):
+        return tuple(json_finite(v) for v in value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if np.isfinite(value) else None
+    return value
+
+
 @dataclass(frozen=True, kw_only=True)
 class AnalysisResult:
     """Everything ``pantomon analyse`` reports for one recording; consistent by construction: an UNKNOWN result
@@ -185,7 +200,8 @@ class AnalysisResult:
                            "initial_state_prior": self.identification.initial_prior if self.identification else ""}
         if self.sensors is not None:
             out["sensors"] = self.sensors
-        return out
+        finite: dict[str, Any] = json_finite(out)
+        return finite
 
 
 def reference_response(params: PantographParams, initial_displacement_m: tuple[float, float], t_s: FloatArray
@@ -391,4 +407,4 @@ def decided_after(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: Fl
 
 
 __all__ = ["AnalysisResult", "PhaseAnalysis", "ReleaseSummary", "analyse_signals", "decided_after", "healthy_params",
-           "pair_sensitivities", "phase_analysis", "phase_features", "reference_response"]
+           "json_finite", "pair_sensitivities", "phase_analysis", "phase_features", "reference_response"]

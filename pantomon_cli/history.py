@@ -21,7 +21,7 @@ def _table(rows: list[list[str]], header: list[str]) -> str:
 def cmd_history(args: argparse.Namespace) -> int:
     from pantomon_cli.store import fleet_baseline
     from pantomon_core.method.fleet_judgement import unit_baseline, unit_trend
-    from pantomon_core.report.history import TABLE_HEADER, plot_history, table_rows, trend_line
+    from pantomon_core.report.history_view import TABLE_HEADER, plot_history, table_rows, trend_line
 
     unit = args.unit_id
     prior, prior_words = fleet_baseline(args.baseline, options.params(args.params))

@@ -1,6 +1,6 @@
 """``pantomon record``: record the rig's topics into a rosbag2 bag (or one bag per test).
 
-The recorder node (:class:`pantomon_ros.recorder.RecorderNode`: raw subscriptions of a helper node no executor
+The recorder node (:class:`pantomon_ros.recorder_node.RecorderNode`: raw subscriptions of a helper node no executor
 spins) queues each message's serialised bytes; every ``POLL_S`` the loop takes all that wait, in the order
 received, and ``pantomon_core.io.recorder.Recorder`` writes them as they came (rosbags; metadata version 9, mcap
 with zstd chunk compression by default). SIGINT (Ctrl-C) and SIGTERM only set a flag: the loop ends, the messages
@@ -50,7 +50,7 @@ def cmd_record(args: argparse.Namespace) -> int:
 
     from pantomon_core.io.cdr import IMU_TYPE
     from pantomon_core.io.recorder import Recorder
-    from pantomon_ros.recorder import RecorderNode
+    from pantomon_ros.recorder_node import RecorderNode
 
     out = Path(args.out or _default_out())
     stop: dict[str, int | None] = {"signal": None}
@@ -118,7 +118,7 @@ def _accelerometers_reliable(rclpy: Any, context: Any, topics: list[str]) -> boo
     """``--reliability auto``: reliable when every accelerometer publisher seen within ``DISCOVERY_S`` offers it."""
     from rclpy.executors import SingleThreadedExecutor
 
-    from pantomon_ros.recorder import offered_reliable
+    from pantomon_ros.recorder_node import offered_reliable
 
     probe = rclpy.create_node("pantomon_record_probe", context=context, start_parameter_services=False)
     executor = SingleThreadedExecutor(context=context)

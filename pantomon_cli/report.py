@@ -76,7 +76,7 @@ def unit_sections(units: list[str], args: argparse.Namespace) -> list[str]:
 
     from pantomon_cli.store import fleet_baseline
     from pantomon_core.method.fleet_judgement import unit_baseline, unit_trend
-    from pantomon_core.report.history import history_png, history_section
+    from pantomon_core.report.history_view import history_png, history_section
 
     sections = []
     prior, words = fleet_baseline(args.baseline, options.params(args.params))

@@ -45,7 +45,7 @@ from pantomon_core.io import cdr, messages
 from pantomon_core.io.topics import DIAGNOSTICS_TOPIC, PHASE_TOPIC, TEST_EVENTS_TOPIC, VERDICT_TOPIC
 from pantomon_core.io.validation import vertical
 from pantomon_core.live.judging import load_judge_baseline
-from pantomon_core.live.messages import prepare_schemas
+from pantomon_core.live.message_builders import prepare_schemas
 from pantomon_ros import diagnostics, qos, runtime
 from pantomon_ros.accel_input import AccelInput
 from pantomon_ros.calls import Calls

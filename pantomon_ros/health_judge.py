@@ -46,7 +46,7 @@ from pantomon_core.io.sensors import node_sensors
 from pantomon_core.io.topics import DIAGNOSTICS_TOPIC, PHASE_TOPIC, TEST_EVENTS_TOPIC, VERDICT_TOPIC
 from pantomon_core.live.judge_loop import FinalOut, FirmOut, JudgeLoop
 from pantomon_core.live.judging import FleetConfig, Judged, check_fleet, load_judge_baseline
-from pantomon_core.live.messages import final_verdict, firm_verdict, prepare_schemas
+from pantomon_core.live.message_builders import final_verdict, firm_verdict, prepare_schemas
 from pantomon_core.live.segmenter import Segment, Segmenter
 from pantomon_core.live.watchdog import Notice, PhaseWatchdog
 from pantomon_core.method.verdict import Verdict

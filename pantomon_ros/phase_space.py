@@ -31,7 +31,7 @@ from pantomon_core.errors import MessageError, PantomonError
 from pantomon_core.io import messages
 from pantomon_core.io.sensors import node_sensors
 from pantomon_core.io.topics import DIAGNOSTICS_TOPIC, PHASE_TOPIC, TEST_EVENTS_TOPIC
-from pantomon_core.live.messages import phase_message, prepare_schemas
+from pantomon_core.live.message_builders import phase_message, prepare_schemas
 from pantomon_core.live.phase import reconstruct_segment
 from pantomon_core.live.segmenter import Segment, Segmenter, warm_up_segment
 from pantomon_core.model.params import PantographParams, load_params

@@ -373,7 +373,7 @@ def _segment(unit: str | None, test_id: str, start_s: float, seed: int, leak: fl
 def test_the_live_judge_records_each_final_verdict_and_uses_the_unit_history(tmp_path: Path) -> None:
     from pantomon_core.live.judge_loop import FinalOut, JudgeLoop
     from pantomon_core.live.judging import FleetConfig, load_judge_baseline, segment_digest
-    from pantomon_core.live.messages import final_verdict
+    from pantomon_core.live.message_builders import final_verdict
     from pantomon_core.live.segmenter import Segmenter
     from pantomon_core.live.watchdog import PhaseCover
 
@@ -545,7 +545,7 @@ def test_postgresql_refuses_what_is_not_a_store(pg_url: str, postgres_server: st
 def test_the_live_looks_use_the_units_history_read_by_the_worker(tmp_path: Path) -> None:
     from pantomon_core.live.judge_loop import FinalOut, FirmOut, JudgeLoop
     from pantomon_core.live.judging import FleetConfig, load_judge_baseline
-    from pantomon_core.live.messages import firm_verdict
+    from pantomon_core.live.message_builders import firm_verdict
     from pantomon_core.live.segmenter import Segmenter
     from pantomon_core.live.watchdog import PhaseCover
 

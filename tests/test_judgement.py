@@ -338,7 +338,7 @@ def test_the_verdict_message_the_store_and_the_report_show_the_threshold_that_de
     (schema-checked), the fleet store's record and the HTML report all carry."""
     from pantomon_core.io import messages
     from pantomon_core.live.judging import Judged
-    from pantomon_core.live.messages import final_verdict, firm_verdict
+    from pantomon_core.live.message_builders import final_verdict, firm_verdict
     from pantomon_core.method.decision import Look
     from pantomon_core.method.fleet_judgement import UnitBaseline, test_record
     from pantomon_core.report.html import render_report, report_entry

@@ -11,7 +11,7 @@ import jsonschema
 import pytest
 
 from pantomon_core.live.judging import Judged, judge_segment, look_at_segment
-from pantomon_core.live.messages import final_verdict, firm_verdict, phase_message
+from pantomon_core.live.message_builders import final_verdict, firm_verdict, phase_message
 from pantomon_core.live.phase import reconstruct_segment
 from pantomon_core.live.segmenter import Segment
 from pantomon_core.method.baseline import model_baseline
@@ -106,7 +106,7 @@ def test_the_first_128_characters_say_what_happened(segments: dict[str, Segment]
 
 
 def test_prepare_schemas_builds_each_validator_from_a_valid_message() -> None:
-    from pantomon_core.live.messages import prepare_schemas
+    from pantomon_core.live.message_builders import prepare_schemas
 
     prepare_schemas("test_event", "phase", "verdict")  # raises MessageError if a sample no longer fits its schema
     with pytest.raises(KeyError):

@@ -46,7 +46,7 @@ def agree(schema: dict[str, Any], instance: Any) -> bool | None:
 
 def samples() -> dict[str, dict[str, Any]]:
     from pantomon_core.live.judging import Judged
-    from pantomon_core.live.messages import final_verdict, phase_message
+    from pantomon_core.live.message_builders import final_verdict, phase_message
     from pantomon_core.method.baseline import model_baseline
     from pantomon_core.model.params import PantographParams
 

@@ -1,7 +1,7 @@
 """A unit's earlier tests from the fleet store, as the console's page shows them: each test's verdict and fault,
 its identified parameters against the healthy band, and the drift of its healthy tests, by the same calls as
 ``pantomon history`` (:func:`pantomon_core.method.fleet_judgement.unit_baseline`, ``unit_trend``, and
-:func:`pantomon_core.report.history.band`). Read in the console's worker thread, never in a callback.
+:func:`pantomon_core.report.history_view.band`). Read in the console's worker thread, never in a callback.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from pantomon_core.io.fleet import open_store, redact
 from pantomon_core.method.baseline import Baseline
 from pantomon_core.method.fleet_judgement import unit_baseline, unit_trend
 from pantomon_core.model.params import FITTED
-from pantomon_core.report.history import PARAM_UNITS, band, trend_line
+from pantomon_core.report.history_view import PARAM_UNITS, band, trend_line
 from pantomon_core.report.text import severity_text
 
 MAX_TESTS = 50

@@ -1,8 +1,8 @@
 """Recording the rig's topics into rosbag2 bags: the ROS-free half of ``pantomon record``.
 
-The ROS side (``pantomon_cli.record``) subscribes to :data:`RECORDED_TOPICS` with raw subscriptions and
-hands every message to :meth:`Recorder.write` as ``(topic, type, receive stamp, serialised bytes)``; the
-bytes are written as they came (no deserialisation), so the bag holds exactly what was published.
+The ROS side (``pantomon_ros.recorder_node.RecorderNode``) subscribes to :data:`RECORDED_TOPICS` with raw
+subscriptions and hands every message to :meth:`Recorder.write` as ``(topic, type, receive stamp, serialised bytes)``;
+the bytes are written as they came (no deserialisation), so the bag holds exactly what was published.
 
 One bag (the default) holds everything received. With ``split_per_test`` the test events
 (``/pantomon/test_events``, JSON on ``std_msgs/String``) cut the stream into one bag per test, named after

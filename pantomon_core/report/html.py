@@ -273,7 +273,7 @@ def render_report(entries: Sequence[ReportEntry], title: str = "pantomon test re
                   baseline_features: dict[str, Any] | None = None, generated: str | None = None,
                   sections: Sequence[str] = ()) -> str:
     """The report as one HTML document (UTF-8 text); ``sections``: more HTML sections after the summary (the units'
-    histories, :func:`pantomon_core.report.history.history_section`)."""
+    histories, :func:`pantomon_core.report.history_view.history_section`)."""
     features = baseline_features or {}
     when = generated or _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat()
     software = f"pantomon {__version__}"

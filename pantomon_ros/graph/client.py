@@ -1,6 +1,6 @@
 """A client of a running rig, in this process: one rclpy node in a context of its own that calls the exciter's
 services, sets the plant's faults, collects test events, verdicts, phase messages and diagnostics, and can record
-the rig's topics (:class:`pantomon_ros.recorder.RecorderNode`, the recorder of ``pantomon record``). Every wait is
+the rig's topics (:class:`pantomon_ros.recorder_node.RecorderNode`, the recorder of ``pantomon record``). Every wait is
 a condition polled against a deadline on the monotonic clock."""
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from pantomon_ros import qos, runtime
 from pantomon_ros.errors import RigError
 from pantomon_ros.graph.dds import graph_env
 from pantomon_ros.graph.processes import NODE_NAMES
-from pantomon_ros.recorder import RecorderNode
+from pantomon_ros.recorder_node import RecorderNode
 
 DISCOVERY_S = 30.0
 DRAIN_S = 0.01

@@ -9,7 +9,7 @@
   tests, the judging loop and its worker, watchdogs driven by a clock passed in);
 - :mod:`pantomon_core.report`: the verdict's words, figures and the HTML report.
 
-Nothing here imports rclpy or a ROS message package (``tests/test_core_isolation.py`` checks it).
+Nothing here imports rclpy or a ROS message package (``tests/project/test_core_isolation.py`` checks it).
 """
 
 __version__ = "0.1.0"

@@ -9,7 +9,7 @@
 #
 # Then each file is checked to install on its supported platforms (Linux x86_64, and aarch64 without the Jazzy
 # wheels, which exist for x86_64 only; Python 3.11 and 3.12), and records a digest of what it was compiled from
-# (tools/lock.py): tests/test_lock.py fails while pyproject.toml's dependencies differ from the lock's. Needs the
+# (tools/lock.py): tests/project/test_lock.py fails while pyproject.toml's dependencies differ from the lock's. Needs the
 # package index, and .venv/ (bash tools/setup.sh) for uv. Commit the two files with the change that needed them.
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # PostgreSQL 15 (Debian's postgresql-15 package) for the fleet store's tests against a real server:
-# tests/test_fleet.py starts a throwaway server of its own (initdb in a temporary directory, as the postgres user
+# tests/core/io/test_fleet.py starts a throwaway server of its own (initdb in a temporary directory, as the postgres user
 # when run as root) and stops it. Installs the package when no initdb is found, apt-get exists and this runs as
 # root; otherwise says what is missing (those tests then fail under CI=true, and skip elsewhere). Idempotent.
 set -euo pipefail

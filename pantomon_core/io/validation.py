@@ -460,7 +460,8 @@ def release_accelerations(frame_vertical: FloatArray, head_vertical: FloatArray,
     already change the readings by several percent (``a(t) = G(t) x0`` with ``G(t)`` the acceleration rows of
     ``A exp(A t)`` on the displacements; ``x0`` by least squares over those readings, and ``a0 = G(0) x0 = -M^-1 K
     x0``). At 100 Hz the first clear reading is 50 ms after the release, and the model carries it back to within
-    a few percent of the preload (``tests/test_initial_state.py``): enough for a factor-two check of the preload.
+    a few percent of the preload (``tests/core/rig/test_initial_state.py``): enough for a factor-two check of the
+    preload.
     """
     p = params or PantographParams()
     n = frame_vertical.shape[0]

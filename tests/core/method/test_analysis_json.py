@@ -12,7 +12,7 @@ import numpy as np
 
 from pantomon_core.io import messages
 from pantomon_core.live.judging import Judged
-from pantomon_core.live.messages import final_verdict
+from pantomon_core.live.message_builders import final_verdict
 from pantomon_core.method.analysis import analyse_signals, json_finite
 from pantomon_core.model.faults import apply_faults
 from pantomon_core.model.params import PantographParams

@@ -15,6 +15,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+
+# `launch_test tests/ros/test_rig_launch_testing.py` loads this file by its path, without pytest's pythonpath
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from ros2_tools import free_domain, unavailable
 
 try:

@@ -97,7 +97,7 @@ class Console(Node):
         self._read_exciter()
         remote = f" (remote access: open {self.server.url}?token={token})" if allow_remote and \
             not p.text("token_file") else " (remote access with the token of token_file)" if allow_remote else ""
-        self.log.info(f"the page: {self.server.url}{remote}; exciter /{ex}; inputs {', '.join(self.inputs.topics)}")
+        self.log.info(f"ready: the page {self.server.url}{remote}; exciter /{ex}; inputs {', '.join(self.inputs.topics)}")
 
     # --- what the graph publishes ------------------------------------------------------------------------
     def _on_block(self, channel: str, t: Any, xyz: Any, _ns: Any) -> None:

@@ -1,2 +1,5 @@
-"""Data in and out: topic names, rosbag2 bags, accelerometer records on the wire, JSON messages and their
-schemas, test events, and the checks a recording passes before it is judged."""
+"""Data in and out.
+
+Topic names, rosbag2 bags, accelerometer records on the wire, JSON messages and their schemas, test events, and
+the checks a recording passes before it is judged.
+"""

@@ -40,14 +40,27 @@ FILTER_EDGE_S = 0.1
 class Look:
     """One look at a test under way.
 
-    Attributes:
-        after_release_s: the window looked at, s from the release (a point of the look grid).
-        verdict, reason, fault: the judgement of that much response.
-        died_out: the response had died out into the noise by then.
-        solution: the fit's solution vector (warm start of the next look).
-        release: the release whose response the window counts from (a test of several releases: the look judged
-            the releases before it whole, and this one up to the window).
-        threshold, threshold_of: the threshold that decided and its check (:class:`~.judgement.Decision`'s).
+    Parameters
+    ----------
+    after_release_s : float
+        The window looked at, s from the release (a point of the look grid).
+    verdict : Verdict
+        The judgement of that much response.
+    reason : str
+        Why (the judgement's words).
+    fault : FaultEstimate or None
+        The faulty component and how badly; None when the verdict names none.
+    died_out : bool
+        The response had died out into the noise by then.
+    solution : tuple of float
+        The fit's solution vector (warm start of the next look); empty when the look did not fit.
+    release : int
+        The release whose response the window counts from (a test of several releases: the look judged the
+        releases before it whole, and this one up to the window), from 1.
+    threshold : float or None
+        The threshold that decided (:class:`~pantomon_core.method.judgement.Decision`'s); None when none did.
+    threshold_of : str
+        The check whose threshold it is; empty when none.
     """
 
     after_release_s: float
@@ -62,24 +75,84 @@ class Look:
 
     @property
     def key(self) -> VerdictKey:
+        """The verdict with its fault type (None without a fault): what agreeing looks share."""
         return self.verdict, self.fault.type if self.fault else None
 
 
 @dataclass(frozen=True)
 class NoLook:
-    """A look that could not be taken (too little response yet, bad data), and why."""
+    """A look that could not be taken (too little response yet, bad data), and why.
+
+    Parameters
+    ----------
+    reason : str
+        Why the look could not be taken.
+    """
 
     reason: str
 
 
 def look_grid(last_s: float = LAST_LOOK_S) -> FloatArray:
-    """The windows looked at, s after the release: ``FIRST_LOOK_S`` to ``last_s`` every ``LOOK_STEP_S``."""
+    """The windows looked at, s after the release.
+
+    Parameters
+    ----------
+    last_s : float
+        The last window, s after the release.
+
+    Returns
+    -------
+    ndarray of float, shape (n,)
+        ``FIRST_LOOK_S`` to ``last_s`` every ``LOOK_STEP_S``, s (rounded to 1e-9 s).
+
+    Examples
+    --------
+    >>> look_grid(3.0).tolist()
+    [1.0, 1.5, 2.0, 2.5, 3.0]
+    """
     return np.round(np.arange(FIRST_LOOK_S, last_s + 1e-9, LOOK_STEP_S), 9)
 
 
 class FirmVerdict:
-    """The decision rule (see the module docstring): tracks the looks at one test and says when its verdict
-    becomes firm. ``releases``: how many releases the test plans (HEALTHY is firm in the last one only)."""
+    """The decision rule: tracks the looks at one test and says when its verdict becomes firm.
+
+    Parameters
+    ----------
+    confirming : int
+        Looks in a row that must agree for a verdict to be firm.
+    step_s : float
+        The look grid's step, s.
+    first_s : float
+        The first window, s after the release.
+    last_s : float
+        The last window, s after the release.
+    releases : int
+        How many releases the test plans (HEALTHY is firm in the last one only).
+
+    Attributes
+    ----------
+    release : int
+        The release the looks count from now, from 1.
+    looks : list of Look
+        The looks taken, in order.
+    firm : Look or None
+        The look that made the verdict firm; None until one has.
+
+    See Also
+    --------
+    pantomon_core.method.decision : The rule (the module's docstring).
+
+    Examples
+    --------
+    Three agreeing looks at a fault make it firm at the third one's window:
+
+    >>> rule = FirmVerdict()
+    >>> fault = FaultEstimate("dashpot_leak", 0.3, 0.05)
+    >>> for window in (1.0, 1.5, 2.0):
+    ...     firm = rule.add(Look(window, Verdict.FAULTY, "leak", fault, died_out=False))
+    >>> firm.after_release_s
+    2.0
+    """
 
     def __init__(self, confirming: int = CONFIRMING_LOOKS, step_s: float = LOOK_STEP_S,
                  first_s: float = FIRST_LOOK_S, last_s: float = LAST_LOOK_S, releases: int = 1) -> None:
@@ -95,10 +168,22 @@ class FirmVerdict:
         self._last_window: float | None = None
 
     def next_window(self, available_s: float, newest: bool = True) -> float | None:
-        """The window to look at next with ``available_s`` of response received (s): the newest grid window whose
-        samples have all arrived and that is later than the last look (``newest=False``: the first such window,
-        every window in turn); None when none is due (or the verdict is firm, or the last window has been looked
-        at)."""
+        """The window to look at next.
+
+        Parameters
+        ----------
+        available_s : float
+            The response received so far, s after the release.
+        newest : bool
+            Look at the newest grid window whose samples have all arrived and that is later than the last look
+            (a judge that keeps up skips windows); False: the first such window (every window in turn).
+
+        Returns
+        -------
+        float or None
+            The window, s after the release; None when none is due (or the verdict is firm, or the last window
+            has been looked at).
+        """
         if self.firm is not None:
             return None
         k = np.floor((min(available_s - FILTER_EDGE_S, self.last_s) - self.first_s) / self.step_s + 1e-9)
@@ -114,24 +199,52 @@ class FirmVerdict:
         return window
 
     def new_release(self, number: int) -> None:
-        """The test's release ``number`` has come: the grid of windows starts again from its release (the run of
-        agreeing looks goes on)."""
+        """Start the grid of windows again from a new release (the run of agreeing looks goes on).
+
+        Parameters
+        ----------
+        number : int
+            The release that has come, from 1.
+        """
         if number != self.release:
             self.release = number
             self._last_window = None
 
     def due(self, available_s: float) -> bool:
-        """Whether a look is worth taking with ``available_s`` of response received (s)."""
+        """Whether a look is worth taking.
+
+        Parameters
+        ----------
+        available_s : float
+            The response received so far, s after the release.
+
+        Returns
+        -------
+        bool
+            A window is due (:meth:`next_window`).
+        """
         return self.next_window(available_s) is not None
 
     @property
     def start(self) -> tuple[float, ...] | None:
-        """The warm start for the next look: the last successful fit's solution."""
+        """The warm start for the next look: the last successful fit's solution (None before one)."""
         return next((lk.solution for lk in reversed(self.looks) if lk.solution), None)
 
     def add(self, new: Look | NoLook | None, window_s: float | None = None) -> Look | None:
-        """Record a look (``NoLook`` or None: one that failed, at ``window_s``); returns it when it makes the
-        verdict firm, else None."""
+        """Record a look.
+
+        Parameters
+        ----------
+        new : Look or NoLook or None
+            The look; a NoLook or None is one that failed.
+        window_s : float, optional
+            The window of a look that failed, s after the release.
+
+        Returns
+        -------
+        Look or None
+            ``new`` when it makes the verdict firm, else None (also once the verdict is firm).
+        """
         if self.firm is not None:
             return None
         if isinstance(new, Look) and new.release == self.release:

@@ -1,5 +1,7 @@
-"""The frequency-shift method, the baseline the phase-plot method is claimed to beat: the two modes' damped
-frequencies and damping ratios identified from a free response, against the healthy model's."""
+"""The frequency-shift method, the baseline the phase-plot method is claimed to beat.
+
+The two modes' damped frequencies and damping ratios identified from a free response, against the healthy model's.
+"""
 
 from __future__ import annotations
 
@@ -19,7 +21,19 @@ FloatArray = npt.NDArray[np.float64]
 
 @dataclass(frozen=True)
 class ModeShift:
-    """An identified mode against the healthy model's."""
+    """An identified mode against the healthy model's.
+
+    Parameters
+    ----------
+    damped_frequency_hz : float
+        The identified damped frequency, Hz.
+    damping_ratio : float
+        The identified damping ratio.
+    reference_damped_frequency_hz : float
+        The healthy model's, Hz.
+    reference_damping_ratio : float
+        The healthy model's.
+    """
 
     damped_frequency_hz: float
     damping_ratio: float
@@ -28,10 +42,18 @@ class ModeShift:
 
     @property
     def shift_percent(self) -> float:
+        """The damped frequency's shift from the healthy model's, % of it."""
         return 100.0 * (self.damped_frequency_hz - self.reference_damped_frequency_hz) / \
             self.reference_damped_frequency_hz
 
     def as_dict(self) -> dict[str, float]:
+        """The mode as the JSON results carry it.
+
+        Returns
+        -------
+        dict of str to float
+            The fields and ``shift_percent``.
+        """
         return {"damped_frequency_hz": self.damped_frequency_hz, "damping_ratio": self.damping_ratio,
                 "reference_damped_frequency_hz": self.reference_damped_frequency_hz,
                 "reference_damping_ratio": self.reference_damping_ratio, "shift_percent": self.shift_percent}
@@ -39,13 +61,15 @@ class ModeShift:
 
 def _projected_residual(p: FloatArray, t_s: FloatArray, w: FloatArray, y: FloatArray, scale: float
                         ) -> tuple[FloatArray, FloatArray]:
-    """The variable-projection residual of the modes ``p`` = (decay 1/s, angular frequency rad/s) per mode and its
-    Jacobian, both over ``scale``: ``r = B c - y`` with ``B`` the modes' weighted columns (envelope times cosine and
-    sine, ``w`` the samples' weights, (n, 1)), ``c`` the amplitudes that fit ``y`` (n, 2) best (least squares; the
-    singular values below numpy's ``lstsq`` cut-off left out), flattened sample by sample. The Jacobian is
-    Kaufman's, ``P dB/dp c`` with ``P`` the projection off the columns' span: it leaves out a term orthogonal to
-    the residual, so the gradient ``J' r``, and with it where the fit stops, is exact, and one evaluation replaces
-    a forward difference's one per unknown."""
+    """The variable-projection residual of the modes ``p`` and its Jacobian, both over ``scale``.
+
+    ``p`` = (decay 1/s, angular frequency rad/s) per mode; ``r = B c - y`` with ``B`` the modes' weighted columns
+    (envelope times cosine and sine, ``w`` the samples' weights, (n, 1)), ``c`` the amplitudes that fit ``y`` (n, 2)
+    best (least squares; the singular values below numpy's ``lstsq`` cut-off left out), flattened sample by sample.
+    The Jacobian is Kaufman's, ``P dB/dp c`` with ``P`` the projection off the columns' span: it leaves out a term
+    orthogonal to the residual, so the gradient ``J' r``, and with it where the fit stops, is exact, and one
+    evaluation replaces a forward difference's one per unknown.
+    """
     columns = []
     for k in range(0, p.shape[0], 2):
         env = np.exp(-float(p[k]) * t_s)
@@ -71,12 +95,33 @@ def _projected_residual(p: FloatArray, t_s: FloatArray, w: FloatArray, y: FloatA
 
 def identify_modes(rec: Reconstruction, guess: PantographParams, data: FitData | None = None
                    ) -> list[tuple[float, float]]:
-    """Damped frequency (Hz) and damping ratio of the two modes, fitted to both DOFs' accelerations.
+    """Damped frequency and damping ratio of the two modes, fitted to both DOFs' accelerations.
 
+    Parameters
+    ----------
+    rec : Reconstruction
+        The test's reconstruction.
+    guess : PantographParams
+        The model whose modes are the fit's first guess (the reference model).
+    data : FitData, optional
+        The samples to fit; default: the identification's
+        (:func:`pantomon_core.method.identification.fit_data` of ``rec``).
+
+    Returns
+    -------
+    list of tuple of (float, float)
+        Each mode's damped frequency (Hz) and damping ratio, by increasing frequency.
+
+    Raises
+    ------
+    AnalysisError
+        Fewer than 20 samples to fit.
+
+    Notes
+    -----
     Variable projection: for trial poles the modal amplitudes of each DOF are linear (weighted least squares); the
     poles are found by Levenberg-Marquardt (:mod:`pantomon_core.method.lsq`, with the Jacobian of
-    :func:`_projected_residual`) from the reference model's as first guess. The samples are the identification's
-    (:func:`pantomon_core.method.identification.fit_data`).
+    :func:`_projected_residual`) from the reference model's as first guess.
     """
     if data is None:  # low-passed and decimated; raw next to the release, where the low-pass would reach back
         data = fit_data(rec)
@@ -98,14 +143,43 @@ def identify_modes(rec: Reconstruction, guess: PantographParams, data: FitData |
 
 
 def mode_shifts(identified: list[tuple[float, float]], params: PantographParams) -> list[ModeShift]:
-    """Identified modes (damped frequency, Hz; damping ratio) against the healthy model's."""
+    """Identified modes against the healthy model's.
+
+    Parameters
+    ----------
+    identified : list of tuple of (float, float)
+        Each mode's damped frequency (Hz) and damping ratio, by increasing frequency.
+    params : PantographParams
+        The healthy model.
+
+    Returns
+    -------
+    list of ModeShift
+        One per mode, by increasing frequency.
+    """
     return [ModeShift(fd, zeta, m.damped_frequency_hz, m.damping_ratio)
             for (fd, zeta), m in zip(identified, modal_analysis(params).modes, strict=False)]
 
 
 def try_identify_modes(rec: Reconstruction, guess: PantographParams, data: FitData | None = None
                        ) -> list[tuple[float, float]] | None:
-    """:func:`identify_modes`, or None when the fit fails."""
+    """The modes as :func:`identify_modes` fits them, or None when the fit fails.
+
+    Parameters
+    ----------
+    rec : Reconstruction
+        The test's reconstruction.
+    guess : PantographParams
+        The model whose modes are the fit's first guess.
+    data : FitData, optional
+        The samples to fit; default: the identification's.
+
+    Returns
+    -------
+    list of tuple of (float, float) or None
+        Each mode's damped frequency (Hz) and damping ratio; None when the fit fails (too few samples, a singular
+        system, values out of range).
+    """
     try:
         return identify_modes(rec, guess, data)
     except (AnalysisError, np.linalg.LinAlgError, ValueError):
@@ -113,6 +187,19 @@ def try_identify_modes(rec: Reconstruction, guess: PantographParams, data: FitDa
 
 
 def frequency_shift(rec: Reconstruction, params: PantographParams) -> list[ModeShift]:
-    """Both modes identified from the response against the healthy model's (empty when the fit fails)."""
+    """Both modes identified from the response against the healthy model's.
+
+    Parameters
+    ----------
+    rec : Reconstruction
+        The test's reconstruction.
+    params : PantographParams
+        The healthy model (also the fit's first guess).
+
+    Returns
+    -------
+    list of ModeShift
+        One per mode, by increasing frequency; empty when the fit fails.
+    """
     identified = try_identify_modes(rec, params)
     return [] if identified is None else mode_shifts(identified, params)

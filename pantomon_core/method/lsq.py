@@ -1,9 +1,9 @@
-"""Nonlinear least squares by Levenberg-Marquardt, for the method's small fits (a few to ten unknowns, thousands of
-residuals).
+"""Nonlinear least squares by Levenberg-Marquardt, for the method's small fits.
 
-``scipy.optimize.least_squares(method="lm", x_scale="jac")`` solves the same problems (the tests compare the two);
-importing scipy.optimize takes about a second and 70 MB, which is more than ``pantomon analyse`` may spend on a
-whole bag and more than the judge's worker may hold, so the loop is written here with numpy: each step solves the
+The fits have a few to ten unknowns and thousands of residuals. ``scipy.optimize.least_squares(method="lm",
+x_scale="jac")`` solves the same problems (the tests compare the two); importing scipy.optimize takes about a
+second and 70 MB, which is more than ``pantomon analyse`` may spend on a whole bag and more than the judge's
+worker may hold, so the loop is written here with numpy: each step solves the
 damped Gauss-Newton system on the column-scaled Jacobian ``J D^-1`` (its normal equations while they are well
 conditioned, else ``numpy.linalg.lstsq`` of the stacked ``[J D^-1; sqrt(mu) I]``: :func:`_damped_step`), the
 damping ``mu`` follows Nielsen's rule, and the stopping tests are MINPACK's (``ftol``, ``xtol``, ``gtol``).
@@ -25,13 +25,20 @@ ResidualAndJacobian = Callable[[FloatArray], tuple[FloatArray, FloatArray]]
 class LsqResult:
     """A least-squares solution.
 
-    Attributes:
-        x: the solution, shape (n,).
-        fun: the residuals at ``x``, shape (m,).
-        jac: the Jacobian at ``x``, shape (m, n).
-        cost: ``0.5 sum(fun^2)``.
-        nfev: residual evaluations.
-        status: 1 gtol, 2 ftol, 3 xtol met; 0 the evaluation budget ran out.
+    Parameters
+    ----------
+    x : ndarray of float, shape (n,)
+        The solution, in the unknowns' units.
+    fun : ndarray of float, shape (m,)
+        The residuals at ``x``.
+    jac : ndarray of float, shape (m, n)
+        The Jacobian at ``x``.
+    cost : float
+        ``0.5 sum(fun^2)``.
+    nfev : int
+        Residual evaluations.
+    status : int
+        1 gtol, 2 ftol, 3 xtol met; 0 the evaluation budget ran out.
     """
 
     x: FloatArray
@@ -43,11 +50,26 @@ class LsqResult:
 
     @property
     def success(self) -> bool:
+        """Whether a stopping test was met (else the evaluation budget ran out)."""
         return self.status > 0
 
 
 def forward_difference(fun: Callable[[FloatArray], FloatArray], rel_step: float = 1.5e-8) -> ResidualAndJacobian:
-    """Residuals and a forward-difference Jacobian from a residual function alone."""
+    """Residuals and a forward-difference Jacobian from a residual function alone.
+
+    Parameters
+    ----------
+    fun : callable
+        ``fun(x)``: the residuals, shape (m,), at the unknowns ``x``, shape (n,).
+    rel_step : float
+        The difference step relative to each unknown (at least 1 times it).
+
+    Returns
+    -------
+    callable
+        ``both(x)``: the residuals, shape (m,), and the Jacobian, shape (m, n), as :func:`levenberg_marquardt`
+        takes them.
+    """
 
     def both(x: FloatArray) -> tuple[FloatArray, FloatArray]:
         r = np.asarray(fun(x), float)
@@ -71,9 +93,12 @@ itself moves by ``kappa^2 eps`` with the rounding of the data, QR or not: the no
 
 
 def _damped_step(js: FloatArray, r: FloatArray, gradient: FloatArray, gram: FloatArray, mu: float) -> FloatArray:
-    """The step ``s`` minimising ``|js s + r|^2 + mu |s|^2`` (``gradient = js' r``, ``gram = js' js``): from the
-    normal equations (a product of the Jacobian's size once per Jacobian instead of a factorisation of it per step),
-    or by least squares on ``[js; sqrt(mu) I]`` when they are ill-conditioned (:data:`NORMAL_EQUATIONS_RCOND`)."""
+    """The step ``s`` minimising ``|js s + r|^2 + mu |s|^2``, with ``gradient = js' r`` and ``gram = js' js``.
+
+    From the normal equations (a product of the Jacobian's size once per Jacobian instead of a factorisation of it
+    per step), or by least squares on ``[js; sqrt(mu) I]`` when they are ill-conditioned
+    (:data:`NORMAL_EQUATIONS_RCOND`).
+    """
     n = gram.shape[0]
     normal = gram + mu * np.eye(n)
     if np.all(np.isfinite(normal)):
@@ -86,10 +111,46 @@ def _damped_step(js: FloatArray, r: FloatArray, gradient: FloatArray, gram: Floa
 
 def levenberg_marquardt(fun: ResidualAndJacobian, x0: FloatArray, max_nfev: int = 200, ftol: float = 1e-8,
                         xtol: float = 1e-8, gtol: float = 1e-8) -> LsqResult:
-    """Minimise ``0.5 |r(x)|^2`` from ``x0``; ``fun(x)`` returns the residuals (m,) and the Jacobian (m, n).
+    """Minimise ``0.5 |r(x)|^2`` from ``x0``.
 
+    Parameters
+    ----------
+    fun : callable
+        ``fun(x)``: the residuals, shape (m,), and the Jacobian, shape (m, n), at ``x``, shape (n,).
+    x0 : ndarray of float, shape (n,)
+        The first guess.
+    max_nfev : int
+        The budget of residual evaluations.
+    ftol : float
+        Stop when a step lowers the cost by at most this fraction of it (and predicted so).
+    xtol : float
+        Stop when a step is at most this fraction of the scaled unknowns' norm.
+    gtol : float
+        Stop when the scaled gradient's largest entry is at most this fraction of the residuals' norm.
+
+    Returns
+    -------
+    LsqResult
+        The solution and how the search stopped.
+
+    Notes
+    -----
     Scale invariant like MINPACK with ``x_scale="jac"``: the unknowns are scaled by the largest column norms of
     the Jacobian seen so far. Each step solves the damped Gauss-Newton system (:func:`_damped_step`).
+
+    Examples
+    --------
+    The decay rate and amplitude of ``y = 2 exp(-0.5 t)``, from a first guess of 1 and 1:
+
+    >>> import numpy as np
+    >>> t = np.linspace(0.0, 4.0, 50)
+    >>> y = 2.0 * np.exp(-0.5 * t)
+    >>> def residual(p):
+    ...     model = p[1] * np.exp(-p[0] * t)
+    ...     return model - y, np.column_stack([-t * model, model / p[1]])
+    >>> fit = levenberg_marquardt(residual, np.array([1.0, 1.0]))
+    >>> fit.success, np.round(fit.x, 6).tolist()
+    (True, [0.5, 2.0])
     """
     x = np.array(x0, float)
     r, jac = fun(x)

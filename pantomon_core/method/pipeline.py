@@ -1,6 +1,7 @@
-"""The one judgement call for a test's recording, offline and live: the test events checked, the two
-accelerometers validated and paired by stamp (:mod:`pantomon_core.io.validation`), the analysis
-(:func:`pantomon_core.method.analysis.analyse_signals`) and the checks on its result.
+"""The one judgement call for a test's recording, offline and live.
+
+The test events checked, the two accelerometers validated and paired by stamp (:mod:`pantomon_core.io.validation`),
+the analysis (:func:`pantomon_core.method.analysis.analyse_signals`) and the checks on its result.
 
 :func:`analyse_bag` is ``pantomon analyse`` on a bag: a bag holding the events of one complete test (its ``start``
 and ``end``) is judged on that test's window (:mod:`pantomon_core.io.events`), as the health judge cuts the test
@@ -42,8 +43,22 @@ FloatArray = npt.NDArray[np.float64]
 
 def check_result(result: AnalysisResult, notes: Sequence[str] = (), limit_m: float = LINEAR_RANGE_M
                  ) -> AnalysisResult:
-    """The result, refused (UNKNOWN) if the reconstructed preload is beyond the linear range, with the notes on
-    what was cleaned appended to its reason."""
+    """The result, refused if its reconstructed preload is beyond the linear range, with its notes.
+
+    Parameters
+    ----------
+    result : AnalysisResult
+        The analysis of a test.
+    notes : sequence of str
+        What was cleaned or left out on the way, appended to its reason.
+    limit_m : float
+        The linear range of the model, m (the largest initial displacement of either DOF).
+
+    Returns
+    -------
+    AnalysisResult
+        ``result`` with the notes; UNKNOWN, saying why, when the test's preload is beyond ``limit_m``.
+    """
     rec = result.reconstruction
     if rec is not None and result.verdict != Verdict.UNKNOWN:
         x0 = max(abs(x) for x in rec.initial_displacement_m)
@@ -61,17 +76,53 @@ def judge_recording(frame_t: FloatArray, frame_xyz: FloatArray, head_t: FloatArr
                     frame_name: str = "frame accelerometer", head_name: str = "head accelerometer",
                     topics: tuple[str, str] | None = None, sensors: Sensors | None = None,
                     read_notes: Sequence[str] = ()) -> AnalysisResult:
-    """Judge one test from its two accelerometers as received and its test events: what ``pantomon analyse``
-    does with a bag and the health judge with a live test.
+    """Judge one test from its two accelerometers as received and its test events.
 
-    Args:
-        frame_t, head_t: stamps, s, shapes (n,), (m,); frame_xyz, head_xyz: specific force, m/s^2, (n, 3), (m, 3).
-        events: the test events as received (invalid ones are left out with a note).
-        topics: the accelerometer topics, checked against the baseline's (a recording baseline names them).
-        sensors: each accelerometer's mount and delay (default: both mounted with ``vertical_axis`` up).
-        read_notes: what was left out while the recording was read (records that could not be decoded).
+    What ``pantomon analyse`` does with a bag and the health judge with a live test.
 
-    Bad data gives UNKNOWN with the reason. Raises BaselineError for a baseline of another rate or parameter set.
+    Parameters
+    ----------
+    frame_t : ndarray of float, shape (n,)
+        The frame accelerometer's stamps, s.
+    frame_xyz : ndarray of float, shape (n, 3)
+        Its specific force, m/s^2, in the sensor's axes.
+    head_t : ndarray of float, shape (m,)
+        The head accelerometer's stamps, s.
+    head_xyz : ndarray of float, shape (m, 3)
+        Its specific force, m/s^2.
+    events : sequence
+        The test events as received (invalid ones are left out with a note).
+    params : PantographParams, optional
+        The healthy model; default: the rig's.
+    baseline : Baseline, optional
+        The healthy baseline to judge against; default: the model's.
+    vertical_axis : str
+        The sensors' axis that points up (``+z``, ``-x``, ...), where ``sensors`` does not say.
+    early : bool
+        Also replay the looks a live judge takes, for the window that decided (``decided_after_s``).
+    source : str
+        What the result names as its source (a bag's path).
+    frame_name : str
+        The frame accelerometer's name in messages.
+    head_name : str
+        The head accelerometer's name in messages.
+    topics : tuple of (str, str), optional
+        The accelerometer topics, checked against the baseline's (a recording baseline names them).
+    sensors : Sensors, optional
+        Each accelerometer's mount and delay; default: both mounted with ``vertical_axis`` up.
+    read_notes : sequence of str
+        What was left out while the recording was read (records that could not be decoded).
+
+    Returns
+    -------
+    AnalysisResult
+        The judgement; UNKNOWN with the reason for bad data (a sensor out of range, events out of order, too
+        little response).
+
+    Raises
+    ------
+    BaselineError
+        The baseline is of another rate, parameter set or pair of topics.
     """
     try:
         checked, event_notes = check_events(events)
@@ -106,11 +157,42 @@ def analyse_bag(path: str | Path, params: PantographParams | None = None,
                 frame_topic: str = FRAME_ACCEL_TOPIC, head_topic: str = HEAD_ACCEL_TOPIC,
                 baseline: Baseline | None = None, early: bool = True, sensors: Sensors | None = None
                 ) -> AnalysisResult:
-    """Judge the release test recorded in a bag (``sensors``: each accelerometer's mount and delay, default both
-    upright and on time).
+    """Judge the release test recorded in a bag.
 
-    Raises:
-        BagError: the bag cannot be read (missing, corrupt, unknown storage, wrong message type).
+    Parameters
+    ----------
+    path : str or Path
+        The bag: its directory, or its ``.mcap`` or ``.db3`` file.
+    params : PantographParams, optional
+        The healthy model; default: the rig's.
+    frame_topic : str
+        The frame accelerometer's topic (``sensor_msgs/Imu``).
+    head_topic : str
+        The head accelerometer's topic.
+    baseline : Baseline, optional
+        The healthy baseline to judge against; default: the model's.
+    early : bool
+        Also replay the looks a live judge takes (``decided_after_s``).
+    sensors : Sensors, optional
+        Each accelerometer's mount and delay; default: both upright and on time.
+
+    Returns
+    -------
+    AnalysisResult
+        The judgement, with what was left out while reading in its reason; UNKNOWN, saying why, when a topic has
+        no messages (in the test's window, where the bag holds one test's events) or its events are unusable.
+
+    Raises
+    ------
+    BagError
+        The bag cannot be read (missing, corrupt, unknown storage, wrong message type).
+    BaselineError
+        The baseline is of another rate, parameter set or pair of topics.
+
+    Notes
+    -----
+    A bag holding the events of one complete test (its ``start`` and ``end``) is judged on that test's window
+    (:mod:`pantomon_core.io.events`), as the health judge cuts the test live.
     """
     bag = read_bag(path, [frame_topic, head_topic], TEST_EVENTS_TOPIC)
     frame = bag.imu[frame_topic]

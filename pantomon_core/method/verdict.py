@@ -1,5 +1,7 @@
-"""The words of a judgement, light to import (no numerical libraries): the verdicts, the fault estimate and the
-components a fault type names."""
+"""The words of a judgement, light to import (no numerical libraries).
+
+The verdicts, the fault estimate and the components a fault type names.
+"""
 
 from __future__ import annotations
 
@@ -25,11 +27,15 @@ COMPONENT = {"dashpot_leak": "principal suspension: dashpot", "principal_spring_
 class FaultEstimate:
     """The faulty component and how badly.
 
-    Attributes:
-        type: dashpot_leak, principal_spring_loss, head_spring_loss, head_mass_change or nonlinear.
-        severity: the fraction (loss for the first three, signed change for the mass); None for nonlinear.
-        uncertainty: 95 % half-width of the severity (healthy spread and this test's noise); None for
-            nonlinear.
+    Parameters
+    ----------
+    type : str
+        The fault type: dashpot_leak, principal_spring_loss, head_spring_loss, head_mass_change or nonlinear (a
+        key of :data:`COMPONENT`).
+    severity : float or None
+        The fraction (loss for the first three, signed change for the mass); None for nonlinear.
+    uncertainty : float or None
+        95 % half-width of the severity (healthy spread and this test's noise); None for nonlinear.
     """
 
     type: str
@@ -37,8 +43,24 @@ class FaultEstimate:
     uncertainty: float | None
 
     def as_dict(self) -> dict[str, object]:
-        """As the JSON results carry it: severity and uncertainty rounded to 1e-4 (0.01 %, far below any test's
-        uncertainty), so that a message's first line holds them."""
+        """The estimate as the JSON results carry it.
+
+        Returns
+        -------
+        dict of str to object
+            ``type``, ``severity`` and ``uncertainty`` (None where the estimate has none) and ``component`` (the
+            words of :data:`COMPONENT`).
+
+        Notes
+        -----
+        Severity and uncertainty are rounded to 1e-4 (0.01 %, far below any test's uncertainty), so that a
+        message's first line holds them.
+
+        Examples
+        --------
+        >>> FaultEstimate("dashpot_leak", 0.312345, 0.04).as_dict()
+        {'type': 'dashpot_leak', 'severity': 0.3123, 'uncertainty': 0.04, 'component': 'principal suspension: dashpot'}
+        """
         return {"type": self.type, "severity": None if self.severity is None else round(self.severity, 4),
                 "uncertainty": None if self.uncertainty is None else round(self.uncertainty, 4),
                 "component": COMPONENT[self.type]}

@@ -25,7 +25,6 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 from progress import Progress, expect
 
 from pantomon_core.errors import PantomonError
@@ -51,6 +50,7 @@ from pantomon_core.rig.shaker import Release
 from pantomon_core.rig.simulation import SimulationConfig, simulate_test
 from pantomon_core.rig.variation import vary_params
 from pantomon_core.stats import normal_isf
+from pantomon_core.typing import FloatArray
 
 RATE = 1000.0
 DURATION = 40.0
@@ -64,7 +64,6 @@ FLEET_FAULTS = (("dashpot_leak", 0.2), ("principal_spring_loss", 0.2), ("head_sp
                 ("head_mass_change", 0.2), ("head_mass_change", -0.2))
 LEAKS = (0.01, 0.02, 0.03, 0.04, 0.05)
 DAY_S = 86400.0
-FloatArray = npt.NDArray[np.float64]
 SECONDS_PER_TEST = 0.13
 """About the CPU time one simulated and identified 40 s test takes on this project's machine, s (the expected run
 time: 700 in 46 s on 2 processes, ``fleet`` at load 5-7)."""

@@ -10,8 +10,7 @@ import numpy as np
 import numpy.typing as npt
 
 from pantomon_core.errors import AnalysisError
-
-FloatArray = npt.NDArray[np.float64]
+from pantomon_core.typing import FloatArray
 
 
 def median(a: npt.ArrayLike, axis: int | None = None) -> Any:

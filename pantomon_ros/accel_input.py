@@ -36,11 +36,11 @@ from std_msgs.msg import Float64MultiArray
 from pantomon_core.io.imu_codec import Decoded, ImuSample, batch_topic, decode_batch, decode_imu
 from pantomon_core.io.topics import FRAME_ACCEL_TOPIC, HEAD_ACCEL_TOPIC
 from pantomon_core.signals import median
+from pantomon_core.typing import FloatArray
 from pantomon_ros import qos as qos_profiles
 from pantomon_ros import raw as raw_messages
 from pantomon_ros.parameters import STREAMS
 
-FloatArray = npt.NDArray[np.float64]
 Handler = Callable[[str, FloatArray, FloatArray, npt.NDArray[np.int64]], None]
 
 

@@ -118,7 +118,7 @@ def test_judging_a_recording_imports_no_masked_arrays() -> None:
              for package in ("pantomon_core", "pantomon_cli", "pantomon_ros")
              for path in sorted((CORE.parent / package).rglob("*.py"))
              for n, line in enumerate(path.read_text().splitlines(), 1) if "np.median(" in line]
-    assert calls == ["pantomon_core/signals.py:26"]  # the fallback for no values
+    assert calls == ["pantomon_core/signals.py:25"]  # the fallback for no values
 
 
 @pytest.mark.parametrize("verb", ["", "modal", "analyse", "report", "history", "demo", "store"])

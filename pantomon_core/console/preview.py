@@ -24,7 +24,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
 from pantomon_core.errors import PantomonError
 from pantomon_core.method.early import release_and_hold
@@ -32,8 +31,7 @@ from pantomon_core.method.identification import free_response_accel, free_respon
 from pantomon_core.model.params import PantographParams
 from pantomon_core.rig.shaker import make_excitation
 from pantomon_core.signals import median, robust_noise_std
-
-FloatArray = npt.NDArray[np.float64]
+from pantomon_core.typing import FloatArray
 
 DOFS = ("frame", "head")
 RECENT_S = 6.0

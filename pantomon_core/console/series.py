@@ -24,9 +24,8 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
-FloatArray = npt.NDArray[np.float64]
+from pantomon_core.typing import FloatArray
 
 
 def rounded(values: FloatArray, decimals: int) -> list[float | None]:

@@ -17,7 +17,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
 from pantomon_core.console.preview import (
     DOFS,
@@ -32,8 +31,7 @@ from pantomon_core.console.series import Curve, MinMaxCurve, PointCurve
 from pantomon_core.model.params import PantographParams
 from pantomon_core.report.text import fault_text, severity_text
 from pantomon_core.signals import median
-
-FloatArray = npt.NDArray[np.float64]
+from pantomon_core.typing import FloatArray
 
 AFTER_END_S = 2.0
 """The traces go on this long (stamps) after a test's end, then stay as they are until the next test."""

@@ -28,9 +28,7 @@ import numpy.typing as npt
 
 from pantomon_core.errors import AnalysisError
 from pantomon_core.signals import median
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
+from pantomon_core.typing import FloatArray, IntArray
 
 MAX_JITTER_S = 50e-6
 """The stamp jitter the pairing is stated for, s (the largest error of a stamp about its sample's instant)."""

@@ -19,17 +19,14 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-import numpy.typing as npt
-
 from pantomon_core.errors import AnalysisError, MessageError
 from pantomon_core.io import messages
 from pantomon_core.model.constants import LINEAR_RANGE_M
+from pantomon_core.typing import FloatArray
 
 if TYPE_CHECKING:
     from pantomon_core.rig.plan import TestRun
 
-FloatArray = npt.NDArray[np.float64]
 
 
 def _check_finite_numbers(obj: Any, where: str = "(root)") -> None:

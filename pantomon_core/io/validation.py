@@ -55,8 +55,7 @@ from pantomon_core.model.lumped import state_matrix
 from pantomon_core.model.params import PantographParams
 from pantomon_core.rig.accelerometer import AXIS_MOUNTS, Mount
 from pantomon_core.signals import median, robust_noise_std
-
-FloatArray = npt.NDArray[np.float64]
+from pantomon_core.typing import FloatArray
 
 GRAVITY_TOLERANCE = 0.1
 """Accepted relative deviation of the reading at rest from standard gravity (local g, sensor scale)."""

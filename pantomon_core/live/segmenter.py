@@ -19,15 +19,14 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
 from pantomon_core.io import messages
 from pantomon_core.io.events import samples_within
 from pantomon_core.io.validation import first_paired_stamp
 from pantomon_core.model.params import PantographParams
 from pantomon_core.signals import median
+from pantomon_core.typing import FloatArray
 
-FloatArray = npt.NDArray[np.float64]
 HISTORY_S = 20.0
 """Samples kept while no test is under way, s: a start event heard late (a node descheduled on a busy machine)
 still finds its test's first samples."""

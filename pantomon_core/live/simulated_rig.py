@@ -35,8 +35,8 @@ from pantomon_core.rig.commands import CommandSchedule, parse_command
 from pantomon_core.rig.plant import LinearPlant
 from pantomon_core.rig.shaker import RIG_HEAD_OFFSET, ShakerLimits, head_hold_gain
 from pantomon_core.rig.simulation import RigSimulator, SimulationConfig
+from pantomon_core.typing import FloatArray
 
-FloatArray = npt.NDArray[np.float64]
 Clock = Callable[[], float]
 IDLE_TIME_SCALE = 1.0
 """Simulated seconds per real second of an idle rig (at most ``time_scale``; see the module docstring)."""

@@ -18,7 +18,6 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
 from pantomon_core.errors import AnalysisError
 from pantomon_core.method.baseline import Baseline, model_baseline
@@ -41,8 +40,7 @@ from pantomon_core.method.verdict import FaultEstimate, Verdict
 from pantomon_core.model.lumped import state_matrix
 from pantomon_core.model.params import FITTED, PantographParams
 from pantomon_core.rig.plant import LinearPlant
-
-FloatArray = npt.NDArray[np.float64]
+from pantomon_core.typing import FloatArray
 
 
 @dataclass(frozen=True)

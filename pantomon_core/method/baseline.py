@@ -30,17 +30,16 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import numpy.typing as npt
 
 from pantomon_core import __version__
 from pantomon_core.errors import BaselineError, MessageError, ParameterError
 from pantomon_core.io import messages
 from pantomon_core.model.params import FITTED, PantographParams
+from pantomon_core.typing import FloatArray
 
 if TYPE_CHECKING:
     from pantomon_core.method.identification import Identification
 
-FloatArray = npt.NDArray[np.float64]
 Matrix = tuple[tuple[float, ...], ...]
 """A 4 x 4 matrix over :data:`FITTED` (rows and columns in that order), as stored."""
 

@@ -20,11 +20,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
 from pantomon_core.method.verdict import FaultEstimate, Verdict, VerdictKey
-
-FloatArray = npt.NDArray[np.float64]
+from pantomon_core.typing import FloatArray
 
 LOOK_STEP_S = 0.5
 """Windows of the look grid are this far apart, s."""

@@ -23,7 +23,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
 from pantomon_core.errors import AnalysisError
 from pantomon_core.io.events import ReleaseSpan
@@ -42,8 +41,7 @@ from pantomon_core.method.judgement import decide
 from pantomon_core.method.reconstruction import MIN_HOLD_S
 from pantomon_core.model.params import FITTED, PantographParams
 from pantomon_core.signals import median, robust_noise_std, sample_rate
-
-FloatArray = npt.NDArray[np.float64]
+from pantomon_core.typing import FloatArray
 
 HOLD_USED_S = 1.0
 """At most this much of the hold (just before the release) gives the gravity level and the noise, s."""

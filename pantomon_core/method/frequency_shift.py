@@ -8,7 +8,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
 from pantomon_core.errors import AnalysisError
 from pantomon_core.method.identification import FitData, fit_data
@@ -16,8 +15,8 @@ from pantomon_core.method.lsq import levenberg_marquardt
 from pantomon_core.method.reconstruction import Reconstruction
 from pantomon_core.model.lumped import modal_analysis
 from pantomon_core.model.params import PantographParams
+from pantomon_core.typing import FloatArray
 
-FloatArray = npt.NDArray[np.float64]
 
 @dataclass(frozen=True)
 class ModeShift:

@@ -25,7 +25,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
 from pantomon_core.errors import BaselineError
 from pantomon_core.method.baseline import (
@@ -39,8 +38,7 @@ from pantomon_core.method.baseline import (
 from pantomon_core.method.defaults import MIN_HISTORY_TESTS
 from pantomon_core.model.params import FITTED
 from pantomon_core.stats import student_t_ppf, student_t_sf
-
-FloatArray = npt.NDArray[np.float64]
+from pantomon_core.typing import FloatArray
 
 DEFAULT_TEST_VARIATION = 0.003
 """The stated test-to-test variation of each identified parameter of one unit (relative 1-sigma): the prior of the

@@ -28,8 +28,7 @@ from pantomon_core.method.reconstruction import InitialStatePrior, Reconstructio
 from pantomon_core.model.lumped import state_matrix, state_matrix_log_derivatives, state_matrix_of
 from pantomon_core.model.params import FITTED, PantographParams
 from pantomon_core.signals import lowpass_noise_gain, lowpass_taps, zero_phase_lowpass
-
-FloatArray = npt.NDArray[np.float64]
+from pantomon_core.typing import FloatArray
 
 FIT_RATE_HZ = 50.0
 FIT_LOWPASS_HZ = 20.0

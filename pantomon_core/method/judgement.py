@@ -79,8 +79,7 @@ from pantomon_core.stats import (
     student_t_ppf,
     student_t_sf,
 )
-
-FloatArray = npt.NDArray[np.float64]
+from pantomon_core.typing import FloatArray
 
 FAULT_OF_PARAMETER = {"c_p": "dashpot_leak", "k_p": "principal_spring_loss", "k_s": "head_spring_loss",
                       "m_s": "head_mass_change"}

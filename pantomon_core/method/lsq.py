@@ -15,9 +15,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
-FloatArray = npt.NDArray[np.float64]
+from pantomon_core.typing import FloatArray
+
 ResidualAndJacobian = Callable[[FloatArray], tuple[FloatArray, FloatArray]]
 
 

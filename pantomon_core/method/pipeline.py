@@ -15,9 +15,6 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-import numpy.typing as npt
-
 from pantomon_core.errors import AnalysisError, BagError
 from pantomon_core.io.bag import read_bag
 from pantomon_core.io.events import (
@@ -37,8 +34,7 @@ from pantomon_core.method.reconstruction import InitialStatePrior
 from pantomon_core.method.verdict import Verdict
 from pantomon_core.model.constants import LINEAR_RANGE_M
 from pantomon_core.model.params import PantographParams
-
-FloatArray = npt.NDArray[np.float64]
+from pantomon_core.typing import FloatArray
 
 
 def check_result(result: AnalysisResult, notes: Sequence[str] = (), limit_m: float = LINEAR_RANGE_M

@@ -33,7 +33,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
 from pantomon_core.errors import AnalysisError
 from pantomon_core.rig.shaker import RIG_HEAD_OFFSET
@@ -45,8 +44,7 @@ from pantomon_core.signals import (
     sample_rate,
     zero_phase_lowpass,
 )
-
-FloatArray = npt.NDArray[np.float64]
+from pantomon_core.typing import FloatArray
 
 LOWPASS_HZ = 25.0
 MIN_TAIL_S = 1.0

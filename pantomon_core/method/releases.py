@@ -29,7 +29,6 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
 from pantomon_core.errors import AnalysisError
 from pantomon_core.io.events import ReleaseSpan
@@ -44,8 +43,7 @@ from pantomon_core.method.smoother import smoothed_reconstruction
 from pantomon_core.method.verdict import Verdict
 from pantomon_core.model.params import FITTED, PantographParams
 from pantomon_core.signals import sample_rate
-
-FloatArray = npt.NDArray[np.float64]
+from pantomon_core.typing import FloatArray
 
 
 @dataclass(frozen=True)

@@ -30,8 +30,8 @@ from pantomon_core.method.identification import RELEASE_SHIFT_UNIT_S, FitData, I
 from pantomon_core.method.reconstruction import DofTrajectory, Reconstruction
 from pantomon_core.model.lumped import state_matrix
 from pantomon_core.model.params import PantographParams
+from pantomon_core.typing import FloatArray
 
-FloatArray = npt.NDArray[np.float64]
 ComplexArray = npt.NDArray[np.complex128]
 
 DOUBLING_ITERATIONS = 80

@@ -26,8 +26,7 @@ import numpy.typing as npt
 from pantomon_core.errors import SensorConfigError
 from pantomon_core.model.constants import STANDARD_GRAVITY_MPS2
 from pantomon_core.signals import fir_lowpass
-
-FloatArray = npt.NDArray[np.float64]
+from pantomon_core.typing import FloatArray
 
 AXIS_MOUNTS = {f"{s}{a}": (i, 1.0 if s == "+" else -1.0) for i, a in enumerate("xyz") for s in "+-"}
 """The mounts named by an axis and sign (``+z`` is REP 103's upright sensor) to (axis index, sign)."""

@@ -24,8 +24,8 @@ import numpy.typing as npt
 
 from pantomon_core.errors import ParameterError
 from pantomon_core.rig.shaker import SAFE_COMMAND, ShakerCommand, ShakerLimits, ShakerMode
+from pantomon_core.typing import FloatArray
 
-FloatArray = npt.NDArray[np.float64]
 STAMP_LABEL = "stamp_ns="
 MAX_LEAD_NS = 60 * 1_000_000_000
 """A command stamped further ahead than this is refused (a clock mix-up, not a plan)."""

@@ -21,8 +21,7 @@ from pantomon_core.errors import PantomonError
 from pantomon_core.model.faults import PlantModel
 from pantomon_core.rig.plan import TestPlan
 from pantomon_core.rig.shaker import Excitation, ShakerCoupling, ShakerMode
-
-FloatArray = npt.NDArray[np.float64]
+from pantomon_core.typing import FloatArray
 
 _MAX_EVENTS = 200_000
 _BREAKAWAY_MARGIN = 1e-6

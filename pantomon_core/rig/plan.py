@@ -23,7 +23,6 @@ from dataclasses import dataclass, field
 from math import comb
 
 import numpy as np
-import numpy.typing as npt
 
 from pantomon_core.errors import ShakerLimitError
 from pantomon_core.model.params import PantographParams
@@ -38,8 +37,7 @@ from pantomon_core.rig.shaker import (
     ShakerMode,
     head_hold_gain,
 )
-
-FloatArray = npt.NDArray[np.float64]
+from pantomon_core.typing import FloatArray
 
 SMOOTHSTEP_ORDER = 5
 """Derivatives of the approach that are zero at both of its ends."""

@@ -29,8 +29,8 @@ from pantomon_core.errors import ParameterError
 from pantomon_core.model.lumped import state_matrix
 from pantomon_core.model.params import PantographParams
 from pantomon_core.rig.shaker import ShakerCoupling, ShakerMode
+from pantomon_core.typing import FloatArray
 
-FloatArray = npt.NDArray[np.float64]
 ComplexArray = npt.NDArray[np.complex128]
 _Stepper = Callable[[int, float, float, float], tuple[float, float]]
 _POSITION = int(ShakerMode.POSITION)

@@ -17,8 +17,7 @@ import numpy as np
 import numpy.typing as npt
 
 from pantomon_core.errors import ShakerLimitError
-
-FloatArray = npt.NDArray[np.float64]
+from pantomon_core.typing import FloatArray
 
 
 class ShakerMode(IntEnum):

@@ -34,8 +34,7 @@ from pantomon_core.rig.shaker import (
     ShakerCoupling,
     ShakerLimits,
 )
-
-FloatArray = npt.NDArray[np.float64]
+from pantomon_core.typing import FloatArray
 
 
 @dataclass(frozen=True)

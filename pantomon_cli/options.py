@@ -41,8 +41,8 @@ def number(low: float | None = None, high: float | None = None, *, above: bool =
     def parse(text: str) -> float:
         try:
             value: float = int(text) if integer else float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {rule}, got {text!r}") from None
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"expected {rule}, got {text!r}") from exc
         bad_low = low is not None and (value <= low if above else value < low)
         bad_high = high is not None and (value >= high if below else value > high)
         if math.isnan(value) or (math.isinf(value) and not (infinite and value > 0)) or bad_low or bad_high:
@@ -64,7 +64,7 @@ def checked(convert: Callable[[str], T], check: Callable[[T], object]) -> Callab
         try:
             check(value)
         except PantomonError as exc:
-            raise argparse.ArgumentTypeError(" ".join(str(exc).split())) from None
+            raise argparse.ArgumentTypeError(" ".join(str(exc).split())) from exc
         return value
 
     parse.__name__ = getattr(convert, "__name__", "value")
@@ -170,7 +170,7 @@ def unit_id(text: str) -> str:
     try:
         return check_unit_id(text)
     except MessageError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
+        raise argparse.ArgumentTypeError(str(exc)) from exc
 
 
 def mount(text: str) -> str:
@@ -181,7 +181,7 @@ def mount(text: str) -> str:
     try:
         Mount.parse(non_empty(text))
     except PantomonError as exc:
-        raise argparse.ArgumentTypeError(" ".join(str(exc).split())) from None
+        raise argparse.ArgumentTypeError(" ".join(str(exc).split())) from exc
     return text
 
 
@@ -193,7 +193,7 @@ def fault_spec(text: str) -> str:
     try:
         Fault.parse(text)
     except PantomonError as exc:
-        raise argparse.ArgumentTypeError(" ".join(str(exc).split())) from None
+        raise argparse.ArgumentTypeError(" ".join(str(exc).split())) from exc
     return text
 
 
@@ -287,7 +287,7 @@ def params(path: str | None) -> PantographParams:
     try:
         return load_params(path) if path else PantographParams()
     except ParameterError as exc:
-        raise ParameterError(f"--params: {exc}") from None
+        raise ParameterError(f"--params: {exc}") from exc
 
 
 def baseline(path: str | None) -> Baseline | None:
@@ -300,7 +300,7 @@ def baseline(path: str | None) -> Baseline | None:
     try:
         return load_baseline(path)
     except BaselineError as exc:
-        raise BaselineError(f"--baseline: {exc}") from None
+        raise BaselineError(f"--baseline: {exc}") from exc
 
 
 def open_db(location: str, **kw: bool) -> FleetStore:
@@ -311,7 +311,7 @@ def open_db(location: str, **kw: bool) -> FleetStore:
     try:
         return open_store(location, **kw)
     except StoreError as exc:
-        raise StoreError(f"--db: {exc}") from None
+        raise StoreError(f"--db: {exc}") from exc
 
 
 def written(option: str, path: str | Path, write: Callable[[], object]) -> None:
@@ -322,7 +322,7 @@ def written(option: str, path: str | Path, write: Callable[[], object]) -> None:
     try:
         write()
     except OSError as exc:
-        raise PantomonError(f"{option} {path}: cannot write it: {exc.strerror or exc}") from None
+        raise PantomonError(f"{option} {path}: cannot write it: {exc.strerror or exc}") from exc
 
 
 def faults(specs: Sequence[str] | None) -> list[Fault]:
@@ -339,4 +339,4 @@ def require_ros(verb: str) -> None:
         import rclpy  # noqa: F401
     except ImportError as exc:
         raise PantomonError(f"pantomon {verb} needs rclpy (the `ros` extra, or a sourced ROS 2 Jazzy): {exc}") \
-            from None
+            from exc

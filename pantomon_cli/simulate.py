@@ -103,8 +103,8 @@ def head_offset(text: str) -> float:
         return named[text]
     try:
         return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected rig, paper or a fraction of the preload, got {text!r}") from None
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected rig, paper or a fraction of the preload, got {text!r}") from exc
 
 
 def start_ns(text: str | None) -> int | None:
@@ -119,9 +119,9 @@ def start_ns(text: str | None) -> int | None:
     except ValueError:
         try:
             when = dt.datetime.fromisoformat(text)
-        except ValueError:
+        except ValueError as exc:
             raise PantomonError(f"--start {text!r}: expected an ISO 8601 time (2026-01-31T08:00:00Z) or seconds "
-                                "since the epoch") from None
+                                "since the epoch") from exc
         seconds = (when if when.tzinfo else when.replace(tzinfo=dt.UTC)).timestamp()
     if not 0.0 <= seconds < 2**62 / 1e9:
         raise PantomonError(f"--start {text!r}: must be after 1970-01-01T00:00:00Z and before 2116")
@@ -147,7 +147,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     try:
         excitation = make_excitation(args.excitation, **_excitation_options(args))
     except PantomonError as exc:  # each release option was checked alone when parsed: here the --set ones
-        raise PantomonError(f"--excitation {args.excitation} --set: {exc}") from None
+        raise PantomonError(f"--excitation {args.excitation} --set: {exc}") from exc
     bias = tuple(args.bias) if args.bias else (0.0, 0.0, 0.0)
     sensors: dict[str, AccelerometerModel] = {}
     clocks: dict[str, SensorClock | None] = {}

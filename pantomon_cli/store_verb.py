@@ -34,7 +34,7 @@ def cmd_migrate(args: argparse.Namespace) -> int:
     try:
         before, after = migrate_store(args.db)
     except StoreError as exc:
-        raise StoreError(f"--db: {exc}") from None
+        raise StoreError(f"--db: {exc}") from exc
     if before == after:
         print(f"fleet store {redact(args.db)} is at schema version {after} already: nothing to migrate")
     else:

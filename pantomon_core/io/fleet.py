@@ -133,7 +133,7 @@ class TestRecord:
             if self.unit_id is not None:
                 check_unit_id(self.unit_id)
         except MessageError as exc:
-            raise StoreError(f"test record: {exc}") from None
+            raise StoreError(f"test record: {exc}") from exc
         if not self.test_id:
             raise StoreError("test record: no test id")
         if not self.digest:
@@ -208,7 +208,7 @@ def bag_digest(path: str | Path) -> str:
         else:
             _hash_file(h, bag)
     except OSError as exc:
-        raise StoreError(f"{bag}: cannot read the bag to take its digest: {exc.strerror or exc}") from None
+        raise StoreError(f"{bag}: cannot read the bag to take its digest: {exc.strerror or exc}") from exc
     return f"sha256:{h.hexdigest()}"
 
 
@@ -238,7 +238,7 @@ def bag_identity(path: str | Path, unit_id: str | None = None) -> TestIdentity:
         with Reader(bag) as reader:
             start_s = reader.start_time * 1e-9 if reader.message_count else 0.0
     except Exception as exc:  # rosbags raises many kinds for a corrupt bag
-        raise BagError(f"{bag}: cannot read bag ({type(exc).__name__}: {exc})") from None
+        raise BagError(f"{bag}: cannot read bag ({type(exc).__name__}: {exc})") from exc
     name = bag.name[:-len(bag.suffix)] if bag.is_file() and bag.suffix else bag.name
     return test_identity(contents.events, name or "bag", start_s, unit_id, where=str(bag))
 
@@ -326,7 +326,7 @@ def _mapping(text: Any, column: str) -> dict[str, float]:
         data = json.loads(text)
         return {str(k): float(v) for k, v in data.items()}
     except (ValueError, TypeError, AttributeError) as exc:
-        raise ValueError(f"its {column} are not a JSON object of numbers ({exc})") from None
+        raise ValueError(f"its {column} are not a JSON object of numbers ({exc})") from exc
 
 
 def _matrix(text: Any, column: str) -> tuple[tuple[float, ...], ...]:
@@ -335,7 +335,7 @@ def _matrix(text: Any, column: str) -> tuple[tuple[float, ...], ...]:
     try:
         return tuple(tuple(float(x) for x in row) for row in json.loads(text))
     except (ValueError, TypeError) as exc:
-        raise ValueError(f"its {column} is not a JSON matrix of numbers ({exc})") from None
+        raise ValueError(f"its {column} is not a JSON matrix of numbers ({exc})") from exc
 
 
 def _optional(x: Any, column: str) -> float | None:
@@ -343,8 +343,8 @@ def _optional(x: Any, column: str) -> float | None:
         return None
     try:
         return float(x)
-    except (TypeError, ValueError):
-        raise ValueError(f"its {column} {x!r} is not a number") from None
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"its {column} {x!r} is not a number") from exc
 
 
 @dataclass(frozen=True)
@@ -493,7 +493,7 @@ class FleetStore:
             raise
         except Exception as exc:
             raise StoreError(f"fleet store {self.location}: cannot record test {rec.test_id}: "
-                             f"{type(exc).__name__}: {self._words(exc)}") from None
+                             f"{type(exc).__name__}: {self._words(exc)}") from exc
 
     # --- reading --------------------------------------------------------------------------------------------
     def _read(self, query: str, args: Sequence[Any] = ()) -> list[tuple[Any, ...]]:
@@ -503,7 +503,7 @@ class FleetStore:
             raise
         except Exception as exc:
             raise StoreError(f"fleet store {self.location}: cannot read it: {type(exc).__name__}: "
-                             f"{self._words(exc)}") from None
+                             f"{self._words(exc)}") from exc
 
     def _rows(self, where: str, args: Sequence[Any]) -> list[TestRecord | DamagedRow]:
         live = _NOT_DUPLICATE[min(self.schema_version, SCHEMA_VERSION)]
@@ -626,10 +626,10 @@ class SqliteStore(FleetStore):
             self.conn = self._connect_read() if read_only else sqlite3.connect(
                 self.path, timeout=BUSY_TIMEOUT_S, isolation_level=None)
         except sqlite3.OperationalError as exc:
-            raise StoreError(f"cannot open fleet store {self.location}: {self._words(exc)}") from None
+            raise StoreError(f"cannot open fleet store {self.location}: {self._words(exc)}") from exc
         except sqlite3.DatabaseError as exc:
             raise StoreError(f"fleet store {self.location} is corrupt ({self._words(exc)}); refused, the file is left "
-                             "unchanged") from None
+                             "unchanged") from exc
         try:
             self._open(verify)
         except BaseException:
@@ -650,7 +650,7 @@ class SqliteStore(FleetStore):
             with p.open("rb") as f:
                 head = f.read(len(SQLITE_MAGIC))
         except OSError as exc:
-            raise StoreError(f"cannot read fleet store {self.location}: {exc.strerror or exc}") from None
+            raise StoreError(f"cannot read fleet store {self.location}: {exc.strerror or exc}") from exc
         if not head and self.read_only:
             raise StoreError(f"no fleet store in {self.location}: an empty file (left unchanged); a store is made by "
                              "`pantomon analyse --db` or the health judge's fleet_db")
@@ -674,7 +674,7 @@ class SqliteStore(FleetStore):
             if wal.exists() and wal.stat().st_size > 0:
                 raise StoreError(f"fleet store {self.location} cannot be read from here: its write-ahead log "
                                  f"{wal.name} holds changes not yet in the file, and SQLite needs to write beside it "
-                                 "to read them (the directory is read-only to this process)") from None
+                                 "to read them (the directory is read-only to this process)") from exc
         self.immutable = True
         return sqlite3.connect(f"{uri}?immutable=1", uri=True, isolation_level=None)
 
@@ -715,10 +715,10 @@ class SqliteStore(FleetStore):
             found = _when_free(self._found_version)
         except sqlite3.OperationalError as exc:
             self._refuse_read_only(exc)
-            raise StoreError(f"fleet store {where} cannot be read: {self._words(exc)}") from None
+            raise StoreError(f"fleet store {where} cannot be read: {self._words(exc)}") from exc
         except sqlite3.DatabaseError as exc:
             raise StoreError(f"fleet store {where} is corrupt ({self._words(exc)}); refused, the file is left "
-                             "unchanged") from None
+                             "unchanged") from exc
         if app not in (0, SQLITE_APPLICATION_ID):
             raise StoreError(f"{where} is not a pantomon fleet store (an SQLite database of another application, id "
                              f"{app:#x}); refused, the file is left unchanged")
@@ -741,7 +741,7 @@ class SqliteStore(FleetStore):
                     self.schema_version = SCHEMA_VERSION
         except sqlite3.Error as exc:
             self._refuse_read_only(exc)
-            raise StoreError(f"fleet store {where}: cannot set it up: {self._words(exc)}") from None
+            raise StoreError(f"fleet store {where}: cannot set it up: {self._words(exc)}") from exc
 
     def _refuse_read_only(self, exc: sqlite3.Error) -> None:
         """Opening to write a store this process may only read (a read-only file or directory): say so."""
@@ -749,7 +749,7 @@ class SqliteStore(FleetStore):
         writable = os.access(self.path, os.W_OK) and os.access(self.path.absolute().parent, os.W_OK | os.X_OK)
         if not self.read_only and ("readonly" in text.lower() or "unable to open" in text.lower()) and not writable:
             raise StoreError(f"fleet store {self.location} is read-only to this process ({text}): it can be read "
-                             "(`pantomon history`, `pantomon report --db`), not written") from None
+                             "(`pantomon history`, `pantomon report --db`), not written") from exc
 
     def _found_version(self) -> int:
         tables = {str(r[0]) for r in self.conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
@@ -805,15 +805,15 @@ class PostgresStore(FleetStore):
         self._secret_source = address
         try:
             import psycopg
-        except ImportError:
-            raise StoreError("a PostgreSQL fleet store needs psycopg 3: pip install 'pantomon[fleet]'") from None
+        except ImportError as exc:
+            raise StoreError("a PostgreSQL fleet store needs psycopg 3: pip install 'pantomon[fleet]'") from exc
         self._errors = psycopg.Error
         try:
             self.conn = psycopg.connect(address, autocommit=True, connect_timeout=PG_CONNECT_TIMEOUT_S)
         except psycopg.Error as exc:
             lines = str(exc).strip().splitlines()
             first = scrub(" ".join(lines[0].split()), address) if lines else type(exc).__name__
-            raise StoreError(f"cannot reach the fleet store {self.location}: {first}") from None
+            raise StoreError(f"cannot reach the fleet store {self.location}: {first}") from exc
         try:
             self._open()
         except BaseException:
@@ -841,7 +841,7 @@ class PostgresStore(FleetStore):
                         self._migrate(again)
                     self.schema_version = SCHEMA_VERSION
         except self._errors as exc:
-            raise StoreError(f"fleet store {self.location}: cannot set it up: {self._words(exc)}") from None
+            raise StoreError(f"fleet store {self.location}: cannot set it up: {self._words(exc)}") from exc
 
     def _found_version(self) -> int:
         rows = self.conn.execute("SELECT table_name FROM information_schema.tables WHERE table_schema = %s",

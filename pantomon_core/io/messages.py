@@ -262,7 +262,7 @@ def encode(name: str, message: dict[str, Any]) -> str:
     try:
         return json.dumps(message, separators=(",", ":"), allow_nan=False)
     except (ValueError, TypeError) as exc:
-        raise MessageError(f"{name} message cannot be serialised: {exc}") from None
+        raise MessageError(f"{name} message cannot be serialised: {exc}") from exc
 
 
 def decode(name: str, text: str) -> dict[str, Any]:
@@ -270,9 +270,9 @@ def decode(name: str, text: str) -> dict[str, Any]:
     try:
         message = json.loads(text, parse_constant=_no_constants)
     except MessageError as exc:
-        raise MessageError(f"{name} message is not valid JSON: {exc}") from None
+        raise MessageError(f"{name} message is not valid JSON: {exc}") from exc
     except (json.JSONDecodeError, TypeError, RecursionError, ValueError) as exc:
-        raise MessageError(f"{name} message is not JSON: {exc}") from None
+        raise MessageError(f"{name} message is not JSON: {exc}") from exc
     validate(name, message)
     if not isinstance(message, dict):
         raise MessageError(f"{name} message must be a JSON object")

@@ -104,7 +104,7 @@ def sensors_from_mapping(data: Any, source: str = "sensors") -> Sensors:
         try:
             specs[role] = SensorSpec(Mount.parse(str(entry.get("mount", "+z"))), entry.get("delay_s", 0.0))
         except PantomonError as exc:
-            raise ParameterError(f"{source}.{role}: {exc}") from None
+            raise ParameterError(f"{source}.{role}: {exc}") from exc
     return Sensors(specs["frame"], specs["head"])
 
 
@@ -119,13 +119,13 @@ def load_sensors(path: str | Path) -> Sensors:
     try:
         text = file.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
-        raise ParameterError(f"cannot read parameter file {file}: {exc}") from None
+        raise ParameterError(f"cannot read parameter file {file}: {exc}") from exc
     import yaml
 
     try:
         data = json.loads(text) if file.suffix.lower() == ".json" else yaml.safe_load(text)
     except (json.JSONDecodeError, yaml.YAMLError, ValueError, RecursionError) as exc:
-        raise ParameterError(f"parameter file {file} is not valid: {exc}") from None
+        raise ParameterError(f"parameter file {file} is not valid: {exc}") from exc
     section = data.get(SENSOR_SECTION) if isinstance(data, dict) else None
     return sensors_from_mapping(section, f"parameter file {file}, {SENSOR_SECTION}")
 

@@ -570,7 +570,7 @@ def validate_recording(frame_stamps: npt.ArrayLike, frame_xyz: npt.ArrayLike, he
     try:
         spec = Sensors.of(sensors if sensors is not None else vertical_axis)
     except ParameterError as exc:
-        raise AnalysisError(str(exc)) from None
+        raise AnalysisError(str(exc)) from exc
     notes: list[str] = []
     series = []
     for stamps, xyz, name, sensor in ((frame_stamps, frame_xyz, frame_name, spec.frame),
@@ -652,7 +652,7 @@ def _validate_own_clocks(series: list[tuple[FloatArray, FloatArray]], names: tup
             filled_t, filled, _, w, _ = _fill_gaps(t, a, a, None, MAX_FILLED_GAP_SAMPLES, MAX_FILLED_FRACTION,
                                                    step_s=step)
         except AnalysisError as exc:
-            raise AnalysisError(f"{name}: {exc}") from None
+            raise AnalysisError(f"{name}: {exc}") from exc
         notes += [f"{name}: {x}" for x in w]
         if filled_t.shape[0] != int(clock.index[-1]) + 1:
             raise AnalysisError(f"{name}: its dropped samples could not be placed on its clock")

@@ -265,15 +265,15 @@ def load_baseline(path: str | Path) -> Baseline:
     try:
         text = file.read_text(encoding="utf-8")
     except OSError as exc:
-        raise BaselineError(f"cannot read baseline {file}: {exc.strerror or exc}") from None
+        raise BaselineError(f"cannot read baseline {file}: {exc.strerror or exc}") from exc
     try:
         data = messages.decode("baseline", text)
     except MessageError as exc:
-        raise BaselineError(f"baseline {file} is corrupt: {exc}") from None
+        raise BaselineError(f"baseline {file} is corrupt: {exc}") from exc
     try:
         params = PantographParams.from_mapping(data["params"], source=f"baseline {file}")
     except ParameterError as exc:
-        raise BaselineError(str(exc)) from None
+        raise BaselineError(str(exc)) from exc
     if data.get("params_digest") not in (None, params_digest(params)):
         raise BaselineError(f"baseline {file} is corrupt: its parameters do not match their digest")
     topics = data.get("topics")
@@ -293,7 +293,7 @@ def load_baseline(path: str | Path) -> Baseline:
             spread_uncertainty=matrix("spread_uncertainty"), prior=data.get("prior"),
         )
     except (BaselineError, ValueError) as exc:
-        raise BaselineError(f"baseline {file} is corrupt: {exc}") from None
+        raise BaselineError(f"baseline {file} is corrupt: {exc}") from exc
 
 
 def _now() -> str:

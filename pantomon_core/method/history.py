@@ -70,7 +70,7 @@ def _arrays(params: Sequence[Mapping[str, float]], sigmas: Sequence[Mapping[str,
         else:
             noise = np.array([np.diag([float(s[k]) ** 2 for k in FITTED]) for s in sigmas]).reshape(n, _P, _P)
     except (KeyError, TypeError, ValueError) as exc:
-        raise BaselineError(f"each test needs c_p, k_p, k_s, m_s and their uncertainties: {exc}") from None
+        raise BaselineError(f"each test needs c_p, k_p, k_s, m_s and their uncertainties: {exc}") from exc
     if not (np.all(np.isfinite(values)) and np.all(values > 0) and np.all(np.isfinite(noise))):
         raise BaselineError("a test's identified parameters must be positive and finite, and their uncertainties "
                             "finite")

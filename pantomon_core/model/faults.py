@@ -69,8 +69,8 @@ class Fault:
             raise ParameterError(f"fault {text!r}: expected KIND=SEVERITY, e.g. dashpot_leak=0.9")
         try:
             severity = float(value)
-        except ValueError:
-            raise ParameterError(f"fault {text!r}: severity {value!r} is not a number") from None
+        except ValueError as exc:
+            raise ParameterError(f"fault {text!r}: severity {value!r} is not a number") from exc
         return cls(parse_fault_kind(kind.strip()), severity)
 
     def __str__(self) -> str:
@@ -81,10 +81,10 @@ def parse_fault_kind(name: str) -> FaultKind:
     """The fault kind called ``name``; an unknown name is refused with the list of known ones."""
     try:
         return FaultKind(name)
-    except ValueError:
+    except ValueError as exc:
         raise ParameterError(
             f"unknown fault kind {name!r}; known: {', '.join(k.value for k in FaultKind)}"
-        ) from None
+        ) from exc
 
 
 @dataclass(frozen=True)
@@ -133,5 +133,5 @@ def apply_faults(params: PantographParams, faults: tuple[Fault, ...] | list[Faul
             elif fault.kind is FaultKind.HEAD_FREE_PLAY:
                 play += s * REFERENCE_DISPLACEMENT_M
         except ParameterError as exc:
-            raise ParameterError(f"fault {fault}: {exc}") from None
+            raise ParameterError(f"fault {fault}: {exc}") from exc
     return PlantModel(params=p, hinge_friction_n=friction, head_free_play_m=play, faults=tuple(faults))

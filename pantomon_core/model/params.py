@@ -101,7 +101,7 @@ class PantographParams:
         try:
             return cls(**data)
         except ParameterError as exc:
-            raise ParameterError(f"{source}: {exc}") from None
+            raise ParameterError(f"{source}: {exc}") from exc
 
 
 def load_params(path: str | Path) -> PantographParams:
@@ -115,16 +115,16 @@ def load_params(path: str | Path) -> PantographParams:
     try:
         text = file.read_text(encoding="utf-8")
     except OSError as exc:
-        raise ParameterError(f"cannot read parameter file {file}: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise ParameterError(f"parameter file {file} is not UTF-8 text") from None
+        raise ParameterError(f"cannot read parameter file {file}: {exc.strerror or exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f"parameter file {file} is not UTF-8 text") from exc
     import yaml  # here: the analysis of a bag with the paper's parameters does not read YAML
 
     try:
         data = json.loads(text) if file.suffix.lower() == ".json" else yaml.safe_load(text)
     except (json.JSONDecodeError, yaml.YAMLError, ValueError, RecursionError) as exc:
         kind = file.suffix[1:] or "YAML"
-        raise ParameterError(f"parameter file {file} is not valid {kind}: {exc}") from None
+        raise ParameterError(f"parameter file {file} is not valid {kind}: {exc}") from exc
     if data is None:
         data = {}
     if isinstance(data, dict):

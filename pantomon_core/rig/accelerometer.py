@@ -95,8 +95,8 @@ class Mount:
                  "or quat:QX,QY,QZ,QW: the rotation from the sensor's frame to the pantograph's (z up)")
         try:
             numbers = [float(v) for v in values.split(",")] if values else []
-        except ValueError:
-            raise SensorConfigError(f"unknown mount {spec!r}: expected {forms}") from None
+        except ValueError as exc:
+            raise SensorConfigError(f"unknown mount {spec!r}: expected {forms}") from exc
         if kind.lower() == "rpy" and len(numbers) == 3 and all(math.isfinite(v) for v in numbers):
             rotation = _rotation_from_rpy(*numbers)
         elif kind.lower() == "quat" and len(numbers) == 4 and all(math.isfinite(v) for v in numbers) and \
@@ -171,8 +171,8 @@ class SensorClock:
                 raise SensorConfigError(f"unknown sensor option {key!r}; known: {', '.join(known)}, mount")
             try:
                 values[key] = float(value)
-            except ValueError:
-                raise SensorConfigError(f"sensor option {key}: expected a number, got {value!r}") from None
+            except ValueError as exc:
+                raise SensorConfigError(f"sensor option {key}: expected a number, got {value!r}") from exc
         return cls(**values), mount
 
 

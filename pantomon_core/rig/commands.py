@@ -62,8 +62,8 @@ def parse_command(data: Sequence[float], dims: Sequence[tuple[str, int, int]] = 
         if label.startswith(STAMP_LABEL):
             try:
                 stamp = int(label[len(STAMP_LABEL):])
-            except ValueError:
-                raise ParameterError(f"shaker command stamp {label!r} is not an integer") from None
+            except ValueError as exc:
+                raise ParameterError(f"shaker command stamp {label!r} is not an integer") from exc
     return cmd, stamp
 
 

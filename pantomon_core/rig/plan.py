@@ -67,8 +67,8 @@ def parse_options(items: Sequence[str]) -> dict[str, float]:
             raise ShakerLimitError(f"excitation option {item!r}: expected NAME=VALUE")
         try:
             out[key.strip()] = float(value)
-        except ValueError:
-            raise ShakerLimitError(f"excitation option {item!r}: {value!r} is not a number") from None
+        except ValueError as exc:
+            raise ShakerLimitError(f"excitation option {item!r}: {value!r} is not a number") from exc
     return out
 
 

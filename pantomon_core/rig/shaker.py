@@ -393,9 +393,9 @@ def make_excitation(kind: str, **options: float) -> Excitation:
     """An excitation profile by name (release, impulse, step, chirp, sine) with its options."""
     try:
         cls = EXCITATIONS[kind]
-    except KeyError:
-        raise ShakerLimitError(f"unknown excitation {kind!r}; known: {', '.join(EXCITATIONS)}") from None
+    except KeyError as exc:
+        raise ShakerLimitError(f"unknown excitation {kind!r}; known: {', '.join(EXCITATIONS)}") from exc
     try:
         return cls(**options)
     except TypeError as exc:
-        raise ShakerLimitError(f"excitation {kind}: {exc}") from None
+        raise ShakerLimitError(f"excitation {kind}: {exc}") from exc

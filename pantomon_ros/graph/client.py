@@ -238,7 +238,7 @@ class RigClient:
         except RigError as exc:
             missing = [f"{n}: {why}" for n in nodes if (why := not_ready(n)) is not None]
             missing += [] if connected() else ["this client: its subscriptions not matched"]
-            raise RigError(f"{exc} ({'; '.join(missing)})") from None
+            raise RigError(f"{exc} ({'; '.join(missing)})") from exc
 
     def start_test(self, exciter: str = "exciter", timeout_s: float = DISCOVERY_S) -> str:
         """Start a test (retrying while the exciter has not heard the accelerometers yet); its test id."""

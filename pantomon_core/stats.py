@@ -10,6 +10,7 @@ last bit; cached, as the judgement asks for the same few quantiles again and aga
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from functools import lru_cache
 from statistics import NormalDist
 
@@ -96,9 +97,8 @@ def regularized_gamma(a: float, x: float) -> float:
     return 1.0 - math.exp(log_front) * h
 
 
-def _invert_increasing(cdf: object, p: float, lo: float, hi: float) -> float:
+def _invert_increasing(cdf: Callable[[float], float], p: float, lo: float, hi: float) -> float:
     """The ``x`` in ``[lo, hi]`` with ``cdf(x) = p`` by bisection to the last representable bit."""
-    assert callable(cdf)
     for _ in range(2000):
         mid = 0.5 * (lo + hi)
         if mid in (lo, hi):

@@ -149,7 +149,8 @@ class Exciter(LifecycleNode):
         if self.run is not None:
             return False, f"refused: test {self.run.test_id} is running (abort it first)"
         plan = self.arming.plan
-        assert plan is not None
+        if plan is None:  # (an active exciter was configured with its plan)
+            return False, "refused: the exciter holds no test plan: configure it again"
         self.inputs.poll()
         silent = self.inputs.silent_channel()
         if silent is not None and self.watchdog.expired(silent[1]):
@@ -164,7 +165,7 @@ class Exciter(LifecycleNode):
         test_id = f"{self.p.text('test_id_prefix')}-{stamp}-{self.tests_started:04d}"
         self.run = TestRun(test_id, plan, t0, self.p.number("command_rate_hz"), unit_id=self.p.text("unit_id") or None)
         self.cmd_pub.publish(command_message(plan.engage_command(), self._plant_now_ns()))
-        self._event("start", t0, plan.describe())
+        self._event(self.run, "start", t0, plan.describe())
         self._on_command_tick()
         self.log.info(f"test {test_id}: {plan.describe()}")
         return True, f"started test {test_id}"
@@ -181,14 +182,13 @@ class Exciter(LifecycleNode):
         self.cmd_pub.publish(command_message(SAFE_COMMAND))  # unstamped: at once, and drops the queued plan
         if self.run is not None:
             self.aborts += 1
-            self._event("abort", max(0, runtime.now_ns(self)), None, reason)
+            self._event(self.run, "abort", max(0, runtime.now_ns(self)), None, reason)
             self.log.error(f"test {self.run.test_id} aborted: {reason}")
         self.run = None
 
-    def _event(self, name: str, stamp_ns: int, excitation: dict[str, Any] | None = None,
+    def _event(self, run: TestRun, name: str, stamp_ns: int, excitation: dict[str, Any] | None = None,
                reason: str | None = None) -> None:
-        assert self.run is not None
-        msg = run_event(self.run, name, stamp_ns, excitation, reason)
+        msg = run_event(run, name, stamp_ns, excitation, reason)
         self.event_pub.publish(String(data=messages.encode("test_event", msg)))
 
     # --- timers --------------------------------------------------------------------------------------
@@ -201,7 +201,7 @@ class Exciter(LifecycleNode):
         for name, stamp in run.events_due(runtime.now_ns(self)):
             if name == "end":
                 self.cmd_pub.publish(command_message(SAFE_COMMAND, stamp))
-            self._event(name, stamp)
+            self._event(run, name, stamp)
         if run.ended:
             self.log.info(f"test {run.test_id} ended")
             self.run = None

@@ -14,6 +14,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from typing import TYPE_CHECKING, Any
 
+from pantomon_core.errors import ParameterError
 from pantomon_core.io.validation import AXES
 from pantomon_core.rig.plan import DEFAULT_SETTLE_S, MAX_RELEASES
 from pantomon_core.rig.shaker import EXCITATIONS, ShakerLimits
@@ -49,15 +50,19 @@ class Values:
 
     values: Mapping[str, Value] = field(default_factory=dict)
 
-    def number(self, name: str) -> float:
+    def _of_type(self, name: str, kind: type | tuple[type, ...], what: str) -> Any:
+        """The value of ``name``, refused unless it is of ``kind`` (rclpy checks the declared type: this is the
+        type checker's check, and a table whose default has another type than its use)."""
         value = self.values[name]
-        assert isinstance(value, (int, float))
-        return float(value)
+        if not isinstance(value, kind):
+            raise ParameterError(f"parameter {name}: expected {what}, got {value!r}")
+        return value
+
+    def number(self, name: str) -> float:
+        return float(self._of_type(name, (int, float), "a number"))
 
     def integer(self, name: str) -> int:
-        value = self.values[name]
-        assert isinstance(value, int)
-        return int(value)
+        return int(self._of_type(name, int, "an integer"))
 
     def flag(self, name: str) -> bool:
         return bool(self.values[name])
@@ -66,14 +71,10 @@ class Values:
         return str(self.values[name])
 
     def texts(self, name: str) -> list[str]:
-        value = self.values[name]
-        assert isinstance(value, list)
-        return [str(v) for v in value if str(v).strip()]
+        return [str(v) for v in self._of_type(name, list, "a list of strings") if str(v).strip()]
 
     def numbers(self, name: str) -> list[float]:
-        value = self.values[name]
-        assert isinstance(value, list)
-        return [float(v) for v in value]
+        return [float(v) for v in self._of_type(name, list, "a list of numbers")]
 
 
 def declare(node: Node, table: Sequence[Param], refuse: Callable[[dict[str, Value]], str | None] | None = None,

@@ -150,7 +150,8 @@ class LivePhase:
                 np.concatenate([[v0], v]))
 
     def _integrate(self, t_s: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        assert self._last is not None and self.level_mps2 is not None and self.release_s is not None
+        if self._last is None or self.level_mps2 is None or self.release_s is None:
+            raise PantomonError("the phase preview integrates only after the release and its rest level")
         t_prev, a_prev, v_prev, x_prev = self._last
         t = np.asarray(t_s, float)
         if t[0] <= t_prev:  # (repeats or disorder: only the samples after the last one integrated)

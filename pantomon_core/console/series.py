@@ -152,11 +152,12 @@ class MinMaxCurve(Curve):
         t = np.asarray(t_s, float)
         if t.size == 0:
             return
-        if self.t0 is None:
-            self.start(float(t[0]))
-        assert self.t0 is not None
+        t0 = self.t0
+        if t0 is None:
+            t0 = float(t[0])
+            self.start(t0)
         values = np.asarray(y, float)
-        idx = np.floor((t - self.t0) / self.bucket_s).astype(np.int64)
+        idx = np.floor((t - t0) / self.bucket_s).astype(np.int64)
         if self._last_index is not None and idx[0] < self._last_index:
             first = int(np.searchsorted(idx, self._last_index)) if idx[-1] >= idx[0] else 0
             keep = slice(first, None) if first else idx >= self._last_index

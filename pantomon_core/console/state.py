@@ -183,10 +183,14 @@ class ConsoleState:
         self.rate_hz: dict[str, float] = {}
         fine = max(1, round(1000.0 / c.phase_rate_hz))  # at 1 kHz; each test's from the rate heard
         self.curves: dict[str, Curve] = {}
+        self.traces: dict[str, MinMaxCurve] = {}  # (the live curves among them, by channel, as their types)
+        self.phases: dict[str, PointCurve] = {}
         for dof in DOFS:
-            self.curves[f"trace_{dof}"] = MinMaxCurve(c.trace_bucket_s, c.trace_points, c.idle_window_s)
+            self.curves[f"trace_{dof}"] = self.traces[dof] = MinMaxCurve(c.trace_bucket_s, c.trace_points,
+                                                                          c.idle_window_s)
             self.curves[f"model_trace_{dof}"] = Curve(("t_s", "a_mps2"), (3, 4))
-            self.curves[f"phase_{dof}"] = PointCurve(("x_m", "v_mps", "t_s"), (6, 5, 3), fine, c.phase_points)
+            self.curves[f"phase_{dof}"] = self.phases[dof] = PointCurve(("x_m", "v_mps", "t_s"), (6, 5, 3), fine,
+                                                                         c.phase_points)
             self.curves[f"model_phase_{dof}"] = Curve(("x_m", "v_mps"), (6, 5))
             self.curves[f"final_phase_{dof}"] = Curve(("x_m", "v_mps"), (6, 5))
             self.curves[f"refs_{dof}"] = Curve(("x_m", "v_mps"), (6, 5))
@@ -225,12 +229,10 @@ class ConsoleState:
             swing = held_head_rad_s(self.config.params)
             self.test.preview = {dof: LivePhase(float(z0[k]), swing) for k, dof in enumerate(DOFS)}
         for dof in DOFS:
-            trace = self.curves[f"trace_{dof}"]
-            assert isinstance(trace, MinMaxCurve)
+            trace = self.traces[dof]
             trace.window_s = None
             trace.start(start_s, mode="test")
-            phase = self.curves[f"phase_{dof}"]
-            assert isinstance(phase, PointCurve)
+            phase = self.phases[dof]
             phase.restart(self._phase_stride(dof))
             for name in ("model_trace", "model_phase", "final_phase", "refs"):
                 self.curves[f"{name}_{dof}"].clear()
@@ -251,8 +253,7 @@ class ConsoleState:
                 steps = np.diff(t_s)
                 if np.any(steps > 0):
                     self.rate_hz[channel] = 1.0 / float(median(steps[steps > 0]))
-            trace = self.curves[f"trace_{channel}"]
-            assert isinstance(trace, MinMaxCurve)
+            trace = self.traces[channel]
             t = self.test
             if t is None or (t.end_s is not None and float(t_s[0]) > t.end_s + AFTER_END_S and t.samples[channel] == 0):
                 if trace.window_s is None:  # back to the rolling view: no test, or one heard of only after it
@@ -273,8 +274,7 @@ class ConsoleState:
                 return
             rel, x, v = preview.add(ts, y)
             if rel.size:
-                phase = self.curves[f"phase_{channel}"]
-                assert isinstance(phase, PointCurve)
+                phase = self.phases[channel]
                 phase.add(x, v, rel)
             if preview.level_mps2 is not None and channel not in t.model_traced and t.z0 is not None \
                     and t.release_s is not None:

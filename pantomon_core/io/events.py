@@ -86,6 +86,13 @@ def release_from_events(events: Iterable[dict[str, Any]]) -> float | None:
     return float(releases[0]["stamp_s"]) if len(releases) == 1 else None
 
 
+def _duration_s(value: object) -> float | None:
+    """A duration an event states: a finite non-negative number of seconds, else None."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value >= 0:
+        return float(value)
+    return None
+
+
 def _planned(events: Iterable[Any]) -> dict[str, Any]:
     """The excitation the (one) start event describes, else empty."""
     starts = [e for e in events if isinstance(e, dict) and e.get("event") == "start"]
@@ -181,13 +188,11 @@ def release_spans(events: Iterable[Any], start_s: float, end_s: float) -> tuple[
     if len(instants) <= 1:
         return tuple(ReleaseSpan(1, t, start_s, end_s) for t in instants)
     plan = _planned(listed)
-    hold, approach = plan.get("hold_s"), plan.get("approach_s")
-    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0
-               for v in (hold, approach)):
+    hold, approach = _duration_s(plan.get("hold_s")), _duration_s(plan.get("approach_s"))
+    if hold is None or approach is None:
         raise AnalysisError(f"the test holds {len(instants)} releases, but its start event does not state the hold "
                             "and the approach before each: the releases cannot be told apart")
-    assert isinstance(hold, (int, float)) and isinstance(approach, (int, float))
-    bounds = [start_s, *(t - float(hold) - float(approach) for t in instants[1:]), end_s]
+    bounds = [start_s, *(t - hold - approach for t in instants[1:]), end_s]
     spans = []
     for j, t in enumerate(instants):
         lo, hi = bounds[j], bounds[j + 1]

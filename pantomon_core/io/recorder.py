@@ -166,11 +166,12 @@ class Recorder:
         event = self._event(msgtype, data) if topic == TEST_EVENTS_TOPIC else None
         if event is not None and self.on_event is not None:
             self.on_event(event)
-        if not self.split:
-            assert self._writer is not None and self._summary is not None
+        if self.split:
+            self._write_split(topic, msgtype, stamp_ns, data, event)
+        elif self._writer is not None and self._summary is not None:  # (an unsplit recorder opens both at once)
             self._put(self._writer, self._summary, topic, msgtype, stamp_ns, data)
-            return
-        self._write_split(topic, msgtype, stamp_ns, data, event)
+        else:
+            raise BagError("the recorder has no bag open to write to")
 
     def _put(self, writer: BagWriter, summary: BagSummary, topic: str, msgtype: str, stamp_ns: int,
              data: bytes) -> None:

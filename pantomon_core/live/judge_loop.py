@@ -26,6 +26,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
+from pantomon_core.errors import AnalysisError
 from pantomon_core.io.events import planned_releases, planned_settle_s
 from pantomon_core.io.sensors import Sensors
 from pantomon_core.live.judging import FleetConfig, JudgeBaseline, Judged, events_unit
@@ -189,14 +190,14 @@ class JudgeLoop:
         while the worker reads it from the fleet store."""
         if self.fleet is None:
             return self.judge.baseline, ""
-        assert s.test_id is not None and s.start_s is not None
-        if self._unit_test != s.test_id or self._unit is None:
-            self._unit_test = s.test_id
-            self._unit = self.worker.unit_baseline(self.fleet, tuple(s.events), s.start_s, self.judge)
+        test_id, start_s = s.under_way()
+        if self._unit_test != test_id or self._unit is None:
+            self._unit_test = test_id
+            self._unit = self.worker.unit_baseline(self.fleet, tuple(s.events), start_s, self.judge)
             return None
         if not self._unit.done():
             return None
-        unit = self._unit_baseline(s.test_id)
+        unit = self._unit_baseline(test_id)
         if unit is None:
             return self.judge.baseline, ""
         return unit.baseline, unit.description if unit.unit_history else ""
@@ -204,7 +205,8 @@ class JudgeLoop:
     def _judged(self, job: _Job) -> Judged:
         if job.judged is not None:
             return job.judged
-        assert job.future is not None
+        if job.future is None:  # (a job is made with its judgement or its future)
+            return Judged.unknown("analysis failed: the test was never sent to the analysis")
         try:
             return job.future.result()
         except Exception as exc:  # a dead worker: UNKNOWN, never HEALTHY
@@ -277,8 +279,11 @@ def _releases_heard(s: Segmenter) -> int:
 def _first_release(s: Segmenter) -> float:
     """The test's first release instant (the newest when the events hold none, which the callers exclude)."""
     stamps = _release_stamps(s)
-    assert s.release_s is not None
-    return min(stamps) if stamps else s.release_s
+    if stamps:
+        return min(stamps)
+    if s.release_s is None:
+        raise AnalysisError(f"no release of test {s.test_id} has been heard")
+    return s.release_s
 
 
 __all__ = ["FinalOut", "FirmOut", "JudgeLoop"]

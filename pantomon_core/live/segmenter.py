@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from pantomon_core.errors import AnalysisError
 from pantomon_core.io import messages
 from pantomon_core.io.events import samples_within
 from pantomon_core.io.validation import first_paired_stamp
@@ -185,10 +186,10 @@ class Segmenter:
                 self.dropped_tests.append(test_id)
                 self._reset()
                 return None
-            assert self.start_s is not None
-            if self.start_s < self.first_sample_s - 1e-3:
+            _, start_s = self.under_way()
+            if start_s < self.first_sample_s - 1e-3:
                 seg = self._cut(stamp, aborted=True, reason=(
-                    f"this node started {self.first_sample_s - self.start_s:.1f} s into the test: only part of it "
+                    f"this node started {self.first_sample_s - start_s:.1f} s into the test: only part of it "
                     "was received"))
                 self._reset()
                 return seg
@@ -208,16 +209,22 @@ class Segmenter:
     def _late_start(self) -> str | None:
         """The start event came so late that the samples after the start were no longer kept (only ``pre_s`` of
         them are while no test is under way): the reason, else None."""
-        assert self.start_s is not None
+        _, start_s = self.under_way()
         t = self.frame.t
         if t.shape[0] < 3:
             return None
         period = float(median(np.diff(t[: min(t.shape[0], 1000)])))
         first = float(t[0])
-        if first > self.start_s + 1.5 * max(period, 0.0) and first - self.start_s > 1e-3:
-            return (f"this node heard the test's start {first - self.start_s:.1f} s late: the samples of the first "
-                    f"{first - self.start_s:.1f} s were no longer kept")
+        if first > start_s + 1.5 * max(period, 0.0) and first - start_s > 1e-3:
+            return (f"this node heard the test's start {first - start_s:.1f} s late: the samples of the first "
+                    f"{first - start_s:.1f} s were no longer kept")
         return None
+
+    def under_way(self) -> tuple[str, float]:
+        """The test under way's id and start instant, s; refused when none is."""
+        if self.test_id is None or self.start_s is None:
+            raise AnalysisError("no test is under way")
+        return self.test_id, self.start_s
 
     def _begin(self, test_id: str, start_s: float, from_events: bool) -> None:
         self.test_id = test_id
@@ -297,8 +304,7 @@ class Segmenter:
             self._begin(f"auto-{self.auto_count}", max(earliest_s, t_s - self.pre_s), from_events=False)
             self._last_active_s = t_s
             return True
-        assert self._rest is not None
-        if np.isfinite(g):
+        if np.isfinite(g) and self._rest is not None:  # (a finite g has set the rest level: _deviation)
             self._rest += 0.01 * (g - self._rest)  # slow tracking of the rest level
         return False
 
@@ -324,7 +330,6 @@ class Segmenter:
         test is under way."""
         if not self.recording:
             return None
-        assert self.start_s is not None
         return self._cut(self.latest(), aborted=False, since_s=since_s)
 
     def _maybe_complete(self) -> Segment | None:
@@ -335,12 +340,12 @@ class Segmenter:
         return None
 
     def _cut(self, end_s: float, aborted: bool, reason: str = "", since_s: float | None = None) -> Segment:
-        assert self.test_id is not None and self.start_s is not None
-        begin = self.start_s if since_s is None else max(self.start_s, since_s)
+        test_id, start_s = self.under_way()
+        begin = start_s if since_s is None else max(start_s, since_s)
         parts = [samples_within(ch.t, ch.a, begin, end_s) for ch in (self.frame, self.head)]
-        origin = None if since_s is None else first_paired_stamp(self.frame.t, self.head.t, self.start_s, end_s)
-        return Segment(self.test_id, parts[0][0], parts[0][1], parts[1][0], parts[1][1], self.release_s, aborted,
-                       reason, float(self.start_s), float(end_s), tuple(self.events), origin)
+        origin = None if since_s is None else first_paired_stamp(self.frame.t, self.head.t, start_s, end_s)
+        return Segment(test_id, parts[0][0], parts[0][1], parts[1][0], parts[1][1], self.release_s, aborted,
+                       reason, float(start_s), float(end_s), tuple(self.events), origin)
 
 
 def warm_up_segment(rate_hz: float = 1000.0, duration_s: float = 12.0) -> Segment:

@@ -151,7 +151,8 @@ class SimulatedRig:
     def swap_plant(self, plant: PlantModel) -> None:
         """New parameters from the current state on (the accelerometers' filters keep their history)."""
         old = self.sim.linear
-        assert old is not None
+        if old is None:
+            raise ParameterError("plants with nonlinear faults are not simulated live: the plant cannot be swapped")
         self.sim.plant = plant
         self.sim.linear = LinearPlant(plant.params, self.sim.dt_internal_s, self.config.coupling, old.state,
                                       self._head_gain(plant))

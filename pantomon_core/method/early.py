@@ -106,8 +106,7 @@ def early_fit_data(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: F
             level, sigma = float(np.mean(a[hold])), robust_noise_std(a[hold])
             if noise_scale[k] != 1.0:
                 sigma *= noise_scale[k]
-        else:
-            assert rest is not None
+        elif rest is not None:  # (neither a hold nor a rest is refused above)
             level, sigma = rest.level_mps2[k], rest.noise_std_mps2[k]
         noise.append(sigma)
         acc.append(a[idx:stop] - level)

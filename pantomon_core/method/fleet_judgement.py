@@ -176,8 +176,8 @@ def test_record(analysis: Mapping[str, Any], *, unit_id: str | None, test_id: st
     """The store's record of a judged test from its analysis (``AnalysisResult.as_dict()``, the JSON of
     ``pantomon analyse --json``) and the baseline it was judged against."""
     fault = analysis.get("fault") if isinstance(analysis.get("fault"), Mapping) else None
-    ident = analysis.get("identification") if isinstance(analysis.get("identification"), Mapping) else {}
-    assert ident is not None
+    found = analysis.get("identification")
+    ident: Mapping[str, Any] = found if isinstance(found, Mapping) else {}
     return TestRecord(
         unit_id=unit_id, test_id=test_id, started_s=float(started_s), verdict=str(analysis["verdict"]),
         reason=str(analysis.get("reason", "")), fault_type=None if fault is None else str(fault.get("type")),

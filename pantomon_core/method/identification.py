@@ -18,6 +18,7 @@ from __future__ import annotations
 import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Literal, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -352,6 +353,12 @@ class _FreeResponseFit:
         v.update({k: float(x) for k, x in zip(FITTED, fitted, strict=True)})
         return v
 
+    @overload
+    def evaluate(self, theta: FloatArray, n: int, jacobian: Literal[True]) -> tuple[FloatArray, FloatArray]: ...
+
+    @overload
+    def evaluate(self, theta: FloatArray, n: int, jacobian: bool) -> tuple[FloatArray, FloatArray | None]: ...
+
     def evaluate(self, theta: FloatArray, n: int, jacobian: bool) -> tuple[FloatArray, FloatArray | None]:
         """The model at the first ``n`` times, (n, 2), and its Jacobian (n, 2, len(theta)) when asked."""
         v = self.values(theta)
@@ -456,7 +463,6 @@ def _linear_start(response: _FreeResponseFit, theta: FloatArray, y: FloatArray, 
     the guess's best explanation of the data rather than from the reconstruction's displacements alone."""
     n = y.shape[0] if mask is None else int(np.count_nonzero(mask))
     _, jac = response.evaluate(theta, n, jacobian=True)
-    assert jac is not None
     linear = (jac[:, :, 4:8] * w[:n, :, None]).reshape(2 * n, 4)
     target = (y[:n] * w[:n]).ravel()
     if not (np.all(np.isfinite(linear)) and np.all(np.isfinite(target))):
@@ -503,7 +509,6 @@ def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, floa
         def evaluate(theta: FloatArray) -> tuple[FloatArray, FloatArray]:
             with np.errstate(over="ignore", invalid="ignore"):
                 model, jac = response.evaluate(theta, n, jacobian=True)
-            assert jac is not None
             r = ((model - y[:n]) * w[:n]).ravel()
             j = (jac * w[:n, :, None]).reshape(2 * n, theta.size)
             if not (np.isfinite(r).all() and np.isfinite(j).all()):  # overflow: those samples left out
@@ -529,19 +534,20 @@ def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, floa
             theta = solve(theta, leading).x
         return solve(theta)
 
-    fit: LsqResult | None = None
     if start is not None:
         fit = solve(np.asarray(start, float))
     else:
         from_modes = params_from_modes(modes, guess) if modes is not None else None
+        moded: LsqResult | None = None
         if from_modes is not None:
             factors = np.array([getattr(from_modes, k) / getattr(guess, k) for k in FITTED])
             if np.all(np.abs(np.log(factors)) < 5.0):
-                fit = from_params(np.log(factors))
-        if fit is None or _ratio(fit) > RETRY_FIT_RATIO:
+                moded = from_params(np.log(factors))
+        if moded is None or _ratio(moded) > RETRY_FIT_RATIO:
             healthy = from_params(np.zeros(4))
-            fit = healthy if fit is None or healthy.cost < fit.cost else fit
-    assert fit is not None
+            fit = healthy if moded is None or healthy.cost < moded.cost else moded
+        else:
+            fit = moded
     if _ratio(fit) > RETRY_FIT_RATIO and start is None:
         # before calling the response nonlinear, make sure no other start explains it linearly
         for restart_factors in RESTARTS:
@@ -653,7 +659,6 @@ def identify_joint(datas: Sequence[FitData], guess: PantographParams, x0_guesses
             n = data.t_s.shape[0]
             with np.errstate(over="ignore", invalid="ignore"):
                 model, jac = response.evaluate(theta_j, n, jacobian=True)
-            assert jac is not None
             w = data.weight
             rj = ((model - data.accel_mps2) * w).ravel()
             jj = (jac * w[:, :, None]).reshape(2 * n, theta_j.size)

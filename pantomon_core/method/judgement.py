@@ -64,6 +64,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from pantomon_core.errors import AnalysisError
 from pantomon_core.method.baseline import Baseline
 from pantomon_core.method.identification import Identification
 from pantomon_core.method.verdict import COMPONENT, FaultEstimate, Verdict, VerdictKey
@@ -529,10 +530,11 @@ def decide(ident: Identification, baseline: Baseline) -> Decision:
         by = worst if any(k == worst for k, _ in fired) else max((k for k, _ in fired), key=lambda k: abs(z[k]))
         evidence = f"|z| {abs(z[by]):.1f} > {c[by]:.2f}" + ("" if by == worst else f" on {by}")
         decided_by, decided = by, c[by]
-    else:
-        assert joint and t2_limit is not None and limits.joint is not None
+    elif joint and t2_limit is not None and limits.joint is not None:
         evidence = f"joint T2 {jt.t2:.1f} > {t2_limit:.1f}, largest |z| {abs(z[worst]):.1f} on {worst}"
         decided_by, decided = JOINT, limits.joint
+    else:  # a fault reported here fired one test or the joint one
+        raise AnalysisError("a fault was found by neither a parameter's test nor the joint test")
     text = (f"{COMPONENT[kind]}: {worst} {change} of {100 * abs(severity):.1f} % +- {100 * uncertainty:.1f} % "
             f"({evidence} for {rate})")
     if abs(severity) >= FAULTY_SEVERITY:

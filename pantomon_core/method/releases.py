@@ -114,9 +114,8 @@ def identify_releases(fitted: Sequence[ReleaseFitted], params: PantographParams,
     used = [r for r in fitted if r.identification is not None and r.data is not None]
     if not used:
         raise AnalysisError("no release could be identified")
-    if len(used) == 1:
-        assert used[0].identification is not None
-        return used[0].identification
+    if len(used) == 1 and (alone := used[0].identification) is not None:
+        return alone
     singles = [r.identification for r in used if r.identification is not None]
     datas = [r.data for r in used if r.data is not None]
     try:
@@ -219,8 +218,9 @@ def analyse_releases(t_s: FloatArray, frame_vertical: FloatArray, head_vertical:
 def _first_release_features(first: ReleaseFitted, params: PantographParams, baseline: Baseline,
                             joint: Identification | None) -> PhaseAnalysis:
     """The paper's features of the test's first release, its phase trajectories smoothed on the joint model."""
-    assert first.reconstruction is not None
     rec = first.reconstruction
+    if rec is None:
+        raise AnalysisError("the test's first release has no reconstruction to take its features from")
     error = first.error or None
     own = joint.release(1) if joint is not None and joint.releases and first.identification is not None else \
         first.identification

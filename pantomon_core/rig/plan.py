@@ -420,7 +420,8 @@ class TestRun:
             stamp = self.t0_ns + round(self.next_k * period_ns)
             due = releases[self.releases_sent] if self.releases_sent < len(releases) else None
             if due is not None and due <= min(stamp, horizon):
-                assert self.plan.release_s is not None
+                if self.plan.release_s is None:  # (a plan with release instants has a first one)
+                    raise ShakerLimitError("the excitation plans release instants but no first release")
                 cmd = self.plan.command_at(self.plan.release_s)  # every release lets go alike: the first's command
                 self.releases_sent += 1
                 self.last_mode = cmd.mode

@@ -189,7 +189,8 @@ def _weak_step_slow(plant: LinearPlant) -> _Stepper:
 
     def step_slow(mode: int, u: float = 0.0, u_dot: float = 0.0, f: float = 0.0) -> tuple[float, float]:
         target = ref()
-        assert target is not None  # only the plant itself holds this function
+        if target is None:  # only the plant itself holds this function
+            raise ParameterError("the plant this step belongs to no longer exists")
         return target._step_slow(mode, u, u_dot, f)
 
     return step_slow

@@ -303,7 +303,8 @@ class RigSimulator:
     def measure_clocked(self, states: FloatArray, accels: FloatArray) -> ClockedSamples:
         """Each accelerometer's samples on its own clock from the plant's states and accelerations of a block (at
         the plant's next internal steps)."""
-        assert self.clocked is not None
+        if self.clocked is None:
+            raise ParameterError("the accelerometers share the plant's clock: their samples are measure()'s")
         n = states.shape[0]
         t = np.asarray((self._steps_done + np.arange(n)) * self.dt_internal_s, dtype=np.float64)
         self._steps_done += n

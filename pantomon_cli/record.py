@@ -111,6 +111,8 @@ def cmd_record(args: argparse.Namespace) -> int:
         print(f"wrote {bag.path}: {bag.total} messages ({per_topic})", flush=True)
     if args.split_per_test:
         print(f"{len(bags)} test bag(s); {recorder.dropped} message(s) outside any test not recorded", flush=True)
+    for note in recorder.notes():
+        print(f"note: {note}", flush=True)
     return EXIT_OK
 
 

@@ -285,3 +285,35 @@ def test_a_bag_without_samples_in_its_test_is_unknown(tmp_path) -> None:
     result = analyse_bag(bag)
     assert result.verdict == "UNKNOWN"
     assert f"no messages on {FRAME_ACCEL_TOPIC} between the start and the end of the test t-2" in result.reason
+
+
+@pytest.mark.parametrize("split", [True, False])
+def test_malformed_test_events_are_counted_and_noted(tmp_path, split: bool) -> None:
+    """Messages on the events' topic that are not test events are recorded as received, cut nothing, and the
+    recording's notes say how many there were."""
+    out = tmp_path / "rec"
+    imu = iter(_imu_records(40, FRAME_ACCEL_FRAME_ID))
+    with Recorder(out, "mcap", split_per_test=split) as rec:
+        rec.write(TEST_EVENTS_TOPIC, STRING, T0, _event("A", "start", T0))
+        for k in range(40):
+            stamp, raw = next(imu)
+            rec.write(FRAME_ACCEL_TOPIC, IMU_TYPE, stamp, raw)
+            if k == 10:
+                rec.write(TEST_EVENTS_TOPIC, STRING, T0 + 10**9, _string("{not json"))
+            if k == 20:
+                rec.write(TEST_EVENTS_TOPIC, STRING, T0 + 2 * 10**9, _string('["start"]'))
+                rec.write(TEST_EVENTS_TOPIC, STRING, T0 + 3 * 10**9, _string('{"event": "end", "stamp_s": 1}'))
+        assert rec.current_test == ("A" if split else None)
+    bags = rec.bags
+    assert rec.malformed_events == 3
+    assert [b.counts[TEST_EVENTS_TOPIC] for b in bags] == [4]  # recorded all the same, in the one bag
+    assert bags[0].counts[FRAME_ACCEL_TOPIC] == 40  # no test cut short by the event-like end
+    assert rec.notes() == [f"3 malformed test event(s) on {TEST_EVENTS_TOPIC} (not a JSON object with a test_id; "
+                           f"the first received at {(T0 + 10**9) * 1e-9:.3f} s)" + ("; they cut no test" if split
+                                                                                      else "")]
+
+
+def test_a_recording_without_malformed_events_has_no_notes(tmp_path) -> None:
+    with Recorder(tmp_path / "rec") as rec:
+        rec.write(TEST_EVENTS_TOPIC, STRING, T0, _event("A", "start", T0))
+    assert rec.malformed_events == 0 and rec.notes() == []

@@ -423,6 +423,9 @@ class FleetStore:
     location: str
     _secret_source: str = ""
 
+    _driver_errors: tuple[type[Exception], ...] = ()
+    """What the database driver raises (sqlite3's, psycopg's errors): a store's failure, said as a StoreError."""
+
     def __init__(self, read_only: bool = False) -> None:
         self.schema_version = 0
         self.read_only = read_only
@@ -485,13 +488,12 @@ class FleetStore:
             raise StoreError(f"fleet store {self.location} was opened only to read: test {rec.test_id} not recorded")
         query = (f"INSERT INTO tests ({', '.join(_COLUMNS)}) VALUES ({', '.join('?' * len(_COLUMNS))}) "
                  "ON CONFLICT DO NOTHING")
+        failures: tuple[type[Exception], ...] = (*self._driver_errors, ValueError)  # (a value JSON cannot hold)
         try:
             with self._transaction():
                 cur = self._execute(self.dialect.sql(query), _row(rec, _now_iso()))
                 return bool(cur.rowcount == 1)
-        except StoreError:
-            raise
-        except Exception as exc:
+        except failures as exc:
             raise StoreError(f"fleet store {self.location}: cannot record test {rec.test_id}: "
                              f"{type(exc).__name__}: {self._words(exc)}") from exc
 
@@ -499,9 +501,7 @@ class FleetStore:
     def _read(self, query: str, args: Sequence[Any] = ()) -> list[tuple[Any, ...]]:
         try:
             return self._fetch(query, args)
-        except StoreError:
-            raise
-        except Exception as exc:
+        except self._driver_errors as exc:
             raise StoreError(f"fleet store {self.location}: cannot read it: {type(exc).__name__}: "
                              f"{self._words(exc)}") from exc
 
@@ -614,6 +614,7 @@ class SqliteStore(FleetStore):
     """
 
     dialect = SQLITE
+    _driver_errors = (sqlite3.Error,)
 
     def __init__(self, path: str | Path, create: bool = True, read_only: bool = False, verify: bool = True) -> None:
         super().__init__(read_only)
@@ -807,7 +808,7 @@ class PostgresStore(FleetStore):
             import psycopg
         except ImportError as exc:
             raise StoreError("a PostgreSQL fleet store needs psycopg 3: pip install 'pantomon[fleet]'") from exc
-        self._errors = psycopg.Error
+        self._driver_errors = (psycopg.Error,)
         try:
             self.conn = psycopg.connect(address, autocommit=True, connect_timeout=PG_CONNECT_TIMEOUT_S)
         except psycopg.Error as exc:
@@ -840,7 +841,7 @@ class PostgresStore(FleetStore):
                     if again < SCHEMA_VERSION:
                         self._migrate(again)
                     self.schema_version = SCHEMA_VERSION
-        except self._errors as exc:
+        except self._driver_errors as exc:
             raise StoreError(f"fleet store {self.location}: cannot set it up: {self._words(exc)}") from exc
 
     def _found_version(self) -> int:

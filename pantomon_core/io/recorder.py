@@ -15,6 +15,10 @@ its test id:
 - after the test's ``end`` or ``abort`` the segment stays open until its ``final`` verdict was written or
   ``linger_s`` (receive time) have passed, so the bag also holds the rig's judgement of the test;
 - messages outside every segment are not recorded (counted in :attr:`Recorder.dropped`).
+
+Messages on the test events' topic that are not test events (not a ``std_msgs/String`` of a JSON object with a
+``test_id``) are recorded like any other message and cut nothing: they are counted
+(:attr:`Recorder.malformed_events`) and :meth:`Recorder.notes` says so.
 """
 
 from __future__ import annotations
@@ -143,6 +147,8 @@ class Recorder:
         self.on_event = on_event
         self.received: dict[str, int] = {}
         self.dropped = 0
+        self.malformed_events = 0
+        self._first_malformed_ns: int | None = None
         self.bags: list[BagSummary] = []
         self._segment: _Segment | None = None
         self._writer: BagWriter | None = None
@@ -166,12 +172,26 @@ class Recorder:
         event = self._event(msgtype, data) if topic == TEST_EVENTS_TOPIC else None
         if event is not None and self.on_event is not None:
             self.on_event(event)
+        elif event is None and topic == TEST_EVENTS_TOPIC:
+            self.malformed_events += 1
+            if self._first_malformed_ns is None:
+                self._first_malformed_ns = stamp_ns
         if self.split:
             self._write_split(topic, msgtype, stamp_ns, data, event)
         elif self._writer is not None and self._summary is not None:  # (an unsplit recorder opens both at once)
             self._put(self._writer, self._summary, topic, msgtype, stamp_ns, data)
         else:
             raise BagError("the recorder has no bag open to write to")
+
+    def notes(self) -> list[str]:
+        """What the recording's user should know beyond the counts: the messages on the test events' topic that
+        were not test events (recorded as received all the same; split per test, they cut no test)."""
+        if not self.malformed_events:
+            return []
+        cut = "; they cut no test" if self.split else ""
+        first = self._first_malformed_ns or 0
+        return [f"{self.malformed_events} malformed test event(s) on {TEST_EVENTS_TOPIC} (not a JSON object with a "
+                f"test_id; the first received at {first * 1e-9:.3f} s){cut}"]
 
     def _put(self, writer: BagWriter, summary: BagSummary, topic: str, msgtype: str, stamp_ns: int,
              data: bytes) -> None:
@@ -184,7 +204,7 @@ class Recorder:
             return None
         try:
             event = json.loads(string_text(data))
-        except Exception:  # not an event we understand (rosbags' deserialiser raises many kinds): it cuts nothing
+        except (BagError, ValueError, RecursionError):  # not a String record, not JSON: not an event, it cuts nothing
             return None
         if not isinstance(event, dict) or not isinstance(event.get("test_id"), str) or not event["test_id"]:
             return None
@@ -226,7 +246,7 @@ class Recorder:
     def _is_final_verdict(self, data: bytes, test_id: str) -> bool:
         try:
             v = json.loads(string_text(data))
-        except Exception:  # (as in _event)
+        except (BagError, ValueError, RecursionError):  # (as in _event)
             return False
         return isinstance(v, dict) and v.get("test_id") == test_id and v.get("status") == "final"
 

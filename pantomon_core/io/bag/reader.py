@@ -204,7 +204,7 @@ def _events(records: RawRecords) -> tuple[list[dict[str, Any]], tuple[int, str] 
     for i in range(len(records)):
         try:
             events.append(json.loads(string_text(records.blob(i))))
-        except Exception as exc:  # json's ValueError, or whatever rosbags' deserialiser raises for a broken record
+        except (BagError, ValueError, RecursionError) as exc:  # not a String record (string_text), not JSON text
             refused += 1
             problem = problem or (f"the first, received at {int(records.log_ns[i]) * 1e-9:.3f} s: "
                                   f"{type(exc).__name__}: {exc}")

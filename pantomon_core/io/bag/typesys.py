@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from pantomon_core.errors import BagError
 from pantomon_core.io.cdr import IMU_TYPE, STRING_TYPE, decode_string
 from pantomon_core.io.imu_codec import ImuSample
 
@@ -57,12 +58,18 @@ def imu_sample(raw: bytes) -> ImuSample:
 
 def string_text(raw: bytes) -> str:
     """The text of a ``std_msgs/String`` record of any CDR encoding: little-endian records read directly
-    (:func:`pantomon_core.io.cdr.decode_string`), others deserialised by rosbags; raises what rosbags raises for a
-    record it cannot read."""
+    (:func:`pantomon_core.io.cdr.decode_string`), others deserialised by rosbags; :class:`BagError` for a record
+    rosbags cannot read either (its ``SerdeError`` the cause)."""
     text = decode_string(raw)
     if text is not None:
         return text
-    m: Any = typestore().deserialize_cdr(raw, STRING_TYPE)
+    store = typestore()
+    from rosbags.serde import SerdeError  # (loaded with the typestore)
+
+    try:
+        m: Any = store.deserialize_cdr(raw, STRING_TYPE)
+    except SerdeError as err:
+        raise BagError(f"not a {STRING_TYPE} record: {err}") from err
     return str(m.data)
 
 

@@ -30,7 +30,9 @@ class BagWriter:
     """
 
     def __init__(self, path: str | Path, storage: str = "mcap") -> None:
-        from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+        import sqlite3
+
+        from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer, WriterError
 
         self.path = Path(path)
         if storage not in STORAGES:
@@ -44,7 +46,7 @@ class BagWriter:
             if storage == "mcap":
                 self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
             self._writer.open()
-        except Exception as err:  # rosbags raises its WriterError, and OSError or sqlite's errors from below it
+        except (WriterError, OSError, sqlite3.Error) as err:  # rosbags', and the file system's or SQLite's below it
             raise BagError(f"cannot create bag {self.path}: {err}") from err
         self._connections: dict[str, Connection] = {}
 

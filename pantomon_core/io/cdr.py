@@ -1,11 +1,11 @@
-"""The little-endian CDR layouts (XCDR1, the encoding rclpy and rosbag2 write) of the two messages pantomon reads and
-writes in bulk: ``sensor_msgs/Imu`` and ``std_msgs/String``, and the names of the message types it writes.
+"""The little-endian CDR layouts of the two messages pantomon reads and writes in bulk, and its message types' names.
 
+The layouts are XCDR1's, the encoding rclpy and rosbag2 write, of ``sensor_msgs/Imu`` and ``std_msgs/String``.
 An Imu record's layout is fixed once its frame id is known, so samples are written by patching a template and read
 by viewing columns (:mod:`pantomon_core.io.imu_codec`), without one Python object per message; a String is a length
-and its bytes. rosbags' typestore (de)serialises the same bytes (the tests compare them), but loading it takes a fifth
-of a second, which ``pantomon analyse`` of a bag cannot afford; it is still used for every other message and for
-records of another encoding (big-endian).
+and its bytes. rosbags' typestore (de)serialises the same bytes (the tests compare them), but loading it takes a
+fifth of a second, which ``pantomon analyse`` of a bag cannot afford; it is still used for every other message and
+for records of another encoding (big-endian).
 """
 
 from __future__ import annotations
@@ -49,7 +49,19 @@ CDR_LE_REPRESENTATION = 0x0001
 
 
 class ImuHead(NamedTuple):
-    """:data:`IMU_HEAD` unpacked."""
+    """:data:`IMU_HEAD` unpacked.
+
+    Parameters
+    ----------
+    encapsulation : bytes
+        The 4-byte encapsulation header (:data:`CDR_LE` for little-endian CDR).
+    sec : int
+        ``header.stamp.sec``, s.
+    nanosec : int
+        ``header.stamp.nanosec``, ns.
+    frame_id_length : int
+        The length of ``header.frame_id`` in bytes, its NUL included.
+    """
 
     encapsulation: bytes
     sec: int
@@ -64,32 +76,78 @@ Length = TypeVar("Length", int, IntArray)
 
 
 def aligned_after_string(frame_id_bytes: Length) -> Length:
-    """Offset of the first float64 after a header whose frame id takes ``frame_id_bytes`` bytes with its NUL (CDR
-    aligns to 8 relative to the data after the 4-byte encapsulation header); an int, or an array of them."""
+    """The offset of the first float64 after an Imu record's header.
+
+    Parameters
+    ----------
+    frame_id_bytes : int or ndarray of int64, shape (n,)
+        The length of the frame id in bytes, its NUL included.
+
+    Returns
+    -------
+    int or ndarray of int64, shape (n,)
+        The byte offset in the record, as ``frame_id_bytes`` is given.
+
+    Notes
+    -----
+    CDR aligns a float64 to 8 bytes relative to the data after the 4-byte encapsulation header.
+    """
     data = len(CDR_LE)
     after = IMU_HEAD.size - data + frame_id_bytes
     return data + -(-after // 8) * 8
 
 
 def imu_record_size(frame_id_bytes: Length) -> Length:
-    """The size of an Imu record whose frame id takes ``frame_id_bytes`` bytes with its NUL."""
+    """The size of an Imu record.
+
+    Parameters
+    ----------
+    frame_id_bytes : int or ndarray of int64, shape (n,)
+        The length of the record's frame id in bytes, its NUL included.
+
+    Returns
+    -------
+    int or ndarray of int64, shape (n,)
+        The record's size in bytes, as ``frame_id_bytes`` is given.
+    """
     return aligned_after_string(frame_id_bytes) + SIZE_AFTER_STRING
 
 
 @dataclass(frozen=True)
 class ImuLayout:
-    """Where the stamp and linear acceleration sit in a serialised Imu record of a given frame id, and the record
-    with zero stamp and acceleration (unknown orientation and angular velocity: ``covariance[0] = -1``; the
-    acceleration variance on the diagonal of its covariance)."""
+    """Where the stamp and linear acceleration sit in a serialised Imu record of a given frame id.
+
+    Parameters
+    ----------
+    size : int
+        The record's size, bytes.
+    template : bytes
+        The record with zero stamp and acceleration (unknown orientation and angular velocity:
+        ``covariance[0] = -1``; the acceleration variance on the diagonal of its covariance).
+    accel_offset : int
+        The byte offset of ``linear_acceleration.x`` in the record (:data:`ACCEL` follows).
+    """
 
     size: int
     template: bytes
     accel_offset: int
-    """Byte offset of ``linear_acceleration.x`` in the record (:data:`ACCEL` follows)."""
 
     @classmethod
     def for_frame_id(cls, frame_id: str, accel_variance: float = 0.0) -> ImuLayout:
-        """The layout of records of ``frame_id`` whose acceleration variance is ``accel_variance`` (m^2/s^4)."""
+        """The layout of the records of one frame id.
+
+        Parameters
+        ----------
+        frame_id : str
+            The records' ``header.frame_id``.
+        accel_variance : float
+            The variance of each acceleration component, m^2/s^4, on the diagonal of the template's covariance.
+
+        Returns
+        -------
+        ImuLayout
+            The layout, with its template record.
+        """
         name = frame_id.encode("utf-8") + b"\x00"
         first_double = aligned_after_string(len(name))
         head = IMU_HEAD.pack(CDR_LE, 0, 0, len(name)) + name
@@ -103,8 +161,19 @@ class ImuLayout:
 
 
 def imu_frame_id(raw: bytes | memoryview) -> str | None:
-    """The frame id of a little-endian Imu record, or None when the record is not one (another encoding, cut
-    short, a length that does not fit the record's size, no NUL)."""
+    """The frame id of a little-endian Imu record.
+
+    Parameters
+    ----------
+    raw : bytes or memoryview
+        The serialised record.
+
+    Returns
+    -------
+    str or None
+        The frame id; None when the record is not a little-endian Imu record (another encoding, cut short, a
+        length that does not fit the record's size, no NUL).
+    """
     if len(raw) < IMU_HEAD.size:
         return None
     head = ImuHead._make(IMU_HEAD.unpack_from(raw))
@@ -118,13 +187,36 @@ def imu_frame_id(raw: bytes | memoryview) -> str | None:
 
 
 def encode_string(text: str) -> bytes:
-    """A ``std_msgs/String`` record."""
+    """A ``std_msgs/String`` record.
+
+    Parameters
+    ----------
+    text : str
+        The message's ``data``.
+
+    Returns
+    -------
+    bytes
+        The little-endian CDR record.
+    """
     data = text.encode("utf-8") + b"\x00"
     return STRING_HEAD.pack(CDR_LE, len(data)) + data
 
 
 def decode_string(raw: bytes | memoryview) -> str | None:
-    """The text of a little-endian ``std_msgs/String`` record, or None when the record is not one."""
+    """The text of a little-endian ``std_msgs/String`` record.
+
+    Parameters
+    ----------
+    raw : bytes or memoryview
+        The serialised record.
+
+    Returns
+    -------
+    str or None
+        The message's ``data``; None when the record is not a little-endian String record (another encoding,
+        cut short, a length that does not fit, no NUL, not UTF-8).
+    """
     data = bytes(raw)
     if len(data) < STRING_HEAD.size + 1:
         return None

@@ -2,7 +2,8 @@
 
 Accelerometers on clocks of their own (:attr:`pantomon_core.rig.simulation.Recording.frame_stamps_s`) are written
 with their own stamps, each message received (its log time) no earlier than its stamp and in the order taken, as a
-recorder receives a driver's messages."""
+recorder receives a driver's messages.
+"""
 
 from __future__ import annotations
 
@@ -33,8 +34,39 @@ COMMAND_RATE_HZ = 200.0
 def write_recording(recording: Recording, path: str | Path, storage: str = "mcap", test_id: str = "sim-0001",
                     start_ns: int = DEFAULT_START_NS, with_events: bool = True, with_commands: bool = True,
                     unit_id: str | None = None) -> Path:
-    """Write the two accelerometer topics, the shaker commands and the test events (of the pantograph
-    ``unit_id``, when given) to a new bag; the first sample is stamped ``start_ns`` (ns since the epoch)."""
+    """Write a simulated test to a new bag as the live graph publishes it.
+
+    Parameters
+    ----------
+    recording : pantomon_core.rig.simulation.Recording
+        The simulated test: the two accelerometers' specific forces, m/s^2, at their stamps, s.
+    path : str or pathlib.Path
+        The bag to create (it must not exist).
+    storage : str
+        ``mcap`` or ``sqlite3``.
+    test_id : str
+        The test's id in its events.
+    start_ns : int
+        The first sample's stamp, ns since the epoch.
+    with_events : bool
+        Whether to write the test events (start, release, end).
+    with_commands : bool
+        Whether to write the shaker commands at :data:`COMMAND_RATE_HZ`.
+    unit_id : str or None
+        The pantograph's unit id in the start event; None: no unit named.
+
+    Returns
+    -------
+    pathlib.Path
+        The bag written.
+
+    Raises
+    ------
+    pantomon_core.errors.MessageError
+        ``test_id`` or ``unit_id`` is not valid in a test event (refused before any bag exists).
+    pantomon_core.errors.BagError
+        The bag exists already or cannot be created.
+    """
     out = Path(path)
     rate = recording.rate_hz
     stamps = start_ns + np.round(recording.t_s * 1e9).astype(np.int64)

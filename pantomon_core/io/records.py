@@ -1,5 +1,8 @@
-"""Serialised records of one topic without one Python object per record: :class:`RawRecords`, what a bag's storage
-reader hands out (:mod:`pantomon_core.io.bag`) and the Imu codec decodes (:mod:`pantomon_core.io.imu_codec`)."""
+"""Serialised records of one topic without one Python object per record.
+
+:class:`RawRecords` is what a bag's storage reader hands out (:mod:`pantomon_core.io.bag`) and the Imu codec
+decodes (:mod:`pantomon_core.io.imu_codec`).
+"""
 
 from __future__ import annotations
 
@@ -23,13 +26,17 @@ class RawRecords:
     Record ``i`` is ``buffers[b][offsets[i]:offsets[i] + sizes[i]]`` with ``b = buffer_index[i]``: the buffers are a
     decompressed mcap chunk, a concatenation of sqlite3 rows, or the records joined (:meth:`from_blobs`).
 
-    Attributes
+    Parameters
     ----------
-    log_ns : IntArray, shape (n,)
+    log_ns : ndarray of int64, shape (n,)
         Receive (log) times, ns since the epoch.
-    sizes, offsets, buffer_index : IntArray, shape (n,)
-        Where each record is.
-    buffers : tuple of ByteArray
+    sizes : ndarray of int64, shape (n,)
+        Each record's size, bytes.
+    offsets : ndarray of int64, shape (n,)
+        Each record's offset in its buffer, bytes.
+    buffer_index : ndarray of int64, shape (n,)
+        Each record's buffer, an index into ``buffers``.
+    buffers : tuple of ndarray of uint8
         The bytes the records are in.
     """
 
@@ -41,7 +48,20 @@ class RawRecords:
 
     @classmethod
     def from_blobs(cls, log_ns: Iterable[int], blobs: Sequence[bytes]) -> RawRecords:
-        """The records ``blobs`` (received at ``log_ns``), joined into one buffer."""
+        """Records given one by one, joined into one buffer.
+
+        Parameters
+        ----------
+        log_ns : iterable of int
+            The records' receive times, ns since the epoch, one per record.
+        blobs : sequence of bytes
+            The serialised records.
+
+        Returns
+        -------
+        RawRecords
+            The records, in the order given.
+        """
         sizes = np.fromiter((len(b) for b in blobs), np.int64, len(blobs))
         offsets = np.zeros(len(blobs), np.int64)
         if len(blobs) > 1:
@@ -52,17 +72,51 @@ class RawRecords:
 
     @classmethod
     def in_buffer(cls, buffer: ByteArray, log_ns: IntArray, offsets: IntArray, sizes: IntArray) -> RawRecords:
-        """Records at ``offsets`` (``sizes`` bytes long) of one buffer."""
+        """Records that lie in one buffer.
+
+        Parameters
+        ----------
+        buffer : ndarray of uint8, shape (m,)
+            The bytes the records are in (kept, not copied).
+        log_ns : ndarray of int64, shape (n,)
+            The records' receive times, ns since the epoch.
+        offsets : ndarray of int64, shape (n,)
+            Each record's offset in ``buffer``, bytes.
+        sizes : ndarray of int64, shape (n,)
+            Each record's size, bytes.
+
+        Returns
+        -------
+        RawRecords
+            The records, in the order given.
+        """
         return cls(log_ns, sizes, offsets, np.zeros(offsets.shape[0], np.int64), (buffer,))
 
     @classmethod
     def empty(cls) -> RawRecords:
-        """No records."""
+        """No records.
+
+        Returns
+        -------
+        RawRecords
+            Records of length 0.
+        """
         return cls(_EMPTY, _EMPTY, _EMPTY, _EMPTY, ())
 
     @classmethod
     def concatenate(cls, parts: Sequence[RawRecords]) -> RawRecords:
-        """One topic's records from several buffers, sorted (stably) by receive time."""
+        """One topic's records from several buffers, sorted (stably) by receive time.
+
+        Parameters
+        ----------
+        parts : sequence of RawRecords
+            The records of each buffer (a chunk, a database row set).
+
+        Returns
+        -------
+        RawRecords
+            All of them, the buffers kept; no records for no parts.
+        """
         if not parts:
             return cls.empty()
         buffers: list[ByteArray] = []
@@ -80,28 +134,75 @@ class RawRecords:
         return cls(log_ns, sizes, offsets, buffer_index, tuple(buffers))
 
     def __len__(self) -> int:
+        """The number of records."""
         return int(self.log_ns.shape[0])
 
     def select(self, keep: IntArray) -> RawRecords:
-        """The records at positions ``keep``, in that order."""
+        """Some of the records.
+
+        Parameters
+        ----------
+        keep : ndarray of int64, shape (k,)
+            The positions of the records to keep, in the order wanted.
+
+        Returns
+        -------
+        RawRecords
+            Those records, in the buffers they are in.
+        """
         return RawRecords(self.log_ns[keep], self.sizes[keep], self.offsets[keep], self.buffer_index[keep],
                           self.buffers)
 
     def compact(self) -> RawRecords:
-        """The same records in one buffer of their own (a few records no longer keep a whole chunk alive)."""
+        """The same records in one buffer of their own.
+
+        Returns
+        -------
+        RawRecords
+            A copy: a few records no longer keep a whole chunk alive.
+        """
         return RawRecords.from_blobs(self.log_ns.tolist(), self.blobs())
 
     def blob(self, i: int) -> bytes:
-        """Record ``i``'s bytes."""
+        """One record's bytes.
+
+        Parameters
+        ----------
+        i : int
+            The record's position.
+
+        Returns
+        -------
+        bytes
+            A copy of the record.
+        """
         o, n = int(self.offsets[i]), int(self.sizes[i])
         return self.buffers[int(self.buffer_index[i])][o:o + n].tobytes()
 
     def blobs(self) -> list[bytes]:
-        """Every record's bytes."""
+        """Every record's bytes.
+
+        Returns
+        -------
+        list of bytes
+            A copy of each record, in order.
+        """
         return [self.blob(i) for i in range(len(self))]
 
     def columns(self, start: int, length: int) -> ByteArray:
-        """Bytes ``start:start + length`` of every record, shape (n, length); only those bytes are copied.
+        """The same bytes of every record, as columns.
+
+        Parameters
+        ----------
+        start : int
+            The first byte's offset in each record.
+        length : int
+            How many bytes.
+
+        Returns
+        -------
+        ndarray of uint8, shape (n, length)
+            Bytes ``start:start + length`` of each record; only those bytes are copied.
 
         Raises
         ------
@@ -143,7 +244,9 @@ class RawRecords:
 
 
 Take = Callable[[str, RawRecords], T]
-"""What a bag's reader does with each buffer's records of a topic while that buffer is in memory (decode them, copy
-them out): ``take(topic, records) -> part``."""
+"""What a bag's reader does with each buffer's records of a topic while that buffer is in memory.
+
+``take(topic, records) -> part``: decode them, or copy them out.
+"""
 
 __all__ = ["RawRecords", "Take"]

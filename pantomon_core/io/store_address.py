@@ -39,13 +39,34 @@ _QUERY_PARAM = re.compile(r"(?P<lead>[?&])(?P<key>[^=&#]*)=(?P<value>[^&#]*)")
 
 
 def is_uri(location: str | Path) -> bool:
-    """A ``postgresql://`` (or ``postgres://``) URI."""
+    """Whether an address is a ``postgresql://`` (or ``postgres://``) URI.
+
+    Parameters
+    ----------
+    location : str or pathlib.Path
+        A store's address: a file's path, a URI or a keyword/value string.
+
+    Returns
+    -------
+    bool
+        True for a URI.
+    """
     return isinstance(location, str) and location.strip().lower().startswith(URI_PREFIXES)
 
 
 def is_keyword_value(location: str | Path) -> bool:
-    """A libpq keyword/value connection string (``host=... dbname=...``): its first word is a libpq keyword
-    followed by ``=``."""
+    """Whether an address is a libpq keyword/value connection string (``host=... dbname=...``).
+
+    Parameters
+    ----------
+    location : str or pathlib.Path
+        A store's address: a file's path, a URI or a keyword/value string.
+
+    Returns
+    -------
+    bool
+        True when its first word is a libpq keyword followed by ``=``.
+    """
     if not isinstance(location, str):
         return False
     m = _FIRST_KEYWORD.match(location)
@@ -53,7 +74,18 @@ def is_keyword_value(location: str | Path) -> bool:
 
 
 def is_postgres(location: str | Path) -> bool:
-    """A PostgreSQL database (a URI or a keyword/value string), not a file's path."""
+    """Whether an address names a PostgreSQL database (a URI or a keyword/value string), not a file.
+
+    Parameters
+    ----------
+    location : str or pathlib.Path
+        A store's address: a file's path, a URI or a keyword/value string.
+
+    Returns
+    -------
+    bool
+        True for a PostgreSQL database, False for a file's path.
+    """
     return is_uri(location) or is_keyword_value(location)
 
 
@@ -73,8 +105,10 @@ def _uri_parts(uri: str) -> tuple[str, str, str]:
 
 
 def _userinfo_password(head: str) -> tuple[int, int] | None:
-    """Where the password is in a URI's part before the query (start, end), or None. The userinfo is taken up to
-    the last ``@``, so a password holding an unencoded ``@`` or ``/`` is hidden whole."""
+    """Where the password is in a URI's part before the query (start, end), or None.
+
+    The userinfo is taken up to the last ``@``, so a password holding an unencoded ``@`` or ``/`` is hidden whole.
+    """
     at = head.rfind("@")
     if at < 0:
         return None
@@ -83,8 +117,19 @@ def _userinfo_password(head: str) -> tuple[int, int] | None:
 
 
 def secrets(location: str | Path) -> list[str]:
-    """Every secret the address holds, in each form it may be printed in (as written, percent-decoded,
-    unquoted); longest first. Empty for a file's path that holds none."""
+    """Every secret an address holds, in each form it may be printed in.
+
+    Parameters
+    ----------
+    location : str or pathlib.Path
+        A store's address: a file's path, a URI or a keyword/value string.
+
+    Returns
+    -------
+    list of str
+        The secrets as written, percent-decoded and unquoted, longest first; empty for an address that holds none
+        (a file's path).
+    """
     text = str(location)
     found: list[str] = []
     if "://" in text:  # a URI, or what looks like one: redacted as one
@@ -106,7 +151,18 @@ def secrets(location: str | Path) -> list[str]:
 
 
 def redact(location: str | Path) -> str:
-    """The address with every secret replaced by ``***`` (see the module docstring); anything else as given."""
+    """An address in words, with every secret replaced by ``***`` (see the module docstring).
+
+    Parameters
+    ----------
+    location : str or pathlib.Path
+        A store's address: a file's path, a URI or a keyword/value string.
+
+    Returns
+    -------
+    str
+        The address, anything but its secrets as given.
+    """
     text = str(location)
     if "://" in text:
         scheme, head, query = _uri_parts(text)
@@ -131,8 +187,22 @@ def redact(location: str | Path) -> str:
 
 
 def scrub(text: str, location: str | Path, redacted: bool = True) -> str:
-    """``text`` (a message about the store at ``location``) with the address replaced by :func:`redact` of it and
-    every secret of the address, wherever it appears, by ``***``."""
+    """A message about a store with no secret of its address in it.
+
+    Parameters
+    ----------
+    text : str
+        The message (a driver's, which may quote the address).
+    location : str or pathlib.Path
+        The store's address.
+    redacted : bool
+        Whether to replace the address itself by :func:`redact` of it.
+
+    Returns
+    -------
+    str
+        ``text`` with the address redacted and every secret of it, wherever it appears, replaced by ``***``.
+    """
     if redacted and str(location):
         text = text.replace(str(location), redact(location))
     for secret in secrets(location):

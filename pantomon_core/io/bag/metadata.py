@@ -1,5 +1,8 @@
-"""A rosbag2 bag directory's ``metadata.yaml``: its storage, its files, its compression and its topics, read with
-PyYAML (rosbags' reader would import its own YAML parser and both storage plugins, a tenth of a second)."""
+"""A rosbag2 bag directory's ``metadata.yaml``: its storage, its files, its compression and its topics.
+
+It is read with PyYAML: rosbags' reader would import its own YAML parser and both storage plugins, a tenth of a
+second.
+"""
 
 from __future__ import annotations
 
@@ -10,7 +13,17 @@ from pantomon_core.errors import BagError
 
 
 class TopicMetadata(NamedTuple):
-    """A topic as ``metadata.yaml`` lists it."""
+    """A topic as ``metadata.yaml`` lists it.
+
+    Parameters
+    ----------
+    name : str
+        The topic's name.
+    type : str
+        Its message type (``sensor_msgs/msg/Imu``).
+    serialization_format : str
+        Its records' encoding (``cdr``).
+    """
 
     name: str
     type: str
@@ -18,19 +31,44 @@ class TopicMetadata(NamedTuple):
 
 
 class BagMetadata(NamedTuple):
-    """What reading a bag directory needs from its ``metadata.yaml`` (the fields of every version from 4 on)."""
+    """What reading a bag directory needs from its ``metadata.yaml`` (the fields of every version from 4 on).
+
+    Parameters
+    ----------
+    version : int
+        The metadata's version.
+    storage_identifier : str
+        The storage plugin (``mcap``, ``sqlite3``).
+    files : tuple of pathlib.Path
+        The storage files, in the bag directory.
+    compression_mode : str
+        ``""`` (none), ``"file"`` or ``"message"``.
+    compression_format : str
+        The compression's format (``zstd``), ``""`` when none.
+    topics : dict of str to TopicMetadata
+        The topics by name.
+    """
 
     version: int
     storage_identifier: str
     files: tuple[Path, ...]
     compression_mode: str
-    """"" (none), "file" or "message"."""
     compression_format: str
     topics: dict[str, TopicMetadata]
 
 
 def read_metadata(bag: Path) -> BagMetadata:
-    """The metadata of the bag directory ``bag``.
+    """The metadata of a bag directory.
+
+    Parameters
+    ----------
+    bag : pathlib.Path
+        The bag directory.
+
+    Returns
+    -------
+    BagMetadata
+        What its ``metadata.yaml`` says.
 
     Raises
     ------

@@ -24,6 +24,11 @@ T = TypeVar("T")
 class RosbagsBag:
     """A bag opened with rosbags' reader.
 
+    Parameters
+    ----------
+    path : pathlib.Path
+        The bag: a directory with its ``metadata.yaml``, or one storage file.
+
     Raises
     ------
     BagError
@@ -41,14 +46,39 @@ class RosbagsBag:
             raise BagError(f"{type(err).__name__}: {err}") from err
 
     def close(self) -> None:
+        """Close the file (the reader's records stay valid)."""
         self._reader.close()
 
     def topics(self) -> dict[str, str]:
-        """topic -> message type."""
+        """The bag's topics.
+
+        Returns
+        -------
+        dict of str to str
+            Each topic's message type, by topic.
+        """
         return {c.topic: c.msgtype for c in self._reader.connections}
 
     def read(self, topics: Collection[str], take: Take[T]) -> dict[str, list[T]]:
-        """The records of ``topics`` (one part per topic), ``take(topic, records)`` of them."""
+        """The records of some topics, each buffer's handed to ``take`` while it is in memory.
+
+        Parameters
+        ----------
+        topics : collection of str
+            The topics to read.
+        take : callable
+            ``take(topic, records) -> part`` (:data:`pantomon_core.io.records.Take`).
+
+        Returns
+        -------
+        dict of str to list
+            Each topic's parts, in the order read; an empty list for a topic the bag does not hold.
+
+        Raises
+        ------
+        BagError
+            The records cannot be read.
+        """
         blobs: dict[str, list[bytes]] = {t: [] for t in topics}
         stamps: dict[str, list[int]] = {t: [] for t in topics}
         connections = [c for c in self._reader.connections if c.topic in topics]

@@ -1,5 +1,4 @@
-"""rosbag2's sqlite3 storage (``.db3``) through the standard library's :mod:`sqlite3`, a topic's records in one
-query.
+"""rosbag2's sqlite3 storage (``.db3``) through the standard library's :mod:`sqlite3`, a topic's records in one query.
 
 A ``.db3`` file holds a ``topics`` table (id, name, type, serialization_format, ...) and a ``messages`` table (id,
 topic_id, timestamp, data); every rosbag2 version since Foxy writes these columns. SQLite concatenates a topic's
@@ -23,7 +22,19 @@ T = TypeVar("T")
 
 
 class Topic(NamedTuple):
-    """A row of the ``topics`` table (the columns this reader uses)."""
+    """A row of the ``topics`` table (the columns this reader uses).
+
+    Parameters
+    ----------
+    id : int
+        The topic's row id (the messages' ``topic_id``).
+    name : str
+        The topic's name.
+    type : str
+        Its message type.
+    serialization_format : str
+        Its records' encoding (``cdr``).
+    """
 
     id: int
     name: str
@@ -38,6 +49,11 @@ _RECORDS = ("SELECT CAST(group_concat(data, x'') AS BLOB), group_concat(timestam
 
 class Sqlite3File:
     """One ``.db3`` file of a rosbag2 bag.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
 
     Raises
     ------
@@ -59,10 +75,29 @@ class Sqlite3File:
             raise BagError(f"{path.name}: not a readable rosbag2 database ({type(err).__name__}: {err})") from err
 
     def close(self) -> None:
+        """Close the file (the records read stay valid)."""
         self._db.close()
 
     def read(self, topics: Collection[str], take: Take[T]) -> dict[str, list[T]]:
-        """The records of ``topics`` (one part per topic), ``take(topic, records)`` of them."""
+        """The records of some topics, each buffer's handed to ``take`` while it is in memory.
+
+        Parameters
+        ----------
+        topics : collection of str
+            The topics to read.
+        take : callable
+            ``take(topic, records) -> part`` (:data:`pantomon_core.io.records.Take`).
+
+        Returns
+        -------
+        dict of str to list
+            Each topic's parts, in the order read; an empty list for a topic the file does not hold.
+
+        Raises
+        ------
+        BagError
+            The records cannot be read.
+        """
         out: dict[str, list[T]] = {t: [] for t in topics}
         for name in topics:
             topic = self.topics.get(name)

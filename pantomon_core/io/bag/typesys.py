@@ -1,5 +1,8 @@
-"""The message definitions of ROS 2 Jazzy (rosbags' typestore), loaded once and only where a message is built or
-read generically: loading them takes a fifth of a second, which reading a bag's fixed-layout records never pays."""
+"""The message definitions of ROS 2 Jazzy (rosbags' typestore), loaded once and only where they are needed.
+
+That is where a message is built or read generically: loading them takes a fifth of a second, which reading a
+bag's fixed-layout records never pays.
+"""
 
 from __future__ import annotations
 
@@ -19,7 +22,13 @@ _STORE: list[Typestore] = []
 
 
 def typestore() -> Typestore:
-    """The Jazzy message definitions (rosbags' typestore, loaded on first use)."""
+    """The Jazzy message definitions.
+
+    Returns
+    -------
+    rosbags.typesys.store.Typestore
+        rosbags' typestore of ROS 2 Jazzy, loaded on the first call.
+    """
     if not _STORE:
         from rosbags.typesys import Stores, get_typestore
 
@@ -29,8 +38,28 @@ def typestore() -> Typestore:
 
 def imu_message(store: Typestore, sec: int, nanosec: int, frame_id: str, accel: Iterable[float],
                 accel_variance: float = 0.0) -> Any:
-    """A ``sensor_msgs/Imu`` with unknown orientation and angular velocity (covariance[0] = -1), linear
-    acceleration ``accel`` (m/s^2) and its variance (m^2/s^4) on the diagonal of its covariance."""
+    """A ``sensor_msgs/Imu`` message with unknown orientation and angular velocity (``covariance[0] = -1``).
+
+    Parameters
+    ----------
+    store : rosbags.typesys.store.Typestore
+        The message definitions (:func:`typestore`).
+    sec : int
+        ``header.stamp.sec``, s.
+    nanosec : int
+        ``header.stamp.nanosec``, ns.
+    frame_id : str
+        ``header.frame_id``.
+    accel : iterable of float, length 3
+        The linear acceleration (x, y, z), m/s^2.
+    accel_variance : float
+        The variance of each of its components, m^2/s^4, on the diagonal of its covariance.
+
+    Returns
+    -------
+    object
+        The message, of rosbags' ``sensor_msgs/msg/Imu`` class.
+    """
     t = store.types
     ax, ay, az = accel
     unknown = np.zeros(9)
@@ -48,8 +77,23 @@ def imu_message(store: Typestore, sec: int, nanosec: int, frame_id: str, accel: 
 
 
 def imu_sample(raw: bytes) -> ImuSample:
-    """One Imu record of any CDR encoding, deserialised by rosbags (the bags' fallback of
-    :func:`pantomon_core.io.imu_codec.decode_imu`); raises what rosbags raises for a record it cannot read."""
+    """One Imu record of any CDR encoding, deserialised by rosbags.
+
+    Parameters
+    ----------
+    raw : bytes
+        The serialised record.
+
+    Returns
+    -------
+    pantomon_core.io.imu_codec.ImuSample
+        Its frame id, stamp and linear acceleration, m/s^2.
+
+    Notes
+    -----
+    The bags' fallback of :func:`pantomon_core.io.imu_codec.decode_imu`: it raises what rosbags raises for a
+    record it cannot read, which the codec counts.
+    """
     m: Any = typestore().deserialize_cdr(raw, IMU_TYPE)
     la = m.linear_acceleration
     return ImuSample(str(m.header.frame_id), int(m.header.stamp.sec), int(m.header.stamp.nanosec), float(la.x),
@@ -57,9 +101,28 @@ def imu_sample(raw: bytes) -> ImuSample:
 
 
 def string_text(raw: bytes) -> str:
-    """The text of a ``std_msgs/String`` record of any CDR encoding: little-endian records read directly
-    (:func:`pantomon_core.io.cdr.decode_string`), others deserialised by rosbags; :class:`BagError` for a record
-    rosbags cannot read either (its ``SerdeError`` the cause)."""
+    """The text of a ``std_msgs/String`` record of any CDR encoding.
+
+    Parameters
+    ----------
+    raw : bytes
+        The serialised record.
+
+    Returns
+    -------
+    str
+        The message's ``data``.
+
+    Raises
+    ------
+    BagError
+        The record is not a String record rosbags can read (its ``SerdeError`` the cause).
+
+    Notes
+    -----
+    Little-endian records are read directly (:func:`pantomon_core.io.cdr.decode_string`), others deserialised by
+    rosbags.
+    """
     text = decode_string(raw)
     if text is not None:
         return text

@@ -20,8 +20,14 @@ STORAGES = ("mcap", "sqlite3")
 
 
 class BagWriter:
-    """A new rosbag2 bag, written with rosbags (metadata version 9). mcap storage uses zstd chunk compression,
-    which ``ros2 bag``, Foxglove and PlotJuggler read.
+    """A new rosbag2 bag, written with rosbags (metadata version 9).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The bag directory to create (it must not exist).
+    storage : str
+        ``mcap`` (zstd chunk compression, which ``ros2 bag``, Foxglove and PlotJuggler read) or ``sqlite3``.
 
     Raises
     ------
@@ -51,25 +57,78 @@ class BagWriter:
         self._connections: dict[str, Connection] = {}
 
     def connection(self, topic: str, msgtype: str, offered_qos: Sequence[Qos] = ()) -> Connection:
-        """The topic's connection, added on first use (``offered_qos``: the publishers' QoS profiles, stored
-        in the metadata so that ``ros2 bag play`` republishes with them)."""
+        """A topic's connection, added on first use.
+
+        Parameters
+        ----------
+        topic : str
+            The topic.
+        msgtype : str
+            Its message type.
+        offered_qos : sequence of rosbags.interfaces.Qos
+            The publishers' QoS profiles, stored in the metadata so that ``ros2 bag play`` republishes with them.
+
+        Returns
+        -------
+        rosbags.interfaces.Connection
+            The connection the topic's messages are written to.
+        """
         if topic not in self._connections:
             self._connections[topic] = self._writer.add_connection(topic, msgtype, typestore=self.store,
                                                                    offered_qos_profiles=offered_qos)
         return self._connections[topic]
 
     def write_raw(self, topic: str, msgtype: str, stamp_ns: int, data: bytes | memoryview) -> None:
-        """A serialised message received at ``stamp_ns`` (ns since the epoch)."""
+        """Write a serialised message.
+
+        Parameters
+        ----------
+        topic : str
+            The topic.
+        msgtype : str
+            Its message type.
+        stamp_ns : int
+            The receive time, the bag's log time, ns since the epoch.
+        data : bytes or memoryview
+            The serialised message, written as given.
+        """
         self._writer.write(self.connection(topic, msgtype), int(stamp_ns), data)
 
     def write(self, topic: str, msgtype: str, stamp_ns: int, message: Any) -> None:
-        """A message object of rosbags' typestore."""
+        """Write a message object of rosbags' typestore, serialised as little-endian CDR.
+
+        Parameters
+        ----------
+        topic : str
+            The topic.
+        msgtype : str
+            Its message type.
+        stamp_ns : int
+            The receive time, the bag's log time, ns since the epoch.
+        message : object
+            The message, of the typestore's class for ``msgtype``.
+        """
         self.write_raw(topic, msgtype, stamp_ns, self.store.serialize_cdr(message, msgtype))
 
     def write_imu_batch(self, topic: str, frame_id: str, stamps_ns: IntArray, accel: FloatArray,
                         accel_variance: float = 0.0, received_ns: IntArray | None = None) -> None:
-        """Imu messages stamped at ``stamps_ns`` (ns, shape (n,)) with accelerations ``accel`` (m/s^2, (n, 3)) of
-        variance ``accel_variance`` (m^2/s^4), received at ``received_ns`` ((n,); default: their stamps)."""
+        """Write a series of Imu messages of one accelerometer.
+
+        Parameters
+        ----------
+        topic : str
+            The topic.
+        frame_id : str
+            The messages' ``header.frame_id``.
+        stamps_ns : ndarray of int64, shape (n,)
+            Their stamps, ns since the epoch.
+        accel : ndarray of float, shape (n, 3)
+            Their linear accelerations (x, y, z), m/s^2.
+        accel_variance : float
+            The variance of each acceleration component, m^2/s^4, on their covariances' diagonal.
+        received_ns : ndarray of int64, shape (n,), optional
+            Their receive (log) times, ns since the epoch; None: their stamps.
+        """
         records = ImuEncoder(frame_id, accel_variance).encode(stamps_ns, accel)
         conn = self.connection(topic, IMU_TYPE)
         log_ns = stamps_ns if received_ns is None else received_ns
@@ -77,16 +136,29 @@ class BagWriter:
             self._writer.write(conn, stamp, record)
 
     def write_string(self, topic: str, stamp_ns: int, text: str) -> None:
-        """A ``std_msgs/String`` holding ``text``."""
+        """Write a ``std_msgs/String`` message.
+
+        Parameters
+        ----------
+        topic : str
+            The topic.
+        stamp_ns : int
+            The receive time, the bag's log time, ns since the epoch.
+        text : str
+            The message's ``data``.
+        """
         self.write_raw(topic, STRING_TYPE, stamp_ns, encode_string(text))
 
     def close(self) -> None:
+        """Finish the bag: its summary and ``metadata.yaml`` written, readable by any rosbag2 reader."""
         self._writer.close()
 
     def __enter__(self) -> BagWriter:
+        """The writer itself, closed on exit."""
         return self
 
     def __exit__(self, *exc: object) -> None:
+        """Close the bag, whether or not an exception ended the block."""
         self.close()
 
 

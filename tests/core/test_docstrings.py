@@ -135,8 +135,8 @@ def test_numpydoc_validates(name: str, obj: Any) -> None:
         warnings.simplefilter("ignore")
         errors = validate(_numpydoc(obj))["errors"]
     checks = set(CHECKS)
-    if inspect.isclass(obj) and issubclass(obj, enum.Enum):
-        checks -= {"PR01", "PR02", "PR03"}  # an enumeration is called with a value to look up, not built
+    if inspect.isclass(obj) and (issubclass(obj, enum.Enum) or getattr(obj, "_is_protocol", False)):
+        checks -= {"PR01", "PR02", "PR03"}  # an enumeration is called with a value to look up, a protocol not at all
     failed = [f"{code} ({CHECKS[code]}): {message}" for code, message in errors if code in checks]
     assert not failed, f"{name}:\n" + "\n".join(failed)
 

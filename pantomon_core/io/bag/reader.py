@@ -33,15 +33,17 @@ from pantomon_core.typing import FloatArray, IntArray
 class ImuSeries:
     """One Imu topic read from a bag.
 
-    Attributes
+    Parameters
     ----------
-    topic, frame_id : str
-        The topic, and its first record's frame id.
-    stamps_s : FloatArray, shape (n,)
+    topic : str
+        The topic.
+    frame_id : str
+        Its first record's frame id.
+    stamps_s : ndarray of float, shape (n,)
         Header stamps, s (ROS time).
-    linear_acceleration : FloatArray, shape (n, 3)
-        m/s^2.
-    receive_stamps_ns : IntArray, shape (n,)
+    linear_acceleration : ndarray of float, shape (n, 3)
+        The linear accelerations (x, y, z), m/s^2.
+    receive_stamps_ns : ndarray of int64, shape (n,)
         The bag's receive (log) times, ns, in increasing order.
     """
 
@@ -52,24 +54,64 @@ class ImuSeries:
     receive_stamps_ns: IntArray
 
     def __len__(self) -> int:
+        """The number of samples."""
         return int(self.stamps_s.shape[0])
 
     @classmethod
     def empty(cls, topic: str) -> ImuSeries:
-        """A topic without records."""
+        """A topic without records.
+
+        Parameters
+        ----------
+        topic : str
+            The topic.
+
+        Returns
+        -------
+        ImuSeries
+            A series of no samples.
+        """
         return cls(topic, "", np.zeros(0), np.zeros((0, 3)), np.zeros(0, np.int64))
 
     @classmethod
     def of(cls, topic: str, records: RawRecords, decoded: Decoded) -> ImuSeries:
-        """The series of ``records`` as :func:`~pantomon_core.io.imu_codec.decode_imu` decoded them (the receive
-        times of the records it left out left out too)."""
+        """The series of some records as the Imu codec decoded them.
+
+        Parameters
+        ----------
+        topic : str
+            The topic.
+        records : pantomon_core.io.records.RawRecords
+            The records, of length n.
+        decoded : pantomon_core.io.imu_codec.Decoded
+            What :func:`~pantomon_core.io.imu_codec.decode_imu` made of them.
+
+        Returns
+        -------
+        ImuSeries
+            The samples decoded, with the receive times of those records (the records left out are left out of
+            the receive times too).
+        """
         log_ns = records.log_ns if decoded.valid is None else records.log_ns[decoded.valid]
         return cls(topic, decoded.frame_id, decoded.stamps_s, decoded.xyz, log_ns)
 
     @classmethod
     def concatenate(cls, topic: str, parts: Sequence[ImuSeries]) -> ImuSeries:
-        """One topic's series from parts decoded apart (a file's chunks, several files), in receive-time order
-        (a stable sort, as :meth:`RawRecords.concatenate` orders records); the frame id is the first record's."""
+        """One topic's series from parts decoded apart (a file's chunks, several files).
+
+        Parameters
+        ----------
+        topic : str
+            The topic.
+        parts : sequence of ImuSeries
+            The parts, in any order.
+
+        Returns
+        -------
+        ImuSeries
+            Their samples in receive-time order (a stable sort, as :meth:`RawRecords.concatenate` orders
+            records); the frame id is the first record's.
+        """
         parts = [p for p in parts if p.stamps_s.shape[0]]
         if not parts:
             return cls.empty(topic)
@@ -91,9 +133,10 @@ class ImuSeries:
 class BagContents:
     """What the analysis needs from a bag.
 
-    Attributes
+    Parameters
     ----------
-    path : Path
+    path : pathlib.Path
+        The bag.
     imu : dict of str to ImuSeries
         Each wanted Imu topic (empty where the bag has none).
     events : list of dict
@@ -115,8 +158,10 @@ class BagContents:
 
 
 class _ImuPart(NamedTuple):
-    """A chunk's records of an Imu topic, decoded: the series, and how many records were left out, the receive
-    time (ns) of the first of them and why."""
+    """A chunk's records of an Imu topic, decoded.
+
+    The series, and how many records were left out, the receive time (ns) of the first of them and why.
+    """
 
     series: ImuSeries
     invalid: int
@@ -130,7 +175,8 @@ def read_bag(path: str | Path, imu_topics: Iterable[str], event_topic: str | Non
 
     Parameters
     ----------
-    path : str or Path
+    path : str or pathlib.Path
+        The bag: a bag directory, or a bare mcap or sqlite3 file.
     imu_topics : iterable of str
         The ``sensor_msgs/Imu`` topics to read.
     event_topic : str or None
@@ -142,6 +188,7 @@ def read_bag(path: str | Path, imu_topics: Iterable[str], event_topic: str | Non
     Returns
     -------
     BagContents
+        The wanted topics' series, the events, every topic's type, and what was left out (its ``notes``).
 
     Raises
     ------
@@ -224,8 +271,10 @@ def _selected(bag: Path, topics: dict[str, str], wanted: list[str], event_topic:
 
 @contextmanager
 def _reading(bag: Path, source: str | None) -> Iterator[None]:
-    """Errors while ``source`` reads ``bag`` (None: while it is opened) as one :class:`BagError`: "BAG: cannot read
-    bag (SOURCE: why)"."""
+    """Errors while ``source`` reads ``bag`` (None: while it is opened) as one :class:`BagError`.
+
+    Its message: "BAG: cannot read bag (SOURCE: why)".
+    """
     where = "" if source is None else f"{source}: "
     try:
         yield
@@ -236,9 +285,13 @@ def _reading(bag: Path, source: str | None) -> Iterator[None]:
 
 
 def prepare_reading() -> None:
-    """Import now what reading a bag directory imports on first use (the metadata's YAML parser, the chunk
-    decompressors): a batch's parent process calls it before it forks its workers, which then inherit them
-    instead of each importing them again."""
+    """Import now what reading a bag directory imports on first use.
+
+    Notes
+    -----
+    That is the metadata's YAML parser and the chunk decompressors: a batch's parent process calls it before it
+    forks its workers, which then inherit them instead of each importing them again.
+    """
     import yaml  # noqa: F401
 
     from pantomon_core.io.bag import storage_mcap

@@ -1,5 +1,6 @@
-"""Where a bag's records come from: one reader protocol, :class:`BagSource`, and its sources in a table,
-:data:`SOURCES`, chosen for each bag by :func:`choose_source`:
+"""Where a bag's records come from: one reader protocol, and its sources in a table.
+
+The protocol is :class:`BagSource`, the table :data:`SOURCES`; :func:`choose_source` chooses for each bag:
 
 - ``mcap``: mcap storage without file or message compression (any chunk compression), and bare ``.mcap`` files;
   :mod:`.storage_mcap`, through the message indexes, else a scan; no Python object per message.
@@ -30,12 +31,30 @@ class BagSource(Protocol):
     """
 
     def topics(self) -> dict[str, str]:
-        """topic -> message type, of the bag's topics."""
+        """The bag's topics.
+
+        Returns
+        -------
+        dict of str to str
+            Each topic's message type, by topic.
+        """
 
     def read(self, topics: Collection[str], take: Take[T]) -> dict[str, list[T]]:
-        """The records of ``topics``, each topic as parts: ``take(topic, records)`` of each buffer's records of the
-        topic (a decompressed chunk, a query's rows), called while that buffer is in memory; a topic without
-        records has no parts."""
+        """The records of some topics, each topic as parts.
+
+        Parameters
+        ----------
+        topics : collection of str
+            The topics to read.
+        take : callable
+            ``take(topic, records) -> part`` (:data:`pantomon_core.io.records.Take`), called with each buffer's
+            records of the topic (a decompressed chunk, a query's rows) while that buffer is in memory.
+
+        Returns
+        -------
+        dict of str to list
+            Each topic's parts, in the order read; a topic without records has none.
+        """
 
     def close(self) -> None:
         """Release the bag's files."""
@@ -49,7 +68,20 @@ def _cdr_only(metadata: BagMetadata | None, topics: Collection[str]) -> None:
 
 
 class McapSource:
-    """mcap storage files, read by :class:`pantomon_core.io.bag.storage_mcap.McapFile`."""
+    """mcap storage files, read by :class:`pantomon_core.io.bag.storage_mcap.McapFile`.
+
+    Parameters
+    ----------
+    bag : pathlib.Path
+        The bag: its directory, or a bare storage file.
+    metadata : BagMetadata or None
+        Its ``metadata.yaml``; None for a bare storage file.
+
+    Raises
+    ------
+    BagError
+        A storage file is missing; from any method: a file cannot be read.
+    """
 
     def __init__(self, bag: Path, metadata: BagMetadata | None) -> None:
         self.metadata = metadata
@@ -60,12 +92,34 @@ class McapSource:
         self._bare: McapFile | None = None  # a bare file, opened for its topics
 
     def topics(self) -> dict[str, str]:
+        """The bag's topics.
+
+        Returns
+        -------
+        dict of str to str
+            Each topic's message type, by topic.
+        """
         if self.metadata is not None:
             return {t.name: t.type for t in self.metadata.topics.values()}
         self._bare = McapFile(self.files[0])
         return self._bare.topics()
 
     def read(self, topics: Collection[str], take: Take[T]) -> dict[str, list[T]]:
+        """The records of some topics, each topic as parts.
+
+        Parameters
+        ----------
+        topics : collection of str
+            The topics to read.
+        take : callable
+            ``take(topic, records) -> part`` (:data:`pantomon_core.io.records.Take`), called with each buffer's
+            records of the topic (a decompressed chunk, a query's rows) while that buffer is in memory.
+
+        Returns
+        -------
+        dict of str to list
+            Each topic's parts, in the order read; a topic without records has none.
+        """
         _cdr_only(self.metadata, topics)
         out: dict[str, list[T]] = {t: [] for t in topics}
         for path in self.files:
@@ -75,11 +129,25 @@ class McapSource:
         return out
 
     def close(self) -> None:
+        """Release the bag's files."""
         self._bare = None
 
 
 class Sqlite3Source:
-    """sqlite3 storage files, read by :class:`pantomon_core.io.bag.storage_sqlite3.Sqlite3File`."""
+    """sqlite3 storage files, read by :class:`pantomon_core.io.bag.storage_sqlite3.Sqlite3File`.
+
+    Parameters
+    ----------
+    bag : pathlib.Path
+        The bag: its directory, or a bare storage file.
+    metadata : BagMetadata or None
+        Its ``metadata.yaml``; None for a bare storage file.
+
+    Raises
+    ------
+    BagError
+        A storage file is missing or not a rosbag2 database; from any method: a file cannot be read.
+    """
 
     def __init__(self, bag: Path, metadata: BagMetadata | None) -> None:
         from pantomon_core.io.bag.storage_sqlite3 import Sqlite3File
@@ -98,11 +166,33 @@ class Sqlite3Source:
             raise
 
     def topics(self) -> dict[str, str]:
+        """The bag's topics.
+
+        Returns
+        -------
+        dict of str to str
+            Each topic's message type, by topic.
+        """
         if self.metadata is not None:
             return {t.name: t.type for t in self.metadata.topics.values()}
         return {t.name: t.type for f in self.files for t in f.topics.values()}
 
     def read(self, topics: Collection[str], take: Take[T]) -> dict[str, list[T]]:
+        """The records of some topics, each topic as parts.
+
+        Parameters
+        ----------
+        topics : collection of str
+            The topics to read.
+        take : callable
+            ``take(topic, records) -> part`` (:data:`pantomon_core.io.records.Take`), called with each buffer's
+            records of the topic (a decompressed chunk, a query's rows) while that buffer is in memory.
+
+        Returns
+        -------
+        dict of str to list
+            Each topic's parts, in the order read; a topic without records has none.
+        """
         _cdr_only(self.metadata, topics)
         out: dict[str, list[T]] = {t: [] for t in topics}
         for f in self.files:
@@ -111,12 +201,26 @@ class Sqlite3Source:
         return out
 
     def close(self) -> None:
+        """Release the bag's files."""
         for f in self.files:
             f.close()
 
 
 class RosbagsSource:
-    """Any bag rosbags reads, through its public reader (:class:`.storage_rosbags.RosbagsBag`)."""
+    """Any bag rosbags reads, through its public reader (:class:`.storage_rosbags.RosbagsBag`).
+
+    Parameters
+    ----------
+    bag : pathlib.Path
+        The bag: its directory, or a bare storage file.
+    metadata : BagMetadata or None
+        Its ``metadata.yaml`` (unused: rosbags reads it itself).
+
+    Raises
+    ------
+    BagError
+        rosbags cannot open the bag; from any method: it cannot read it.
+    """
 
     def __init__(self, bag: Path, metadata: BagMetadata | None) -> None:
         from pantomon_core.io.bag.storage_rosbags import RosbagsBag
@@ -124,12 +228,35 @@ class RosbagsSource:
         self._bag = RosbagsBag(bag)
 
     def topics(self) -> dict[str, str]:
+        """The bag's topics.
+
+        Returns
+        -------
+        dict of str to str
+            Each topic's message type, by topic.
+        """
         return self._bag.topics()
 
     def read(self, topics: Collection[str], take: Take[T]) -> dict[str, list[T]]:
+        """The records of some topics, each topic as parts.
+
+        Parameters
+        ----------
+        topics : collection of str
+            The topics to read.
+        take : callable
+            ``take(topic, records) -> part`` (:data:`pantomon_core.io.records.Take`), called with each buffer's
+            records of the topic (a decompressed chunk, a query's rows) while that buffer is in memory.
+
+        Returns
+        -------
+        dict of str to list
+            Each topic's parts, in the order read; a topic without records has none.
+        """
         return self._bag.read(topics, take)
 
     def close(self) -> None:
+        """Release the bag's files."""
         self._bag.close()
 
 
@@ -145,8 +272,19 @@ STORAGE_FILE_SOURCES = {".mcap": "mcap", ".db3": "sqlite3"}
 
 
 def choose_source(bag: Path) -> tuple[str, BagMetadata | None]:
-    """The name of the source that reads ``bag`` (a key of :data:`SOURCES`) and its metadata (None for a bare
-    storage file).
+    """The source that reads a bag.
+
+    Parameters
+    ----------
+    bag : pathlib.Path
+        The bag: its directory, or a bare ``.mcap`` or ``.db3`` file.
+
+    Returns
+    -------
+    name : str
+        The source's name, a key of :data:`SOURCES`.
+    metadata : BagMetadata or None
+        The bag's ``metadata.yaml``; None for a bare storage file.
 
     Raises
     ------

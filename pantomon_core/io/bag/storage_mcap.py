@@ -90,12 +90,38 @@ MESSAGE_INDEX_ENTRY = np.dtype([("log_time", "<u8"), ("offset", "<u8")])
 
 
 class Footer(NamedTuple):
+    """The footer record.
+
+    Parameters
+    ----------
+    summary_start : int
+        The summary section's offset in the file, bytes; 0: the file has none.
+    summary_offset_start : int
+        The summary offset section's offset, bytes; 0: none.
+    summary_crc : int
+        The CRC-32 of the summary sections; 0: not computed.
+    """
+
     summary_start: int
     summary_offset_start: int
     summary_crc: int
 
 
 class Schema(NamedTuple):
+    """A schema record.
+
+    Parameters
+    ----------
+    id : int
+        The schema's id.
+    name : str
+        Its name: the message type (``sensor_msgs/msg/Imu``).
+    encoding : str
+        Its encoding (``ros2msg``).
+    data : bytes
+        Its definition.
+    """
+
     id: int
     name: str
     encoding: str
@@ -103,6 +129,22 @@ class Schema(NamedTuple):
 
 
 class Channel(NamedTuple):
+    """A channel record.
+
+    Parameters
+    ----------
+    id : int
+        The channel's id.
+    schema_id : int
+        Its schema's id; 0: none.
+    topic : str
+        Its topic.
+    message_encoding : str
+        Its messages' encoding (``cdr``).
+    metadata : dict of str to str
+        Its metadata (rosbag2 writes the offered QoS profiles there).
+    """
+
     id: int
     schema_id: int
     topic: str
@@ -111,7 +153,25 @@ class Channel(NamedTuple):
 
 
 class ChunkHead(NamedTuple):
-    """A chunk record up to its records, and where they are in the file."""
+    """A chunk record up to its records, and where they are in the file.
+
+    Parameters
+    ----------
+    message_start_time : int
+        The earliest log time of its messages, ns.
+    message_end_time : int
+        The latest, ns.
+    uncompressed_size : int
+        Its records' size once decompressed, bytes.
+    uncompressed_crc : int
+        Their CRC-32 once decompressed; 0: not computed.
+    compression : str
+        ``""``, ``"zstd"`` or ``"lz4"``.
+    records_start : int
+        The offset of its (compressed) records in the file, bytes.
+    records_length : int
+        Their (compressed) length, bytes.
+    """
 
     message_start_time: int
     message_end_time: int
@@ -123,6 +183,30 @@ class ChunkHead(NamedTuple):
 
 
 class ChunkIndex(NamedTuple):
+    """A chunk index record of the summary.
+
+    Parameters
+    ----------
+    message_start_time : int
+        The earliest log time of the chunk's messages, ns.
+    message_end_time : int
+        The latest, ns.
+    chunk_start_offset : int
+        The chunk record's offset in the file, bytes.
+    chunk_length : int
+        The chunk record's length, bytes.
+    message_index_offsets : dict of int to int
+        Each channel's message index record's offset in the file, by channel id.
+    message_index_length : int
+        The length of the chunk's message index records, bytes.
+    compression : str
+        The chunk's compression.
+    compressed_size : int
+        Its records' stored size, bytes.
+    uncompressed_size : int
+        Their size once decompressed, bytes.
+    """
+
     message_start_time: int
     message_end_time: int
     chunk_start_offset: int
@@ -135,6 +219,30 @@ class ChunkIndex(NamedTuple):
 
 
 class Statistics(NamedTuple):
+    """The statistics record of the summary.
+
+    Parameters
+    ----------
+    message_count : int
+        The file's messages.
+    schema_count : int
+        Its schemas.
+    channel_count : int
+        Its channels.
+    attachment_count : int
+        Its attachments.
+    metadata_count : int
+        Its metadata records.
+    chunk_count : int
+        Its chunks.
+    message_start_time : int
+        The earliest log time of its messages, ns.
+    message_end_time : int
+        The latest, ns.
+    channel_message_counts : dict of int to int
+        The messages of each channel, by channel id.
+    """
+
     message_count: int
     schema_count: int
     channel_count: int
@@ -147,7 +255,19 @@ class Statistics(NamedTuple):
 
 
 class Summary(NamedTuple):
-    """What the summary section holds of what this reader uses (empty where the file has none)."""
+    """What the summary section holds of what this reader uses (empty where the file has none).
+
+    Parameters
+    ----------
+    schemas : dict of int to Schema
+        The schemas by id.
+    channels : dict of int to Channel
+        The channels by id.
+    chunk_indexes : list of ChunkIndex
+        The chunk indexes, in file order.
+    statistics : Statistics or None
+        The statistics; None where the summary has none.
+    """
 
     schemas: dict[int, Schema]
     channels: dict[int, Channel]
@@ -237,7 +357,17 @@ DECOMPRESS_THREADED_CHUNKS = 8
 
 @cache
 def decompressor(compression: str) -> Callable[[bytes], bytes]:
-    """The chunk decompressor of ``compression`` ("", "zstd", "lz4": what the MCAP specification names).
+    """The chunk decompressor of a compression.
+
+    Parameters
+    ----------
+    compression : str
+        ``""``, ``"zstd"`` or ``"lz4"`` (what the MCAP specification names).
+
+    Returns
+    -------
+    callable
+        ``decompress(compressed) -> records``, bytes to bytes.
 
     Raises
     ------
@@ -275,8 +405,10 @@ def _in_worker_process() -> bool:
 
 
 class _Compressed(NamedTuple):
-    """Where a chunk's records are stored (``length`` bytes from ``start`` of ``file``), and what they must be once
-    decompressed; the chunk record is at ``at``."""
+    """Where a chunk's records are stored, and what they must be once decompressed.
+
+    ``length`` bytes from ``start`` of ``file``; the chunk record is at ``at``.
+    """
 
     file: ByteArray
     start: int
@@ -308,9 +440,12 @@ def _decompress(chunk: _Compressed) -> bytes:
 
 
 def _each_chunk(chunks: list[_Compressed], use: Callable[[int, bytes], T]) -> list[T]:
-    """``use(i, records)`` for each chunk's records, in order, each chunk decompressed just before its use and
-    dropped after it: a file's chunks are never all in memory at once, and a chunk's buffer is reused for the next
-    (see :func:`pantomon_core.live.heap.reuse_freed_memory`) instead of mapping and faulting fresh pages for each."""
+    """``use(i, records)`` for each chunk's records, in order, each chunk decompressed just before its use.
+
+    Each is dropped after its use: a file's chunks are never all in memory at once, and a chunk's buffer is reused
+    for the next (see :func:`pantomon_core.live.heap.reuse_freed_memory`) instead of mapping and faulting fresh
+    pages for each.
+    """
     threads = min(DECOMPRESS_THREADS, os.cpu_count() or 1)
     if threads < 2 or len(chunks) < DECOMPRESS_THREADED_CHUNKS or _in_worker_process():
         return [use(i, _decompress(c)) for i, c in enumerate(chunks)]
@@ -352,6 +487,11 @@ class _Messages:
 
 class McapFile:
     """One mcap file: its summary, its channels and its records (see the module docstring).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file (read into memory whole).
 
     Raises
     ------
@@ -428,7 +568,15 @@ class McapFile:
         return summary._replace(statistics=statistics)
 
     def channels(self) -> tuple[dict[int, Channel], dict[int, Schema]]:
-        """The file's channels and schemas: its summary's, else those a scan finds."""
+        """The file's channels and schemas: its summary's, else those a scan finds.
+
+        Returns
+        -------
+        channels : dict of int to Channel
+            The channels by id.
+        schemas : dict of int to Schema
+            The schemas by id.
+        """
         if self.summary is not None and self.summary.channels:
             return self.summary.channels, self.summary.schemas
         channels: dict[int, Channel] = {}
@@ -437,13 +585,32 @@ class McapFile:
         return channels, schemas
 
     def topics(self) -> dict[str, str]:
-        """topic -> message type (its schema's name; "" where a channel has none)."""
+        """The file's topics.
+
+        Returns
+        -------
+        dict of str to str
+            Each topic's message type (its schema's name; ``""`` where a channel has none), by topic.
+        """
         channels, schemas = self.channels()
         return {c.topic: schemas[c.schema_id].name if c.schema_id in schemas else "" for c in channels.values()}
 
     def read(self, topics: Collection[str], take: Take[T]) -> dict[str, list[T]]:
-        """The records of ``topics`` as parts: ``take(topic, records)`` of each chunk's (each buffer's) records of
-        a topic, called while that buffer is in memory."""
+        """The records of some topics, each topic as parts.
+
+        Parameters
+        ----------
+        topics : collection of str
+            The topics to read.
+        take : callable
+            ``take(topic, records) -> part`` (:data:`pantomon_core.io.records.Take`), called with each chunk's
+            (each buffer's) records of a topic while that buffer is in memory.
+
+        Returns
+        -------
+        dict of str to list
+            Each topic's parts, in the order read; a topic without records has none.
+        """
         summary = self.summary
         if summary is not None and summary.chunk_indexes and summary.channels:
             wanted = {c.id: c.topic for c in summary.channels.values() if _wanted(c, topics)}
@@ -453,9 +620,11 @@ class McapFile:
         return self._scanned(topics, take)
 
     def _indexed(self, summary: Summary, wanted: Mapping[int, str], take: Take[T]) -> dict[str, list[T]] | None:
-        """The records of the ``wanted`` channels (id -> topic) located through the summary's chunk indexes and the
-        chunks' message indexes; None where the indexes cannot be trusted (missing, disagreeing with the
-        statistics or with the records they point at): the file is then scanned."""
+        """The records of the ``wanted`` channels (id -> topic) located through the summary's and chunks' indexes.
+
+        None where the indexes cannot be trusted (missing, disagreeing with the statistics or with the records they
+        point at): the file is then scanned.
+        """
         if any(not c.message_index_offsets and not c.message_index_length for c in summary.chunk_indexes):
             return None  # chunks without message indexes: only a scan finds their records
         offsets: list[dict[int, IntArray]] = []
@@ -505,7 +674,18 @@ class McapFile:
         return out
 
     def chunk_head(self, at: int) -> ChunkHead:
-        """The chunk record at ``at``."""
+        """The chunk record at an offset.
+
+        Parameters
+        ----------
+        at : int
+            The record's offset in the file, bytes.
+
+        Returns
+        -------
+        ChunkHead
+            The chunk up to its records, and where they are.
+        """
         f = self._fields(at, Op.CHUNK, "chunk")
         start, end, size, crc = f.take(CHUNK)
         compression = f.string()
@@ -545,9 +725,11 @@ class McapFile:
 
     def _scan(self, wanted: Callable[[Channel], bool], channels: dict[int, Channel], schemas: dict[int, Schema],
               collect: Callable[[ByteArray, dict[int, _Messages]], None]) -> None:
-        """Read every record of the data section (and of its chunks), filling ``channels`` and ``schemas``;
-        ``collect(buffer, messages)`` with the messages of the wanted channels of each buffer (the file's own
-        records, each decompressed chunk)."""
+        """Read every record of the data section (and of its chunks), filling ``channels`` and ``schemas``.
+
+        ``collect(buffer, messages)`` is called with the messages of the wanted channels of each buffer (the file's
+        own records, each decompressed chunk).
+        """
         if self.summary is not None:
             channels.update(self.summary.channels)
             schemas.update(self.summary.schemas)
@@ -600,8 +782,10 @@ def _wanted(channel: Channel, topics: Collection[str]) -> bool:
 
 
 def _messages_at(buf: ByteArray, offsets: IntArray, cid: int) -> RawRecords | None:
-    """The message records of channel ``cid`` at ``offsets`` of a chunk's records; None when they are not all such
-    records (the message index cannot be trusted)."""
+    """The message records of channel ``cid`` at ``offsets`` of a chunk's records.
+
+    None when they are not all such records (the message index cannot be trusted).
+    """
     n = offsets.shape[0]
     if n == 0:
         return RawRecords.in_buffer(buf, offsets, offsets, offsets)

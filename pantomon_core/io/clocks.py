@@ -1,6 +1,7 @@
-"""Two accelerometers on clocks of their own, brought onto one time base: each stream's clock fitted from its
-stamps, and one stream resampled onto the other's samples (the rules: docs/method.md, "Sensors on their own
-clocks"; :func:`pantomon_core.io.validation.validate_recording` calls them).
+"""Two accelerometers on clocks of their own, brought onto one time base.
+
+Each stream's clock is fitted from its stamps, and one stream resampled onto the other's samples (the rules:
+docs/method.md, "Sensors on their own clocks"; :func:`pantomon_core.io.validation.validate_recording` calls them).
 
 A stream's stamps are the instants its samples describe on the test's time base (ROS time, less the sensor's
 delay), give or take stamp jitter; its samples are taken at a constant rate by its own clock. So the instant of
@@ -58,14 +59,19 @@ _CHUNK = 1 << 20
 class StreamClock:
     """One stream's clock fitted from its stamps.
 
-    Attributes:
-        index: each sample's count on its own clock from the first, strictly increasing, shape (n,); a step of more
-            than 1 is a dropped sample.
-        start_s: the fitted instant of sample 0, s.
-        period_s: the fitted sample period, s.
-        jitter_s: the largest stamp's distance from its fitted instant, s.
-        consecutive: True when the stamps scatter too much to find dropped samples in them (the samples taken as
-            consecutive).
+    Parameters
+    ----------
+    index : ndarray of int64, shape (n,)
+        Each sample's count on its own clock from the first, strictly increasing; a step of more than 1 is a
+        dropped sample.
+    start_s : float
+        The fitted instant of sample 0, s.
+    period_s : float
+        The fitted sample period, s.
+    jitter_s : float
+        The largest stamp's distance from its fitted instant, s.
+    consecutive : bool
+        True when the stamps scatter too much to find dropped samples in them (the samples taken as consecutive).
     """
 
     index: IntArray
@@ -76,6 +82,7 @@ class StreamClock:
 
     @property
     def rate_hz(self) -> float:
+        """The fitted sample rate, Hz."""
         return 1.0 / self.period_s
 
     @property
@@ -84,16 +91,29 @@ class StreamClock:
         return int(self.index[-1] - self.index[0] + 1 - self.index.shape[0])
 
     def instants(self, index: npt.ArrayLike | None = None) -> FloatArray:
-        """The fitted instants of the samples ``index`` (default: the stream's own), s."""
+        """The fitted instants of samples.
+
+        Parameters
+        ----------
+        index : array_like of int, shape (m,), optional
+            The samples' counts; None: the stream's own.
+
+        Returns
+        -------
+        ndarray of float, shape (m,)
+            Their instants, s.
+        """
         k = self.index if index is None else np.asarray(index)
         return np.asarray(self.start_s + self.period_s * k, dtype=np.float64)
 
     @property
     def first_s(self) -> float:
+        """The fitted instant of the stream's first sample, s."""
         return float(self.start_s + self.period_s * float(self.index[0]))
 
     @property
     def last_s(self) -> float:
+        """The fitted instant of the stream's last sample, s."""
         return float(self.start_s + self.period_s * float(self.index[-1]))
 
 
@@ -118,9 +138,28 @@ def _wander(residuals: FloatArray) -> float:
 
 
 def fit_clock(stamps_s: FloatArray, name: str) -> StreamClock:
-    """The clock of one stream from its stamps in the order received (s, shape (n,)); refused when its stamps go
-    backwards beyond the jitter or its rate changes during the test.
+    """The clock of one stream from its stamps.
 
+    Parameters
+    ----------
+    stamps_s : ndarray of float, shape (n,)
+        The stamps in the order received, s.
+    name : str
+        The stream, in the refusals' words.
+
+    Returns
+    -------
+    StreamClock
+        The fitted clock.
+
+    Raises
+    ------
+    AnalysisError
+        Fewer than 16 samples, stamps that do not advance or go backwards beyond the jitter tolerated, or a rate
+        that changes during the test.
+
+    Notes
+    -----
     The samples' counts come from the stamps' steps (a step of about ``m`` periods: ``m - 1`` samples dropped);
     where the stamps then scatter by a quarter of a period or more about their line (a driver stamping bursts on
     receipt, jitter as large as the period), they cannot show dropped samples, and the samples are taken as
@@ -179,8 +218,31 @@ def fit_clock(stamps_s: FloatArray, name: str) -> StreamClock:
 
 
 def overlap(frame: StreamClock, head: StreamClock, frame_name: str, head_name: str) -> tuple[float, float]:
-    """The span both streams cover (s), refused when it is less than :data:`MIN_OVERLAP` of the test (the span of
-    the two together)."""
+    """The span both streams cover.
+
+    Parameters
+    ----------
+    frame : StreamClock
+        The frame accelerometer's clock.
+    head : StreamClock
+        The head accelerometer's clock.
+    frame_name : str
+        The frame stream, in the refusal's words.
+    head_name : str
+        The head stream, likewise.
+
+    Returns
+    -------
+    start_s : float
+        The span's start, s.
+    end_s : float
+        Its end, s.
+
+    Raises
+    ------
+    AnalysisError
+        The span is less than :data:`MIN_OVERLAP` of the test (the span of the two together).
+    """
     lo, hi = max(frame.first_s, head.first_s), min(frame.last_s, head.last_s)
     union = max(frame.last_s, head.last_s) - min(frame.first_s, head.first_s)
     if hi - lo < MIN_OVERLAP * union:
@@ -195,8 +257,19 @@ def overlap(frame: StreamClock, head: StreamClock, frame_name: str, head_name: s
 
 
 def kernel_half_length_s(rate_hz: float) -> float:
-    """Half the resampler's kernel length for a time base of ``rate_hz``, s (Kaiser's estimate for
-    :data:`STOPBAND_DB` over a transition from :data:`PASS_EDGE` to :data:`STOP_EDGE` of the rate)."""
+    """Half the resampler's kernel length.
+
+    Parameters
+    ----------
+    rate_hz : float
+        The sample rate of the time base resampled onto, Hz.
+
+    Returns
+    -------
+    float
+        Half the kernel's length, s: Kaiser's estimate for :data:`STOPBAND_DB` over a transition from
+        :data:`PASS_EDGE` to :data:`STOP_EDGE` of the rate.
+    """
     transition_hz = (STOP_EDGE - PASS_EDGE) * rate_hz
     return 0.5 * (STOPBAND_DB - 7.95) / (2.285 * 2.0 * math.pi * transition_hz)
 
@@ -211,8 +284,10 @@ kernel's ripple."""
 
 @functools.lru_cache(maxsize=1)
 def _kaiser_window() -> FloatArray:
-    """The Kaiser window of :data:`_KAISER_BETA` on ``[-1, 1]`` at 65537 evenly spaced points (``np.i0`` once;
-    interpolated linearly by :func:`_window`: a relative error below 1e-7)."""
+    """The Kaiser window of :data:`_KAISER_BETA` on ``[-1, 1]`` at 65537 evenly spaced points.
+
+    ``np.i0`` once; interpolated linearly by :func:`_window`: a relative error below 1e-7.
+    """
     x = np.linspace(-1.0, 1.0, 65537)
     w = np.asarray(np.i0(_KAISER_BETA * np.sqrt(np.maximum(0.0, 1.0 - x * x))) / np.i0(_KAISER_BETA))
     w.setflags(write=False)
@@ -234,7 +309,8 @@ def _kernel_bank(cutoff_hz: float, half_s: float, period_s: float, taps: int) ->
 
     For an output at ``g``, ``u = (g - half - start) / period`` places the kernel's left end among the input
     samples: its first tap is sample ``floor(u) + 1`` and its phase ``u - floor(u)``; tap ``l`` is then
-    ``half - period (1 - phase + l)`` before the output (row ``q``: phase ``q / phases``)."""
+    ``half - period (1 - phase + l)`` before the output (row ``q``: phase ``q / phases``).
+    """
     phases = max(64, min(MAX_PHASES, PHASE_STEPS // taps))
     frac = np.arange(phases + 1) / phases
     offsets = half_s - period_s * (1.0 - frac[:, None] + np.arange(taps)[None, :])
@@ -250,10 +326,13 @@ def _kernel_bank(cutoff_hz: float, half_s: float, period_s: float, taps: int) ->
 class Resampled:
     """A stream resampled at other instants.
 
-    Attributes:
-        values: the readings at the instants, shape (m, k).
-        noise_scale: the noise measured on ``values`` from their first differences, times this, is the white noise
-            of the same density in the signal's band at the new rate (1 for no resampling).
+    Parameters
+    ----------
+    values : ndarray of float, shape (m, k)
+        The readings at the instants (m/s^2 for accelerations).
+    noise_scale : float
+        The noise measured on ``values`` from their first differences, times this, is the white noise of the same
+        density in the signal's band at the new rate (1 for no resampling).
     """
 
     values: FloatArray
@@ -261,16 +340,50 @@ class Resampled:
 
 
 def support(clock: StreamClock, rate_hz: float) -> tuple[float, float]:
-    """The instants (s) at which :func:`resample` has the whole kernel inside a complete stream of this clock,
-    resampled for a time base of ``rate_hz``."""
+    """The instants at which :func:`resample` has the whole kernel inside a complete stream.
+
+    Parameters
+    ----------
+    clock : StreamClock
+        The stream's clock.
+    rate_hz : float
+        The sample rate of the time base resampled onto, Hz.
+
+    Returns
+    -------
+    start_s : float
+        The first such instant, s.
+    end_s : float
+        The last, s.
+    """
     half = kernel_half_length_s(rate_hz)
     return clock.start_s + half, clock.start_s + clock.period_s * float(clock.index[-1]) - half
 
 
 def resample(clock: StreamClock, values: FloatArray, at_s: FloatArray, rate_hz: float) -> Resampled:
-    """Readings of a complete stream (one per count ``0 ... clock.index[-1]``: dropped samples filled, shape
-    (N, k)) at the instants ``at_s`` (inside :func:`support`, s, shape (m,)) of a time base of ``rate_hz``, by the
-    band-limited interpolator of the module docstring, and the noise factor of :class:`Resampled`."""
+    """A complete stream's readings at other instants, by the band-limited interpolator of the module docstring.
+
+    Parameters
+    ----------
+    clock : StreamClock
+        The stream's clock.
+    values : ndarray of float, shape (N, k)
+        Its readings, one per count ``0 ... clock.index[-1]`` (dropped samples filled).
+    at_s : ndarray of float, shape (m,)
+        The instants, s, inside :func:`support`.
+    rate_hz : float
+        The sample rate of the time base of ``at_s``, Hz.
+
+    Returns
+    -------
+    Resampled
+        The readings at ``at_s``, shape (m, k), and the noise factor.
+
+    Raises
+    ------
+    ValueError
+        An instant outside the stream's support (a caller's error: :func:`support` says where it is).
+    """
     x = np.asarray(values, dtype=np.float64)
     t = np.asarray(at_s, dtype=np.float64)
     half = kernel_half_length_s(rate_hz)
@@ -296,10 +409,12 @@ def resample(clock: StreamClock, values: FloatArray, at_s: FloatArray, rate_hz: 
 
 
 def _noise_scale(bank: FloatArray, first: IntArray, q: IntArray, white: float) -> float:
-    """The factor of :class:`Resampled`: for white input of unit variance, the first differences' variance of
-    the outputs (``|w_m|^2 + |w_m+1|^2 - 2 <w_m, w_m+1>``, the weights aligned by input sample; averaged over up
-    to 4096 pairs spread over the outputs), against ``white``, the variance per output of white noise of the
-    input's density at the new rate."""
+    """The factor of :class:`Resampled`.
+
+    For white input of unit variance, the first differences' variance of the outputs (``|w_m|^2 + |w_m+1|^2 - 2
+    <w_m, w_m+1>``, the weights aligned by input sample; averaged over up to 4096 pairs spread over the outputs),
+    against ``white``, the variance per output of white noise of the input's density at the new rate.
+    """
     m = first.shape[0]
     if m < 2:
         return 1.0

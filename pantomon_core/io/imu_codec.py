@@ -1,5 +1,6 @@
-"""Accelerometer samples on the wire, ROS-free: the one ``sensor_msgs/Imu`` codec of the bags and the nodes, and the
-optional batched stream.
+"""Accelerometer samples on the wire, ROS-free: the one ``sensor_msgs/Imu`` codec of the bags and the nodes.
+
+It also encodes and decodes the optional batched stream.
 
 Per-sample ``sensor_msgs/Imu`` messages are the default and what any accelerometer driver publishes. Building and
 parsing them as Python message objects costs tens of microseconds each, which is most of a node's CPU at 1 kHz and
@@ -51,13 +52,39 @@ NS_PER_S = 1_000_000_000
 
 
 def batch_topic(imu_topic: str) -> str:
-    """The batched stream's topic beside an Imu topic."""
+    """The batched stream's topic beside an Imu topic.
+
+    Parameters
+    ----------
+    imu_topic : str
+        The Imu topic.
+
+    Returns
+    -------
+    str
+        ``<imu topic>/batch``.
+    """
     return imu_topic.rstrip("/") + BATCH_SUFFIX
 
 
 class ImuSample(NamedTuple):
-    """One Imu message as a ``fallback`` deserialiser gives it: frame id, stamp (sec, nanosec), linear acceleration
-    (m/s^2)."""
+    """One Imu message as a ``fallback`` deserialiser gives it.
+
+    Parameters
+    ----------
+    frame_id : str
+        ``header.frame_id``.
+    sec : int
+        ``header.stamp.sec``, s.
+    nanosec : int
+        ``header.stamp.nanosec``, ns.
+    x : float
+        ``linear_acceleration.x``, m/s^2.
+    y : float
+        ``linear_acceleration.y``, m/s^2.
+    z : float
+        ``linear_acceleration.z``, m/s^2.
+    """
 
     frame_id: str
     sec: int
@@ -72,8 +99,16 @@ Fallback = Callable[[bytes], ImuSample]
 
 
 class ImuEncoder:
-    """Serialised ``sensor_msgs/Imu`` records for one frame id (unknown orientation and angular velocity,
-    ``covariance[0] = -1``; linear acceleration variance on the diagonal, m^2/s^4)."""
+    """Serialised ``sensor_msgs/Imu`` records for one frame id.
+
+    Parameters
+    ----------
+    frame_id : str
+        The records' ``header.frame_id``.
+    accel_variance : float
+        The variance of each acceleration component, m^2/s^4, on the diagonal of its covariance (orientation and
+        angular velocity unknown: ``covariance[0] = -1``).
+    """
 
     def __init__(self, frame_id: str, accel_variance: float = 0.0) -> None:
         self.layout = ImuLayout.for_frame_id(frame_id, accel_variance)
@@ -81,9 +116,25 @@ class ImuEncoder:
         self._rows = np.zeros((0, self.layout.size), np.uint8)
 
     def encode(self, stamps_ns: IntArray, accel: FloatArray) -> list[bytes]:
-        """The records of ``n`` samples: stamps (ns since the epoch, shape (n,)) and accelerations (m/s^2, (n, 3)),
-        patched into template rows kept from the last call (a live node encodes a block of the same length each
-        time); the records handed out are never changed by a later call."""
+        """The records of a block of samples.
+
+        Parameters
+        ----------
+        stamps_ns : ndarray of int64, shape (n,)
+            The stamps, ns since the epoch.
+        accel : ndarray of float, shape (n, 3)
+            The linear accelerations (x, y, z), m/s^2.
+
+        Returns
+        -------
+        list of bytes
+            One little-endian CDR record per sample; never changed by a later call.
+
+        Notes
+        -----
+        The samples are patched into template rows kept from the last call: a live node encodes a block of the
+        same length each time.
+        """
         stamps_ns = np.asarray(stamps_ns, np.int64)
         n = stamps_ns.shape[0]
         if n == 0:
@@ -107,19 +158,19 @@ class ImuEncoder:
 class Decoded:
     """Samples decoded from raw records.
 
-    Attributes
+    Parameters
     ----------
-    stamps_s : FloatArray, shape (m,)
+    stamps_s : ndarray of float, shape (m,)
         Header stamps, s, as ``sec + nanosec * 1e-9`` (the same floats live and offline).
-    stamps_ns : IntArray, shape (m,)
+    stamps_ns : ndarray of int64, shape (m,)
         Header stamps, ns.
-    xyz : FloatArray, shape (m, 3)
+    xyz : ndarray of float, shape (m, 3)
         Linear acceleration, m/s^2.
     invalid : int
         Records (or batched messages) that could not be decoded and are left out.
     frame_id : str
         The first decoded record's frame id ("" for the batched stream).
-    valid : BoolArray of shape (n,), or None
+    valid : ndarray of bool, shape (n,), or None
         Which of the ``n`` records were decoded, in their order; None when all were.
     problem : str
         Why the first invalid record was refused ("" when none was; ``valid`` says which it was).
@@ -135,7 +186,20 @@ class Decoded:
 
     @classmethod
     def empty(cls, invalid: int = 0, problem: str = "") -> Decoded:
-        """No samples (``invalid`` records or messages refused)."""
+        """No samples.
+
+        Parameters
+        ----------
+        invalid : int
+            The records or messages refused.
+        problem : str
+            Why the first was.
+
+        Returns
+        -------
+        Decoded
+            No samples, ``invalid`` and ``problem`` as given.
+        """
         return cls(np.zeros(0), np.zeros(0, np.int64), np.zeros((0, 3)), invalid, "", None, problem)
 
 
@@ -147,7 +211,7 @@ def decode_imu(records: RawRecords | Sequence[bytes], fallback: Fallback | None 
     ----------
     records : RawRecords or sequence of bytes
         The records (a bag topic's, or a block a node took).
-    fallback : Fallback, optional
+    fallback : callable, optional
         Deserialiser of a record not of the fixed little-endian layout; without one such a record is invalid.
     fixed_layout : bool
         False sends every record to ``fallback`` (the reference the benchmark compares with).
@@ -208,8 +272,10 @@ def _decoded(sec: IntArray, nsec: IntArray, xyz: FloatArray, frame_id: str, inva
 
 
 def _view_uniform(recs: RawRecords) -> tuple[IntArray, IntArray, FloatArray] | None:
-    """``(sec, nanosec, xyz)`` of records all of one fixed little-endian layout (one frame id's length: the usual
-    case, a topic's records), or None when they are not."""
+    """``(sec, nanosec, xyz)`` of records all of one fixed little-endian layout, or None when they are not.
+
+    That is one frame id's length: the usual case, a topic's records.
+    """
     size = int(recs.sizes[0])
     if size < IMU_HEAD.size or not np.all(recs.sizes == size):
         return None
@@ -224,8 +290,10 @@ def _view_uniform(recs: RawRecords) -> tuple[IntArray, IntArray, FloatArray] | N
 
 
 def _view_fixed(recs: RawRecords, sec: IntArray, nsec: IntArray, xyz: FloatArray) -> BoolArray:
-    """Fill ``sec``, ``nsec`` and ``xyz`` for the records of the fixed little-endian layout, viewed with numpy;
-    which records those are."""
+    """Fill ``sec``, ``nsec`` and ``xyz`` for the records of the fixed little-endian layout, viewed with numpy.
+
+    Returns which records those are.
+    """
     n = len(recs)
     rows = np.flatnonzero(recs.sizes >= IMU_HEAD.size)
     part = recs if rows.shape[0] == n else recs.select(rows)
@@ -253,7 +321,22 @@ def _frame_id(recs: RawRecords, i: int) -> str:
 
 
 def encode_batch(stamps_ns: IntArray, accel: FloatArray) -> tuple[list[tuple[str, int, int]], list[float]]:
-    """The batched stream's layout dims ``(label, size, stride)`` and row-major data for a block of samples."""
+    """A block of samples as a batched stream's message.
+
+    Parameters
+    ----------
+    stamps_ns : ndarray of int64, shape (n,)
+        The stamps, ns since the epoch.
+    accel : ndarray of float, shape (n, 3)
+        The linear accelerations (x, y, z), m/s^2.
+
+    Returns
+    -------
+    dims : list of (str, int, int)
+        The ``Float64MultiArray`` layout's dims, ``(label, size, stride)``.
+    data : list of float, length 5 n
+        The rows ``[sec, nanosec, x, y, z]``, row-major.
+    """
     stamps_ns = np.asarray(stamps_ns, np.int64)
     n = int(stamps_ns.shape[0])
     rows = np.empty((n, 5))
@@ -270,9 +353,20 @@ _MULTI_ARRAY_MAX_DIMS = 64
 
 
 def decode_float64_multi_array(raw: bytes) -> tuple[list[tuple[str, int, int]], list[float]] | None:
-    """``(layout dims (label, size, stride), data)`` of a serialised ``std_msgs/Float64MultiArray`` in the plain
-    little-endian CDR of rclpy's serialiser, or None for anything else (another encoding, trailing bytes, a
-    label not UTF-8, implausible sizes): the caller then uses rclpy's deserialiser, which decides."""
+    """The layout and data of a serialised ``std_msgs/Float64MultiArray``.
+
+    Parameters
+    ----------
+    raw : bytes
+        The record, in the plain little-endian CDR of rclpy's serialiser.
+
+    Returns
+    -------
+    tuple of (list of (str, int, int), list of float), or None
+        The layout's dims ``(label, size, stride)`` and the data; None for anything but that plain layout
+        (another encoding, trailing bytes, a label not UTF-8, implausible sizes): the caller then uses rclpy's
+        deserialiser, which decides.
+    """
     start = len(CDR_LE)
     if len(raw) < start + 3 * _U32.size or raw[:start] != CDR_LE:
         return None
@@ -309,8 +403,21 @@ def decode_float64_multi_array(raw: bytes) -> tuple[list[tuple[str, int, int]], 
 
 
 def decode_batch(dims: Sequence[tuple[str, int, int]], data: Sequence[float] | FloatArray) -> Decoded:
-    """Samples from a batched message; a message of another layout, or non-finite values, is invalid
-    (``Decoded.invalid == 1``, no samples)."""
+    """The samples of a batched stream's message.
+
+    Parameters
+    ----------
+    dims : sequence of (str, int, int)
+        The message's layout dims, ``(label, size, stride)``.
+    data : sequence of float or ndarray of float, shape (5 n,)
+        Its data: rows ``[sec, nanosec, x, y, z]`` (accelerations in m/s^2).
+
+    Returns
+    -------
+    Decoded
+        The samples; a message of another layout, or of non-finite values, is invalid (``invalid == 1``, no
+        samples, ``problem`` saying why).
+    """
     if len(dims) != 2 or dims[1][0] != BATCH_COLUMNS or dims[1][1] != 5:
         return Decoded.empty(1, "not the batched stream's layout")
     n = int(dims[0][1])

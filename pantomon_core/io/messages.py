@@ -25,9 +25,15 @@ SCHEMA_NAMES = ("test_event", "phase", "verdict", "baseline")
 
 
 def schema_dir() -> Path:
-    """Where the schemas are: ``msgs_json/`` beside the packages (a source tree), else the data installed with them
-    (a wheel's or colcon's ``PREFIX/share/pantomon/msgs_json`` for ``PREFIX/lib/pythonX.Y/site-packages``), else
-    under ``sys.prefix``."""
+    """Where the schemas are.
+
+    Returns
+    -------
+    pathlib.Path
+        ``msgs_json/`` beside the packages (a source tree), else the data installed with them (a wheel's or
+        colcon's ``PREFIX/share/pantomon/msgs_json`` for ``PREFIX/lib/pythonX.Y/site-packages``), else that
+        directory under ``sys.prefix``.
+    """
     here = Path(__file__).resolve()
     source = here.parents[2] / "msgs_json"
     if source.is_dir():
@@ -41,6 +47,23 @@ def schema_dir() -> Path:
 
 @cache
 def schema(name: str) -> dict[str, Any]:
+    """A message schema, read once.
+
+    Parameters
+    ----------
+    name : str
+        The schema's name, one of :data:`SCHEMA_NAMES`.
+
+    Returns
+    -------
+    dict of str to object
+        The JSON schema.
+
+    Raises
+    ------
+    MessageError
+        No schema has that name.
+    """
     if name not in SCHEMA_NAMES:
         raise MessageError(f"no schema called {name!r}; known: {', '.join(SCHEMA_NAMES)}")
     path = schema_dir() / f"{name}.schema.json"
@@ -53,8 +76,11 @@ _NUMBER = {"type": "number"}
 
 @cache
 def _validator(name: str) -> jsonschema.protocols.Validator:
-    """The schema's validator, with arrays of numbers (a phase message's trajectories: thousands of points)
-    checked in one pass instead of one validator step per element: the same verdict, a hundred times faster."""
+    """The schema's validator, with arrays of numbers checked in one pass.
+
+    A phase message's trajectories hold thousands of points: one pass instead of one validator step per element
+    gives the same verdict a hundred times faster.
+    """
     import jsonschema  # here: importing the message helpers stays light (the command line's start-up)
 
     s = schema(name)
@@ -75,8 +101,10 @@ def _validator(name: str) -> jsonschema.protocols.Validator:
 
 
 class Undecided(Exception):
-    """:func:`conforms` cannot decide: a keyword it does not read, a reference it does not follow, or a value of no
-    plain JSON type (``jsonschema`` decides)."""
+    """:func:`conforms` cannot decide (``jsonschema`` decides).
+
+    It met a keyword it does not read, a reference it does not follow, or a value of no plain JSON type.
+    """
 
 
 DRAFT_2020_12 = "https://json-schema.org/draft/2020-12/schema"
@@ -126,15 +154,33 @@ def _resolve(root: dict[str, Any], ref: Any) -> Any:
 
 
 def conforms(schema: Any, instance: Any, root: Any = None) -> bool:
-    """Whether ``instance`` (parsed JSON: dict, list, str, int, float, bool, None) conforms to ``schema`` (JSON
-    Schema draft 2020-12), exactly as ``jsonschema`` decides, for the keywords the message schemas use: ``type``,
-    ``enum``, ``const``, the string, number, array and object bounds, ``pattern`` (``re.search``, as
-    ``jsonschema``), ``properties``, ``required``, ``additionalProperties``, ``items``, ``allOf``, ``anyOf``,
-    ``oneOf``, ``not``, ``if``/``then``/``else`` and ``$ref`` within the schema.
+    """Whether a value conforms to a JSON schema, exactly as ``jsonschema`` decides.
 
-    Raises:
-        Undecided: any other keyword, a reference outside the schema, or a value of another type (a tuple, a
-            numpy scalar): ``jsonschema`` decides those.
+    Parameters
+    ----------
+    schema : object
+        The schema (JSON Schema draft 2020-12), or a part of it.
+    instance : object
+        Parsed JSON: dict, list, str, int, float, bool or None.
+    root : object, optional
+        The whole schema a ``$ref`` is resolved in; None: ``schema`` itself.
+
+    Returns
+    -------
+    bool
+        Whether ``instance`` conforms.
+
+    Raises
+    ------
+    Undecided
+        Any keyword but those below, a reference outside the schema, or a value of another type (a tuple, a
+        numpy scalar): ``jsonschema`` decides those.
+
+    Notes
+    -----
+    The keywords the message schemas use: ``type``, ``enum``, ``const``, the string, number, array and object
+    bounds, ``pattern`` (``re.search``, as ``jsonschema``), ``properties``, ``required``, ``additionalProperties``,
+    ``items``, ``allOf``, ``anyOf``, ``oneOf``, ``not``, ``if``/``then``/``else`` and ``$ref`` within the schema.
     """
     if root is None:
         root = schema
@@ -233,13 +279,36 @@ def _items_conform(sub: Any, items: list[Any], root: Any) -> bool:
 
 
 def prepare(name: str) -> None:
-    """Build schema ``name``'s ``jsonschema`` validator now (importing jsonschema): a long-running process (a node)
-    calls it at start-up, so that the first message :func:`conforms` refuses costs no import in a callback."""
+    """Build a schema's ``jsonschema`` validator now (importing jsonschema).
+
+    Parameters
+    ----------
+    name : str
+        The schema's name, one of :data:`SCHEMA_NAMES`.
+
+    Notes
+    -----
+    A long-running process (a node) calls it at start-up, so that the first message :func:`conforms` refuses
+    costs no import in a callback.
+    """
     _validator(name)
 
 
 def validate(name: str, message: Any) -> None:
-    """Raise :class:`MessageError` (with the first violation) if ``message`` breaks schema ``name``."""
+    """Check a message against its schema.
+
+    Parameters
+    ----------
+    name : str
+        The schema's name, one of :data:`SCHEMA_NAMES`.
+    message : object
+        The message, parsed JSON.
+
+    Raises
+    ------
+    MessageError
+        The message breaks the schema: the error names the first violation and where it is.
+    """
     try:
         if conforms(schema(name), message):
             return
@@ -257,7 +326,25 @@ def _no_constants(token: str) -> Any:
 
 
 def encode(name: str, message: dict[str, Any]) -> str:
-    """Validate and serialise a message to JSON text (NaN and infinities refused)."""
+    """Validate and serialise a message to JSON text.
+
+    Parameters
+    ----------
+    name : str
+        The schema's name, one of :data:`SCHEMA_NAMES`.
+    message : dict of str to object
+        The message.
+
+    Returns
+    -------
+    str
+        Its compact JSON text.
+
+    Raises
+    ------
+    MessageError
+        The message breaks its schema, or holds NaN, an infinity or a value JSON cannot hold.
+    """
     validate(name, message)
     try:
         return json.dumps(message, separators=(",", ":"), allow_nan=False)
@@ -266,7 +353,25 @@ def encode(name: str, message: dict[str, Any]) -> str:
 
 
 def decode(name: str, text: str) -> dict[str, Any]:
-    """Parse and validate JSON text; anything wrong raises :class:`MessageError`."""
+    """Parse and validate JSON text.
+
+    Parameters
+    ----------
+    name : str
+        The schema's name, one of :data:`SCHEMA_NAMES`.
+    text : str
+        The message's JSON text.
+
+    Returns
+    -------
+    dict of str to object
+        The message.
+
+    Raises
+    ------
+    MessageError
+        The text is not JSON (NaN and infinities included), breaks the schema, or is not an object.
+    """
     try:
         message = json.loads(text, parse_constant=_no_constants)
     except MessageError as exc:
@@ -281,8 +386,35 @@ def decode(name: str, text: str) -> dict[str, Any]:
 
 def test_event(test_id: str, event: str, stamp_s: float, excitation: dict[str, Any] | None = None,
                reason: str | None = None, unit_id: str | None = None, release: int | None = None) -> dict[str, Any]:
-    """A test event: ``start``, ``release``, ``end`` or ``abort`` of test ``test_id`` at ``stamp_s``, of the
-    pantograph ``unit_id`` (its serial; None: not named); a release event names its number ``release`` (from 1)."""
+    """A test event, validated.
+
+    Parameters
+    ----------
+    test_id : str
+        The test's id.
+    event : str
+        ``start``, ``release``, ``end`` or ``abort``.
+    stamp_s : float
+        When, s (ROS time).
+    excitation : dict of str to object, optional
+        The test's excitation (a start event's).
+    reason : str, optional
+        Why (an abort's).
+    unit_id : str, optional
+        The pantograph's unit id, its serial; None: not named.
+    release : int, optional
+        A release event's number, from 1.
+
+    Returns
+    -------
+    dict of str to object
+        The event message.
+
+    Raises
+    ------
+    MessageError
+        The event breaks its schema (an unknown event, a test id or unit id of another form).
+    """
     msg: dict[str, Any] = {"event": event, "test_id": test_id}  # what happened first (``ros2 topic echo``)
     if release is not None:
         msg["release"] = int(release)

@@ -1,8 +1,10 @@
-"""Test events (``start``, ``release``, ``end``, ``abort``: JSON on ``std_msgs/String``, schema
-``msgs_json/test_event.schema.json``) as a recording or a live stream carries them, and what they say about the
-test: which events to trust, where the release is (where each release is, and the stretch of samples each one's
-response holds, in a test of several releases: :func:`release_instants`, :func:`release_spans`), the test's
-window, and which test of which pantograph it is (``test_id``, the optional ``unit_id``: the pantograph's serial).
+"""Test events as a recording or a live stream carries them, and what they say about the test.
+
+The events are ``start``, ``release``, ``end`` and ``abort``: JSON on ``std_msgs/String``, schema
+``msgs_json/test_event.schema.json``. What they say: which events to trust, where the release is (where each
+release is, and the stretch of samples each one's response holds, in a test of several releases:
+:func:`release_instants`, :func:`release_spans`), the test's window, and which test of which pantograph it is
+(``test_id``, the optional ``unit_id``: the pantograph's serial).
 
 The window is one rule, live and offline: a test holds the samples stamped from its ``start`` event to its
 ``end`` event, both included (:func:`samples_within`). The health judge cuts the live stream so
@@ -42,10 +44,26 @@ def _check_finite_numbers(obj: Any, where: str = "(root)") -> None:
 
 
 def check_events(events: Iterable[Any], limit_m: float = LINEAR_RANGE_M) -> tuple[list[dict[str, Any]], list[str]]:
-    """Keep the test events that conform to their schema (the others are ignored with a warning); refuse an
-    aborted test, an excitation other than a release, and a preload beyond the linear range.
+    """Keep the test events that conform to their schema, and refuse the tests that cannot be judged.
 
-    Returns ``(valid_events, warnings)``.
+    Parameters
+    ----------
+    events : iterable of object
+        The events as read (parsed JSON, anything).
+    limit_m : float
+        The linear range of the model, m: a larger preload is refused.
+
+    Returns
+    -------
+    valid_events : list of dict
+        The events that conform, in their order.
+    warnings : list of str
+        ``"N test event(s) ignored (the first's problem)"`` when some did not; empty else.
+
+    Raises
+    ------
+    AnalysisError
+        An aborted test, an excitation other than a release, or a preload beyond ``limit_m``.
     """
     valid: list[dict[str, Any]] = []
     invalid: list[str] = []
@@ -79,8 +97,19 @@ def check_events(events: Iterable[Any], limit_m: float = LINEAR_RANGE_M) -> tupl
 
 
 def release_from_events(events: Iterable[dict[str, Any]]) -> float | None:
-    """The release instant (s, the stamps' clock) when the events hold exactly one release, else None (the
-    release is then found in the data)."""
+    """The release instant when the events hold exactly one release.
+
+    Parameters
+    ----------
+    events : iterable of dict
+        The test events, parsed JSON, in receive order.
+
+    Returns
+    -------
+    float or None
+        The release instant, s (the stamps' clock); None when the events hold none or several (the release is then
+        found in the data).
+    """
     releases = [e for e in events if isinstance(e, dict) and e.get("event") == "release"
                 and isinstance(e.get("stamp_s"), (int, float))]
     return float(releases[0]["stamp_s"]) if len(releases) == 1 else None
@@ -101,14 +130,36 @@ def _planned(events: Iterable[Any]) -> dict[str, Any]:
 
 
 def planned_releases(events: Iterable[Any]) -> int:
-    """How many releases the test's start event plans (1 when it does not say)."""
+    """How many releases the test's start event plans.
+
+    Parameters
+    ----------
+    events : iterable of dict
+        The test events, parsed JSON, in receive order.
+
+    Returns
+    -------
+    int
+        The releases planned; 1 when the start event does not say.
+    """
     n = _planned(events).get("releases", 1)
     return int(n) if isinstance(n, (int, float)) and not isinstance(n, bool) and n >= 1 and n == int(n) else 1
 
 
 def planned_settle_s(events: Iterable[Any]) -> float | None:
-    """How long the test's start event plans each release but the last to be left free (s; None when it does not
-    say): where that release's part of the test ends, before the next one's approach."""
+    """How long the test's start event plans each release but the last to be left free.
+
+    Parameters
+    ----------
+    events : iterable of dict
+        The test events, parsed JSON, in receive order.
+
+    Returns
+    -------
+    float or None
+        The time, s: where that release's part of the test ends, before the next one's approach; None when the
+        start event does not say.
+    """
     settle = _planned(events).get("settle_s")
     if isinstance(settle, (int, float)) and not isinstance(settle, bool) and math.isfinite(settle) and settle > 0:
         return float(settle)
@@ -116,15 +167,26 @@ def planned_settle_s(events: Iterable[Any]) -> float | None:
 
 
 def release_instants(events: Iterable[Any]) -> tuple[float, ...]:
-    """Every release instant the (checked) events hold, in the order of their numbers (s, the stamps' clock): a
-    release event's ``release`` number, or, for a recording whose events number none (one release, as every
-    recording before tests of several releases), their stamps' order. An event heard twice (transient-local) counts
-    once.
+    """Every release instant the (checked) events hold, in the order of their numbers.
 
-    Raises:
-        AnalysisError: the numbers contradict one another (one number at two instants, some numbered and some not,
-            a number missing), or a complete test (its end event) holds fewer releases than its start event
-            planned: an event was lost, and no release can be told from the next.
+    Parameters
+    ----------
+    events : iterable of dict
+        The test events, parsed JSON, in receive order.
+
+    Returns
+    -------
+    tuple of float
+        The instants, s (the stamps' clock), by a release event's ``release`` number or, for a recording whose
+        events number none (one release, as every recording before tests of several releases), their stamps'
+        order; an event heard twice (transient-local) counts once. Empty when the events hold no release.
+
+    Raises
+    ------
+    AnalysisError
+        The numbers contradict one another (one number at two instants, some numbered and some not, a number
+        missing), or a complete test (its end event) holds fewer releases than its start event planned: an event
+        was lost, and no release can be told from the next.
     """
     listed = [e for e in events if isinstance(e, dict)]
     found: dict[tuple[int | None, float], None] = {}
@@ -162,10 +224,20 @@ def release_instants(events: Iterable[Any]) -> tuple[float, ...]:
 
 @dataclass(frozen=True)
 class ReleaseSpan:
-    """One release of a test of several: its number (from 1), its instant, and the stretch of samples its part of
-    the test holds (s, the stamps' clock): from the start of its approach (the first: the test's start) to the start
-    of the next one's (the last: the test's end), so that it holds its hold before the release, its response and the
-    rest after it, and nothing of the next release."""
+    """One release of a test of several, and the stretch of samples its part of the test holds.
+
+    Parameters
+    ----------
+    number : int
+        The release's number, from 1.
+    release_s : float
+        Its instant, s (the stamps' clock).
+    start_s : float
+        Its part's start, s: the start of its approach (the first's: the test's start).
+    end_s : float
+        Its part's end, s: the start of the next one's approach (the last's: the test's end). The part holds its
+        hold before the release, its response and the rest after it, and nothing of the next release.
+    """
 
     number: int
     release_s: float
@@ -174,14 +246,29 @@ class ReleaseSpan:
 
 
 def release_spans(events: Iterable[Any], start_s: float, end_s: float) -> tuple[ReleaseSpan, ...]:
-    """The releases of the test the (checked) events describe, each with its stretch of samples, from ``start_s`` to
-    ``end_s`` (the recording's first and last stamps): the next release's approach starts its hold and approach
-    before it, as the start event's excitation states them (``hold_s``, ``approach_s``). A test of one release: its
-    span is the whole recording. Empty when the events hold no release.
+    """The releases of the test the (checked) events describe, each with its stretch of samples.
 
-    Raises:
-        AnalysisError: as :func:`release_instants`; or several releases whose start event does not state the hold
-            and the approach, or a release whose part holds none of the samples.
+    Parameters
+    ----------
+    events : iterable of dict
+        The test events, parsed JSON, in receive order.
+    start_s : float
+        The recording's first stamp, s.
+    end_s : float
+        Its last stamp, s.
+
+    Returns
+    -------
+    tuple of ReleaseSpan
+        The releases in order: the next release's part starts its hold and approach before it, as the start
+        event's excitation states them (``hold_s``, ``approach_s``); a test of one release spans the whole
+        recording. Empty when the events hold no release.
+
+    Raises
+    ------
+    AnalysisError
+        As :func:`release_instants`; or several releases whose start event does not state the hold and the
+        approach, or a release outside its part of the recording.
     """
     listed = list(events)
     instants = release_instants(listed)
@@ -205,7 +292,17 @@ def release_spans(events: Iterable[Any], start_s: float, end_s: float) -> tuple[
 
 @dataclass(frozen=True)
 class TestWindow:
-    """A test's span on the stamps' clock: from its start event to its end event, s."""
+    """A test's span on the stamps' clock.
+
+    Parameters
+    ----------
+    test_id : str
+        The test's id.
+    start_s : float
+        Its start event's stamp, s.
+    end_s : float
+        Its end event's stamp, s.
+    """
 
     test_id: str
     start_s: float
@@ -213,8 +310,19 @@ class TestWindow:
 
 
 def test_window(events: Iterable[dict[str, Any]]) -> TestWindow | None:
-    """The window of the events' test when they are those of one complete test (exactly one start and one end,
-    of the same test, in order); else None (a recording is then judged whole)."""
+    """The window of the events' test.
+
+    Parameters
+    ----------
+    events : iterable of dict
+        The test events, parsed JSON, in receive order.
+
+    Returns
+    -------
+    TestWindow or None
+        The window when the events are those of one complete test (exactly one start and one end, of the same
+        test, in order); else None (a recording is then judged whole).
+    """
     listed = list(events)
     starts = [e for e in listed if e.get("event") == "start"]
     ends = [e for e in listed if e.get("event") == "end"]
@@ -228,10 +336,22 @@ _UNIT_ID = re.compile(r"[A-Za-z0-9_.-]{1,64}")
 
 
 def check_unit_id(unit_id: str) -> str:
-    """A pantograph's serial as test events and verdicts carry it (1 to 64 letters, digits, ``_``, ``.``, ``-``).
+    """Check a pantograph's serial as test events and verdicts carry it.
 
-    Raises:
-        MessageError: anything else, with the rule.
+    Parameters
+    ----------
+    unit_id : str
+        The serial.
+
+    Returns
+    -------
+    str
+        ``unit_id``, when it is 1 to 64 letters, digits, ``_``, ``.`` or ``-``.
+
+    Raises
+    ------
+    MessageError
+        Anything else, with the rule.
     """
     if not _UNIT_ID.fullmatch(unit_id):
         raise MessageError(f"unit id {unit_id!r}: expected 1 to 64 letters, digits, '_', '.' or '-' (the "
@@ -240,7 +360,18 @@ def check_unit_id(unit_id: str) -> str:
 
 
 def units_named(events: Iterable[Any]) -> list[str]:
-    """The distinct unit ids the events name, in the order they first appear."""
+    """The distinct unit ids the events name.
+
+    Parameters
+    ----------
+    events : iterable of object
+        The test events, parsed JSON.
+
+    Returns
+    -------
+    list of str
+        The unit ids, in the order they first appear.
+    """
     out: list[str] = []
     for e in events:
         unit = e.get("unit_id") if isinstance(e, dict) else None
@@ -250,13 +381,29 @@ def units_named(events: Iterable[Any]) -> list[str]:
 
 
 def test_unit(events: Iterable[Any], unit_id: str | None = None, where: str = "the recording") -> str | None:
-    """The pantograph a test is of: the unit its events name, else ``unit_id`` (given for a recording whose events
-    name none); None when neither says.
+    """The pantograph a test is of.
 
-    Raises:
-        AnalysisError: the events name several units, or another unit than ``unit_id`` (a recording of another
-            pantograph is refused, never judged against this one's history).
-        MessageError: ``unit_id`` is no valid serial.
+    Parameters
+    ----------
+    events : iterable of object
+        The test events, parsed JSON.
+    unit_id : str, optional
+        The unit given for a recording whose events name none.
+    where : str
+        The recording, in the refusals' words.
+
+    Returns
+    -------
+    str or None
+        The unit the events name, else ``unit_id``; None when neither says.
+
+    Raises
+    ------
+    AnalysisError
+        The events name several units, or another unit than ``unit_id`` (a recording of another pantograph is
+        refused, never judged against this one's history).
+    pantomon_core.errors.MessageError
+        ``unit_id`` is no valid serial.
     """
     if unit_id is not None:
         check_unit_id(unit_id)
@@ -272,9 +419,27 @@ def test_unit(events: Iterable[Any], unit_id: str | None = None, where: str = "t
 
 def run_event(run: TestRun, name: str, stamp_ns: int, excitation: dict[str, Any] | None = None,
               reason: str | None = None) -> dict[str, Any]:
-    """The test event ``name`` (``start``, ``release``, ``end``, ``abort``) of a running test at ``stamp_ns`` (ROS
-    time, ns), naming the run's unit when it has one, and, in a test of several releases, a release its number: what
-    the exciter publishes (a test of one release is described as it always was, for the software that reads it)."""
+    """A test event of a running test, as the exciter publishes it.
+
+    Parameters
+    ----------
+    run : pantomon_core.rig.plan.TestRun
+        The running test.
+    name : str
+        ``start``, ``release``, ``end`` or ``abort``.
+    stamp_ns : int
+        When, ns (ROS time).
+    excitation : dict of str to object, optional
+        The excitation (a start event's).
+    reason : str, optional
+        Why (an abort's).
+
+    Returns
+    -------
+    dict of str to object
+        The event, naming the run's unit when it has one and, in a test of several releases, a release its number
+        (a test of one release is described as it always was, for the software that reads it).
+    """
     release = run.release_number(stamp_ns) if name == "release" and run.plan.releases > 1 else None
     return messages.test_event(run.test_id, name, stamp_ns * 1e-9, excitation, reason, unit_id=run.unit_id,
                                release=release)
@@ -282,8 +447,17 @@ def run_event(run: TestRun, name: str, stamp_ns: int, excitation: dict[str, Any]
 
 @dataclass(frozen=True)
 class TestIdentity:
-    """Which test a recording holds: its id, the pantograph's serial (None: not named) and its start, s (the
-    stamps' clock: ROS time, seconds since the epoch on a rig)."""
+    """Which test a recording holds.
+
+    Parameters
+    ----------
+    test_id : str
+        Its id.
+    unit_id : str or None
+        The pantograph's serial; None: not named.
+    start_s : float
+        Its start, s (the stamps' clock: ROS time, seconds since the epoch on a rig).
+    """
 
     test_id: str
     unit_id: str | None
@@ -292,8 +466,31 @@ class TestIdentity:
 
 def test_identity(events: Iterable[Any], fallback_test_id: str, fallback_start_s: float,
                   unit_id: str | None = None, where: str = "the recording") -> TestIdentity:
-    """The identity of the test the events describe: the id and stamp of its one ``start`` event (else the
-    fallbacks: a recording without events, or of several tests), and its unit (:func:`test_unit`)."""
+    """The identity of the test the events describe.
+
+    Parameters
+    ----------
+    events : iterable of object
+        The test events, parsed JSON.
+    fallback_test_id : str
+        The id when the events hold no one start event (a recording without events, or of several tests).
+    fallback_start_s : float
+        The start then, s.
+    unit_id : str, optional
+        The unit given for a recording whose events name none.
+    where : str
+        The recording, in the refusals' words.
+
+    Returns
+    -------
+    TestIdentity
+        The id and stamp of its one ``start`` event, else the fallbacks, and its unit (:func:`test_unit`).
+
+    Raises
+    ------
+    pantomon_core.errors.AnalysisError
+        As :func:`test_unit`.
+    """
     listed = [e for e in events if isinstance(e, dict)]
     unit = test_unit(listed, unit_id, where)
     starts = [e for e in listed if e.get("event") == "start" and isinstance(e.get("test_id"), str)
@@ -305,7 +502,26 @@ def test_identity(events: Iterable[Any], fallback_test_id: str, fallback_start_s
 
 def samples_within(stamps_s: FloatArray, xyz: FloatArray, start_s: float, end_s: float
                    ) -> tuple[FloatArray, FloatArray]:
-    """The samples stamped from ``start_s`` to ``end_s`` (both included), in the order given (copies)."""
+    """The samples of a test's window.
+
+    Parameters
+    ----------
+    stamps_s : ndarray of float, shape (n,)
+        The samples' stamps, s.
+    xyz : ndarray of float, shape (n, 3)
+        Their readings (m/s^2).
+    start_s : float
+        The window's start, s (included).
+    end_s : float
+        Its end, s (included).
+
+    Returns
+    -------
+    stamps_s : ndarray of float, shape (m,)
+        The stamps inside the window, in the order given (a copy).
+    xyz : ndarray of float, shape (m, 3)
+        Their readings (a copy).
+    """
     keep = (stamps_s >= start_s) & (stamps_s <= end_s)
     return stamps_s[keep].copy(), xyz[keep].copy()
 

@@ -49,7 +49,21 @@ from pantomon_core.io.topics import (
 
 @dataclass(frozen=True)
 class RecordedTopic:
-    """A topic ``pantomon record`` subscribes to, with the QoS it subscribes with."""
+    """A topic ``pantomon record`` subscribes to, with the QoS it subscribes with.
+
+    Parameters
+    ----------
+    topic : str
+        The topic.
+    msgtype : str
+        Its message type.
+    reliable : bool
+        Reliable, else best effort.
+    transient_local : bool
+        Transient local, else volatile.
+    depth : int
+        The history's depth, messages.
+    """
 
     topic: str
     msgtype: str
@@ -58,7 +72,13 @@ class RecordedTopic:
     depth: int
 
     def qos(self) -> Qos:
-        """The profile as rosbags stores it in the bag's metadata (``offered_qos_profiles``)."""
+        """The profile as rosbags stores it in the bag's metadata.
+
+        Returns
+        -------
+        rosbags.interfaces.Qos
+            The profile, for ``offered_qos_profiles``.
+        """
         zero = QosTime(0, 0)
         return Qos(QosHistory.KEEP_LAST, self.depth,
                    QosReliability.RELIABLE if self.reliable else QosReliability.BEST_EFFORT,
@@ -88,15 +108,39 @@ _SAFE_NAME = re.compile(r"[^A-Za-z0-9_.-]")
 
 
 def bag_name(test_id: str) -> str:
-    """A directory name for a test id (the schema allows ``[A-Za-z0-9_.-]``; anything else is replaced)."""
+    """A directory name for a test id.
+
+    Parameters
+    ----------
+    test_id : str
+        The test's id.
+
+    Returns
+    -------
+    str
+        The id with anything but ``[A-Za-z0-9_.-]`` (what the schema allows) replaced by ``_`` and its leading and
+        trailing dots left out; ``test`` when nothing is left.
+    """
     name = _SAFE_NAME.sub("_", test_id).strip(".") or "test"
     return name
 
 
 @dataclass
 class BagSummary:
-    """One bag written: where, which test (None: not split), how many messages per topic, and whether it is
-    closed (complete and readable: a test's bag closes at its final verdict, or when the recorder closes)."""
+    """One bag written.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        Where.
+    test_id : str or None
+        Which test; None: a recording not split.
+    counts : dict of str to int
+        The messages written, by topic.
+    closed : bool
+        Whether it is closed, complete and readable: a test's bag closes at its final verdict, or when the
+        recorder closes.
+    """
 
     path: Path
     test_id: str | None
@@ -105,6 +149,7 @@ class BagSummary:
 
     @property
     def total(self) -> int:
+        """The messages written, all topics together."""
         return sum(self.counts.values())
 
 
@@ -120,17 +165,26 @@ class _Segment:
 class Recorder:
     """Write received messages into a bag, or one bag per test (see the module docstring).
 
-    Args:
-        out: the bag directory (one bag; must not exist), or with ``split_per_test`` the directory that
-            receives one bag per test (created if missing).
-        storage: ``mcap`` (zstd chunk compression) or ``sqlite3``.
-        split_per_test: one bag per test id, cut by the test events.
-        qos: offered QoS profiles to store per topic (default: those of :data:`RECORDED_TOPICS`).
-        linger_s: how long a test's bag stays open after its end or abort for its final verdict.
-        on_event: called with each test event decoded (for progress output).
+    Parameters
+    ----------
+    out : str or pathlib.Path
+        The bag directory (one bag; it must not exist), or with ``split_per_test`` the directory that receives one
+        bag per test (created if missing).
+    storage : str
+        ``mcap`` (zstd chunk compression) or ``sqlite3``.
+    split_per_test : bool
+        One bag per test id, cut by the test events.
+    qos : mapping of str to sequence of rosbags.interfaces.Qos, optional
+        The offered QoS profiles to store per topic; None: those of :data:`RECORDED_TOPICS`.
+    linger_s : float
+        How long a test's bag stays open after its end or abort for its final verdict, s (receive time).
+    on_event : callable, optional
+        Called with each test event decoded (for progress output).
 
-    Raises:
-        BagError: ``out`` exists (one bag), or is not a directory (split), or the storage is unknown.
+    Raises
+    ------
+    BagError
+        ``out`` exists (one bag), or is not a directory (split), or the storage is unknown.
     """
 
     def __init__(self, out: str | Path, storage: str = "mcap", split_per_test: bool = False,
@@ -165,7 +219,24 @@ class Recorder:
 
     # --- writing ---------------------------------------------------------------------------------------
     def write(self, topic: str, msgtype: str, stamp_ns: int, data: bytes) -> None:
-        """Record one message as received (``stamp_ns``: receive time, the bag's log time)."""
+        """Record one message as received.
+
+        Parameters
+        ----------
+        topic : str
+            Its topic.
+        msgtype : str
+            Its message type.
+        stamp_ns : int
+            Its receive time, the bag's log time, ns since the epoch.
+        data : bytes
+            The serialised message, written as it came.
+
+        Raises
+        ------
+        BagError
+            The recorder is closed, or a bag cannot be written.
+        """
         if self._closed:
             raise BagError("the recorder is closed")
         self.received[topic] = self.received.get(topic, 0) + 1
@@ -184,8 +255,14 @@ class Recorder:
             raise BagError("the recorder has no bag open to write to")
 
     def notes(self) -> list[str]:
-        """What the recording's user should know beyond the counts: the messages on the test events' topic that
-        were not test events (recorded as received all the same; split per test, they cut no test)."""
+        """What the recording's user should know beyond the counts.
+
+        Returns
+        -------
+        list of str
+            The messages on the test events' topic that were not test events, counted (recorded as received all
+            the same; split per test, they cut no test); empty when there were none.
+        """
         if not self.malformed_events:
             return []
         cut = "; they cut no test" if self.split else ""
@@ -276,15 +353,33 @@ class Recorder:
 
     # --- the end ---------------------------------------------------------------------------------------
     def closed_bag(self, test_id: str) -> BagSummary | None:
-        """The closed bag of test ``test_id`` (its newest, for a test recorded twice), or None."""
+        """The closed bag of a test.
+
+        Parameters
+        ----------
+        test_id : str
+            The test's id.
+
+        Returns
+        -------
+        BagSummary or None
+            Its closed bag (the newest, for a test recorded twice); None while it has none.
+        """
         return next((b for b in reversed(self.bags) if b.test_id == test_id and b.closed), None)
 
     @property
     def current_test(self) -> str | None:
+        """The id of the test whose bag is open, split per test; None between tests and when not split."""
         return self._segment.test_id if self._segment is not None else None
 
     def close(self) -> list[BagSummary]:
-        """Close every open bag (metadata written, storage finalised); return what was written. Idempotent."""
+        """Close every open bag (metadata written, storage finalised); idempotent.
+
+        Returns
+        -------
+        list of BagSummary
+            What was written.
+        """
         if not self._closed:
             self._closed = True
             if self._writer is not None:
@@ -295,7 +390,9 @@ class Recorder:
         return self.bags
 
     def __enter__(self) -> Recorder:
+        """The recorder itself, closed on exit."""
         return self
 
     def __exit__(self, *exc: object) -> None:
+        """Close every bag, whether or not an exception ended the block."""
         self.close()

@@ -33,32 +33,77 @@ SENSOR_SECTION = "sensors"
 
 @dataclass(frozen=True)
 class SensorSpec:
-    """One accelerometer: its mount and the delay of its stamps (s, >= 0)."""
+    """One accelerometer: its mount and the delay of its stamps.
+
+    Parameters
+    ----------
+    mount : pantomon_core.rig.accelerometer.Mount
+        The rotation from its frame to the pantograph's (upright, ``+z``, by default).
+    delay_s : float
+        The latency its driver leaves in the stamps, s, from 0 to :data:`MAX_DELAY_S`.
+
+    Raises
+    ------
+    ParameterError
+        A delay out of that range, or not a number.
+    """
 
     mount: Mount = field(default_factory=Mount)
     delay_s: float = 0.0
 
     def __post_init__(self) -> None:
+        """Refuse a delay out of range (see Raises), and keep it as a float."""
         if isinstance(self.delay_s, bool) or not isinstance(self.delay_s, (int, float)) or \
                 not (math.isfinite(self.delay_s) and 0.0 <= self.delay_s <= MAX_DELAY_S):
             raise ParameterError(f"a sensor's delay must be from 0 to {MAX_DELAY_S:g} s, got {self.delay_s!r}")
         object.__setattr__(self, "delay_s", float(self.delay_s))
 
     def as_dict(self) -> dict[str, Any]:
+        """The sensor as the JSON results carry it.
+
+        Returns
+        -------
+        dict of str to object
+            ``mount`` (its text), ``up`` (the sensor axis that points up) and ``delay_s``.
+        """
         return {"mount": self.mount.text, "up": list(self.mount.up), "delay_s": self.delay_s}
 
 
 @dataclass(frozen=True)
 class Sensors:
-    """Both accelerometers (see the module docstring)."""
+    """Both accelerometers (see the module docstring).
+
+    Parameters
+    ----------
+    frame : SensorSpec
+        The frame accelerometer.
+    head : SensorSpec
+        The head accelerometer.
+    """
 
     frame: SensorSpec = field(default_factory=SensorSpec)
     head: SensorSpec = field(default_factory=SensorSpec)
 
     @classmethod
     def of(cls, value: Sensors | str | None) -> Sensors:
-        """``value`` as given, or both sensors mounted with the axis ``value`` up (``+z`` for None or empty: the
-        former ``vertical_axis`` of both)."""
+        """Sensors as given, or both mounted with one axis up.
+
+        Parameters
+        ----------
+        value : Sensors or str or None
+            Sensors, returned as given; or the axis up of both (``+x`` ... ``-z``: the former ``vertical_axis``),
+            ``+z`` for None or empty.
+
+        Returns
+        -------
+        Sensors
+            The sensors.
+
+        Raises
+        ------
+        ParameterError
+            An axis that is not one of :data:`~pantomon_core.rig.accelerometer.AXIS_MOUNTS`.
+        """
         if isinstance(value, Sensors):
             return value
         axis = (value or "+z").strip()
@@ -68,11 +113,40 @@ class Sensors:
         return cls(spec, spec)
 
     def spec(self, role: str) -> SensorSpec:
+        """One of the two sensors.
+
+        Parameters
+        ----------
+        role : str
+            ``frame``, else the head's.
+
+        Returns
+        -------
+        SensorSpec
+            That sensor.
+        """
         return self.frame if role == "frame" else self.head
 
     def with_options(self, frame_mount: str | None = None, head_mount: str | None = None,
                      frame_delay_s: float | None = None, head_delay_s: float | None = None) -> Sensors:
-        """These sensors with what is given (None or empty: unchanged)."""
+        """These sensors with what is given changed.
+
+        Parameters
+        ----------
+        frame_mount : str, optional
+            The frame sensor's mount (``+x``, ``rpy:...``, ``quat:...``); None or empty: unchanged.
+        head_mount : str, optional
+            The head sensor's, likewise.
+        frame_delay_s : float, optional
+            The frame sensor's delay, s; None: unchanged.
+        head_delay_s : float, optional
+            The head sensor's, likewise.
+
+        Returns
+        -------
+        Sensors
+            The changed sensors.
+        """
         def one(spec: SensorSpec, mount: str | None, delay: float | None) -> SensorSpec:
             return SensorSpec(Mount.parse(mount) if mount else spec.mount,
                               spec.delay_s if delay is None else delay)
@@ -80,12 +154,37 @@ class Sensors:
         return Sensors(one(self.frame, frame_mount, frame_delay_s), one(self.head, head_mount, head_delay_s))
 
     def as_dict(self) -> dict[str, Any]:
+        """Both sensors as the JSON results carry them.
+
+        Returns
+        -------
+        dict of str to object
+            ``frame`` and ``head``, each :meth:`SensorSpec.as_dict`.
+        """
         return {"frame": self.frame.as_dict(), "head": self.head.as_dict()}
 
 
 def sensors_from_mapping(data: Any, source: str = "sensors") -> Sensors:
-    """:class:`Sensors` from a mapping ``{frame: {mount, delay_s}, head: {...}}`` (either may be left out);
-    unknown keys are refused."""
+    """Sensors from a mapping.
+
+    Parameters
+    ----------
+    data : object
+        ``{frame: {mount, delay_s}, head: {...}}``, either sensor, and either key, left out at will; None: the
+        default sensors.
+    source : str
+        Where it comes from, in the refusals' words.
+
+    Returns
+    -------
+    Sensors
+        The sensors it says.
+
+    Raises
+    ------
+    ParameterError
+        Not a mapping of that form, an unknown key, or an invalid mount or delay.
+    """
     if data is None:
         return Sensors()
     if not isinstance(data, dict):
@@ -109,11 +208,22 @@ def sensors_from_mapping(data: Any, source: str = "sensors") -> Sensors:
 
 
 def load_sensors(path: str | Path) -> Sensors:
-    """The ``sensors`` section of a parameter file (YAML or JSON; :func:`pantomon_core.model.params.load_params`
-    reads its parameters); the default sensors when it has none.
+    """The ``sensors`` section of a parameter file.
 
-    Raises:
-        ParameterError: the file cannot be read or its section is invalid.
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The parameter file, YAML or JSON (:func:`pantomon_core.model.params.load_params` reads its parameters).
+
+    Returns
+    -------
+    Sensors
+        The sensors its section says; the default sensors when it has none.
+
+    Raises
+    ------
+    ParameterError
+        The file cannot be read or parsed, or its section is invalid.
     """
     file = Path(path)
     try:
@@ -133,8 +243,33 @@ def load_sensors(path: str | Path) -> Sensors:
 def resolve_sensors(params_file: str | None = None, frame_mount: str | None = None, head_mount: str | None = None,
                     frame_delay_s: float | None = None, head_delay_s: float | None = None,
                     vertical_axis: str | None = None) -> Sensors:
-    """The sensors as the command line and the nodes are told them: the parameter file's section, over it the
-    former single ``vertical_axis`` (both sensors), over that each sensor's own mount and delay."""
+    """The sensors as the command line and the nodes are told them.
+
+    Parameters
+    ----------
+    params_file : str, optional
+        A parameter file whose ``sensors`` section comes first.
+    frame_mount : str, optional
+        The frame sensor's mount, over everything else.
+    head_mount : str, optional
+        The head sensor's mount, likewise.
+    frame_delay_s : float, optional
+        The frame sensor's delay, s, likewise.
+    head_delay_s : float, optional
+        The head sensor's delay, s, likewise.
+    vertical_axis : str, optional
+        The former single axis up of both sensors, over the file's section.
+
+    Returns
+    -------
+    Sensors
+        The file's section, over it ``vertical_axis``, over that each sensor's own mount and delay.
+
+    Raises
+    ------
+    pantomon_core.errors.ParameterError
+        The file, an axis, a mount or a delay is invalid.
+    """
     base = load_sensors(params_file) if params_file else Sensors()
     if vertical_axis:
         both = Sensors.of(vertical_axis)
@@ -143,8 +278,26 @@ def resolve_sensors(params_file: str | None = None, frame_mount: str | None = No
 
 
 def node_sensors(values: Mapping[str, Any], params_file: str = "") -> Sensors:
-    """The sensors a node's parameters say (``vertical_axis``, ``frame_sensor.mount``, ``frame_sensor.delay_s``,
-    ``head_sensor.*``: empty or 0 leave each to the one before it, :func:`resolve_sensors`)."""
+    """The sensors a node's parameters say.
+
+    Parameters
+    ----------
+    values : mapping of str to object
+        The node's parameters: ``vertical_axis``, ``frame_sensor.mount``, ``frame_sensor.delay_s`` and
+        ``head_sensor.*`` (empty or 0 leave each to the one before it, :func:`resolve_sensors`).
+    params_file : str
+        The node's parameter file; empty: none.
+
+    Returns
+    -------
+    Sensors
+        The sensors.
+
+    Raises
+    ------
+    pantomon_core.errors.ParameterError
+        As :func:`resolve_sensors`.
+    """
     def text(name: str) -> str | None:
         return str(values.get(name) or "").strip() or None
 

@@ -82,20 +82,46 @@ SATURATION_RUN = 3
 SATURATION_RATIO = 3.0
 """A flat top dwells more than this many times as long at the extreme as in the next step below (+2)."""
 EXCITATION_MARGIN = 2.0
-"""The acceleration pre-check refuses only when the implied preload exceeds the limit by this factor (the
-precise check uses the reconstructed displacement)."""
+"""The acceleration pre-check refuses only when the implied preload exceeds the limit by this factor.
+
+The precise check uses the reconstructed displacement.
+"""
 
 def median5(v: FloatArray) -> FloatArray:
-    """The running median of 5 samples, the ends repeated (``scipy.ndimage.median_filter(v, 5, mode="nearest")``,
-    with numpy alone): a spike of one or two samples does not pass it."""
+    """The running median of 5 samples, the ends repeated: a spike of one or two samples does not pass it.
+
+    Parameters
+    ----------
+    v : ndarray of float, shape (n,)
+        The samples.
+
+    Returns
+    -------
+    ndarray of float, shape (n,)
+        Their running median: ``scipy.ndimage.median_filter(v, 5, mode="nearest")``, with numpy alone.
+    """
     padded = np.pad(np.asarray(v, float), 2, mode="edge")
     return np.asarray(median(np.lib.stride_tricks.sliding_window_view(padded, 5), axis=1))
 
 
 def median3(v: FloatArray) -> FloatArray:
-    """The running median of 3 samples, the ends repeated: a one-sample spike does not pass it. The middle of each
-    three by comparisons (``max(min(a, b), min(max(a, b), c))``: one of the three, as ``numpy.median`` picks it,
-    NaN where there is one) rather than a median per window."""
+    """The running median of 3 samples, the ends repeated: a one-sample spike does not pass it.
+
+    Parameters
+    ----------
+    v : ndarray of float, shape (n,)
+        The samples.
+
+    Returns
+    -------
+    ndarray of float, shape (n,)
+        Their running median.
+
+    Notes
+    -----
+    The middle of each three by comparisons (``max(min(a, b), min(max(a, b), c))``: one of the three, as
+    ``numpy.median`` picks it, NaN where there is one) rather than a median per window.
+    """
     padded = np.pad(np.asarray(v, float), 1, mode="edge")
     a, b, c = padded[:-2], padded[1:-1], padded[2:]
     return np.asarray(np.maximum(np.minimum(a, b), np.minimum(np.maximum(a, b), c)))
@@ -115,16 +141,27 @@ AXES = AXIS_MOUNTS
 class CleanRecording:
     """A recording that passed the checks.
 
-    Attributes:
-        t_s: stamps, s (the input's clock), strictly increasing, no gaps, shape (n,).
-        frame_xyz, head_xyz: the two accelerometers' readings (m/s^2), shape (n, 3).
-        frame_vertical, head_vertical: the vertical specific force of each (gravity included), shape (n,).
-        warnings: what was cleaned, one sentence each.
-        noise_scale: per accelerometer, what the noise measured on its vertical (from first differences) is to
-            be multiplied by to be the white noise of the same density in the signal's band (1 unless it was
-            resampled: :func:`pantomon_core.io.clocks.resample`).
-        sensors: how each sensor was read and paired, for the result (JSON: mount, measured gravity direction,
-            tilt, delay; the pairing, rates, jitter).
+    Parameters
+    ----------
+    t_s : ndarray of float, shape (n,)
+        Stamps, s (the input's clock), strictly increasing, no gaps.
+    frame_xyz : ndarray of float, shape (n, 3)
+        The frame accelerometer's readings, m/s^2.
+    head_xyz : ndarray of float, shape (n, 3)
+        The head accelerometer's readings, m/s^2.
+    frame_vertical : ndarray of float, shape (n,)
+        The frame's vertical specific force (gravity included), up positive, m/s^2.
+    head_vertical : ndarray of float, shape (n,)
+        The head's, likewise.
+    warnings : tuple of str
+        What was cleaned, one sentence each.
+    noise_scale : tuple of (float, float)
+        Per accelerometer, what the noise measured on its vertical (from first differences) is to be multiplied by
+        to be the white noise of the same density in the signal's band (1 unless it was resampled:
+        :func:`pantomon_core.io.clocks.resample`).
+    sensors : dict of str to object
+        How each sensor was read and paired, for the result (JSON: mount, measured gravity direction, tilt, delay;
+        the pairing, rates, jitter).
     """
 
     t_s: FloatArray
@@ -148,7 +185,22 @@ def _as_series(stamps: npt.ArrayLike, xyz: npt.ArrayLike, name: str) -> tuple[Fl
 
 
 def check_finite(stamps: FloatArray, xyz: FloatArray, name: str) -> None:
-    """Refuse NaN or infinite stamps or readings, naming how many and when the first one is."""
+    """Refuse NaN or infinite stamps or readings.
+
+    Parameters
+    ----------
+    stamps : ndarray of float, shape (n,)
+        The samples' stamps, s.
+    xyz : ndarray of float, shape (n, 3)
+        The readings (x, y, z), m/s^2.
+    name : str
+        The sensor, in the refusals' words.
+
+    Raises
+    ------
+    AnalysisError
+        A NaN or infinite stamp or reading, naming how many and when the first one is.
+    """
     if np.isfinite(stamps).all() and np.isfinite(xyz).all():
         return
     bad_t = ~np.isfinite(stamps)
@@ -164,10 +216,30 @@ def check_finite(stamps: FloatArray, xyz: FloatArray, name: str) -> None:
 
 
 def order_stamps(stamps: FloatArray, xyz: FloatArray, name: str) -> tuple[FloatArray, FloatArray, list[str]]:
-    """Sort samples by stamp and drop exact duplicates (each with a warning); refuse repeated stamps that
-    carry different readings.
+    """Sort samples by stamp and drop exact duplicates.
 
-    Returns ``(stamps, xyz, warnings)``.
+    Parameters
+    ----------
+    stamps : ndarray of float, shape (n,)
+        The samples' stamps, s.
+    xyz : ndarray of float, shape (n, 3)
+        The readings (x, y, z), m/s^2.
+    name : str
+        The sensor, in the refusals' words.
+
+    Returns
+    -------
+    stamps : ndarray of float, shape (m,)
+        The stamps, strictly increasing.
+    xyz : ndarray of float, shape (m, 3)
+        Their readings.
+    warnings : list of str
+        What was sorted or dropped, a sentence each.
+
+    Raises
+    ------
+    AnalysisError
+        Every sample has the same stamp, or repeated stamps carry different readings.
     """
     warnings: list[str] = []
     n = stamps.shape[0]
@@ -197,10 +269,34 @@ def order_stamps(stamps: FloatArray, xyz: FloatArray, name: str) -> tuple[FloatA
 
 def pair_by_stamp(frame_t: FloatArray, frame_xyz: FloatArray, head_t: FloatArray, head_xyz: FloatArray,
                   ) -> tuple[FloatArray, FloatArray, FloatArray, list[str]]:
-    """The samples the two accelerometers share (stamps equal to 1 us); refuse when too few are shared.
+    """The samples the two accelerometers share (stamps equal to 1 us).
 
-    A sample without a partner is left out (a dropped sample, found by :func:`fill_gaps`).
-    Returns ``(stamps, frame_xyz, head_xyz, warnings)``.
+    Parameters
+    ----------
+    frame_t : ndarray of float, shape (n,)
+        The frame accelerometer's stamps, s, strictly increasing.
+    frame_xyz : ndarray of float, shape (n, 3)
+        Its readings, m/s^2.
+    head_t : ndarray of float, shape (k,)
+        The head accelerometer's stamps, s, strictly increasing.
+    head_xyz : ndarray of float, shape (k, 3)
+        Its readings, m/s^2.
+
+    Returns
+    -------
+    stamps : ndarray of float, shape (m,)
+        The shared stamps.
+    frame_xyz : ndarray of float, shape (m, 3)
+        The frame's readings at them.
+    head_xyz : ndarray of float, shape (m, 3)
+        The head's.
+    warnings : list of str
+        The samples without a partner, counted: they are left out (a dropped sample, found by :func:`fill_gaps`).
+
+    Raises
+    ------
+    AnalysisError
+        Too few samples are shared.
     """
     if frame_t.shape == head_t.shape and np.array_equal(frame_t, head_t):
         return frame_t, frame_xyz, head_xyz, []
@@ -220,8 +316,21 @@ def pair_by_stamp(frame_t: FloatArray, frame_xyz: FloatArray, head_t: FloatArray
 
 
 def release_step_time(stamps: FloatArray, frame_vertical: FloatArray) -> float:
-    """Where the frame's acceleration step (the release) is, roughly: the first sample beyond half the largest
-    deviation from the level at the end (a 5-sample median filter keeps a glitch from counting)."""
+    """Where the frame's acceleration step (the release) is, roughly.
+
+    Parameters
+    ----------
+    stamps : ndarray of float, shape (n,)
+        The samples' stamps, s.
+    frame_vertical : ndarray of float, shape (n,)
+        The frame's vertical specific force, m/s^2.
+
+    Returns
+    -------
+    float
+        The stamp of the first sample beyond half the largest deviation from the level at the end, s (a 5-sample
+        median filter keeps a glitch from counting).
+    """
     n = frame_vertical.shape[0]
     smooth = median5(frame_vertical) if n >= 5 else frame_vertical
     dev = np.abs(smooth - float(median(smooth[-max(3, n // 10):])))
@@ -231,11 +340,39 @@ def release_step_time(stamps: FloatArray, frame_vertical: FloatArray) -> float:
 def fill_gaps(stamps: FloatArray, frame_xyz: FloatArray, head_xyz: FloatArray,
               frame_vertical: FloatArray | None = None, max_gap_samples: int = MAX_FILLED_GAP_SAMPLES,
               max_fraction: float = MAX_FILLED_FRACTION) -> tuple[FloatArray, FloatArray, FloatArray, list[str]]:
-    """Fill short runs of dropped samples by linear interpolation; refuse long or many gaps, and any gap
-    within :data:`RELEASE_GUARD_S` of the release step (found in ``frame_vertical`` when given), whose area
-    (the velocity the frame gains) interpolation would change.
+    """Fill short runs of dropped samples by linear interpolation.
 
-    ``stamps`` must be strictly increasing. Returns ``(stamps, frame_xyz, head_xyz, warnings)``.
+    Parameters
+    ----------
+    stamps : ndarray of float, shape (n,)
+        The stamps, s, strictly increasing.
+    frame_xyz : ndarray of float, shape (n, 3)
+        The frame accelerometer's readings, m/s^2.
+    head_xyz : ndarray of float, shape (n, 3)
+        The head accelerometer's.
+    frame_vertical : ndarray of float, shape (n,), optional
+        The frame's vertical specific force, m/s^2, where the release step is found.
+    max_gap_samples : int
+        The longest run of dropped samples filled.
+    max_fraction : float
+        The largest fraction of the recording filled.
+
+    Returns
+    -------
+    stamps : ndarray of float, shape (m,)
+        The stamps, gaps filled.
+    frame_xyz : ndarray of float, shape (m, 3)
+        The frame's readings.
+    head_xyz : ndarray of float, shape (m, 3)
+        The head's.
+    warnings : list of str
+        The gaps filled, counted.
+
+    Raises
+    ------
+    pantomon_core.errors.AnalysisError
+        Too few samples, long or many gaps, or a gap within :data:`RELEASE_GUARD_S` of the release step, whose
+        area (the velocity the frame gains) interpolation would change.
     """
     return _fill_gaps(stamps, frame_xyz, head_xyz, frame_vertical, max_gap_samples, max_fraction)[:4]
 
@@ -243,9 +380,10 @@ def fill_gaps(stamps: FloatArray, frame_xyz: FloatArray, head_xyz: FloatArray,
 def _fill_gaps(stamps: FloatArray, frame_xyz: FloatArray, head_xyz: FloatArray, frame_vertical: FloatArray | None,
                max_gap_samples: int, max_fraction: float, step_s: float | None = None
                ) -> tuple[FloatArray, FloatArray, FloatArray, list[str], float | None]:
-    """:func:`fill_gaps`, and the median sample period of the stamps returned when no gap was filled (None
-    otherwise), s. ``step_s``: the release step's instant when known (instead of finding it in
-    ``frame_vertical``)."""
+    """:func:`fill_gaps`, and the median sample period of the stamps returned when no gap was filled (else None), s.
+
+    ``step_s``: the release step's instant when known (instead of finding it in ``frame_vertical``).
+    """
     n = stamps.shape[0]
     if n < MIN_SAMPLES:
         raise AnalysisError(f"recording too short: {n} sample(s)")
@@ -284,10 +422,30 @@ def _fill_gaps(stamps: FloatArray, frame_xyz: FloatArray, head_xyz: FloatArray, 
 
 
 def check_gravity(xyz: FloatArray, name: str, vertical_axis: str = "+z") -> list[str]:
-    """Check that the reading at rest is +9.81 m/s^2 along the vertical axis; refuse naming what was found.
+    """Check that the reading at rest is +9.81 m/s^2 along the vertical axis.
 
+    Parameters
+    ----------
+    xyz : ndarray of float, shape (n, 3)
+        The readings (x, y, z), m/s^2.
+    name : str
+        The sensor, in the refusals' words.
+    vertical_axis : str
+        The sensor axis that points up, ``+x`` ... ``-z``.
+
+    Returns
+    -------
+    list of str
+        Warnings: a tilt beyond :data:`WARN_TILT_DEG`.
+
+    Raises
+    ------
+    AnalysisError
+        An unknown axis, or gravity not found along it (the refusal names what was found).
+
+    Notes
+    -----
     The reading at rest is the median of each axis (a release test is mostly at rest or nearly so).
-    Returns warnings (a tilt beyond :data:`WARN_TILT_DEG`).
     """
     if vertical_axis not in AXES:
         raise AnalysisError(f"unknown vertical axis {vertical_axis!r}; use one of {', '.join(AXES)}")
@@ -296,15 +454,35 @@ def check_gravity(xyz: FloatArray, name: str, vertical_axis: str = "+z") -> list
 
 @dataclass(frozen=True)
 class VerticalReading:
-    """How a sensor's vertical is read: along ``direction`` (its mount's up, or gravity's measured direction), or
-    off one axis (``axis``, sign) exactly."""
+    """How a sensor's vertical is read.
+
+    Parameters
+    ----------
+    direction : tuple of (float, float, float)
+        The unit vector read along, in the sensor's frame: its mount's up, or gravity's measured direction.
+    axis : tuple of (int, float) or None
+        One axis and its sign, read off exactly; None: along ``direction``.
+    record : dict of str to object
+        How it was found, for the result (JSON).
+    """
 
     direction: tuple[float, float, float]
     axis: tuple[int, float] | None
     record: dict[str, Any]
 
     def of(self, xyz: FloatArray) -> FloatArray:
-        """The vertical specific force of readings ``xyz`` (n, 3), up positive, m/s^2."""
+        """The vertical specific force of readings.
+
+        Parameters
+        ----------
+        xyz : ndarray of float, shape (n, 3)
+            The readings, m/s^2.
+
+        Returns
+        -------
+        ndarray of float, shape (n,)
+            Their vertical specific force, up positive, m/s^2.
+        """
         if self.axis is not None:
             i, sign = self.axis
             return np.asarray(sign * xyz[:, i], dtype=np.float64)
@@ -321,9 +499,11 @@ def _mount_remedy(role: str, found: str = "") -> str:
 
 
 def _read_vertical(rest: FloatArray, name: str, mount: Mount, role: str = "") -> tuple[VerticalReading, list[str]]:
-    """How to read a sensor's vertical from its reading at rest (the median of each axis, (3,)) and its mount, and
-    the warnings; refused (AnalysisError) when gravity is not about 9.81 m/s^2 within :data:`MAX_TILT_DEG` of the
-    mount's up. ``role``: frame or head (names the setting in the remedy)."""
+    """How to read a sensor's vertical from its reading at rest (the median of each axis, (3,)) and its mount.
+
+    With the warnings; refused (AnalysisError) when gravity is not about 9.81 m/s^2 within :data:`MAX_TILT_DEG` of
+    the mount's up. ``role``: frame or head (names the setting in the remedy).
+    """
     mag = float(np.linalg.norm(rest))
     g = STANDARD_GRAVITY_MPS2
     up_text = mount.text
@@ -374,15 +554,41 @@ def _read_vertical(rest: FloatArray, name: str, mount: Mount, role: str = "") ->
 
 
 def vertical(xyz: FloatArray, vertical_axis: str = "+z") -> FloatArray:
-    """The reading along the vertical axis (up positive)."""
+    """The reading along a vertical axis.
+
+    Parameters
+    ----------
+    xyz : ndarray of float, shape (n, 3)
+        The readings (x, y, z), m/s^2.
+    vertical_axis : str
+        The sensor axis that points up, ``+x`` ... ``-z``.
+
+    Returns
+    -------
+    ndarray of float, shape (n,)
+        The reading along it, up positive, m/s^2.
+    """
     axis, sign = AXES[vertical_axis]
     return np.asarray(sign * xyz[:, axis], dtype=np.float64)
 
 
 def check_saturation(v: FloatArray, name: str) -> None:
-    """Refuse a channel flat-topped at its largest or smallest reading: the sensor saturated (its range is
-    too small for the test).
+    """Refuse a channel flat-topped at its largest or smallest reading: the sensor saturated.
 
+    Parameters
+    ----------
+    v : ndarray of float, shape (n,)
+        The channel's readings, m/s^2.
+    name : str
+        The sensor, in the refusals' words.
+
+    Raises
+    ------
+    pantomon_core.errors.AnalysisError
+        A flat top: the sensor's range is too small for the test.
+
+    Notes
+    -----
     A flat top is at least :data:`SATURATION_RUN` samples exactly at the extreme (away from the rest level,
     or at it when the signal goes only the other way: the range is below gravity), more than
     :data:`SATURATION_RATIO` times as many as in the next quantisation step below it (plus two, against the
@@ -430,8 +636,20 @@ def _check_saturation(v: FloatArray, name: str) -> float | None:
 
 
 def check_not_constant(v: FloatArray, name: str) -> None:
-    """Refuse a vertical reading that never changes (no real sensor is that quiet): no motion was recorded,
-    or the sensor is dead or saturated over the whole recording."""
+    """Refuse a vertical reading that never changes (no real sensor is that quiet).
+
+    Parameters
+    ----------
+    v : ndarray of float, shape (n,)
+        The vertical reading, m/s^2.
+    name : str
+        The sensor, in the refusals' words.
+
+    Raises
+    ------
+    AnalysisError
+        It never changes: no motion was recorded, or the sensor is dead or saturated over the whole recording.
+    """
     if v.shape[0] >= 2 * SATURATION_RUN and float(np.min(v)) == float(np.max(v)):
         raise AnalysisError(
             f"{name}: reads a constant {float(v[0]):.4g} on the vertical axis over all {v.shape[0]} samples: no "
@@ -439,19 +657,45 @@ def check_not_constant(v: FloatArray, name: str) -> None:
 
 
 FIRST_READINGS_S = 0.005
-"""The first readings clear of the anti-alias filter's smear of the release step: this long (at least
-:data:`FIRST_READINGS_MIN` samples) from this long (at least :data:`SMEAR_SAMPLES`) after the step on, s."""
+"""The first readings clear of the anti-alias filter's smear of the release step, s.
+
+This long (at least :data:`FIRST_READINGS_MIN` samples) from this long (at least :data:`SMEAR_SAMPLES`) after the
+step on.
+"""
 SMEAR_SAMPLES = 4.5
-"""The anti-alias filter smears the step over about four output samples (a linear-phase FIR of 8 output samples):
-at a low rate that is longer than :data:`FIRST_READINGS_S` (45 ms at 100 Hz), and a reading inside it is not yet
-the response (at 100 Hz the paper's 20 mm read as 33 mm and the head at 11 mm from its equilibrium)."""
+"""The anti-alias filter smears the step over about four output samples (a linear-phase FIR of 8 output samples).
+
+At a low rate that is longer than :data:`FIRST_READINGS_S` (45 ms at 100 Hz), and a reading inside it is not yet
+the response (at 100 Hz the paper's 20 mm read as 33 mm and the head at 11 mm from its equilibrium).
+"""
 FIRST_READINGS_MIN = 3
 
 
 def release_accelerations(frame_vertical: FloatArray, head_vertical: FloatArray, rate_hz: float,
                           params: PantographParams | None = None) -> tuple[float, float]:
-    """Both DOFs' accelerations from rest at the release instant (m/s^2), roughly.
+    """Both DOFs' accelerations from rest at the release instant, roughly.
 
+    Parameters
+    ----------
+    frame_vertical : ndarray of float, shape (n,)
+        The frame's vertical specific force, m/s^2.
+    head_vertical : ndarray of float, shape (n,)
+        The head's, m/s^2.
+    rate_hz : float
+        The sample rate, Hz.
+    params : PantographParams, optional
+        The model that carries the first clear readings back to the step; None: the default
+        :class:`PantographParams`.
+
+    Returns
+    -------
+    frame_mps2 : float
+        The frame's acceleration at the release, m/s^2.
+    head_mps2 : float
+        The head's, m/s^2.
+
+    Notes
+    -----
     The step is the first sample beyond half the frame's largest deviation from its median (the readings 3-sample
     median filtered against a spike; the median is the reading at rest). The anti-alias filter smears it over a
     few samples, so the first readings clear of it (:data:`FIRST_READINGS_S` after the step, at least two samples)
@@ -490,8 +734,26 @@ def release_accelerations(frame_vertical: FloatArray, head_vertical: FloatArray,
 
 
 def implied_initial_state(a0_mps2: tuple[float, float], params: PantographParams) -> tuple[float, float]:
-    """The displacements (m) a release from rest starts from, given both DOFs' first accelerations:
-    ``K x0 = -M a0`` (at rest the velocities are zero, so the dampers do not act)."""
+    """The displacements a release from rest starts from, given both DOFs' first accelerations.
+
+    Parameters
+    ----------
+    a0_mps2 : tuple of (float, float)
+        The frame's and the head's accelerations at the release, m/s^2.
+    params : PantographParams
+        The model.
+
+    Returns
+    -------
+    frame_m : float
+        The frame's initial displacement, m.
+    head_m : float
+        The head's, m.
+
+    Notes
+    -----
+    ``K x0 = -M a0``: at rest the velocities are zero, so the dampers do not act.
+    """
     p = params
     m = np.diag([p.m_p, p.m_s])
     k = np.array([[p.k_p + p.k_s, -p.k_s], [-p.k_s, p.k_s]])
@@ -504,6 +766,26 @@ def check_excitation_size(frame_vertical: FloatArray, params: PantographParams |
                           rate_hz: float | None = None) -> None:
     """Refuse accelerations that imply a preload far beyond the linear range.
 
+    Parameters
+    ----------
+    frame_vertical : ndarray of float, shape (n,)
+        The frame's vertical specific force, m/s^2.
+    params : PantographParams, optional
+        The model; None: the default :class:`PantographParams`.
+    limit_m : float
+        The linear range, m.
+    head_vertical : ndarray of float, shape (n,), optional
+        The head's vertical specific force, m/s^2.
+    rate_hz : float, optional
+        The sample rate, Hz (needed with ``head_vertical``).
+
+    Raises
+    ------
+    AnalysisError
+        The larger implied displacement exceeds ``EXCITATION_MARGIN * limit_m``.
+
+    Notes
+    -----
     Just after a release from rest at ``x0`` the accelerations are ``a0 = -M^-1 K x0``, whatever the initial state
     (the paper's, head at its equilibrium: ``-(k_p + k_s) x0 / m_p`` and ``k_s x0 / m_s``; the rig's, head at the
     frame's offset: ``-k_p x0 / m_p`` and 0): the initial state both accelerometers imply is ``x0 = -K^-1 M a0``
@@ -532,8 +814,21 @@ def check_excitation_size(frame_vertical: FloatArray, params: PantographParams |
 
 
 def shares_stamps(frame_t: FloatArray, head_t: FloatArray) -> bool:
-    """Whether two accelerometers share their stamps (at least :data:`PAIR_FRACTION` of them, to 1 us): paired by
-    stamp (:func:`pair_by_stamp`), else each on its own clock (:mod:`pantomon_core.io.clocks`)."""
+    """Whether two accelerometers share their stamps.
+
+    Parameters
+    ----------
+    frame_t : ndarray of float, shape (n,)
+        The frame accelerometer's stamps, s.
+    head_t : ndarray of float, shape (k,)
+        The head accelerometer's, s.
+
+    Returns
+    -------
+    bool
+        True when at least :data:`PAIR_FRACTION` of them are shared, to 1 us: they are then paired by stamp
+        (:func:`pair_by_stamp`), else each is on its own clock (:mod:`pantomon_core.io.clocks`).
+    """
     if frame_t.shape == head_t.shape and np.array_equal(frame_t, head_t):
         return True
     f, h = np.unique(np.round(frame_t, 6)), np.unique(np.round(head_t, 6))
@@ -541,9 +836,26 @@ def shares_stamps(frame_t: FloatArray, head_t: FloatArray) -> bool:
 
 
 def first_paired_stamp(frame_t: FloatArray, head_t: FloatArray, start_s: float, end_s: float) -> float | None:
-    """Where a test's recording as validated starts, from its samples so far: the test's first frame stamp that the
-    head shares (to 1 us, as :func:`pair_by_stamp` pairs them). None before both have a sample in the test, and for
-    sensors on clocks of their own (whose time base is fitted to the whole test)."""
+    """Where a test's recording as validated starts, from its samples so far.
+
+    Parameters
+    ----------
+    frame_t : ndarray of float, shape (n,)
+        The frame accelerometer's stamps so far, s.
+    head_t : ndarray of float, shape (k,)
+        The head accelerometer's, s.
+    start_s : float
+        The test's start, s.
+    end_s : float
+        Its end (or the latest stamp), s.
+
+    Returns
+    -------
+    float or None
+        The test's first frame stamp that the head shares (to 1 us, as :func:`pair_by_stamp` pairs them), s;
+        None before both have a sample in the test, and for sensors on clocks of their own (whose time base is
+        fitted to the whole test).
+    """
     frame = frame_t[(frame_t >= start_s) & (frame_t <= end_s)]
     head = head_t[(head_t >= start_s) & (head_t <= end_s)]
     if frame.shape[0] == 0 or head.shape[0] == 0:
@@ -559,13 +871,45 @@ def validate_recording(frame_stamps: npt.ArrayLike, frame_xyz: npt.ArrayLike, he
                        vertical_axis: str = "+z", frame_name: str = "frame accelerometer",
                        head_name: str = "head accelerometer", sensors: Sensors | str | None = None
                        ) -> CleanRecording:
-    """Every check on the two accelerometer topics, in order; the cleaned recording or AnalysisError.
+    """Every check on the two accelerometer topics, in order.
 
+    Parameters
+    ----------
+    frame_stamps : array_like of float, shape (n,)
+        The frame accelerometer's stamps, s, in the order received.
+    frame_xyz : array_like of float, shape (n, 3)
+        Its readings, m/s^2.
+    head_stamps : array_like of float, shape (k,)
+        The head accelerometer's stamps, s.
+    head_xyz : array_like of float, shape (k, 3)
+        Its readings, m/s^2.
+    params : PantographParams, optional
+        The model, for the size of the excitation; None: the default :class:`PantographParams`.
+    vertical_axis : str
+        The axis up of both sensors when ``sensors`` does not say, ``+x`` ... ``-z``.
+    frame_name : str
+        The frame sensor, in the refusals' words.
+    head_name : str
+        The head sensor, likewise.
+    sensors : Sensors or str, optional
+        Each sensor's mount and delay; None: both mounted with ``vertical_axis`` up, no delay.
+
+    Returns
+    -------
+    CleanRecording
+        The cleaned recording, with what was cleaned.
+
+    Raises
+    ------
+    AnalysisError
+        The first check that fails, with the reason and what to change.
+
+    Notes
+    -----
     Each topic: shapes, NaN/inf, its delay taken from its stamps; then, for shared stamps, order and duplicates,
     the pairing by stamp, saturation (every axis), gravity (mount, units, tilt), the gaps; for sensors on their own
     clocks, each stream's clock, the overlap, saturation, gravity and gaps on each stream, and the resampling of
-    the stream of the higher rate at the other's samples; last, the size of the excitation. ``sensors``: each
-    sensor's mount and delay (default: both mounted with ``vertical_axis`` up, no delay).
+    the stream of the higher rate at the other's samples; last, the size of the excitation.
     """
     try:
         spec = Sensors.of(sensors if sensors is not None else vertical_axis)
@@ -608,8 +952,10 @@ def validate_recording(frame_stamps: npt.ArrayLike, frame_xyz: npt.ArrayLike, he
 
 
 def _sensor_vertical(xyz: FloatArray, name: str, mount: Mount, role: str) -> tuple[VerticalReading, list[str]]:
-    """A sensor's checks on its own readings (saturation of every axis, a constant vertical, gravity along its
-    mount) and how its vertical is read."""
+    """A sensor's checks on its own readings, and how its vertical is read.
+
+    The checks: saturation of every axis, a constant vertical, gravity along its mount.
+    """
     # first: a range below gravity would read as a wrong scale; each axis' median is its reading at rest
     rest = [_check_saturation(xyz[:, i], f"{name}, axis {axis}") for i, axis in enumerate("xyz")]
     check_not_constant(VerticalReading(mount.up, mount.axis, {}).of(xyz), name)
@@ -618,8 +964,10 @@ def _sensor_vertical(xyz: FloatArray, name: str, mount: Mount, role: str) -> tup
 
 
 def _drop_repeats(t: FloatArray, a: FloatArray, name: str) -> tuple[FloatArray, FloatArray, list[str]]:
-    """A stream in the order received without the samples that repeat the one before them exactly (the same stamp
-    and reading: a message delivered twice)."""
+    """A stream in the order received without the samples that repeat the one before them exactly.
+
+    The same stamp and reading: a message delivered twice.
+    """
     same = (np.diff(t) == 0) & np.all(a[1:] == a[:-1], axis=1)
     if not np.any(same):
         return t, a, []
@@ -688,7 +1036,31 @@ def _validate_own_clocks(series: list[tuple[FloatArray, FloatArray]], names: tup
 
 def validate_signals(stamps: npt.ArrayLike, frame_xyz: npt.ArrayLike, head_xyz: npt.ArrayLike,
                      params: PantographParams | None = None, vertical_axis: str = "+z") -> CleanRecording:
-    """:func:`validate_recording` for two accelerometers sampled on the same stamps."""
+    """:func:`validate_recording` for two accelerometers sampled on the same stamps.
+
+    Parameters
+    ----------
+    stamps : array_like of float, shape (n,)
+        The stamps, s.
+    frame_xyz : array_like of float, shape (n, 3)
+        The frame accelerometer's readings, m/s^2.
+    head_xyz : array_like of float, shape (n, 3)
+        The head accelerometer's, m/s^2.
+    params : PantographParams, optional
+        The model; None: the default :class:`PantographParams`.
+    vertical_axis : str
+        The axis up of both sensors, ``+x`` ... ``-z``.
+
+    Returns
+    -------
+    CleanRecording
+        The cleaned recording.
+
+    Raises
+    ------
+    pantomon_core.errors.AnalysisError
+        As :func:`validate_recording`.
+    """
     return validate_recording(stamps, frame_xyz, stamps, head_xyz, params, vertical_axis)
 
 

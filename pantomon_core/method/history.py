@@ -85,22 +85,46 @@ def unit_history_baseline(params: Sequence[Mapping[str, float]], sigmas: Sequenc
                           unit_id: str | None = None, fleet_scatter: PooledScatter | None = None) -> Baseline:
     """A unit's own baseline (kind ``unit_history``) from its past healthy tests.
 
-    Args:
-        params: each test's identified c_p, k_p, k_s, m_s (SI units).
-        sigmas: each test's relative 1-sigma uncertainties of the same (``identification.relative_std``).
-        times_s: each test's time, s (only recorded in the provenance: first and last test).
-        prior: the fleet baseline the unit belongs to: the prior of the unit's mean (its mean, and its unit-to-unit
-            variation plus the uncertainty of its mean) and the reference parameter set.
-        covariances: each test's full relative covariance (``identification.relative_cov``); better than the
-            sigmas alone, as the identification correlates k_p, k_s and m_s strongly.
-        test_variation: the stated test-to-test variation of each parameter (relative 1-sigma).
-        prior_tests: how many tests the stated variation counts as (0: the unit's scatter alone).
-        false_alarm_rate: the stated false-alarm rate (default: the prior's).
-        unit_id: the unit's serial, for the provenance.
-        fleet_scatter: the test-to-test variation measured on other units' histories (:func:`fleet_scatter`):
-            with the unit's own scatter it updates the stated variation, so that the variation is measured, not
-            only stated, once the store holds enough tests.
+    Parameters
+    ----------
+    params : sequence of mapping of str to float
+        Each test's identified c_p (N s/m), k_p (N/m), k_s (N/m) and m_s (kg).
+    sigmas : sequence of mapping of str to float
+        Each test's relative 1-sigma uncertainties of the same (``identification.relative_std``).
+    times_s : sequence of float
+        Each test's time, s since the epoch (only recorded in the provenance: the first and the last).
+    prior : Baseline
+        The fleet baseline the unit belongs to: the prior of the unit's mean (its mean, and its unit-to-unit
+        variation plus the uncertainty of its mean) and the reference parameter set.
+    covariances : sequence of (4, 4) nested sequences of float, optional
+        Each test's full relative covariance (``identification.relative_cov``); better than the sigmas alone, as
+        the identification correlates k_p, k_s and m_s strongly.
+    test_variation : float
+        The stated test-to-test variation of each parameter (relative 1-sigma).
+    prior_tests : float
+        How many tests the stated variation counts as (0: the unit's scatter alone).
+    false_alarm_rate : float, optional
+        The stated false-alarm rate; None: the prior's.
+    unit_id : str, optional
+        The unit's serial, for the provenance.
+    fleet_scatter : PooledScatter, optional
+        The test-to-test variation measured on other units' histories (:func:`fleet_scatter`): with the unit's own
+        scatter it updates the stated variation, so that the variation is measured, not only stated, once the
+        store holds enough tests.
 
+    Returns
+    -------
+    Baseline
+        The unit's baseline, of kind ``unit_history``.
+
+    Raises
+    ------
+    BaselineError
+        No test, a time missing, a variation that is not positive, or a test's values or uncertainties that are
+        not positive numbers.
+
+    Notes
+    -----
     Only HEALTHY tests belong in a history: a test judged DEGRADED or FAULTY never does.
     """
     n = len(params)
@@ -134,10 +158,25 @@ def unit_history_baseline(params: Sequence[Mapping[str, float]], sigmas: Sequenc
 
 def fleet_scatter(units: Sequence[tuple[Sequence[Mapping[str, float]], Sequence[Mapping[str, float]],
                                         Sequence[Sequence[Sequence[float]]] | None]]) -> PooledScatter | None:
-    """The test-to-test variation measured on the histories of other units (each: its healthy tests' parameters,
-    uncertainties and, where known, covariances, as :func:`unit_history_baseline` takes them): every unit's scatter
-    about its own mean less its tests' identification noise, pooled (the units of one type on one rig are taken to
-    vary alike). None when no unit has two tests."""
+    """The test-to-test variation measured on the histories of other units.
+
+    Parameters
+    ----------
+    units : sequence of (params, sigmas, covariances)
+        Each unit's healthy tests' parameters, uncertainties and, where known (else None), covariances, as
+        :func:`unit_history_baseline` takes them.
+
+    Returns
+    -------
+    PooledScatter or None
+        Every unit's scatter about its own mean less its tests' identification noise, pooled (the units of one
+        type on one rig are taken to vary alike); None when no unit has two tests.
+
+    Raises
+    ------
+    pantomon_core.errors.BaselineError
+        A test's values or uncertainties that are not positive numbers.
+    """
     return pooled_scatter([_arrays(p, s, c) for p, s, c in units])
 
 
@@ -145,21 +184,37 @@ def fleet_scatter(units: Sequence[tuple[Sequence[Mapping[str, float]], Sequence[
 class TrendResult:
     """A parameter's drift over a unit's tests.
 
-    Attributes:
-        parameter: c_p, k_p, k_s or m_s.
-        fault_type: the fault a fall of it (for m_s: a change) names.
-        rate_per_day: its fitted relative change per day (fraction per day; None when the tests share one time).
-        rate_per_test: the same per test (the rate times the mean interval between tests; on the test index when
-            the tests share one time).
-        rate_std_per_day: 1-sigma of ``rate_per_day`` (None with it).
-        change: the fitted relative change from the first test to the last.
-        statistic: the slope's t.
-        dof: its degrees of freedom.
-        p_value: two-sided, this parameter alone.
-        threshold: the |t| beyond which it is a drift (the false-alarm rate split over the four parameters).
-        significant: ``|statistic| > threshold``.
-        n_tests: tests fitted; span_days: from the first to the last, days.
-        false_alarm_rate: for the four parameters together.
+    Parameters
+    ----------
+    parameter : str
+        c_p, k_p, k_s or m_s.
+    fault_type : str
+        The fault a fall of it (for m_s: a change) names.
+    rate_per_day : float or None
+        Its fitted relative change per day (a fraction per day); None when the tests share one time.
+    rate_per_test : float
+        The same per test (the rate times the mean interval between tests; on the test index when the tests share
+        one time).
+    rate_std_per_day : float or None
+        The 1-sigma of ``rate_per_day``; None with it.
+    change : float
+        The fitted relative change from the first test to the last.
+    statistic : float
+        The slope's t.
+    dof : float
+        Its degrees of freedom.
+    p_value : float
+        Two-sided, this parameter alone.
+    threshold : float
+        The |t| beyond which it is a drift (the false-alarm rate split over the four parameters).
+    significant : bool
+        ``|statistic| > threshold``.
+    n_tests : int
+        The tests fitted.
+    span_days : float
+        From the first to the last, days.
+    false_alarm_rate : float
+        For the four parameters together.
     """
 
     parameter: str
@@ -178,6 +233,13 @@ class TrendResult:
     false_alarm_rate: float
 
     def as_dict(self) -> dict[str, Any]:
+        """The drift as the JSON results carry it.
+
+        Returns
+        -------
+        dict of str to object
+            Every field, by name.
+        """
         return {"parameter": self.parameter, "fault_type": self.fault_type, "rate_per_day": self.rate_per_day,
                 "rate_per_test": self.rate_per_test, "rate_std_per_day": self.rate_std_per_day,
                 "change": self.change, "statistic": self.statistic, "dof": self.dof, "p_value": self.p_value,
@@ -185,7 +247,13 @@ class TrendResult:
                 "span_days": self.span_days, "false_alarm_rate": self.false_alarm_rate}
 
     def describe(self) -> str:
-        """One line: ``c_p falling 0.41 %/day (t -5.2, 12 tests over 30 days)``."""
+        """The drift in words.
+
+        Returns
+        -------
+        str
+            One line: ``c_p falling 0.41 %/day (t -5.2, 12 tests over 30 days)``.
+        """
         way = "falling" if self.rate_per_test < 0 else "rising"
         rate = (f"{100 * abs(self.rate_per_day):.3g} %/day" if self.rate_per_day is not None
                 else f"{100 * abs(self.rate_per_test):.3g} %/test")
@@ -197,7 +265,36 @@ def trend_fits(params: Sequence[Mapping[str, float]], sigmas: Sequence[Mapping[s
                times_s: Sequence[float], *, covariances: Sequence[Sequence[Sequence[float]]] | None = None,
                test_variation: float = DEFAULT_TEST_VARIATION, prior_tests: float = DEFAULT_PRIOR_TESTS,
                false_alarm_rate: float = DEFAULT_TREND_FALSE_ALARM_RATE) -> list[TrendResult]:
-    """Each parameter's drift line over the tests (arguments as :func:`trend`), significant or not."""
+    """Each parameter's drift line over the tests, significant or not.
+
+    Parameters
+    ----------
+    params : sequence of mapping of str to float
+        Each test's identified c_p (N s/m), k_p (N/m), k_s (N/m) and m_s (kg).
+    sigmas : sequence of mapping of str to float
+        Each test's relative 1-sigma uncertainties of the same (``identification.relative_std``).
+    times_s : sequence of float
+        Each test's time, s since the epoch.
+    covariances : sequence of (4, 4) nested sequences of float, optional
+        Each test's full relative covariance.
+    test_variation : float
+        As :func:`trend`.
+    prior_tests : float
+        As :func:`trend`.
+    false_alarm_rate : float
+        As :func:`trend`.
+
+    Returns
+    -------
+    list of TrendResult
+        One per parameter, in :data:`~pantomon_core.model.params.FITTED`'s order.
+
+    Raises
+    ------
+    BaselineError
+        Fewer than three tests, a time missing or not finite, a false-alarm rate outside (0, 0.5), or a test's
+        values or uncertainties that are not positive numbers.
+    """
     n = len(params)
     if n < 3:
         raise BaselineError(f"a drift needs at least 3 tests, got {n}")
@@ -243,16 +340,39 @@ def trend(params: Sequence[Mapping[str, float]], sigmas: Sequence[Mapping[str, f
           test_variation: float = DEFAULT_TEST_VARIATION, prior_tests: float = DEFAULT_PRIOR_TESTS,
           false_alarm_rate: float = DEFAULT_TREND_FALSE_ALARM_RATE,
           min_tests: int = MIN_TREND_TESTS) -> TrendResult | None:
-    """The most significant drift over a unit's tests, or None (no drift, or fewer than ``min_tests`` tests).
+    """The most significant drift over a unit's tests.
 
-    Args:
-        params, sigmas, covariances: as :func:`unit_history_baseline`, the unit's tests (normally its healthy
-            ones, the newest included), in any order.
-        times_s: each test's time, s (the rate is per day; with all tests at one time, per test on their order).
-        test_variation: the stated test-to-test variation (relative 1-sigma) that scatters the tests about the
-            line besides their identification noise.
-        prior_tests: pseudo-tests the stated scatter counts as against the residual scatter.
-        false_alarm_rate: the probability that a unit without drift is reported drifting on any of the four.
+    Parameters
+    ----------
+    params : sequence of mapping of str to float
+        As :func:`unit_history_baseline`: the unit's tests (normally its healthy ones, the newest included), in any
+        order.
+    sigmas : sequence of mapping of str to float
+        As :func:`unit_history_baseline`.
+    times_s : sequence of float
+        Each test's time, s (the rate is per day; with all tests at one time, per test on their order).
+    covariances : sequence of (4, 4) nested sequences of float, optional
+        As :func:`unit_history_baseline`.
+    test_variation : float
+        The stated test-to-test variation (relative 1-sigma) that scatters the tests about the line besides their
+        identification noise.
+    prior_tests : float
+        Pseudo-tests the stated scatter counts as against the residual scatter.
+    false_alarm_rate : float
+        The probability that a unit without drift is reported drifting on any of the four.
+    min_tests : int
+        The fewest tests a drift is looked for in (at least 3).
+
+    Returns
+    -------
+    TrendResult or None
+        The drift of the largest |t| among the significant ones; None when there is none, or fewer than
+        ``min_tests`` tests.
+
+    Raises
+    ------
+    pantomon_core.errors.BaselineError
+        As :func:`trend_fits`.
     """
     if len(params) < max(3, min_tests):
         return None

@@ -58,9 +58,16 @@ NEARLY_AT_REST_RELATIVE = 0.05
 class DofTrajectory:
     """The reconstructed motion of one DOF from the release on.
 
-    Attributes:
-        t_s: time from the release, s, shape (n,).
-        x_m, v_mps, a_mps2: displacement, velocity and (gravity- and bias-free, low-passed) acceleration.
+    Parameters
+    ----------
+    t_s : ndarray of float, shape (n,)
+        Time from the release, s.
+    x_m : ndarray of float, shape (n,)
+        Displacement from the equilibrium, m.
+    v_mps : ndarray of float, shape (n,)
+        Velocity, m/s.
+    a_mps2 : ndarray of float, shape (n,)
+        Acceleration, gravity- and bias-free and low-passed, m/s^2.
     """
 
     t_s: FloatArray
@@ -73,25 +80,41 @@ class DofTrajectory:
 class Reconstruction:
     """Both DOFs reconstructed, with what was found about the test.
 
-    Attributes:
-        frame, head: the trajectories from the release to the end of the recording.
-        release_index: sample index of the release in the recording.
-        release_time_s: the release instant, s from the recording's first sample.
-        release_detected: True if found in the data, False if taken from a test event.
-        hold_s: duration of the recorded hold before the release, s (0: starts at the release).
-        settle_s: when the response had died out, s from the release.
-        noise_std_mps2: per-sample noise measured at rest per DOF (frame, head), m/s^2.
-        rate_hz: sample rate, Hz.
-        settled: False when the recording ends still moving a little (< 5 % of the peak): the last
-            second was taken as the rest.
-        rest_level_mps2: the vertical reading at rest per DOF (gravity and bias), m/s^2.
-        method: how the trajectories were found: ``integration`` (:func:`reconstruct`: the accelerations integrated
-            twice, the drift removed) or ``smoother`` (:func:`pantomon_core.method.smoother.smoothed_reconstruction`:
-            the Kalman/RTS smoother on the identified model).
-        initial_state_m: the smoother's displacements at the release itself (frame, head), m (None: the first
-            sample's).
-        displacement_std_m, velocity_std_mps: the smoother's standard deviation of each DOF's displacement (m) and
-            velocity (m/s) from the noise (0 for an integration).
+    Parameters
+    ----------
+    frame : DofTrajectory
+        The frame's trajectory from the release to the end of the recording.
+    head : DofTrajectory
+        The pan head's.
+    release_index : int
+        The release's sample index in the recording.
+    release_time_s : float
+        The release instant, s from the recording's first sample.
+    release_detected : bool
+        True if found in the data, False if taken from a test event.
+    hold_s : float
+        The duration of the recorded hold before the release, s (0: the recording starts at the release).
+    settle_s : float
+        When the response had died out, s from the release.
+    noise_std_mps2 : tuple of (float, float)
+        The per-sample noise measured at rest per DOF (frame, head), m/s^2.
+    rate_hz : float
+        The sample rate, Hz.
+    settled : bool
+        False when the recording ends still moving a little (< 5 % of the peak): the last second was taken as the
+        rest.
+    rest_level_mps2 : tuple of (float, float)
+        The vertical reading at rest per DOF (gravity and bias), m/s^2.
+    method : str
+        How the trajectories were found: ``integration`` (:func:`reconstruct`: the accelerations integrated twice,
+        the drift removed) or ``smoother`` (:func:`pantomon_core.method.smoother.smoothed_reconstruction`: the
+        Kalman/RTS smoother on the identified model).
+    initial_state_m : tuple of (float, float) or None
+        The smoother's displacements at the release itself (frame, head), m; None: the first sample's.
+    displacement_std_m : tuple of (float, float)
+        The smoother's standard deviation of each DOF's displacement from the noise, m (0 for an integration).
+    velocity_std_mps : tuple of (float, float)
+        The same of each DOF's velocity, m/s.
     """
 
     frame: DofTrajectory
@@ -112,6 +135,7 @@ class Reconstruction:
 
     @property
     def initial_displacement_m(self) -> tuple[float, float]:
+        """The displacements at the release (frame, head), m: the smoother's, else the first samples'."""
         if self.initial_state_m is not None:
             return self.initial_state_m
         return float(self.frame.x_m[0]), float(self.head.x_m[0])
@@ -126,22 +150,33 @@ the nominal ones the command was planned with move the frame by well under a mic
 
 @dataclass(frozen=True)
 class InitialStatePrior:
-    """The initial displacements the test's plan states, and how well (a measurement the accelerometers cannot
-    make: they see displacements only through the response).
+    """The initial displacements the test's plan states, and how well.
+
+    A measurement the accelerometers cannot make: they see displacements only through the response.
 
     The shaker held the frame at the commanded preload; the pan head is where the test's kind puts it: at the
     frame's offset on the rig's test (it follows the frame, at rest on its springs), at its equilibrium on the
     paper's, ``head_offset`` times the preload in between (held by the head holder).
 
-    Attributes:
-        displacement_m: (frame, head) at the release, m.
-        std_m: their stated 1-sigma uncertainty (frame, head), m, positive.
+    Parameters
+    ----------
+    displacement_m : tuple of (float, float)
+        The displacements at the release (frame, head), m.
+    std_m : tuple of (float, float)
+        Their stated 1-sigma uncertainty (frame, head), m, positive.
+
+    Raises
+    ------
+    ValueError
+        A displacement not finite, or an uncertainty not positive (a caller's error: the plan and the events
+        are checked before).
     """
 
     displacement_m: tuple[float, float]
     std_m: tuple[float, float]
 
     def __post_init__(self) -> None:
+        """Refuse what is no prior (see Raises)."""
         if not all(np.isfinite(v) for v in self.displacement_m) or not all(
                 np.isfinite(s) and s > 0 for s in self.std_m):
             raise ValueError(f"an initial-state prior needs finite displacements and positive standard deviations, "
@@ -151,15 +186,43 @@ class InitialStatePrior:
     def from_plan(cls, amplitude_m: float, head_offset: float = RIG_HEAD_OFFSET,
                   relative_std: float = HOLD_POSITION_RELATIVE_STD,
                   floor_m: float = HOLD_POSITION_FLOOR_M) -> InitialStatePrior:
-        """A release test's: the frame at ``amplitude_m``, the head at ``head_offset * amplitude_m``."""
+        """A release test's prior, from its plan.
+
+        Parameters
+        ----------
+        amplitude_m : float
+            The preload: the frame's displacement at the release, m.
+        head_offset : float
+            The head's displacement as a fraction of the frame's (1: the rig's test, 0: the paper's).
+        relative_std : float
+            The uncertainty of where the shaker holds the frame, a fraction of the preload.
+        floor_m : float
+            Its least value, m.
+
+        Returns
+        -------
+        InitialStatePrior
+            The frame at ``amplitude_m``, the head at ``head_offset * amplitude_m``, both with that uncertainty.
+        """
         std = max(relative_std * abs(amplitude_m), floor_m)
         return cls((float(amplitude_m), float(head_offset * amplitude_m)), (std, std))
 
     @classmethod
     def from_events(cls, events: Iterable[Any]) -> InitialStatePrior | None:
-        """The prior of the one release test the (checked) test events start: its ``start`` event's excitation
-        (``kind`` release, ``amplitude_m``, ``head_offset``, 1 when left out: the rig's test). None when the events
-        do not describe exactly one release test with its preload."""
+        """The prior of the one release test the (checked) test events start.
+
+        Parameters
+        ----------
+        events : iterable of object
+            The test events, parsed JSON.
+
+        Returns
+        -------
+        InitialStatePrior or None
+            From its ``start`` event's excitation (``kind`` release, ``amplitude_m``, ``head_offset``, 1 when
+            left out: the rig's test); None when the events do not describe exactly one release test with its
+            preload.
+        """
         starts = [e for e in events if isinstance(e, dict) and e.get("event") == "start"]
         if len(starts) != 1:
             return None
@@ -185,12 +248,34 @@ def _lowpass_noise(noise_std: float, rate_hz: float) -> float:
 
 
 def detect_release(a_frame: FloatArray, rate_hz: float, noise_std: float) -> tuple[int, float]:
-    """Sample index and sub-sample time (in samples) of the release from the frame's vertical reading.
+    """The release, found in the frame's vertical reading.
 
-    The release step is the frame's largest acceleration: the first sample beyond half the peak marks it;
-    the level just before it (the hold) and the half-step crossing give the instant. Motion earlier in the
-    recording (the shaker bringing the frame to the preload) does not count. Returns
-    ``(index, fractional_index)``; index 0 when the recording starts at the release.
+    Parameters
+    ----------
+    a_frame : ndarray of float, shape (n,)
+        The frame's vertical specific force, m/s^2.
+    rate_hz : float
+        The sample rate, Hz.
+    noise_std : float
+        The reading's per-sample noise, m/s^2.
+
+    Returns
+    -------
+    index : int
+        The release's sample index; 0 when the recording starts at the release.
+    fractional_index : float
+        Its instant, in samples from the first.
+
+    Raises
+    ------
+    AnalysisError
+        The reading never leaves its rest level: no release.
+
+    Notes
+    -----
+    The release step is the frame's largest acceleration: the first sample beyond half the peak marks it; the
+    level just before it (the hold) and the half-step crossing give the instant. Motion earlier in the recording
+    (the shaker bringing the frame to the preload) does not count.
     """
     n = a_frame.shape[0]
     # found on the low-passed reading (zero phase: a step still crosses half-way at its instant)
@@ -253,8 +338,11 @@ def _nearly_at_rest(signals: list[FloatArray], rate_hz: float) -> bool:
 
 
 def _quiet_start(signals: list[FloatArray], rate_hz: float, noise: list[float]) -> int:
-    """Start of the at-rest stretch that ends the pre-release segment: a recording may begin before the
-    shaker brought the frame to the preload, and only the quiet hold tells gravity and bias."""
+    """Start of the at-rest stretch that ends the pre-release segment.
+
+    A recording may begin before the shaker brought the frame to the preload, and only the quiet hold tells gravity
+    and bias.
+    """
     n = int(signals[0].shape[0])
     if n < 8:
         return n
@@ -274,16 +362,30 @@ def reconstruct(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: Floa
                 ) -> Reconstruction:
     """Reconstruct displacement and velocity of both DOFs from their vertical specific force.
 
-    Args:
-        t_s: sample stamps, s, shape (n,), strictly increasing at a constant rate.
-        frame_vertical, head_vertical: vertical specific force (gravity included), m/s^2, shape (n,).
-        release_time_s: the release instant on the same clock as ``t_s`` if a test event recorded it.
-        noise_scale: per DOF, the factor that makes the noise measured from the first differences the white
-            noise of the same density in the signal's band (not 1 for a resampled accelerometer:
-            :attr:`pantomon_core.io.validation.CleanRecording.noise_scale`).
+    Parameters
+    ----------
+    t_s : ndarray of float, shape (n,)
+        Sample stamps, s, strictly increasing at a constant rate.
+    frame_vertical : ndarray of float, shape (n,)
+        The frame's vertical specific force (gravity included), m/s^2.
+    head_vertical : ndarray of float, shape (n,)
+        The head's, m/s^2.
+    release_time_s : float, optional
+        The release instant on the clock of ``t_s``, s, if a test event recorded it; None: found in the data.
+    noise_scale : tuple of (float, float)
+        Per DOF, the factor that makes the noise measured from the first differences the white noise of the same
+        density in the signal's band (not 1 for a resampled accelerometer:
+        :attr:`pantomon_core.io.validation.CleanRecording.noise_scale`).
 
-    Raises:
-        AnalysisError: the data cannot support a reconstruction (the message says why).
+    Returns
+    -------
+    Reconstruction
+        Both DOFs' trajectories from the release on, and what was found about the test.
+
+    Raises
+    ------
+    AnalysisError
+        The data cannot support a reconstruction (the message says why).
     """
     t = np.asarray(t_s, float)
     af = np.asarray(frame_vertical, float)

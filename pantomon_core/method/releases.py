@@ -1,5 +1,7 @@
-"""Judging a test of several releases as one: each release reconstructed on its own stretch of the recording, the
-model identified on all of them jointly, and one verdict.
+"""Judging a test of several releases as one.
+
+Each release is reconstructed on its own stretch of the recording, the model identified on all of them jointly,
+and one verdict given.
 
 A test of ``k`` releases (the test plan's ``releases``) repeats approach, hold, release and settle; the unit is the
 same through it, so c_p, k_p, k_s and m_s are shared, while each release has its own initial state (the frame at
@@ -48,8 +50,26 @@ from pantomon_core.typing import FloatArray
 
 @dataclass(frozen=True)
 class ReleaseFitted:
-    """One release of a test reconstructed and identified alone (:func:`fit_release`), or why not (``error``);
-    ``note``: what is to be said of one identified (a response that had not died out by the end of its part)."""
+    """One release of a test reconstructed and identified alone (:func:`fit_release`), or why not.
+
+    Parameters
+    ----------
+    span : ReleaseSpan
+        The release and its part of the recording.
+    reconstruction : Reconstruction or None
+        Its trajectories; None: not reconstructed.
+    data : FitData or None
+        What it was identified on; None: not identified.
+    modes : list of (float, float) or None
+        The modes found in it (each one's damped frequency, Hz, and damping ratio), the identification's start;
+        None: none found.
+    identification : Identification or None
+        Its identification alone; None: not identified.
+    error : str
+        Why it was left out; empty: it was not.
+    note : str
+        What is to be said of one identified (a response that had not died out by the end of its part).
+    """
 
     span: ReleaseSpan
     reconstruction: Reconstruction | None = None
@@ -61,8 +81,23 @@ class ReleaseFitted:
 
 
 def cut(t_s: FloatArray, span: ReleaseSpan, *signals: FloatArray) -> tuple[FloatArray, ...]:
-    """The samples of ``span`` (from its start, included, to its end: excluded but for the test's last span, whose
-    end is the last stamp) of ``t_s`` and each signal."""
+    """The samples of one release's part of a recording.
+
+    Parameters
+    ----------
+    t_s : ndarray of float, shape (n,)
+        The recording's stamps, s.
+    span : ReleaseSpan
+        The release's part, on the clock of ``t_s``.
+    *signals : ndarray of float, shape (n,)
+        Signals sampled at ``t_s``.
+
+    Returns
+    -------
+    tuple of ndarray of float, shape (m,)
+        The stamps of the part and each signal's samples there: from its start, included, to its end, excluded
+        but for the test's last part, whose end is the last stamp.
+    """
     t = np.asarray(t_s, float)
     lo = int(np.searchsorted(t, span.start_s, side="left"))
     hi = int(np.searchsorted(t, span.end_s, side="right" if span.end_s >= t[-1] else "left"))
@@ -72,8 +107,30 @@ def cut(t_s: FloatArray, span: ReleaseSpan, *signals: FloatArray) -> tuple[Float
 def fit_release(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray, span: ReleaseSpan,
                 params: PantographParams, prior: InitialStatePrior | None,
                 noise_scale: tuple[float, float] = (1.0, 1.0)) -> ReleaseFitted:
-    """Reconstruct and identify one release of a test on its own stretch (shapes, units and ``noise_scale`` as
-    :func:`~.analysis.analyse_signals`; ``span`` on ``t_s``'s clock). Never raises: ``error`` says what failed."""
+    """Reconstruct and identify one release of a test on its own stretch.
+
+    Parameters
+    ----------
+    t_s : ndarray of float, shape (n,)
+        The recording's stamps, s.
+    frame_vertical : ndarray of float, shape (n,)
+        The frame's vertical specific force (gravity included), m/s^2.
+    head_vertical : ndarray of float, shape (n,)
+        The head's, m/s^2.
+    span : ReleaseSpan
+        The release and its part, on the clock of ``t_s``.
+    params : PantographParams
+        The model identified from.
+    prior : InitialStatePrior or None
+        The initial displacements the plan states; None: none.
+    noise_scale : tuple of (float, float)
+        As :func:`~.analysis.analyse_signals`.
+
+    Returns
+    -------
+    ReleaseFitted
+        The release reconstructed and identified; never raises for bad data: ``error`` says what failed.
+    """
     t, f, h = cut(t_s, span, frame_vertical, head_vertical)
     if t.shape[0] < 64:
         return ReleaseFitted(span, error="too few samples in its part of the recording")
@@ -96,9 +153,11 @@ def fit_release(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: Floa
 def _unsettled(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray, span: ReleaseSpan,
                params: PantographParams, prior: InitialStatePrior | None, why: str,
                noise_scale: tuple[float, float] = (1.0, 1.0)) -> ReleaseFitted:
-    """A release whose response had not died out by the end of its part (a lightly damped fault rings past the
-    settle the healthy model needs), or that cannot be reconstructed otherwise: identified on the gravity level and
-    noise of its hold, as a look at it is (:func:`~.early.early_fit_data`), without phase trajectories."""
+    """A release whose response had not died out by the end of its part, or that cannot be reconstructed otherwise.
+
+    A lightly damped fault rings past the settle the healthy model needs: identified on the gravity level and noise
+    of its hold, as a look at it is (:func:`~.early.early_fit_data`), without phase trajectories.
+    """
     try:
         data = early_fit_data(t_s, frame_vertical, head_vertical, span.release_s, noise_scale=noise_scale)
         ident = identify(data, params, initial_displacement_guess(data, params), prior=prior)
@@ -110,7 +169,28 @@ def _unsettled(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: Float
 
 def identify_releases(fitted: Sequence[ReleaseFitted], params: PantographParams,
                       prior: InitialStatePrior | None) -> Identification:
-    """The joint identification of the releases that were identified alone (at least one)."""
+    """The joint identification of the releases that were identified alone.
+
+    Parameters
+    ----------
+    fitted : sequence of ReleaseFitted
+        The releases, each identified alone or not.
+    params : PantographParams
+        The model identified from.
+    prior : InitialStatePrior or None
+        The initial displacements the plan states (each release's); None: none.
+
+    Returns
+    -------
+    Identification
+        The joint identification: shared parameters, each release's own initial state; the one release's own
+        when only one was identified.
+
+    Raises
+    ------
+    AnalysisError
+        No release was identified, or the joint fit failed.
+    """
     used = [r for r in fitted if r.identification is not None and r.data is not None]
     if not used:
         raise AnalysisError("no release could be identified")
@@ -151,11 +231,40 @@ def analyse_releases(t_s: FloatArray, frame_vertical: FloatArray, head_vertical:
                      baseline: Baseline | None = None, early: bool = True,
                      prior: InitialStatePrior | None = None, noise_scale: tuple[float, float] = (1.0, 1.0)
                      ) -> AnalysisResult:
-    """Judge a test of several releases (see the module docstring; shapes, units and ``noise_scale`` as
-    :func:`~.analysis.analyse_signals`, ``spans`` on ``t_s``'s clock, at least two).
+    """Judge a test of several releases (see the module docstring).
 
-    Never raises for bad data: UNKNOWN with the reason. Raises BaselineError for a baseline of another rate or
-    parameter set.
+    Parameters
+    ----------
+    t_s : ndarray of float, shape (n,)
+        The recording's stamps, s.
+    frame_vertical : ndarray of float, shape (n,)
+        The frame's vertical specific force (gravity included), m/s^2.
+    head_vertical : ndarray of float, shape (n,)
+        The head's, m/s^2.
+    spans : sequence of ReleaseSpan
+        The releases and their parts, on the clock of ``t_s``, at least two.
+    params : PantographParams, optional
+        The model; None: the baseline's.
+    source : str
+        The recording, for the result.
+    baseline : Baseline, optional
+        What the test is judged against; None: the model baseline of ``params``.
+    early : bool
+        Whether to replay the early rule across the releases, to say when the verdict was decided.
+    prior : InitialStatePrior, optional
+        The initial displacements the plan states; None: none.
+    noise_scale : tuple of (float, float)
+        As :func:`~.analysis.analyse_signals`.
+
+    Returns
+    -------
+    AnalysisResult
+        The verdict of the test; never raises for bad data: UNKNOWN with the reason.
+
+    Raises
+    ------
+    pantomon_core.errors.BaselineError
+        A baseline of another rate or parameter set.
     """
     if baseline is None:
         baseline = model_baseline(params)

@@ -47,14 +47,32 @@ from pantomon_core.typing import FloatArray
 class ReleaseSummary:
     """What one release of a test of several gave (:mod:`.releases`).
 
-    Attributes:
-        number: from 1; release_s: its instant, s from the recording's first sample.
-        used: whether it entered the joint identification; note: why not (empty when used).
-        hold_s, settle_s: its quiet hold before the release and when its response had died out, s (0: not found).
-        initial_displacement_m: its initial displacements (the joint fit's; its own fit's when not used), m.
-        fit_ratio: its samples' residual over their noise under the joint parameters (its own fit's when not used).
-        params: its own identification alone (c_p, k_p, k_s, m_s), for comparison; relative_std: their 1-sigma.
-        initial_state_prior: what became of the plan's initial state in its own fit.
+    Parameters
+    ----------
+    number : int
+        The release's number, from 1.
+    release_s : float
+        Its instant, s from the recording's first sample.
+    used : bool
+        Whether it entered the joint identification.
+    note : str
+        Why not (empty when used), or what is to be said of it.
+    hold_s : float
+        Its quiet hold before the release, s (0: not found).
+    settle_s : float
+        When its response had died out, s from the release (0: not found).
+    initial_displacement_m : tuple of (float, float) or None
+        Its initial displacements (frame, head), m: the joint fit's, its own fit's when not used; None: not
+        identified.
+    fit_ratio : float or None
+        Its samples' residual over their noise under the joint parameters (its own fit's when not used); None:
+        not identified.
+    params : dict of str to float
+        Its own identification alone (c_p in N s/m, k_p and k_s in N/m, m_s in kg), for comparison.
+    relative_std : dict of str to float
+        Their relative 1-sigma.
+    initial_state_prior : str
+        What became of the plan's initial state in its own fit.
     """
 
     number: int
@@ -70,6 +88,13 @@ class ReleaseSummary:
     initial_state_prior: str = ""
 
     def as_dict(self) -> dict[str, Any]:
+        """The release as the JSON results carry it.
+
+        Returns
+        -------
+        dict of str to object
+            Every field, ``number`` as ``release``.
+        """
         return {"release": self.number, "release_s": self.release_s, "used": self.used, "note": self.note,
                 "hold_s": self.hold_s, "settle_s": self.settle_s,
                 "initial_displacement_m": None if self.initial_displacement_m is None else
@@ -79,26 +104,55 @@ class ReleaseSummary:
 
 @dataclass(frozen=True, kw_only=True)
 class AnalysisResult:
-    """Everything ``pantomon analyse`` reports for one recording; consistent by construction: an UNKNOWN result
-    carries no fault and no decided time, a HEALTHY one no fault (:meth:`refused` turns a result into UNKNOWN).
+    """Everything ``pantomon analyse`` reports for one recording.
 
-    Attributes:
-        verdict, reason: the judgement and why.
-        source: the recording (a bag's path, a live test's id).
-        reconstruction, reference: the test's phase trajectories and the healthy model's response to it.
-        dofs: the paper's features per DOF (``frame``, ``head``).
-        frequency_shift: both modes identified against the healthy ones.
-        identification, decision: the model fit and its judgement against the baseline.
-        fault: the faulty component and how badly (DEGRADED, FAULTY).
-        decided_after_s: how much response it took to decide, s from the release (the early decision's rule).
-        phase_plot_verdict: the paper's detector (the index test at the baseline's false-alarm rate), for
-            comparison; index_test: its details.
-        baseline: what healthy looks like for this judgement.
-        sensors: how the accelerometers were read and paired (their mounts, tilts, delays; shared stamps or
-            resampled, their rates): :attr:`pantomon_core.io.validation.CleanRecording.sensors`.
-        releases: a test of several releases (:mod:`.releases`): what each release gave (the features above are its
-            first release's, the identification and the decision all releases'); empty for one release.
-        decided_release: a test of several releases: the release whose response ``decided_after_s`` counts from.
+    Consistent by construction: an UNKNOWN result carries no fault and no decided time, a HEALTHY one no fault
+    (:meth:`refused` turns a result into UNKNOWN).
+
+    Parameters
+    ----------
+    verdict : Verdict
+        The judgement.
+    reason : str
+        Why.
+    source : str
+        The recording (a bag's path, a live test's id).
+    reconstruction : Reconstruction or None
+        The test's phase trajectories; None: not reconstructed.
+    reference : tuple of (DofTrajectory, DofTrajectory) or None
+        The healthy model's response to the test (frame, head); None with no reconstruction.
+    dofs : dict of str to DofResult
+        The paper's features per DOF (``frame``, ``head``).
+    frequency_shift : list of ModeShift
+        Both modes identified against the healthy ones.
+    identification : Identification or None
+        The model fit; None: not identified.
+    decision : Decision or None
+        Its judgement against the baseline; None: not judged.
+    fault : FaultEstimate or None
+        The faulty component and how badly (DEGRADED, FAULTY); None else.
+    decided_after_s : float or None
+        How much response it took to decide, s from the release (the early decision's rule); None: not found.
+    phase_plot_verdict : str or None
+        The paper's detector (the index test at the baseline's false-alarm rate), for comparison.
+    index_test : IndexTest or None
+        Its details.
+    baseline : Baseline or None
+        What healthy looks like for this judgement.
+    sensors : dict of str to object or None
+        How the accelerometers were read and paired (their mounts, tilts, delays; shared stamps or resampled, their
+        rates): :attr:`pantomon_core.io.validation.CleanRecording.sensors`.
+    releases : tuple of ReleaseSummary
+        A test of several releases (:mod:`.releases`): what each release gave (the features above are its first
+        release's, the identification and the decision all releases'); empty for one release.
+    decided_release : int or None
+        A test of several releases: the release whose response ``decided_after_s`` counts from.
+
+    Raises
+    ------
+    ValueError
+        A result that contradicts itself (a fault on an UNKNOWN or HEALTHY one, a decided time on an UNKNOWN one,
+        no fault on a DEGRADED or FAULTY one): a programming error, never a user's.
     """
 
     verdict: Verdict
@@ -120,6 +174,7 @@ class AnalysisResult:
     decided_release: int | None = None
 
     def __post_init__(self) -> None:
+        """Refuse a result that contradicts itself (see Raises)."""
         object.__setattr__(self, "verdict", Verdict(self.verdict))
         if self.verdict in (Verdict.UNKNOWN, Verdict.HEALTHY) and self.fault is not None:
             raise ValueError(f"a {self.verdict} result carries no fault")
@@ -130,21 +185,63 @@ class AnalysisResult:
 
     @classmethod
     def unknown(cls, reason: str, source: str = "", baseline: Baseline | None = None) -> AnalysisResult:
-        """A recording that cannot be judged, and why."""
+        """A recording that cannot be judged, and why.
+
+        Parameters
+        ----------
+        reason : str
+            Why.
+        source : str
+            The recording.
+        baseline : Baseline, optional
+            What it would have been judged against.
+
+        Returns
+        -------
+        AnalysisResult
+            UNKNOWN, with no evidence.
+        """
         return cls(verdict=Verdict.UNKNOWN, reason=reason, source=source, baseline=baseline)
 
     def refused(self, reason: str) -> AnalysisResult:
-        """This result turned into UNKNOWN with ``reason`` (the evidence kept; the fault, the judgement and the
-        decided time dropped)."""
+        """The result turned into UNKNOWN.
+
+        Parameters
+        ----------
+        reason : str
+            Why it is refused.
+
+        Returns
+        -------
+        AnalysisResult
+            UNKNOWN with ``reason``: the evidence kept; the fault, the judgement and the decided time dropped.
+        """
         return replace(self, verdict=Verdict.UNKNOWN, reason=reason, fault=None, decision=None, decided_after_s=None,
                        decided_release=None)
 
     def with_notes(self, notes: Sequence[str]) -> AnalysisResult:
-        """The reason with ``note: ...`` appended (what was cleaned in the data)."""
+        """The result with notes on its reason.
+
+        Parameters
+        ----------
+        notes : sequence of str
+            What was cleaned in the data, a sentence each.
+
+        Returns
+        -------
+        AnalysisResult
+            The result with ``; note: ...`` appended to its reason; itself when there are no notes.
+        """
         return replace(self, reason=f"{self.reason}; note: {'; '.join(notes)}") if notes else self
 
     def as_dict(self) -> dict[str, Any]:
-        """The JSON of ``pantomon analyse --json`` (and the ``analysis`` of a verdict message)."""
+        """The result as JSON.
+
+        Returns
+        -------
+        dict of str to object
+            The JSON of ``pantomon analyse --json`` (and the ``analysis`` of a verdict message).
+        """
         out: dict[str, Any] = {"bag": self.source, "verdict": str(self.verdict), "reason": self.reason,
                                "fault": self.fault.as_dict() if self.fault else None,
                                "decided_after_s": self.decided_after_s,
@@ -188,7 +285,22 @@ class AnalysisResult:
 
 def reference_response(params: PantographParams, initial_displacement_m: tuple[float, float], t_s: FloatArray
                        ) -> tuple[DofTrajectory, DofTrajectory]:
-    """The model's free response from rest at the given displacements, at times ``t_s`` (uniform, from 0)."""
+    """The model's free response from rest at some displacements.
+
+    Parameters
+    ----------
+    params : PantographParams
+        The model.
+    initial_displacement_m : tuple of (float, float)
+        The displacements at the release (frame, head), m.
+    t_s : ndarray of float, shape (n,)
+        The times, s, uniform from 0.
+
+    Returns
+    -------
+    tuple of (DofTrajectory, DofTrajectory)
+        The frame's and the head's response at ``t_s``.
+    """
     dt = float(t_s[1] - t_s[0])
     plant = LinearPlant(params, dt, initial_state=np.array([*initial_displacement_m, 0.0, 0.0]))
     states, accels = plant.advance(np.zeros(t_s.shape[0], np.int8), np.zeros((t_s.shape[0], 3)))
@@ -202,9 +314,11 @@ SENSITIVITY_STEP = 1e-3
 
 def _turning_displacements(params: PantographParams, initial_displacement_m: tuple[float, float], dof: int,
                            t_guess: FloatArray) -> FloatArray:
-    """The displacements of one DOF at its zero-velocity instants near ``t_guess`` (s) in the model's free
-    response from rest at the initial displacements: the closed-form response ``z(t) = V exp(lambda t) V^-1 z0``,
-    each instant refined by Newton's steps on the velocity."""
+    """The displacements of one DOF at its zero-velocity instants near ``t_guess`` (s) in the model's free response.
+
+    From rest at the initial displacements: the closed-form response ``z(t) = V exp(lambda t) V^-1 z0``, each
+    instant refined by Newton's steps on the velocity.
+    """
     lam, vec = np.linalg.eig(state_matrix(params))
     coef = np.linalg.solve(vec, np.array([*initial_displacement_m, 0.0, 0.0]))
     t = np.asarray(t_guess, float).copy()
@@ -218,10 +332,28 @@ def _turning_displacements(params: PantographParams, initial_displacement_m: tup
 
 def pair_sensitivities(params: PantographParams, initial_displacement_m: tuple[float, float],
                        reference: tuple[DofTrajectory, DofTrajectory]) -> dict[str, FloatArray]:
-    """The derivative of the logarithm of each of the first :data:`~.phase_plot.PAIR_COUNT` healthy pair distances
-    of each DOF in the logarithms of c_p, k_p, k_s, m_s, shape (pairs, 4) per DOF, by finite differences of
-    :data:`SENSITIVITY_STEP`: the turning points of the model's response from the same state, found in closed
-    form near the reference's."""
+    """The sensitivities of the healthy pair distances to the parameters.
+
+    Parameters
+    ----------
+    params : PantographParams
+        The healthy model.
+    initial_displacement_m : tuple of (float, float)
+        The displacements at the release (frame, head), m.
+    reference : tuple of (DofTrajectory, DofTrajectory)
+        The model's response from them (:func:`reference_response`).
+
+    Returns
+    -------
+    dict of str to ndarray of float, shape (pairs, 4)
+        Per DOF (``frame``, ``head``), the derivative of the logarithm of each of its first
+        :data:`~.phase_plot.PAIR_COUNT` pair distances in the logarithms of c_p, k_p, k_s and m_s.
+
+    Notes
+    -----
+    By finite differences of :data:`SENSITIVITY_STEP`: the turning points of the model's response from the same
+    state, found in closed form near the reference's.
+    """
     out: dict[str, FloatArray] = {}
     for dof, (name, traj) in enumerate(zip(("frame", "head"), reference, strict=True)):
         points = reference_points(traj, name)[:2 * PAIR_COUNT]
@@ -248,9 +380,25 @@ def pair_sensitivities(params: PantographParams, initial_displacement_m: tuple[f
 
 @dataclass(frozen=True)
 class PhaseAnalysis:
-    """The paper's part of a test's analysis: its phase trajectories, the healthy model's response to the same
-    test, the features of both DOFs and the index test; with what it was found with, for the rest of the analysis:
-    the modes (frequency shift), the identification (or why it failed) and the fit's samples."""
+    """The paper's part of a test's analysis, with what it was found with, for the rest of the analysis.
+
+    Parameters
+    ----------
+    reconstruction : Reconstruction
+        The test's phase trajectories.
+    reference : tuple of (DofTrajectory, DofTrajectory)
+        The healthy model's response to the same test (frame, head).
+    dofs : dict of str to DofResult
+        The features of both DOFs.
+    index_test : IndexTest
+        The paper's index test.
+    frequency_shift : list of ModeShift
+        The modes identified against the healthy ones.
+    identification : Identification or None
+        The identification; None: it failed.
+    identification_error : str or None
+        Why it failed; None: it did not.
+    """
 
     reconstruction: Reconstruction
     reference: tuple[DofTrajectory, DofTrajectory]
@@ -262,7 +410,18 @@ class PhaseAnalysis:
 
 
 def healthy_params(baseline: Baseline) -> PantographParams:
-    """The healthy model the phase plots are compared with: the baseline's healthy mean."""
+    """The healthy model the phase plots are compared with.
+
+    Parameters
+    ----------
+    baseline : Baseline
+        What healthy looks like.
+
+    Returns
+    -------
+    PantographParams
+        The baseline's parameters at its healthy mean.
+    """
     return baseline.params.replace(**{k: float(v) for k, v in baseline.param_mean.items()})
 
 
@@ -270,19 +429,47 @@ def phase_analysis(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: F
                    params: PantographParams, release_time_s: float | None = None,
                    baseline: Baseline | None = None, prior: InitialStatePrior | None = None,
                    noise_scale: tuple[float, float] = (1.0, 1.0)) -> PhaseAnalysis:
-    """Reconstruct a release test's phase trajectories and compute the paper's features against the healthy
-    model (shapes and units as :func:`analyse_signals`).
+    """Reconstruct a release test's phase trajectories and compute the paper's features against the healthy model.
 
+    Parameters
+    ----------
+    t_s : ndarray of float, shape (n,)
+        The stamps, s.
+    frame_vertical : ndarray of float, shape (n,)
+        The frame's vertical specific force (gravity included), m/s^2.
+    head_vertical : ndarray of float, shape (n,)
+        The head's, m/s^2.
+    params : PantographParams
+        The model identified from.
+    release_time_s : float, optional
+        The release instant on the stamps' clock, s, when a test event recorded it.
+    baseline : Baseline, optional
+        What healthy looks like; None: the model baseline of ``params``.
+    prior : InitialStatePrior, optional
+        The initial displacements the test's plan states (the identification fuses them when the data agree,
+        :func:`~.identification.identify`).
+    noise_scale : tuple of (float, float)
+        Per DOF, the factor of the noise measured on a resampled accelerometer
+        (:func:`~.reconstruction.reconstruct`); 1 for one not resampled.
+
+    Returns
+    -------
+    PhaseAnalysis
+        The trajectories, the features and the index test, with the identification or why it failed.
+
+    Raises
+    ------
+    pantomon_core.errors.AnalysisError
+        The data cannot support a reconstruction (:func:`~.reconstruction.reconstruct`).
+
+    Notes
+    -----
     The steps: the release, the rest and the gravity-free accelerations (:func:`reconstruct`); the two modes
     (:func:`~.frequency_shift.try_identify_modes`), the identification started from them; the Kalman/RTS smoother
     on the identified model (:func:`~.smoother.smoothed_reconstruction`: the integration's trajectories stay when
     the model cannot be identified); the healthy model's response from the smoothed initial state and its
     sensitivities; the pair features, their healthy spread (the baseline's variation and the identification's
-    uncertainty) and the index test at the baseline's false-alarm rate. ``prior``: the initial displacements the
-    test's plan states (the identification fuses them when the data agree, :func:`~.identification.identify`).
-    ``noise_scale``: of a resampled accelerometer's noise (:func:`~.reconstruction.reconstruct`).
-
-    Raises AnalysisError when the data cannot support it.
+    uncertainty) and the index test at the baseline's false-alarm rate.
     """
     if baseline is None:
         baseline = model_baseline(params)
@@ -303,9 +490,30 @@ def phase_analysis(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: F
 def phase_features(rec: Reconstruction, params: PantographParams, baseline: Baseline,
                    modes: list[tuple[float, float]] | None, ident: Identification | None, error: str | None
                    ) -> PhaseAnalysis:
-    """The paper's features of a reconstructed release (smoothed on ``ident``'s model when it was identified):
-    the healthy model's response from its initial state, the pair features, their healthy spread (the baseline's
-    variation and ``ident``'s uncertainty) and the index test; the frequency shift of ``modes``."""
+    """The paper's features of a reconstructed release.
+
+    Parameters
+    ----------
+    rec : Reconstruction
+        The release's trajectories (smoothed on ``ident``'s model when it was identified).
+    params : PantographParams
+        The model the modes are compared with.
+    baseline : Baseline
+        What healthy looks like.
+    modes : list of (float, float) or None
+        The modes found (each one's damped frequency, Hz, and damping ratio); None: none.
+    ident : Identification or None
+        The identification; None: it failed.
+    error : str or None
+        Why it failed; None: it did not.
+
+    Returns
+    -------
+    PhaseAnalysis
+        The healthy model's response from the release's initial state, the pair features, their healthy spread
+        (the baseline's variation and ``ident``'s uncertainty) and the index test; the frequency shift of
+        ``modes``.
+    """
     healthy = healthy_params(baseline)
     x0 = rec.initial_displacement_m
     ref = reference_response(healthy, x0, rec.frame.t_s)
@@ -325,20 +533,39 @@ def analyse_signals(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: 
                     ) -> AnalysisResult:
     """Judge one release test from the vertical readings of the two accelerometers.
 
-    Args:
-        t_s: stamps, s; frame_vertical, head_vertical: vertical specific force, m/s^2 (shape (n,)).
-        params: the healthy parameter set (default: the baseline's, else the paper's).
-        release_time_s: the release instant on the stamps' clock, when a test event recorded it.
-        baseline: what healthy looks like (default: the model with 2 % unit spread).
-        early: also find when the verdict was decided (``decided_after_s``: the early decision's rule replayed).
-        prior: the initial displacements the test's plan states (its start event), with their uncertainty.
-        noise_scale: per DOF, the factor of the noise measured on a resampled accelerometer
-            (:func:`~.reconstruction.reconstruct`).
+    Parameters
+    ----------
+    t_s : ndarray of float, shape (n,)
+        The stamps, s.
+    frame_vertical : ndarray of float, shape (n,)
+        The frame's vertical specific force (gravity included), m/s^2.
+    head_vertical : ndarray of float, shape (n,)
+        The head's, m/s^2.
+    params : PantographParams, optional
+        The healthy parameter set; None: the baseline's, else the paper's.
+    release_time_s : float, optional
+        The release instant on the stamps' clock, s, when a test event recorded it.
+    source : str
+        The recording, for the result.
+    baseline : Baseline, optional
+        What healthy looks like; None: the model with 2 % unit spread.
+    early : bool
+        Also find when the verdict was decided (``decided_after_s``: the early decision's rule replayed).
+    prior : InitialStatePrior, optional
+        The initial displacements the test's plan states (its start event), with their uncertainty.
+    noise_scale : tuple of (float, float)
+        Per DOF, the factor of the noise measured on a resampled accelerometer
+        (:func:`~.reconstruction.reconstruct`); 1 for one not resampled.
 
-    Never raises for bad data: an :class:`AnalysisResult` with verdict ``UNKNOWN`` and the reason.
+    Returns
+    -------
+    AnalysisResult
+        The judgement and its evidence; never raises for bad data: verdict ``UNKNOWN`` and the reason.
 
-    Raises:
-        BaselineError: the baseline was made for another sample rate or parameter set.
+    Raises
+    ------
+    pantomon_core.errors.BaselineError
+        The baseline was made for another sample rate or parameter set.
     """
     if baseline is None:
         baseline = model_baseline(params)
@@ -376,9 +603,37 @@ def analyse_signals(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: 
 def decided_after(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray, rec: Reconstruction,
                   params: PantographParams, baseline: Baseline, final: Decision, final_ident: Identification,
                   noise_scale: tuple[float, float] = (1.0, 1.0)) -> float:
-    """How much response it took to decide the final verdict, s from the release: the window at which the early
-    decision's rule (:func:`pantomon_core.method.early.replay`) made the same verdict firm, else the whole window
-    the final identification fitted (decided only at the end)."""
+    """How much response it took to decide the final verdict.
+
+    Parameters
+    ----------
+    t_s : ndarray of float, shape (n,)
+        The stamps, s.
+    frame_vertical : ndarray of float, shape (n,)
+        The frame's vertical specific force (gravity included), m/s^2.
+    head_vertical : ndarray of float, shape (n,)
+        The head's, m/s^2.
+    rec : Reconstruction
+        The test's reconstruction.
+    params : PantographParams
+        The model.
+    baseline : Baseline
+        What healthy looks like.
+    final : Decision
+        The final verdict.
+    final_ident : Identification
+        The final identification.
+    noise_scale : tuple of (float, float)
+        Per DOF, the factor of the noise measured on a resampled accelerometer
+        (:func:`~.reconstruction.reconstruct`); 1 for one not resampled.
+
+    Returns
+    -------
+    float
+        The window at which the early decision's rule (:func:`pantomon_core.method.early.replay`) made the same
+        verdict firm, else the whole window the final identification fitted (decided only at the end), s from the
+        release.
+    """
     t = np.asarray(t_s, float)
     release = float(t[0]) + rec.release_time_s
     rest = None if rec.hold_s > 0 else RestLevels(rec.rest_level_mps2, rec.noise_std_mps2)

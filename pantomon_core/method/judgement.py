@@ -1,4 +1,4 @@
-"""The judgement: is the identified pantograph inside the healthy spread, and if not, what is faulty?
+"""The judgement: whether the identified pantograph is inside the healthy spread, and if not, what is faulty.
 
 Everything is judged in the joint space of the four identified parameters (c_p, k_p, k_s, m_s), in the logarithms
 of their ratios to the baseline's healthy mean: ``d = log(theta / mean)``. A free response fixes only ratios to
@@ -87,20 +87,44 @@ FAULT_OF_PARAMETER = {"c_p": "dashpot_leak", "k_p": "principal_spring_loss", "k_
 SIGNATURES = (("c_p", -1), ("k_p", -1), ("k_s", -1), ("m_s", -1), ("m_s", +1))
 """The fault library's changes, each tested one-sided: the parameter and the sign of its change."""
 CHECKS = len(SIGNATURES) + 1
-"""The five signatures and the joint statistic: an equal split of the false-alarm rate over them bounds the family's
-rate for any correlation (the threshold where a test's covariance is not known)."""
+"""The five signatures and the joint statistic.
+
+An equal split of the false-alarm rate over them bounds the family's rate for any correlation (the threshold where
+a test's covariance is not known).
+"""
 
 
 def has_joint_check(baseline: Baseline) -> bool:
-    """Whether the joint statistic is one of the checks: not against a baseline whose spread was estimated without
-    its correlations (a version-1 file of recordings: independent spreads), whose ``T^2`` would read every common
-    shift as a fault."""
+    """Whether the joint statistic is one of the checks against a baseline.
+
+    Parameters
+    ----------
+    baseline : Baseline
+        What healthy looks like.
+
+    Returns
+    -------
+    bool
+        False against a baseline whose spread was estimated without its correlations (a version-1 file of
+        recordings: independent spreads), whose ``T^2`` would read every common shift as a fault.
+    """
     u = baseline.predictive_covariance
     return bool(np.any(u - np.diag(np.diag(u)))) or not np.any(baseline.uncertainty_matrix)
 
 
 def checks(baseline: Baseline) -> int:
-    """How many checks share the false-alarm rate against ``baseline``."""
+    """How many checks share the false-alarm rate against a baseline.
+
+    Parameters
+    ----------
+    baseline : Baseline
+        What healthy looks like.
+
+    Returns
+    -------
+    int
+        The five signatures, and the joint statistic where :func:`has_joint_check`.
+    """
     return CHECKS if has_joint_check(baseline) else len(SIGNATURES)
 
 FAULTY_SEVERITY = 0.20
@@ -114,11 +138,34 @@ _P = len(FITTED)
 
 @dataclass(frozen=True)
 class Decision:
-    """The judgement of one identification: the verdict, why, the fault (None for HEALTHY and UNKNOWN), the
-    normal-equivalent z of each parameter's signature, the threshold that decided (``threshold``, on the check
-    ``threshold_of``: a parameter's signature, or ``joint`` as a normal-equivalent z), every signature's threshold
-    by parameter (``thresholds``, with the joint check's), and the joint statistic ``T^2`` with its threshold (None
-    when no statistic was computed)."""
+    """The judgement of one identification.
+
+    Parameters
+    ----------
+    verdict : Verdict
+        The verdict.
+    reason : str
+        Why, in words.
+    fault : FaultEstimate or None
+        The fault; None for HEALTHY and UNKNOWN.
+    z : dict of str to float
+        The normal-equivalent z of each parameter's signature.
+    threshold : float
+        The threshold that decided, as a normal-equivalent z.
+    statistic : float or None
+        The joint statistic ``T^2``; None when none was computed.
+    statistic_threshold : float or None
+        Its threshold; None with it, or against a baseline without the joint check.
+    thresholds : dict of str to float
+        Every signature's threshold by parameter, with the joint check's (``joint``).
+    threshold_of : str
+        The check ``threshold`` is of: a parameter's signature, or ``joint``.
+
+    Raises
+    ------
+    ValueError
+        A fault on a HEALTHY or UNKNOWN decision, or none on a DEGRADED or FAULTY one: a programming error.
+    """
 
     verdict: Verdict
     reason: str
@@ -131,11 +178,13 @@ class Decision:
     threshold_of: str = ""
 
     def __post_init__(self) -> None:
+        """Refuse a decision that contradicts itself (see Raises)."""
         if (self.fault is None) != (self.verdict in (Verdict.HEALTHY, Verdict.UNKNOWN)):
             raise ValueError(f"a {self.verdict} decision {'needs' if self.fault is None else 'has no'} fault")
 
     @property
     def key(self) -> VerdictKey:
+        """The verdict and the fault type (None without a fault): what two decisions agree on."""
         return self.verdict, self.fault.type if self.fault else None
 
 
@@ -151,8 +200,10 @@ MIN_CALIBRATED_RATE = 2e-3
 
 @functools.lru_cache(maxsize=1)
 def _null_sample() -> tuple[FloatArray, FloatArray]:
-    """The first half of the null sample, ``u`` (4, NULL_DRAWS / 2) (the other half is ``-u``), and each draw's
-    ``T^2 = |u|^2`` (the same for both halves)."""
+    """The first half of the null sample, ``u`` (4, NULL_DRAWS / 2), and each draw's ``T^2 = |u|^2``.
+
+    The other half is ``-u``, whose ``T^2`` is the same.
+    """
     half = np.random.default_rng(_NULL_SEED).standard_normal((_P, NULL_DRAWS // 2))
     return half, np.sum(half * half, axis=0)
 
@@ -166,10 +217,12 @@ def _chi2_4_normal_grid() -> tuple[FloatArray, FloatArray]:
 
 @functools.lru_cache(maxsize=16)
 def _null_tail(alpha: float) -> tuple[FloatArray, FloatArray]:
-    """The draws of the null sample that can exceed the single check's threshold ``Phi^-1(1 - alpha)`` (no statistic
-    of a draw exceeds its length ``|u|``, and the family's threshold is never below the single check's), and the
-    normal-equivalent of each one's ``T^2`` (chi-square with 4 degrees of freedom, whose tail is ``exp(-x/2) (1 +
-    x/2)``): only these, as a new process pays for every draw it maps."""
+    """The draws of the null sample that can exceed the single check's threshold ``Phi^-1(1 - alpha)``.
+
+    No statistic of a draw exceeds its length ``|u|``, and the family's threshold is never below the single check's;
+    with the normal-equivalent of each one's ``T^2`` (chi-square with 4 degrees of freedom, whose tail is
+    ``exp(-x/2) (1 + x/2)``): only these, as a new process pays for every draw it maps.
+    """
     half, x = _null_sample()
     keep = x > float(normal_isf(alpha)) ** 2
     kept = half[:, keep]
@@ -191,13 +244,16 @@ JOINT = "joint"
 class Thresholds:
     """The checks' thresholds against one test's ``V`` (:func:`signature_thresholds`).
 
-    Attributes:
-        signature: each parameter's signature threshold on its normal-equivalent ``|z|`` (both of ``m_s``'s
-            directions share one), by name.
-        joint_tail: the joint check fails where its tail probability is below this (None: no joint check).
-        detectable_log_change: the change (log of the parameter) every signature finds in
-            :data:`DETECTION_PROBABILITY` of healthy-but-changed tests, in the normal limit (None: not calibrated, the
-            equal split).
+    Parameters
+    ----------
+    signature : dict of str to float
+        Each parameter's signature threshold on its normal-equivalent ``|z|`` (both of ``m_s``'s directions share
+        one), by name.
+    joint_tail : float or None
+        The joint check fails where its tail probability is below this; None: no joint check.
+    detectable_log_change : float or None
+        The change (log of the parameter) every signature finds in :data:`DETECTION_PROBABILITY` of
+        healthy-but-changed tests, in the normal limit; None: not calibrated, the equal split.
     """
 
     signature: dict[str, float]
@@ -210,6 +266,13 @@ class Thresholds:
         return None if self.joint_tail is None else float(normal_isf(self.joint_tail))
 
     def as_dict(self) -> dict[str, float]:
+        """The thresholds as the JSON results carry them.
+
+        Returns
+        -------
+        dict of str to float
+            Each signature's, and the joint check's (``joint``, a normal-equivalent z) when there is one.
+        """
         out = dict(self.signature)
         if self.joint_tail is not None:
             out[JOINT] = float(normal_isf(self.joint_tail))
@@ -237,9 +300,11 @@ def _dof_key(nu: float) -> float:
 
 @functools.lru_cache(maxsize=512)
 def _t_table(nu: float) -> tuple[FloatArray, float]:
-    """The normal-equivalent z of each raw t value of :data:`_T_GRID` with ``nu`` degrees of freedom (increasing),
-    and the t's :data:`DETECTION_PROBABILITY` quantile: a signature whose noise is ``t_nu`` and whose fault shifts it
-    by ``delta`` is found beyond the t value ``tau`` in 95 % of tests when ``delta = tau + quantile``."""
+    """The normal-equivalent z of each raw t value of :data:`_T_GRID` with ``nu`` degrees of freedom (increasing).
+
+    With the t's :data:`DETECTION_PROBABILITY` quantile: a signature whose noise is ``t_nu`` and whose fault shifts
+    it by ``delta`` is found beyond the t value ``tau`` in 95 % of tests when ``delta = tau + quantile``.
+    """
     if math.isinf(nu):
         return _T_GRID, _Z_DETECT
     z = np.array([normal_isf(tail) if (tail := student_t_sf(float(t), nu)) > 0 else float(t) for t in _T_GRID])
@@ -247,8 +312,10 @@ def _t_table(nu: float) -> tuple[FloatArray, float]:
 
 
 def _raw_of(z: FloatArray, nu: float) -> FloatArray:
-    """The raw t values whose normal-equivalent is ``z`` (``nu`` degrees of freedom; log-linear between the
-    table's points)."""
+    """The raw t values whose normal-equivalent is ``z`` (``nu`` degrees of freedom).
+
+    Log-linear between the table's points.
+    """
     if math.isinf(nu):
         return z
     table, _ = _t_table(nu)
@@ -256,8 +323,11 @@ def _raw_of(z: FloatArray, nu: float) -> FloatArray:
 
 
 def _threshold_of(change: float, scale: float, nu: float, c_min: float) -> float:
-    """The normal-equivalent threshold at which a signature of standard deviation ``scale`` (of the log change) and
-    ``nu`` degrees of freedom finds the change ``change`` in 95 % of tests (at least ``c_min``)."""
+    """The normal-equivalent threshold at which a signature finds the change ``change`` in 95 % of tests.
+
+    The signature's standard deviation is ``scale`` (of the log change) and its degrees of freedom ``nu``; the
+    threshold is at least ``c_min``.
+    """
     _, quantile = _t_table(nu)
     raw = change / scale - quantile
     if math.isinf(nu):
@@ -268,10 +338,13 @@ def _threshold_of(change: float, scale: float, nu: float, c_min: float) -> float
 @functools.lru_cache(maxsize=32)
 def _null_signatures(corr: tuple[float, ...], alpha: float, joint: bool
                      ) -> tuple[tuple[tuple[npt.NDArray[np.int64], FloatArray], ...], npt.NDArray[np.bool_], int]:
-    """The draws of the null sample (:func:`_null_tail`) that a healthy test's signatures with the null correlation
-    ``corr`` (flattened 4 x 4) take beyond the floor ``Phi^-1(1 - alpha)`` (no threshold is below it): for each of
-    :data:`SIGNATURES` the draws' indices and its statistic there; which of the draws fail the joint check at
-    ``alpha / 6`` (``joint``; else none); and how many draws there are. Few: about ``alpha`` of the sample each."""
+    """The draws of the null sample (:func:`_null_tail`) a healthy test's signatures take beyond the floor.
+
+    The signatures have the null correlation ``corr`` (flattened 4 x 4); the floor is ``Phi^-1(1 - alpha)`` (no
+    threshold is below it). For each of :data:`SIGNATURES` the draws' indices and its statistic there; which of the
+    draws fail the joint check at ``alpha / 6`` (``joint``; else none); and how many draws there are. Few: about
+    ``alpha`` of the sample each.
+    """
     r = np.array(corr, float).reshape(_P, _P)
     evals, evecs = np.linalg.eigh(r)
     factor = evecs * np.sqrt(np.clip(evals, 0.0, None))  # factor @ factor.T = r, also where rounding left it singular
@@ -292,11 +365,13 @@ def _null_signatures(corr: tuple[float, ...], alpha: float, joint: bool
 @functools.lru_cache(maxsize=1 << 16)
 def _calibrated_change(corr: tuple[float, ...], log_scale: tuple[float, ...], dofs: tuple[float, ...],
                        alpha: float, joint: bool) -> float | None:
-    """The smallest change ``L`` (in units of the first signature's scale) at which the signatures with the null
-    correlation ``corr`` (flattened 4 x 4), the scales ``exp(log_scale)`` (relative to the first's) and degrees of
-    freedom ``dofs``, each at the threshold that finds ``L`` in 95 % of tests (:func:`_threshold_of`), with the
-    joint check at ``alpha / 6`` beside them (``joint``), fail a healthy test with probability ``alpha``; None when
-    the null sample cannot tell."""
+    """The smallest change ``L`` (in units of the first signature's scale) the checks find as the rule asks.
+
+    The signatures have the null correlation ``corr`` (flattened 4 x 4), the scales ``exp(log_scale)`` (relative
+    to the first's) and degrees of freedom ``dofs``; each at the threshold that finds ``L`` in 95 % of tests
+    (:func:`_threshold_of`), with the joint check at ``alpha / 6`` beside them (``joint``), they fail a healthy
+    test with probability ``alpha``. None when the null sample cannot tell.
+    """
     scale = np.exp(np.array(log_scale, float))
     beyond = round(alpha * NULL_DRAWS)  # draws some check must fail
     signatures, joint_fails, n = _null_signatures(corr, alpha, joint)
@@ -322,8 +397,18 @@ def _calibrated_change(corr: tuple[float, ...], log_scale: tuple[float, ...], do
 
 
 def signature_correlation(covariance: FloatArray) -> FloatArray:
-    """The correlation of a healthy test's five signatures (the scaled components of ``V^-1 d``, ``d ~ N(0, V)``):
-    that of ``V^-1``."""
+    """The correlation of a healthy test's signatures.
+
+    Parameters
+    ----------
+    covariance : ndarray of float, shape (4, 4)
+        ``V``, the covariance of the test's log deviation ``d ~ N(0, V)``.
+
+    Returns
+    -------
+    ndarray of float, shape (4, 4)
+        The correlation of the scaled components of ``V^-1 d``: that of ``V^-1``.
+    """
     w = np.linalg.inv(0.5 * (covariance + covariance.T))
     s = np.sqrt(np.diag(w))
     return np.asarray(w / np.outer(s, s), float)
@@ -331,13 +416,28 @@ def signature_correlation(covariance: FloatArray) -> FloatArray:
 
 def signature_thresholds(baseline: Baseline, covariance: FloatArray | None = None,
                          change_std: FloatArray | None = None, dof: FloatArray | None = None) -> Thresholds:
-    """The checks' thresholds against a healthy test whose deviation has the covariance ``covariance`` (``V``, (4,
-    4)): the one rule of the module docstring, each fault kind's 95 % detectable change made the same and as small
-    as the baseline's false-alarm rate allows. ``change_std``, ``dof``: each signature's standard deviation of its
-    change (of the t statistic's unit) and degrees of freedom, (4,) (:class:`JointTest`'s; default: ``1 /
-    sqrt((V^-1)_kk)`` and normal). Without ``V`` (nothing to judge, or not known), or for a rate below
-    :data:`MIN_CALIBRATED_RATE`: the equal split's ``Phi^-1(1 - alpha / checks)`` for every check, which bounds the
-    family's rate for any correlation."""
+    """The checks' thresholds against a healthy test.
+
+    Parameters
+    ----------
+    baseline : Baseline
+        What healthy looks like.
+    covariance : ndarray of float, shape (4, 4), optional
+        ``V``, the covariance of the test's log deviation; None: not known (nothing to judge yet).
+    change_std : ndarray of float, shape (4,), optional
+        Each signature's standard deviation of its change (of the t statistic's unit), :class:`JointTest`'s;
+        None: ``1 / sqrt((V^-1)_kk)``.
+    dof : ndarray of float, shape (4,), optional
+        Each signature's degrees of freedom; None: normal.
+
+    Returns
+    -------
+    Thresholds
+        The one rule of the module docstring: each fault kind's 95 % detectable change made the same and as small
+        as the baseline's false-alarm rate allows. Without ``V``, or for a rate below
+        :data:`MIN_CALIBRATED_RATE`: the equal split's ``Phi^-1(1 - alpha / checks)`` for every check, which
+        bounds the family's rate for any correlation.
+    """
     alpha = baseline.false_alarm_rate
     joint = has_joint_check(baseline)
     split = float(normal_isf(alpha / checks(baseline)))
@@ -369,9 +469,11 @@ def signature_thresholds(baseline: Baseline, covariance: FloatArray | None = Non
 
 
 def _dof(v_aa: float, omega_aa: float, coupled: bool) -> float:
-    """Welch-Satterthwaite degrees of freedom of a variance ``v_aa`` whose uncertain part has ``Omega`` ``omega_aa``,
-    less the three other directions estimated with it when the baseline's correlations were estimated
-    (``coupled``; a version-1 baseline has none)."""
+    """Welch-Satterthwaite degrees of freedom of a variance ``v_aa`` whose uncertain part has ``Omega`` ``omega_aa``.
+
+    Less the three other directions estimated with it when the baseline's correlations were estimated
+    (``coupled``; a version-1 baseline has none).
+    """
     if omega_aa <= 0 or not math.isfinite(omega_aa):
         return math.inf
     nu = (v_aa / omega_aa) ** 2
@@ -379,14 +481,19 @@ def _dof(v_aa: float, omega_aa: float, coupled: bool) -> float:
 
 
 def _tail(stat: float, nu: float) -> float:
-    """The probability that a healthy t-distributed signature exceeds ``stat`` (the statistic scaled to the
-    multivariate-t predictive)."""
+    """The probability that a healthy t-distributed signature exceeds ``stat``.
+
+    The statistic is scaled to the multivariate-t predictive.
+    """
     return student_t_sf(stat, nu)
 
 
 def _normal_equivalent(stat: float, nu: float) -> float:
-    """The signed normal-equivalent z of a t statistic with ``nu`` degrees of freedom: the normal quantile of its
-    tail probability (the statistic itself where that tail underflows, far beyond any threshold)."""
+    """The signed normal-equivalent z of a t statistic with ``nu`` degrees of freedom.
+
+    The normal quantile of its tail probability (the statistic itself where that tail underflows, far beyond any
+    threshold).
+    """
     tail = _tail(abs(stat), nu)
     return math.copysign(float(normal_isf(tail)) if tail > 0 else abs(stat), stat)
 
@@ -395,12 +502,26 @@ def _normal_equivalent(stat: float, nu: float) -> float:
 class JointTest:
     """The joint statistics of one test against a baseline (log deviations, see the module docstring).
 
-    Attributes:
-        deviation: ``d``, (4,); covariance: ``V``, (4, 4).
-        z: normal-equivalent signed z of each parameter's change, (4,).
-        change: each parameter's estimated log change under its signature, (4,); change_std: its 1-sigma, (4,).
-        dof: the degrees of freedom of each signature (``inf``: normal), (4,).
-        t2: the joint ``T^2``; t2_dof: its degrees of freedom; t2_p: its tail probability.
+    Parameters
+    ----------
+    deviation : ndarray of float, shape (4,)
+        ``d``, the log deviation from the baseline's healthy mean.
+    covariance : ndarray of float, shape (4, 4)
+        ``V``, its covariance.
+    z : ndarray of float, shape (4,)
+        The normal-equivalent signed z of each parameter's change.
+    change : ndarray of float, shape (4,)
+        Each parameter's estimated log change under its signature.
+    change_std : ndarray of float, shape (4,)
+        Its 1-sigma.
+    dof : ndarray of float, shape (4,)
+        The degrees of freedom of each signature (``inf``: normal).
+    t2 : float
+        The joint ``T^2``.
+    t2_dof : float
+        Its degrees of freedom.
+    t2_p : float
+        Its tail probability.
     """
 
     deviation: FloatArray
@@ -415,8 +536,22 @@ class JointTest:
 
 
 def joint_test(log_params: FloatArray, ident_cov: FloatArray, baseline: Baseline) -> JointTest:
-    """The signatures and the joint statistic of identified log-parameters (with their identification
-    covariance, (4, 4)) against a baseline."""
+    """The signatures and the joint statistic of identified log-parameters against a baseline.
+
+    Parameters
+    ----------
+    log_params : ndarray of float, shape (4,)
+        The logarithms of the identified c_p (N s/m), k_p (N/m), k_s (N/m) and m_s (kg).
+    ident_cov : ndarray of float, shape (4, 4)
+        Their identification covariance.
+    baseline : Baseline
+        What healthy looks like.
+
+    Returns
+    -------
+    JointTest
+        The test's statistics.
+    """
     d = np.asarray(log_params, float) - baseline.mean_log
     u = baseline.predictive_covariance
     omega = baseline.uncertainty_matrix
@@ -459,7 +594,20 @@ def joint_test(log_params: FloatArray, ident_cov: FloatArray, baseline: Baseline
 
 
 def t2_threshold(alpha: float, nu: float) -> float:
-    """The joint ``T^2`` a healthy test exceeds with probability ``alpha`` (``nu`` degrees of freedom)."""
+    """The joint ``T^2`` a healthy test exceeds with a probability.
+
+    Parameters
+    ----------
+    alpha : float
+        The probability.
+    nu : float
+        The statistic's degrees of freedom (``inf``: chi-square).
+
+    Returns
+    -------
+    float
+        The threshold.
+    """
     if math.isinf(nu):
         return float(chi2_ppf(1.0 - alpha, _P))
     return float(f_ppf(1.0 - alpha, _P, nu - _P + 1) * _P * nu / (nu - _P + 1))
@@ -471,7 +619,26 @@ def _side(name: str, z: float) -> float:
 
 
 def decide(ident: Identification, baseline: Baseline) -> Decision:
-    """The verdict for one identification against a baseline."""
+    """The verdict for one identification against a baseline.
+
+    Parameters
+    ----------
+    ident : Identification
+        The identified model.
+    baseline : Baseline
+        What healthy looks like.
+
+    Returns
+    -------
+    Decision
+        HEALTHY, DEGRADED or FAULTY with the fault and the evidence; UNKNOWN when the parameters are known too
+        poorly; FAULTY (nonlinear) when the linear model cannot explain the response.
+
+    Raises
+    ------
+    AnalysisError
+        A fault found by neither a parameter's test nor the joint one: a programming error, never a user's.
+    """
     uniform = signature_thresholds(baseline)  # until the test's covariance is known: the equal split
     threshold = min(uniform.signature.values())
     alpha = baseline.false_alarm_rate

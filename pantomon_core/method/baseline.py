@@ -58,25 +58,64 @@ _P = len(FITTED)
 
 
 def software_version() -> str:
-    """The software version a baseline or verdict records."""
+    """The software version a baseline or verdict records.
+
+    Returns
+    -------
+    str
+        pantomon's version.
+    """
     return __version__
 
 
 def params_digest(params: PantographParams) -> str:
-    """A short hash of a parameter set, to tell whether a baseline was made for it."""
+    """A short hash of a parameter set, to tell whether a baseline was made for it.
+
+    Parameters
+    ----------
+    params : PantographParams
+        The parameter set.
+
+    Returns
+    -------
+    str
+        16 hex digits of the SHA-256 of its JSON.
+    """
     text = json.dumps(params.as_dict(), sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def as_matrix(a: FloatArray | Sequence[Sequence[float]]) -> Matrix:
-    """A 4 x 4 array as the stored tuple of rows (symmetrised)."""
+    """A 4 x 4 array as the stored tuple of rows.
+
+    Parameters
+    ----------
+    a : ndarray of float or nested sequence of float, shape (4, 4)
+        The matrix.
+
+    Returns
+    -------
+    tuple of tuple of float
+        Its rows, symmetrised.
+    """
     m = np.asarray(a, float)
     m = 0.5 * (m + m.T)
     return tuple(tuple(float(x) for x in row) for row in m)
 
 
 def psd_part(a: FloatArray) -> FloatArray:
-    """The symmetric matrix ``a`` with its negative eigenvalues set to zero."""
+    """The positive semi-definite part of a symmetric matrix.
+
+    Parameters
+    ----------
+    a : ndarray of float, shape (k, k)
+        The matrix (symmetrised first).
+
+    Returns
+    -------
+    ndarray of float, shape (k, k)
+        ``a`` with its negative eigenvalues set to zero.
+    """
     w, v = np.linalg.eigh(0.5 * (a + a.T))
     return np.asarray((v * np.clip(w, 0.0, None)) @ v.T, float)
 
@@ -97,26 +136,47 @@ class Baseline:
     All covariances are over the logarithms of c_p, k_p, k_s, m_s (so relative: 0.02**2 is a 2 % 1-sigma), rows
     and columns in the order of :data:`FITTED`.
 
-    Attributes:
-        kind: ``model``, ``recordings`` or ``unit_history``.
-        params: the healthy parameter set (reference responses, identification start).
-        param_mean: healthy mean of c_p, k_p, k_s, m_s (SI units).
-        param_spread: relative 1-sigma healthy variation of each (the square roots of ``covariance``'s diagonal).
-        n_recordings: how many healthy recordings (or, for ``unit_history``, tests) it comes from (0: the model).
-        false_alarm_rate: the stated probability of calling a healthy pantograph faulty.
-        rate_hz: the sample rate of the recordings it was made from (None: any).
-        topics: the (frame, head) topics of those recordings (None: any).
-        features: spread of other features (paper's indices, frequency shifts), for the report.
-        provenance: where it comes from: source bags or parameters, software version, date.
-        covariance: the healthy variation (unit to unit, test to test) of a test's identified parameters, without
-            that test's own identification noise. None: ``diag(param_spread**2)``.
-        mean_covariance: the covariance of the estimate of the healthy mean. None: zero for the model (its mean
-            is the stated one), ``covariance / n`` for recordings.
-        spread_uncertainty: how well ``covariance + mean_covariance`` is known: ``Omega`` with
-            ``Var(a' (covariance + mean_covariance) a) = 2 (a' Omega a)**2`` for any direction ``a``, so the
-            degrees of freedom in direction ``a`` are ``(a' C a / a' Omega a)**2``. Zero: known (the model).
-            None: as a version-1 file of its kind (``n - 1`` degrees of freedom for recordings).
-        prior: what was known before the recordings and how strongly (None: nothing, or the model itself).
+    Parameters
+    ----------
+    kind : str
+        ``model``, ``recordings`` or ``unit_history``.
+    params : PantographParams
+        The healthy parameter set (reference responses, identification start).
+    param_mean : dict of str to float
+        The healthy mean of c_p (N s/m), k_p (N/m), k_s (N/m) and m_s (kg).
+    param_spread : dict of str to float
+        The relative 1-sigma healthy variation of each (the square roots of ``covariance``'s diagonal).
+    n_recordings : int
+        How many healthy recordings (or, for ``unit_history``, tests) it comes from (0: the model).
+    false_alarm_rate : float
+        The stated probability of calling a healthy pantograph faulty, in (0, 0.5).
+    rate_hz : float or None
+        The sample rate of the recordings it was made from, Hz; None: any.
+    topics : tuple of (str, str) or None
+        The (frame, head) topics of those recordings; None: any.
+    features : dict of str to object
+        The spread of other features (the paper's indices, frequency shifts), for the report.
+    provenance : dict of str to object
+        Where it comes from: source bags or parameters, software version, date.
+    covariance : tuple of tuple of float, shape (4, 4), or None
+        The healthy variation (unit to unit, test to test) of a test's identified parameters, without that test's
+        own identification noise; None: ``diag(param_spread**2)``.
+    mean_covariance : tuple of tuple of float, shape (4, 4), or None
+        The covariance of the estimate of the healthy mean; None: zero for the model (its mean is the stated one),
+        ``covariance / n`` for recordings.
+    spread_uncertainty : tuple of tuple of float, shape (4, 4), or None
+        How well ``covariance + mean_covariance`` is known: ``Omega`` with ``Var(a' (covariance + mean_covariance)
+        a) = 2 (a' Omega a)**2`` for any direction ``a``, so the degrees of freedom in direction ``a`` are ``(a' C
+        a / a' Omega a)**2``; zero: known (the model); None: as a version-1 file of its kind (``n - 1`` degrees of
+        freedom for recordings).
+    prior : dict of str to object or None
+        What was known before the recordings and how strongly; None: nothing, or the model itself.
+
+    Raises
+    ------
+    BaselineError
+        An unknown kind, a false-alarm rate outside (0, 0.5), a mean or spread missing, not positive or not
+        finite, or a matrix that is not a finite positive semi-definite 4 x 4 one.
     """
 
     kind: str
@@ -135,6 +195,7 @@ class Baseline:
     prior: dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
+        """Fill the matrices left out (see Parameters) and refuse an invalid baseline (see Raises)."""
         if self.kind not in KINDS:
             raise BaselineError(f"baseline kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
         if not 0.0 < self.false_alarm_rate < 0.5:
@@ -174,12 +235,15 @@ class Baseline:
 
     @property
     def mean_covariance_matrix(self) -> FloatArray:
+        """``mean_covariance`` as an array, (4, 4)."""
         return np.asarray(self.mean_covariance, float)
 
     @property
     def predictive_covariance(self) -> FloatArray:
-        """How far a new healthy test's log-parameters fall from ``param_mean``, before its own identification
-        noise: ``covariance + mean_covariance``, (4, 4)."""
+        """How far a new healthy test's log-parameters fall from ``param_mean``, (4, 4).
+
+        Before its own identification noise: ``covariance + mean_covariance``.
+        """
         return self.covariance_matrix + self.mean_covariance_matrix
 
     @property
@@ -195,7 +259,22 @@ class Baseline:
     # --- compatibility --------------------------------------------------------------------------------
     def check_fits(self, rate_hz: float | None = None, topics: tuple[str, str] | None = None,
                    params: PantographParams | None = None) -> None:
-        """Refuse (:class:`BaselineError`) a recording this baseline was not made for."""
+        """Refuse a recording this baseline was not made for.
+
+        Parameters
+        ----------
+        rate_hz : float, optional
+            The recording's sample rate, Hz; None: not checked.
+        topics : tuple of (str, str), optional
+            Its (frame, head) topics; None: not checked.
+        params : PantographParams, optional
+            The parameter set it is judged with; None: not checked.
+
+        Raises
+        ------
+        BaselineError
+            A rate more than :data:`RATE_TOLERANCE` off the baseline's, other topics, or another parameter set.
+        """
         if rate_hz is not None and self.rate_hz is not None and abs(rate_hz / self.rate_hz - 1) > RATE_TOLERANCE:
             raise BaselineError(f"baseline made from {self.rate_hz:.4g} Hz recordings; this one is at {rate_hz:.4g} Hz")
         if topics is not None and self.topics is not None and tuple(topics) != tuple(self.topics):
@@ -207,6 +286,13 @@ class Baseline:
 
     # --- file -----------------------------------------------------------------------------------------
     def as_dict(self) -> dict[str, Any]:
+        """The baseline as its file holds it.
+
+        Returns
+        -------
+        dict of str to object
+            The JSON of a baseline file (schema ``msgs_json/baseline.schema.json``).
+        """
         dof = self.dof
         return {
             "schema": SCHEMA_ID,
@@ -229,7 +315,13 @@ class Baseline:
         }
 
     def summary(self) -> dict[str, Any]:
-        """What a verdict quotes of its baseline."""
+        """What a verdict quotes of its baseline.
+
+        Returns
+        -------
+        dict of str to object
+            Its kind, size, false-alarm rate, spread, degrees of freedom (None: known) and provenance.
+        """
         dof = self.dof
         out = {"kind": self.kind, "n_recordings": self.n_recordings, "false_alarm_rate": self.false_alarm_rate,
                "param_spread": dict(self.param_spread), "dof": dof if math.isfinite(dof) else None,
@@ -239,14 +331,41 @@ class Baseline:
         return out
 
     def save(self, path: str | Path) -> None:
+        """Write the baseline's file.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The file.
+
+        Raises
+        ------
+        pantomon_core.errors.MessageError
+            The baseline breaks its schema (a programming error).
+        OSError
+            The file cannot be written.
+        """
         data = self.as_dict()
         messages.validate("baseline", data)
         Path(path).write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
 
 
 def spread_dof(covariance: FloatArray, uncertainty: FloatArray) -> float:
-    """The smallest degrees of freedom over the directions: ``min_a (a' C a / a' Omega a)**2``, from the largest
-    generalised eigenvalue of ``Omega`` against ``C`` (``inf`` when ``Omega`` is zero)."""
+    """The smallest degrees of freedom of a spread over the directions.
+
+    Parameters
+    ----------
+    covariance : ndarray of float, shape (4, 4)
+        ``C``, the spread.
+    uncertainty : ndarray of float, shape (4, 4)
+        ``Omega``, how well it is known.
+
+    Returns
+    -------
+    float
+        ``min_a (a' C a / a' Omega a)**2``, from the largest generalised eigenvalue of ``Omega`` against ``C``;
+        ``inf`` when ``Omega`` is zero.
+    """
     c = np.asarray(covariance, float)
     o = np.asarray(uncertainty, float)
     if not np.any(o):
@@ -260,7 +379,23 @@ def spread_dof(covariance: FloatArray, uncertainty: FloatArray) -> float:
 
 
 def load_baseline(path: str | Path) -> Baseline:
-    """Read a baseline file (version 1 or 2); a missing, corrupt or invalid one is refused with the reason."""
+    """Read a baseline file (version 1 or 2).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The file.
+
+    Returns
+    -------
+    Baseline
+        The baseline it holds.
+
+    Raises
+    ------
+    BaselineError
+        A missing, corrupt or invalid file, with the reason.
+    """
     file = Path(path)
     try:
         text = file.read_text(encoding="utf-8")
@@ -301,9 +436,25 @@ def _now() -> str:
 
 
 def tolerance_covariance(unit_spread: float, mass_spread: float | None = None) -> FloatArray:
-    """The covariance of the identified log-parameters of units whose physical parameters (m_p, m_s, k_p, k_s,
-    c_p) each vary independently by ``unit_spread`` (relative 1-sigma) and m_p by ``mass_spread`` (default the
-    same): ``unit_spread**2 I + mass_spread**2 1 1'``, because the identification divides all four by m_p."""
+    """The covariance of the identified log-parameters of units whose physical parameters vary.
+
+    Parameters
+    ----------
+    unit_spread : float
+        The relative 1-sigma variation of each of m_s, k_p, k_s and c_p, independently.
+    mass_spread : float, optional
+        That of m_p; None: ``unit_spread``.
+
+    Returns
+    -------
+    ndarray of float, shape (4, 4)
+        ``unit_spread**2 I + mass_spread**2 1 1'``: the identification divides all four by m_p.
+
+    Raises
+    ------
+    BaselineError
+        A spread that is negative, not finite, or too large to square.
+    """
     mass = unit_spread if mass_spread is None else mass_spread
     if not (math.isfinite(unit_spread) and unit_spread >= 0 and math.isfinite(mass) and mass >= 0):
         raise BaselineError(f"unit and mass spreads must be >= 0, got {unit_spread!r}, {mass!r}")
@@ -315,9 +466,31 @@ def tolerance_covariance(unit_spread: float, mass_spread: float | None = None) -
 def model_baseline(params: PantographParams | None = None, unit_spread: float = DEFAULT_UNIT_SPREAD,
                    false_alarm_rate: float = DEFAULT_FALSE_ALARM_RATE, params_source: str = "default",
                    mass_spread: float | None = None) -> Baseline:
-    """A baseline from the model: the parameter set as healthy mean, an assumed relative unit tolerance on each
-    physical parameter (``mass_spread`` on m_p, default ``unit_spread``; :func:`tolerance_covariance`), both
-    taken as known."""
+    """A baseline from the model.
+
+    Parameters
+    ----------
+    params : PantographParams, optional
+        The healthy mean; None: the default :class:`PantographParams`.
+    unit_spread : float
+        The assumed relative unit tolerance (1-sigma) on each physical parameter (:func:`tolerance_covariance`).
+    false_alarm_rate : float
+        The stated false-alarm rate, in (0, 0.5).
+    params_source : str
+        Where ``params`` come from, for the provenance.
+    mass_spread : float, optional
+        The tolerance on m_p; None: ``unit_spread``.
+
+    Returns
+    -------
+    Baseline
+        Of kind ``model``: the mean and the spread taken as known.
+
+    Raises
+    ------
+    pantomon_core.errors.BaselineError
+        A spread that is negative or not finite, or a false-alarm rate outside (0, 0.5).
+    """
     p = params or PantographParams()
     cov = tolerance_covariance(unit_spread, mass_spread)
     mass = unit_spread if mass_spread is None else mass_spread
@@ -335,13 +508,19 @@ def model_baseline(params: PantographParams | None = None, unit_spread: float = 
 class Posterior:
     """The healthy model after the recordings, in log-parameters relative to the reference set.
 
-    Attributes:
-        mean: the healthy mean, (4,).
-        covariance: the healthy variation without a test's own identification noise, (4, 4).
-        mean_covariance: the covariance of ``mean``, (4, 4).
-        uncertainty: ``Omega`` of ``covariance + mean_covariance`` (:attr:`Baseline.spread_uncertainty`).
-        data_weight: the share of the recordings in the variation, per direction of the prior's whitened basis,
-            (4,) (0: the prior alone, 1: the recordings alone).
+    Parameters
+    ----------
+    mean : ndarray of float, shape (4,)
+        The healthy mean.
+    covariance : ndarray of float, shape (4, 4)
+        The healthy variation without a test's own identification noise.
+    mean_covariance : ndarray of float, shape (4, 4)
+        The covariance of ``mean``.
+    uncertainty : ndarray of float, shape (4, 4)
+        ``Omega`` of ``covariance + mean_covariance`` (:attr:`Baseline.spread_uncertainty`).
+    data_weight : ndarray of float, shape (4,)
+        The share of the recordings in the variation, per direction of the prior's whitened basis (0: the prior
+        alone, 1: the recordings alone).
     """
 
     mean: FloatArray
@@ -353,14 +532,21 @@ class Posterior:
 
 @dataclass(frozen=True)
 class PooledScatter:
-    """The variation of other units like this one, measured on their own repeated tests: each unit's scatter about
-    its own mean less what its tests' identification noise explains, pooled (log-parameters, (4, 4)).
+    """The variation of other units like this one, measured on their own repeated tests.
 
-    Attributes:
-        excess: the pooled estimate of the variation, ``sum_u (Q_u - (1 - 1/n_u) sum_i S_ui) / sum_u (n_u - 1)``
-            (unbiased when every unit varies alike; it may have negative directions, noise).
-        dof: its degrees of freedom, ``sum_u (n_u - 1)``.
-        units: how many units it pools (each with at least 2 tests); tests: how many tests.
+    Each unit's scatter about its own mean less what its tests' identification noise explains, pooled.
+
+    Parameters
+    ----------
+    excess : ndarray of float, shape (4, 4)
+        The pooled estimate of the variation of the log-parameters, ``sum_u (Q_u - (1 - 1/n_u) sum_i S_ui) /
+        sum_u (n_u - 1)`` (unbiased when every unit varies alike; it may have negative directions, noise).
+    dof : int
+        Its degrees of freedom, ``sum_u (n_u - 1)``.
+    units : int
+        How many units it pools (each with at least 2 tests).
+    tests : int
+        How many tests.
     """
 
     excess: FloatArray
@@ -370,8 +556,18 @@ class PooledScatter:
 
 
 def pooled_scatter(groups: Sequence[tuple[FloatArray, FloatArray]]) -> PooledScatter | None:
-    """The pooled within-group variation of groups of repeated tests (each: (n, 4) log-parameters and their (n, 4,
-    4) identification covariances); None when no group has two tests."""
+    """The pooled within-group variation of groups of repeated tests.
+
+    Parameters
+    ----------
+    groups : sequence of (ndarray, ndarray)
+        Each group's log-parameters, shape (n, 4), and their identification covariances, shape (n, 4, 4).
+
+    Returns
+    -------
+    PooledScatter or None
+        The pooled variation; None when no group has two tests.
+    """
     total = np.zeros((_P, _P))
     dof = 0
     units = 0
@@ -398,6 +594,38 @@ def combine_with_prior(values: FloatArray, noise: FloatArray, prior_mean: FloatA
                        prior_strength: float, pooled: PooledScatter | None = None) -> Posterior:
     """The healthy mean and variation from ``n`` recordings and a prior.
 
+    Parameters
+    ----------
+    values : ndarray of float, shape (n, 4)
+        The recordings' log-parameters.
+    noise : ndarray of float, shape (n, 4, 4)
+        Their identification covariances.
+    prior_mean : ndarray of float, shape (4,)
+        The prior's mean.
+    prior_mean_covariance : ndarray of float, shape (4, 4), or None
+        Its covariance; None: no prior on the mean.
+    prior_covariance : ndarray of float, shape (4, 4)
+        ``Sigma_0``, the prior's variation.
+    prior_strength : float
+        Pseudo-recordings of ``Sigma_0`` (>= 0, ``inf`` allowed).
+    pooled : PooledScatter, optional
+        The same variation measured on other units' repeated tests (a unit's history judged with its fleet): their
+        pooled excess counts with its degrees of freedom beside the recordings' own ``n - 1`` (the units assumed
+        to vary alike; their tests' noise taken as about these recordings').
+
+    Returns
+    -------
+    Posterior
+        The healthy mean and variation after the recordings.
+
+    Raises
+    ------
+    BaselineError
+        A negative prior strength, fewer than 2 recordings with no prior on the spread, or no recordings and no
+        prior on the mean.
+
+    Notes
+    -----
     The model: a recording's log-parameters are ``y_i = mu + u_i + e_i`` with the healthy variation
     ``u_i ~ N(0, Sigma)`` and its identification noise ``e_i ~ N(0, S_i)``, ``S_i`` known from its fit. The
     prior: ``Sigma`` about ``prior_covariance`` as if measured on ``prior_strength`` recordings (an
@@ -412,14 +640,6 @@ def combine_with_prior(values: FloatArray, noise: FloatArray, prior_mean: FloatA
     variation and the prior keeps it; where the variation dominates, this is the conjugate update ``(m Sigma_0 +
     (n - 1) E) / (m + n - 1)``. ``mu``: the generalised least-squares mean of the recordings (each weighted by
     ``(Sigma + S_i)^-1``) with the prior as one more measurement.
-
-    Args:
-        values: (n, 4) log-parameters; noise: (n, 4, 4) their identification covariances.
-        prior_mean: (4,); prior_mean_covariance: (4, 4) or None; prior_covariance: (4, 4), ``Sigma_0``.
-        prior_strength: pseudo-recordings of ``Sigma_0`` (>= 0, ``inf`` allowed).
-        pooled: the same variation measured on other units' repeated tests (a unit's history judged with its
-            fleet): their pooled excess counts with its degrees of freedom beside the recordings' own ``n - 1``
-            (the units assumed to vary alike; their tests' noise taken as about these recordings').
     """
     y = np.asarray(values, float).reshape(-1, _P)
     s = np.asarray(noise, float).reshape(-1, _P, _P)
@@ -489,7 +709,22 @@ def combine_with_prior(values: FloatArray, noise: FloatArray, prior_mean: FloatA
 
 def identification_arrays(idents: Sequence[Identification], reference: PantographParams
                           ) -> tuple[FloatArray, FloatArray]:
-    """The log-parameters relative to ``reference`` (n, 4) and their identification covariances (n, 4, 4)."""
+    """The log-parameters of identifications and their identification covariances.
+
+    Parameters
+    ----------
+    idents : sequence of Identification
+        The identifications, n of them.
+    reference : PantographParams
+        The parameter set they are relative to.
+
+    Returns
+    -------
+    values : ndarray of float, shape (n, 4)
+        The logarithms of c_p, k_p, k_s and m_s relative to ``reference``'s.
+    noise : ndarray of float, shape (n, 4, 4)
+        Their identification covariances.
+    """
     ref = np.array([getattr(reference, k) for k in FITTED])
     values = np.array([[getattr(i.params, k) for k in FITTED] for i in idents], float).reshape(-1, _P)
     noise = np.array([np.asarray(i.relative_cov, float) for i in idents]).reshape(-1, _P, _P)
@@ -500,7 +735,36 @@ def baseline_from_posterior(post: Posterior, kind: str, params: PantographParams
                             false_alarm_rate: float, prior: dict[str, Any] | None, provenance: dict[str, Any],
                             rate_hz: float | None = None, topics: tuple[str, str] | None = None,
                             features: dict[str, Any] | None = None) -> Baseline:
-    """A :class:`Baseline` holding a posterior (log-parameters relative to ``params``)."""
+    """A baseline holding a posterior.
+
+    Parameters
+    ----------
+    post : Posterior
+        The posterior, in log-parameters relative to ``params``.
+    kind : str
+        The baseline's kind.
+    params : PantographParams
+        The reference parameter set.
+    n : int
+        The recordings (or tests) it comes from.
+    false_alarm_rate : float
+        The stated false-alarm rate.
+    prior : dict of str to object or None
+        The prior's description; None: none.
+    provenance : dict of str to object
+        Where it comes from.
+    rate_hz : float, optional
+        The recordings' sample rate, Hz; None: any.
+    topics : tuple of (str, str), optional
+        Their (frame, head) topics; None: any.
+    features : dict of str to object, optional
+        The spread of other features.
+
+    Returns
+    -------
+    Baseline
+        The baseline.
+    """
     ref = np.array([getattr(params, k) for k in FITTED])
     mean = ref * np.exp(post.mean)
     spread = np.sqrt(np.clip(np.diag(post.covariance), 0.0, None))
@@ -515,8 +779,27 @@ def baseline_from_posterior(post: Posterior, kind: str, params: PantographParams
 
 def prior_of_model(prior: Baseline, strength: float, mean_strength: float) -> tuple[dict[str, Any], FloatArray,
                                                                                      FloatArray | None]:
-    """A model baseline as a prior: its description, its variation and the covariance of its mean (the variation
-    over ``mean_strength`` pseudo-recordings; None when 0: no prior on the mean)."""
+    """A model baseline as a prior.
+
+    Parameters
+    ----------
+    prior : Baseline
+        The model baseline.
+    strength : float
+        Pseudo-recordings its variation counts as.
+    mean_strength : float
+        Pseudo-recordings its mean counts as.
+
+    Returns
+    -------
+    description : dict of str to object
+        The prior, as a baseline file records it.
+    covariance : ndarray of float, shape (4, 4)
+        Its variation.
+    mean_covariance : ndarray of float, shape (4, 4), or None
+        The covariance of its mean: the variation over ``mean_strength``; None when that is 0 (no prior on the
+        mean).
+    """
     cov = prior.covariance_matrix
     mean_cov = None if mean_strength <= 0 else (cov / mean_strength if math.isfinite(mean_strength)
                                                  else np.zeros((_P, _P)))
@@ -534,16 +817,44 @@ def baseline_from_identifications(idents: Sequence[Identification], params: Pant
                                   min_spread: float = 0.0, prior: Baseline | None = None,
                                   prior_strength: float = DEFAULT_PRIOR_STRENGTH,
                                   prior_mean_strength: float = DEFAULT_PRIOR_MEAN_STRENGTH) -> Baseline:
-    """A baseline from the identified parameters of healthy recordings combined with a prior
-    (:func:`combine_with_prior`).
+    """A baseline from the identified parameters of healthy recordings combined with a prior.
 
-    Args:
-        prior: what is known before (normally :func:`model_baseline` with the stated unit tolerance); None: the
-            recordings alone (at least 3; their sample mean and covariance less their identification noise,
-            ``n - 1`` degrees of freedom).
-        prior_strength: pseudo-recordings the prior's variation counts as (0: the recordings alone).
-        prior_mean_strength: pseudo-recordings the prior's mean counts as (0: no prior on the mean).
-        min_spread: a floor on each parameter's relative variation.
+    Parameters
+    ----------
+    idents : sequence of Identification
+        The healthy recordings' identifications.
+    params : PantographParams
+        The reference parameter set.
+    sources : sequence of str
+        The recordings, for the provenance.
+    rate_hz : float
+        Their sample rate, Hz.
+    topics : tuple of (str, str)
+        Their (frame, head) topics.
+    features : dict of str to object, optional
+        The spread of other features.
+    false_alarm_rate : float
+        The stated false-alarm rate.
+    min_spread : float
+        A floor on each parameter's relative variation.
+    prior : Baseline, optional
+        What is known before (normally :func:`model_baseline` with the stated unit tolerance); None: the
+        recordings alone (at least 3; their sample mean and covariance less their identification noise, ``n - 1``
+        degrees of freedom).
+    prior_strength : float
+        Pseudo-recordings the prior's variation counts as (0: the recordings alone).
+    prior_mean_strength : float
+        Pseudo-recordings the prior's mean counts as (0: no prior on the mean).
+
+    Returns
+    -------
+    Baseline
+        Of kind ``recordings`` (:func:`combine_with_prior`).
+
+    Raises
+    ------
+    BaselineError
+        Too few recordings (3 without a prior, else 1), or a prior made for another parameter set.
     """
     n = len(idents)
     if prior is None or prior_strength == 0:

@@ -42,31 +42,50 @@ NOISE_FLOOR_RELATIVE = 3e-4
 """Noise floor relative to the peak acceleration (a noise-free simulation still has round-off)."""
 _P = len(FITTED)
 RELEASE_UNKNOWNS = 5
-"""A release's own unknowns in a fit: its initial displacements, a residual bias per DOF and its release shift (the
-fit's solution vector: the four log-parameters, then these of each release in turn)."""
+"""A release's own unknowns in a fit: its initial displacements, a residual bias per DOF and its release shift.
+
+The fit's solution vector holds the four log-parameters, then these of each release in turn.
+"""
 
 
 @dataclass(frozen=True)
 class FitData:
-    """The accelerations of both DOFs from the release that the fit uses: ``t_s`` (n,), ``accel_mps2`` (n, 2), the
-    per-DOF noise standard deviation of the low-passed samples, m/s^2 (2,), and each sample's weight ``weight`` (n,
-    2), the inverse of its noise (1/(m/s^2)): the first stretch after the release, where the zero-phase low-pass
-    would reach back across the release, is taken raw at the full rate (noisier, weighted less)."""
+    """The accelerations of both DOFs from the release that the fit uses.
+
+    The first stretch after the release, where the zero-phase low-pass would reach back across the release, is
+    taken raw at the full rate (noisier, weighted less).
+
+    Parameters
+    ----------
+    t_s : ndarray of float, shape (n,)
+        Time from the release, s.
+    accel_mps2 : ndarray of float, shape (n, 2)
+        Both DOFs' accelerations, gravity- and bias-free, m/s^2.
+    noise_std_mps2 : ndarray of float, shape (2,)
+        The per-DOF noise standard deviation of the low-passed samples, m/s^2.
+    weight : ndarray of float, shape (n, 2)
+        Each sample's weight, the inverse of its noise, 1/(m/s^2); empty: ``1 / noise_std_mps2`` throughout
+        (every sample low-passed).
+    sample_index : ndarray of int64, shape (n,)
+        Each sample's index in the recording it was taken from; empty: unknown, the samples' noise taken as
+        independent.
+    filtered : ndarray of bool, shape (n,)
+        Whether each sample is low-passed by ``taps`` (else raw).
+    taps : ndarray of float, shape (k,)
+        The low-pass FIR the filtered samples went through (empty: none): the noise of neighbouring filtered
+        samples is correlated through it, which the parameters' covariance accounts for.
+    """
 
     t_s: FloatArray
     accel_mps2: FloatArray
     noise_std_mps2: FloatArray
     weight: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     sample_index: npt.NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
-    """Each sample's index in the recording it was taken from, (n,) (empty: unknown, the samples' noise taken as
-    independent)."""
     filtered: npt.NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, bool))
-    """Whether each sample is low-passed by ``taps`` (else raw), (n,)."""
     taps: FloatArray = field(default_factory=lambda: np.zeros(0))
-    """The low-pass FIR the filtered samples went through (empty: none): the noise of neighbouring filtered
-    samples is correlated through it, which the parameters' covariance accounts for."""
 
     def __post_init__(self) -> None:
+        """Weight every sample by the noise alone where no weights are given."""
         if self.weight.shape != self.accel_mps2.shape:  # every sample low-passed: weighted by the noise alone
             object.__setattr__(self, "weight", np.broadcast_to(1.0 / np.asarray(self.noise_std_mps2, float),
                                                                self.accel_mps2.shape).copy())
@@ -76,20 +95,31 @@ class FitData:
 class Identification:
     """The fitted parameters with their statistical uncertainty.
 
-    Attributes:
-        params: the identified parameter set (m_p and c_s as given).
-        relative_std: 1-sigma relative uncertainty of c_p, k_p, k_s, m_s (noise alone), shape (4,).
-        relative_cov: their covariance, relative, shape (4, 4).
-        initial_displacement_m: fitted (x_p0, x_s0).
-        fit_ratio: RMS of the normalised residual (1 when the model explains the data down to the noise).
-        window_s: the length of response fitted, s from the release.
-        samples: number of fitted samples per DOF.
-        solution: the fit's solution vector (log-parameters, scaled displacements, biases, release shift): the
-            warm start of a later fit of the same test (``identify(..., start=solution)``).
-        initial_prior: what became of the test plan's initial state (``identify(..., prior=...)``): ``""`` none
-            given, ``"fused"``, or why it was not (the data disagree with it).
-        releases: a test of several releases identified jointly (:func:`identify_joint`): each release's own part
-            (the first's displacements, window and samples are also those above); empty for one release.
+    Parameters
+    ----------
+    params : PantographParams
+        The identified parameter set (m_p and c_s as given).
+    relative_std : ndarray of float, shape (4,)
+        The 1-sigma relative uncertainty of c_p, k_p, k_s and m_s (noise alone).
+    relative_cov : ndarray of float, shape (4, 4)
+        Their relative covariance.
+    initial_displacement_m : tuple of (float, float)
+        The fitted initial displacements (x_p0, x_s0), m.
+    fit_ratio : float
+        The RMS of the normalised residual (1 when the model explains the data down to the noise).
+    window_s : float
+        The length of response fitted, s from the release.
+    samples : int
+        The fitted samples per DOF.
+    solution : tuple of float
+        The fit's solution vector (log-parameters, scaled displacements, biases, release shift): the warm start of
+        a later fit of the same test (``identify(..., start=solution)``).
+    initial_prior : str
+        What became of the test plan's initial state (``identify(..., prior=...)``): ``""`` none given,
+        ``"fused"``, or why it was not (the data disagree with it).
+    releases : tuple of ReleaseFit
+        A test of several releases identified jointly (:func:`identify_joint`): each release's own part (the
+        first's displacements, window and samples are also those above); empty for one release.
     """
 
     params: PantographParams
@@ -104,9 +134,19 @@ class Identification:
     releases: tuple[ReleaseFit, ...] = ()
 
     def release(self, number: int) -> Identification:
-        """One release of a joint identification as an identification of its own (the shared parameters and their
-        joint covariance; that release's displacements, fit ratio, window, samples and solution: what the smoother
-        of that release needs); itself for one release."""
+        """One release of a joint identification as an identification of its own.
+
+        Parameters
+        ----------
+        number : int
+            The release's number, from 1.
+
+        Returns
+        -------
+        Identification
+            The shared parameters and their joint covariance; that release's displacements, fit ratio, window,
+            samples and solution (what the smoother of that release needs); itself for one release.
+        """
         if not self.releases:
             return self
         part = self.releases[number - 1]
@@ -118,9 +158,21 @@ class Identification:
 
 @dataclass(frozen=True)
 class ReleaseFit:
-    """One release's own part of a joint identification (:func:`identify_joint`): its initial displacements (m), its
-    samples' fit ratio under the shared parameters, the response fitted (s from its release), its samples per DOF,
-    and what became of the plan's initial state for it."""
+    """One release's own part of a joint identification (:func:`identify_joint`).
+
+    Parameters
+    ----------
+    initial_displacement_m : tuple of (float, float)
+        Its initial displacements, m.
+    fit_ratio : float
+        Its samples' fit ratio under the shared parameters.
+    window_s : float
+        The response fitted, s from its release.
+    samples : int
+        Its samples per DOF.
+    initial_prior : str
+        What became of the plan's initial state for it.
+    """
 
     initial_displacement_m: tuple[float, float]
     fit_ratio: float
@@ -141,11 +193,26 @@ RESTARTS = ((0.1, 1.0, 1.0, 1.0), (0.3, 1.0, 1.0, 1.0), (1.0, 0.5, 1.0, 1.0), (1
 
 
 def params_from_modes(modes: Sequence[tuple[float, float]], guess: PantographParams) -> PantographParams | None:
-    """The parameter set whose two modes are ``modes`` (damped frequency, Hz; damping ratio), with ``m_p`` and
-    ``c_s = 0`` of ``guess``: the characteristic polynomial ``det(M s^2 + C s + K) / (m_p m_s) = s^4 + a3 s^3 + a2
-    s^2 + a1 s + a0`` has ``a3 = c_p / m_p``, ``a1 / a3 = k_s / m_s``, ``a0 = k_p k_s / (m_p m_s)`` and ``a2 = k_s /
-    m_s + (k_p + k_s) / m_p``, which give the four in closed form. None when ``c_s`` is not zero or the modes fit no
-    positive parameters."""
+    """The parameter set whose two modes are given.
+
+    Parameters
+    ----------
+    modes : sequence of (float, float), length 2
+        Each mode's damped frequency, Hz, and damping ratio.
+    guess : PantographParams
+        The model whose m_p (and ``c_s = 0``) are kept.
+
+    Returns
+    -------
+    PantographParams or None
+        The parameters; None when ``guess.c_s`` is not zero or the modes fit no positive parameters.
+
+    Notes
+    -----
+    The characteristic polynomial ``det(M s^2 + C s + K) / (m_p m_s) = s^4 + a3 s^3 + a2 s^2 + a1 s + a0`` has
+    ``a3 = c_p / m_p``, ``a1 / a3 = k_s / m_s``, ``a0 = k_p k_s / (m_p m_s)`` and ``a2 = k_s / m_s + (k_p + k_s) /
+    m_p``, which give the four in closed form.
+    """
     if guess.c_s != 0.0 or len(modes) != 2:
         return None
     sums = []
@@ -174,7 +241,23 @@ def _ratio(fit: LsqResult) -> float:
 
 
 def fit_data(rec: Reconstruction) -> FitData:
-    """The accelerations the fit uses, from a reconstruction (gravity and bias already removed)."""
+    """The accelerations the fit uses, from a reconstruction.
+
+    Parameters
+    ----------
+    rec : Reconstruction
+        The reconstruction (gravity and bias already removed).
+
+    Returns
+    -------
+    FitData
+        The fit's samples (:func:`fit_samples`).
+
+    Raises
+    ------
+    pantomon_core.errors.AnalysisError
+        Too little response to identify the parameters.
+    """
     return fit_samples(rec.frame.t_s, np.column_stack([rec.frame.a_mps2, rec.head.a_mps2]),
                        np.asarray(rec.noise_std_mps2, float), rec.rate_hz)
 
@@ -183,11 +266,29 @@ def fit_samples(t_s: FloatArray, accel_mps2: FloatArray, noise_std_mps2: FloatAr
                 drop_end_s: float = 0.0) -> FitData:
     """The fit's samples from gravity-free accelerations after the release.
 
-    Args:
-        t_s: stamps from the release, s, shape (n,); accel_mps2: both DOFs, m/s^2, shape (n, 2).
-        noise_std_mps2: per-sample white-noise std of each DOF at ``rate_hz``, shape (2,).
-        drop_end_s: leave out this much of the end (where the zero-phase filter has no future samples: a
-            response cut while still moving), s.
+    Parameters
+    ----------
+    t_s : ndarray of float, shape (n,)
+        Stamps from the release, s.
+    accel_mps2 : ndarray of float, shape (n, 2)
+        Both DOFs' accelerations, m/s^2.
+    noise_std_mps2 : ndarray of float, shape (2,)
+        The per-sample white-noise standard deviation of each DOF at ``rate_hz``, m/s^2.
+    rate_hz : float
+        The sample rate, Hz.
+    drop_end_s : float
+        Leave out this much of the end, s (where the zero-phase filter has no future samples: a response cut while
+        still moving).
+
+    Returns
+    -------
+    FitData
+        The samples: raw just after the release, low-passed and decimated after it.
+
+    Raises
+    ------
+    AnalysisError
+        Too little response to identify the parameters.
     """
     rate = rate_hz
     step = max(1, round(rate / FIT_RATE_HZ))
@@ -223,14 +324,43 @@ def fit_samples(t_s: FloatArray, accel_mps2: FloatArray, noise_std_mps2: FloatAr
 
 
 def free_response_accel(params: PantographParams, x0: tuple[float, float], t_s: FloatArray) -> FloatArray:
-    """Accelerations (n, 2) of the free response from rest at ``x0`` (m), at times ``t_s`` (s)."""
+    """The accelerations of the model's free response from rest.
+
+    Parameters
+    ----------
+    params : PantographParams
+        The model.
+    x0 : tuple of (float, float)
+        The initial displacements (frame, head), m.
+    t_s : ndarray of float, shape (n,)
+        The times, s.
+
+    Returns
+    -------
+    ndarray of float, shape (n, 2)
+        Both DOFs' accelerations, m/s^2.
+    """
     modes = _Modes(state_matrix(params))
     return modes.accel(np.asarray(t_s, float), np.array([x0[0], x0[1], 0.0, 0.0]))
 
 
 def free_response_states(params: PantographParams, z0: FloatArray, t_s: FloatArray) -> FloatArray:
-    """States (n, 4) ``(x_p, x_s, v_p, v_s)`` (m, m/s) of the free response from the state ``z0`` (shape (4,)) at
-    times ``t_s`` (s, shape (n,)): the healthy model's phase curve beside a measured one."""
+    """The states of the model's free response from a state: the healthy model's phase curve beside a measured one.
+
+    Parameters
+    ----------
+    params : PantographParams
+        The model.
+    z0 : ndarray of float, shape (4,)
+        The initial state ``(x_p, x_s, v_p, v_s)``, m and m/s.
+    t_s : ndarray of float, shape (n,)
+        The times, s.
+
+    Returns
+    -------
+    ndarray of float, shape (n, 4)
+        The states ``(x_p, x_s, v_p, v_s)``, m and m/s.
+    """
     modes = _Modes(state_matrix(params))
     return modes.states(np.asarray(t_s, float), np.asarray(z0, float))
 
@@ -262,16 +392,20 @@ _UPPER = np.triu_indices(4)
 
 
 def _conjugates(lam: npt.NDArray[np.complex128]) -> tuple[int, ...]:
-    """For each pole the index of its complex conjugate among ``lam`` (itself for a real pole), -1 where there is
-    none exactly (the eigenvalues of a real matrix come as exact conjugate pairs)."""
+    """For each pole the index of its complex conjugate among ``lam`` (itself for a real pole).
+
+    -1 where there is none exactly (the eigenvalues of a real matrix come as exact conjugate pairs).
+    """
     match = lam[None, :] == np.conj(lam)[:, None]
     return tuple(int(np.argmax(row)) if row.any() else -1 for row in match)
 
 
 @functools.cache
 def _mirrored_pairs(conj: tuple[int, ...]) -> npt.NDArray[np.int64]:
-    """For each pole pair of :data:`_UPPER` the earlier pair it is the complex conjugate of (poles paired as
-    ``conj``, :func:`_conjugates`), -1 for the pairs computed."""
+    """For each pole pair of :data:`_UPPER` the earlier pair it is the complex conjugate of; -1 for those computed.
+
+    The poles are paired as ``conj`` (:func:`_conjugates`).
+    """
     i, j = _UPPER
     index = {(int(a), int(b)): p for p, (a, b) in enumerate(zip(i, j, strict=True))}
     mirror = np.full(i.size, -1, np.int64)
@@ -287,11 +421,14 @@ def _mirrored_pairs(conj: tuple[int, ...]) -> npt.NDArray[np.int64]:
 
 def _divided_exponentials(lam: npt.NDArray[np.complex128], t_s: FloatArray, e: npt.NDArray[np.complex128]
                           ) -> npt.NDArray[np.complex128]:
-    """``Phi[n, p] = (e_i - e_j) / (lambda_i - lambda_j)`` for the pole pairs ``p = (i, j)`` of :data:`_UPPER`
-    at the times ``t_s`` (``t e_i`` where the poles coincide), with ``e = exp(outer(t_s, lam))``; written as
-    ``e_k expm1(s t) / s`` about the slower-decaying pole ``k`` of the pair, so neither close poles nor a long,
-    fast decay lose it to round-off or overflow. A pair whose conjugate pair comes earlier is that one's complex
-    conjugate (the same arithmetic on conjugate numbers): only the others are computed."""
+    """The divided exponentials of the pole pairs of :data:`_UPPER` at the times ``t_s``.
+
+    ``Phi[n, p] = (e_i - e_j) / (lambda_i - lambda_j)`` for the pole pairs ``p = (i, j)`` (``t e_i`` where the poles
+    coincide), with ``e = exp(outer(t_s, lam))``; written as ``e_k expm1(s t) / s`` about the slower-decaying pole ``k``
+    of the pair, so neither close poles nor a long, fast decay lose it to round-off or overflow. A pair whose conjugate
+    pair comes earlier is that one's complex conjugate (the same arithmetic on conjugate numbers): only the others are
+    computed.
+    """
     i, j = _UPPER
     diff = lam[i] - lam[j]
     slow_i = diff.real >= 0
@@ -315,8 +452,11 @@ def _divided_exponentials(lam: npt.NDArray[np.complex128], t_s: FloatArray, e: n
 
 def _exponentials(lam: npt.NDArray[np.complex128], t_s: FloatArray, conj: tuple[int, ...] | None = None
                   ) -> npt.NDArray[np.complex128]:
-    """``exp(outer(t_s, lam))``, (n, 4): a pole's column the conjugate of its conjugate's where that comes
-    first (the same arithmetic on conjugate numbers); ``conj``: :func:`_conjugates` of ``lam`` when known."""
+    """``exp(outer(t_s, lam))``, (n, 4).
+
+    A pole's column is the conjugate of its conjugate's where that comes first (the same arithmetic on conjugate
+    numbers); ``conj``: :func:`_conjugates` of ``lam`` when known.
+    """
     conj = _conjugates(lam) if conj is None else conj
     first = [k for k in range(lam.shape[0]) if not 0 <= conj[k] < k]
     e = np.empty((t_s.shape[0], lam.shape[0]), complex)
@@ -328,8 +468,9 @@ def _exponentials(lam: npt.NDArray[np.complex128], t_s: FloatArray, conj: tuple[
 
 
 class _FreeResponseFit:
-    """The fit's model, ``a(t - shift) + bias``, and its exact Jacobian in the fit's unknowns ``theta``:
-    log-parameters (:data:`FITTED`), initial displacements in units of ``x_scale``, biases in units of the
+    """The fit's model, ``a(t - shift) + bias``, and its exact Jacobian in the fit's unknowns ``theta``.
+
+    The unknowns: log-parameters (:data:`FITTED`), initial displacements in units of ``x_scale``, biases in units of the
     noise, and the release shift in :data:`RELEASE_SHIFT_UNIT_S`.
 
     The parameters' columns come from the derivative of the matrix exponential along ``dA`` (Daleckii-Krein):
@@ -403,12 +544,14 @@ class _FreeResponseFit:
 
     def _modal_jacobian(self, theta: FloatArray, modes: _Modes, coef: npt.NDArray[np.complex128], tau: FloatArray,
                         e: npt.NDArray[np.complex128], v: dict[str, float], conj: tuple[int, ...]) -> FloatArray:
-        """The Jacobian (n, 2, len(theta)) for poles apart (:func:`_separated`): every column is a combination of
-        the modes' ``exp(lambda_k t)`` and ``t exp(lambda_k t)``. The divided exponentials of the parameters'
-        columns split as ``Phi_ij = (e_i - e_j) / (lambda_i - lambda_j)``, so the columns are one product of those
-        functions with a small matrix of their weights, the same sums :meth:`evaluate` forms otherwise by pole
-        pair. Of a complex-conjugate pair of poles (``conj``, :func:`_conjugates`) only the first is taken, twice:
-        the weights of the other are the conjugates, and the columns are real parts."""
+        """The Jacobian (n, 2, len(theta)) for poles apart (:func:`_separated`).
+
+        Every column is a combination of the modes' ``exp(lambda_k t)`` and ``t exp(lambda_k t)``. The divided
+        exponentials of the parameters' columns split as ``Phi_ij = (e_i - e_j) / (lambda_i - lambda_j)``, so the
+        columns are one product of those functions with a small matrix of their weights, the same sums :meth:`evaluate`
+        forms otherwise by pole pair. Of a complex-conjugate pair of poles (``conj``, :func:`_conjugates`) only the
+        first is taken, twice: the weights of the other are the conjugates, and the columns are real parts.
+        """
         lam, vec, vec_inv, out = modes.lam, modes.vec, modes.vec_inv, modes.out
         p = theta.size
         weights = np.zeros((8, 2, p), complex)  # rows: exp(lambda_k t), then t exp(lambda_k t); (DOF, unknown)
@@ -458,9 +601,11 @@ def _separated(lam: npt.NDArray[np.complex128]) -> bool:
 
 def _linear_start(response: _FreeResponseFit, theta: FloatArray, y: FloatArray, w: FloatArray,
                   mask: npt.NDArray[np.bool_] | None) -> FloatArray:
-    """``theta`` with the initial displacements and biases that fit best for its parameters (``w``: the samples'
-    weights, (n, 2)): the model is linear in them (weighted linear least squares), so the nonlinear fit starts from
-    the guess's best explanation of the data rather than from the reconstruction's displacements alone."""
+    """``theta`` with the initial displacements and biases that fit best for its parameters.
+
+    ``w``: the samples' weights, (n, 2). The model is linear in them (weighted linear least squares), so the nonlinear
+    fit starts from the guess's best explanation of the data rather than from the reconstruction's displacements alone.
+    """
     n = y.shape[0] if mask is None else int(np.count_nonzero(mask))
     _, jac = response.evaluate(theta, n, jacobian=True)
     linear = (jac[:, :, 4:8] * w[:n, :, None]).reshape(2 * n, 4)
@@ -479,19 +624,37 @@ def identify(data: FitData, guess: PantographParams, x0_guess: tuple[float, floa
              prior: InitialStatePrior | None = None) -> Identification:
     """Fit c_p, k_p, k_s, m_s, the initial displacements and a bias per DOF to the accelerations.
 
-    Args:
-        data: from :func:`fit_data`.
-        guess: the healthy model; m_p and c_s are kept.
-        x0_guess: starting initial displacements (the reconstruction's), m.
-        t_max_s: fit only the response up to this time from the release (early verdicts).
-        start: a previous fit's ``Identification.solution`` to start from (warm start).
-        modes: the two modes identified from the same response (damped frequency, Hz; damping ratio;
-            :func:`pantomon_core.method.frequency_shift.identify_modes`): the fit starts from the parameters they
-            give (:func:`params_from_modes`), then from the healthy ones if that leaves a large residual. A lightly
-            damped fault is a phase away from the healthy model after a few cycles, and its modes are not.
-        prior: the initial displacements the test's plan states, with their uncertainty: once the accelerations
-            alone are fitted, they are fused as two more measurements (the fit refined from its solution) unless
-            the two disagree by more than :data:`PRIOR_CONSISTENCY_Z` standard deviations of their difference.
+    Parameters
+    ----------
+    data : FitData
+        The samples, from :func:`fit_data`.
+    guess : PantographParams
+        The healthy model; m_p and c_s are kept.
+    x0_guess : tuple of (float, float)
+        The starting initial displacements (the reconstruction's), m.
+    t_max_s : float, optional
+        Fit only the response up to this time from the release, s (early verdicts); None: all of it.
+    start : sequence of float, optional
+        A previous fit's ``Identification.solution`` to start from (warm start).
+    modes : sequence of (float, float), optional
+        The two modes identified from the same response (damped frequency, Hz; damping ratio;
+        :func:`pantomon_core.method.frequency_shift.identify_modes`): the fit starts from the parameters they give
+        (:func:`params_from_modes`), then from the healthy ones if that leaves a large residual. A lightly damped
+        fault is a phase away from the healthy model after a few cycles, and its modes are not.
+    prior : InitialStatePrior, optional
+        The initial displacements the test's plan states, with their uncertainty: once the accelerations alone are
+        fitted, they are fused as two more measurements (the fit refined from its solution) unless the two
+        disagree by more than :data:`PRIOR_CONSISTENCY_Z` standard deviations of their difference.
+
+    Returns
+    -------
+    Identification
+        The fitted parameters with their uncertainty.
+
+    Raises
+    ------
+    AnalysisError
+        Too little response within ``t_max_s`` to identify the parameters.
     """
     use = data.t_s <= (t_max_s if t_max_s is not None else np.inf)
     t = data.t_s[use]
@@ -580,8 +743,11 @@ says, a preload off the command) is left out, not forced on the response."""
 
 def _fuse_prior(fit: LsqResult, ratio: float, prior: InitialStatePrior, x_scale: float,
                 refit: Callable[[], LsqResult]) -> tuple[LsqResult, float, str]:
-    """``(fit, fit ratio, what became of the prior)``: the fit refined with the prior (``refit``) when the two agree
-    (:data:`PRIOR_CONSISTENCY_Z`), the accelerations' own fit otherwise; the fit ratio stays the accelerations'."""
+    """``(fit, fit ratio, what became of the prior)``.
+
+    The fit refined with the prior (``refit``) when the two agree (:data:`PRIOR_CONSISTENCY_Z`), the accelerations'
+    own fit otherwise; the fit ratio stays the accelerations'.
+    """
     try:
         cov = np.linalg.inv(fit.jac.T @ fit.jac)
     except np.linalg.LinAlgError:
@@ -602,21 +768,42 @@ def identify_joint(datas: Sequence[FitData], guess: PantographParams, x0_guesses
                    singles: Sequence[Identification] | None = None,
                    priors: Sequence[InitialStatePrior | None] | None = None, start: Sequence[float] | None = None
                    ) -> Identification:
-    """Fit the releases of one test together: c_p, k_p, k_s, m_s shared (the unit is the same through the test), each
-    release its own initial displacements, residual biases (each release's gravity level is measured from its own
-    hold) and release shift; the covariance from all of them (:func:`joint_covariance`).
+    """Fit the releases of one test together.
 
-    Args:
-        datas: each release's fit samples (:func:`fit_data`), in order.
-        guess: the healthy model; m_p and c_s are kept.
-        x0_guesses: each release's initial displacements to scale its unknowns with, m.
-        singles: each release identified alone (:func:`identify`, the same ``guess``): where the joint fit starts
-            (the shared parameters their precision-weighted mean, each release's own unknowns its own fit's), and
-            whose plan's initial state is fused (where its own fit fused it).
-        priors: each release's plan's initial state (None: none), fused where its own fit fused it (all of them
-            without ``singles``).
-        start: a previous joint fit's ``solution`` of these releases to start from (warm start; a shorter one, of
-            the releases before the last, is extended with ``x0_guesses``' last).
+    c_p, k_p, k_s and m_s are shared (the unit is the same through the test); each release has its own initial
+    displacements, residual biases (each release's gravity level is measured from its own hold) and release shift;
+    the covariance comes from all of them (:func:`joint_covariance`).
+
+    Parameters
+    ----------
+    datas : sequence of FitData
+        Each release's fit samples (:func:`fit_data`), in order.
+    guess : PantographParams
+        The healthy model; m_p and c_s are kept.
+    x0_guesses : sequence of (float, float)
+        Each release's initial displacements to scale its unknowns with, m.
+    singles : sequence of Identification, optional
+        Each release identified alone (:func:`identify`, the same ``guess``): where the joint fit starts (the
+        shared parameters their precision-weighted mean, each release's own unknowns its own fit's), and whose
+        plan's initial state is fused (where its own fit fused it).
+    priors : sequence of InitialStatePrior or None, optional
+        Each release's plan's initial state (None: none), fused where its own fit fused it (all of them without
+        ``singles``).
+    start : sequence of float, optional
+        A previous joint fit's ``solution`` of these releases to start from (warm start; a shorter one, of the
+        releases before the last, is extended with ``x0_guesses``' last).
+
+    Returns
+    -------
+    Identification
+        The shared parameters with their joint uncertainty, the first release's displacements, and each release's
+        own part (:attr:`Identification.releases`).
+
+    Raises
+    ------
+    AnalysisError
+        Not as many samples, initial displacements and priors as releases, or neither the releases' own fits nor a
+        previous solution to start from.
     """
     k = len(datas)
     if k < 1 or len(x0_guesses) != k or (singles is not None and len(singles) != k):
@@ -703,8 +890,10 @@ def identify_joint(datas: Sequence[FitData], guess: PantographParams, x0_guesses
 
 
 def _pooled_log_parameters(singles: Sequence[Identification]) -> FloatArray:
-    """The precision-weighted mean of the releases' own log-parameter estimates (each release's fit's relative
-    covariance), where the joint fit starts; their plain mean if a covariance cannot be inverted."""
+    """The precision-weighted mean of the releases' own log-parameter estimates, where the joint fit starts.
+
+    Each is weighted by its fit's relative covariance; their plain mean if a covariance cannot be inverted.
+    """
     logs = [np.asarray(s.solution[:_P], float) for s in singles]
     try:
         weights = [np.linalg.inv(np.asarray(s.relative_cov, float)) for s in singles]
@@ -718,18 +907,32 @@ def _pooled_log_parameters(singles: Sequence[Identification]) -> FloatArray:
 
 
 def _joint_prior_words(words: Sequence[str]) -> str:
-    """What became of the plan's initial state over the releases: as one release's when all agree, else release by
-    release."""
+    """What became of the plan's initial state over the releases.
+
+    As one release's when all agree, else release by release.
+    """
     if all(w == words[0] for w in words):
         return words[0]
     return "; ".join(f"release {j}: {w or 'none given'}" for j, w in enumerate(words, 1))
 
 
 def joint_covariance(jac: FloatArray, datas: Sequence[FitData]) -> FloatArray:
-    """The covariance of a joint fit's unknowns (:func:`identify_joint`) from its weighted Jacobian ``jac`` (each
-    release's ``2 n`` sample rows in turn, then the prior's rows): :func:`parameter_covariance`'s sandwich ``H^-1 (sum
-    over the releases of Jw' R Jw + Je' Je) H^-1``, the releases' noise independent of one another (each its own
-    stretch of samples), each correlated within itself through the low-pass."""
+    """The covariance of a joint fit's unknowns (:func:`identify_joint`).
+
+    Parameters
+    ----------
+    jac : ndarray of float, shape (m, p)
+        The fit's weighted Jacobian: each release's ``2 n`` sample rows in turn, then the prior's rows.
+    datas : sequence of FitData
+        Each release's samples, in order.
+
+    Returns
+    -------
+    ndarray of float, shape (p, p)
+        :func:`parameter_covariance`'s sandwich ``H^-1 (sum over the releases of Jw' R Jw + Je' Je) H^-1``, the
+        releases' noise independent of one another (each its own stretch of samples), each correlated within
+        itself through the low-pass; ``inf`` throughout where ``H`` is singular.
+    """
     p = jac.shape[1]
     try:
         h_inv = np.linalg.inv(jac.T @ jac)
@@ -752,15 +955,33 @@ def joint_covariance(jac: FloatArray, datas: Sequence[FitData]) -> FloatArray:
 
 
 def residual_correlation_information(jw: FloatArray, data: FitData, use: npt.NDArray[np.bool_]) -> FloatArray:
-    """``Jw' R Jw`` for the weighted Jacobian ``jw`` (n, 2, p) of the samples ``use`` of ``data``, with ``R`` the
-    correlation of their weighted noise: white noise at the recording's rate, each sample weighted by the inverse
+    """``Jw' R Jw``: the information of samples whose noise is correlated through the low-pass.
+
+    Parameters
+    ----------
+    jw : ndarray of float, shape (n, 2, p)
+        The weighted Jacobian of the samples ``use``.
+    data : FitData
+        The samples.
+    use : ndarray of bool, shape (N,)
+        Which of ``data``'s samples the fit used.
+
+    Returns
+    -------
+    ndarray of float, shape (p, p)
+        ``Jw' R Jw``, with ``R`` the correlation of their weighted noise.
+
+    Notes
+    -----
+    ``R``: white noise at the recording's rate, each sample weighted by the inverse
     of its own noise, the filtered samples correlated through the low-pass (``rho = acf(dq) / acf(0)`` between two
     filtered samples ``dq`` recording samples apart, ``taps[dq] / sqrt(acf(0))`` between a raw and a filtered
     one), the two DOFs independent. Without the samples' indices or a filter: ``Jw' Jw`` (independent samples).
 
     The low-passed samples decimated to the fit's rate are not independent: in the pantograph's band their noise
     density is ``1 / (step * sum(taps**2))`` times (1.30 at 1 kHz) what independent samples of their variance
-    would have."""
+    would have.
+    """
     taps = np.asarray(data.taps, float)
     n = data.t_s.shape[0]
     if taps.size == 0 or data.sample_index.shape[0] != n or data.filtered.shape[0] != n:
@@ -804,14 +1025,33 @@ def residual_correlation_information(jw: FloatArray, data: FitData, use: npt.NDA
 
 
 def parameter_covariance(jac: FloatArray, data: FitData, use: npt.NDArray[np.bool_]) -> FloatArray:
-    """The covariance of the fit's unknowns (all of them: the parameters' block is marginal over the initial
-    displacements, biases and release instant) from its weighted Jacobian ``jac`` (2 n rows of samples, DOF
-    fastest, then any rows of independent extra measurements such as a prior): the sandwich ``H^-1 (Jw' R Jw +
+    """The covariance of the fit's unknowns.
+
+    Parameters
+    ----------
+    jac : ndarray of float, shape (m, p)
+        The fit's weighted Jacobian: 2 n rows of samples, DOF fastest, then any rows of independent extra
+        measurements such as a prior.
+    data : FitData
+        The samples.
+    use : ndarray of bool, shape (N,)
+        Which of ``data``'s samples the fit used.
+
+    Returns
+    -------
+    ndarray of float, shape (p, p)
+        The covariance of all the unknowns (the parameters' block is marginal over the initial displacements,
+        biases and release instant); ``inf`` throughout where the fit's normal matrix is singular.
+
+    Notes
+    -----
+    The sandwich ``H^-1 (Jw' R Jw +
     Je' Je) H^-1`` with ``H = J' J`` the fit's own normal matrix and ``R`` the samples' noise correlation
     (:func:`residual_correlation_information`). The weights are those of independent samples, so the fit is a
     little short of efficient, and ``H^-1`` alone would be too small (by about 1.2 in variance at 1 kHz); the
     sandwich is the estimate's actual covariance, and agrees with the scatter of estimates over noise seeds and
-    with the Cramer-Rao bound of the raw samples."""
+    with the Cramer-Rao bound of the raw samples.
+    """
     p = jac.shape[1]
     n = int(np.count_nonzero(use))
     try:

@@ -1,5 +1,6 @@
-"""The state of both DOFs from their accelerations: a steady-state Kalman filter and Rauch-Tung-Striebel smoother
-on the lumped model.
+"""The state of both DOFs from their accelerations.
+
+A steady-state Kalman filter and Rauch-Tung-Striebel smoother on the lumped model.
 
 After the release the pantograph moves freely: ``v' = -M^-1 (K x + C v) + f``, where ``f`` (m/s^2, one per DOF)
 is whatever the linear model does not explain (a parameter the fit got slightly wrong, the forces of a nonlinear
@@ -55,12 +56,17 @@ N_STATES = 8
 class SmootherNoise:
     """The smoother's noise model.
 
-    Attributes:
-        measurement_std_mps2: per-sample white noise of each accelerometer (frame, head), m/s^2.
-        force_std_mps2: stationary standard deviation of the unexplained acceleration on each DOF (frame, head),
-            m/s^2 (a first-order Gauss-Markov process: what the linear model does not explain).
-        force_time_s: its correlation time, s.
-        bias_psd: intensity of the random walk of each accelerometer's residual bias, (m/s^2)^2 / s.
+    Parameters
+    ----------
+    measurement_std_mps2 : tuple of (float, float)
+        The per-sample white noise of each accelerometer (frame, head), m/s^2.
+    force_std_mps2 : tuple of (float, float)
+        The stationary standard deviation of the unexplained acceleration on each DOF (frame, head), m/s^2 (a
+        first-order Gauss-Markov process: what the linear model does not explain).
+    force_time_s : float
+        Its correlation time, s.
+    bias_psd : float
+        The intensity of the random walk of each accelerometer's residual bias, (m/s^2)^2 / s.
     """
 
     measurement_std_mps2: tuple[float, float]
@@ -73,14 +79,20 @@ class SmootherNoise:
 class SmoothedStates:
     """The smoother's output.
 
-    Attributes:
-        t_s: the model's time of each sample (from the release), s, shape (n,).
-        states: ``(x_p, x_s, v_p, v_s)`` at each sample (m, m/s), shape (n, 4).
-        initial_state: the smoothed state at the release itself (t = 0), shape (8,).
-        std: the steady-state smoothed standard deviation of each state (the noise of the estimate away from the
-            ends), shape (8,).
-        box_t_s, box_states: the whole smoothed state ``(x_p, x_s, v_p, v_s, f_p, f_s, b_p, b_s)`` (m, m/s, m/s^2) at
-            the last sample of each box, shapes (m,) and (m, 8).
+    Parameters
+    ----------
+    t_s : ndarray of float, shape (n,)
+        The model's time of each sample (from the release), s.
+    states : ndarray of float, shape (n, 4)
+        ``(x_p, x_s, v_p, v_s)`` at each sample, m and m/s.
+    initial_state : ndarray of float, shape (8,)
+        The smoothed state at the release itself (t = 0).
+    std : ndarray of float, shape (8,)
+        The steady-state smoothed standard deviation of each state (the noise of the estimate away from the ends).
+    box_t_s : ndarray of float, shape (m,)
+        The time of the last sample of each box, s.
+    box_states : ndarray of float, shape (m, 8)
+        The whole smoothed state ``(x_p, x_s, v_p, v_s, f_p, f_s, b_p, b_s)`` (m, m/s, m/s^2) there.
     """
 
     t_s: FloatArray
@@ -92,11 +104,13 @@ class SmoothedStates:
 
 
 class _Model:
-    """The 8-state model's exact transition over any time ``tau``: the free response ``exp(A tau)`` of the 4 x 4
-    state matrix ``A``, driven by the unexplained accelerations ``f`` (each decaying as ``exp(-t / T)``), and the
-    biases constant: ``Phi(tau) = [[E, W, 0], [0, e I, 0], [0, 0, I]]`` with ``E = exp(A tau)``, ``e = exp(-tau /
-    T)`` and ``W = int_0^tau exp(A (tau - s)) B e(s) ds`` (``B`` puts ``f`` on the accelerations), in the eigenbasis
-    of ``A``."""
+    """The 8-state model's exact transition over any time ``tau``.
+
+    The free response ``exp(A tau)`` of the 4 x 4 state matrix ``A``, driven by the unexplained accelerations ``f``
+    (each decaying as ``exp(-t / T)``), and the biases constant: ``Phi(tau) = [[E, W, 0], [0, e I, 0], [0, 0, I]]`` with
+    ``E = exp(A tau)``, ``e = exp(-tau / T)`` and ``W = int_0^tau exp(A (tau - s)) B e(s) ds`` (``B`` puts ``f`` on the
+    accelerations), in the eigenbasis of ``A``.
+    """
 
     def __init__(self, params: PantographParams, force_time_s: float) -> None:
         self.a = state_matrix(params)
@@ -136,9 +150,12 @@ class _Model:
         return h
 
     def process_covariance(self, dt_s: float, noise: SmootherNoise) -> FloatArray:
-        """``Q = int_0^dt Phi(s) G S G' Phi(s)' ds``: the white noise driving ``f`` (intensity ``2 sigma^2 / T``, a
-        stationary variance ``sigma^2``) by Gauss-Legendre quadrature (8 nodes: exact to round-off for the short
-        steps used here), and the biases' random walk."""
+        """``Q = int_0^dt Phi(s) G S G' Phi(s)' ds``: the process noise over one step.
+
+        The white noise driving ``f`` (intensity ``2 sigma^2 / T``, a stationary variance ``sigma^2``) by
+        Gauss-Legendre quadrature (8 nodes: exact to round-off for the short steps used here), and the biases'
+        random walk.
+        """
         nodes, weights = _QUADRATURE
         s = np.diag(2.0 * np.square(np.asarray(noise.force_std_mps2, float)) * self.rate)
         q = np.zeros((N_STATES, N_STATES))
@@ -149,13 +166,33 @@ class _Model:
 
 
 def filter_riccati(f: FloatArray, h: FloatArray, q: FloatArray, r: FloatArray) -> FloatArray:
-    """The predicted covariance ``P`` of the steady-state Kalman filter of ``z' = F z + w`` (cov ``Q``), ``y = H z +
-    e`` (cov ``R``): the solution of ``P = F P F' - F P H' (H P H' + R)^-1 H P F' + Q``, by the structure-preserving
-    doubling algorithm (quadratic convergence: a few dozen steps however slow the filter is; the same as
-    ``scipy.linalg.solve_discrete_are(F', H', Q, R)``, which the tests compare).
+    """The predicted covariance of the steady-state Kalman filter of ``z' = F z + w``, ``y = H z + e``.
 
-    Raises:
-        AnalysisError: the iteration does not converge (a model the data cannot observe).
+    Parameters
+    ----------
+    f : ndarray of float, shape (d, d)
+        ``F``, the state transition.
+    h : ndarray of float, shape (k, d)
+        ``H``, the measurement matrix.
+    q : ndarray of float, shape (d, d)
+        ``Q``, the process noise's covariance.
+    r : ndarray of float, shape (k, k)
+        ``R``, the measurement noise's covariance.
+
+    Returns
+    -------
+    ndarray of float, shape (d, d)
+        ``P``, the solution of ``P = F P F' - F P H' (H P H' + R)^-1 H P F' + Q``.
+
+    Raises
+    ------
+    AnalysisError
+        The iteration does not converge (a model the data cannot observe).
+
+    Notes
+    -----
+    By the structure-preserving doubling algorithm (quadratic convergence: a few dozen steps however slow the
+    filter is; the same as ``scipy.linalg.solve_discrete_are(F', H', Q, R)``, which the tests compare).
     """
     a = f.T.copy()
     g = h.T @ np.linalg.solve(r, h)
@@ -174,7 +211,25 @@ def filter_riccati(f: FloatArray, h: FloatArray, q: FloatArray, r: FloatArray) -
 
 
 def discrete_lyapunov(a: FloatArray, c: FloatArray) -> FloatArray:
-    """``X = A X A' + C`` for ``A`` with spectral radius below 1, by doubling (``X = sum_k A^k C A'^k``)."""
+    """The solution of the discrete Lyapunov equation ``X = A X A' + C``.
+
+    Parameters
+    ----------
+    a : ndarray of float, shape (d, d)
+        ``A``, of spectral radius below 1.
+    c : ndarray of float, shape (d, d)
+        ``C``.
+
+    Returns
+    -------
+    ndarray of float, shape (d, d)
+        ``X = sum_k A^k C A'^k``, by doubling.
+
+    Raises
+    ------
+    AnalysisError
+        The doubling does not converge (a spectral radius of 1 or more).
+    """
     x = c.copy()
     ak = a.copy()
     for _ in range(DOUBLING_ITERATIONS):
@@ -190,8 +245,18 @@ def discrete_lyapunov(a: FloatArray, c: FloatArray) -> FloatArray:
 class SteadyGains:
     """The steady-state filter and smoother of ``z' = F z + w``, ``y = H z + e``.
 
-    Attributes:
-        kalman: ``K`` (8, 2); rts: ``G`` (8, 8); predicted, filtered, smoothed: their covariances (8, 8).
+    Parameters
+    ----------
+    kalman : ndarray of float, shape (8, 2)
+        ``K``, the Kalman gain.
+    rts : ndarray of float, shape (8, 8)
+        ``G``, the RTS smoother's gain.
+    predicted : ndarray of float, shape (8, 8)
+        The predicted state's covariance.
+    filtered : ndarray of float, shape (8, 8)
+        The filtered state's.
+    smoothed : ndarray of float, shape (8, 8)
+        The smoothed state's.
     """
 
     kalman: FloatArray
@@ -202,7 +267,29 @@ class SteadyGains:
 
 
 def steady_gains(f: FloatArray, h: FloatArray, q: FloatArray, r: FloatArray) -> SteadyGains:
-    """The steady-state Kalman gain, RTS gain and the covariances (:class:`SteadyGains`)."""
+    """The steady-state Kalman gain, RTS gain and the covariances.
+
+    Parameters
+    ----------
+    f : ndarray of float, shape (d, d)
+        ``F``, the state transition.
+    h : ndarray of float, shape (k, d)
+        ``H``, the measurement matrix.
+    q : ndarray of float, shape (d, d)
+        ``Q``, the process noise's covariance.
+    r : ndarray of float, shape (k, k)
+        ``R``, the measurement noise's covariance.
+
+    Returns
+    -------
+    SteadyGains
+        The gains and covariances.
+
+    Raises
+    ------
+    pantomon_core.errors.AnalysisError
+        As :func:`filter_riccati` and :func:`discrete_lyapunov`.
+    """
     p = filter_riccati(f, h, q, r)
     s = h @ p @ h.T + r
     k = np.asarray(np.linalg.solve(s, h @ p).T, float)
@@ -215,8 +302,10 @@ def steady_gains(f: FloatArray, h: FloatArray, q: FloatArray, r: FloatArray) -> 
 
 
 def _modal_halves(lam: ComplexArray) -> tuple[npt.NDArray[np.intp], FloatArray]:
-    """The eigenvalues to keep of a real matrix's (one of each complex-conjugate pair, and the real ones) and their
-    weights in the real part of the sum (2 for a pair, 1 for a real one)."""
+    """The eigenvalues to keep of a real matrix's, and their weights in the real part of the sum.
+
+    One of each complex-conjugate pair (weight 2), and the real ones (weight 1).
+    """
     keep: list[int] = []
     weights: list[float] = []
     used = np.zeros(lam.shape[0], bool)
@@ -238,9 +327,11 @@ def _modal_halves(lam: ComplexArray) -> tuple[npt.NDArray[np.intp], FloatArray]:
 
 
 def _first_order(lam: complex, x: ComplexArray, y0: complex) -> ComplexArray:
-    """``y[k] = lam y[k-1] + x[k]`` with ``y[-1] = y0`` (``|lam| <= 1``): in blocks short enough that ``|lam|^-c``
-    stays below :data:`_GROWTH_LIMIT`, each block as ``lam^i cumsum(lam^-j x[j])`` (no matrix products: the small
-    ones a multi-threaded BLAS runs slowly), carried from block to block."""
+    """``y[k] = lam y[k-1] + x[k]`` with ``y[-1] = y0`` (``|lam| <= 1``).
+
+    In blocks short enough that ``|lam|^-c`` stays below :data:`_GROWTH_LIMIT`, each block as ``lam^i cumsum(lam^-j
+    x[j])`` (no matrix products: the small ones a multi-threaded BLAS runs slowly), carried from block to block.
+    """
     if lam == 0:
         return np.asarray(x.copy())
     n = x.shape[0]
@@ -274,9 +365,27 @@ def _first_order(lam: complex, x: ComplexArray, y0: complex) -> ComplexArray:
 
 
 def linear_recursion(m: FloatArray, u: FloatArray, z0: FloatArray) -> FloatArray:
-    """``z[k] = M z[k-1] + u[k]`` for ``k = 0 .. n-1`` with ``z[-1] = z0`` (real, spectral radius of ``M`` at most 1):
-    shape (n, d). In the eigenbasis of ``M`` (one of each complex-conjugate pair), a first-order recursion per
-    eigenvalue (:func:`_first_order`)."""
+    """A linear recursion ``z[k] = M z[k-1] + u[k]`` for ``k = 0 .. n-1`` with ``z[-1] = z0``.
+
+    Parameters
+    ----------
+    m : ndarray of float, shape (d, d)
+        ``M``, real, of spectral radius at most 1.
+    u : ndarray of float, shape (n, d)
+        The inputs.
+    z0 : ndarray of float, shape (d,)
+        The state before the first.
+
+    Returns
+    -------
+    ndarray of float, shape (n, d)
+        ``z``.
+
+    Notes
+    -----
+    In the eigenbasis of ``M`` (one of each complex-conjugate pair), a first-order recursion per eigenvalue
+    (:func:`_first_order`).
+    """
     lam_all, vec_all = np.linalg.eig(m)
     inv_all = np.linalg.inv(vec_all)
     keep, weights = _modal_halves(lam_all)
@@ -293,8 +402,10 @@ def linear_recursion(m: FloatArray, u: FloatArray, z0: FloatArray) -> FloatArray
 
 
 def _box_measurement(model: _Model, h: FloatArray, length: int, dt_s: float) -> FloatArray:
-    """``H`` of the mean of ``length`` samples ``dt_s`` apart, on the state at the last of them: ``mean_j H
-    Phi(-j dt)`` (the model carries the state back within the box; exact for it)."""
+    """``H`` of the mean of ``length`` samples ``dt_s`` apart, on the state at the last of them.
+
+    ``mean_j H Phi(-j dt)``: the model carries the state back within the box; exact for it.
+    """
     phi = model.transitions(np.asarray(-dt_s * np.arange(length), float))
     return np.asarray(np.mean(np.matmul(h, phi), axis=0))
 
@@ -303,25 +414,42 @@ def smooth(t_s: FloatArray, accel_mps2: FloatArray, params: PantographParams, in
            noise: SmootherNoise, skip_s: float = 0.0, box_rate_hz: float = BOX_RATE_HZ) -> SmoothedStates:
     """The smoothed state of a free response from the release on.
 
+    Parameters
+    ----------
+    t_s : ndarray of float, shape (n,)
+        Sample times from the release, s, uniform (the first may be slightly before the release).
+    accel_mps2 : ndarray of float, shape (n, 2)
+        Both DOFs' gravity-free accelerations, m/s^2.
+    params : PantographParams
+        The model (the identified one: the healthy model is wrong for a faulty unit).
+    initial_state : ndarray of float, shape (8,)
+        The state at the release (t = 0): at rest at the initial displacements, no unexplained acceleration, the
+        residual biases.
+    noise : SmootherNoise
+        The noise model.
+    skip_s : float
+        Samples before this time, s, are not used (the anti-alias filter's smear of the release step): the filter
+        starts after it from ``initial_state`` carried there by the model, and the states before it (and at the
+        release) are the first smoothed state carried back by the model.
+    box_rate_hz : float
+        The rate of the boxes, Hz.
+
+    Returns
+    -------
+    SmoothedStates
+        The smoothed states at every sample, at the release and at each box.
+
+    Raises
+    ------
+    AnalysisError
+        Too few samples, or a model the estimator cannot settle on.
+
+    Notes
+    -----
     The samples are taken in boxes of ``round(rate / box_rate_hz)`` (at least one): the filter and the smoother run
     on the boxes' means, whose relation to the state at a box's last sample the model gives exactly, and the state
     at every sample is the smoothed state of its box carried back by the model. The pantograph's motion is below
     10 Hz: the boxes lose nothing of it, and the recursion has a tenth of the steps at 1 kHz.
-
-    Args:
-        t_s: sample times from the release, s, shape (n,), uniform (the first may be slightly before the release).
-        accel_mps2: both DOFs' gravity-free accelerations, m/s^2, shape (n, 2).
-        params: the model (the identified one: the healthy model is wrong for a faulty unit).
-        initial_state: the state at the release (t = 0): at rest at the initial displacements, no unexplained
-            acceleration, the residual biases, shape (8,).
-        noise: the noise model.
-        skip_s: samples before this time are not used (the anti-alias filter's smear of the release step): the
-            filter starts after it from ``initial_state`` carried there by the model, and the states before it (and
-            at the release) are the first smoothed state carried back by the model.
-        box_rate_hz: the rate of the boxes, Hz.
-
-    Raises:
-        AnalysisError: too few samples, or a model the estimator cannot settle on.
     """
     t = np.asarray(t_s, float)
     y = np.asarray(accel_mps2, float)
@@ -388,10 +516,23 @@ SKIP_SMEAR_SAMPLES = 4.5
 
 
 def unexplained_std(ident: Identification, data: FitData) -> tuple[float, float]:
-    """The unexplained acceleration per DOF the smoother allows (m/s^2): what the fit's residual holds beyond the
-    noise, ``sigma sqrt(ratio^2 - 1)`` (less three standard deviations of ``ratio^2`` over ``N`` residuals,
-    ``sqrt(2 / N)``: zero where the linear model explains the response), and at least :data:`FORCE_RELATIVE` of
-    ``sigma``, the noise of the fit's samples."""
+    """The unexplained acceleration per DOF the smoother allows.
+
+    Parameters
+    ----------
+    ident : Identification
+        The fit.
+    data : FitData
+        Its samples.
+
+    Returns
+    -------
+    tuple of (float, float)
+        Per DOF (frame, head), m/s^2: what the fit's residual holds beyond the noise, ``sigma sqrt(ratio^2 - 1)``
+        (less three standard deviations of ``ratio^2`` over ``N`` residuals, ``sqrt(2 / N)``: zero where the linear
+        model explains the response), and at least :data:`FORCE_RELATIVE` of ``sigma``, the noise of the fit's
+        samples.
+    """
     n = max(1, 2 * ident.samples - 9)
     excess = float(np.sqrt(max(ident.fit_ratio ** 2 - 1.0 - 3.0 * np.sqrt(2.0 / n), 0.0)))
     share = max(excess, FORCE_RELATIVE)
@@ -400,11 +541,28 @@ def unexplained_std(ident: Identification, data: FitData) -> tuple[float, float]
 
 
 def smoothed_reconstruction(rec: Reconstruction, ident: Identification, data: FitData) -> Reconstruction:
-    """``rec`` with both DOFs' displacement and velocity from the smoother on the identified model (the release
-    instant, the initial displacements and the residual biases the fit found as its start).
+    """A reconstruction with both DOFs' displacement and velocity from the smoother on the identified model.
 
-    Raises:
-        AnalysisError: the smoother cannot settle on the model.
+    Parameters
+    ----------
+    rec : Reconstruction
+        The integration's reconstruction.
+    ident : Identification
+        The identified model; the release instant, the initial displacements and the residual biases the fit found
+        are the smoother's start.
+    data : FitData
+        The fit's samples.
+
+    Returns
+    -------
+    Reconstruction
+        ``rec`` with the smoothed trajectories (``method`` ``smoother``), the initial state at the release and
+        their standard deviations.
+
+    Raises
+    ------
+    pantomon_core.errors.AnalysisError
+        The smoother cannot settle on the model.
     """
     theta = ident.solution
     shift_s = float(theta[8]) * RELEASE_SHIFT_UNIT_S if len(theta) > 8 else 0.0

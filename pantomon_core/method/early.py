@@ -53,18 +53,43 @@ accelerations stay within ``DIED_OUT_SIGMAS`` of their noise: later samples carr
 
 @dataclass(frozen=True)
 class RestLevels:
-    """The vertical reading at rest of each DOF (gravity and bias) and its per-sample noise, m/s^2, known from
-    elsewhere than a hold (a recording that starts at the release: its reconstruction's at-rest tail)."""
+    """The vertical reading at rest of each DOF and its noise, known from elsewhere than a hold.
+
+    A recording that starts at the release: its reconstruction's at-rest tail.
+
+    Parameters
+    ----------
+    level_mps2 : tuple of (float, float)
+        The reading at rest (gravity and bias) of each DOF (frame, head), m/s^2.
+    noise_std_mps2 : tuple of (float, float)
+        Its per-sample noise, m/s^2.
+    """
 
     level_mps2: tuple[float, float]
     noise_std_mps2: tuple[float, float]
 
 
 def release_and_hold(t_s: FloatArray, release_time_s: float, rate_hz: float) -> tuple[int, slice | None]:
-    """The index of the first sample of the response (stamps ``t_s``, s, shape (n,), at ``rate_hz``), and the
-    samples of the hold before it that give the gravity level and the noise: at most :data:`HOLD_USED_S` just
-    before the release, less the anti-alias filter's smear of the release step; None when there is less than
-    ``MIN_HOLD_S`` of them."""
+    """The first sample of the response, and the samples of the hold before it.
+
+    Parameters
+    ----------
+    t_s : ndarray of float, shape (n,)
+        The stamps, s.
+    release_time_s : float
+        The release instant, s.
+    rate_hz : float
+        The sample rate, Hz.
+
+    Returns
+    -------
+    index : int
+        The index of the first sample of the response.
+    hold : slice or None
+        The samples of the hold that give the gravity level and the noise: at most :data:`HOLD_USED_S` just before
+        the release, less the anti-alias filter's smear of the release step; None when there is less than
+        ``MIN_HOLD_S`` of them.
+    """
     idx = int(np.searchsorted(t_s, release_time_s - 0.5 / rate_hz))
     margin = max(2, int(0.01 * rate_hz))  # the anti-alias filter's smear of the release step starts early
     hold_end = idx - margin
@@ -75,19 +100,38 @@ def release_and_hold(t_s: FloatArray, release_time_s: float, rate_hz: float) -> 
 def early_fit_data(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
                    release_time_s: float, window_s: float | None = None, rest: RestLevels | None = None,
                    rate_hz: float | None = None, noise_scale: tuple[float, float] = (1.0, 1.0)) -> FitData:
-    """The fit's samples of a test cut short: from the release to ``window_s`` after it (default: as far as the
-    samples go, less :data:`FILTER_EDGE_S`).
+    """The fit's samples of a test cut short.
 
-    Args:
-        t_s: stamps, s, shape (n,) (no gaps: validated and paired); frame_vertical, head_vertical: vertical
-            specific force, m/s^2, shape (n,); release_time_s: the release instant (from the test event), s.
-        rest: the levels at rest when there is no hold before the release to measure them.
-        rate_hz: ``sample_rate(t_s)`` when known already (the looks of one recording share it).
-        noise_scale: per DOF, the factor of the noise measured in the hold
-            (:func:`pantomon_core.method.reconstruction.reconstruct`).
+    Parameters
+    ----------
+    t_s : ndarray of float, shape (n,)
+        The stamps, s (no gaps: validated and paired).
+    frame_vertical : ndarray of float, shape (n,)
+        The frame's vertical specific force (gravity included), m/s^2.
+    head_vertical : ndarray of float, shape (n,)
+        The head's, m/s^2.
+    release_time_s : float
+        The release instant (from the test event), s.
+    window_s : float, optional
+        How much response after the release, s; None: as far as the samples go, less :data:`FILTER_EDGE_S`.
+    rest : RestLevels, optional
+        The levels at rest when there is no hold before the release to measure them.
+    rate_hz : float, optional
+        ``sample_rate(t_s)`` when known already (the looks of one recording share it), Hz.
+    noise_scale : tuple of (float, float)
+        Per DOF, the factor of the noise measured in the hold
+        (:func:`pantomon_core.method.reconstruction.reconstruct`).
 
-    Raises:
-        AnalysisError: no rest before the release (and no ``rest``), or too little response yet.
+    Returns
+    -------
+    FitData
+        The samples from the release to ``window_s`` after it.
+
+    Raises
+    ------
+    AnalysisError
+        The release outside the samples, no rest before the release (and no ``rest``), samples that end before
+        the window, or too little response yet.
     """
     t = np.asarray(t_s, float)
     rate = sample_rate(t) if rate_hz is None else rate_hz
@@ -115,8 +159,21 @@ def early_fit_data(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: F
 
 
 def initial_displacement_guess(data: FitData, params: PantographParams) -> tuple[float, float]:
-    """The initial displacements (m) that best explain the accelerations with the healthy model: the free
-    response is linear in them, so this is a weighted linear least-squares fit (with a bias per DOF)."""
+    """The initial displacements that best explain the accelerations with the healthy model.
+
+    Parameters
+    ----------
+    data : FitData
+        The samples.
+    params : PantographParams
+        The healthy model.
+
+    Returns
+    -------
+    tuple of (float, float)
+        The displacements (frame, head), m: the free response is linear in them, so this is a weighted linear
+        least-squares fit (with a bias per DOF).
+    """
     n = data.t_s.shape[0]
     columns = [free_response_accel(params, unit, data.t_s) for unit in ((1.0, 0.0), (0.0, 1.0))]
     bias = [np.zeros((n, 2)) for _ in range(2)]
@@ -129,7 +186,18 @@ def initial_displacement_guess(data: FitData, params: PantographParams) -> tuple
 
 
 def died_out(data: FitData) -> bool:
-    """Whether the last ``DIED_OUT_WINDOW_S`` of the samples are noise only (see the module constants)."""
+    """Whether the response has died out.
+
+    Parameters
+    ----------
+    data : FitData
+        The samples.
+
+    Returns
+    -------
+    bool
+        Whether the last ``DIED_OUT_WINDOW_S`` of the samples are noise only (see the module constants).
+    """
     if data.t_s[-1] - data.t_s[0] < 2 * DIED_OUT_WINDOW_S:
         return False
     last = data.t_s >= data.t_s[-1] - DIED_OUT_WINDOW_S
@@ -142,12 +210,45 @@ def look(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
          params: PantographParams, baseline: Baseline, start: Sequence[float] | None = None,
          window_s: float | None = None, rest: RestLevels | None = None, rate_hz: float | None = None,
          noise_scale: tuple[float, float] = (1.0, 1.0)) -> Look:
-    """Judge the response up to ``window_s`` after the release (default: all received; shapes and units as
-    :func:`early_fit_data`).
+    """Judge the response so far.
 
-    ``start``: the previous look's ``solution`` (warm start); ``rate_hz``: ``sample_rate(t_s)`` when known. Raises
-    AnalysisError when there is not enough to look at yet (or no rest before the release), BaselineError for a
-    baseline of another rate.
+    Parameters
+    ----------
+    t_s : ndarray of float, shape (n,)
+        The stamps, s (no gaps: validated and paired).
+    frame_vertical : ndarray of float, shape (n,)
+        The frame's vertical specific force (gravity included), m/s^2.
+    head_vertical : ndarray of float, shape (n,)
+        The head's, m/s^2.
+    release_time_s : float
+        The release instant, s.
+    params : PantographParams
+        The model identified from.
+    baseline : Baseline
+        What healthy looks like.
+    start : sequence of float, optional
+        The previous look's ``solution`` (warm start).
+    window_s : float, optional
+        How much response after the release, s; None: all received.
+    rest : RestLevels, optional
+        As :func:`early_fit_data`.
+    rate_hz : float, optional
+        ``sample_rate(t_s)`` when known, Hz.
+    noise_scale : tuple of (float, float)
+        Per DOF, the factor of the noise measured in the hold
+        (:func:`pantomon_core.method.reconstruction.reconstruct`).
+
+    Returns
+    -------
+    Look
+        The look's verdict and its identification.
+
+    Raises
+    ------
+    AnalysisError
+        Not enough to look at yet, no rest before the release, or a model that cannot be identified from it.
+    pantomon_core.errors.BaselineError
+        A baseline of another rate.
     """
     rate = sample_rate(np.asarray(t_s, float)) if rate_hz is None else rate_hz
     data = early_fit_data(t_s, frame_vertical, head_vertical, release_time_s, window_s, rest, rate, noise_scale)
@@ -188,8 +289,10 @@ def forget_looks() -> None:
 
 def _look_key(data: FitData | Sequence[FitData], params: PantographParams, baseline: Baseline,
               start: Sequence[float] | None, after_s: float) -> bytes:
-    """A digest of what a look computes its result from: its fit data (each release's, for a look across
-    releases), parameters, baseline, warm start and window."""
+    """A digest of what a look computes its result from.
+
+    Its fit data (each release's, for a look across releases), parameters, baseline, warm start and window.
+    """
     h = hashlib.blake2b(digest_size=24)
     for part in (data,) if isinstance(data, FitData) else data:
         for a in (part.t_s, part.accel_mps2, part.noise_std_mps2, part.weight, part.sample_index, part.filtered,
@@ -205,8 +308,33 @@ def _look_key(data: FitData | Sequence[FitData], params: PantographParams, basel
 def replay(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray, release_time_s: float,
            params: PantographParams, baseline: Baseline, rest: RestLevels | None = None,
            noise_scale: tuple[float, float] = (1.0, 1.0)) -> FirmVerdict:
-    """Every look of the grid on a recorded test, in order, until the verdict is firm: what a live judge that
-    keeps up decides, offline (shapes, units, ``rest`` and ``noise_scale`` as :func:`early_fit_data`)."""
+    """Every look of the grid on a recorded test, in order, until the verdict is firm.
+
+    Parameters
+    ----------
+    t_s : ndarray of float, shape (n,)
+        The stamps, s (no gaps: validated and paired).
+    frame_vertical : ndarray of float, shape (n,)
+        The frame's vertical specific force (gravity included), m/s^2.
+    head_vertical : ndarray of float, shape (n,)
+        The head's, m/s^2.
+    release_time_s : float
+        The release instant, s.
+    params : PantographParams
+        The model identified from.
+    baseline : Baseline
+        What healthy looks like.
+    rest : RestLevels, optional
+        As :func:`early_fit_data`.
+    noise_scale : tuple of (float, float)
+        Per DOF, the factor of the noise measured in the hold
+        (:func:`pantomon_core.method.reconstruction.reconstruct`).
+
+    Returns
+    -------
+    FirmVerdict
+        What a live judge that keeps up decides, offline: its firm verdict and when, or none.
+    """
     rule = FirmVerdict()
     t = np.asarray(t_s, float)
     available = float(t[-1]) - release_time_s
@@ -228,9 +356,42 @@ def look_releases(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: Fl
                   spans: Sequence[ReleaseSpan], params: PantographParams, baseline: Baseline,
                   start: Sequence[float] | None = None, window_s: float | None = None,
                   rate_hz: float | None = None, noise_scale: tuple[float, float] = (1.0, 1.0)) -> Look:
-    """A look at a test of several releases under way: ``spans`` its releases so far (times on ``t_s``'s clock; each
-    but the last whole, from its release to the end of its span), the last one judged up to ``window_s`` after its
-    release (default: all received). One release: :func:`look` (shapes, units, ``start`` and the errors as there).
+    """A look at a test of several releases under way.
+
+    Parameters
+    ----------
+    t_s : ndarray of float, shape (n,)
+        The stamps, s (no gaps: validated and paired).
+    frame_vertical : ndarray of float, shape (n,)
+        The frame's vertical specific force (gravity included), m/s^2.
+    head_vertical : ndarray of float, shape (n,)
+        The head's, m/s^2.
+    spans : sequence of ReleaseSpan
+        Its releases so far, on the clock of ``t_s``: each but the last whole, from its release to the end of its
+        span.
+    params : PantographParams
+        The model identified from.
+    baseline : Baseline
+        What healthy looks like.
+    start : sequence of float, optional
+        The previous look's ``solution`` (warm start).
+    window_s : float, optional
+        How much of the last release's response, s after it; None: all received.
+    rate_hz : float, optional
+        ``sample_rate(t_s)`` when known, Hz.
+    noise_scale : tuple of (float, float)
+        Per DOF, the factor of the noise measured in the hold
+        (:func:`pantomon_core.method.reconstruction.reconstruct`).
+
+    Returns
+    -------
+    Look
+        The look at all the releases so far; one release: :func:`look`'s.
+
+    Raises
+    ------
+    AnalysisError
+        No release to look at, or as :func:`look`.
     """
     if len(spans) <= 1:
         only = spans[0].release_s if spans else None
@@ -283,9 +444,31 @@ def _joint_size(releases: int) -> int:
 def replay_releases(t_s: FloatArray, frame_vertical: FloatArray, head_vertical: FloatArray,
                     spans: Sequence[ReleaseSpan], params: PantographParams, baseline: Baseline,
                     noise_scale: tuple[float, float] = (1.0, 1.0)) -> FirmVerdict:
-    """Every look of the grid on a recorded test of several releases, release after release, until the verdict is
-    firm: what a live judge that keeps up decides (shapes, units and ``noise_scale`` as :func:`early_fit_data`;
-    ``spans`` the releases on ``t_s``'s clock, :func:`pantomon_core.io.events.release_spans`)."""
+    """Every look of the grid on a recorded test of several releases, release after release, until firm.
+
+    Parameters
+    ----------
+    t_s : ndarray of float, shape (n,)
+        The stamps, s (no gaps: validated and paired).
+    frame_vertical : ndarray of float, shape (n,)
+        The frame's vertical specific force (gravity included), m/s^2.
+    head_vertical : ndarray of float, shape (n,)
+        The head's, m/s^2.
+    spans : sequence of ReleaseSpan
+        The releases on the clock of ``t_s`` (:func:`pantomon_core.io.events.release_spans`).
+    params : PantographParams
+        The model identified from.
+    baseline : Baseline
+        What healthy looks like.
+    noise_scale : tuple of (float, float)
+        Per DOF, the factor of the noise measured in the hold
+        (:func:`pantomon_core.method.reconstruction.reconstruct`).
+
+    Returns
+    -------
+    FirmVerdict
+        What a live judge that keeps up decides: its firm verdict, the release and when, or none.
+    """
     rule = FirmVerdict(releases=len(spans))
     t = np.asarray(t_s, float)
     try:

@@ -34,9 +34,20 @@ UNIT_HISTORY = "unit_history"
 
 
 def baseline_digest(baseline: Baseline) -> str:
-    """A short hash of what a baseline judges with (kind, healthy parameters, mean, spread, its covariances (the
-    variation, the uncertainty of the mean and how well the two are known), number of recordings, false-alarm rate,
-    rate, topics; not its provenance or creation time): two judgements against the same numbers share it."""
+    """A short hash of what a baseline judges with: two judgements against the same numbers share it.
+
+    Parameters
+    ----------
+    baseline : Baseline
+        The baseline.
+
+    Returns
+    -------
+    str
+        16 hex digits of the SHA-256 of its kind, healthy parameters, mean, spread, covariances (the variation, the
+        uncertainty of the mean and how well the two are known), number of recordings, false-alarm rate, rate and
+        topics; not its provenance or creation time.
+    """
     data = {"kind": baseline.kind, "params": baseline.params.as_dict(), "param_mean": dict(baseline.param_mean),
             "param_spread": dict(baseline.param_spread), "n_recordings": baseline.n_recordings,
             "false_alarm_rate": baseline.false_alarm_rate, "rate_hz": baseline.rate_hz,
@@ -49,8 +60,17 @@ def baseline_digest(baseline: Baseline) -> str:
 
 @dataclass(frozen=True)
 class UnitBaseline:
-    """The baseline a test is judged against, in words, and how many healthy tests of its unit it comes from (0:
-    the fleet's baseline)."""
+    """The baseline a test is judged against, in words, and how many healthy tests of its unit it comes from.
+
+    Parameters
+    ----------
+    baseline : Baseline
+        The baseline.
+    description : str
+        It in words.
+    tests : int
+        The healthy tests of the unit it comes from; 0: the fleet's baseline.
+    """
 
     baseline: Baseline
     description: str
@@ -58,24 +78,59 @@ class UnitBaseline:
 
     @property
     def unit_history(self) -> bool:
+        """Whether it is the unit's own history (not the fleet's baseline)."""
         return self.tests > 0
 
 
 def usable(record: TestRecord) -> bool:
-    """A healthy test that can join a history: its four parameters identified, with their uncertainties (a test
-    recorded by a store of schema version 1 has none)."""
+    """Whether a stored test can join a history.
+
+    Parameters
+    ----------
+    record : TestRecord
+        The stored test.
+
+    Returns
+    -------
+    bool
+        Whether it is healthy, with its four parameters identified and their uncertainties (a test recorded by a
+        store of schema version 1 has none).
+    """
     return set(FITTED) <= set(record.params) and set(FITTED) <= set(record.sigmas)
 
 
 def unit_baseline(store: FleetStore, unit_id: str | None, before_s: float, prior: Baseline,
                   prior_description: str, min_history: int = DEFAULT_MIN_HISTORY,
                   exclude_digest: str | None = None) -> UnitBaseline:
-    """The baseline for a test of ``unit_id`` started at ``before_s`` (s since the epoch): its unit's own history
-    when the store holds ``min_history`` usable healthy tests of it started earlier (the one with
-    ``exclude_digest``, the test itself, left out), else ``prior`` (the fleet's).
+    """The baseline for a test of a unit.
 
-    Raises:
-        StoreError: the store cannot be read.
+    Parameters
+    ----------
+    store : FleetStore
+        The fleet store.
+    unit_id : str or None
+        The test's unit; None: not named (the fleet's baseline).
+    before_s : float
+        The test's start, s since the epoch: only tests started earlier count.
+    prior : Baseline
+        The fleet's baseline.
+    prior_description : str
+        It in words.
+    min_history : int
+        The fewest usable healthy tests of the unit its own history needs.
+    exclude_digest : str, optional
+        The digest of the test itself, left out.
+
+    Returns
+    -------
+    UnitBaseline
+        The unit's own history when the store holds ``min_history`` usable healthy tests of it started earlier,
+        else ``prior``.
+
+    Raises
+    ------
+    pantomon_core.errors.StoreError
+        The store cannot be read.
     """
     if unit_id is None:
         return UnitBaseline(prior, prior_description)
@@ -97,12 +152,31 @@ def unit_baseline(store: FleetStore, unit_id: str | None, before_s: float, prior
 
 def others_scatter(store: FleetStore, unit_id: str, before_s: float, exclude_digest: str | None = None,
                    left_out: list[str] | None = None) -> PooledScatter | None:
-    """The test-to-test variation measured on the store's other units: the usable healthy tests of each, started
-    before ``before_s`` (:func:`pantomon_core.method.history.fleet_scatter`); None when no other unit has two. A
-    unit whose healthy tests hold a damaged one is left out, named in ``left_out`` (unit and test).
+    """The test-to-test variation measured on the store's other units.
 
-    Raises:
-        StoreError: the store cannot be read.
+    Parameters
+    ----------
+    store : FleetStore
+        The fleet store.
+    unit_id : str
+        The unit judged, left out.
+    before_s : float
+        Only tests started before this, s since the epoch, count.
+    exclude_digest : str, optional
+        The digest of the test judged, left out.
+    left_out : list of str, optional
+        Filled with the units left out because their healthy tests hold a damaged one (unit and test).
+
+    Returns
+    -------
+    PooledScatter or None
+        The variation of the usable healthy tests of each other unit
+        (:func:`pantomon_core.method.history.fleet_scatter`); None when no other unit has two.
+
+    Raises
+    ------
+    pantomon_core.errors.StoreError
+        The store cannot be read.
     """
     groups = []
     for other in store.units():
@@ -123,8 +197,10 @@ def others_scatter(store: FleetStore, unit_id: str, before_s: float, exclude_dig
 
 def _series(records: Sequence[TestRecord]) -> tuple[list[dict[str, float]], list[dict[str, float]], list[float],
                                                     list[list[list[float]]] | None]:
-    """The tests' parameters, uncertainties, times and (when every one has it) covariances, as the history's
-    functions take them."""
+    """The tests' parameters, uncertainties, times and (when every one has it) covariances.
+
+    As the history's functions take them.
+    """
     params = [{k: float(r.params[k]) for k in FITTED} for r in records]
     sigmas = [{k: float(r.sigmas[k]) for k in FITTED} for r in records]
     covs = [[list(row) for row in r.covariance] for r in records] if all(r.covariance for r in records) else None
@@ -133,16 +209,47 @@ def _series(records: Sequence[TestRecord]) -> tuple[list[dict[str, float]], list
 
 def history_baseline(records: Sequence[TestRecord], prior: Baseline, unit_id: str | None = None,
                      pooled: PooledScatter | None = None) -> Baseline:
-    """The baseline of a unit's healthy tests (usable ones, in time order), with ``prior`` (the fleet's) and the
-    variation measured on other units (``pooled``) (:func:`pantomon_core.method.history.unit_history_baseline`)."""
+    """The baseline of a unit's healthy tests.
+
+    Parameters
+    ----------
+    records : sequence of TestRecord
+        The unit's usable healthy tests, in time order.
+    prior : Baseline
+        The fleet's baseline.
+    unit_id : str, optional
+        The unit, for the provenance.
+    pooled : PooledScatter, optional
+        The variation measured on other units.
+
+    Returns
+    -------
+    Baseline
+        :func:`pantomon_core.method.history.unit_history_baseline` of the tests.
+
+    Raises
+    ------
+    pantomon_core.errors.BaselineError
+        As :func:`pantomon_core.method.history.unit_history_baseline`.
+    """
     params, sigmas, times, covs = _series(records)
     return unit_history_baseline(params, sigmas, times, prior, covariances=covs, unit_id=unit_id,
                                  fleet_scatter=pooled)
 
 
 def unit_trend(records: Sequence[TestRecord]) -> TrendResult | None:
-    """The most significant drift of a unit's healthy tests over time (:func:`pantomon_core.method.history.trend`),
-    or None (too few tests, or no drift)."""
+    """The most significant drift of a unit's healthy tests over time.
+
+    Parameters
+    ----------
+    records : sequence of TestRecord
+        The unit's tests (the usable healthy ones count).
+
+    Returns
+    -------
+    TrendResult or None
+        :func:`pantomon_core.method.history.trend` of them; None with too few tests, or no drift.
+    """
     usable_records = [r for r in records if usable(r)]
     if not usable_records:
         return None
@@ -173,8 +280,30 @@ def _number(x: Any) -> float | None:
 
 def test_record(analysis: Mapping[str, Any], *, unit_id: str | None, test_id: str, started_s: float,
                 baseline: UnitBaseline, source: str, digest: str) -> TestRecord:
-    """The store's record of a judged test from its analysis (``AnalysisResult.as_dict()``, the JSON of
-    ``pantomon analyse --json``) and the baseline it was judged against."""
+    """The store's record of a judged test.
+
+    Parameters
+    ----------
+    analysis : mapping of str to object
+        Its analysis: ``AnalysisResult.as_dict()``, the JSON of ``pantomon analyse --json``.
+    unit_id : str or None
+        Its unit; None: not named.
+    test_id : str
+        Its id.
+    started_s : float
+        Its start, s since the epoch.
+    baseline : UnitBaseline
+        The baseline it was judged against.
+    source : str
+        The recording (a bag's path).
+    digest : str
+        The recording's digest (:func:`pantomon_core.io.fleet.bag_digest`).
+
+    Returns
+    -------
+    TestRecord
+        The record to store.
+    """
     fault = analysis.get("fault") if isinstance(analysis.get("fault"), Mapping) else None
     found = analysis.get("identification")
     ident: Mapping[str, Any] = found if isinstance(found, Mapping) else {}

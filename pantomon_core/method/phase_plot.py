@@ -54,7 +54,18 @@ VELOCITY_NOISE_WINDOW_S = 0.05
 
 
 def frame_labels(n: int) -> list[str]:
-    """A, B, ..., Z, AA, AB, ... for the frame DOF."""
+    """The labels of the frame DOF's reference points.
+
+    Parameters
+    ----------
+    n : int
+        How many labels.
+
+    Returns
+    -------
+    list of str
+        A, B, ..., Z, AA, AB, ...
+    """
     out = []
     for i in range(n):
         s = ""
@@ -69,12 +80,34 @@ def frame_labels(n: int) -> list[str]:
 
 
 def head_labels(n: int) -> list[str]:
-    """alpha, beta, ..., omega, alpha2, ... for the pan-head DOF."""
+    """The labels of the pan-head DOF's reference points.
+
+    Parameters
+    ----------
+    n : int
+        How many labels.
+
+    Returns
+    -------
+    list of str
+        alpha, beta, ..., omega, alpha2, ...
+    """
     return [GREEK[i % 24] + ("" if i < 24 else str(i // 24 + 1)) for i in range(n)]
 
 
 def label_symbol(label: str) -> str:
-    """The label as printed: ``beta`` as β, ``alpha2`` as α2, frame labels as they are."""
+    """A label as printed.
+
+    Parameters
+    ----------
+    label : str
+        The label (:func:`frame_labels`, :func:`head_labels`).
+
+    Returns
+    -------
+    str
+        ``beta`` as β, ``alpha2`` as α2, frame labels as they are.
+    """
     base = label.rstrip("0123456789")
     if base in GREEK:
         return _GREEK_SYMBOLS[GREEK.index(base)] + label[len(base):]
@@ -85,11 +118,16 @@ def label_symbol(label: str) -> str:
 class ReferencePoint:
     """A zero-velocity instant of a DOF after the release.
 
-    Attributes:
-        label: A, B, ... (frame) or alpha, beta, ... (pan head).
-        t_s: time from the release, s (sub-sample interpolated).
-        x_m: displacement there, m.
-        v_mps: velocity there, m/s (zero up to interpolation).
+    Parameters
+    ----------
+    label : str
+        A, B, ... (frame) or alpha, beta, ... (pan head).
+    t_s : float
+        The time from the release, s (sub-sample interpolated).
+    x_m : float
+        The displacement there, m.
+    v_mps : float
+        The velocity there, m/s (zero up to interpolation).
     """
 
     label: str
@@ -98,6 +136,13 @@ class ReferencePoint:
     v_mps: float
 
     def as_dict(self) -> dict[str, Any]:
+        """The point as the JSON results carry it.
+
+        Returns
+        -------
+        dict of str to object
+            Every field, by name.
+        """
         return {"label": self.label, "t_s": self.t_s, "x_m": self.x_m, "v_mps": self.v_mps}
 
 
@@ -105,6 +150,24 @@ def reference_points(traj: DofTrajectory, labels: str = "frame", min_relative_st
                      noise_std_mps: float = 0.0) -> list[ReferencePoint]:
     """Zero-velocity instants after the release, sub-sample interpolated, labelled in time order.
 
+    Parameters
+    ----------
+    traj : DofTrajectory
+        The DOF's trajectory from the release.
+    labels : str
+        ``frame`` (A, B, ...), else the pan head's (alpha, beta, ...).
+    min_relative_step : float
+        The band the velocity must leave between two points, relative to its largest value.
+    noise_std_mps : float
+        The velocity's noise, m/s (:func:`velocity_noise_mps`).
+
+    Returns
+    -------
+    list of ReferencePoint
+        The points, in time order.
+
+    Notes
+    -----
     The release itself (where the velocity is zero too) is excluded. A crossing counts only after the
     velocity has left a band of ``max(4 noise_std_mps, min_relative_step * max|v|)`` since the previous one,
     so noise near rest adds no spurious points.
@@ -134,13 +197,37 @@ def reference_points(traj: DofTrajectory, labels: str = "frame", min_relative_st
 
 
 def pair_distances(points: list[ReferencePoint]) -> list[float]:
-    """Phase-plane distances of the disjoint pairs A-B, C-D, E-F, ... (m; |dx| at zero velocity)."""
+    """The phase-plane distances of the disjoint pairs A-B, C-D, E-F, ...
+
+    Parameters
+    ----------
+    points : list of ReferencePoint
+        The reference points, in time order.
+
+    Returns
+    -------
+    list of float
+        Each pair's ``|dx|`` at zero velocity, m.
+    """
     return [float(np.hypot(points[i + 1].x_m - points[i].x_m, points[i + 1].v_mps - points[i].v_mps))
             for i in range(0, len(points) - 1, 2)]
 
 
 def discrepancy(measured: list[float], reference: list[float]) -> list[float]:
-    """|d_measured - d_reference| / d_reference x 100 for the pairs both have."""
+    """The paper's discrepancy index of each pair.
+
+    Parameters
+    ----------
+    measured : list of float
+        The test's pair distances, m.
+    reference : list of float
+        The healthy model's, m.
+
+    Returns
+    -------
+    list of float
+        ``|d_measured - d_reference| / d_reference x 100``, %, for the pairs both have.
+    """
     return [abs(m - r) / r * 100.0 for m, r in zip(measured, reference, strict=False) if r > 0]
 
 
@@ -148,14 +235,23 @@ def discrepancy(measured: list[float], reference: list[float]) -> list[float]:
 class DofResult:
     """The phase-plot features of one DOF against the healthy reference.
 
-    Attributes:
-        reference_points: the zero-velocity points of the test's phase plot.
-        pair_distances_m: its pair distances, m; reference_pair_distances_m: the healthy model's.
-        discrepancy_percent: the index of each defined pair (the leading pairs clear of the noise), %.
-        healthy_spread_percent: the 1-sigma of a healthy pantograph's discrepancy of each defined pair (signed
-            index ``100 (d / d_healthy - 1)``), %.
-        z: each defined pair's signed discrepancy over its healthy spread.
-        pair_noise_m: the noise of a reconstructed pair distance, m.
+    Parameters
+    ----------
+    reference_points : list of ReferencePoint
+        The zero-velocity points of the test's phase plot.
+    pair_distances_m : list of float
+        Its pair distances, m.
+    reference_pair_distances_m : list of float
+        The healthy model's, m.
+    discrepancy_percent : list of float
+        The index of each defined pair (the leading pairs clear of the noise), %.
+    healthy_spread_percent : list of float
+        The 1-sigma of a healthy pantograph's discrepancy of each defined pair (signed index ``100 (d / d_healthy
+        - 1)``), %.
+    z : list of float
+        Each defined pair's signed discrepancy over its healthy spread.
+    pair_noise_m : float
+        The noise of a reconstructed pair distance, m.
     """
 
     reference_points: list[ReferencePoint]
@@ -167,6 +263,13 @@ class DofResult:
     pair_noise_m: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
+        """The DOF's features as the JSON results carry them.
+
+        Returns
+        -------
+        dict of str to object
+            The points, the distances, the indices and their spread, and the pair noise.
+        """
         return {
             "reference_points": [p.as_dict() for p in self.reference_points],
             "pair_distances_m": self.pair_distances_m,
@@ -182,13 +285,17 @@ class DofResult:
 class HealthySpread:
     """What a healthy pantograph's pair distances do, for :func:`phase_indices`.
 
-    Attributes:
-        sensitivity: per DOF (``frame``, ``head``), the derivative of each healthy pair distance's logarithm in the
-            logarithms of c_p, k_p, k_s, m_s, shape (pairs, 4) (fewer rows than pairs: the later ones unknown).
-        covariance: the covariance of a healthy test's log-parameters about the model's (the baseline's healthy
-            variation, plus this test's identification uncertainty), (4, 4).
-        uncertainty: how well ``covariance`` is known (the baseline's ``Omega``: degrees of freedom ``(a' V a / a'
-            Omega a)^2``; zero: known), (4, 4).
+    Parameters
+    ----------
+    sensitivity : dict of str to ndarray of float, shape (pairs, 4)
+        Per DOF (``frame``, ``head``), the derivative of each healthy pair distance's logarithm in the logarithms of
+        c_p, k_p, k_s and m_s (fewer rows than pairs: the later ones unknown).
+    covariance : ndarray of float, shape (4, 4)
+        The covariance of a healthy test's log-parameters about the model's (the baseline's healthy variation, plus
+        this test's identification uncertainty).
+    uncertainty : ndarray of float, shape (4, 4)
+        How well ``covariance`` is known (the baseline's ``Omega``: degrees of freedom ``(a' V a / a' Omega a)^2``;
+        zero: known).
     """
 
     sensitivity: dict[str, npt.NDArray[np.float64]]
@@ -197,18 +304,40 @@ class HealthySpread:
 
 
 def velocity_noise_mps(rec: Reconstruction) -> float:
-    """The velocity's jitter (m/s): zero crossings closer than that to the previous one are noise. The smoother's
-    own standard deviation; for an integration, the acceleration noise integrated over
-    :data:`VELOCITY_NOISE_WINDOW_S`."""
+    """The velocity's jitter: zero crossings closer than that to the previous one are noise.
+
+    Parameters
+    ----------
+    rec : Reconstruction
+        The test's reconstruction.
+
+    Returns
+    -------
+    float
+        The jitter, m/s: the smoother's own standard deviation; for an integration, the acceleration noise
+        integrated over :data:`VELOCITY_NOISE_WINDOW_S`.
+    """
     if rec.method == "smoother":
         return float(max(rec.velocity_std_mps))
     return float(max(rec.noise_std_mps2) / rec.rate_hz * np.sqrt(rec.rate_hz * VELOCITY_NOISE_WINDOW_S))
 
 
 def pair_noise_m(rec: Reconstruction, dof: int) -> float:
-    """The noise of a reconstructed pair distance of one DOF (0 frame, 1 head), m: two displacements' worth of the
-    smoother's standard deviation; for an integration, the random walk of the noise over the response's first 10 s
-    (``sigma_a / rate sqrt(n^3 / 3)``)."""
+    """The noise of a reconstructed pair distance of one DOF.
+
+    Parameters
+    ----------
+    rec : Reconstruction
+        The test's reconstruction.
+    dof : int
+        0 frame, 1 head.
+
+    Returns
+    -------
+    float
+        The noise, m: two displacements' worth of the smoother's standard deviation; for an integration, the
+        random walk of the noise over the response's first 10 s (``sigma_a / rate sqrt(n^3 / 3)``).
+    """
     if rec.method == "smoother":
         return float(np.sqrt(2.0) * rec.displacement_std_m[dof])
     n = 10.0 * rec.rate_hz
@@ -227,9 +356,23 @@ def _tail_z(z: float, nu: float) -> float:
 
 def phase_indices(rec: Reconstruction, reference: tuple[DofTrajectory, DofTrajectory],
                   spread: HealthySpread | None = None) -> dict[str, DofResult]:
-    """Reference points, pair distances and discrepancies of both DOFs of a reconstructed test against the
-    healthy model's response to the same test (``reference``: frame, head), with each defined pair's healthy
-    spread and ``z`` when ``spread`` is given."""
+    """The paper's features of both DOFs of a reconstructed test against the healthy model's response to it.
+
+    Parameters
+    ----------
+    rec : Reconstruction
+        The test's reconstruction.
+    reference : tuple of (DofTrajectory, DofTrajectory)
+        The healthy model's response to the same test (frame, head).
+    spread : HealthySpread, optional
+        What a healthy pantograph's pair distances do; None: no spread or ``z``.
+
+    Returns
+    -------
+    dict of str to DofResult
+        Per DOF (``frame``, ``head``): reference points, pair distances and discrepancies, with each defined
+        pair's healthy spread and ``z`` when ``spread`` is given.
+    """
     noise = velocity_noise_mps(rec)
     out: dict[str, DofResult] = {}
     for k, (name, measured, model) in enumerate((("frame", rec.frame, reference[0]), ("head", rec.head, reference[1]))):
@@ -262,9 +405,21 @@ def phase_indices(rec: Reconstruction, reference: tuple[DofTrajectory, DofTrajec
 
 @dataclass(frozen=True)
 class IndexTest:
-    """The paper's detector on one test: the verdict (``HEALTHY``, ``FAULTY`` or ``UNKNOWN``), why, the largest
-    ``|z|`` of the pairs looked at and the threshold it was held against (None when not judged), and how many pairs
-    were looked at."""
+    """The paper's detector on one test.
+
+    Parameters
+    ----------
+    verdict : str
+        ``HEALTHY``, ``FAULTY`` or ``UNKNOWN``.
+    reason : str
+        Why.
+    statistic : float or None
+        The largest ``|z|`` of the pairs looked at; None when not judged.
+    threshold : float or None
+        The threshold it was held against; None when not judged.
+    pairs : int
+        How many pairs were looked at.
+    """
 
     verdict: str
     reason: str
@@ -273,22 +428,55 @@ class IndexTest:
     pairs: int = 0
 
     def as_dict(self) -> dict[str, Any]:
+        """The detector's result as the JSON results carry it.
+
+        Returns
+        -------
+        dict of str to object
+            Every field, ``statistic`` as ``max_abs_z``.
+        """
         return {"verdict": self.verdict, "reason": self.reason, "max_abs_z": self.statistic,
                 "threshold": self.threshold, "pairs": self.pairs}
 
 
 def index_threshold(false_alarm_rate: float, pairs: int) -> float:
-    """The ``|z|`` a healthy pantograph's pair exceeds with probability ``false_alarm_rate / pairs``: so that it
-    exceeds it on any of ``pairs`` pairs with at most ``false_alarm_rate`` (two-sided, Bonferroni)."""
+    """The threshold of the paper's detector.
+
+    Parameters
+    ----------
+    false_alarm_rate : float
+        The stated false-alarm rate.
+    pairs : int
+        How many pairs are looked at.
+
+    Returns
+    -------
+    float
+        The ``|z|`` a healthy pantograph's pair exceeds with probability ``false_alarm_rate / pairs``: so that it
+        exceeds it on any of ``pairs`` pairs with at most ``false_alarm_rate`` (two-sided, Bonferroni).
+    """
     from pantomon_core.stats import normal_isf
 
     return float(normal_isf(false_alarm_rate / (2.0 * max(1, pairs))))
 
 
 def index_test(dofs: dict[str, DofResult], false_alarm_rate: float) -> IndexTest:
-    """The paper's detector with a stated false-alarm rate: the first :data:`PAIR_COUNT` defined pairs of each DOF,
-    FAULTY when one's ``|z|`` exceeds :func:`index_threshold`, HEALTHY otherwise; UNKNOWN with fewer than
-    :data:`MIN_PAIRS` defined pairs (the response too small for the noise, or not a release)."""
+    """The paper's detector with a stated false-alarm rate.
+
+    Parameters
+    ----------
+    dofs : dict of str to DofResult
+        Both DOFs' features (:func:`phase_indices`, with a spread).
+    false_alarm_rate : float
+        The stated false-alarm rate.
+
+    Returns
+    -------
+    IndexTest
+        On the first :data:`PAIR_COUNT` defined pairs of each DOF: FAULTY when one's ``|z|`` exceeds
+        :func:`index_threshold`, HEALTHY otherwise; UNKNOWN with fewer than :data:`MIN_PAIRS` defined pairs (the
+        response too small for the noise, or not a release).
+    """
     used = [(name, j + 1, z) for name, r in dofs.items() for j, z in enumerate(r.z[:PAIR_COUNT])]
     if len(used) < MIN_PAIRS:
         counts = ", ".join(f"{name} {len(r.z[:PAIR_COUNT])}" for name, r in dofs.items())

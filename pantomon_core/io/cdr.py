@@ -216,6 +216,11 @@ def decode_string(raw: bytes | memoryview) -> str | None:
     str or None
         The message's ``data``; None when the record is not a little-endian String record (another encoding,
         cut short, a length that does not fit, no NUL, not UTF-8).
+
+    Examples
+    --------
+    >>> decode_string(encode_string("start")), decode_string(bytes(4))
+    ('start', None)
     """
     data = bytes(raw)
     if len(data) < STRING_HEAD.size + 1:

@@ -521,6 +521,15 @@ def samples_within(stamps_s: FloatArray, xyz: FloatArray, start_s: float, end_s:
         The stamps inside the window, in the order given (a copy).
     xyz : ndarray of float, shape (m, 3)
         Their readings (a copy).
+
+    Examples
+    --------
+    Both ends of the window are in it:
+
+    >>> import numpy as np
+    >>> t, xyz = samples_within(np.array([0.0, 0.5, 1.0, 1.5]), np.arange(12.0).reshape(4, 3), 0.5, 1.0)
+    >>> t.tolist(), xyz[:, 0].tolist()
+    ([0.5, 1.0], [3.0, 6.0])
     """
     keep = (stamps_s >= start_s) & (stamps_s <= end_s)
     return stamps_s[keep].copy(), xyz[keep].copy()

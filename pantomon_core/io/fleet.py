@@ -1,5 +1,7 @@
-"""The fleet store: every judged test of every pantograph, in an embedded SQLite file (a path) or a PostgreSQL
-database (a ``postgresql://`` URL, for an operator whose rigs share one store).
+"""The fleet store: every judged test of every pantograph.
+
+It is an embedded SQLite file (a path) or a PostgreSQL database (a ``postgresql://`` URL, for an operator whose rigs
+share one store).
 
 One row per judged test (:class:`TestRecord`): the unit (the pantograph's serial) and the test id, the test's start,
 the verdict and its reason, the fault's kind, severity and uncertainty, the identified parameters (c_p N s/m, k_p
@@ -88,23 +90,54 @@ def _now_iso() -> str:
 class TestRecord:
     """One judged test as the store keeps it.
 
-    Attributes:
-        unit_id: the pantograph's serial (None: not named; such a test is in no unit's history).
-        test_id: the test's id (its events'; a bag without events: the bag's name).
-        started_s: the test's start, s since the epoch (UTC; ROS time of its start event).
-        verdict, reason: HEALTHY, DEGRADED, FAULTY or UNKNOWN, and why.
-        fault_type, fault_severity, fault_uncertainty: the fault found (DEGRADED, FAULTY): its kind, the fraction
-            and its 95 % half-width (None when there is none or it was not estimated).
-        params: identified c_p (N s/m), k_p (N/m), k_s (N/m), m_s (kg); empty when not identified.
-        sigmas: their relative 1-sigma uncertainties from the test's noise (empty: unknown).
-        covariance: their relative covariance, 4 x 4 in the order c_p, k_p, k_s, m_s (empty: unknown).
-        z: each parameter's z against the baseline; threshold: the detection threshold on it (None: not judged).
-        baseline_kind, baseline_digest, baseline: the baseline judged against (``model``, ``recordings``,
-            ``unit_history``, ...), a digest of its numbers, and in words.
-        source: where the test came from: a bag's path, or ``live:<node>``.
-        digest: ``sha256:...`` of the source (:func:`bag_digest`; a live test: of its samples), the test's key.
-        software_version: pantomon's version that judged it.
-        recorded: when the store took it (ISO 8601 UTC; set by the store).
+    Parameters
+    ----------
+    unit_id : str or None
+        The pantograph's serial; None: not named (such a test is in no unit's history).
+    test_id : str
+        The test's id (its events'; a bag without events: the bag's name).
+    started_s : float
+        The test's start, s since the epoch (UTC; ROS time of its start event).
+    verdict : str
+        HEALTHY, DEGRADED, FAULTY or UNKNOWN.
+    reason : str
+        Why.
+    fault_type : str or None
+        The fault found (DEGRADED, FAULTY); None when there is none.
+    fault_severity : float or None
+        Its severity, a fraction; None when there is none or it was not estimated.
+    fault_uncertainty : float or None
+        The severity's 95 % half-width; None likewise.
+    params : mapping of str to float
+        The identified c_p (N s/m), k_p (N/m), k_s (N/m) and m_s (kg); empty when not identified.
+    sigmas : mapping of str to float
+        Their relative 1-sigma uncertainties from the test's noise; empty: unknown.
+    covariance : sequence of sequence of float, shape (4, 4)
+        Their relative covariance in the order c_p, k_p, k_s, m_s; empty: unknown.
+    z : mapping of str to float
+        Each parameter's z against the baseline.
+    threshold : float or None
+        The detection threshold on it; None: not judged.
+    baseline_kind : str
+        The baseline judged against: ``model``, ``recordings``, ``unit_history``, ...
+    baseline_digest : str
+        A digest of its numbers.
+    baseline : str
+        It in words.
+    source : str
+        Where the test came from: a bag's path, or ``live:<node>``.
+    digest : str
+        ``sha256:...`` of the source (:func:`bag_digest`; a live test: of its samples), the test's key.
+    software_version : str
+        pantomon's version that judged it.
+    recorded : str or None
+        When the store took it (ISO 8601 UTC; set by the store); None: not stored yet.
+
+    Raises
+    ------
+    StoreError
+        An invalid unit id, no test id, digest or verdict, a start that is no time, or values or a covariance
+        that are not finite numbers.
     """
 
     unit_id: str | None
@@ -129,6 +162,7 @@ class TestRecord:
     recorded: str | None = None
 
     def __post_init__(self) -> None:
+        """Refuse an invalid record (see Raises)."""
         try:
             if self.unit_id is not None:
                 check_unit_id(self.unit_id)
@@ -164,16 +198,29 @@ class TestRecord:
 
     @property
     def healthy(self) -> bool:
+        """Whether the test was judged HEALTHY."""
         return self.verdict == HEALTHY
 
     def fault(self) -> dict[str, Any] | None:
-        """The fault as a verdict message carries it (``type``, ``severity``, ``uncertainty``), or None."""
+        """The fault as a verdict message carries it.
+
+        Returns
+        -------
+        dict of str to object or None
+            ``type``, ``severity`` and ``uncertainty``; None when the test has no fault.
+        """
         if self.fault_type is None:
             return None
         return {"type": self.fault_type, "severity": self.fault_severity, "uncertainty": self.fault_uncertainty}
 
     def as_dict(self) -> dict[str, Any]:
-        """The record as JSON (``pantomon history --json``)."""
+        """The record as JSON.
+
+        Returns
+        -------
+        dict of str to object
+            What ``pantomon history --json`` prints of it.
+        """
         return {"test_id": self.test_id, "unit_id": self.unit_id, "time": self.started, "time_s": self.started_s,
                 "verdict": self.verdict, "fault": self.fault(), "reason": self.reason, "params": dict(self.params),
                 "sigmas": dict(self.sigmas), "covariance": [list(row) for row in self.covariance] or None,
@@ -189,12 +236,24 @@ TestRecord.__test__ = False  # type: ignore[attr-defined]
 
 # --- what a bag gives a record ---------------------------------------------------------------------------------
 def bag_digest(path: str | Path) -> str:
-    """``sha256:<hex>`` of a bag's content: for a bag directory, of its files (recursively) in the order of their
-    paths relative to it, each as its relative POSIX path, a NUL, its size in bytes in decimal, a NUL and its
-    bytes; for a bare storage file (``.mcap``, ``.db3``), of its bytes. A bag copied or renamed keeps its digest.
+    """The digest of a bag's content: a bag copied or renamed keeps it.
 
-    Raises:
-        StoreError: the bag cannot be read.
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The bag: its directory, or a bare storage file (``.mcap``, ``.db3``).
+
+    Returns
+    -------
+    str
+        ``sha256:<hex>``: for a bag directory, of its files (recursively) in the order of their paths relative to
+        it, each as its relative POSIX path, a NUL, its size in bytes in decimal, a NUL and its bytes; for a bare
+        storage file, of its bytes.
+
+    Raises
+    ------
+    StoreError
+        The bag cannot be read.
     """
     bag = Path(path)
     h = hashlib.sha256()
@@ -219,12 +278,27 @@ def _hash_file(h: Any, path: Path) -> None:
 
 
 def bag_identity(path: str | Path, unit_id: str | None = None) -> TestIdentity:
-    """Which test a bag holds (:func:`pantomon_core.io.events.test_identity`): its start event's test id and stamp,
-    else the bag's name and its first message's time; its unit from its events, else ``unit_id``.
+    """Which test a bag holds (:func:`pantomon_core.io.events.test_identity`).
 
-    Raises:
-        BagError: the bag cannot be read.
-        AnalysisError: its events name another unit than ``unit_id``, or several.
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The bag.
+    unit_id : str, optional
+        The unit, for a bag whose events name none.
+
+    Returns
+    -------
+    TestIdentity
+        Its start event's test id and stamp, else the bag's name and its first message's time; its unit from its
+        events, else ``unit_id``.
+
+    Raises
+    ------
+    BagError
+        The bag cannot be read.
+    pantomon_core.errors.AnalysisError
+        Its events name another unit than ``unit_id``, or several.
     """
     from rosbags.rosbag2 import Reader
 
@@ -349,8 +423,21 @@ def _optional(x: Any, column: str) -> float | None:
 
 @dataclass(frozen=True)
 class DamagedRow:
-    """A stored test that cannot be read back: its row, unit and test as far as they can be read, and what is
-    wrong with it."""
+    """A stored test that cannot be read back.
+
+    Parameters
+    ----------
+    row_id : int
+        Its row.
+    unit_id : str or None
+        Its unit, as far as it can be read.
+    test_id : str
+        Its test id, likewise.
+    started : str
+        Its start (ISO 8601), likewise; empty: unreadable.
+    what : str
+        What is wrong with it.
+    """
 
     row_id: int
     unit_id: str | None
@@ -359,6 +446,13 @@ class DamagedRow:
     what: str
 
     def describe(self) -> str:
+        """The damaged row in words.
+
+        Returns
+        -------
+        str
+            ``test T of unit U (row N, started ...): what``.
+        """
         unit = f"unit {self.unit_id}" if self.unit_id is not None else "no unit"
         return f"test {self.test_id} of {unit} (row {self.row_id}, started {self.started or '?'}): {self.what}"
 
@@ -389,8 +483,21 @@ def _decode(row: Sequence[Any]) -> TestRecord | DamagedRow:
 
 @dataclass(frozen=True)
 class StoreCheck:
-    """What :meth:`FleetStore.check` found: the store's schema version, how many tests of how many units it
-    holds, and each problem in words (none: intact)."""
+    """What :meth:`FleetStore.check` found.
+
+    Parameters
+    ----------
+    location : str
+        The store, in words.
+    schema_version : int
+        Its schema version.
+    tests : int
+        How many tests it holds.
+    units : int
+        Of how many units.
+    problems : tuple of str
+        Each problem in words; none: intact.
+    """
 
     location: str
     schema_version: int
@@ -400,6 +507,7 @@ class StoreCheck:
 
     @property
     def ok(self) -> bool:
+        """Whether the store is intact (no problem found)."""
         return not self.problems
 
 
@@ -409,14 +517,17 @@ CHECK_MAX_PROBLEMS = 100
 
 # --- the store -------------------------------------------------------------------------------------------------
 class FleetStore:
-    """A fleet store (see the module docstring); use :func:`open_store`. A context manager (closes on exit); one
-    store object per thread.
+    """A fleet store (see the module docstring); use :func:`open_store`.
 
-    Attributes:
-        location: where it is, in words (a PostgreSQL address without its password).
-        schema_version: the schema it is at (a store read as it is may be at an older one).
-        read_only: opened only to read: nothing is created, migrated or written, and :meth:`record` refuses.
-        migrated_from: the schema version it was migrated from when it was opened (None: it was not).
+    A context manager (closes on exit); one store object per thread. Its ``location`` is where it is, in words (a
+    PostgreSQL address without its password); ``schema_version`` the schema it is at (a store read as it is may
+    be at an older one); ``migrated_from`` the schema version it was migrated from when it was opened (None: it was
+    not).
+
+    Parameters
+    ----------
+    read_only : bool
+        Opened only to read: nothing is created, migrated or written, and :meth:`record` refuses.
     """
 
     dialect: _Dialect
@@ -441,12 +552,21 @@ class FleetStore:
         yield  # pragma: no cover
 
     def close(self) -> None:
+        """Close the store's connection (each kind of store its own).
+
+        Raises
+        ------
+        NotImplementedError
+            On the base class: a kind of store closes its own connection.
+        """
         raise NotImplementedError
 
     def __enter__(self) -> FleetStore:
+        """The store itself, closed on exit."""
         return self
 
     def __exit__(self, *exc: object) -> None:
+        """Close the store, whether or not an exception ended the block."""
         self.close()
 
     def _fetch(self, query: str, args: Sequence[Any] = ()) -> list[tuple[Any, ...]]:
@@ -482,8 +602,24 @@ class FleetStore:
 
     # --- writing --------------------------------------------------------------------------------------------
     def record(self, rec: TestRecord) -> bool:
-        """Keep one judged test, in one transaction. Returns True when it is new, False when the store holds it
-        already (the same digest, or the same unit, test id and start): nothing is then written."""
+        """Keep one judged test, in one transaction.
+
+        Parameters
+        ----------
+        rec : TestRecord
+            The test.
+
+        Returns
+        -------
+        bool
+            True when it is new; False when the store holds it already (the same digest, or the same unit, test id
+            and start): nothing is then written.
+
+        Raises
+        ------
+        StoreError
+            The store was opened only to read, or cannot be written (the driver's error in words).
+        """
         if self.read_only:
             raise StoreError(f"fleet store {self.location} was opened only to read: test {rec.test_id} not recorded")
         query = (f"INSERT INTO tests ({', '.join(_COLUMNS)}) VALUES ({', '.join('?' * len(_COLUMNS))}) "
@@ -523,37 +659,104 @@ class FleetStore:
         return out
 
     def history(self, unit_id: str) -> list[TestRecord]:
-        """Every test of the unit, in the order of their start times.
+        """Every test of a unit.
 
-        Raises:
-            DamagedRecordError: one of them cannot be read back (named with its unit and test).
+        Parameters
+        ----------
+        unit_id : str
+            The unit.
+
+        Returns
+        -------
+        list of TestRecord
+            Its tests, in the order of their start times.
+
+        Raises
+        ------
+        pantomon_core.errors.DamagedRecordError
+            One of them cannot be read back (named with its unit and test).
+        StoreError
+            The store cannot be read.
         """
         return self._records("unit_id = ?", (unit_id,))
 
     def healthy_history(self, unit_id: str, before_s: float | None = None) -> list[TestRecord]:
-        """The unit's tests judged HEALTHY (started before ``before_s``, s since the epoch, when given), in time
-        order: what its own history baseline is made of.
+        """A unit's tests judged HEALTHY: what its own history baseline is made of.
 
-        Raises:
-            DamagedRecordError: one of them cannot be read back (named with its unit and test).
+        Parameters
+        ----------
+        unit_id : str
+            The unit.
+        before_s : float, optional
+            Only tests started before this, s since the epoch; None: all.
+
+        Returns
+        -------
+        list of TestRecord
+            Those tests, in time order.
+
+        Raises
+        ------
+        pantomon_core.errors.DamagedRecordError
+            One of them cannot be read back (named with its unit and test).
+        StoreError
+            The store cannot be read.
         """
         if before_s is None:
             return self._records("unit_id = ? AND verdict = ?", (unit_id, HEALTHY))
         return self._records("unit_id = ? AND verdict = ? AND started_s < ?", (unit_id, HEALTHY, float(before_s)))
 
     def existing(self, rec: TestRecord) -> TestRecord | None:
-        """The stored record that ``rec`` repeats (same digest, or same unit, test id and start), else None."""
+        """The stored record a test repeats.
+
+        Parameters
+        ----------
+        rec : TestRecord
+            The test.
+
+        Returns
+        -------
+        TestRecord or None
+            The stored record of the same digest, or of the same unit, test id and start; None when there is none.
+
+        Raises
+        ------
+        pantomon_core.errors.StoreError
+            The store cannot be read, or that record cannot be read back.
+        """
         found = self._records("(digest = ? OR (unit_id = ? AND test_id = ? AND started_s = ?))",
                               (rec.digest, rec.unit_id, rec.test_id, float(rec.started_s)))
         return found[0] if found else None
 
     def units(self) -> list[str]:
-        """The units the store holds tests of, sorted."""
+        """The units the store holds tests of.
+
+        Returns
+        -------
+        list of str
+            Their ids, sorted.
+
+        Raises
+        ------
+        pantomon_core.errors.StoreError
+            The store cannot be read.
+        """
         return [str(r[0]) for r in self._read("SELECT DISTINCT unit_id FROM tests WHERE unit_id IS NOT NULL "
                                               "ORDER BY unit_id")]
 
     def count(self) -> int:
-        """How many tests the store holds."""
+        """How many tests the store holds.
+
+        Returns
+        -------
+        int
+            The tests, duplicates left out.
+
+        Raises
+        ------
+        pantomon_core.errors.StoreError
+            The store cannot be read.
+        """
         live = _NOT_DUPLICATE[min(self.schema_version, SCHEMA_VERSION)]
         return int(self._read(f"SELECT COUNT(*) FROM tests WHERE {live}")[0][0])
 
@@ -563,8 +766,14 @@ class FleetStore:
         return []
 
     def check(self) -> StoreCheck:
-        """The full check: the database's own (SQLite: ``PRAGMA integrity_check``), every stored test read back
-        (each damaged one named with its unit and test), and each test kept once (no two with one identity)."""
+        """The full check of the store.
+
+        Returns
+        -------
+        StoreCheck
+            What the database's own check (SQLite: ``PRAGMA integrity_check``) found, every stored test read back
+            (each damaged one named with its unit and test), and each test kept once (no two with one identity).
+        """
         problems = self._storage_problems()
         tests = units = 0
         try:
@@ -585,8 +794,11 @@ T = TypeVar("T")
 
 
 def _when_free(step: Callable[[], T], timeout_s: float = BUSY_TIMEOUT_S) -> T:
-    """``step()``, tried again while SQLite reports the database locked or busy (what its busy timeout does not
-    cover: a change of journal mode, a read while another connection changes it), for up to ``timeout_s``."""
+    """``step()``, tried again while SQLite reports the database locked or busy, for up to ``timeout_s``.
+
+    That is what its busy timeout does not cover: a change of journal mode, a read while another connection
+    changes it.
+    """
     deadline = time.monotonic() + timeout_s
     delay = 0.005
     while True:
@@ -606,6 +818,26 @@ _ROW_IN_CHECK = re.compile(r"\brow (\d+)\b")
 class SqliteStore(FleetStore):
     """A store in one SQLite file (see the module docstring).
 
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The file.
+    create : bool
+        Create it when missing or empty (to write).
+    read_only : bool
+        Open it only to read.
+    verify : bool
+        Run SQLite's full integrity check first (off only for :meth:`FleetStore.check`, which lists what it
+        finds).
+
+    Raises
+    ------
+    StoreError
+        Corrupt, damaged, not a pantomon store, of a newer schema, missing (to read, or ``create=False``),
+        read-only (to write); with the reason (nothing is written then).
+
+    Notes
+    -----
     Opened to write, it is created when missing or empty, switched to the WAL journal and migrated; opened to
     read (``read_only``), it is opened with ``mode=ro`` (a file in a directory this process cannot write, of a
     store whose last writer closed it, as ``immutable``: SQLite cannot keep its shared-memory index there) and
@@ -770,12 +1002,15 @@ class SqliteStore(FleetStore):
         self.conn.execute("COMMIT")
 
     def close(self) -> None:
+        """Close the file's connection."""
         self.conn.close()
 
 
 def _version_of(store: FleetStore, tables: set[str]) -> int:
-    """The schema version of a store whose tables are ``tables`` (0: none, a new store); refuses a database that
-    is not a pantomon store."""
+    """The schema version of a store whose tables are ``tables`` (0: none, a new store).
+
+    Refuses a database that is not a pantomon store.
+    """
     if not tables:
         return 0
     if not {"store_info", "schema_version", "tests"} <= tables:
@@ -793,10 +1028,24 @@ def _version_of(store: FleetStore, tables: set[str]) -> int:
 
 
 class PostgresStore(FleetStore):
-    """A store in a PostgreSQL database (its tables in the schema :data:`PG_SCHEMA`), through psycopg 3 (the
-    ``fleet`` extra), imported only here. ``address``: a libpq URI or keyword/value string
-    (:mod:`pantomon_core.io.store_address`). Opened to read (``read_only``), its session's transactions are read
-    only (``SET SESSION CHARACTERISTICS AS TRANSACTION READ ONLY``): nothing is created, migrated or locked."""
+    """A store in a PostgreSQL database (its tables in the schema :data:`PG_SCHEMA`).
+
+    Through psycopg 3 (the ``fleet`` extra), imported only here.
+
+    Parameters
+    ----------
+    address : str
+        A libpq URI or keyword/value string (:mod:`pantomon_core.io.store_address`).
+    read_only : bool
+        Open it only to read: its session's transactions are read only (``SET SESSION CHARACTERISTICS AS
+        TRANSACTION READ ONLY``), and nothing is created, migrated or locked.
+
+    Raises
+    ------
+    StoreError
+        psycopg missing, the server unreachable, no store there (to read), of a newer schema, or it cannot be set
+        up; with the reason and no secret of the address.
+    """
 
     dialect = POSTGRES
 
@@ -858,29 +1107,54 @@ class PostgresStore(FleetStore):
             yield
 
     def close(self) -> None:
+        """Close the database connection."""
         self.conn.close()
 
 
 def is_url(location: str | Path) -> bool:
-    """A PostgreSQL database's address (a ``postgresql://`` URI or a libpq keyword/value string), not a file
-    path (:func:`pantomon_core.io.store_address.is_postgres`)."""
+    """Whether a store's address is a PostgreSQL database's, not a file's path.
+
+    Parameters
+    ----------
+    location : str or pathlib.Path
+        The address.
+
+    Returns
+    -------
+    bool
+        True for a ``postgresql://`` URI or a libpq keyword/value string
+        (:func:`pantomon_core.io.store_address.is_postgres`).
+    """
     return is_postgres(location)
 
 
 def open_store(location: str | Path, create: bool = True, read_only: bool = False, verify: bool = True
                ) -> FleetStore:
-    """The fleet store at ``location``: an SQLite file's path or a PostgreSQL address (a ``postgresql://`` URI or
-    a libpq keyword/value string).
+    """The fleet store at an address.
 
-    To write (the default): an SQLite file is created when missing or empty (unless ``create`` is False), and
-    the store is migrated to the current schema (:attr:`FleetStore.migrated_from` says from which). To read
-    (``read_only``): nothing is created, migrated, locked or written; a store of an older schema is read as it
-    is. ``verify``: SQLite's full integrity check first (off only for :meth:`FleetStore.check`, which lists
-    what it finds).
+    Parameters
+    ----------
+    location : str or pathlib.Path
+        An SQLite file's path or a PostgreSQL address (a ``postgresql://`` URI or a libpq keyword/value string).
+    create : bool
+        To write: create an SQLite file when missing or empty.
+    read_only : bool
+        Only to read: nothing is created, migrated, locked or written; a store of an older schema is read as it
+        is. Else (to write) the store is migrated to the current schema (:attr:`FleetStore.migrated_from` says
+        from which).
+    verify : bool
+        SQLite's full integrity check first (off only for :meth:`FleetStore.check`, which lists what it finds).
 
-    Raises:
-        StoreError: an empty address; corrupt, damaged, not a pantomon store, of a newer schema, missing (to read,
-            or ``create=False``), read-only (to write), or unreachable; with the reason (nothing is written then).
+    Returns
+    -------
+    FleetStore
+        The open store, a context manager.
+
+    Raises
+    ------
+    StoreError
+        An empty address; corrupt, damaged, not a pantomon store, of a newer schema, missing (to read, or
+        ``create=False``), read-only (to write), or unreachable; with the reason (nothing is written then).
     """
     if not str(location).strip():
         raise StoreError("no fleet store given: an empty address (an SQLite file's path, or a postgresql:// URL)")
@@ -890,11 +1164,24 @@ def open_store(location: str | Path, create: bool = True, read_only: bool = Fals
 
 
 def migrate_store(location: str | Path) -> tuple[int, int]:
-    """Bring the store at ``location`` to the current schema, in one transaction. Returns (the version it was
-    at, the version it is at now).
+    """Bring a store to the current schema, in one transaction.
 
-    Raises:
-        StoreError: as :func:`open_store` (a missing store is not created).
+    Parameters
+    ----------
+    location : str or pathlib.Path
+        The store's address.
+
+    Returns
+    -------
+    before : int
+        The schema version it was at.
+    after : int
+        The version it is at now.
+
+    Raises
+    ------
+    pantomon_core.errors.StoreError
+        As :func:`open_store` (a missing store is not created).
     """
     with open_store(location, read_only=True) as store:
         before = store.schema_version

@@ -63,6 +63,11 @@ def batch_topic(imu_topic: str) -> str:
     -------
     str
         ``<imu topic>/batch``.
+
+    Examples
+    --------
+    >>> batch_topic("/pantograph/accel/frame")
+    '/pantograph/accel/frame/batch'
     """
     return imu_topic.rstrip("/") + BATCH_SUFFIX
 

@@ -120,6 +120,11 @@ def bag_name(test_id: str) -> str:
     str
         The id with anything but ``[A-Za-z0-9_.-]`` (what the schema allows) replaced by ``_`` and its leading and
         trailing dots left out; ``test`` when nothing is left.
+
+    Examples
+    --------
+    >>> bag_name("rig-20261222T112055-0003"), bag_name("B/odd id"), bag_name("..")
+    ('rig-20261222T112055-0003', 'B_odd_id', 'test')
     """
     name = _SAFE_NAME.sub("_", test_id).strip(".") or "test"
     return name

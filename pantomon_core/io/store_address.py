@@ -85,6 +85,11 @@ def is_postgres(location: str | Path) -> bool:
     -------
     bool
         True for a PostgreSQL database, False for a file's path.
+
+    Examples
+    --------
+    >>> is_postgres("postgresql://db.depot/fleet"), is_postgres("dbname=fleet"), is_postgres("fleet.db")
+    (True, True, False)
     """
     return is_uri(location) or is_keyword_value(location)
 
@@ -162,6 +167,13 @@ def redact(location: str | Path) -> str:
     -------
     str
         The address, anything but its secrets as given.
+
+    Examples
+    --------
+    >>> redact("postgresql://fleet:s3cret@db.depot/fleet?sslmode=require")
+    'postgresql://fleet:***@db.depot/fleet?sslmode=require'
+    >>> redact("host=/run/pg dbname=fleet password='a b'")
+    'host=/run/pg dbname=fleet password=***'
     """
     text = str(location)
     if "://" in text:

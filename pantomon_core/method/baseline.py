@@ -454,6 +454,13 @@ def tolerance_covariance(unit_spread: float, mass_spread: float | None = None) -
     ------
     BaselineError
         A spread that is negative, not finite, or too large to square.
+
+    Examples
+    --------
+    A 2 % tolerance on each parameter and 1 % on m_p, which all four share:
+
+    >>> tolerance_covariance(0.02, 0.01).round(6).tolist()[0]
+    [0.0005, 0.0001, 0.0001, 0.0001]
     """
     mass = unit_spread if mass_spread is None else mass_spread
     if not (math.isfinite(unit_spread) and unit_spread >= 0 and math.isfinite(mass) and mass >= 0):

@@ -65,6 +65,11 @@ def frame_labels(n: int) -> list[str]:
     -------
     list of str
         A, B, ..., Z, AA, AB, ...
+
+    Examples
+    --------
+    >>> frame_labels(28)[:2], frame_labels(28)[-3:]
+    (['A', 'B'], ['Z', 'AA', 'AB'])
     """
     out = []
     for i in range(n):
@@ -107,6 +112,11 @@ def label_symbol(label: str) -> str:
     -------
     str
         ``beta`` as β, ``alpha2`` as α2, frame labels as they are.
+
+    Examples
+    --------
+    >>> label_symbol("beta"), label_symbol("alpha2"), label_symbol("AB")
+    ('β', 'α2', 'AB')
     """
     base = label.rstrip("0123456789")
     if base in GREEK:
@@ -227,6 +237,13 @@ def discrepancy(measured: list[float], reference: list[float]) -> list[float]:
     -------
     list of float
         ``|d_measured - d_reference| / d_reference x 100``, %, for the pairs both have.
+
+    Examples
+    --------
+    A first pair 10 % longer than the healthy one, a second as long; the third only the reference has:
+
+    >>> [round(d, 6) for d in discrepancy([0.011, 0.02], [0.01, 0.02, 0.03])]
+    [10.0, 0.0]
     """
     return [abs(m - r) / r * 100.0 for m, r in zip(measured, reference, strict=False) if r > 0]
 

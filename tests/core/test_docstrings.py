@@ -9,8 +9,7 @@ for a generator; only numpydoc's sections, in numpydoc's order. Beside numpydoc'
 a function annotated to return ``X | None`` says in its Returns when it returns None, and every exception a
 function raises itself (``raise Error(...)`` in its own body; a class's constructor: in the class's) is named in
 its Raises. The Examples are run as doctests. The docstrings' layout (a one-line summary, sections underlined) is
-ruff's pydocstyle rules' to check, with the numpy convention (pyproject.toml). The modules not documented yet are
-the ones pyproject.toml's ruff configuration exempts from those rules (one list for both checks).
+ruff's pydocstyle rules' to check, with the numpy convention (pyproject.toml).
 """
 
 from __future__ import annotations
@@ -23,12 +22,10 @@ import inspect
 import pkgutil
 import re
 import textwrap
-import tomllib
 import types
 import typing
 import warnings
 from collections.abc import Callable, Iterator
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -36,20 +33,6 @@ from numpydoc.docscrape import get_doc_object
 from numpydoc.validate import validate
 
 PACKAGES = ("pantomon_core.method", "pantomon_core.io")
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def _pending() -> set[str]:
-    """The modules of the packages that ruff's per-file-ignores exempt from the pydocstyle rules (not documented
-    yet), by module name."""
-    with open(ROOT / "pyproject.toml", "rb") as f:
-        ignores = tomllib.load(f)["tool"]["ruff"]["lint"]["per-file-ignores"]
-    prefixes = tuple(package.replace(".", "/") + "/" for package in PACKAGES)
-    return {path.removesuffix(".py").removesuffix("/__init__").replace("/", ".") for path, rules in ignores.items()
-            if "D" in rules and path.startswith(prefixes) and path.endswith(".py")}
-
-
-PENDING = _pending()
 
 # numpydoc's checks that the contract needs (the summary's and the layout's are ruff's; See Also, Examples and an
 # extended summary are not required of every definition)
@@ -79,12 +62,7 @@ def _modules() -> list[types.ModuleType]:
     return modules
 
 
-ALL_MODULES = _modules()
-MODULES = [module for module in ALL_MODULES if module.__name__ not in PENDING]
-
-
-def test_the_pending_modules_exist() -> None:
-    assert {module.__name__ for module in ALL_MODULES} >= PENDING
+MODULES = _modules()
 
 
 def _function_of(member: object) -> Callable[..., Any] | None:
@@ -113,14 +91,13 @@ def _public(module: types.ModuleType) -> Iterator[tuple[str, Any]]:
                     if not isinstance(member, property) else member
 
 
-ALL_DEFINITIONS = [(name, obj) for module in ALL_MODULES for name, obj in _public(module)]
 DEFINITIONS = [(name, obj) for module in MODULES for name, obj in _public(module)]
 
 
 def test_the_packages_are_walked() -> None:
-    names = {module.__name__ for module in ALL_MODULES}
+    names = {module.__name__ for module in MODULES}
     assert {"pantomon_core.method.analysis", "pantomon_core.io.bag.reader", "pantomon_core.io.validation"} <= names
-    assert len(ALL_DEFINITIONS) > 300
+    assert len(DEFINITIONS) > 300
 
 
 def _numpydoc(obj: Any) -> Any:
@@ -156,7 +133,6 @@ def _functions(definitions: list[tuple[str, Any]]) -> list[tuple[str, Callable[.
 
 
 FUNCTIONS = _functions(DEFINITIONS)
-ALL_FUNCTIONS = _functions(ALL_DEFINITIONS)  # the finders below checked on every module, documented or not
 DOCUMENTED_BY = {function: obj for name, obj in DEFINITIONS
                  for function in [_function_of(obj) if not inspect.isclass(obj) else None] if function is not None}
 
@@ -178,7 +154,7 @@ OPTIONAL = _optional(FUNCTIONS)
 
 
 def test_optional_returns_are_found() -> None:
-    assert len(_optional(ALL_FUNCTIONS)) >= 10
+    assert len(OPTIONAL) >= 10
 
 
 @pytest.mark.parametrize(("name", "function"), OPTIONAL, ids=[name for name, _ in OPTIONAL])
@@ -217,7 +193,7 @@ RAISING = [(name, function, raised) for name, function in FUNCTIONS if (raised :
 
 
 def test_raising_functions_are_found() -> None:
-    assert len([name for name, function in ALL_FUNCTIONS if _raised(function)]) >= 20
+    assert len(RAISING) >= 20
 
 
 @pytest.mark.parametrize(("name", "function", "raised"), RAISING, ids=[name for name, _, _ in RAISING])
@@ -240,7 +216,7 @@ DOCTESTS = _doctests()
 
 
 def test_examples_exist() -> None:
-    assert len(DOCTESTS) >= 4  # the examples of the modules documented so far
+    assert len(DOCTESTS) >= 10
 
 
 @pytest.mark.parametrize("test", DOCTESTS, ids=[test.name for test in DOCTESTS])

@@ -167,7 +167,7 @@ class Exciter(LifecycleNode):
         test_id = f"{self.p.text('test_id_prefix')}-{stamp}-{self.tests_started:04d}"
         self.run = TestRun(test_id, plan, t0, self.p.number("command_rate_hz"), unit_id=self.p.text("unit_id") or None)
         self.cmd_pub.publish(command_message(plan.engage_command(), self._plant_now_ns()))
-        self._event("start", t0, plan.describe())
+        self._event(self.run, "start", t0, plan.describe())
         self._on_command_tick()
         self.log.info(f"test {test_id}: {plan.describe()}")
         return True, f"started test {test_id}"
@@ -185,15 +185,14 @@ class Exciter(LifecycleNode):
         if self.run is not None:
             self.rest.released(self._plant_now_ns() * 1e-9)  # the frame let go: rest is to be shown again after it
             self.aborts += 1
-            self._event("abort", max(0, runtime.now_ns(self)), None, reason)
+            self._event(self.run, "abort", max(0, runtime.now_ns(self)), None, reason)
             self.log.error(f"test {self.run.test_id} aborted: {reason}")
         self.run = None
 
-    def _event(self, name: str, stamp_ns: int, excitation: dict[str, Any] | None = None,
+    def _event(self, run: TestRun, name: str, stamp_ns: int, excitation: dict[str, Any] | None = None,
                reason: str | None = None) -> None:
-        if self.run is not None:
-            msg = run_event(self.run, name, stamp_ns, excitation, reason)
-            self.event_pub.publish(String(data=messages.encode("test_event", msg)))
+        msg = run_event(run, name, stamp_ns, excitation, reason)
+        self.event_pub.publish(String(data=messages.encode("test_event", msg)))
 
     # --- timers --------------------------------------------------------------------------------------
     def _on_command_tick(self) -> None:
@@ -205,7 +204,7 @@ class Exciter(LifecycleNode):
         for name, stamp in run.events_due(runtime.now_ns(self)):
             if name == "end":
                 self.cmd_pub.publish(command_message(SAFE_COMMAND, stamp))
-            self._event(name, stamp)
+            self._event(run, name, stamp)
         if run.ended:
             self.log.info(f"test {run.test_id} ended")
             self.run = None

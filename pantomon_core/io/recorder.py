@@ -15,6 +15,10 @@ its test id:
 - after the test's ``end`` or ``abort`` the segment stays open until its ``final`` verdict was written or
   ``linger_s`` (receive time) have passed, so the bag also holds the rig's judgement of the test;
 - messages outside every segment are not recorded (counted in :attr:`Recorder.dropped`).
+
+Messages on the test events' topic that are not test events (not a ``std_msgs/String`` of a JSON object with a
+``test_id``) are recorded like any other message and cut nothing: they are counted
+(:attr:`Recorder.malformed_events`) and :meth:`Recorder.notes` says so.
 """
 
 from __future__ import annotations
@@ -45,7 +49,21 @@ from pantomon_core.io.topics import (
 
 @dataclass(frozen=True)
 class RecordedTopic:
-    """A topic ``pantomon record`` subscribes to, with the QoS it subscribes with."""
+    """A topic ``pantomon record`` subscribes to, with the QoS it subscribes with.
+
+    Parameters
+    ----------
+    topic : str
+        The topic.
+    msgtype : str
+        Its message type.
+    reliable : bool
+        Reliable, else best effort.
+    transient_local : bool
+        Transient local, else volatile.
+    depth : int
+        The history's depth, messages.
+    """
 
     topic: str
     msgtype: str
@@ -54,7 +72,13 @@ class RecordedTopic:
     depth: int
 
     def qos(self) -> Qos:
-        """The profile as rosbags stores it in the bag's metadata (``offered_qos_profiles``)."""
+        """The profile as rosbags stores it in the bag's metadata.
+
+        Returns
+        -------
+        rosbags.interfaces.Qos
+            The profile, for ``offered_qos_profiles``.
+        """
         zero = QosTime(0, 0)
         return Qos(QosHistory.KEEP_LAST, self.depth,
                    QosReliability.RELIABLE if self.reliable else QosReliability.BEST_EFFORT,
@@ -84,15 +108,44 @@ _SAFE_NAME = re.compile(r"[^A-Za-z0-9_.-]")
 
 
 def bag_name(test_id: str) -> str:
-    """A directory name for a test id (the schema allows ``[A-Za-z0-9_.-]``; anything else is replaced)."""
+    """A directory name for a test id.
+
+    Parameters
+    ----------
+    test_id : str
+        The test's id.
+
+    Returns
+    -------
+    str
+        The id with anything but ``[A-Za-z0-9_.-]`` (what the schema allows) replaced by ``_`` and its leading and
+        trailing dots left out; ``test`` when nothing is left.
+
+    Examples
+    --------
+    >>> bag_name("rig-20261222T112055-0003"), bag_name("B/odd id"), bag_name("..")
+    ('rig-20261222T112055-0003', 'B_odd_id', 'test')
+    """
     name = _SAFE_NAME.sub("_", test_id).strip(".") or "test"
     return name
 
 
 @dataclass
 class BagSummary:
-    """One bag written: where, which test (None: not split), how many messages per topic, and whether it is
-    closed (complete and readable: a test's bag closes at its final verdict, or when the recorder closes)."""
+    """One bag written.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        Where.
+    test_id : str or None
+        Which test; None: a recording not split.
+    counts : dict of str to int
+        The messages written, by topic.
+    closed : bool
+        Whether it is closed, complete and readable: a test's bag closes at its final verdict, or when the
+        recorder closes.
+    """
 
     path: Path
     test_id: str | None
@@ -101,6 +154,7 @@ class BagSummary:
 
     @property
     def total(self) -> int:
+        """The messages written, all topics together."""
         return sum(self.counts.values())
 
 
@@ -116,17 +170,26 @@ class _Segment:
 class Recorder:
     """Write received messages into a bag, or one bag per test (see the module docstring).
 
-    Args:
-        out: the bag directory (one bag; must not exist), or with ``split_per_test`` the directory that
-            receives one bag per test (created if missing).
-        storage: ``mcap`` (zstd chunk compression) or ``sqlite3``.
-        split_per_test: one bag per test id, cut by the test events.
-        qos: offered QoS profiles to store per topic (default: those of :data:`RECORDED_TOPICS`).
-        linger_s: how long a test's bag stays open after its end or abort for its final verdict.
-        on_event: called with each test event decoded (for progress output).
+    Parameters
+    ----------
+    out : str or pathlib.Path
+        The bag directory (one bag; it must not exist), or with ``split_per_test`` the directory that receives one
+        bag per test (created if missing).
+    storage : str
+        ``mcap`` (zstd chunk compression) or ``sqlite3``.
+    split_per_test : bool
+        One bag per test id, cut by the test events.
+    qos : mapping of str to sequence of rosbags.interfaces.Qos, optional
+        The offered QoS profiles to store per topic; None: those of :data:`RECORDED_TOPICS`.
+    linger_s : float
+        How long a test's bag stays open after its end or abort for its final verdict, s (receive time).
+    on_event : callable, optional
+        Called with each test event decoded (for progress output).
 
-    Raises:
-        BagError: ``out`` exists (one bag), or is not a directory (split), or the storage is unknown.
+    Raises
+    ------
+    BagError
+        ``out`` exists (one bag), or is not a directory (split), or the storage is unknown.
     """
 
     def __init__(self, out: str | Path, storage: str = "mcap", split_per_test: bool = False,
@@ -143,6 +206,8 @@ class Recorder:
         self.on_event = on_event
         self.received: dict[str, int] = {}
         self.dropped = 0
+        self.malformed_events = 0
+        self._first_malformed_ns: int | None = None
         self.bags: list[BagSummary] = []
         self._segment: _Segment | None = None
         self._writer: BagWriter | None = None
@@ -159,18 +224,56 @@ class Recorder:
 
     # --- writing ---------------------------------------------------------------------------------------
     def write(self, topic: str, msgtype: str, stamp_ns: int, data: bytes) -> None:
-        """Record one message as received (``stamp_ns``: receive time, the bag's log time)."""
+        """Record one message as received.
+
+        Parameters
+        ----------
+        topic : str
+            Its topic.
+        msgtype : str
+            Its message type.
+        stamp_ns : int
+            Its receive time, the bag's log time, ns since the epoch.
+        data : bytes
+            The serialised message, written as it came.
+
+        Raises
+        ------
+        BagError
+            The recorder is closed, or a bag cannot be written.
+        """
         if self._closed:
             raise BagError("the recorder is closed")
         self.received[topic] = self.received.get(topic, 0) + 1
         event = self._event(msgtype, data) if topic == TEST_EVENTS_TOPIC else None
         if event is not None and self.on_event is not None:
             self.on_event(event)
-        if not self.split:
-            assert self._writer is not None and self._summary is not None
+        elif event is None and topic == TEST_EVENTS_TOPIC:
+            self.malformed_events += 1
+            if self._first_malformed_ns is None:
+                self._first_malformed_ns = stamp_ns
+        if self.split:
+            self._write_split(topic, msgtype, stamp_ns, data, event)
+        elif self._writer is not None and self._summary is not None:  # (an unsplit recorder opens both at once)
             self._put(self._writer, self._summary, topic, msgtype, stamp_ns, data)
-            return
-        self._write_split(topic, msgtype, stamp_ns, data, event)
+        else:
+            raise BagError("the recorder has no bag open to write to")
+
+    def notes(self) -> list[str]:
+        """What the recording's user should know beyond the counts.
+
+        Returns
+        -------
+        list of str
+            The messages on the test events' topic that were not test events, counted (recorded as received all
+            the same; split per test, they cut no test); empty when there were none.
+        """
+        if not self.malformed_events:
+            return []
+        cut = "; they cut no test" if self.split else ""
+        first = self._first_malformed_ns or 0
+        return [f"{self.malformed_events} malformed test event(s) on {TEST_EVENTS_TOPIC} (not a JSON object with a "
+                f"test_id; the first received at {first * 1e-9:.3f} s){cut}"]
 
     def _put(self, writer: BagWriter, summary: BagSummary, topic: str, msgtype: str, stamp_ns: int,
              data: bytes) -> None:
@@ -183,7 +286,7 @@ class Recorder:
             return None
         try:
             event = json.loads(string_text(data))
-        except Exception:  # not an event we understand (rosbags' deserialiser raises many kinds): it cuts nothing
+        except (BagError, ValueError, RecursionError):  # not a String record, not JSON: not an event, it cuts nothing
             return None
         if not isinstance(event, dict) or not isinstance(event.get("test_id"), str) or not event["test_id"]:
             return None
@@ -225,7 +328,7 @@ class Recorder:
     def _is_final_verdict(self, data: bytes, test_id: str) -> bool:
         try:
             v = json.loads(string_text(data))
-        except Exception:  # (as in _event)
+        except (BagError, ValueError, RecursionError):  # (as in _event)
             return False
         return isinstance(v, dict) and v.get("test_id") == test_id and v.get("status") == "final"
 
@@ -255,15 +358,33 @@ class Recorder:
 
     # --- the end ---------------------------------------------------------------------------------------
     def closed_bag(self, test_id: str) -> BagSummary | None:
-        """The closed bag of test ``test_id`` (its newest, for a test recorded twice), or None."""
+        """The closed bag of a test.
+
+        Parameters
+        ----------
+        test_id : str
+            The test's id.
+
+        Returns
+        -------
+        BagSummary or None
+            Its closed bag (the newest, for a test recorded twice); None while it has none.
+        """
         return next((b for b in reversed(self.bags) if b.test_id == test_id and b.closed), None)
 
     @property
     def current_test(self) -> str | None:
+        """The id of the test whose bag is open, split per test; None between tests and when not split."""
         return self._segment.test_id if self._segment is not None else None
 
     def close(self) -> list[BagSummary]:
-        """Close every open bag (metadata written, storage finalised); return what was written. Idempotent."""
+        """Close every open bag (metadata written, storage finalised); idempotent.
+
+        Returns
+        -------
+        list of BagSummary
+            What was written.
+        """
         if not self._closed:
             self._closed = True
             if self._writer is not None:
@@ -274,7 +395,9 @@ class Recorder:
         return self.bags
 
     def __enter__(self) -> Recorder:
+        """The recorder itself, closed on exit."""
         return self
 
     def __exit__(self, *exc: object) -> None:
+        """Close every bag, whether or not an exception ended the block."""
         self.close()

@@ -32,11 +32,9 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
 from pantomon_core.signals import median
-
-FloatArray = npt.NDArray[np.float64]
+from pantomon_core.typing import FloatArray
 
 REST_WINDOW_S = 2.0
 """How long both accelerometers must have been at rest for the exciter to start a test, s (``rest.window_s``)."""

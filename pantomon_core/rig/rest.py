@@ -39,7 +39,11 @@ from pantomon_core.typing import FloatArray
 REST_WINDOW_S = 2.0
 """How long both accelerometers must have been at rest for the exciter to start a test, s (``rest.window_s``)."""
 REST_MOTION_MPS2 = 0.1
-"""The largest peak-to-peak spread of a reading's 20 ms means at rest, m/s^2 (``rest.motion_mps2``)."""
+"""The largest peak-to-peak spread of a reading's 20 ms means in a hold at rest, m/s^2: the judgement's limit."""
+REST_START_MOTION_MPS2 = 0.05
+"""The exciter's limit before it starts a test, m/s^2 (``rest.motion_mps2``): half the judgement's, so that a test
+started at rest is still at rest in its hold, a few seconds later (a start at 0.1 after an abort gave a hold of
+0.101)."""
 BLOCK_S = 0.02
 """The reading is averaged over blocks this long before its spread is taken, s."""
 NOISE_SIGMAS = 8.0
@@ -124,11 +128,12 @@ class RestMonitor:
     let the frame go (:meth:`released`: an abort) the window starts again then: the swing it leaves reaches the
     samples only a moment later."""
 
-    def __init__(self, window_s: float = REST_WINDOW_S, limit_mps2: float = REST_MOTION_MPS2) -> None:
+    def __init__(self, window_s: float = REST_WINDOW_S, limit_mps2: float = REST_START_MOTION_MPS2) -> None:
         self.window_s = window_s
         self.limit_mps2 = limit_mps2
         self.blocks: dict[str, deque[tuple[FloatArray, FloatArray]]] = {}
         self.released_s = -math.inf
+        self.settle_s = 0.0
 
     def feed(self, channel: str, t_s: FloatArray, xyz: FloatArray) -> None:
         """Samples of ``channel``: stamps ``t_s`` (s, shape (n,)) and specific force ``xyz`` (m/s^2, (n, 3))."""
@@ -140,9 +145,12 @@ class RestMonitor:
         while len(blocks) > 1 and float(blocks[1][0][0]) <= newest - self.window_s:
             blocks.popleft()
 
-    def released(self, t_s: float) -> None:
-        """The shaker let the frame go at ``t_s`` (s, the samples' clock): only later samples show rest."""
+    def released(self, t_s: float, settle_s: float = 0.0) -> None:
+        """The shaker let the frame go at ``t_s`` (s, the samples' clock): only later samples show rest, and not
+        before ``settle_s`` (s) have passed: the frame's slow swing (0.5 Hz) hardly shows in its acceleration (0.2 mm
+        of it is 2 mm/s^2), yet a test started on it is misjudged (a start 4 s after an abort: FAULTY, nonlinear)."""
         self.released_s = max(self.released_s, t_s)
+        self.settle_s = max(0.0, settle_s)
 
     def refusal(self, topics: dict[str, str]) -> str | None:
         """Why a test may not start now (None: both at rest over the window, or the check disabled by a window of
@@ -167,6 +175,11 @@ class RestMonitor:
             readings[topic] = (np.concatenate([b[1] for b in blocks])[keep], (kept.shape[0] - 1) / heard)
         worst = largest_motion(readings, self.limit_mps2)
         if worst.at_rest:
+            newest = max((float(b[-1][0][-1]) for b in self.blocks.values() if b), default=-math.inf)
+            if math.isfinite(self.released_s) and newest < self.released_s + self.settle_s:
+                return (f"refused: the pantograph is not at rest yet: the shaker let the frame go "
+                        f"{max(0.0, newest - self.released_s):.2g} s ago (an abort), and it is left "
+                        f"{self.settle_s:g} s to settle (the plan's settle_s)")
             return None
         return (f"refused: the pantograph is not at rest: {worst.describe()}, rest.motion_mps2; let it come to rest "
                 "(a release or an abort leaves it ringing for seconds, a leaking dashpot for longer) and start again")

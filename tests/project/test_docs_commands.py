@@ -65,6 +65,8 @@ PLACEHOLDERS = (
     Fill(r"--min-history N\b", "--min-history 5", "the default"),
     Fill(r"variation_seed N\b", "variation_seed 7", "a seed"),
     Fill(r"/<node> <name>", "/exciter duration_s", "a node and one of its parameters"),
+    Fill(r"/console NAME\b", "/console port", "one of the console's parameters"),
+    Fill(r"/etc/pantomon/token\b", "console_token", "a token file the test writes (the console refuses a missing one)"),
     Fill(r"/var/lib/pantomon/fleet\.db", "live_fleet.db", "a store the test can write"),
     Fill(r"~/pantomon_keystore", "keystore", "in the test's directory, not the home directory"),
     Fill(r"\bdomain_id:=42\b", "domain_id:={domain}", "the test's own free domain, which the commands after it use"),
@@ -186,6 +188,8 @@ def workdir(tmp: Path) -> Path:
     if (REPO / ".venv").exists():
         (cwd / ".venv").symlink_to(REPO / ".venv")
     (cwd / "params.yaml").write_text(PARAMS_FILE)
+    (cwd / "console_token").write_text("a-token-of-the-rig-0123456789abcdef\n")
+    (cwd / "console_token").chmod(0o600)
     # `pantomon analyse recordings/ ...` comes before `pantomon record --split-per-test --out recordings/`: five
     # recordings of one unit, as the recorder leaves them
     shutil.copytree(REPO / "bags" / "baseline_healthy", cwd / "recordings")
@@ -578,8 +582,8 @@ def _ros_unit(s: Session, group: list[Command], running: Running) -> None:
                                       timeout=COMMAND_TIMEOUT_S, stdin=subprocess.DEVNULL, preexec_fn=_default_sigint)
                 if done.returncode != 0:
                     s.fail(c, text, f"exit {done.returncode}: {_last_lines(done.stderr or done.stdout)}")
-                elif c.shown is not None:
-                    s.compare(c, text, c.shown, done.stdout)
+                elif c.shown is not None:  # as a terminal shows it: ros2 param set says a refusal on stderr
+                    s.compare(c, text, c.shown, _without_waiting(done.stdout + done.stderr))
             elif text.startswith("ros2 run "):
                 job = start(["bash", "-c", f"exec {text}"], s.cwd, env, s.log_file(text))
                 running.node(s, c, text, job)
@@ -591,6 +595,13 @@ def _ros_unit(s: Session, group: list[Command], running: Running) -> None:
                 job = start(["bash", "-c", f"exec {text}"], s.cwd, env, s.log_file(text))
                 _record(s, c, text, job, recorded_later=bool(group[k + 1:]))
             s.ran.append(f"{time.monotonic() - t0:6.1f} s  {text}")
+
+
+def _without_waiting(output: str) -> str:
+    """A ``ros2`` command's output without the line it prints while the service it calls is not discovered yet
+    (how long that takes varies from run to run)."""
+    return "".join(line for line in output.splitlines(keepends=True)
+                   if line.strip() != "waiting for service to become available...")
 
 
 def _used_later(later: Sequence[Command]) -> bool:

@@ -142,6 +142,15 @@ def _click(page: Any, selector: str, client: RigClient) -> str:
                       f"the answer to {selector}", 30.0))
 
 
+def _start(page: Any, client: RigClient, timeout_s: float = 60.0) -> str:
+    """Click start, again while the exciter says the pantograph is not at rest yet (a test aborted a moment ago
+    leaves it ringing), as an operator would; its answer."""
+    deadline = time.monotonic() + timeout_s
+    while "not at rest" in (answer := _click(page, "#start", client)) and time.monotonic() < deadline:
+        page.wait_for_timeout(500)
+    return answer
+
+
 def _text(page: Any, selector: str) -> str:
     return str(page.inner_text(selector))
 
@@ -178,7 +187,7 @@ def test_the_page_with_no_graph_says_what_is_missing(browser: Any, screens: Path
                                          "r.querySelector('.badge').textContent])")
         assert ["health_judge", "STALE"] in diag and ["exciter", "STALE"] in diag
         # an action with no exciter to take it: the page says so, and nothing breaks
-        answer = _click(page, "#start", client)
+        answer = _start(page, client)
         assert "not available" in answer and "/exciter/start" in answer
         page.screenshot(path=str(screens / "no_graph.png"), full_page=True)
         assert page.errors == []
@@ -216,20 +225,22 @@ def test_an_operator_arms_the_exciter_and_runs_a_healthy_test_by_clicking(rig: t
     _until(client, page, "() => document.getElementById('exciter-state').textContent === 'unconfigured'",
            "the exciter's state")
     assert _text(page, "#armed") == "not armed"
-    assert "release, preload 20 mm, approach 3 s, hold 2 s, 20 s recorded" in _text(page, "#plan")
+    # the plan comes from the exciter's parameters, read once the console has found the exciter's services
+    _until(client, page, "() => document.getElementById('plan').textContent.includes("
+           "'release, preload 20 mm, approach 3 s, hold 2 s, 20 s recorded')", "the planned test")
     # the rules stay in the exciter: a start refused while not armed says so, with the exciter's words
-    assert "refused: the exciter is unconfigured" in _click(page, "#start", client)
+    assert "refused: the exciter is unconfigured" in _start(page, client)
     page.fill("#unit-input", UNIT)
     assert f"unit id set to {UNIT}" in _click(page, "#set-unit", client)
     _until(client, page, f"() => document.getElementById('unit').textContent === '{UNIT}'", "the unit id")
     assert "configure: done" in _click(page, "[data-action=configure]", client)
     _until(client, page, "() => document.getElementById('exciter-state').textContent === 'inactive'", "inactive")
-    answer = _click(page, "#start", client)
+    answer = _start(page, client)
     assert "refused: the exciter is inactive (not armed)" in answer
     assert "refused" in page.get_attribute("#answer", "class")
     assert "activate: done" in _click(page, "[data-action=activate]", client)
     _until(client, page, "() => document.getElementById('armed').textContent === 'ARMED'", "armed")
-    test_id = _test_id(_click(page, "#start", client))
+    test_id = _test_id(_start(page, client))
     # during the test: the traces and the live phase plots grow, the healthy model's curve beside them
     _until(client, page, "() => document.getElementById('test-stage').textContent === 'response'", "the release")
     _until(client, page, "() => JSON.parse(document.getElementById('phase-frame').dataset.series || '[]')"
@@ -283,7 +294,7 @@ def test_a_dashpot_leak_shows_faulty_with_its_severity(rig: tuple[Rig, RigClient
     assert "activate: done" in _click(page, "[data-action=activate]", client)
     client.set_faults(["dashpot_leak=0.9"])
     try:
-        test_id = _test_id(_click(page, "#start", client))
+        test_id = _test_id(_start(page, client))
         _until(client, page, "() => { const v = document.getElementById('verdict'); "
                "return v.dataset.stage === 'final' && v.dataset.verdict; }", "the final verdict")
     finally:
@@ -323,7 +334,7 @@ def test_abort_stops_a_test_even_while_the_page_waits_for_another_answer(rig: tu
     assert client.lifecycle("deactivate") and client.lifecycle("cleanup")
     client.set_parameter("exciter", "duration_s", 600.0)
     assert client.lifecycle("configure") and client.lifecycle("activate")
-    test_id = _test_id(_click(page, "#start", client))
+    test_id = _test_id(_start(page, client))
     _until(client, page, "() => ['hold', 'response'].includes(document.getElementById('test-stage').textContent)",
            "the test under way")
     # the page busy: an answer it waits for (held back here), every button but the abort disabled meanwhile
@@ -370,13 +381,13 @@ def test_two_browsers_at_once_and_one_closed_mid_test(rig: tuple[Rig, RigClient,
            f"'set_unit_id {UNIT}'", "the other page's action")
     assert _last_action(first) == _last_action(second) == f"set_unit_id {UNIT}"
     health0 = client.graph_health()
-    test_id = _test_id(_click(first, "#start", client))
+    test_id = _test_id(_start(first, client))
     _until(client, second, "() => document.getElementById('test-stage').textContent === 'response'", "the release")
     second.close()  # a browser gone in the middle of the test
     _until(client, first, "() => { const v = document.getElementById('verdict'); "
            "return v.dataset.stage === 'final' && v.dataset.verdict; }", "the final verdict")
     verdict = client.wait_verdict(test_id, 30.0)
-    assert _text(first, "#verdict") == verdict["verdict"] == "HEALTHY"
+    assert _text(first, "#verdict") == verdict["verdict"] == "HEALTHY", (verdict["fault"], verdict["reason"])
     assert first.evaluate("() => window.pantomonConsole.status.console.clients") == 1
     assert r.dead() == []
     health = client.graph_health()

@@ -93,6 +93,27 @@ def test_the_monitor_needs_its_whole_window_then_refuses_a_swing_naming_it() -> 
     assert RestMonitor(window_s=0.0).refusal(TOPICS) is None  # disabled
 
 
+def test_after_an_abort_the_frame_is_left_to_settle_however_quiet_its_acceleration() -> None:
+    monitor = RestMonitor()  # 2 s window
+    quiet = np.tile([0.0, 0.0, 9.81], (100, 1))
+    monitor.released(1.0, settle_s=6.0)
+
+    def feed(until_s: float) -> None:
+        for lo in range(0, int(until_s * RATE), 100):
+            tt = np.arange(lo, lo + 100) / RATE
+            monitor.feed("frame", tt, quiet)
+            monitor.feed("head", tt, quiet)
+
+    feed(4.0)  # 3 s after the abort, 2 s of it perfectly still: not yet, the frame's slow swing barely shows
+    why = monitor.refusal(TOPICS)
+    assert why == ("refused: the pantograph is not at rest yet: the shaker let the frame go 3 s ago (an abort), and "
+                   "it is left 6 s to settle (the plan's settle_s)")
+    feed(6.9)
+    assert "left 6 s to settle" in (monitor.refusal(TOPICS) or "")
+    feed(7.1)  # settled, and still over the last 2 s
+    assert monitor.refusal(TOPICS) is None
+
+
 class _StillSwinging(TestPlan):
     """A release test started while the pan head still swings (the plant ringing from an earlier release)."""
 

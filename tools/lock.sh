@@ -9,7 +9,8 @@
 #
 # Then each file is checked to install on its supported platforms (Linux x86_64, and aarch64 without the Jazzy
 # wheels, which exist for x86_64 only; Python 3.11 and 3.12), and records a digest of what it was compiled from
-# (tools/lock.py): tests/project/test_lock.py fails while pyproject.toml's dependencies differ from the lock's. Needs the
+# (tools/lock.py): tests/project/test_lock.py fails while pyproject.toml's dependencies differ from the lock's.
+# pylock.toml (the repository's root) holds lock.txt's pins in the standard lock format (PEP 751). Needs the
 # package index, and .venv/ (bash tools/setup.sh) for uv. Commit the two files with the change that needed them.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -25,6 +26,10 @@ echo "lock.sh: resolving requirements/lock-system-ros.txt at the same versions .
 "${compile[@]}" "$@" pyproject.toml --extra test --extra fleet -c requirements/lock.txt \
     -o requirements/lock-system-ros.txt
 .venv/bin/python tools/lock.py stamp
+# the same pins in the standard lock format (PEP 751), for the tools that read it; requirements/lock.txt stays
+# what tools/setup.sh installs (tests/project/test_lock.py checks that the two pin the same versions)
+echo "lock.sh: writing pylock.toml from requirements/lock.txt ..."
+"${compile[@]}" requirements/lock.txt --format pylock.toml -o pylock.toml
 # every pin installable on each supported platform (a wheel for it, or a source distribution)
 .venv/bin/python -c '
 import subprocess, sys
@@ -37,4 +42,4 @@ for lock in LOCKS:
             subprocess.run([sys.argv[1], "pip", "compile", "--quiet", "--no-header", str(lock.path),
                             "--python-platform", platform, "--python-version", python, "-o", "/dev/null"], check=True)
 ' "$uv"
-echo "lock.sh: done; commit requirements/lock.txt and requirements/lock-system-ros.txt"
+echo "lock.sh: done; commit requirements/lock.txt, requirements/lock-system-ros.txt and pylock.toml"

@@ -104,3 +104,13 @@ def test_this_environment_is_what_the_lock_pins() -> None:
         if installed != version:
             differ[name] = f"{installed} installed, {version} locked"
     assert differ == {}, f"this environment is not {entry.path.name}'s (bash tools/setup.sh installs it): {differ}"
+
+
+def test_pylock_holds_the_same_pins_as_the_lock() -> None:
+    """pylock.toml (PEP 751, written by tools/lock.sh from requirements/lock.txt) pins each package at lock.txt's
+    version, and no other package."""
+    pylock = tomllib.loads((REPO / "pylock.toml").read_text())
+    assert pylock["lock-version"] == "1.0"
+    standard = {(canonicalize_name(p["name"]), p["version"]) for p in pylock["packages"]}
+    ours = {(name, version) for name, version, _ in _pins(REPO / "requirements" / "lock.txt")}
+    assert standard == ours

@@ -46,7 +46,7 @@ from pantomon_core.model.faults import Fault, apply_faults
 from pantomon_core.model.params import FITTED, PantographParams
 from pantomon_core.rig.accelerometer import AccelerometerModel
 from pantomon_core.rig.plan import TestPlan
-from pantomon_core.rig.shaker import Release
+from pantomon_core.rig.shaker import PAPER_HEAD_OFFSET, RIG_HEAD_OFFSET, Release
 from pantomon_core.rig.simulation import SimulationConfig, simulate_test
 from pantomon_core.rig.variation import vary_params
 from pantomon_core.stats import normal_isf
@@ -502,6 +502,8 @@ RELEASE_APPROACH_S = 5.0
 RELEASE_SETTLE_S = 15.0
 RELEASE_RESPONSE_S = 15.0
 RELEASE_HOLD_S = 1.0
+FLEET_PRIOR = model_baseline(NOMINAL, UNIT_SPREAD)
+"""The fleet's model baseline, the prior of a unit's history."""
 KINDS = (("dashpot_leak", "c_p", -1), ("principal_spring_loss", "k_p", -1), ("head_spring_loss", "k_s", -1),
          ("head_mass_change", "m_s", +1))
 """The four linear faults: the parameter each changes and the sign of its log change (the mass: an increase)."""
@@ -520,15 +522,20 @@ class ReleaseJob:
     releases: int
     variation: float = 0.0
     faults: tuple[str, ...] = ()
+    head_offset: float = RIG_HEAD_OFFSET
+    """Where the pan head is held at the release, a fraction of the preload (1: the rig's test, the head following
+    the frame; anything else needs a head holder, which only the simulated plant has)."""
 
 
-def release_plan(releases: int) -> TestPlan:
+def release_plan(releases: int, head_offset: float = RIG_HEAD_OFFSET) -> TestPlan:
     """The test of ``releases`` releases: one release is today's bench test (a 1 s hold, 40 s recorded, no
-    approach); several: each approached in 5 s from rest, held 1 s, released, left 15 s (the last too)."""
+    approach); several: each approached in 5 s from rest, held 1 s, released, left 15 s (the last too); the pan head
+    held at ``head_offset`` times the preload."""
+    release = Release(amplitude_m=PRELOAD, hold_s=RELEASE_HOLD_S, head_offset=head_offset)
     if releases == 1:
-        return TestPlan(Release(amplitude_m=PRELOAD, hold_s=RELEASE_HOLD_S), 0.0, DURATION - RELEASE_HOLD_S, NOMINAL)
-    return TestPlan(Release(amplitude_m=PRELOAD, hold_s=RELEASE_HOLD_S), RELEASE_APPROACH_S, RELEASE_RESPONSE_S,
-                    NOMINAL, releases=releases, settle_s=RELEASE_SETTLE_S)
+        return TestPlan(release, 0.0, DURATION - RELEASE_HOLD_S, NOMINAL)
+    return TestPlan(release, RELEASE_APPROACH_S, RELEASE_RESPONSE_S, NOMINAL, releases=releases,
+                    settle_s=RELEASE_SETTLE_S)
 
 
 ReleaseOutcome = tuple[Identification | None, FloatArray]
@@ -543,7 +550,7 @@ def run_releases(job: ReleaseJob) -> ReleaseOutcome:
     plant = apply_faults(params, [Fault.parse(f) for f in job.faults])
     truth = np.log(np.array([getattr(plant.params, k) / getattr(NOMINAL, k) for k in FITTED]))
     truth += math.log(NOMINAL.m_p / plant.params.m_p)  # a free response fixes the parameters' ratios to m_p
-    plan = release_plan(job.releases)
+    plan = release_plan(job.releases, job.head_offset)
     sensor = AccelerometerModel.with_noise_std(NOISE, RATE)
     r = simulate_test(plant, plan, SimulationConfig(rate_hz=RATE, duration_s=plan.duration_s, seed=job.test_seed,
                                                     frame_sensor=sensor, head_sensor=sensor))
@@ -697,21 +704,46 @@ def _severity(kind: str, log_change: float) -> float:
     return math.expm1(log_change) if kind == "head_mass_change" else -math.expm1(-log_change)
 
 
-def _limits(healthy: Sequence[Identification], others: Sequence[Identification], fleet: Baseline
-            ) -> tuple[FloatArray, float, float, FloatArray, dict[str, float]]:
-    """The detectable changes the statistics set, computed: the mean of a unit's test covariance (its Cramer-Rao
-    bound, which the fit reaches), the history baseline of 8 of its tests: (the CRB's 1-sigma per parameter, the
-    95 % detectable log change of every fault kind at 1 % with this test noise and this baseline, the same were the
-    test noise-free (the variation's floor), the baseline's predictive 1-sigma per parameter, the signatures'
-    thresholds there)."""
-    mean_cov = np.mean([x.relative_cov for x in healthy], axis=0)
-    b = _history(list(others), fleet, None)
-    predictive = b.predictive_covariance
-    at = signature_thresholds(b, predictive + mean_cov)
-    limit = at.detectable_log_change
-    floor = signature_thresholds(b, predictive + 1e-12 * np.eye(len(FITTED))).detectable_log_change
-    return (np.sqrt(np.diag(mean_cov)), math.nan if limit is None else limit, math.nan if floor is None else floor,
-            np.sqrt(np.diag(predictive)), at.signature)
+def _pooled_per_unit(per_unit: Sequence[Sequence[Identification | None]]) -> list[PooledScatter | None]:
+    """For each unit, the variation measured on the other units' first 8 healthy tests (as ``pantomon analyse --db``
+    measures it on a store's other units)."""
+    series = [([{n: getattr(x.params, n) for n in FITTED} for x in h if x is not None][:8],
+               [{n: float(v) for n, v in zip(FITTED, x.relative_std, strict=True)} for x in h if x is not None][:8],
+               [x.relative_cov.tolist() for x in h if x is not None][:8]) for h in per_unit]
+    return [fleet_scatter([s for j, s in enumerate(series) if j != i]) for i in range(len(series))]
+
+
+def _limits(per_unit: Sequence[Sequence[Identification | None]], pooled: Sequence[PooledScatter | None],
+            fleet: Baseline) -> tuple[FloatArray, float, float, FloatArray, dict[str, float]]:
+    """The detectable changes the statistics set, computed as the judgements meet them (the thresholds of
+    :func:`decide`, with the signatures' degrees of freedom): a test with the units' mean test covariance (their
+    Cramer-Rao bound, which the fit reaches) against each unit's history of its first 8 tests with the variation
+    measured on the other units: (the CRB's 1-sigma per parameter, the 95 % detectable log change
+    of every fault kind at 1 % (the median over the units), the same were the test noise-free (the variation's floor),
+    the median history's predictive 1-sigma per parameter, the signatures' thresholds there)."""
+    tests = [x for h in per_unit for x in h if x is not None]
+    mean_cov = np.mean([x.relative_cov for x in tests], axis=0)
+    rows = []
+    for h, p in zip(per_unit, pooled, strict=True):
+        own = [x for x in h if x is not None][:8]
+        if len(own) < 8:
+            continue
+        b = _history(own, fleet, p)
+        predictive = b.predictive_covariance
+        # as the judgement meets it: the signatures' spreads with their degrees of freedom (the deviation plays no part)
+        jt = joint_test(b.mean_log, mean_cov, b)
+        at = signature_thresholds(b, jt.covariance, jt.change_std, jt.dof)
+        noise_free = joint_test(b.mean_log, 1e-12 * np.eye(len(FITTED)), b)
+        floor = signature_thresholds(b, noise_free.covariance, noise_free.change_std,
+                                     noise_free.dof).detectable_log_change
+        if at.detectable_log_change is not None and floor is not None:
+            rows.append((at.detectable_log_change, floor, np.sqrt(np.diag(predictive)), at.signature))
+    if not rows:
+        return np.sqrt(np.diag(mean_cov)), math.nan, math.nan, np.full(len(FITTED), math.nan), {}
+    rows.sort(key=lambda r: r[0])
+    median = rows[len(rows) // 2]
+    return (np.sqrt(np.diag(mean_cov)), float(median[0]), float(np.median([r[1] for r in rows])), median[2],
+            median[3])
 
 
 def releases_rows(pool: ProcessPoolExecutor, sizes: ReleaseSizes) -> None:
@@ -740,7 +772,8 @@ def releases_rows(pool: ProcessPoolExecutor, sizes: ReleaseSizes) -> None:
         good = [(x, truth) for x, truth in healthy_out if x is not None]
         errors = np.array([np.log([getattr(x.params, n) / getattr(NOMINAL, n) for n in FITTED]) - truth
                            for x, truth in good])
-        crb, limit, floor, predictive, thresholds = _limits([x for x, _ in good], [x for x, _ in good][:8], fleet)
+        pooled = _pooled_per_unit(per_unit)
+        crb, limit, floor, predictive, thresholds = _limits(per_unit, pooled, fleet)
         severities: dict[str, tuple[float, ...]] = {}
         faulty_jobs: list[ReleaseJob] = []
         for kind, _, _ in KINDS:
@@ -765,10 +798,6 @@ def releases_rows(pool: ProcessPoolExecutor, sizes: ReleaseSizes) -> None:
                 kind, _, value = job.faults[0].partition("=")
                 faulty.setdefault((kind, float(value)), []).append(x)
             cases.append((per_unit[i], faulty))
-        series = [([{n: getattr(x.params, n) for n in FITTED} for x in h if x is not None][:8],
-                   [{n: float(v) for n, v in zip(FITTED, x.relative_std, strict=True)} for x in h if x is not None][:8],
-                   [x.relative_cov.tolist() for x in h if x is not None][:8]) for h, _ in cases]
-        pooled = [fleet_scatter([s for j, s in enumerate(series) if j != i]) for i in range(len(cases))]
         results = _merge(list(pool.map(_releases_unit, [(h, f, 31 * i + k, sizes.draws, pooled[i])
                                                        for i, (h, f) in enumerate(cases)])))
         plan = release_plan(k)
@@ -883,9 +912,14 @@ def fleet_release_rows(pool: ProcessPoolExecutor, sizes: ReleaseSizes) -> None:
                 change = signature_thresholds(model, jt.covariance, jt.change_std, jt.dof).detectable_log_change
                 if change is not None:
                     changes.append(change)
-        if changes:
-            print(f"{'model':>10} (its 2 % spread known: the limit the thresholds set, loss "
-                  f"{100 * _severity('dashpot_leak', float(np.median(changes))):.1f} %)")
+        alarms = [_flag(x, model)[0] for x in healthy]
+        cells = [f"{_rate([h[0] for h in hits])} ({_rate([h[0] and h[1] for h in hits]).strip()})"
+                 for hits in ([(flag, t == kind) for flag, t in (_flag(x, model) for x in tests)]
+                              for (kind, _), tests in zip(faults, faulty, strict=True))]
+        limit = (f"; its 2 % spread known: the limit the thresholds set, loss "
+                 f"{100 * _severity('dashpot_leak', float(np.median(changes))):.1f} %") if changes else ""
+        print(f"{'model':>10} {100 * np.mean(alarms):8.2f} % {int(np.sum(alarms)):>4}/{len(alarms)} | "
+              + " ".join(f"{c:>19}" for c in cells) + limit)
 
 
 def _fleet_draw_faults(args: tuple[list[Identification | None], list[list[Identification | None]], int, int, float,
@@ -913,6 +947,244 @@ def _fleet_draw_faults(args: tuple[list[Identification | None], list[list[Identi
     return alarms, per_fault, limits
 
 
+# --- the issue's headline alone, at a larger size, and what a release tells by where the pan head is held -----------
+
+@dataclass(frozen=True)
+class LeakSizes:
+    """How many units and tests the rows of :func:`leak_rows` and :func:`head_offset_rows` simulate."""
+
+    units: int
+    healthy: int
+    per_leak: int
+    draws: int
+    leaks: tuple[float, ...]
+    releases: int
+    offsets: tuple[float, ...] = (RIG_HEAD_OFFSET,)
+
+
+FULL_LEAK = LeakSizes(120, 12, 3, 10, (0.015, 0.02, 0.025), 3)
+QUICK_LEAK = LeakSizes(3, 10, 1, 2, (0.02,), 2)
+FULL_OFFSET = LeakSizes(40, 12, 3, 10, (0.01, 0.015, 0.02), 1, (RIG_HEAD_OFFSET, 0.5, PAPER_HEAD_OFFSET))
+QUICK_OFFSET = LeakSizes(3, 10, 1, 2, (0.01,), 1, (RIG_HEAD_OFFSET, PAPER_HEAD_OFFSET))
+
+
+KindCase = tuple[list[Identification | None], dict[tuple[str, float], list[Identification | None]]]
+"""A unit's healthy tests and its faulty ones by (kind, severity) (None: a failed identification)."""
+
+
+def _leak_cases(pool: ProcessPoolExecutor, sizes: LeakSizes, head_offset: float, seed: int) -> list[KindCase]:
+    """Each unit's healthy tests and its leaky tests (``sizes.leaks``), simulated and identified (None: failed,
+    counted as an alarm)."""
+    k = sizes.releases
+    units = range(seed, seed + sizes.units)
+    healthy_jobs = [ReleaseJob(u, 10 * (100 * u + t), k, 0.003, (), head_offset) for u in units
+                    for t in range(sizes.healthy)]
+    leak_jobs = [ReleaseJob(u, 10 * (100 * u + 50 + 10 * i + j) + 1, k, 0.003, (f"dashpot_leak={sev}",), head_offset)
+                 for u in units for i, sev in enumerate(sizes.leaks) for j in range(sizes.per_leak)]
+    label = f"{k} release(s), head at {head_offset:g} x the preload"
+    healthy_out = [x for x, _ in simulate_releases(pool, healthy_jobs, f"{label}, healthy")]
+    leak_out = [x for x, _ in simulate_releases(pool, leak_jobs, f"{label}, leaky")]
+    per_unit = len(sizes.leaks) * sizes.per_leak
+    cases = []
+    for i in range(sizes.units):
+        faulty: dict[tuple[str, float], list[Identification | None]] = {}
+        for job, x in zip(leak_jobs[i * per_unit:(i + 1) * per_unit], leak_out[i * per_unit:(i + 1) * per_unit],
+                          strict=True):
+            faulty.setdefault(("dashpot_leak", float(job.faults[0].partition("=")[2])), []).append(x)
+        cases.append((healthy_out[i * sizes.healthy:(i + 1) * sizes.healthy], faulty))
+    return cases
+
+
+def _judged(pool: ProcessPoolExecutor, cases: Sequence[KindCase], pooled: Sequence[PooledScatter | None], draws: int,
+            seed: int) -> dict[str, list[list[bool]]]:
+    """Every unit judged against ``draws`` histories of 8 of its healthy tests, with the variation stated and also
+    measured on the other units' first 8 tests (``pooled``, :func:`_releases_unit`), per unit."""
+    return _merge(list(pool.map(_releases_unit, [(h, f, 31 * i + seed, draws, pooled[i])
+                                                 for i, (h, f) in enumerate(cases)])))
+
+
+def _leak_cells(results: dict[str, list[list[bool]]], which: str, leaks: Sequence[float], rng: np.random.Generator
+                ) -> tuple[str, list[str], str]:
+    """The false alarms and each leak's found rate with their 95 % intervals (bootstrap over units), and the leak
+    found in 95 % (probit through the two simulated leaks about it)."""
+    fa = results.get(f"fa {which}", [])
+    lo, hi = _interval(fa, rng)
+    n_fa = sum(len(u) for u in fa)
+    alarms = f"{_pct(fa)} ({100 * lo:.2f}-{100 * hi:.2f}; {sum(sum(u) for u in fa)} of {n_fa})"
+    cells, rates = [], []
+    for sev in leaks:
+        per = results.get(f"dashpot_leak {sev} {which}", [])
+        a, b = _interval(per, rng)
+        hits = [h for u in per for h in u]
+        rates.append(float(np.mean(hits)) if hits else math.nan)
+        cells.append(f"{100 * sev:g} %: {_pct(per).strip()} ({100 * a:.1f}-{100 * b:.1f}; {len(hits)})")
+    found = "-"
+    if len(leaks) >= 2:
+        j = next((i for i in range(len(leaks) - 1) if rates[i + 1] >= 0.95), len(leaks) - 2)
+        pair = (leaks[j], leaks[j + 1])
+        per_sev = [results.get(f"dashpot_leak {s} {which}", []) for s in pair]
+        s95 = _s95(pair, per_sev)
+        a, b = _s95_interval(pair, per_sev, rng)
+        found = f"{100 * s95:.2f} % ({100 * a:.2f}-{100 * b:.2f})" if math.isfinite(s95) else "-"
+    return alarms, cells, found
+
+
+def leak_rows(pool: ProcessPoolExecutor, sizes: LeakSizes) -> None:
+    """The issue's headline at a larger size: tests of ``sizes.releases`` releases, each unit against 8 of its own
+    tests, the false alarms and the dashpot leaks found (flagged, named a leak), with their 95 % intervals."""
+    t0 = time.perf_counter()
+    k = sizes.releases
+    n = sizes.units * (sizes.healthy + len(sizes.leaks) * sizes.per_leak)
+    print(f"\n{k}-release tests against 8 own tests, {sizes.units} units, {sizes.healthy} healthy tests and "
+          f"{sizes.per_leak} per leak each, {sizes.draws} histories of 8 drawn per unit (1 kHz, {NOISE} m/s^2, 20 mm; "
+          f"test-to-test variation 0.3 %; 1 % false alarms stated): expected about "
+          f"{n * SECONDS_PER_RELEASES_TEST.get(k, 0.2 * k) / WORKERS / 60:.0f} min on {WORKERS} quiet cores",
+          flush=True)
+    cases = _leak_cases(pool, sizes, RIG_HEAD_OFFSET, 60_000)
+    pooled = _pooled_per_unit([h for h, _ in cases])
+    _, limit, floor, _, _ = _limits([h for h, _ in cases], pooled, FLEET_PRIOR)
+    results = _judged(pool, cases, pooled, sizes.draws, 270)
+    rng = np.random.default_rng(2028)
+    print(f"\n{k}-release tests against 8 own tests: false alarms; the dashpot leak found (flagged, named a leak), "
+          "95 % intervals by bootstrap over units (judgements in brackets); the leak found in 95 % of judgements")
+    for which in ("others", "stated"):
+        alarms, cells, found = _leak_cells(results, which, sizes.leaks, rng)
+        print(f"  {which:>6}: false alarms {alarms} | " + " | ".join(cells) + f" | found in 95 %: {found}")
+    print("  the limit the statistics set (computed: the units' mean test covariance against each one's history of 8 "
+          "with the variation measured on the others, the median): a leak of "
+          f"{100 * _severity('dashpot_leak', limit):.2f} %; the floor (the test noise-free) "
+          f"{100 * _severity('dashpot_leak', floor):.2f} %")
+    print(f"(the {k}-release leaks: {time.perf_counter() - t0:.0f} s)", flush=True)
+
+
+def head_offset_rows(pool: ProcessPoolExecutor, sizes: LeakSizes) -> None:
+    """What one release tells by where the pan head is held at the release: the rig's test (the head following the
+    frame), a head held at half the preload, the paper's test (the head at its equilibrium; both need a head holder,
+    which the rig lacks and the simulated plant has). For each: the fits' 1-sigma, the leak the statistics can see
+    in 95 % (computed, against 8 own tests), and the measured false alarms and leaks found."""
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(2029)
+    rows = []
+    for offset in sizes.offsets:
+        cases = _leak_cases(pool, sizes, offset, 70_000)
+        pooled = _pooled_per_unit([h for h, _ in cases])
+        crb, limit, floor, _, _ = _limits([h for h, _ in cases], pooled, FLEET_PRIOR)
+        results = _judged(pool, cases, pooled, sizes.draws, 290)
+        rows.append((offset, crb, limit, floor, _leak_cells(results, "others", sizes.leaks, rng)))
+    print(f"\nwhere the pan head is held at a release ({sizes.releases} release(s), 40 s; head offset: a fraction of "
+          "the preload, 1 the rig's test, 0 the paper's; other than 1 only with a head holder): the fits' 1-sigma, the "
+          "leak found in 95 % by the statistics (computed; 'floor': the test noise-free), and against 8 own tests "
+          "(the variation also measured on the other units) the false alarms and leaks found")
+    print(f"{'head offset':>11} {'1-sigma c_p k_p k_s m_s (%)':>28} {'limit':>7} {'floor':>7} | false alarms | "
+          "leaks found")
+    for offset, crb, limit, floor, (alarms, cells, found) in rows:
+        print(f"{offset:>11g} {' '.join(f'{100 * x:6.3f}' for x in crb):>28} "
+              f"{100 * _severity('dashpot_leak', limit):6.2f}% {100 * _severity('dashpot_leak', floor):6.2f}% | "
+              f"{alarms} | " + " | ".join(cells) + f" | found in 95 %: {found}")
+    print(f"(where the head is held: {time.perf_counter() - t0:.0f} s)", flush=True)
+
+
+@dataclass(frozen=True)
+class DecisionSizes:
+    """How many synthetic units :func:`decision_rows` judges, and how many simulated tests give their covariances."""
+
+    covariance_tests: int
+    chunks: int
+    units_per_chunk: int
+    releases: int = 3
+    leaks: tuple[float, ...] = (0.015, 0.02, 0.025)
+
+
+FULL_DECISION = DecisionSizes(40, 120, 100)
+QUICK_DECISION = DecisionSizes(4, 2, 10, 2, (0.02,))
+OTHER_UNITS = 59
+"""The other units whose first 8 tests measure the variation (as in :func:`releases_rows`' 60 units of 3 releases)."""
+
+
+def _synthetic_test(rng: np.random.Generator, truth: FloatArray, covariances: Sequence[FloatArray],
+                    leak: float = 0.0) -> Identification:
+    """A test identified as the simulated ones are: the unit's log-parameters, a test-to-test variation as
+    :func:`vary_params` draws it (0.3 %), the fit's noise drawn from one simulated test's covariance, a leak."""
+    cov = covariances[int(rng.integers(len(covariances)))]
+    log_params = (truth + np.log1p(0.003 * np.clip(rng.standard_normal(len(FITTED)), -5.0, 5.0))
+                  + rng.multivariate_normal(np.zeros(len(FITTED)), cov))
+    log_params[0] += math.log1p(-leak)
+    params = NOMINAL.replace(**{n: float(math.exp(v)) for n, v in zip(FITTED, log_params, strict=True)})
+    return Identification(params, np.sqrt(np.diag(cov)), cov, (PRELOAD, PRELOAD), 1.0, DURATION, 1)
+
+
+def _decision_chunk(args: tuple[int, int, Sequence[FloatArray], tuple[float, ...]]) -> dict[str, list[float]]:
+    """``units`` synthetic units sharing one measured variation (of :data:`OTHER_UNITS` other synthetic units):
+    each against a history of 8 of its tests, one healthy test and one of each leak judged (found: 1.0, else 0.0),
+    and the leak the thresholds find in 95 % for the healthy test (``limit``, computed)."""
+    seed, units, covariances, leaks = args
+    rng = np.random.default_rng([seed, 27, 2])
+    nominal = np.log([getattr(NOMINAL, n) for n in FITTED])
+    fleet = model_baseline(NOMINAL, UNIT_SPREAD)
+
+    def unit_truth() -> FloatArray:
+        spread = UNIT_SPREAD * rng.standard_normal(len(FITTED) + 1)  # c_p, k_p, k_s, m_s and m_p
+        truth: FloatArray = nominal + np.log1p(spread[:-1]) - math.log1p(float(spread[-1]))
+        return truth
+
+    def series(tests: Sequence[Identification]) -> tuple[list[dict[str, float]], list[dict[str, float]],
+                                                          list[list[list[float]]]]:
+        return ([{n: getattr(x.params, n) for n in FITTED} for x in tests],
+                [{n: float(v) for n, v in zip(FITTED, x.relative_std, strict=True)} for x in tests],
+                [x.relative_cov.tolist() for x in tests])
+
+    others = [series([_synthetic_test(rng, truth, covariances) for _ in range(8)])
+              for truth in (unit_truth() for _ in range(OTHER_UNITS))]
+    pooled = fleet_scatter(others)
+    out: dict[str, list[float]] = {}
+    for _ in range(units):
+        truth = unit_truth()
+        history = _history([_synthetic_test(rng, truth, covariances) for _ in range(8)], fleet, pooled)
+        healthy = _synthetic_test(rng, truth, covariances)
+        out.setdefault("fa", []).append(float(_flag(healthy, history)[0]))
+        jt = joint_test(np.log([getattr(healthy.params, n) for n in FITTED]), healthy.relative_cov, history)
+        change = signature_thresholds(history, jt.covariance, jt.change_std, jt.dof).detectable_log_change
+        out.setdefault("limit", []).append(math.nan if change is None else _severity("dashpot_leak", change))
+        for leak in leaks:
+            flagged, kind = _flag(_synthetic_test(rng, truth, covariances, leak), history)
+            out.setdefault(f"leak {leak}", []).append(float(flagged and kind == "dashpot_leak"))
+    return out
+
+
+def decision_rows(pool: ProcessPoolExecutor, sizes: DecisionSizes) -> None:
+    """The judgement alone at a size no simulation reaches: synthetic tests whose fit noise is drawn from simulated
+    tests' covariances (which the simulated fits' errors follow), each synthetic unit against 8 of its own tests with
+    the variation measured on other synthetic units; the false alarms and leaks found, every judgement independent."""
+    t0 = time.perf_counter()
+    k = sizes.releases
+    jobs = [ReleaseJob(50_000 + u, 50_000 + u, k, 0.003) for u in range(sizes.covariance_tests)]
+    covariances = [x.relative_cov for x, _ in simulate_releases(pool, jobs, f"{k} release(s), covariances")
+                   if x is not None]
+    merged: dict[str, list[list[float]]] = {}
+    for chunk in pool.map(_decision_chunk, [(c, sizes.units_per_chunk, covariances, sizes.leaks)
+                                            for c in range(sizes.chunks)]):
+        for key, values in chunk.items():
+            merged.setdefault(key, []).append(values)
+    n = sizes.chunks * sizes.units_per_chunk
+
+    def cell(name: str) -> str:
+        hits = [h for chunk in merged.get(name, []) for h in chunk]
+        p = float(np.mean(hits)) if hits else math.nan
+        return f"{100 * p:.2f} % (+-{196 * math.sqrt(p * (1 - p) / max(len(hits), 1)):.2f})"
+
+    print(f"\nthe judgement alone, {k}-release tests against 8 own tests (synthetic: the fits' noise drawn from "
+          f"{len(covariances)} simulated tests' covariances; {n} units, {sizes.chunks} measured variations of "
+          f"{OTHER_UNITS} other units; 95 % binomial half-widths): false alarms {cell('fa')} | "
+          + " | ".join(f"leak {100 * leak:g} %: {cell(f'leak {leak}')}" for leak in sizes.leaks)
+          + f" ({time.perf_counter() - t0:.0f} s)", flush=True)
+    limits = np.array([v for chunk in merged.get("limit", []) for v in chunk], float)
+    limits = limits[np.isfinite(limits)]
+    if limits.size:
+        low, median, high = (100 * float(np.quantile(limits, q)) for q in (0.1, 0.5, 0.9))
+        print(f"  the leak the thresholds find in 95 % (computed for each healthy judgement): median {median:.2f} % "
+              f"(10-90 %: {low:.2f}-{high:.2f})", flush=True)
+
+
 def main(quick: bool, workers: int = WORKERS, parts: Sequence[str] = ("fleet", "history"),
          log: Callable[[str], None] = print) -> None:
     global SIZES
@@ -929,6 +1201,12 @@ def main(quick: bool, workers: int = WORKERS, parts: Sequence[str] = ("fleet", "
             releases_rows(pool, QUICK_SIZES if quick else FULL_SIZES)
         elif "releases-fleet" in parts:  # the fleet rows of several releases alone
             fleet_release_rows(pool, QUICK_SIZES if quick else FULL_SIZES)
+        if "releases-leak" in parts:
+            leak_rows(pool, QUICK_LEAK if quick else FULL_LEAK)
+        if "head-offset" in parts:
+            head_offset_rows(pool, QUICK_OFFSET if quick else FULL_OFFSET)
+        if "releases-decision" in parts:
+            decision_rows(pool, QUICK_DECISION if quick else FULL_DECISION)
         if "fleet" in parts:
             fleet_rows(pool, n_healthy=size.fleet_healthy, n_fault=size.fleet_faulty, n_draws=size.fleet_draws)
         if "history" in parts:
@@ -940,11 +1218,15 @@ def main(quick: bool, workers: int = WORKERS, parts: Sequence[str] = ("fleet", "
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("parts", nargs="*", metavar="PART",
-                    help="fleet, history, releases or releases-fleet (default: fleet and history)")
+                    help="fleet, history, releases, releases-fleet, releases-leak (the 3-release leaks against 8 own "
+                         "tests at a larger size), head-offset (what a release tells by where the pan head is held) or "
+                         "releases-decision (the judgement alone, on synthetic tests) "
+                         "(default: fleet and history)")
     ap.add_argument("--quick", action="store_true",
                     help="a few short tests of each kind, in seconds: that it runs, not its figures")
     args = ap.parse_args()
-    unknown = set(args.parts) - {"fleet", "history", "releases", "releases-fleet"}
+    known = ("fleet", "history", "releases", "releases-fleet", "releases-leak", "head-offset", "releases-decision")
+    unknown = set(args.parts) - set(known)
     if unknown:
-        ap.error(f"unknown part(s): {', '.join(sorted(unknown))} (fleet, history, releases, releases-fleet)")
+        ap.error(f"unknown part(s): {', '.join(sorted(unknown))} ({', '.join(known)})")
     main(args.quick, parts=args.parts or ("fleet", "history"))

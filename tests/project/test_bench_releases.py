@@ -50,3 +50,44 @@ def test_the_quick_table_runs(tmp_path: Path) -> None:
     for needed in ("CRB 1-sigma", "the severity found in 95 %", "2-release tests against 8 own tests",
                    "fleet baselines (2 release(s))", "fleet baselines (1 release(s))", "expected about"):
         assert needed in text, needed
+
+
+def test_a_synthetic_test_scatters_as_its_fit_covariance_and_the_variation() -> None:
+    """The judgement-alone rows' tests: their log-parameters scatter about the unit's truth with the fit's
+    covariance plus the 0.3 % test-to-test variation (numpy's sample covariance of 6000 draws), and a leak moves
+    c_p alone by log(1 - leak)."""
+    rng = np.random.default_rng(5)
+    truth = np.log([getattr(rows.NOMINAL, k) for k in rows.FITTED])
+    sd = np.array([0.0034, 0.0031, 0.0016, 0.0041])
+    corr = np.array([[1.0, 0.3, 0.1, -0.2], [0.3, 1.0, 0.5, 0.6], [0.1, 0.5, 1.0, 0.4], [-0.2, 0.6, 0.4, 1.0]])
+    cov = corr * np.outer(sd, sd)
+    draws = np.array([np.log([getattr(x.params, k) for k in rows.FITTED])
+                      for x in (rows._synthetic_test(rng, truth, [cov]) for _ in range(6000))])
+    expected = cov + 0.003 ** 2 * np.eye(4)
+    assert np.allclose(np.cov(draws.T), expected, atol=0.08 * float(np.max(np.diag(expected))))
+    assert np.allclose(draws.mean(axis=0), truth, atol=4 * math.sqrt(float(np.max(np.diag(expected))) / 6000))
+    leaky = np.array([np.log([getattr(x.params, k) for k in rows.FITTED])
+                      for x in (rows._synthetic_test(rng, truth, [cov], 0.02) for _ in range(6000))])
+    shift = leaky.mean(axis=0) - draws.mean(axis=0)
+    se = 4 * math.sqrt(2 * float(np.max(np.diag(expected))) / 6000)
+    assert shift[0] == pytest.approx(math.log(0.98), abs=se) and np.all(np.abs(shift[1:]) < se)
+
+
+def test_the_quick_leak_head_and_judgement_rows_run() -> None:
+    """The issue's headline at size, where the head is held, the judgement alone: their quick runs print their rows;
+    the paper's test (the head at its equilibrium, a simulated head holder) knows c_p far better than the rig's
+    (it rings the head's mode, whose accelerations are larger by its squared frequency)."""
+    out = subprocess.run([sys.executable, str(BENCH / "baseline_rows.py"), "releases-leak", "head-offset",
+                          "releases-decision", "--quick"], capture_output=True, text=True, check=False, timeout=900)
+    assert out.returncode == 0, out.stderr
+    text = out.stdout
+    for needed in ("2-release tests against 8 own tests: false alarms", "others: false alarms",
+                   "where the pan head is held at a release", "the judgement alone, 2-release tests"):
+        assert needed in text, needed
+    sigma = {}
+    for line in text.splitlines():
+        parts = line.split()
+        if len(parts) > 5 and parts[0] in ("1", "0") and parts[5].endswith("%"):
+            sigma[parts[0]] = float(parts[1])
+    assert set(sigma) == {"1", "0"}, text
+    assert 0.3 < sigma["1"] < 1.0 and sigma["0"] < 0.25 * sigma["1"], sigma

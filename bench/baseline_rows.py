@@ -22,7 +22,7 @@ import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from progress import Progress, expect
@@ -376,22 +376,25 @@ def _history_sims(pool: ProcessPoolExecutor, units: Sequence[int], variation: fl
     return both
 
 
-def _others_scatter(cases: Sequence[Case], size: int) -> list[PooledScatter | None]:
+def _series(tests: Sequence[Identification]) -> tuple[list[dict[str, float]], list[dict[str, float]],
+                                                    list[list[list[float]]]]:
+    """A unit's tests as the history functions take them: their parameters, relative 1-sigmas and covariances."""
+    return ([{k: getattr(x.params, k) for k in FITTED} for x in tests],
+            [{k: float(v) for k, v in zip(FITTED, x.relative_std, strict=True)} for x in tests],
+            [x.relative_cov.tolist() for x in tests])
+
+
+def _others_scatter(healthy: Sequence[Sequence[Identification | None]], size: int = 8) -> list[PooledScatter | None]:
     """For each unit, the variation measured on the other units' histories (each one's first ``size`` healthy
     tests), as a fleet store of those units gives it (:func:`pantomon_core.method.history.fleet_scatter`)."""
-    series = []
-    for healthy, _ in cases:
-        kept = [x for x in healthy if x is not None][:size]
-        series.append(([{k: getattr(x.params, k) for k in FITTED} for x in kept],
-                       [{k: float(v) for k, v in zip(FITTED, x.relative_std, strict=True)} for x in kept],
-                       [x.relative_cov.tolist() for x in kept]))
-    return [fleet_scatter([s for j, s in enumerate(series) if j != i]) for i in range(len(cases))]
+    series = [_series([x for x in h if x is not None][:size]) for h in healthy]
+    return [fleet_scatter([s for j, s in enumerate(series) if j != i]) for i in range(len(series))]
 
 
 def _history_table(pool: ProcessPoolExecutor, cases: Sequence[Case], size: int, variation_prior: float, strength: float,
                    draws: int, label: str, fleet: bool, factor: float = 1.0, pooled: bool = False,
                    alpha: float | None = None) -> None:
-    scatters = _others_scatter(cases, size) if pooled else [None] * len(cases)
+    scatters = _others_scatter([h for h, _ in cases], size) if pooled else [None] * len(cases)
     res = list(pool.map(_history_case, [(h, lk, size, 7 * i + size, variation_prior, strength, draws, factor,
                                          scatters[i], alpha) for i, (h, lk) in enumerate(cases)]))
     fa = [a for r in res for a in r["fa"]]
@@ -605,11 +608,9 @@ SECONDS_PER_RELEASES_TEST = {1: 0.15, 2: 0.35, 3: 0.55, 5: 0.9}
 
 
 def _history(tests: Sequence[Identification], fleet: Baseline, pooled: PooledScatter | None) -> Baseline:
-    return unit_history_baseline(
-        [{k: getattr(h.params, k) for k in FITTED} for h in tests],
-        [{k: float(s) for k, s in zip(FITTED, h.relative_std, strict=True)} for h in tests],
-        [DAY_S * i for i in range(len(tests))], fleet, covariances=[h.relative_cov.tolist() for h in tests],
-        test_variation=0.003, prior_tests=5.0, fleet_scatter=pooled)
+    params, sigmas, covariances = _series(tests)
+    return unit_history_baseline(params, sigmas, [DAY_S * i for i in range(len(tests))], fleet,
+                                 covariances=covariances, test_variation=0.003, prior_tests=5.0, fleet_scatter=pooled)
 
 
 def _releases_unit(args: tuple[list[Identification | None], dict[tuple[str, float], list[Identification | None]],
@@ -619,7 +620,7 @@ def _releases_unit(args: tuple[list[Identification | None], dict[tuple[str, floa
     ``pooled``, the variation also measured on the other units."""
     healthy, faulty, seed, draws, pooled = args
     rng = np.random.default_rng([seed, 27])
-    fleet = model_baseline(NOMINAL, UNIT_SPREAD)
+    fleet = FLEET_PRIOR
     ok = [i for i, x in enumerate(healthy) if x is not None]
     out: dict[str, list[bool]] = {}
     if len(ok) <= 8:
@@ -637,9 +638,13 @@ def _releases_unit(args: tuple[list[Identification | None], dict[tuple[str, floa
     return out
 
 
-def _merge(results: Sequence[dict[str, list[bool]]]) -> dict[str, list[list[bool]]]:
+T = TypeVar("T")
+"""A unit's judged outcome (found or not; a number)."""
+
+
+def _merge(results: Sequence[dict[str, list[T]]]) -> dict[str, list[list[T]]]:
     """Per key, each unit's list (so that the statistical uncertainty is taken over units)."""
-    out: dict[str, list[list[bool]]] = {}
+    out: dict[str, list[list[T]]] = {}
     for r in results:
         for k, v in r.items():
             out.setdefault(k, []).append(v)
@@ -704,15 +709,6 @@ def _severity(kind: str, log_change: float) -> float:
     return math.expm1(log_change) if kind == "head_mass_change" else -math.expm1(-log_change)
 
 
-def _pooled_per_unit(per_unit: Sequence[Sequence[Identification | None]]) -> list[PooledScatter | None]:
-    """For each unit, the variation measured on the other units' first 8 healthy tests (as ``pantomon analyse --db``
-    measures it on a store's other units)."""
-    series = [([{n: getattr(x.params, n) for n in FITTED} for x in h if x is not None][:8],
-               [{n: float(v) for n, v in zip(FITTED, x.relative_std, strict=True)} for x in h if x is not None][:8],
-               [x.relative_cov.tolist() for x in h if x is not None][:8]) for h in per_unit]
-    return [fleet_scatter([s for j, s in enumerate(series) if j != i]) for i in range(len(series))]
-
-
 def _limits(per_unit: Sequence[Sequence[Identification | None]], pooled: Sequence[PooledScatter | None],
             fleet: Baseline) -> tuple[FloatArray, float, float, FloatArray, dict[str, float]]:
     """The detectable changes the statistics set, computed as the judgements meet them (the thresholds of
@@ -761,7 +757,7 @@ def releases_rows(pool: ProcessPoolExecutor, sizes: ReleaseSizes) -> None:
           f"each approached in {RELEASE_APPROACH_S:g} s, held, released and left {RELEASE_SETTLE_S:g} s; test-to-test "
           f"variation 0.3 % per test, shared by its releases; units 2 % apart; the plan's initial state fused; 1 % "
           f"false alarms stated): expected about {total / WORKERS / 60:.0f} min on {WORKERS} quiet cores", flush=True)
-    fleet = model_baseline(NOMINAL, UNIT_SPREAD)
+    fleet = FLEET_PRIOR
     rng = np.random.default_rng(2027)
     summary = []
     for k in sizes.counts:
@@ -772,7 +768,7 @@ def releases_rows(pool: ProcessPoolExecutor, sizes: ReleaseSizes) -> None:
         good = [(x, truth) for x, truth in healthy_out if x is not None]
         errors = np.array([np.log([getattr(x.params, n) / getattr(NOMINAL, n) for n in FITTED]) - truth
                            for x, truth in good])
-        pooled = _pooled_per_unit(per_unit)
+        pooled = _others_scatter(per_unit)
         crb, limit, floor, predictive, thresholds = _limits(per_unit, pooled, fleet)
         severities: dict[str, tuple[float, ...]] = {}
         faulty_jobs: list[ReleaseJob] = []
@@ -932,7 +928,7 @@ def _fleet_draw_faults(args: tuple[list[Identification | None], list[list[Identi
     chosen = set(rng.choice(ok, size=size, replace=False).tolist())
     idents = [x for x in (healthy[i] for i in sorted(chosen)) if x is not None]
     b = baseline_from_identifications(idents, NOMINAL, ["sim"] * size, RATE, ("/frame", "/head"),
-                                      false_alarm_rate=ALPHA, prior=model_baseline(NOMINAL, UNIT_SPREAD),
+                                      false_alarm_rate=ALPHA, prior=FLEET_PRIOR,
                                       prior_strength=strength)
     alarms = [_flag(x, b)[0] for i, x in enumerate(healthy) if i not in chosen]
     per_fault = [[(flag, t == kind) for flag, t in (_flag(x, b) for x in tests)]
@@ -1041,7 +1037,7 @@ def leak_rows(pool: ProcessPoolExecutor, sizes: LeakSizes) -> None:
           f"{n * SECONDS_PER_RELEASES_TEST.get(k, 0.2 * k) / WORKERS / 60:.0f} min on {WORKERS} quiet cores",
           flush=True)
     cases = _leak_cases(pool, sizes, RIG_HEAD_OFFSET, 60_000)
-    pooled = _pooled_per_unit([h for h, _ in cases])
+    pooled = _others_scatter([h for h, _ in cases])
     _, limit, floor, _, _ = _limits([h for h, _ in cases], pooled, FLEET_PRIOR)
     results = _judged(pool, cases, pooled, sizes.draws, 270)
     rng = np.random.default_rng(2028)
@@ -1067,7 +1063,7 @@ def head_offset_rows(pool: ProcessPoolExecutor, sizes: LeakSizes) -> None:
     rows = []
     for offset in sizes.offsets:
         cases = _leak_cases(pool, sizes, offset, 70_000)
-        pooled = _pooled_per_unit([h for h, _ in cases])
+        pooled = _others_scatter([h for h, _ in cases])
         crb, limit, floor, _, _ = _limits([h for h, _ in cases], pooled, FLEET_PRIOR)
         results = _judged(pool, cases, pooled, sizes.draws, 290)
         rows.append((offset, crb, limit, floor, _leak_cells(results, "others", sizes.leaks, rng)))
@@ -1120,26 +1116,19 @@ def _decision_chunk(args: tuple[int, int, Sequence[FloatArray], tuple[float, ...
     seed, units, covariances, leaks = args
     rng = np.random.default_rng([seed, 27, 2])
     nominal = np.log([getattr(NOMINAL, n) for n in FITTED])
-    fleet = model_baseline(NOMINAL, UNIT_SPREAD)
 
     def unit_truth() -> FloatArray:
         spread = UNIT_SPREAD * rng.standard_normal(len(FITTED) + 1)  # c_p, k_p, k_s, m_s and m_p
         truth: FloatArray = nominal + np.log1p(spread[:-1]) - math.log1p(float(spread[-1]))
         return truth
 
-    def series(tests: Sequence[Identification]) -> tuple[list[dict[str, float]], list[dict[str, float]],
-                                                          list[list[list[float]]]]:
-        return ([{n: getattr(x.params, n) for n in FITTED} for x in tests],
-                [{n: float(v) for n, v in zip(FITTED, x.relative_std, strict=True)} for x in tests],
-                [x.relative_cov.tolist() for x in tests])
-
-    others = [series([_synthetic_test(rng, truth, covariances) for _ in range(8)])
+    others = [_series([_synthetic_test(rng, truth, covariances) for _ in range(8)])
               for truth in (unit_truth() for _ in range(OTHER_UNITS))]
     pooled = fleet_scatter(others)
     out: dict[str, list[float]] = {}
     for _ in range(units):
         truth = unit_truth()
-        history = _history([_synthetic_test(rng, truth, covariances) for _ in range(8)], fleet, pooled)
+        history = _history([_synthetic_test(rng, truth, covariances) for _ in range(8)], FLEET_PRIOR, pooled)
         healthy = _synthetic_test(rng, truth, covariances)
         out.setdefault("fa", []).append(float(_flag(healthy, history)[0]))
         jt = joint_test(np.log([getattr(healthy.params, n) for n in FITTED]), healthy.relative_cov, history)
@@ -1160,11 +1149,8 @@ def decision_rows(pool: ProcessPoolExecutor, sizes: DecisionSizes) -> None:
     jobs = [ReleaseJob(50_000 + u, 50_000 + u, k, 0.003) for u in range(sizes.covariance_tests)]
     covariances = [x.relative_cov for x, _ in simulate_releases(pool, jobs, f"{k} release(s), covariances")
                    if x is not None]
-    merged: dict[str, list[list[float]]] = {}
-    for chunk in pool.map(_decision_chunk, [(c, sizes.units_per_chunk, covariances, sizes.leaks)
-                                            for c in range(sizes.chunks)]):
-        for key, values in chunk.items():
-            merged.setdefault(key, []).append(values)
+    merged = _merge(list(pool.map(_decision_chunk, [(c, sizes.units_per_chunk, covariances, sizes.leaks)
+                                                    for c in range(sizes.chunks)])))
     n = sizes.chunks * sizes.units_per_chunk
 
     def cell(name: str) -> str:

@@ -183,8 +183,8 @@ class Exciter(LifecycleNode):
     def _abort(self, reason: str) -> None:
         self.cmd_pub.publish(command_message(SAFE_COMMAND))  # unstamped: at once, and drops the queued plan
         if self.run is not None:
-            settle_s = self.arming.plan.settle_s if self.arming.plan is not None else 0.0
-            self.rest.released(self._plant_now_ns() * 1e-9, settle_s)  # the frame let go: to settle, then rest again
+            # the frame let go: to settle, then rest again (the run's plan: an error or shutdown clears the armed one)
+            self.rest.released(self._plant_now_ns() * 1e-9, self.run.plan.settle_s)
             self.aborts += 1
             self._event(self.run, "abort", max(0, runtime.now_ns(self)), None, reason)
             self.log.error(f"test {self.run.test_id} aborted: {reason}")

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 from pantomon_core.errors import ParameterError
 from pantomon_core.io.validation import AXES
 from pantomon_core.rig.plan import DEFAULT_SETTLE_S, MAX_RELEASES
-from pantomon_core.rig.rest import REST_START_MOTION_MPS2, REST_WINDOW_S
+from pantomon_core.rig.rest import REST_MOTION_MPS2, REST_START_MOTION_MPS2, REST_WINDOW_S
 from pantomon_core.rig.shaker import EXCITATIONS, ShakerLimits
 
 if TYPE_CHECKING:
@@ -240,8 +240,8 @@ EXCITER = (
     Param("rest.window_s", REST_WINDOW_S, "start a test only when both accelerometers have been at rest this long "
           "(their stamps' time; pantomon_core.rig.rest); 0 disables the check", "s", 0.0, 600.0),
     Param("rest.motion_mps2", REST_START_MOTION_MPS2, "at rest: each axis's 20 ms means spread by at most this (or "
-          "a noisy sensor's own spread, if larger); half the judgement's limit for the hold, 0.1", "m/s^2", 1e-6,
-          100.0),
+          "a noisy sensor's own spread, if larger); half the judgement's limit for the hold, "
+          f"{REST_MOTION_MPS2:g}", "m/s^2", 1e-6, 100.0),
     *ACCEL_INPUT,
     Param("input_poll_s", 0.05, "take the waiting accelerometer messages this often (steady clock); 0: on arrival",
           "s", 0.0, 1.0),

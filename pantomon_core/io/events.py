@@ -160,10 +160,7 @@ def planned_settle_s(events: Iterable[Any]) -> float | None:
         The time, s: where that release's part of the test ends, before the next one's approach; None when the
         start event does not say.
     """
-    settle = _planned(events).get("settle_s")
-    if isinstance(settle, (int, float)) and not isinstance(settle, bool) and math.isfinite(settle) and settle > 0:
-        return float(settle)
-    return None
+    return _duration_s(_planned(events).get("settle_s")) or None  # 0 s: no settle stated
 
 
 def release_instants(events: Iterable[Any]) -> tuple[float, ...]:

@@ -663,7 +663,6 @@ def decide(ident: Identification, baseline: Baseline) -> Decision:
     limits = signature_thresholds(baseline, jt.covariance, jt.change_std, jt.dof)
     c = limits.signature
     every = limits.as_dict()
-    joint = limits.joint_tail is not None
     t2_limit = t2_threshold(limits.joint_tail, jt.t2_dof) if limits.joint_tail is not None else None
     joint_text = (f"joint T2 {jt.t2:.1f}, threshold {t2_limit:.1f}" if t2_limit is not None else
                   "no joint statistic: the baseline has no correlations")
@@ -697,7 +696,7 @@ def decide(ident: Identification, baseline: Baseline) -> Decision:
         by = worst if any(k == worst for k, _ in fired) else max((k for k, _ in fired), key=lambda k: abs(z[k]))
         evidence = f"|z| {abs(z[by]):.1f} > {c[by]:.2f}" + ("" if by == worst else f" on {by}")
         decided_by, decided = by, c[by]
-    elif joint and t2_limit is not None and limits.joint is not None:
+    elif t2_limit is not None and limits.joint is not None:
         evidence = f"joint T2 {jt.t2:.1f} > {t2_limit:.1f}, largest |z| {abs(z[worst]):.1f} on {worst}"
         decided_by, decided = JOINT, limits.joint
     else:  # a fault reported here fired one test or the joint one
